@@ -1,0 +1,221 @@
+"""Typed, validated run configuration.
+
+A run is described by one YAML file with the sections below. Every section rejects unknown keys,
+wrong types and out-of-range values with one line naming the key. ``--set a.b=value`` overrides a
+value (the value is parsed as YAML, so ``--set agent.double=false`` gives a bool). Names follow
+Stable-Baselines3 where one exists, so users recognise them.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from pixelpilot.errors import ConfigError
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True)
+
+
+class EnvConfig(_Section):
+    id: str = "CartPole-v1"
+    kwargs: dict[str, Any] = Field(default_factory=dict)
+    # Evaluation env arguments, merged over ``kwargs`` (e.g. held-out layouts or test images).
+    eval_kwargs: dict[str, Any] = Field(default_factory=dict)
+    num_envs: int = Field(1, ge=1, le=4096)
+    # sync/async: gymnasium's SyncVectorEnv/AsyncVectorEnv; native: the env's own batched version.
+    vectorization: Literal["sync", "async", "native"] = "sync"
+
+
+class NetworkConfig(_Section):
+    # nature | illumination | navigation | two_branch | mlp (see pixelpilot.agents.networks)
+    name: str = "mlp"
+    hidden_sizes: list[int] = Field(default_factory=lambda: [256, 256])  # mlp layers
+    filters: list[int] | None = None        # conv filters per layer (network default if null)
+    fc_size: int | None = Field(None, ge=1)  # width of the FC layer (network default if null)
+    dropout: float = Field(0.25, ge=0.0, lt=1.0)  # navigation network's Dropout layers
+    dueling_hidden: int | None = Field(None, ge=1)  # hidden width of the dueling streams
+
+
+class AgentConfig(_Section):
+    double: bool = True
+    dueling: bool = False
+    prioritized: bool = False
+    n_step: int = Field(1, ge=1, le=100)
+    gamma: float = Field(0.99, ge=0.0, le=1.0)
+    learning_rate: float = Field(1e-4, gt=0.0, le=1.0)
+    adam_eps: float = Field(1e-8, gt=0.0)
+    batch_size: int = Field(32, ge=1)
+    learning_starts: int = Field(1000, ge=0)
+    train_freq: int = Field(4, ge=1)          # env steps (per env) between training rounds
+    gradient_steps: int = Field(1, ge=1)      # gradient steps per training round
+    # Target network update: every ``target_update_interval`` env steps, hard (tau=1) or Polyak.
+    target_update_interval: int = Field(1000, ge=1)
+    tau: float = Field(1.0, gt=0.0, le=1.0)
+    loss: Literal["huber", "mse"] = "huber"
+    huber_delta: float = Field(1.0, gt=0.0)
+    max_grad_norm: float | None = Field(10.0, gt=0.0)
+    exploration_initial_eps: float = Field(1.0, ge=0.0, le=1.0)
+    exploration_final_eps: float = Field(0.05, ge=0.0, le=1.0)
+    exploration_fraction: float = Field(0.1, ge=0.0, le=1.0)
+    eval_epsilon: float = Field(0.0, ge=0.0, le=1.0)
+
+
+class ReplayConfig(_Section):
+    capacity: int = Field(100_000, ge=1)
+    alpha: float = Field(0.6, ge=0.0)          # prioritized: priority exponent
+    beta0: float = Field(0.4, ge=0.0, le=1.0)  # prioritized: importance exponent, annealed to 1
+    priority_eps: float = Field(1e-6, gt=0.0)
+    frame_stack: int = Field(1, ge=1)         # observations are stacks of this many frames (axis 0)
+    max_memory_fraction: float = Field(0.8, gt=0.0, le=1.0)  # of available memory
+
+
+class TrainConfig(_Section):
+    total_timesteps: int = Field(50_000, ge=1)
+    seed: int = Field(0, ge=0)
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    torch_threads: int = Field(0, ge=0)        # 0: let torch decide
+    log_interval: int = Field(1000, ge=1)      # env steps between progress.jsonl rows
+    checkpoint_interval: int = Field(10_000, ge=1)
+    keep_checkpoints: int = Field(2, ge=1)
+    # Save the replay buffer with each checkpoint so that resume continues with the same data:
+    # auto = only when it is smaller than save_replay_max_mib.
+    save_replay: Literal["auto", "always", "never"] = "auto"
+    save_replay_max_mib: int = Field(512, ge=0)
+
+
+class EvalConfig(_Section):
+    episodes: int = Field(10, ge=1)
+    seed: int = Field(1_000_000, ge=0)  # far from training seeds: evaluation episodes are unseen
+    num_envs: int = Field(1, ge=1)
+
+
+class RunConfig(_Section):
+    name: str = "run"
+    env: EnvConfig = Field(default_factory=EnvConfig)
+    network: NetworkConfig = Field(default_factory=NetworkConfig)
+    agent: AgentConfig = Field(default_factory=AgentConfig)
+    replay: ReplayConfig = Field(default_factory=ReplayConfig)
+    train: TrainConfig = Field(default_factory=TrainConfig)
+    eval: EvalConfig = Field(default_factory=EvalConfig)
+    # Task-specific settings, validated by the task itself (see validate_section).
+    task: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _check(self) -> "RunConfig":
+        if self.agent.exploration_final_eps > self.agent.exploration_initial_eps:
+            raise ValueError("agent.exploration_final_eps must be <= agent.exploration_initial_eps")
+        return self
+
+
+# --------------------------------------------------------------------------------------------
+# YAML loading. PyYAML follows YAML 1.1, where "1e-3" is a string; accept it as a float, as users
+# expect.
+
+
+class _Loader(yaml.SafeLoader):
+    pass
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+][0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml(text: str, source: str = "<string>") -> Any:
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{source}:{where} malformed YAML ({problem}); fix the file's syntax") from None
+
+
+def _format_error(exc: ValidationError, prefix: str, source: str) -> str:
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in (prefix, *err["loc"]) if p != "")
+    if err["type"] == "extra_forbidden":
+        return f"{source}: unknown key '{loc}'; remove it or check its spelling"
+    value = err.get("input")
+    shown = "" if isinstance(value, dict) else f" (got {value!r})"
+    msg = err["msg"].removeprefix("Value error, ")
+    where = f"'{loc}'" if loc else "config"
+    return f"{source}: {where}: {msg}{shown}; fix it in the file or with --set {loc or 'KEY'}=VALUE"
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """Apply ``a.b=value`` overrides (value parsed as YAML) to a nested dict, in place."""
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r} is not KEY=VALUE; write it as --set agent.gamma=0.99")
+        key, raw = item.split("=", 1)
+        parts = [p for p in key.strip().split(".") if p]
+        if not parts:
+            raise ConfigError(f"override {item!r} has an empty key; write it as --set agent.gamma=0.99")
+        node = data
+        for p in parts[:-1]:
+            child = node.get(p)
+            if child is None:
+                child = node[p] = {}
+            if not isinstance(child, dict):
+                raise ConfigError(f"override {item!r}: '{p}' is not a section")
+            node = child
+        node[parts[-1]] = parse_yaml(raw, source=f"--set {key}")
+    return data
+
+
+def config_from_dict(data: Any, source: str = "config") -> RunConfig:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: top level must be a mapping of sections (env, agent, ...)")
+    try:
+        return RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_error(exc, "", source)) from None
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
+                base: dict | None = None) -> RunConfig:
+    """Load a YAML config (or start from ``base``), apply overrides, validate."""
+    data: Any = dict(base or {})
+    source = "config"
+    if path is not None:
+        path = Path(path)
+        source = str(path)
+        if not path.is_file():
+            raise ConfigError(f"config file {path} not found; pass an existing YAML file")
+        data = parse_yaml(path.read_text(), source=source)
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"{source}: top level must be a mapping of sections (env, agent, ...)")
+    data = apply_overrides(data, list(overrides or []))
+    return config_from_dict(data, source=source)
+
+
+def config_to_yaml(cfg: RunConfig) -> str:
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)
+
+
+def validate_section(model: type[BaseModel], data: Any, prefix: str, source: str = "config") -> Any:
+    """Validate a task's own section (``task:``) with its pydantic model, one-line errors."""
+    try:
+        return model.model_validate(data or {})
+    except ValidationError as exc:
+        raise ConfigError(_format_error(exc, prefix, source)) from None

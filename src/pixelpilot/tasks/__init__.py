@@ -1,0 +1,42 @@
+"""Task registry: `pixelpilot run NAME` looks NAME up here.
+
+A task is a function ``fn(options: TaskOptions) -> dict`` that trains, evaluates and writes a report
+into ``options.out`` and returns its metrics. Task modules are imported lazily so that importing
+pixelpilot stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from pixelpilot.errors import PixelpilotError
+
+
+@dataclass
+class TaskOptions:
+    out: Path
+    config: Path | None = None          # a YAML file replacing the task's default config
+    overrides: list[str] = field(default_factory=list)  # --set a.b=value
+    seed: int | None = None
+    device: str | None = None
+    quiet: bool = False
+    extra: dict = field(default_factory=dict)  # task-specific CLI flags (e.g. dream=True)
+
+
+TaskFn = Callable[[TaskOptions], dict]
+
+# name -> "module:function"; modules are imported only when the task runs.
+TASKS: dict[str, str] = {
+    "cartpole": "pixelpilot.tasks.generic:run_cartpole",
+    "illumination": "pixelpilot.tasks.illumination:run",
+}
+
+
+def get_task(name: str) -> TaskFn:
+    if name not in TASKS:
+        raise PixelpilotError(f"unknown task {name!r}; choose one of: {', '.join(sorted(TASKS))}")
+    module, fn = TASKS[name].split(":")
+    return getattr(importlib.import_module(module), fn)
