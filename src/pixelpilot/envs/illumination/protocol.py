@@ -1,0 +1,147 @@
+"""Evaluation protocol of paper 000 section IV, for any policy (DQN or baseline) on the same sequence.
+
+Each vehicle gets its own env (one vehicle, no episode end inside the run) stepped for ``iterations``
+steps (paper: 2000) with an abrupt jump to a very high or very low level every ``abrupt_interval``
+steps. All envs of a run are stepped in lockstep so the policy sees one batch per step. Every policy
+uses the same seeds, hence the same start, captures and abrupt jumps: only its own actions differ.
+
+Metrics (issue 3 item 7), computed on the images observed after each action (t = 1..iterations):
+
+* ``in_zone_fraction``: share of observed images with q >= 0.
+* ``recovery_steps_mean``: after each abrupt change at t_c, the fewest k >= 0 with the image at
+  t_c + k in the zone; a change not recovered before the next one (or the end) counts the steps it
+  had and is reported in ``unrecovered``. A jump on the very last step has no time to recover and is
+  left out.
+* ``recovery_steps_optimal_mean``: for the same changes, the fewest actions from the jumped-to setting
+  to any setting with an in-zone capture (breadth-first search over the env's moves): the oracle's
+  lower bound. ``recovery_ratio`` = recovery_steps_mean / recovery_steps_optimal_mean.
+* ``reversals_per_100_steps``: an increase right after a decrease or vice versa, chosen on an in-zone
+  image (oscillation inside the zone), per 100 steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from pixelpilot.envs.illumination.baselines import PolicyFn, reachable_distance, zone_sets
+from pixelpilot.envs.illumination.env import DECREASE, INCREASE, EnvData, IlluminationEnv
+
+METRIC_KEYS = ("in_zone_fraction", "recovery_steps_mean", "recovery_steps_optimal_mean", "recovery_ratio",
+               "reversals_per_100_steps")
+
+
+@dataclass
+class Trace:
+    """One vehicle's run: index 0 is the reset observation, action t leads to observation t + 1."""
+
+    vehicle: str
+    level_index: np.ndarray   # (T+1,)
+    level: np.ndarray         # (T+1,) combined level
+    q: np.ndarray             # (T+1,)
+    in_zone: np.ndarray       # (T+1,) bool
+    abrupt: np.ndarray        # (T+1,) bool
+    actions: np.ndarray       # (T,)
+    optimal_distance: np.ndarray  # (S,) fewest moves from each setting to an in-zone setting
+    zone_any: np.ndarray      # (S,) bool: some capture in the zone
+    zone_levels: np.ndarray   # (S,) combined level per setting index
+
+
+@dataclass
+class Metrics:
+    in_zone_fraction: float
+    recovery_steps_mean: float | None
+    recovery_steps_optimal_mean: float | None
+    recovery_ratio: float | None
+    reversals_per_100_steps: float
+    changes: int = 0
+    unrecovered: int = 0
+    steps: int = 0
+    recovery_steps: list[int] = field(default_factory=list)
+    recovery_steps_optimal: list[int] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in (*METRIC_KEYS, "changes", "unrecovered", "steps")}
+
+
+def recovery_counts(in_zone: np.ndarray, abrupt: np.ndarray) -> tuple[list[int], list[int], list[bool]]:
+    """For each abrupt change (bool over t = 0..T): (change time, steps to the zone, recovered?)."""
+    T = len(in_zone) - 1
+    times = [int(t) for t in np.flatnonzero(abrupt) if t < T]
+    ends = times[1:] + [T + 1]
+    steps, recovered = [], []
+    for tc, end in zip(times, ends):
+        window = np.flatnonzero(in_zone[tc:end])
+        if len(window):
+            steps.append(int(window[0]))
+            recovered.append(True)
+        else:
+            steps.append(end - tc)
+            recovered.append(False)
+    return times, steps, recovered
+
+
+def trace_metrics(traces: Sequence[Trace]) -> Metrics:
+    """Metrics pooled over one or more traces (a vehicle, or a group of vehicles)."""
+    in_zone, rec, opt, flips, steps, unrec = [], [], [], 0, 0, 0
+    for tr in traces:
+        in_zone.append(tr.in_zone[1:])
+        times, st, ok = recovery_counts(tr.in_zone, tr.abrupt)
+        rec += st
+        opt += [int(tr.optimal_distance[tr.level_index[t]]) for t in times]
+        unrec += sum(not o for o in ok)
+        a = tr.actions
+        flip = ((a[1:] == INCREASE) & (a[:-1] == DECREASE)) | ((a[1:] == DECREASE) & (a[:-1] == INCREASE))
+        flips += int((flip & tr.in_zone[1:-1]).sum())  # action t chosen on the in-zone image t
+        steps += len(a)
+    rec_mean = float(np.mean(rec)) if rec else None
+    opt_mean = float(np.mean(opt)) if opt else None
+    ratio = (rec_mean / opt_mean) if rec_mean is not None and opt_mean else (1.0 if rec_mean == 0 else None)
+    return Metrics(float(np.concatenate(in_zone).mean()), rec_mean, opt_mean, ratio,
+                   100.0 * flips / max(steps, 1), len(rec), unrec, steps, rec, opt)
+
+
+def make_protocol_envs(data_per_vehicle: Sequence[EnvData | dict], **env_kwargs) -> list[IlluminationEnv]:
+    """One env per vehicle. ``data_per_vehicle``: env kwargs dicts (each naming one vehicle)."""
+    return [IlluminationEnv(**{**env_kwargs, **d}) for d in data_per_vehicle]  # type: ignore[arg-type]
+
+
+def run_protocol(envs: Sequence[IlluminationEnv], policy: PolicyFn, seed: int = 0) -> list[Trace]:
+    """Step the envs in lockstep with ``policy`` for their full episode; returns one trace per env."""
+    T = envs[0].max_episode_steps
+    if any(e.max_episode_steps != T for e in envs):
+        raise ValueError("protocol envs must share max_episode_steps (the run length)")
+    n = len(envs)
+    results = [e.reset(seed=seed + 7919 * i) for i, e in enumerate(envs)]
+    obs = np.stack([r[0] for r in results])
+    infos = [r[1] for r in results]
+    idx = np.zeros((n, T + 1), np.int64)
+    q = np.zeros((n, T + 1))
+    abrupt = np.zeros((n, T + 1), bool)
+    actions = np.zeros((n, T), np.int64)
+
+    def record(t: int, infos: list[dict]) -> None:
+        for i, inf in enumerate(infos):
+            idx[i, t], q[i, t], abrupt[i, t] = inf["level_index"], inf["q"], inf["abrupt_change"]
+
+    record(0, infos)
+    for t in range(T):
+        batch_info = {k: np.array([inf[k] for inf in infos]) for k in ("vehicle", "level_index", "q", "in_zone")}
+        a = np.asarray(policy(obs, batch_info), dtype=np.int64).reshape(n)
+        actions[:, t] = a
+        out = [e.step(int(ai)) for e, ai in zip(envs, a)]
+        obs = np.stack([o[0] for o in out])
+        infos = [o[4] for o in out]
+        record(t + 1, infos)
+        if t + 1 < T and any(o[2] or o[3] for o in out):
+            raise RuntimeError("a protocol env ended early; build it with terminate_on_invalid=False")
+    traces = []
+    for i, e in enumerate(envs):
+        d = e.data
+        zone_any, _ = zone_sets(d)
+        v = infos[i]["vehicle"]
+        traces.append(Trace(d.vehicles[v], idx[i], d.level[v][idx[i]], q[i], q[i] >= 0, abrupt[i], actions[i],
+                            reachable_distance(zone_any[v], e.step_size), zone_any[v], d.level[v]))
+    return traces
