@@ -1,0 +1,136 @@
+"""pixelpilot's command line: a thin layer over the library.
+
+    pixelpilot train    [--config FILE] [--set KEY=VALUE ...] [--out DIR | --resume DIR]
+    pixelpilot evaluate --run DIR [--episodes N] [--seed N] [--epsilon E]
+    pixelpilot run      TASK [--out DIR] [--config FILE] [--set KEY=VALUE ...]
+    pixelpilot envs
+
+Errors the user can fix print one line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from pixelpilot.errors import PixelpilotError
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", type=Path, help="YAML config file")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set agent.gamma=0.98 (repeatable)")
+    p.add_argument("--seed", type=int, help="same as --set train.seed=N")
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], help="same as --set train.device=...")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _overrides(args) -> list[str]:
+    out = list(args.overrides)
+    if args.seed is not None:
+        out.append(f"train.seed={args.seed}")
+    if args.device is not None:
+        out.append(f"train.device={args.device}")
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pixelpilot", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("train", help="train a DQN agent from a config")
+    _common(p)
+    p.add_argument("--out", type=Path, help="run folder (default runs/<config name>)")
+    p.add_argument("--resume", type=Path, metavar="DIR", help="continue a killed run from its last checkpoint")
+
+    p = sub.add_parser("evaluate", help="evaluate a trained run; writes metrics.json into the run")
+    p.add_argument("--run", type=Path, required=True, metavar="DIR")
+    p.add_argument("--episodes", type=int)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--epsilon", type=float)
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
+
+    p = sub.add_parser("run", help="run a task end to end: train, evaluate, report")
+    p.add_argument("task", help="task name (see `pixelpilot run --help`): cartpole, illumination, ...")
+    _common(p)
+    p.add_argument("--out", type=Path, help="output folder (default runs/<task>)")
+    p.add_argument("--dream", action="store_true", help="(navigation) train with dream worlds too")
+
+    sub.add_parser("envs", help="list pixelpilot's registered environments")
+    return parser
+
+
+def cmd_train(args) -> int:
+    from pixelpilot.config import config_from_dict, load_config
+    from pixelpilot.training.loop import saved_config, train
+
+    overrides = _overrides(args)
+    if args.resume is not None:
+        if args.out is not None:
+            raise PixelpilotError("pass either --resume DIR or --out DIR, not both")
+        if args.config is not None:
+            cfg = load_config(args.config, overrides)
+        else:
+            base = saved_config(args.resume).model_dump(mode="json")
+            cfg = load_config(None, overrides, base=base) if overrides else config_from_dict(base)
+        result = train(cfg, args.resume, resume=True, quiet=args.quiet)
+    else:
+        cfg = load_config(args.config, overrides)
+        out = args.out or Path("runs") / cfg.name
+        result = train(cfg, out, quiet=args.quiet)
+    print(json.dumps({"run_dir": str(result.run_dir), "env_steps": result.env_steps,
+                      "wall_clock_s": round(result.wall_clock_s, 2)}))
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from pixelpilot.training.evaluate import evaluate_run
+
+    m = evaluate_run(args.run, episodes=args.episodes, seed=args.seed, epsilon=args.epsilon, device=args.device)
+    summary = {k: m[k] for k in ("episodes", "mean_return", "return_ci95", "mean_length") if k in m}
+    print(json.dumps(summary))
+    return 0
+
+
+def cmd_run(args) -> int:
+    from pixelpilot.tasks import TaskOptions, get_task
+
+    fn = get_task(args.task)
+    out = args.out or Path("runs") / args.task
+    opts = TaskOptions(out=out, config=args.config, overrides=list(args.overrides), seed=args.seed,
+                       device=args.device, quiet=args.quiet, extra={"dream": args.dream})
+    metrics = fn(opts)
+    print(f"wrote {out}/metrics.json and {out}/report.md")
+    headline = {k: v for k, v in metrics.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    print(json.dumps(dict(list(headline.items())[:12])))
+    return 0
+
+
+def cmd_envs(args) -> int:
+    import pixelpilot.envs as pe
+    for env_id, (entry, vec) in pe.ENVS.items():
+        print(f"{env_id:32s} {entry}{'  (native batch)' if vec else ''}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+    args = build_parser().parse_args(argv)
+    try:
+        return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "envs": cmd_envs}[args.command](args)
+    except PixelpilotError as exc:
+        print(f"pixelpilot: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pixelpilot: interrupted; resume with --resume (train) or the same command (run)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,68 @@
+"""Run logging: progress.jsonl rows (one JSON object a line) and TensorBoard scalars."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from pixelpilot.io import atomic_write_text
+
+# progress.jsonl key -> TensorBoard tag (CleanRL-style names)
+TB_TAGS = {
+    "episode_return": "charts/episodic_return",
+    "episode_length": "charts/episodic_length",
+    "loss": "losses/td_loss",
+    "mean_q": "losses/q_values",
+    "epsilon": "charts/epsilon",
+    "steps_per_s": "charts/SPS",
+}
+
+
+def read_progress(path: Path) -> list[dict]:
+    """Rows of a progress.jsonl; a half-written last line (run killed mid-write) is skipped."""
+    rows = []
+    if not Path(path).is_file():
+        return rows
+    for line in Path(path).read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except ValueError:
+            continue
+    return rows
+
+
+def _clean(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+class RunLogger:
+    def __init__(self, run_dir: Path, resume_step: int | None = None, tensorboard: bool = True):
+        self.path = Path(run_dir) / "progress.jsonl"
+        if resume_step is not None:
+            # Keep only rows up to the checkpoint we resume from, so the log reads as one run.
+            kept = [r for r in read_progress(self.path) if r.get("step", 0) <= resume_step]
+            atomic_write_text(self.path, "".join(json.dumps(r) + "\n" for r in kept))
+        self.fh = open(self.path, "a", buffering=1)
+        self.tb = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+            self.tb = SummaryWriter(str(Path(run_dir) / "tb"), purge_step=resume_step)
+
+    def log(self, row: dict) -> None:
+        row = {k: _clean(v) for k, v in row.items()}
+        self.fh.write(json.dumps(row) + "\n")
+        self.fh.flush()
+        if self.tb is not None:
+            step = row["step"]
+            for key, tag in TB_TAGS.items():
+                if row.get(key) is not None:
+                    self.tb.add_scalar(tag, row[key], step)
+
+    def close(self) -> None:
+        self.fh.close()
+        if self.tb is not None:
+            self.tb.close()

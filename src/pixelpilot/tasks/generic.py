@@ -1,0 +1,54 @@
+"""Generic tasks: train, evaluate and report on a config (the CartPole sanity task lives here)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pixelpilot.config import load_config
+from pixelpilot.io import atomic_write_json, atomic_write_text
+from pixelpilot.reporting.plots import plot_training_curve
+from pixelpilot.tasks import TaskOptions
+from pixelpilot.training.evaluate import evaluate_run
+from pixelpilot.training.loop import train
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+
+
+def task_overrides(options: TaskOptions) -> list[str]:
+    out = list(options.overrides)
+    if options.seed is not None:
+        out.append(f"train.seed={options.seed}")
+    if options.device is not None:
+        out.append(f"train.device={options.device}")
+    return out
+
+
+def run_config(options: TaskOptions, default_config: Path) -> dict:
+    """Train (resuming if ``out`` holds an unfinished run), evaluate, plot, write report.md."""
+    cfg = load_config(options.config or default_config, task_overrides(options))
+    out = Path(options.out)
+    resume = (out / "config.yaml").exists()
+    result = train(cfg, out, resume=resume, quiet=options.quiet)
+    metrics = evaluate_run(out, write=False)
+    metrics.update(train_env_steps=result.env_steps, train_wall_clock_s=round(result.wall_clock_s, 2))
+    atomic_write_json(out / "metrics.json", metrics)
+    plot_training_curve(out / "progress.jsonl", out / "training_curve.png", title=f"{cfg.name}: {cfg.env.id}")
+    lo, hi = metrics["return_ci95"]
+    atomic_write_text(out / "report.md", "\n".join([
+        f"# {cfg.name}: {cfg.env.id}",
+        "",
+        f"Trained {result.env_steps:,} env steps in {result.wall_clock_s:.1f} s.",
+        "",
+        "| metric | value |", "|---|---|",
+        f"| evaluation episodes | {metrics['episodes']} (seeds from {metrics['seed']}) |",
+        f"| mean return | {metrics['mean_return']:.2f} (95% CI {lo:.2f} to {hi:.2f}) |",
+        f"| mean episode length | {metrics['mean_length']:.1f} |",
+        "",
+        "![training curve](training_curve.png)",
+        "",
+    ]))
+    return metrics
+
+
+def run_cartpole(options: TaskOptions) -> dict:
+    return run_config(options, CONFIG_DIR / "cartpole.yaml")

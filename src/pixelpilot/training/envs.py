@@ -1,0 +1,64 @@
+"""Build vector envs from the config: gymnasium's Sync/Async vector envs or an env's native batch."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from pixelpilot.config import EnvConfig
+from pixelpilot.errors import PixelpilotError
+
+_MODES = {"sync": "sync", "async": "async", "native": "vector_entry_point"}
+
+
+def env_kwargs(cfg: EnvConfig, evaluation: bool = False) -> dict:
+    return {**cfg.kwargs, **(cfg.eval_kwargs if evaluation else {})}
+
+
+def _known() -> str:
+    import pixelpilot.envs as pe
+    return ", ".join(sorted(pe.ENVS))
+
+
+def make_env(cfg: EnvConfig, evaluation: bool = False, **extra) -> gym.Env:
+    import pixelpilot.envs  # noqa: F401  (registers pixelpilot/* ids)
+    try:
+        return gym.make(cfg.id, **{**env_kwargs(cfg, evaluation), **extra})
+    except gym.error.Error as exc:
+        raise PixelpilotError(f"env.id: cannot make {cfg.id!r} ({exc}); use a gymnasium id or one of: "
+                              f"{_known()}") from None
+    except TypeError as exc:
+        raise PixelpilotError(f"env.kwargs: {cfg.id} rejects its arguments ({exc}); fix env.kwargs") from None
+
+
+def make_vector_env(cfg: EnvConfig, num_envs: int | None = None, evaluation: bool = False) -> gym.vector.VectorEnv:
+    import pixelpilot.envs  # noqa: F401
+    n = num_envs or cfg.num_envs
+    mode = _MODES[cfg.vectorization]
+    kwargs = env_kwargs(cfg, evaluation)
+    try:
+        if mode == "async":
+            return gym.make_vec(cfg.id, num_envs=n, vectorization_mode="async",
+                                vector_kwargs={"context": "spawn"}, **kwargs)
+        return gym.make_vec(cfg.id, num_envs=n, vectorization_mode=mode, **kwargs)
+    except gym.error.Error as exc:
+        if mode == "vector_entry_point":
+            raise PixelpilotError(f"env.vectorization=native: {cfg.id!r} has no natively batched version "
+                                  f"({exc}); use env.vectorization=sync") from None
+        raise PixelpilotError(f"env.id: cannot make {cfg.id!r} ({exc}); use a gymnasium id or one of: "
+                              f"{_known()}") from None
+    except TypeError as exc:
+        raise PixelpilotError(f"env.kwargs: {cfg.id} rejects its arguments ({exc}); fix env.kwargs") from None
+
+
+def autoreset_mode(envs: gym.vector.VectorEnv) -> str:
+    """'next_step' (gymnasium's default) or 'same_step'."""
+    mode = envs.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
+    if not isinstance(mode, gym.vector.AutoresetMode):
+        try:
+            mode = gym.vector.AutoresetMode(mode)
+        except ValueError:
+            mode = None
+    mode = {gym.vector.AutoresetMode.NEXT_STEP: "next_step", gym.vector.AutoresetMode.SAME_STEP: "same_step"}.get(mode)
+    if mode is None:
+        raise PixelpilotError(f"vector env autoreset mode {mode!r} is not supported; use NEXT_STEP or SAME_STEP")
+    return mode

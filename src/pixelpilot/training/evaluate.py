@@ -1,0 +1,121 @@
+"""Evaluation: load a trained run's policy and measure it on unseen episodes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pixelpilot.agents.dqn import DQNLearner, resolve_device
+from pixelpilot.config import RunConfig
+from pixelpilot.io import atomic_write_json
+from pixelpilot.training.checkpoints import Checkpointer
+from pixelpilot.training.envs import make_env
+from pixelpilot.training.loop import saved_config
+
+
+@dataclass
+class Policy:
+    """A trained Q-network with the config it was trained with."""
+
+    learner: DQNLearner
+    config: RunConfig
+    step: int
+
+    @property
+    def network(self) -> torch.nn.Module:
+        return self.learner.q
+
+    def q_values(self, obs: Any) -> np.ndarray:
+        return self.learner.q_values(obs).cpu().numpy()
+
+    def act(self, obs: Any, epsilon: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
+        if epsilon <= 0.0:
+            return self.learner.greedy(obs)
+        return self.learner.act(obs, epsilon, rng or np.random.default_rng())
+
+    __call__ = act
+
+
+def load_policy(run_dir: str | Path, device: str = "cpu") -> Policy:
+    run_dir = Path(run_dir)
+    cfg = saved_config(run_dir)
+    path = Checkpointer(run_dir).latest()
+    model, _, state = Checkpointer.load(path, "cpu")
+    env = make_env(cfg.env, evaluation=True)
+    try:
+        learner = DQNLearner(env.observation_space, env.action_space, cfg.agent, cfg.network,
+                             resolve_device(device))
+    finally:
+        env.close()
+    try:
+        learner.load_tensors({k: v.to(learner.device) for k, v in model.items()})
+    except RuntimeError as exc:
+        from pixelpilot.errors import PixelpilotError
+        raise PixelpilotError(f"checkpoint {path} does not fit the network in {run_dir}/config.yaml "
+                              f"({str(exc).splitlines()[0]}); the run folder is inconsistent") from None
+    learner.q.eval()
+    return Policy(learner, cfg, int(state["counters"]["env_steps"]))
+
+
+def bootstrap_ci(values: np.ndarray, level: float = 0.95, n: int = 2000, seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of the mean."""
+    values = np.asarray(values, dtype=np.float64)
+    if values.size == 0:
+        return float("nan"), float("nan")
+    if values.size == 1:
+        return float(values[0]), float(values[0])
+    rng = np.random.default_rng(seed)
+    means = rng.choice(values, size=(n, values.size), replace=True).mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
+    return float(lo), float(hi)
+
+
+def run_episodes(policy, cfg: RunConfig, episodes: int, seed: int, epsilon: float = 0.0) -> dict:
+    """Play ``episodes`` episodes on the evaluation env, episode i seeded with ``seed + i``."""
+    env = make_env(cfg.env, evaluation=True)
+    rng = np.random.default_rng(seed)
+    returns, lengths, actions = [], [], []
+    try:
+        for i in range(episodes):
+            obs, _ = env.reset(seed=seed + i)
+            total, n, done = 0.0, 0, False
+            while not done:
+                batch = ({k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None])
+                a = int(policy.act(batch, epsilon, rng)[0])
+                actions.append(a)
+                obs, r, term, trunc, _ = env.step(a)
+                total += float(r)
+                n += 1
+                done = term or trunc
+            returns.append(total)
+            lengths.append(n)
+    finally:
+        env.close()
+    r = np.array(returns)
+    lo, hi = bootstrap_ci(r)
+    n_actions = int(env.action_space.n)
+    return {
+        "episodes": episodes, "seed": seed, "epsilon": epsilon,
+        "mean_return": float(r.mean()), "std_return": float(r.std()),
+        "return_ci95": [lo, hi], "min_return": float(r.min()), "max_return": float(r.max()),
+        "mean_length": float(np.mean(lengths)),
+        "action_distribution": (np.bincount(actions, minlength=n_actions) / max(len(actions), 1)).tolist(),
+        "returns": [float(x) for x in r],
+    }
+
+
+def evaluate_run(run_dir: str | Path, episodes: int | None = None, seed: int | None = None,
+                 epsilon: float | None = None, device: str = "cpu", write: bool = True) -> dict:
+    policy = load_policy(run_dir, device)
+    cfg = policy.config
+    metrics = run_episodes(policy, cfg, episodes or cfg.eval.episodes,
+                           cfg.eval.seed if seed is None else seed,
+                           cfg.agent.eval_epsilon if epsilon is None else epsilon)
+    metrics.update(env_id=cfg.env.id, checkpoint_step=policy.step)
+    if write:
+        atomic_write_json(Path(run_dir) / "metrics.json", metrics)
+    return metrics

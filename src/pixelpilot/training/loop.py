@@ -1,0 +1,260 @@
+"""The training loop: ``train(cfg, run_dir) -> TrainResult``.
+
+Collects experience from a vector of envs (one forward pass picks every env's action), stores true
+transitions (gymnasium 1.x autoreset handled in both modes), trains every ``train_freq`` vector
+steps, logs, checkpoints, and resumes a killed run from its last checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pixelpilot.agents.dqn import DQNLearner, resolve_device
+from pixelpilot.agents.schedules import linear_schedule
+from pixelpilot.config import RunConfig, config_from_dict, config_to_yaml, parse_yaml
+from pixelpilot.errors import PixelpilotError
+from pixelpilot.io import atomic_write_text
+from pixelpilot.replay.buffer import ReplayBuffer
+from pixelpilot.reporting.logger import RunLogger
+from pixelpilot.training.checkpoints import Checkpointer, config_digest
+from pixelpilot.training.envs import autoreset_mode, make_vector_env
+from pixelpilot.training.progress import TrainProgress
+
+
+@dataclass
+class TrainResult:
+    learner: DQNLearner
+    run_dir: Path
+    env_steps: int
+    wall_clock_s: float
+    episode_returns: list[float] = field(default_factory=list)
+
+
+@dataclass
+class Counters:
+    env_steps: int = 0        # real transitions collected (reset steps of next-step autoreset excluded)
+    vector_steps: int = 0
+    episodes: int = 0
+    updates: int = 0
+    target_syncs: int = 0
+    resumes: int = 0
+    wall_clock_s: float = 0.0
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def saved_config(run_dir: Path) -> RunConfig:
+    path = Path(run_dir) / "config.yaml"
+    if not path.is_file():
+        raise PixelpilotError(f"{run_dir} is not a pixelpilot run (no config.yaml); pass a runs/<name> folder")
+    return config_from_dict(parse_yaml(path.read_text(), str(path)), str(path))
+
+
+def _stack_final(next_obs, infos, done: np.ndarray):
+    """same_step autoreset: replace the reset observation of finished envs by the true final one."""
+    final, has = infos.get("final_obs"), infos.get("_final_obs", done)
+    if isinstance(next_obs, dict):
+        out = {k: v.copy() for k, v in next_obs.items()}
+        for i in np.flatnonzero(has):
+            for k in out:
+                out[k][i] = final[i][k]
+        return out
+    out = next_obs.copy()
+    for i in np.flatnonzero(has):
+        out[i] = final[i]
+    return out
+
+
+def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False) -> TrainResult:
+    run_dir = Path(run_dir)
+    cfg_dict = cfg.model_dump(mode="json")
+    ckpt = Checkpointer(run_dir, keep=cfg.train.keep_checkpoints)
+    if resume:
+        saved = saved_config(run_dir)
+        if saved.model_dump(mode="json") != cfg_dict:
+            raise PixelpilotError(f"resume of {run_dir} with a different config; drop --config/--set to "
+                                  "resume as saved, or start a new run with --out")
+        ckpt_path = ckpt.latest()
+    else:
+        if (run_dir / "config.yaml").exists() or (run_dir / "checkpoints").exists():
+            raise PixelpilotError(f"{run_dir} already holds a run; resume it with --resume {run_dir} "
+                                  "or choose another --out")
+        ckpt_path = None
+
+    tc, ac = cfg.train, cfg.agent
+    if tc.torch_threads:
+        torch.set_num_threads(tc.torch_threads)
+    device = resolve_device(tc.device)
+    seed_everything(tc.seed)
+    envs = make_vector_env(cfg.env)
+    try:
+        return _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet)
+    finally:
+        envs.close()
+
+
+def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> TrainResult:
+    tc, ac, rc = cfg.train, cfg.agent, cfg.replay
+    n_envs = envs.num_envs
+    mode = autoreset_mode(envs)
+    learner = DQNLearner(envs.single_observation_space, envs.single_action_space, ac, cfg.network, device)
+    replay = ReplayBuffer(envs.single_observation_space, rc.capacity, n_envs, frame_stack=rc.frame_stack,
+                          n_step=ac.n_step, gamma=ac.gamma, prioritized=ac.prioritized, alpha=rc.alpha,
+                          priority_eps=rc.priority_eps, seed=tc.seed + 1, max_memory_fraction=rc.max_memory_fraction,
+                          verbose=not quiet)
+    rng = np.random.default_rng(tc.seed)
+    c = Counters()
+    recent: deque[float] = deque(maxlen=100)
+    if ckpt_path is not None:
+        model, opt_state, state = Checkpointer.load(ckpt_path, device)
+        learner.load_tensors(model)
+        learner.optimizer.load_state_dict(opt_state)
+        c = Counters(**state["counters"])
+        c.resumes += 1
+        learner.num_updates = c.updates
+        rng.bit_generator.state = state["rng"]["actions"]
+        torch.set_rng_state(torch.tensor(state["rng"]["torch"], dtype=torch.uint8))
+        recent.extend(state.get("recent_returns", []))
+        if state.get("has_replay"):
+            replay.load(ckpt_path / "replay")
+        if not quiet:
+            print(f"resuming {run_dir} from step {c.env_steps:,}"
+                  f"{'' if state.get('has_replay') else ' (replay not saved: refilling it)'}", flush=True)
+    else:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
+    logger = RunLogger(run_dir, resume_step=c.env_steps if ckpt_path is not None else None)
+
+    save_replay = (tc.save_replay == "always" or
+                          (tc.save_replay == "auto" and replay.nbytes <= tc.save_replay_max_mib * 2**20))
+
+    def checkpoint() -> None:
+        c.updates = learner.num_updates
+        state = {"counters": c.__dict__, "config_digest": config_digest(cfg_dict),
+                 "rng": {"actions": rng.bit_generator.state, "torch": torch.get_rng_state().tolist()},
+                 "recent_returns": list(recent)}
+        ckpt.save(c.env_steps, learner.tensors(), learner.optimizer, state, replay if save_replay else None)
+
+    # Envs cannot be checkpointed; a resumed run starts fresh episodes from a new seed.
+    obs, _ = envs.reset(seed=tc.seed + 7919 * c.resumes)
+    prev_done = np.zeros(n_envs, dtype=bool)
+    ep_return = np.zeros(n_envs, dtype=np.float64)
+    ep_length = np.zeros(n_envs, dtype=np.int64)
+    window_returns: list[float] = []
+    window_lengths: list[int] = []
+    loss_sum = q_sum = None
+    loss_n = 0
+    total = tc.total_timesteps
+    explore_steps = int(ac.exploration_fraction * total)
+    next_log = (c.env_steps // tc.log_interval + 1) * tc.log_interval
+    next_ckpt = (c.env_steps // tc.checkpoint_interval + 1) * tc.checkpoint_interval
+    t0 = time.perf_counter()
+    t_log, steps_log = t0, c.env_steps
+    wall0 = c.wall_clock_s
+    epsilon = linear_schedule(ac.exploration_initial_eps, ac.exploration_final_eps, explore_steps, c.env_steps)
+
+    progress = TrainProgress(total, start=c.env_steps, disable=quiet)
+    try:
+        while c.env_steps < total:
+            epsilon = linear_schedule(ac.exploration_initial_eps, ac.exploration_final_eps, explore_steps,
+                                      c.env_steps)
+            if c.env_steps < ac.learning_starts:
+                actions = rng.integers(0, learner.n_actions, size=n_envs)
+            else:
+                actions = learner.act(obs, epsilon, rng)
+            next_obs, rewards, terminated, truncated, infos = envs.step(actions)
+            done = np.logical_or(terminated, truncated)
+            if mode == "next_step":
+                real = ~prev_done   # a step right after an episode end only resets that env
+                replay.add(obs, actions, rewards, next_obs, terminated, truncated, mask=None if real.all() else real)
+                prev_done = done & real
+                done = prev_done
+            else:
+                real = np.ones(n_envs, dtype=bool)
+                stored_next = _stack_final(next_obs, infos, done) if done.any() else next_obs
+                replay.add(obs, actions, rewards, stored_next, terminated, truncated)
+            obs = next_obs
+            n_real = int(real.sum())
+            prev_steps = c.env_steps
+            c.env_steps += n_real
+            c.vector_steps += 1
+            ep_return += np.where(real, rewards, 0.0)
+            ep_length += real
+            if done.any():
+                for i in np.flatnonzero(done):
+                    window_returns.append(float(ep_return[i]))
+                    window_lengths.append(int(ep_length[i]))
+                    recent.append(float(ep_return[i]))
+                    c.episodes += 1
+                ep_return[done] = 0.0
+                ep_length[done] = 0
+
+            # Target sync every target_update_interval env steps (SB3 semantics).
+            syncs = c.env_steps // ac.target_update_interval
+            if syncs > c.target_syncs:
+                learner.update_target()
+                c.target_syncs = syncs
+
+            if (c.env_steps >= ac.learning_starts and len(replay) >= ac.batch_size
+                    and c.vector_steps % ac.train_freq == 0):
+                beta = rc.beta0 + (1.0 - rc.beta0) * min(1.0, c.env_steps / total)
+                for _ in range(ac.gradient_steps):
+                    batch = replay.sample(ac.batch_size, beta=beta)
+                    info = learner.update(batch)
+                    if ac.prioritized:
+                        replay.update_priorities(batch.indices, info.td_errors)
+                    loss_sum = info.loss if loss_sum is None else loss_sum + info.loss
+                    q_sum = info.mean_q if q_sum is None else q_sum + info.mean_q
+                    loss_n += 1
+
+            if c.env_steps >= next_log or c.env_steps >= total:
+                now = time.perf_counter()
+                sps = (c.env_steps - steps_log) / max(now - t_log, 1e-9)
+                row = {
+                    "step": c.env_steps, "episodes": c.episodes, "updates": learner.num_updates,
+                    "episode_return": float(np.mean(window_returns)) if window_returns else None,
+                    "episode_length": float(np.mean(window_lengths)) if window_lengths else None,
+                    "return_recent_100": float(np.mean(recent)) if recent else None,
+                    "loss": float(loss_sum / loss_n) if loss_n else None,
+                    "mean_q": float(q_sum / loss_n) if loss_n else None,
+                    "epsilon": float(epsilon), "steps_per_s": float(sps),
+                    "time_s": float(wall0 + now - t0),
+                }
+                logger.log(row)
+                window_returns, window_lengths = [], []
+                loss_sum = q_sum = None
+                loss_n = 0
+                t_log, steps_log = now, c.env_steps
+                next_log = (c.env_steps // tc.log_interval + 1) * tc.log_interval
+            if c.env_steps >= next_ckpt:
+                c.wall_clock_s = wall0 + time.perf_counter() - t0
+                checkpoint()
+                next_ckpt = (c.env_steps // tc.checkpoint_interval + 1) * tc.checkpoint_interval
+            if c.env_steps // 64 != prev_steps // 64 or c.env_steps >= total:
+                progress.update(c.env_steps, np.mean(recent) if recent else None, epsilon)
+        c.wall_clock_s = wall0 + time.perf_counter() - t0
+        checkpoint()
+    finally:
+        progress.close()
+        logger.close()
+    return TrainResult(learner, run_dir, c.env_steps, c.wall_clock_s, list(recent))
+
+
+def load_counters(run_dir: Path) -> dict:
+    path = Checkpointer(run_dir).latest() / "state.json"
+    return json.loads(path.read_text())["counters"]
+
+
+__all__ = ["train", "TrainResult", "saved_config", "load_counters", "seed_everything"]
