@@ -320,8 +320,9 @@ def render_vehicle(name: str, cfg: StudioConfig, cache_dir: str | Path, progress
 
 
 def render_dataset(vehicles: Sequence[str], cfg: StudioConfig, cache_dir: str | Path,
-                   quiet: bool = False) -> tuple[list[Path], float]:
-    """Render (or reuse) several vehicles with a progress bar; returns manifests and seconds spent."""
+                   quiet: bool = False) -> tuple[list[Path], float | None]:
+    """Render (or reuse) several vehicles with a progress bar; returns the manifests and the seconds
+    spent rendering (None when every vehicle was cached)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     t0 = time.perf_counter()
@@ -332,4 +333,4 @@ def render_dataset(vehicles: Sequence[str], cfg: StudioConfig, cache_dir: str | 
                   disable=quiet or not todo) as progress:
         for v in vehicles:
             manifests.append(render_vehicle(v, cfg, cache_dir, progress=progress))
-    return manifests, time.perf_counter() - t0
+    return manifests, (time.perf_counter() - t0) if todo else None

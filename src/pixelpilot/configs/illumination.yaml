@@ -1,0 +1,58 @@
+# Illumination (paper 000), default: reaches the issue 3 goals on 2 CPU cores in minutes.
+# The paper's own values are in illumination-paper.yaml; departures from them are noted here.
+name: illumination
+env:
+  id: pixelpilot/Illumination-v0
+  num_envs: 4                   # batched natively (identical frames to SyncVectorEnv)
+  vectorization: native
+  kwargs:
+    max_episode_steps: 500      # paper Procedure 1: 500 steps per episode
+    terminate_on_invalid: false # paper ends an episode on an inapplicable transition; clipping teaches more per step
+network:
+  name: illumination            # paper Table 2: 4 conv 16/32/64/128 + FC 128
+  fc_size: 128
+agent:
+  double: true
+  gamma: 0.95                   # paper 0.99; 0.95 (horizon ~20 steps, longer than the ~12-step recovery) learns faster
+  learning_rate: 5.0e-4
+  batch_size: 32
+  learning_starts: 2000
+  train_freq: 1                 # one update per vector step = every 4 env steps
+  gradient_steps: 1
+  target_update_interval: 1000  # env steps (paper: every 10 episodes = 5000 steps)
+  loss: huber                   # paper Procedure 1
+  exploration_initial_eps: 1.0
+  exploration_final_eps: 0.02
+  exploration_fraction: 0.3
+replay:
+  capacity: 30000               # paper 1000; 30k 64x64 frames = 370 MB
+train:
+  total_timesteps: 40000        # paper: 1000 episodes x 500 steps = 500k
+  seed: 0
+  device: cpu
+  torch_threads: 2
+  log_interval: 2000
+  checkpoint_interval: 20000
+eval:
+  episodes: 5
+task:
+  train_vehicles: [white_sedan, red_hatchback, black_suv]
+  unseen_vehicles: [silver_sedan, blue_suv, yellow_compact]
+  cache_dir: ~/.cache/pixelpilot/illumination   # rendered datasets, one folder per vehicle and scene hash
+  resolution: 64                # paper 224; 64x64 keeps one decision well under 5 ms on one core
+  captures: 3                   # paper section III.A
+  step_size: 25                 # settings per action: from the darkest settings to the zone in ~12 steps
+  abrupt_band: 0.05             # abrupt jumps land in the top/bottom 5 % of settings
+  train_abrupt_interval: 100
+  eval_iterations: 2000         # paper section IV
+  eval_abrupt_interval: 250
+  quality:
+    w1: 0.3                     # paper eq. 4
+    w2: 0.7                     # paper eq. 4
+    threshold: 230              # paper eq. 2 (L* on 0-255)
+    mu: 205.3                   # paper Fig. 2c
+    sigma: 20.2                 # paper Fig. 2c
+    weight_norm: peak           # Gaussian scaled to peak 1 (the raw pdf makes L_w ~50x smaller than E)
+    entropy_scale: 8.0          # E / log2(256): both terms in [0, 1]
+    combined_level: mean        # mean of the two lamps' DALI levels
+    zone_fraction: 0.2          # c: every training vehicle has >= 20 % of its training images in the zone

@@ -1,0 +1,242 @@
+"""``pixelpilot run illumination``: paper 000 end to end.
+
+Render the studio dataset (or reuse the cache, or load the user's captures), calibrate the quality
+shift c on the training vehicles' training images, train the DQN with the core learner, evaluate it
+and the baselines with the paper's section IV protocol, and write ``metrics.json`` and the report.
+
+The ``task:`` section of the config is validated by :class:`IlluminationTaskConfig`.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+from pydantic import BaseModel, ConfigDict, Field, model_validator  # noqa: E402
+
+from pixelpilot.config import RunConfig, config_from_dict, load_config, validate_section  # noqa: E402
+from pixelpilot.envs.illumination.baselines import (feedback_policy, no_action_policy, oracle_policy,  # noqa: E402
+                                                    random_policy, tune_feedback)
+from pixelpilot.envs.illumination.env import IlluminationEnv, resolve_data  # noqa: E402
+from pixelpilot.envs.illumination.protocol import Trace, run_protocol, trace_metrics  # noqa: E402
+from pixelpilot.envs.illumination.quality import QualityConfig, image_stats  # noqa: E402
+from pixelpilot.envs.illumination.studio import PAPER_LEVELS, StudioConfig, render_dataset  # noqa: E402
+from pixelpilot.errors import PixelpilotError  # noqa: E402
+from pixelpilot.io import atomic_write_json  # noqa: E402
+from pixelpilot.tasks import TaskOptions  # noqa: E402
+
+ENV_ID = "pixelpilot/Illumination-v0"
+
+
+class IlluminationTaskConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    # Paper 000 section IV: three vehicles for training (their images split 2:1 into train/test);
+    # the unseen vehicles test generalisation (not in the paper).
+    train_vehicles: list[str] = Field(default_factory=lambda: ["white_sedan", "red_hatchback", "black_suv"])
+    unseen_vehicles: list[str] = Field(default_factory=lambda: ["silver_sedan", "blue_suv", "yellow_compact"])
+    # Captured datasets: manifest.csv files from a real rig; when set, nothing is rendered.
+    manifests: list[str] | None = None
+    cache_dir: str = "~/.cache/pixelpilot/illumination"   # rendered datasets, keyed by scene hash
+    resolution: int = Field(64, ge=8, le=512)     # square observation side (paper: 224)
+    # Studio (rendered datasets only); see pixelpilot.envs.illumination.studio.StudioConfig
+    levels: list[int] = Field(default_factory=lambda: list(PAPER_LEVELS))  # paper: 20 DALI levels per lamp
+    captures: int = Field(3, ge=2)                # paper: 3 captures per setting
+    dimming_curve: str = "linear"
+    lamp_power: float = Field(2.0, gt=0.0)
+    ambient: float = Field(0.12, ge=0.0)
+    flicker: float = Field(0.05, ge=0.0)
+    noise_std: float = Field(2.0, ge=0.0)
+    render_seed: int = 0
+    quality: QualityConfig = Field(default_factory=QualityConfig)
+    test_fraction: float = Field(1 / 3, gt=0.0, lt=1.0)   # paper: 2:1 train/test split
+    split_seed: int = 0
+    step_size: int = Field(25, ge=1)              # settings moved per increase/decrease action
+    abrupt_band: float = Field(0.05, gt=0.0, le=0.5)     # "very high / very low": top/bottom 5 % of settings
+    train_abrupt_interval: int = Field(100, ge=0)        # abrupt changes while training (0: none)
+    eval_iterations: int = Field(2000, ge=10)            # paper section IV: 2000 iterations
+    eval_abrupt_interval: int = Field(250, ge=1)         # abrupt change "at regular intervals"
+    eval_seed: int = 12345
+    feedback_tune_iterations: int = Field(1000, ge=10)   # per candidate, on training images
+
+    @model_validator(mode="after")
+    def _check(self) -> "IlluminationTaskConfig":
+        if not self.train_vehicles:
+            raise ValueError("train_vehicles must list at least one vehicle")
+        if set(self.train_vehicles) & set(self.unseen_vehicles):
+            raise ValueError("a vehicle cannot be both a training and an unseen vehicle")
+        if self.eval_abrupt_interval >= self.eval_iterations:
+            raise ValueError("eval_abrupt_interval must be smaller than eval_iterations")
+        if any(not 0 <= lv <= 254 for lv in self.levels) or len(set(self.levels)) != len(self.levels):
+            raise ValueError("levels must be distinct DALI levels in 0-254")
+        return self
+
+
+def default_config_path() -> Path:
+    return Path(str(importlib.resources.files("pixelpilot") / "configs" / "illumination.yaml"))
+
+
+def load_task_config(options: TaskOptions) -> tuple[RunConfig, IlluminationTaskConfig]:
+    path = options.config or default_config_path()
+    overrides = list(options.overrides)
+    if options.seed is not None:
+        overrides.append(f"train.seed={options.seed}")
+    if options.device is not None:
+        overrides.append(f"train.device={options.device}")
+    cfg = load_config(path, overrides)
+    task = validate_section(IlluminationTaskConfig, cfg.task, prefix="task", source=str(path))
+    if cfg.env.id != ENV_ID:
+        raise PixelpilotError(f"{path}: env.id must be {ENV_ID} for the illumination task; fix env.id")
+    return cfg, task
+
+
+def prepare_data(task: IlluminationTaskConfig, quiet: bool) -> tuple[list[str], float | None]:
+    """Manifests of all vehicles (rendered or captured) and the render time (None if all cached)."""
+    if task.manifests:
+        return [str(Path(m).expanduser()) for m in task.manifests], None
+    studio = StudioConfig(width=task.resolution, height=task.resolution, levels=tuple(task.levels),
+                          captures=task.captures, dimming_curve=task.dimming_curve,  # type: ignore[arg-type]
+                          lamp_power=task.lamp_power, ambient=task.ambient, flicker=task.flicker,
+                          noise_std=task.noise_std, seed=task.render_seed)
+    manifests, seconds = render_dataset([*task.train_vehicles, *task.unseen_vehicles], studio, task.cache_dir,
+                                        quiet=quiet)
+    return [str(m) for m in manifests], seconds
+
+
+def _env_kwargs(task: IlluminationTaskConfig, manifests: list[str], quality: QualityConfig, **over) -> dict:
+    kw = {"manifests": manifests, "vehicles": list(task.train_vehicles), "split": "train",
+          "split_seed": task.split_seed, "test_fraction": task.test_fraction, "resolution": task.resolution,
+          "quality": quality.model_dump(), "step_size": task.step_size, "abrupt_band": task.abrupt_band,
+          "abrupt_interval": task.train_abrupt_interval}
+    kw.update(over)
+    return kw
+
+
+def protocol_envs(task: IlluminationTaskConfig, manifests: list[str], quality: QualityConfig,
+                  vehicles: list[str], split: str, iterations: int) -> list[IlluminationEnv]:
+    return [IlluminationEnv(**_env_kwargs(task, manifests, quality, vehicles=[v], split=split,
+                                          max_episode_steps=iterations,
+                                          abrupt_interval=task.eval_abrupt_interval,
+                                          terminate_on_invalid=False))
+            for v in vehicles]
+
+
+def _group_metrics(traces: list[Trace]) -> tuple[dict, dict]:
+    return trace_metrics(traces).as_dict(), {tr.vehicle: trace_metrics([tr]).as_dict() for tr in traces}
+
+
+def run(options: TaskOptions) -> dict:
+    out = Path(options.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg, task = load_task_config(options)
+    say = (lambda *a: None) if options.quiet else (lambda *a: print(*a, flush=True))
+
+    # 1. data: rendered (cached by scene hash) or captured
+    manifests, render_s = prepare_data(task, options.quiet)
+    say(f"dataset: {len(manifests)} manifests" + (f", rendered in {render_s:.1f} s" if render_s else " (cached)"))
+
+    # 2. quality shift c, calibrated on the training vehicles' training images only
+    quality = task.quality
+    if quality.c is None:
+        train_data = resolve_data(manifests, task.train_vehicles, "train", task.split_seed, task.test_fraction,
+                                  task.resolution, quality, None)
+        quality = quality.model_copy(update={"c": train_data.c})
+    train_data = resolve_data(manifests, task.train_vehicles, "train", task.split_seed, task.test_fraction,
+                              task.resolution, quality, None)
+    say(f"quality shift c = {quality.c:.4f}; training images in the zone: {train_data.in_zone.mean():.3f}")
+
+    # 3. train with the core learner; env kwargs carry the data and c
+    data = cfg.model_dump(mode="json")
+    data["env"]["kwargs"] = {**data["env"]["kwargs"], **_env_kwargs(task, manifests, quality)}
+    data["env"]["eval_kwargs"] = {**data["env"]["eval_kwargs"], "split": "test"}
+    run_cfg = config_from_dict(data, source="illumination task")
+    from pixelpilot.training.evaluate import load_policy
+    from pixelpilot.training.loop import load_counters, train
+
+    run_dir = out / "run"
+    resume = (run_dir / "config.yaml").is_file()  # a re-run continues (or just re-evaluates) the run
+    result = train(run_cfg, run_dir, resume=resume, quiet=options.quiet)
+    counters = load_counters(run_dir)
+    train_s = float(counters.get("wall_clock_s", result.wall_clock_s))
+    say(f"trained {result.env_steps} env steps in {train_s:.1f} s")
+
+    # 4. evaluate the DQN and the baselines on the same sequences (paper section IV)
+    policy = load_policy(run_dir)
+
+    def dqn(obs: np.ndarray, info: dict) -> np.ndarray:
+        return policy.act(obs)
+
+    T = task.eval_iterations
+    groups = {"test": (task.train_vehicles, "test"), "unseen": (task.unseen_vehicles, "all")}
+    envs = {g: protocol_envs(task, manifests, quality, vs, split, T) for g, (vs, split) in groups.items() if vs}
+
+    # feedback controller tuned on the training vehicles' training images
+    tune_envs = protocol_envs(task, manifests, quality, task.train_vehicles, "train", task.feedback_tune_iterations)
+    _, _, mean_l = image_stats(train_data.images, quality.threshold)
+    setpoint, deadband, tune_frac = tune_feedback(
+        lambda p: trace_metrics(run_protocol(tune_envs, p, seed=task.eval_seed + 1)).in_zone_fraction,
+        mean_l[train_data.in_zone])
+    say(f"feedback controller: setpoint L* {setpoint}, deadband {deadband} (in zone {tune_frac:.3f} on training images)")
+
+    policies = {"dqn": lambda g: dqn, "random": lambda g: random_policy(task.eval_seed),
+                "no_action": lambda g: no_action_policy(), "feedback": lambda g: feedback_policy(setpoint, deadband),
+                "oracle": lambda g: oracle_policy([e.data for e in envs[g]], task.step_size)}
+    traces: dict[str, dict[str, list[Trace]]] = {}
+    metrics: dict = {"baselines": {}}
+    t_eval = time.perf_counter()
+    for name, make in policies.items():
+        traces[name] = {}
+        entry: dict = {"per_vehicle": {}}
+        for g, es in envs.items():
+            tr = run_protocol(es, make(g), seed=task.eval_seed)
+            traces[name][g] = tr
+            entry[g], per = _group_metrics(tr)
+            entry["per_vehicle"].update(per)
+        if name == "dqn":
+            metrics.update(entry["test"])
+            metrics["test"] = entry["test"]
+            if "unseen" in entry:
+                metrics["unseen"] = entry["unseen"]
+            metrics["per_vehicle"] = entry["per_vehicle"]
+        else:
+            metrics["baselines"][name] = entry
+    eval_s = time.perf_counter() - t_eval
+
+    test, unseen = metrics["test"], metrics.get("unseen", {})
+    goals = {
+        "in_zone_fraction_test": {"value": test["in_zone_fraction"], "target": ">= 0.95",
+                                  "met": test["in_zone_fraction"] >= 0.95},
+        "in_zone_fraction_unseen": {"value": unseen.get("in_zone_fraction"), "target": ">= 0.90",
+                                    "met": bool(unseen) and unseen["in_zone_fraction"] >= 0.90},
+        "recovery_ratio_test": {"value": test["recovery_ratio"], "target": "<= 1.2",
+                                "met": test["recovery_ratio"] is not None and test["recovery_ratio"] <= 1.2},
+        "training_wall_clock_s": {"value": train_s, "target": "<= 600", "met": train_s <= 600},
+    }
+    metrics.update({
+        "goals": goals,
+        "train_vehicles": list(task.train_vehicles), "unseen_vehicles": list(task.unseen_vehicles),
+        "iterations": T, "abrupt_interval": task.eval_abrupt_interval, "step_size": task.step_size,
+        "quality": {"c": quality.c, "w1": quality.w1, "w2": quality.w2, "zone_fraction": quality.zone_fraction,
+                    "train_images_in_zone": float(train_data.in_zone.mean())},
+        "feedback": {"setpoint": setpoint, "deadband": deadband, "tune_in_zone_fraction": tune_frac},
+        "training": {"wall_clock_s": train_s, "env_steps": int(result.env_steps)},
+        "dataset": {"manifests": manifests, "render_s": render_s, "resolution": task.resolution,
+                    "settings": int(train_data.shape[1]), "captures": task.captures},
+        "eval_s": eval_s,
+    })
+    atomic_write_json(out / "metrics.json", metrics)
+
+    from pixelpilot.envs.illumination.report import write_report
+
+    notes = [f"feedback controller tuned on training images: setpoint mean L* = {setpoint}, deadband = {deadband}",
+             f"recovery ratio on unseen vehicles: {unseen.get('recovery_ratio')}"]
+    write_report(out, metrics, train_data, traces["dqn"]["test"], traces["dqn"].get("unseen", []),
+                 run_dir / "progress.jsonl", notes)
+    say(f"in zone: test {test['in_zone_fraction']:.3f}, unseen {unseen.get('in_zone_fraction')}; "
+        f"recovery ratio {test['recovery_ratio']}; report: {out / 'report.md'}")
+    return metrics
