@@ -37,6 +37,9 @@ class NetworkConfig(_Section):
     name: str = "mlp"
     hidden_sizes: list[int] = Field(default_factory=lambda: [256, 256])  # mlp layers
     filters: list[int] | None = None        # conv filters per layer (network default if null)
+    # Zero-padding per conv layer (network default if null). nature: [0, 0, 0] as in Mnih et al. 2015;
+    # paper 002 Table 1's sizes (200 -> 49 -> 24 -> 22) need [0, 1, 0].
+    conv_padding: list[int] | None = None
     fc_size: int | None = Field(None, ge=1)  # width of the FC layer (network default if null)
     dropout: float = Field(0.25, ge=0.0, lt=1.0)  # navigation network's Dropout layers
     dueling_hidden: int | None = Field(None, ge=1)  # hidden width of the dueling streams

@@ -5,11 +5,15 @@ divided by 255 inside the network, so replay and envs keep the compact uint8 for
 
 | name          | source                          | body                                                |
 |---------------|---------------------------------|-----------------------------------------------------|
-| nature        | paper 002 Table 1 (Mnih 2015)   | conv 8x8/4 32, 4x4/2 64, 3x3/1 64, FC 512           |
+| nature        | paper 002 Table 1 (Mnih 2015)   | conv 8x8/4 32, 4x4/2 64, 3x3/1 64, FC 512 (1)       |
 | illumination  | paper 000 Table 2, Fig. 5       | 4 conv 16/32/64/128 (3x3, stride 2), FC 128         |
 | navigation    | paper 001 section 2.2           | 2 x [Conv -> ReLU -> MaxPool -> Dropout], FC        |
 | two_branch    | paper 004 section II.A.d        | one conv tower per sensor (64 filters, k 8/4/3), FC |
 | mlp           | vector observations             | hidden layers (default 256x256)                     |
+
+(1) Paper 002 Table 1 lists 49x49x32, 24x24x64, 22x22x64 for a 200x200 input: that needs padding 1
+    on the second conv, which the Nature DQN does not have. ``network.conv_padding`` picks it:
+    [0, 0, 0] (default, Mnih et al. 2015: 84 -> 20 -> 9 -> 7) or [0, 1, 0] (paper 002).
 """
 
 from __future__ import annotations
@@ -53,12 +57,13 @@ def _conv_out(body: nn.Module, c: int, h: int, w: int) -> int:
 
 def nature_tower(c: int, h: int, w: int, cfg: NetworkConfig) -> tuple[nn.Module, int]:
     f = cfg.filters or [32, 64, 64]
-    if len(f) != 3:
-        raise ConfigError("network.filters: the nature network has 3 conv layers; give 3 values")
+    pad = cfg.conv_padding or [0, 0, 0]
+    if len(f) != 3 or len(pad) != 3:
+        raise ConfigError("network.filters/conv_padding: the nature network has 3 conv layers; give 3 values")
     body = nn.Sequential(
-        nn.Conv2d(c, f[0], 8, stride=4), nn.ReLU(),
-        nn.Conv2d(f[0], f[1], 4, stride=2), nn.ReLU(),
-        nn.Conv2d(f[1], f[2], 3, stride=1), nn.ReLU(),
+        nn.Conv2d(c, f[0], 8, stride=4, padding=pad[0]), nn.ReLU(),
+        nn.Conv2d(f[0], f[1], 4, stride=2, padding=pad[1]), nn.ReLU(),
+        nn.Conv2d(f[1], f[2], 3, stride=1, padding=pad[2]), nn.ReLU(),
         nn.Flatten(),
     )
     return body, _conv_out(body, c, h, w)
@@ -94,10 +99,13 @@ def two_branch_tower(c: int, h: int, w: int, cfg: NetworkConfig) -> tuple[nn.Mod
     # Paper 004 section II.A.d: three conv layers of 64 filters with kernels 8, 4 and 3 per sensor.
     # Strides are not given: 4, 2, 1 as in the Nature DQN they follow.
     f = cfg.filters or [64, 64, 64]
+    pad = cfg.conv_padding or [0, 0, 0]
+    if len(f) != 3 or len(pad) != 3:
+        raise ConfigError("network.filters/conv_padding: two_branch towers have 3 conv layers; give 3 values")
     body = nn.Sequential(
-        nn.Conv2d(c, f[0], 8, stride=4), nn.ReLU(),
-        nn.Conv2d(f[0], f[1], 4, stride=2), nn.ReLU(),
-        nn.Conv2d(f[1], f[2], 3, stride=1), nn.ReLU(),
+        nn.Conv2d(c, f[0], 8, stride=4, padding=pad[0]), nn.ReLU(),
+        nn.Conv2d(f[0], f[1], 4, stride=2, padding=pad[1]), nn.ReLU(),
+        nn.Conv2d(f[1], f[2], 3, stride=1, padding=pad[2]), nn.ReLU(),
         nn.Flatten(),
     )
     return body, _conv_out(body, c, h, w)

@@ -226,10 +226,23 @@ class ReplayBuffer:
         else:
             flat = self._sample_uniform(batch_size)
             weights = np.ones(batch_size, dtype=np.float32)
+        return self.batch_at(flat, weights)
+
+    def valid_indices(self) -> np.ndarray:
+        """Flat indices of every stored transition (in stream order)."""
+        return np.flatnonzero(self.valid.ravel())
+
+    def batch_at(self, flat: np.ndarray, weights: np.ndarray | None = None) -> Batch:
+        """The transitions at flat slot indices (n-step returns and stacks assembled)."""
+        flat = np.asarray(flat, dtype=np.int64)
         e, s = np.divmod(flat, self.L)
+        if not self.valid[e, s].all():
+            raise IndexError("batch_at: some indices hold no valid transition")
         returns, discounts, m = self._n_step(e, s)
         obs = self._gather(e, s)
         next_obs = self._gather(e, (s + m) % self.L)
+        if weights is None:
+            weights = np.ones(flat.size, dtype=np.float32)
         return Batch(obs, self.actions[e, s].astype(np.int64), returns, discounts, next_obs, weights, flat)
 
     def _n_step(self, e: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -25,7 +25,8 @@ from pixelpilot.io import atomic_write_text
 from pixelpilot.replay.buffer import ReplayBuffer
 from pixelpilot.reporting.logger import RunLogger
 from pixelpilot.training.checkpoints import Checkpointer, config_digest
-from pixelpilot.training.envs import autoreset_mode, make_vector_env
+from pixelpilot.training.collector import Collector
+from pixelpilot.training.envs import make_vector_env
 from pixelpilot.training.progress import TrainProgress
 
 
@@ -62,21 +63,6 @@ def saved_config(run_dir: Path) -> RunConfig:
     return config_from_dict(parse_yaml(path.read_text(), str(path)), str(path))
 
 
-def _stack_final(next_obs, infos, done: np.ndarray):
-    """same_step autoreset: replace the reset observation of finished envs by the true final one."""
-    final, has = infos.get("final_obs"), infos.get("_final_obs", done)
-    if isinstance(next_obs, dict):
-        out = {k: v.copy() for k, v in next_obs.items()}
-        for i in np.flatnonzero(has):
-            for k in out:
-                out[k][i] = final[i][k]
-        return out
-    out = next_obs.copy()
-    for i in np.flatnonzero(has):
-        out[i] = final[i]
-    return out
-
-
 def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False) -> TrainResult:
     run_dir = Path(run_dir)
     cfg_dict = cfg.model_dump(mode="json")
@@ -108,7 +94,6 @@ def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool
 def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> TrainResult:
     tc, ac, rc = cfg.train, cfg.agent, cfg.replay
     n_envs = envs.num_envs
-    mode = autoreset_mode(envs)
     learner = DQNLearner(envs.single_observation_space, envs.single_action_space, ac, cfg.network, device)
     replay = ReplayBuffer(envs.single_observation_space, rc.capacity, n_envs, frame_stack=rc.frame_stack,
                           n_step=ac.n_step, gamma=ac.gamma, prioritized=ac.prioritized, alpha=rc.alpha,
@@ -148,10 +133,8 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
         ckpt.save(c.env_steps, learner.tensors(), learner.optimizer, state, replay if save_replay else None)
 
     # Envs cannot be checkpointed; a resumed run starts fresh episodes from a new seed.
-    obs, _ = envs.reset(seed=tc.seed + 7919 * c.resumes)
-    prev_done = np.zeros(n_envs, dtype=bool)
-    ep_return = np.zeros(n_envs, dtype=np.float64)
-    ep_length = np.zeros(n_envs, dtype=np.int64)
+    collector = Collector(envs, replay)
+    obs = collector.reset(seed=tc.seed + 7919 * c.resumes)
     window_returns: list[float] = []
     window_lengths: list[int] = []
     loss_sum = q_sum = None
@@ -174,32 +157,16 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
                 actions = rng.integers(0, learner.n_actions, size=n_envs)
             else:
                 actions = learner.act(obs, epsilon, rng)
-            next_obs, rewards, terminated, truncated, infos = envs.step(actions)
-            done = np.logical_or(terminated, truncated)
-            if mode == "next_step":
-                real = ~prev_done   # a step right after an episode end only resets that env
-                replay.add(obs, actions, rewards, next_obs, terminated, truncated, mask=None if real.all() else real)
-                prev_done = done & real
-                done = prev_done
-            else:
-                real = np.ones(n_envs, dtype=bool)
-                stored_next = _stack_final(next_obs, infos, done) if done.any() else next_obs
-                replay.add(obs, actions, rewards, stored_next, terminated, truncated)
-            obs = next_obs
-            n_real = int(real.sum())
+            step = collector.step(actions)
+            obs = collector.obs
             prev_steps = c.env_steps
-            c.env_steps += n_real
+            c.env_steps += step.n_real
             c.vector_steps += 1
-            ep_return += np.where(real, rewards, 0.0)
-            ep_length += real
-            if done.any():
-                for i in np.flatnonzero(done):
-                    window_returns.append(float(ep_return[i]))
-                    window_lengths.append(int(ep_length[i]))
-                    recent.append(float(ep_return[i]))
-                    c.episodes += 1
-                ep_return[done] = 0.0
-                ep_length[done] = 0
+            for ret, length in zip(step.finished_returns, step.finished_lengths):
+                window_returns.append(ret)
+                window_lengths.append(length)
+                recent.append(ret)
+                c.episodes += 1
 
             # Target sync every target_update_interval env steps (SB3 semantics).
             syncs = c.env_steps // ac.target_update_interval

@@ -1,0 +1,85 @@
+"""Collects true transitions from a vector env into replay, whatever its autoreset mode.
+
+gymnasium 1.x vector envs reset finished sub-envs either on the *next* step (the default: the step
+after an episode end returns the reset observation, ignores the action, and is no transition) or
+on the *same* step (the reset observation is returned at once and the true final one is in
+``info["final_obs"]``). Either way, replay gets the real final observation of every episode and
+never a transition that spans two episodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+from pixelpilot.replay.buffer import ReplayBuffer
+from pixelpilot.training.envs import autoreset_mode
+
+
+def with_final_obs(next_obs, infos: dict, done: np.ndarray):
+    """same_step autoreset: next_obs with the reset observation of finished envs replaced by the
+    true final one from ``info["final_obs"]``."""
+    final, has = infos.get("final_obs"), infos.get("_final_obs", done)
+    idx = np.flatnonzero(has)
+    if isinstance(next_obs, dict):
+        out = {k: v.copy() for k, v in next_obs.items()}
+        for i in idx:
+            for k in out:
+                out[k][i] = final[i][k]
+        return out
+    out = next_obs.copy()
+    for i in idx:
+        out[i] = final[i]
+    return out
+
+
+@dataclass
+class StepResult:
+    n_real: int                                   # transitions stored this step
+    finished_returns: list[float] = field(default_factory=list)
+    finished_lengths: list[int] = field(default_factory=list)
+
+
+class Collector:
+    def __init__(self, envs: gym.vector.VectorEnv, replay: ReplayBuffer):
+        self.envs, self.replay = envs, replay
+        self.mode = autoreset_mode(envs)
+        n = envs.num_envs
+        self.obs = None
+        self.prev_done = np.zeros(n, dtype=bool)
+        self.ep_return = np.zeros(n, dtype=np.float64)
+        self.ep_length = np.zeros(n, dtype=np.int64)
+
+    def reset(self, seed: int | None = None):
+        self.obs, _ = self.envs.reset(seed=seed)
+        self.prev_done[:] = False
+        self.ep_return[:] = 0.0
+        self.ep_length[:] = 0
+        return self.obs
+
+    def step(self, actions: np.ndarray) -> StepResult:
+        next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
+        done = np.logical_or(terminated, truncated)
+        if self.mode == "next_step":
+            real = ~self.prev_done  # the step after an episode end only resets that env
+            self.replay.add(self.obs, actions, rewards, next_obs, terminated, truncated,
+                            mask=None if real.all() else real)
+            done = done & real
+            self.prev_done = done
+        else:
+            real = np.ones(len(done), dtype=bool)
+            stored = with_final_obs(next_obs, infos, done) if done.any() else next_obs
+            self.replay.add(self.obs, actions, rewards, stored, terminated, truncated)
+        self.obs = next_obs
+        self.ep_return += np.where(real, rewards, 0.0)
+        self.ep_length += real
+        result = StepResult(int(real.sum()))
+        if done.any():
+            idx = np.flatnonzero(done)
+            result.finished_returns = [float(x) for x in self.ep_return[idx]]
+            result.finished_lengths = [int(x) for x in self.ep_length[idx]]
+            self.ep_return[idx] = 0.0
+            self.ep_length[idx] = 0
+        return result

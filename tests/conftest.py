@@ -1,0 +1,49 @@
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+
+class CounterEnv(gym.Env):
+    """Scripted env for replay tests: every frame is filled with a counter that rises by one each
+    step and jumps by 100 at reset, so a stored next frame must be exactly frame + 1. The reward is
+    the frame's counter; episodes have scripted lengths and alternate termination / truncation."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, lengths=(3, 5, 2, 4), shape=(1, 4, 4), image=True):
+        self.lengths = list(lengths)
+        dtype = np.uint8 if image else np.float32
+        self.observation_space = gym.spaces.Box(0, 255, shape, dtype)
+        self.action_space = gym.spaces.Discrete(2)
+        self.counter = 0
+        self.episode = -1
+        self.t = 0
+
+    def _obs(self):
+        return np.full(self.observation_space.shape, self.counter % 256, self.observation_space.dtype)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.counter = (self.counter + 100) % 256 if self.episode >= 0 else 0
+        self.episode += 1
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        reward = float(self.counter % 256)
+        self.counter += 1
+        self.t += 1
+        end = self.t >= self.lengths[self.episode % len(self.lengths)]
+        terminated = end and self.episode % 2 == 0
+        truncated = end and not terminated
+        return self._obs(), reward, terminated, truncated, {}
+
+
+@pytest.fixture
+def counter_env_cls():
+    return CounterEnv
