@@ -47,3 +47,10 @@ class CounterEnv(gym.Env):
 @pytest.fixture
 def counter_env_cls():
     return CounterEnv
+
+
+import torch  # noqa: E402
+
+# One intra-op thread: the tests' networks are small, and oversubscribed OpenMP threads on a busy
+# 2-core machine slow them down by an order of magnitude.
+torch.set_num_threads(1)

@@ -82,7 +82,9 @@ class TrainConfig(_Section):
     total_timesteps: int = Field(50_000, ge=1)
     seed: int = Field(0, ge=0)
     device: Literal["auto", "cpu", "cuda"] = "auto"
-    torch_threads: int = Field(0, ge=0)        # 0: let torch decide
+    # CPU threads for torch; 0 = auto: half the cores (at least 1). Small DQN nets gain little from
+    # more threads, and oversubscribing cores shared with envs/renderers can slow training 10-30x.
+    torch_threads: int = Field(0, ge=0)
     log_interval: int = Field(1000, ge=1)      # env steps between progress.jsonl rows
     checkpoint_interval: int = Field(10_000, ge=1)
     keep_checkpoints: int = Field(2, ge=1)

@@ -8,6 +8,7 @@ steps, logs, checkpoints, and resumes a killed run from its last checkpoint.
 from __future__ import annotations
 
 import json
+import os
 import random
 import time
 from collections import deque
@@ -50,6 +51,14 @@ class Counters:
     wall_clock_s: float = 0.0
 
 
+def auto_threads() -> int:
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:
+        cores = os.cpu_count() or 1
+    return max(1, cores // 2)
+
+
 def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed % 2**32)
@@ -80,8 +89,7 @@ def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool
         ckpt_path = None
 
     tc, ac = cfg.train, cfg.agent
-    if tc.torch_threads:
-        torch.set_num_threads(tc.torch_threads)
+    torch.set_num_threads(tc.torch_threads or auto_threads())
     device = resolve_device(tc.device)
     seed_everything(tc.seed)
     envs = make_vector_env(cfg.env)

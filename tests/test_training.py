@@ -1,0 +1,163 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from pixelpilot.cli import main
+from pixelpilot.config import config_from_dict
+from pixelpilot.reporting.logger import read_progress
+from pixelpilot.training.evaluate import evaluate_run, load_policy
+from pixelpilot.training.loop import train
+
+TIMING = {"steps_per_s", "time_s"}
+
+
+def cartpole(total=3000, **agent):
+    return config_from_dict({
+        "name": "t", "env": {"id": "CartPole-v1"},
+        "network": {"name": "mlp", "hidden_sizes": [64, 64]},
+        "agent": {"learning_starts": 500, "train_freq": 4, "target_update_interval": 250,
+                  "learning_rate": 1e-3, "batch_size": 32, **agent},
+        "replay": {"capacity": 5000},
+        "train": {"total_timesteps": total, "log_interval": 250, "checkpoint_interval": 1000, "device": "cpu"},
+        "eval": {"episodes": 3},
+    })
+
+
+def probe(total=1500, vectorization="native", num_envs=4, **agent):
+    return config_from_dict({
+        "name": "probe", "env": {"id": "pixelpilot/PixelProbe-v0", "num_envs": num_envs,
+                                 "vectorization": vectorization, "kwargs": {"size": 16, "n_actions": 4}},
+        "network": {"name": "illumination", "filters": [8, 16], "fc_size": 32},
+        "agent": {"learning_starts": 200, "train_freq": 1, "target_update_interval": 200, "gamma": 0.0,
+                  "learning_rate": 1e-3, "batch_size": 32, "exploration_fraction": 0.3, **agent},
+        "replay": {"capacity": 2000},
+        "train": {"total_timesteps": total, "log_interval": 250, "checkpoint_interval": 1000, "device": "cpu"},
+        "eval": {"episodes": 5},
+    })
+
+
+def strip(rows):
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+
+
+def test_two_seeded_runs_give_identical_progress(tmp_path):
+    a = train(cartpole(prioritized=True, n_step=3), tmp_path / "a", quiet=True)
+    b = train(cartpole(prioritized=True, n_step=3), tmp_path / "b", quiet=True)
+    ra, rb = read_progress(tmp_path / "a" / "progress.jsonl"), read_progress(tmp_path / "b" / "progress.jsonl")
+    assert len(ra) == 12 and strip(ra) == strip(rb)
+    assert any(r["loss"] is not None for r in ra)
+    for k, v in a.learner.q.state_dict().items():
+        assert np.array_equal(v.numpy(), b.learner.q.state_dict()[k].numpy())
+
+
+def test_run_folder_layout_and_evaluation(tmp_path):
+    run = tmp_path / "r"
+    train(cartpole(total=1200), run, quiet=True)
+    assert (run / "config.yaml").is_file() and (run / "progress.jsonl").is_file()
+    assert any((run / "tb").iterdir())
+    latest = json.loads((run / "checkpoints" / "latest.json").read_text())
+    assert latest["step"] == 1200
+    ck = run / "checkpoints" / latest["path"]
+    assert {p.name for p in ck.iterdir()} >= {"model.safetensors", "optimizer.safetensors", "state.json"}
+    m = evaluate_run(run, episodes=3)
+    assert json.loads((run / "metrics.json").read_text())["mean_return"] == m["mean_return"]
+    assert m["episodes"] == 3 and m["return_ci95"][0] <= m["mean_return"] <= m["return_ci95"][1]
+    assert abs(sum(m["action_distribution"]) - 1.0) < 1e-9
+
+
+def test_pixel_agent_learns_probe_with_native_and_sync_vector_envs(tmp_path):
+    for mode in ("native", "sync"):
+        run = tmp_path / mode
+        train(probe(vectorization=mode, double=True, dueling=True), run, quiet=True)
+        m = evaluate_run(run, episodes=5)
+        # 20 steps per episode, 4 cells: random play scores ~5; reading the pixels scores 20
+        assert m["mean_return"] >= 18, (mode, m["mean_return"])
+
+
+def test_dict_observation_agent_uses_the_cue_sensor(tmp_path):
+    # Two sensors, the cue on "camera" only; kernels 8/4/3 with strides 4/2/1 need >= 36 pixels.
+    cfg = probe(total=1500, vectorization="sync", num_envs=2).model_dump(mode="json")
+    cfg["env"]["kwargs"] = {"size": 36, "n_actions": 4, "sensors": 2}
+    cfg["network"] = {"name": "two_branch", "filters": [8, 8, 8], "fc_size": 32}
+    cfg = config_from_dict(cfg)
+    train(cfg, tmp_path / "d", quiet=True)
+    assert evaluate_run(tmp_path / "d", episodes=5)["mean_return"] >= 18
+
+
+def _spawn_train(cfg_path, out, resume=False):
+    args = [sys.executable, "-m", "pixelpilot.cli", "train", "--quiet"]
+    args += ["--resume", str(out)] if resume else ["--config", str(cfg_path), "--out", str(out)]
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ})
+
+
+def test_resume_after_sigkill_continues_with_same_config_and_counter(tmp_path):
+    import yaml
+    cfg = cartpole(total=8000).model_dump(mode="json")
+    cfg["train"]["checkpoint_interval"] = 500
+    cfg_path = tmp_path / "c.yaml"
+    cfg_path.write_text(yaml.safe_dump(cfg))
+    run = tmp_path / "run"
+    proc = _spawn_train(cfg_path, run)
+    latest = run / "checkpoints" / "latest.json"
+    deadline = time.time() + 120
+    killed_at = None
+    while time.time() < deadline and proc.poll() is None:
+        if latest.is_file():
+            step = json.loads(latest.read_text())["step"]
+            if step >= 2000:
+                proc.send_signal(signal.SIGKILL)
+                killed_at = step
+                break
+        time.sleep(0.05)
+    proc.wait()
+    assert killed_at is not None and proc.returncode == -signal.SIGKILL, "run finished before it was killed"
+    resumed = _spawn_train(None, run, resume=True)
+    out, err = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, err.decode()[-2000:]
+    state_step = json.loads(latest.read_text())["step"]
+    assert state_step == 8000
+    steps = [r["step"] for r in read_progress(run / "progress.jsonl")]
+    assert steps == sorted(set(steps)) and steps[-1] == 8000  # one continuous log, no duplicates
+    counters = json.loads((run / "checkpoints" / json.loads(latest.read_text())["path"] / "state.json")
+                          .read_text())["counters"]
+    assert counters["resumes"] == 1 and counters["env_steps"] == 8000
+    assert load_policy(run).step == 8000
+
+
+def test_resume_errors(tmp_path, capsys):
+    run = tmp_path / "r"
+    train(cartpole(total=600), run, quiet=True)
+    # a resume with a different config is refused
+    assert main(["train", "--resume", str(run), "--set", "agent.gamma=0.5", "--quiet"]) == 2
+    assert "different config" in capsys.readouterr().err
+    # training into an existing run folder is refused (nothing overwritten)
+    assert main(["train", "--config", str(run / "config.yaml"), "--out", str(run), "--quiet"]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    # a corrupt checkpoint gives one clear line
+    ck = run / "checkpoints" / json.loads((run / "checkpoints" / "latest.json").read_text())["path"]
+    (ck / "model.safetensors").write_bytes(b"not a safetensors file")
+    assert main(["evaluate", "--run", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "corrupt" in err and err.strip().count("\n") == 0
+    # a missing checkpoint pointer
+    (run / "checkpoints" / "latest.json").unlink()
+    assert main(["train", "--resume", str(run), "--quiet"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    # not a run at all
+    assert main(["evaluate", "--run", str(tmp_path)]) == 2
+    assert "not a pixelpilot run" in capsys.readouterr().err
+
+
+def test_resume_of_finished_run_is_a_no_op(tmp_path):
+    run = tmp_path / "r"
+    cfg = cartpole(total=600)
+    train(cfg, run, quiet=True)
+    rows = read_progress(run / "progress.jsonl")
+    res = train(cfg, run, resume=True, quiet=True)
+    assert res.env_steps == 600 and read_progress(run / "progress.jsonl") == rows
