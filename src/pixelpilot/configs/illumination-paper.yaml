@@ -43,6 +43,7 @@ task:
   step_size: 25
   abrupt_band: 0.05
   train_abrupt_interval: 0      # the paper inserts abrupt changes only in testing
+  action_cost: 0.0              # reward is eq. 5 only
   eval_iterations: 2000         # section IV: 2000 iterations
   eval_abrupt_interval: 250
   quality:

@@ -14,23 +14,24 @@ network:
 agent:
   double: true
   gamma: 0.95                   # paper 0.99; 0.95 (horizon ~20 steps, longer than the ~12-step recovery) learns faster
-  learning_rate: 5.0e-4
+  learning_rate: 5.0e-4         # not given in the paper
   batch_size: 32
   learning_starts: 2000
   train_freq: 1                 # one update per vector step = every 4 env steps
   gradient_steps: 1
-  target_update_interval: 1000  # env steps (paper: every 10 episodes = 5000 steps)
+  target_update_interval: 2000  # env steps (paper: every 10 episodes = 5000 steps)
   loss: huber                   # paper Procedure 1
   exploration_initial_eps: 1.0
   exploration_final_eps: 0.02
-  exploration_fraction: 0.3
+  exploration_fraction: 0.2
 replay:
-  capacity: 30000               # paper 1000; 30k 64x64 frames = 370 MB
+  capacity: 50000               # paper 1000; 50k 32x32 frames = 150 MB
 train:
-  total_timesteps: 40000        # paper: 1000 episodes x 500 steps = 500k
+  total_timesteps: 80000        # paper: 1000 episodes x 500 steps = 500k
   seed: 0
   device: cpu
-  torch_threads: 2
+  torch_threads: 1              # 2 threads are no faster for this small net and stall when the CPUs are shared
+  save_replay: never            # a checkpoint without the replay is written in a fraction of a second
   log_interval: 2000
   checkpoint_interval: 20000
 eval:
@@ -39,11 +40,12 @@ task:
   train_vehicles: [white_sedan, red_hatchback, black_suv]
   unseen_vehicles: [silver_sedan, blue_suv, yellow_compact]
   cache_dir: ~/.cache/pixelpilot/illumination   # rendered datasets, one folder per vehicle and scene hash
-  resolution: 64                # paper 224; 64x64 keeps one decision well under 5 ms on one core
+  resolution: 32                # paper 224; 32x32 holds the brightness cues and trains ~3x faster than 64x64
   captures: 3                   # paper section III.A
   step_size: 25                 # settings per action: from the darkest settings to the zone in ~12 steps
   abrupt_band: 0.05             # abrupt jumps land in the top/bottom 5 % of settings
   train_abrupt_interval: 100
+  action_cost: 0.05             # not in the paper: breaks the tie between staying and stepping inside the zone
   eval_iterations: 2000         # paper section IV
   eval_abrupt_interval: 250
   quality:

@@ -43,7 +43,7 @@ class IlluminationTaskConfig(BaseModel):
     # Captured datasets: manifest.csv files from a real rig; when set, nothing is rendered.
     manifests: list[str] | None = None
     cache_dir: str = "~/.cache/pixelpilot/illumination"   # rendered datasets, keyed by scene hash
-    resolution: int = Field(64, ge=8, le=512)     # square observation side (paper: 224)
+    resolution: int = Field(32, ge=8, le=512)     # square observation side (paper: 224)
     # Studio (rendered datasets only); see pixelpilot.envs.illumination.studio.StudioConfig
     levels: list[int] = Field(default_factory=lambda: list(PAPER_LEVELS))  # paper: 20 DALI levels per lamp
     captures: int = Field(3, ge=2)                # paper: 3 captures per setting
@@ -59,6 +59,7 @@ class IlluminationTaskConfig(BaseModel):
     step_size: int = Field(25, ge=1)              # settings moved per increase/decrease action
     abrupt_band: float = Field(0.05, gt=0.0, le=0.5)     # "very high / very low": top/bottom 5 % of settings
     train_abrupt_interval: int = Field(100, ge=0)        # abrupt changes while training (0: none)
+    action_cost: float = Field(0.0, ge=0.0, lt=1.0)      # training reward penalty per move (paper: none)
     eval_iterations: int = Field(2000, ge=10)            # paper section IV: 2000 iterations
     eval_abrupt_interval: int = Field(250, ge=1)         # abrupt change "at regular intervals"
     eval_seed: int = 12345
@@ -112,7 +113,7 @@ def _env_kwargs(task: IlluminationTaskConfig, manifests: list[str], quality: Qua
     kw = {"manifests": manifests, "vehicles": list(task.train_vehicles), "split": "train",
           "split_seed": task.split_seed, "test_fraction": task.test_fraction, "resolution": task.resolution,
           "quality": quality.model_dump(), "step_size": task.step_size, "abrupt_band": task.abrupt_band,
-          "abrupt_interval": task.train_abrupt_interval}
+          "abrupt_interval": task.train_abrupt_interval, "action_cost": task.action_cost}
     kw.update(over)
     return kw
 
@@ -183,17 +184,24 @@ def run(options: TaskOptions) -> dict:
         mean_l[train_data.in_zone])
     say(f"feedback controller: setpoint L* {setpoint}, deadband {deadband} (in zone {tune_frac:.3f} on training images)")
 
-    policies = {"dqn": lambda g: dqn, "random": lambda g: random_policy(task.eval_seed),
-                "no_action": lambda g: no_action_policy(), "feedback": lambda g: feedback_policy(setpoint, deadband),
-                "oracle": lambda g: oracle_policy([e.data for e in envs[g]], task.step_size)}
+    policies = {"dqn": lambda: dqn, "random": lambda: random_policy(task.eval_seed),
+                "no_action": lambda: no_action_policy(), "feedback": lambda: feedback_policy(setpoint, deadband),
+                "oracle": lambda: oracle_policy([e.data for es in envs.values() for e in es], task.step_size)}
     traces: dict[str, dict[str, list[Trace]]] = {}
     metrics: dict = {"baselines": {}}
     t_eval = time.perf_counter()
+    # All groups' envs step in one lockstep run (one network forward per step for all vehicles).
+    all_envs = [e for es in envs.values() for e in es]
+    bounds, start = {}, 0
+    for g, es in envs.items():
+        bounds[g] = (start, start + len(es))
+        start += len(es)
     for name, make in policies.items():
+        all_traces = run_protocol(all_envs, make(), seed=task.eval_seed)
         traces[name] = {}
         entry: dict = {"per_vehicle": {}}
-        for g, es in envs.items():
-            tr = run_protocol(es, make(g), seed=task.eval_seed)
+        for g, (a, b) in bounds.items():
+            tr = all_traces[a:b]
             traces[name][g] = tr
             entry[g], per = _group_metrics(tr)
             entry["per_vehicle"].update(per)

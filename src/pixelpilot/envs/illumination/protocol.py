@@ -84,13 +84,21 @@ def recovery_counts(in_zone: np.ndarray, abrupt: np.ndarray) -> tuple[list[int],
 
 
 def trace_metrics(traces: Sequence[Trace]) -> Metrics:
-    """Metrics pooled over one or more traces (a vehicle, or a group of vehicles)."""
-    in_zone, rec, opt, flips, steps, unrec = [], [], [], 0, 0, 0
+    """Metrics pooled over one or more traces (a vehicle, or a group of vehicles).
+
+    A vehicle without any in-zone setting has no optimal recovery: its changes count in
+    ``recovery_steps_mean`` but not in the optimum or the ratio (which pairs only changes with one).
+    """
+    in_zone, rec, opt, paired, flips, steps, unrec = [], [], [], [], 0, 0, 0
     for tr in traces:
         in_zone.append(tr.in_zone[1:])
         times, st, ok = recovery_counts(tr.in_zone, tr.abrupt)
         rec += st
-        opt += [int(tr.optimal_distance[tr.level_index[t]]) for t in times]
+        reachable = tr.optimal_distance < 10 * len(tr.optimal_distance)
+        for t, k in zip(times, st):
+            if reachable[tr.level_index[t]]:
+                opt.append(int(tr.optimal_distance[tr.level_index[t]]))
+                paired.append(k)
         unrec += sum(not o for o in ok)
         a = tr.actions
         flip = ((a[1:] == INCREASE) & (a[:-1] == DECREASE)) | ((a[1:] == DECREASE) & (a[:-1] == INCREASE))
@@ -98,7 +106,12 @@ def trace_metrics(traces: Sequence[Trace]) -> Metrics:
         steps += len(a)
     rec_mean = float(np.mean(rec)) if rec else None
     opt_mean = float(np.mean(opt)) if opt else None
-    ratio = (rec_mean / opt_mean) if rec_mean is not None and opt_mean else (1.0 if rec_mean == 0 else None)
+    if not opt:
+        ratio = None
+    elif sum(opt) == 0:
+        ratio = 1.0 if sum(paired) == 0 else None
+    else:
+        ratio = float(np.mean(paired)) / float(np.mean(opt))
     return Metrics(float(np.concatenate(in_zone).mean()), rec_mean, opt_mean, ratio,
                    100.0 * flips / max(steps, 1), len(rec), unrec, steps, rec, opt)
 
