@@ -9,6 +9,7 @@ rendering time of the 3-vehicle dataset, and the default config's training wall-
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import shutil
@@ -27,9 +28,10 @@ from pixelpilot.envs.illumination.env import IlluminationVectorEnv  # noqa: E402
 from pixelpilot.envs.illumination.studio import StudioConfig, render_dataset  # noqa: E402
 
 TRAIN_VEHICLES = ["white_sedan", "red_hatchback", "black_suv"]
+DEFAULT_RES = 32  # configs/illumination.yaml task.resolution
 
 
-def bench_env(manifests: list[str], num_envs: int = 256, steps: int = 2000, resolution: int = 64) -> dict:
+def bench_env(manifests: list[str], num_envs: int = 256, steps: int = 2000, resolution: int = DEFAULT_RES) -> dict:
     out = {}
     for copy in (False, True):
         env = IlluminationVectorEnv(num_envs=num_envs, copy=copy, manifests=manifests, vehicles=TRAIN_VEHICLES,
@@ -73,7 +75,7 @@ def bench_decision(resolution: int, repeats: int = 300) -> float:
     return 1000.0 * float(np.median(times))
 
 
-def bench_render(resolution: int = 64) -> tuple[float, int]:
+def bench_render(resolution: int = DEFAULT_RES) -> tuple[float, int]:
     """Seconds to render the 3 training vehicles (3 x 400 settings x 3 captures) into a fresh cache."""
     tmp = Path(tempfile.mkdtemp(prefix="bench-illum-"))
     try:
@@ -102,24 +104,56 @@ def bench_train() -> dict:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def bench_paper_episode(steps_after_start: int = 300) -> dict:
+    """Per-episode wall-clock of configs/illumination-paper.yaml (224x224, one env, one update per
+    step), measured over ``steps_after_start`` training steps after learning_starts and scaled to the
+    paper's 500-step episode."""
+    from pixelpilot.tasks import TaskOptions
+    from pixelpilot.tasks.illumination import default_config_path, load_task_config, prepare_run
+    from pixelpilot.training.loop import train
+
+    paper = default_config_path().with_name("illumination-paper.yaml")
+    tmp = Path(tempfile.mkdtemp(prefix="bench-illum-paper-"))
+    try:
+        cfg, task = load_task_config(TaskOptions(out=tmp, config=paper, overrides=[
+            "train.device=cpu", f"train.total_timesteps={500 + steps_after_start}", "train.log_interval=100",
+            "train.save_replay=never"]))
+        run_cfg, *_ = prepare_run(cfg, task, say=lambda *a: None, quiet=True)
+        train(run_cfg, tmp / "run", quiet=True)
+        rows = [json.loads(x) for x in (tmp / "run" / "progress.jsonl").read_text().splitlines()]
+        sps = [r["steps_per_s"] for r in rows if r["step"] > 600]  # rows fully after learning_starts
+        sps_mean = float(np.mean(sps))
+        return {"steps_per_s": sps_mean, "episode_s": 500.0 / sps_mean, "episodes": 1000}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main(skip_train: bool = False, skip_render: bool = False) -> str:
     from pixelpilot.envs.illumination.env import default_cache_dir
 
-    manifests, _ = render_dataset(TRAIN_VEHICLES, StudioConfig(), default_cache_dir(), quiet=True)
+    studio = StudioConfig(width=DEFAULT_RES, height=DEFAULT_RES)
+    manifests, _ = render_dataset(TRAIN_VEHICLES, studio, default_cache_dir(), quiet=True)
     manifests = [str(m) for m in manifests]
     lines = ["## Illumination (paper 000)", "",
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
              f"{torch.__version__}. Command: `MUJOCO_GL=egl .venv/bin/python benchmarks/bench_illumination.py`.", "",
              "| measure | value | goal |", "|---|---|---|"]
     env = bench_env(manifests)
-    lines.append(f"| batched env steps/s (256 envs, 64x64, buffer reused) | {env['no_copy']:,.0f} | >= 100,000 |")
-    lines.append(f"| batched env steps/s (256 envs, 64x64, observations copied) | {env['copy']:,.0f} | - |")
-    for res, goal in ((64, "<= 5 ms"), (224, "-")):
+    r = DEFAULT_RES
+    lines.append(f"| batched env steps/s (256 envs, {r}x{r}, buffer reused) | {env['no_copy']:,.0f} | >= 100,000 |")
+    lines.append(f"| batched env steps/s (256 envs, {r}x{r}, observations copied) | {env['copy']:,.0f} | - |")
+    for res, goal in ((DEFAULT_RES, "<= 5 ms"), (64, "-"), (224, "-")):
         lines.append(f"| one decision, {res}x{res}, 1 thread (median) | {bench_decision(res):.2f} ms | {goal} |")
     if not skip_render:
         seconds, n = bench_render()
-        lines.append(f"| render 3 vehicles, {n} images at 64x64 | {seconds:.1f} s | minutes |")
+        lines.append(f"| render 3 vehicles, {n} images at {r}x{r} | {seconds:.1f} s | minutes |")
+        seconds, n = bench_render(224)
+        lines.append(f"| render 3 vehicles, {n} images at 224x224 | {seconds:.1f} s | minutes |")
     if not skip_train:
+        pe = bench_paper_episode()
+        lines.append(f"| paper config (224x224, 1 env, update every step), per 500-step episode | "
+                     f"{pe['episode_s']:.0f} s ({pe['steps_per_s']:.1f} steps/s; x1000 episodes = "
+                     f"{pe['episode_s'] * 1000 / 3600:.1f} h) | paper: 8 h 50 min on a GTX 1080 Ti |")
         tr = bench_train()
         lines.append(f"| default config training wall-clock ({tr['env_steps']:,} env steps) | {tr['train_s']:.0f} s "
                      "| <= 600 s |")

@@ -65,3 +65,16 @@ def test_bad_task_key_exits_2(tmp_path):
                            "--set", "task.vehicels=[a]"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "task.vehicels" in proc.stderr
+
+
+@pytest.mark.parametrize("name", ["illumination.yaml", "illumination-paper.yaml"])
+def test_shipped_configs_validate(name, tmp_path):
+    from pixelpilot.tasks import TaskOptions
+    from pixelpilot.tasks.illumination import default_config_path, load_task_config
+
+    cfg, task = load_task_config(TaskOptions(out=tmp_path, config=default_config_path().with_name(name)))
+    assert cfg.network.name == "illumination" and cfg.agent.loss == "huber"
+    if name == "illumination-paper.yaml":   # paper 000 Table 2 / section III.B.3
+        assert task.resolution == 224 and cfg.replay.capacity == 1000 and cfg.agent.gamma == 0.99
+        assert cfg.train.total_timesteps == 1000 * 500 and cfg.agent.target_update_interval == 10 * 500
+        assert cfg.env.kwargs["max_episode_steps"] == 500

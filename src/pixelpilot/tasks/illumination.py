@@ -131,31 +131,36 @@ def _group_metrics(traces: list[Trace]) -> tuple[dict, dict]:
     return trace_metrics(traces).as_dict(), {tr.vehicle: trace_metrics([tr]).as_dict() for tr in traces}
 
 
+def prepare_run(cfg: RunConfig, task: IlluminationTaskConfig, say=print, quiet: bool = False):
+    """Data (rendered, cached or captured), the quality shift c, and the training RunConfig."""
+    # 1. data: rendered (cached by scene hash) or captured
+    manifests, render_s = prepare_data(task, quiet)
+    say(f"dataset: {len(manifests)} manifests" + (f", rendered in {render_s:.1f} s" if render_s else " (cached)"))
+
+    # 2. quality shift c, calibrated on the training vehicles' training images only
+    quality = task.quality
+    if quality.c is None:
+        calib = resolve_data(manifests, task.train_vehicles, "train", task.split_seed, task.test_fraction,
+                             task.resolution, quality, None)
+        quality = quality.model_copy(update={"c": calib.c})
+    train_data = resolve_data(manifests, task.train_vehicles, "train", task.split_seed, task.test_fraction,
+                              task.resolution, quality, None)
+    say(f"quality shift c = {quality.c:.4f}; training images in the zone: {train_data.in_zone.mean():.3f}")
+
+    # 3. the core learner's config: env kwargs carry the data and c
+    data = cfg.model_dump(mode="json")
+    data["env"]["kwargs"] = {**data["env"]["kwargs"], **_env_kwargs(task, manifests, quality)}
+    data["env"]["eval_kwargs"] = {**data["env"]["eval_kwargs"], "split": "test"}
+    return config_from_dict(data, source="illumination task"), manifests, quality, train_data
+
+
 def run(options: TaskOptions) -> dict:
     out = Path(options.out)
     out.mkdir(parents=True, exist_ok=True)
     cfg, task = load_task_config(options)
     say = (lambda *a: None) if options.quiet else (lambda *a: print(*a, flush=True))
 
-    # 1. data: rendered (cached by scene hash) or captured
-    manifests, render_s = prepare_data(task, options.quiet)
-    say(f"dataset: {len(manifests)} manifests" + (f", rendered in {render_s:.1f} s" if render_s else " (cached)"))
-
-    # 2. quality shift c, calibrated on the training vehicles' training images only
-    quality = task.quality
-    if quality.c is None:
-        train_data = resolve_data(manifests, task.train_vehicles, "train", task.split_seed, task.test_fraction,
-                                  task.resolution, quality, None)
-        quality = quality.model_copy(update={"c": train_data.c})
-    train_data = resolve_data(manifests, task.train_vehicles, "train", task.split_seed, task.test_fraction,
-                              task.resolution, quality, None)
-    say(f"quality shift c = {quality.c:.4f}; training images in the zone: {train_data.in_zone.mean():.3f}")
-
-    # 3. train with the core learner; env kwargs carry the data and c
-    data = cfg.model_dump(mode="json")
-    data["env"]["kwargs"] = {**data["env"]["kwargs"], **_env_kwargs(task, manifests, quality)}
-    data["env"]["eval_kwargs"] = {**data["env"]["eval_kwargs"], "split": "test"}
-    run_cfg = config_from_dict(data, source="illumination task")
+    run_cfg, manifests, quality, train_data = prepare_run(cfg, task, say, options.quiet)
     from pixelpilot.training.evaluate import load_policy
     from pixelpilot.training.loop import load_counters, train
 
@@ -233,7 +238,7 @@ def run(options: TaskOptions) -> dict:
                     "train_images_in_zone": float(train_data.in_zone.mean())},
         "feedback": {"setpoint": setpoint, "deadband": deadband, "tune_in_zone_fraction": tune_frac},
         "training": {"wall_clock_s": train_s, "env_steps": int(result.env_steps)},
-        "dataset": {"manifests": manifests, "render_s": render_s, "resolution": task.resolution,
+        "dataset": {"manifests": manifests, "resolution": task.resolution,
                     "settings": int(train_data.shape[1]), "captures": task.captures},
         "eval_s": eval_s,
     })
