@@ -75,14 +75,21 @@ def bench_decision(resolution: int, repeats: int = 300) -> float:
     return 1000.0 * float(np.median(times))
 
 
-def bench_render(resolution: int = DEFAULT_RES) -> tuple[float, int]:
-    """Seconds to render the 3 training vehicles (3 x 400 settings x 3 captures) into a fresh cache."""
+def bench_render(resolution: int = DEFAULT_RES, cache: Path | None = None) -> tuple[float, int]:
+    """Seconds to render the 3 training vehicles (3 x 400 settings x 3 captures). Into ``cache`` when
+    it does not hold them yet (so later steps reuse them), else into a fresh temporary folder."""
+    from pixelpilot.envs.illumination.studio import VEHICLES
+
+    cfg = StudioConfig(width=resolution, height=resolution)
+    n = len(TRAIN_VEHICLES) * len(cfg.levels) ** 2 * cfg.captures
+    if cache is not None and not all((Path(cache) / f"{v}-{cfg.key(VEHICLES[v])}").is_dir() for v in TRAIN_VEHICLES):
+        _, seconds = render_dataset(TRAIN_VEHICLES, cfg, cache, quiet=True)
+        if seconds is not None:
+            return seconds, n
     tmp = Path(tempfile.mkdtemp(prefix="bench-illum-"))
     try:
-        cfg = StudioConfig(width=resolution, height=resolution)
         _, seconds = render_dataset(TRAIN_VEHICLES, cfg, tmp, quiet=True)
-        n = len(TRAIN_VEHICLES) * len(cfg.levels) ** 2 * cfg.captures
-        return seconds, n
+        return float(seconds or 0.0), n
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -117,7 +124,7 @@ def bench_paper_episode(steps_after_start: int = 300) -> dict:
     try:
         cfg, task = load_task_config(TaskOptions(out=tmp, config=paper, overrides=[
             "train.device=cpu", f"train.total_timesteps={500 + steps_after_start}", "train.log_interval=100",
-            "train.save_replay=never"]))
+            "train.save_replay=never", "task.unseen_vehicles=[]"]))
         run_cfg, *_ = prepare_run(cfg, task, say=lambda *a: None, quiet=True)
         train(run_cfg, tmp / "run", quiet=True)
         rows = [json.loads(x) for x in (tmp / "run" / "progress.jsonl").read_text().splitlines()]
@@ -147,7 +154,7 @@ def main(skip_train: bool = False, skip_render: bool = False) -> str:
     if not skip_render:
         seconds, n = bench_render()
         lines.append(f"| render 3 vehicles, {n} images at {r}x{r} | {seconds:.1f} s | minutes |")
-        seconds, n = bench_render(224)
+        seconds, n = bench_render(224, cache=default_cache_dir())
         lines.append(f"| render 3 vehicles, {n} images at 224x224 | {seconds:.1f} s | minutes |")
     if not skip_train:
         pe = bench_paper_episode()

@@ -97,7 +97,8 @@ def _run_pair(vec, sync, steps, seed, rng):
         r2 = sync.step(a)
         for x, y in zip(r1[:4], r2[:4]):
             np.testing.assert_array_equal(x, y)
-        np.testing.assert_array_equal(r1[4]["level_index"], r2[4]["level_index"])
+        for key in ("level_index", "q", "lamp1", "combined_level", "in_zone"):
+            np.testing.assert_array_equal(r1[4][key], r2[4][key], err_msg=key)
 
 
 @pytest.mark.parametrize("terminate", [False, True])

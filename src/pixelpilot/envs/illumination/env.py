@@ -292,8 +292,11 @@ class IlluminationVectorEnv(gym.vector.VectorEnv):
         flat = (self._vehicle * S + self._index) * C + k
         np.take(self.data.flat_images, flat, axis=0, out=self._obs)
         terms = {name: arr.reshape(-1)[flat] for name, arr in self.data.terms.items() if name != "reward"}
+        lamps = self.data.lamps[self._vehicle, self._index]
         info = {"vehicle": self._vehicle.copy(), "level_index": self._index.copy(), "capture": k,
-                "step": self._t.copy(), "q": terms["q"], "in_zone": terms["q"] >= 0,
+                "step": self._t.copy(), "lamp1": lamps[:, 0], "lamp2": lamps[:, 1],
+                "combined_level": self.data.level[self._vehicle, self._index],
+                "q": terms["q"], "in_zone": terms["q"] >= 0,
                 "abrupt_change": abrupt, "invalid_action": invalid,
                 "entropy": terms["entropy"], "luminance": terms["luminance"], "weight": terms["weight"],
                 "luminance_weighted": terms["luminance_weighted"]}
