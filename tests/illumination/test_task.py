@@ -78,3 +78,18 @@ def test_shipped_configs_validate(name, tmp_path):
         assert task.resolution == 224 and cfg.replay.capacity == 1000 and cfg.agent.gamma == 0.99
         assert cfg.train.total_timesteps == 1000 * 500 and cfg.agent.target_update_interval == 10 * 500
         assert cfg.env.kwargs["max_episode_steps"] == 500
+
+
+@pytest.mark.slow
+def test_default_config_reaches_the_goals(tmp_path):
+    """Learning threshold of issue 3 with the shipped default config (about 5 minutes on 2 cores)."""
+    from pixelpilot.tasks import TaskOptions
+    from pixelpilot.tasks.illumination import run
+
+    m = run(TaskOptions(out=tmp_path / "demo", quiet=True))
+    assert m["in_zone_fraction"] >= 0.95
+    assert m["unseen"]["in_zone_fraction"] >= 0.90
+    assert m["recovery_ratio"] <= 1.2
+    # and it beats every pixel-only baseline by a wide margin
+    for b in ("random", "no_action", "feedback"):
+        assert m["in_zone_fraction"] > m["baselines"][b]["test"]["in_zone_fraction"] + 0.2
