@@ -53,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int)
     p.add_argument("--seed", type=int)
     p.add_argument("--epsilon", type=float)
+    p.add_argument("--checkpoint", choices=["latest", "best"], default="latest",
+                   help="best: the weights of the best periodic evaluation (eval.interval > 0)")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
 
     p = sub.add_parser("run", help="run a task end to end: train, evaluate, report")
@@ -67,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_train(args) -> int:
     from pixelpilot.config import config_from_dict, load_config
-    from pixelpilot.training.loop import saved_config, train
+    from pixelpilot.training.checkpoints import saved_config
+    from pixelpilot.training.loop import train
 
     overrides = _overrides(args)
     if args.resume is not None:
@@ -91,7 +94,8 @@ def cmd_train(args) -> int:
 def cmd_evaluate(args) -> int:
     from pixelpilot.training.evaluate import evaluate_run
 
-    m = evaluate_run(args.run, episodes=args.episodes, seed=args.seed, epsilon=args.epsilon, device=args.device)
+    m = evaluate_run(args.run, episodes=args.episodes, seed=args.seed, epsilon=args.epsilon, device=args.device,
+                     checkpoint=args.checkpoint)
     summary = {k: m[k] for k in ("episodes", "mean_return", "return_ci95", "mean_length") if k in m}
     print(json.dumps(summary))
     return 0

@@ -98,6 +98,9 @@ class EvalConfig(_Section):
     episodes: int = Field(10, ge=1)
     seed: int = Field(1_000_000, ge=0)  # far from training seeds: evaluation episodes are unseen
     num_envs: int = Field(1, ge=1)
+    # Evaluate every ``interval`` env steps during training (0 = off): evaluations.jsonl, TensorBoard
+    # eval/mean_return, and checkpoints/best/ holds the weights with the best mean return so far.
+    interval: int = Field(0, ge=0)
 
 
 class RunConfig(_Section):

@@ -100,14 +100,23 @@ class DQNLearner:
         return np.where(explore, random_actions, self.greedy(obs))
 
     # ---------------------------------------------------------------- learning
-    def update(self, batch: Batch) -> UpdateInfo:
+    @torch.no_grad()
+    def target_values(self, next_obs: Any) -> torch.Tensor:
+        """Q_target(s') for a batch; the target net is fixed during a training round, so the loop
+        can evaluate it once for all of a round's batches (same math, fewer, larger matmuls)."""
+        return self.q_target(to_tensor(next_obs, self.device))
+
+    def update(self, batch: Batch, next_q_target: torch.Tensor | None = None) -> UpdateInfo:
         cfg, dev = self.cfg, self.device
-        obs, next_obs = to_tensor(batch.obs, dev), to_tensor(batch.next_obs, dev)
+        obs = to_tensor(batch.obs, dev)
         actions = torch.from_numpy(batch.actions).to(dev)
         rewards = torch.from_numpy(batch.rewards).to(dev)
         discounts = torch.from_numpy(batch.discounts).to(dev)
         with torch.no_grad():
-            next_q_target = self.q_target(next_obs)
+            if next_q_target is None or cfg.double:
+                next_obs = to_tensor(batch.next_obs, dev)
+            if next_q_target is None:
+                next_q_target = self.q_target(next_obs)
             next_q_online = self.q(next_obs) if cfg.double else None
             targets = td_targets(rewards, discounts, next_q_target, next_q_online)
         q_all = self.q(obs)

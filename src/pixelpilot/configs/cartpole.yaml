@@ -30,4 +30,5 @@ train:
   log_interval: 1000
   checkpoint_interval: 10000
 eval:
-  episodes: 20
+  episodes: 10
+  interval: 5000                # evaluate every 5k steps; checkpoints/best keeps the best weights

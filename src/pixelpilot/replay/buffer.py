@@ -33,6 +33,10 @@ from pixelpilot.errors import PixelpilotError
 from pixelpilot.replay.sum_tree import SumTree
 
 
+def _take(x: Any, sl: slice) -> Any:
+    return {k: v[sl] for k, v in x.items()} if isinstance(x, dict) else x[sl]
+
+
 class Batch(NamedTuple):
     obs: Any               # np.ndarray [B, ...] or dict of them
     actions: np.ndarray    # [B] int64
@@ -41,6 +45,16 @@ class Batch(NamedTuple):
     next_obs: Any
     weights: np.ndarray    # [B] float32 importance weights (ones without prioritization)
     indices: np.ndarray    # [B] int64 flat slot indices, for update_priorities
+
+    def slice(self, sl: slice) -> "Batch":
+        return Batch(_take(self.obs, sl), self.actions[sl], self.rewards[sl], self.discounts[sl],
+                     _take(self.next_obs, sl), self.weights[sl], self.indices[sl])
+
+    @property
+    def nbytes(self) -> int:
+        def size(x):
+            return sum(v.nbytes for v in x.values()) if isinstance(x, dict) else x.nbytes
+        return size(self.obs) + size(self.next_obs)
 
 
 def available_memory_bytes() -> int:

@@ -46,6 +46,10 @@ class RunLogger:
             # Keep only rows up to the checkpoint we resume from, so the log reads as one run.
             kept = [r for r in read_progress(self.path) if r.get("step", 0) <= resume_step]
             atomic_write_text(self.path, "".join(json.dumps(r) + "\n" for r in kept))
+        self.eval_path = Path(run_dir) / "evaluations.jsonl"
+        if resume_step is not None and self.eval_path.exists():
+            kept = [r for r in read_progress(self.eval_path) if r.get("step", 0) <= resume_step]
+            atomic_write_text(self.eval_path, "".join(json.dumps(r) + "\n" for r in kept))
         self.fh = open(self.path, "a", buffering=1)
         self.tb = None
         if tensorboard:
@@ -61,6 +65,12 @@ class RunLogger:
             for key, tag in TB_TAGS.items():
                 if row.get(key) is not None:
                     self.tb.add_scalar(tag, row[key], step)
+
+    def log_eval(self, row: dict) -> None:
+        with open(self.eval_path, "a") as fh:
+            fh.write(json.dumps({k: _clean(v) for k, v in row.items()}) + "\n")
+        if self.tb is not None:
+            self.tb.add_scalar("eval/mean_return", row["mean_return"], row["step"])
 
     def close(self) -> None:
         self.fh.close()

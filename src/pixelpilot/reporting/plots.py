@@ -29,6 +29,10 @@ def plot_training_curve(progress_jsonl: str | Path, out_png: str | Path, title: 
     ax = axes[0]
     ax.plot(*series("episode_return"), ".", alpha=0.35, label="episodes in window")
     ax.plot(*series("return_recent_100"), "-", label="mean of last 100")
+    evals = read_progress(Path(progress_jsonl).with_name("evaluations.jsonl"))
+    if evals:
+        ax.plot([r["step"] for r in evals], [r["mean_return"] for r in evals], "o-", color="black",
+                label="evaluation (greedy)")
     ax.set_xlabel("env steps"); ax.set_ylabel("episode return"); ax.legend(fontsize=8); ax.grid(alpha=0.3)
     ax = axes[1]
     ax.plot(*series("loss"), "-", color="tab:red")

@@ -23,8 +23,16 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from pixelpilot.config import RunConfig, config_from_dict, parse_yaml
 from pixelpilot.errors import PixelpilotError
 from pixelpilot.io import atomic_write_json
+
+
+def saved_config(run_dir: str | Path) -> RunConfig:
+    path = Path(run_dir) / "config.yaml"
+    if not path.is_file():
+        raise PixelpilotError(f"{run_dir} is not a pixelpilot run (no config.yaml); pass a runs/<name> folder")
+    return config_from_dict(parse_yaml(path.read_text(), str(path)), str(path))
 
 
 def config_digest(cfg_dict: dict) -> str:
@@ -87,6 +95,22 @@ class Checkpointer:
         self._prune(keep_name=name)
         return final
 
+    def save_best(self, step: int, model: dict[str, torch.Tensor], mean_return: float) -> Path:
+        """Weights with the best evaluation return so far: checkpoints/best/{model.safetensors,best.json}."""
+        final = self.dir / "best"
+        tmp = self.dir / ".tmp-best"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        save_file({k: v.detach().cpu().contiguous() for k, v in model.items()}, str(tmp / "model.safetensors"))
+        (tmp / "best.json").write_text(json.dumps({"step": step, "mean_return": mean_return}))
+        old = self.dir / ".old-best"
+        shutil.rmtree(old, ignore_errors=True)
+        if final.exists():
+            final.rename(old)
+        tmp.rename(final)
+        shutil.rmtree(old, ignore_errors=True)
+        return final
+
     def _prune(self, keep_name: str) -> None:
         ckpts = sorted(p for p in self.dir.glob("step_*") if p.is_dir())
         for p in ckpts[:-self.keep]:
@@ -105,6 +129,17 @@ class Checkpointer:
         if not path.is_dir():
             raise PixelpilotError(f"{pointer} names {path.name}, which is missing; the run folder is damaged")
         return path
+
+    def load_best(self) -> tuple[dict[str, torch.Tensor], int]:
+        path = self.dir / "best"
+        if not (path / "best.json").is_file():
+            raise PixelpilotError(f"{self.dir.parent} has no best checkpoint; train with eval.interval > 0 "
+                                  "or evaluate the latest one")
+        try:
+            return load_file(str(path / "model.safetensors")), int(json.loads((path / "best.json").read_text())["step"])
+        except (OSError, SafetensorError, ValueError, KeyError) as exc:
+            raise PixelpilotError(f"checkpoint {path} is missing or corrupt ({type(exc).__name__}); "
+                                  "evaluate the latest checkpoint or retrain") from None
 
     @staticmethod
     def load(path: Path, device: torch.device | str = "cpu") -> tuple[dict[str, torch.Tensor], dict, dict]:

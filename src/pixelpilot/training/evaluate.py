@@ -11,10 +11,10 @@ import torch
 
 from pixelpilot.agents.dqn import DQNLearner, resolve_device
 from pixelpilot.config import RunConfig
+from pixelpilot.errors import PixelpilotError
 from pixelpilot.io import atomic_write_json
-from pixelpilot.training.checkpoints import Checkpointer
+from pixelpilot.training.checkpoints import Checkpointer, saved_config
 from pixelpilot.training.envs import make_env
-from pixelpilot.training.loop import saved_config
 
 
 @dataclass
@@ -40,11 +40,15 @@ class Policy:
     __call__ = act
 
 
-def load_policy(run_dir: str | Path, device: str = "cpu") -> Policy:
+def load_policy(run_dir: str | Path, device: str = "cpu", checkpoint: str = "latest") -> Policy:
+    """The run's latest checkpoint, or ``checkpoint="best"``: the best periodic evaluation."""
     run_dir = Path(run_dir)
     cfg = saved_config(run_dir)
-    path = Checkpointer(run_dir).latest()
-    model, _, state = Checkpointer.load(path, "cpu")
+    if checkpoint == "best":
+        model, step = Checkpointer(run_dir).load_best()
+    else:
+        model, _, state = Checkpointer.load(Checkpointer(run_dir).latest(), "cpu")
+        step = int(state["counters"]["env_steps"])
     env = make_env(cfg.env, evaluation=True)
     try:
         learner = DQNLearner(env.observation_space, env.action_space, cfg.agent, cfg.network,
@@ -54,11 +58,10 @@ def load_policy(run_dir: str | Path, device: str = "cpu") -> Policy:
     try:
         learner.load_tensors({k: v.to(learner.device) for k, v in model.items()})
     except RuntimeError as exc:
-        from pixelpilot.errors import PixelpilotError
-        raise PixelpilotError(f"checkpoint {path} does not fit the network in {run_dir}/config.yaml "
+        raise PixelpilotError(f"the {checkpoint} checkpoint does not fit the network in {run_dir}/config.yaml "
                               f"({str(exc).splitlines()[0]}); the run folder is inconsistent") from None
     learner.q.eval()
-    return Policy(learner, cfg, int(state["counters"]["env_steps"]))
+    return Policy(learner, cfg, step)
 
 
 def bootstrap_ci(values: np.ndarray, level: float = 0.95, n: int = 2000, seed: int = 0) -> tuple[float, float]:
@@ -109,13 +112,14 @@ def run_episodes(policy, cfg: RunConfig, episodes: int, seed: int, epsilon: floa
 
 
 def evaluate_run(run_dir: str | Path, episodes: int | None = None, seed: int | None = None,
-                 epsilon: float | None = None, device: str = "cpu", write: bool = True) -> dict:
-    policy = load_policy(run_dir, device)
+                 epsilon: float | None = None, device: str = "cpu", write: bool = True,
+                 checkpoint: str = "latest") -> dict:
+    policy = load_policy(run_dir, device, checkpoint)
     cfg = policy.config
     metrics = run_episodes(policy, cfg, episodes or cfg.eval.episodes,
                            cfg.eval.seed if seed is None else seed,
                            cfg.agent.eval_epsilon if epsilon is None else epsilon)
-    metrics.update(env_id=cfg.env.id, checkpoint_step=policy.step)
+    metrics.update(env_id=cfg.env.id, checkpoint_step=policy.step, checkpoint=checkpoint)
     if write:
         atomic_write_json(Path(run_dir) / "metrics.json", metrics)
     return metrics

@@ -20,14 +20,15 @@ import torch
 
 from pixelpilot.agents.dqn import DQNLearner, resolve_device
 from pixelpilot.agents.schedules import linear_schedule
-from pixelpilot.config import RunConfig, config_from_dict, config_to_yaml, parse_yaml
+from pixelpilot.config import RunConfig, config_to_yaml
 from pixelpilot.errors import PixelpilotError
 from pixelpilot.io import atomic_write_text
 from pixelpilot.replay.buffer import ReplayBuffer
 from pixelpilot.reporting.logger import RunLogger
-from pixelpilot.training.checkpoints import Checkpointer, config_digest
+from pixelpilot.training.checkpoints import Checkpointer, config_digest, saved_config
 from pixelpilot.training.collector import Collector
 from pixelpilot.training.envs import make_vector_env
+from pixelpilot.training.evaluate import run_episodes
 from pixelpilot.training.progress import TrainProgress
 
 
@@ -47,6 +48,7 @@ class Counters:
     episodes: int = 0
     updates: int = 0
     target_syncs: int = 0
+    best_eval_return: float | None = None
     resumes: int = 0
     wall_clock_s: float = 0.0
 
@@ -65,11 +67,33 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def saved_config(run_dir: Path) -> RunConfig:
-    path = Path(run_dir) / "config.yaml"
-    if not path.is_file():
-        raise PixelpilotError(f"{run_dir} is not a pixelpilot run (no config.yaml); pass a runs/<name> folder")
-    return config_from_dict(parse_yaml(path.read_text(), str(path)), str(path))
+ROUND_BYTES = 64 * 2**20  # observations sampled at once for one training round
+
+
+def training_round(learner: DQNLearner, replay: ReplayBuffer, gradient_steps: int, batch_size: int,
+                   beta: float):
+    """``gradient_steps`` updates. With uniform replay the round's batches are drawn at once (i.i.d.
+    draws either way) and the fixed target net is evaluated on all of them in one forward pass;
+    prioritized replay samples each batch after the previous priorities were updated."""
+    if learner.cfg.prioritized or gradient_steps == 1:
+        for _ in range(gradient_steps):
+            batch = replay.sample(batch_size, beta=beta)
+            info = learner.update(batch)
+            replay.update_priorities(batch.indices, info.td_errors)
+            yield info
+        return
+    probe = replay.sample(1)
+    per_step = max(probe.nbytes, 1) * batch_size
+    chunk = max(1, min(gradient_steps, ROUND_BYTES // per_step))
+    done = 0
+    while done < gradient_steps:
+        n = min(chunk, gradient_steps - done)
+        big = replay.sample(batch_size * n)
+        next_q = learner.target_values(big.next_obs)
+        for i in range(n):
+            sl = slice(i * batch_size, (i + 1) * batch_size)
+            yield learner.update(big.slice(sl), next_q_target=next_q[sl])
+        done += n
 
 
 def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False) -> TrainResult:
@@ -151,6 +175,18 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
     explore_steps = int(ac.exploration_fraction * total)
     next_log = (c.env_steps // tc.log_interval + 1) * tc.log_interval
     next_ckpt = (c.env_steps // tc.checkpoint_interval + 1) * tc.checkpoint_interval
+    ec = cfg.eval
+    next_eval = (c.env_steps // ec.interval + 1) * ec.interval if ec.interval else None
+
+    def periodic_eval() -> None:
+        m = run_episodes(learner, cfg, ec.episodes, ec.seed, ac.eval_epsilon)
+        row = {"step": c.env_steps, "mean_return": m["mean_return"], "return_ci95": m["return_ci95"],
+               "mean_length": m["mean_length"]}
+        logger.log_eval(row)
+        if c.best_eval_return is None or m["mean_return"] > c.best_eval_return:
+            c.best_eval_return = m["mean_return"]
+            ckpt.save_best(c.env_steps, learner.tensors(), m["mean_return"])
+
     t0 = time.perf_counter()
     t_log, steps_log = t0, c.env_steps
     wall0 = c.wall_clock_s
@@ -185,11 +221,7 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
             if (c.env_steps >= ac.learning_starts and len(replay) >= ac.batch_size
                     and c.vector_steps % ac.train_freq == 0):
                 beta = rc.beta0 + (1.0 - rc.beta0) * min(1.0, c.env_steps / total)
-                for _ in range(ac.gradient_steps):
-                    batch = replay.sample(ac.batch_size, beta=beta)
-                    info = learner.update(batch)
-                    if ac.prioritized:
-                        replay.update_priorities(batch.indices, info.td_errors)
+                for info in training_round(learner, replay, ac.gradient_steps, ac.batch_size, beta):
                     loss_sum = info.loss if loss_sum is None else loss_sum + info.loss
                     q_sum = info.mean_q if q_sum is None else q_sum + info.mean_q
                     loss_n += 1
@@ -213,6 +245,9 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
                 loss_n = 0
                 t_log, steps_log = now, c.env_steps
                 next_log = (c.env_steps // tc.log_interval + 1) * tc.log_interval
+            if next_eval is not None and c.env_steps >= next_eval:
+                periodic_eval()
+                next_eval = (c.env_steps // ec.interval + 1) * ec.interval
             if c.env_steps >= next_ckpt:
                 c.wall_clock_s = wall0 + time.perf_counter() - t0
                 checkpoint()
@@ -232,4 +267,4 @@ def load_counters(run_dir: Path) -> dict:
     return json.loads(path.read_text())["counters"]
 
 
-__all__ = ["train", "TrainResult", "saved_config", "load_counters", "seed_everything"]
+__all__ = ["train", "TrainResult", "saved_config", "load_counters", "seed_everything", "training_round"]
