@@ -168,12 +168,20 @@ def bench_update(net_name: str, res: int, batch: int = 32, n: int = 30) -> str:
             f"**{over * 100:+.1f}%** | {1 / med['bare']:.1f} |")
 
 
-def main(seeds=(0, 1), steps=50_000, update_resolutions=None) -> str:
+def illumination_default_resolution() -> int:
+    """The resolution configs/illumination.yaml trains at (task.resolution), 224 (the paper's) if unset."""
+    from pixelpilot.config import parse_yaml
+    path = ROOT / "configs" / "illumination.yaml"
+    data = parse_yaml(path.read_text(), str(path)) if path.is_file() else {}
+    return int((data.get("task") or {}).get("resolution") or 224)
+
+
+def main(seeds=(0, 1, 2), steps=50_000, update_resolutions=None) -> str:
     torch.set_num_threads(max(1, (os.cpu_count() or 2) // 2))
     parts = [f"Machine: {machine()}.", "", bench_cartpole(seeds, steps), ""]
     rows = [bench_update("nature", 84)]
     print(rows[-1], flush=True)
-    res = (update_resolutions or {}).get("illumination", 64)
+    res = (update_resolutions or {}).get("illumination", illumination_default_resolution())
     rows.append(bench_update("illumination", res))
     print(rows[-1], flush=True)
     parts += [
@@ -192,7 +200,7 @@ def main(seeds=(0, 1), steps=50_000, update_resolutions=None) -> str:
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--steps", type=int, default=50_000)
     a = ap.parse_args()
     print(main(a.seeds, a.steps))

@@ -1,0 +1,50 @@
+"""`make bench`: run every benchmark side by side in one process and write BENCHMARKS.md."""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from pixelpilot.io import atomic_write_text  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--only", choices=["core", "illumination"], nargs="+")
+    ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
+    args = ap.parse_args()
+    import bench_core
+    sections = [("core", "Core learner (issue 2)", bench_core.main)]
+    try:
+        import bench_illumination
+        sections.append(("illumination", "Illumination (issue 3)", bench_illumination.main))
+    except ImportError as exc:
+        print(f"skipping illumination benchmarks: {exc}")
+    parts = ["# Benchmarks", "",
+             f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "
+             f"{dt.date.today().isoformat()}. Ratios are measured side by side in one run on the same "
+             "machine; absolute times depend on the machine and on what else runs on it.", ""]
+    for key, title, fn in sections:
+        if args.only and key not in args.only:
+            continue
+        t = time.perf_counter()
+        print(f"== {title}", flush=True)
+        body = fn()
+        head = [] if body.lstrip().startswith("## ") else [f"## {title}", ""]
+        parts += [*head, body, "", f"_Section took {time.perf_counter() - t:.0f} s._", ""]
+    atomic_write_text(args.out, "\n".join(parts))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

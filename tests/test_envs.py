@@ -1,0 +1,54 @@
+"""Every registered pixelpilot env passes gymnasium's check_env, and its native batch (if any)
+produces the same frames as gymnasium's SyncVectorEnv of the single env."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import pixelpilot.envs as pe
+
+
+def _illumination_kwargs(tmp_path_factory):
+    from pixelpilot.envs.illumination.studio import StudioConfig, render_dataset
+    cache = tmp_path_factory.mktemp("illum")
+    manifests, _ = render_dataset(["white_sedan"], StudioConfig(width=16, height=16, levels=(0, 120, 254)),
+                                  cache, quiet=True)
+    return {"manifests": [str(m) for m in manifests], "step_size": 1, "max_episode_steps": 30}
+
+
+# env id -> function(tmp_path_factory) -> kwargs that make a small instance. A new env must be added
+# here (test_every_env_is_covered fails otherwise).
+KWARGS = {
+    "pixelpilot/PixelProbe-v0": lambda f: {},
+    "pixelpilot/Illumination-v0": _illumination_kwargs,
+}
+
+
+def test_every_env_is_covered():
+    assert set(KWARGS) == set(pe.ENVS)
+
+
+@pytest.mark.parametrize("env_id", sorted(pe.ENVS))
+def test_check_env(env_id, tmp_path_factory):
+    env = gym.make(env_id, **KWARGS[env_id](tmp_path_factory))
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", sorted(k for k, (_, vec) in pe.ENVS.items() if vec))
+def test_native_batch_matches_sync_vector_env(env_id, tmp_path_factory):
+    kwargs = KWARGS[env_id](tmp_path_factory)
+    native = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
+    sync = gym.make_vec(env_id, num_envs=3, vectorization_mode="sync", **kwargs)
+    a, _ = native.reset(seed=11)
+    b, _ = sync.reset(seed=11)
+    np.testing.assert_array_equal(a, b)
+    rng = np.random.default_rng(0)
+    for t in range(80):
+        actions = rng.integers(0, native.single_action_space.n, size=3)
+        x, y = native.step(actions), sync.step(actions)
+        for i in range(4):
+            np.testing.assert_array_equal(x[i], y[i], err_msg=f"step {t}, output {i}")
+    native.close()
+    sync.close()
