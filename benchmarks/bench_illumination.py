@@ -135,16 +135,24 @@ def bench_paper_episode(steps_after_start: int = 300) -> dict:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+class _Lines(list):
+    """Table rows; each is echoed to stderr as it is measured, so a long run shows progress."""
+
+    def append(self, row: str) -> None:
+        super().append(row)
+        print(row, file=sys.stderr, flush=True)
+
+
 def main(skip_train: bool = False, skip_render: bool = False) -> str:
     from pixelpilot.envs.illumination.env import default_cache_dir
 
     studio = StudioConfig(width=DEFAULT_RES, height=DEFAULT_RES)
     manifests, _ = render_dataset(TRAIN_VEHICLES, studio, default_cache_dir(), quiet=True)
     manifests = [str(m) for m in manifests]
-    lines = ["## Illumination (paper 000)", "",
+    lines = _Lines(["## Illumination (paper 000)", "",
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
              f"{torch.__version__}. Command: `MUJOCO_GL=egl .venv/bin/python benchmarks/bench_illumination.py`.", "",
-             "| measure | value | goal |", "|---|---|---|"]
+             "| measure | value | goal |", "|---|---|---|"])
     env = bench_env(manifests)
     r = DEFAULT_RES
     lines.append(f"| batched env steps/s (256 envs, {r}x{r}, buffer reused) | {env['no_copy']:,.0f} | >= 100,000 |")

@@ -27,7 +27,7 @@ from typing import Sequence
 import numpy as np
 
 from pixelpilot.envs.illumination.baselines import PolicyFn, reachable_distance, zone_sets
-from pixelpilot.envs.illumination.env import DECREASE, INCREASE, EnvData, IlluminationEnv
+from pixelpilot.envs.illumination.env import DECREASE, INCREASE, IlluminationEnv
 
 METRIC_KEYS = ("in_zone_fraction", "recovery_steps_mean", "recovery_steps_optimal_mean", "recovery_ratio",
                "reversals_per_100_steps")
@@ -114,11 +114,6 @@ def trace_metrics(traces: Sequence[Trace]) -> Metrics:
         ratio = float(np.mean(paired)) / float(np.mean(opt))
     return Metrics(float(np.concatenate(in_zone).mean()), rec_mean, opt_mean, ratio,
                    100.0 * flips / max(steps, 1), len(rec), unrec, steps, rec, opt)
-
-
-def make_protocol_envs(data_per_vehicle: Sequence[EnvData | dict], **env_kwargs) -> list[IlluminationEnv]:
-    """One env per vehicle. ``data_per_vehicle``: env kwargs dicts (each naming one vehicle)."""
-    return [IlluminationEnv(**{**env_kwargs, **d}) for d in data_per_vehicle]  # type: ignore[arg-type]
 
 
 def run_protocol(envs: Sequence[IlluminationEnv], policy: PolicyFn, seed: int = 0) -> list[Trace]:
