@@ -3,9 +3,9 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import gymnasium as gym
+import numpy as np
+import pytest
 
 
 class CounterEnv(gym.Env):
@@ -49,7 +49,7 @@ def counter_env_cls():
     return CounterEnv
 
 
-import torch  # noqa: E402
+import torch
 
 # One intra-op thread: the tests' networks are small, and oversubscribed OpenMP threads on a busy
 # 2-core machine slow them down by an order of magnitude.

@@ -6,7 +6,6 @@ import sys
 import time
 
 import numpy as np
-import pytest
 
 from pixelpilot.cli import main
 from pixelpilot.config import config_from_dict
@@ -118,7 +117,7 @@ def test_resume_after_sigkill_continues_with_same_config_and_counter(tmp_path):
     proc.wait()
     assert killed_at is not None and proc.returncode == -signal.SIGKILL, "run finished before it was killed"
     resumed = _spawn_train(None, run, resume=True)
-    out, err = resumed.communicate(timeout=300)
+    _, err = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, err.decode()[-2000:]
     state_step = json.loads(latest.read_text())["step"]
     assert state_step == 8000
@@ -161,3 +160,11 @@ def test_resume_of_finished_run_is_a_no_op(tmp_path):
     rows = read_progress(run / "progress.jsonl")
     res = train(cfg, run, resume=True, quiet=True)
     assert res.env_steps == 600 and read_progress(run / "progress.jsonl") == rows
+
+
+def test_async_vector_env_trains_and_stores_real_transitions(tmp_path):
+    cfg = probe(total=400, vectorization="async", num_envs=2, learning_starts=100)
+    res = train(cfg, tmp_path / "a", quiet=True)
+    assert res.env_steps >= 400
+    rows = read_progress(tmp_path / "a" / "progress.jsonl")
+    assert rows[-1]["step"] == res.env_steps and rows[-1]["episodes"] >= 18  # 20-step episodes

@@ -115,7 +115,7 @@ class RunConfig(_Section):
     task: dict[str, Any] = Field(default_factory=dict)
 
     @model_validator(mode="after")
-    def _check(self) -> "RunConfig":
+    def _check(self) -> RunConfig:
         if self.agent.exploration_final_eps > self.agent.exploration_initial_eps:
             raise ValueError("agent.exploration_final_eps must be <= agent.exploration_initial_eps")
         return self
@@ -138,7 +138,7 @@ _Loader.add_implicit_resolver(
         |\.[0-9_]+(?:[eE][-+][0-9]+)?
         |[-+]?\.(?:inf|Inf|INF)
         |\.(?:nan|NaN|NAN))$""",
-        re.X,
+        re.VERBOSE,
     ),
     list("-+0123456789."),
 )

@@ -18,7 +18,7 @@ divided by 255 inside the network, so replay and envs keep the compact uint8 for
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -226,4 +226,4 @@ def count_parameters(net: nn.Module) -> int:
     return sum(p.numel() for p in net.parameters())
 
 
-__all__ = ["NETWORKS", "QNetwork", "DuelingHead", "Encoder", "build_q_network", "count_parameters"]
+__all__ = ["NETWORKS", "DuelingHead", "Encoder", "QNetwork", "build_q_network", "count_parameters"]

@@ -46,7 +46,7 @@ class Batch(NamedTuple):
     weights: np.ndarray    # [B] float32 importance weights (ones without prioritization)
     indices: np.ndarray    # [B] int64 flat slot indices, for update_priorities
 
-    def slice(self, sl: slice) -> "Batch":
+    def slice(self, sl: slice) -> Batch:
         return Batch(_take(self.obs, sl), self.actions[sl], self.rewards[sl], self.discounts[sl],
                      _take(self.next_obs, sl), self.weights[sl], self.indices[sl])
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from pixelpilot.io import atomic_write  # noqa: E402
-from pixelpilot.reporting.logger import read_progress  # noqa: E402
+from pixelpilot.io import atomic_write
+from pixelpilot.reporting.logger import read_progress
 
 
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:

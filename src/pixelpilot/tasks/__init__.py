@@ -8,9 +8,9 @@ pixelpilot stays cheap.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from pixelpilot.errors import PixelpilotError
 

@@ -246,8 +246,17 @@ def run(options: TaskOptions) -> dict:
 
     from pixelpilot.envs.illumination.report import write_report
 
+    q = quality
     notes = [f"feedback controller tuned on training images: setpoint mean L* = {setpoint}, deadband = {deadband}",
-             f"recovery ratio on unseen vehicles: {unseen.get('recovery_ratio')}"]
+             f"recovery ratio on unseen vehicles: {unseen.get('recovery_ratio')}",
+             f"quality metric: q = {q.w1} E/{q.entropy_scale:g} + {q.w2} w(level) L + c; w = N({q.mu}, {q.sigma}) "
+             f"scaled to {'peak 1' if q.weight_norm == 'peak' else 'the raw pdf'}; level = {q.combined_level} of the "
+             f"two lamps; L = share of pixels with L* >= {q.threshold:g} (0-255); c calibrated so that each training "
+             f"vehicle has >= {q.zone_fraction:.0%} of its training images in the zone",
+             f"abrupt changes jump to the top or bottom {task.abrupt_band:.0%} of the sorted settings; "
+             f"training reward action cost {task.action_cost}",
+             "recovery_steps_optimal_mean: fewest moves to a setting with an in-zone capture (a lower bound); "
+             "reversals: an increase right after a decrease or vice versa, chosen on an in-zone image"]
     write_report(out, metrics, train_data, traces["dqn"]["test"], traces["dqn"].get("unseen", []),
                  run_dir / "progress.jsonl", notes)
     say(f"in zone: test {test['in_zone_fraction']:.3f}, unseen {unseen.get('in_zone_fraction')}; "

@@ -112,7 +112,7 @@ def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool
                                   "or choose another --out")
         ckpt_path = None
 
-    tc, ac = cfg.train, cfg.agent
+    tc = cfg.train
     torch.set_num_threads(tc.torch_threads or auto_threads())
     device = resolve_device(tc.device)
     seed_everything(tc.seed)
@@ -267,4 +267,4 @@ def load_counters(run_dir: Path) -> dict:
     return json.loads(path.read_text())["counters"]
 
 
-__all__ = ["train", "TrainResult", "saved_config", "load_counters", "seed_everything", "training_round"]
+__all__ = ["TrainResult", "load_counters", "saved_config", "seed_everything", "train", "training_round"]
