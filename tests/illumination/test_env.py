@@ -128,3 +128,19 @@ def test_bad_settings_raise_user_errors():
         IlluminationEnv(**_kw(step_size=0))
     with pytest.raises(PixelpilotError, match="quality settings"):
         IlluminationEnv(**_kw(quality={"w3": 1.0}))
+
+
+def test_reward_margin_and_action_cost_change_the_reward_not_the_zone():
+    env = IlluminationEnv(**_kw(reward_margin=0.05, action_cost=0.1, max_episode_steps=100))
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    seen_zone = False
+    for _ in range(60):
+        a = env.action_space.sample()
+        _, r, _, _, info = env.step(a)
+        # hand-made zone images have q = 0.01: in the zone, but below the 0.05 training margin
+        assert info["reward_quality"] == 0.0
+        assert r == pytest.approx(-0.1 if a != 1 else 0.0)
+        assert info["in_zone"] == (info["q"] >= 0)
+        seen_zone |= info["in_zone"]
+    assert seen_zone

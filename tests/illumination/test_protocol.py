@@ -60,3 +60,13 @@ def test_reversals_count_flips_in_zone_only():
                np.zeros(5, np.int64), np.zeros(5, bool), np.zeros(5))
     # flips at t=1 (obs 1 in zone), t=2 (in zone), t=3 (obs 3 out of zone: not counted)
     assert trace_metrics([tr]).reversals_per_100_steps == 100.0 * 2 / 6
+
+
+def test_feedback_controller_acts_on_mean_lightness():
+    from pixelpilot.envs.illumination.baselines import feedback_policy
+    from pixelpilot.envs.illumination.quality import mean_lightness
+
+    dark, mid, bright = (np.full((3, 4, 4), v, np.uint8) for v in (40, 128, 230))
+    sp = mean_lightness(mid)
+    act = feedback_policy(sp, 5.0)
+    np.testing.assert_array_equal(act(np.stack([dark, mid, bright]), {}), [INCREASE, NO_ACTION, DECREASE])

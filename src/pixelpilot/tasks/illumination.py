@@ -60,6 +60,9 @@ class IlluminationTaskConfig(BaseModel):
     abrupt_band: float = Field(0.05, gt=0.0, le=0.5)     # "very high / very low": top/bottom 5 % of settings
     train_abrupt_interval: int = Field(100, ge=0)        # abrupt changes while training (0: none)
     action_cost: float = Field(0.0, ge=0.0, lt=1.0)      # training reward penalty per move (paper: none)
+    # Training rewards q >= margin, the margin chosen so that this share of the training images is
+    # rewarded (a stricter zone than quality.zone_fraction); None: reward q >= 0 as the paper.
+    train_zone_fraction: float | None = Field(None, gt=0.0, lt=1.0)
     eval_iterations: int = Field(2000, ge=10)            # paper section IV: 2000 iterations
     eval_abrupt_interval: int = Field(250, ge=1)         # abrupt change "at regular intervals"
     eval_seed: int = 12345
@@ -146,10 +149,20 @@ def prepare_run(cfg: RunConfig, task: IlluminationTaskConfig, say=print, quiet: 
     train_data = resolve_data(manifests, task.train_vehicles, "train", task.split_seed, task.test_fraction,
                               task.resolution, quality, None)
     say(f"quality shift c = {quality.c:.4f}; training images in the zone: {train_data.in_zone.mean():.3f}")
+    if task.train_zone_fraction is not None:
+        from pixelpilot.envs.illumination.env import calibrate_c_per_vehicle
+
+        t = train_data.terms
+        lvl = np.broadcast_to(train_data.level[:, :, None], t["q"].shape)
+        strict = quality.model_copy(update={"zone_fraction": task.train_zone_fraction})
+        margin = max(float(quality.c - calibrate_c_per_vehicle(t["entropy"], t["luminance"], lvl, strict)), 0.0)
+        say(f"training reward: q >= {margin:.4f} (a {task.train_zone_fraction:.0%} zone on the training images)")
+    else:
+        margin = 0.0
 
     # 3. the core learner's config: env kwargs carry the data and c
     data = cfg.model_dump(mode="json")
-    data["env"]["kwargs"] = {**data["env"]["kwargs"], **_env_kwargs(task, manifests, quality)}
+    data["env"]["kwargs"] = {**data["env"]["kwargs"], **_env_kwargs(task, manifests, quality, reward_margin=margin)}
     data["env"]["eval_kwargs"] = {**data["env"]["eval_kwargs"], "split": "test"}
     return config_from_dict(data, source="illumination task"), manifests, quality, train_data
 

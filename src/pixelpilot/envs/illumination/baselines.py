@@ -112,9 +112,9 @@ def tune_feedback(run: Callable[[PolicyFn], float], mean_l_in_zone: np.ndarray) 
     setpoints are their percentiles). Returns (setpoint, deadband, in_zone_fraction).
     """
     best = (0.0, 0.0, -1.0)
-    setpoints = np.unique(np.round(np.percentile(mean_l_in_zone, [20, 35, 50, 65, 80]), 1))
+    setpoints = np.unique(np.round(np.percentile(mean_l_in_zone, np.arange(10, 91, 10)), 1))
     spread = float(np.percentile(mean_l_in_zone, 75) - np.percentile(mean_l_in_zone, 25))
-    deadbands = np.unique(np.round(np.array([0.1, 0.25, 0.5, 1.0]) * max(spread, 1.0), 1))
+    deadbands = np.unique(np.round(np.array([0.1, 0.25, 0.5, 0.75, 1.0, 1.5]) * max(spread, 1.0), 1))
     for sp in setpoints:
         for db in deadbands:
             frac = run(feedback_policy(float(sp), float(db)))

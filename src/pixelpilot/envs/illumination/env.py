@@ -8,7 +8,9 @@ action moves a fixed ``step_size`` along them:
 
 The reward is paper eq. 5 (1 if the new image's quality q >= 0, else 0), minus an optional
 ``action_cost`` for each increase/decrease (not in the paper, default 0: with a 0/1 reward the agent is
-indifferent between staying and stepping inside the zone, and steps at the zone's edge leave it). Episodes are truncated after
+indifferent between staying and stepping inside the zone, and steps at the zone's edge leave it).
+``reward_margin`` > 0 rewards only q >= margin (a stricter zone for training, so the agent aims for the
+zone's interior, where every capture is in the zone); ``info["in_zone"]`` is always q >= 0. Episodes are truncated after
 ``max_episode_steps`` (paper: 500); with ``terminate_on_invalid`` an action that would leave the range
 ends the episode (the paper's "inapplicable transition"), otherwise it is clipped. Every
 ``abrupt_interval`` steps the setting jumps to a very high or very low level (the top or bottom
@@ -174,7 +176,7 @@ class IlluminationEnv(gym.Env):
                  split: str = "all", split_seed: int = 0, test_fraction: float = 1 / 3,
                  resolution: int | None = None, quality: dict | None = None, step_size: int = 20,
                  max_episode_steps: int = 500, abrupt_interval: int = 0, abrupt_band: float = 0.05,
-                 terminate_on_invalid: bool = False, action_cost: float = 0.0,
+                 terminate_on_invalid: bool = False, action_cost: float = 0.0, reward_margin: float = 0.0,
                  vehicle_data: Sequence[VehicleImages] | None = None, render_mode: str | None = None):
         self.data = resolve_data(manifests, vehicles, split, split_seed, test_fraction, resolution, quality,
                                  vehicle_data)
@@ -190,6 +192,7 @@ class IlluminationEnv(gym.Env):
         if not 0.0 <= action_cost < 1.0:
             raise PixelpilotError(f"action_cost={action_cost} must be in [0, 1)")
         self.action_cost = float(action_cost)
+        self.reward_margin = float(reward_margin)
         self.render_mode = render_mode
         self._episodes = _Episodes(V, S, C, self.max_episode_steps, self.abrupt_interval, abrupt_band)
         self.observation_space = gym.spaces.Box(0, 255, self.data.images.shape[3:], np.uint8)
@@ -200,7 +203,8 @@ class IlluminationEnv(gym.Env):
 
     # ---------------------------------------------------------------------------------------
     def _observe(self, abrupt: bool, invalid: bool) -> tuple[np.ndarray, dict]:
-        v, s, k = self._vehicle, self._index, int(self._captures[self._t])
+        # min(): stepping on after truncation without a reset reuses the last draw instead of failing
+        v, s, k = self._vehicle, self._index, int(self._captures[min(self._t, self.max_episode_steps)])
         obs = self.data.images[v, s, k].copy()
         t = self.data.terms
         info = {
@@ -230,19 +234,21 @@ class IlluminationEnv(gym.Env):
         new = self._index + (a - 1) * self.step_size
         invalid = new < 0 or new > S - 1
         self._index = min(max(new, 0), S - 1)
-        abrupt = self.abrupt_interval > 0 and self._t % self.abrupt_interval == 0
+        abrupt = (self.abrupt_interval > 0 and self._t % self.abrupt_interval == 0
+                  and self._t // self.abrupt_interval <= len(self._jumps))
         if abrupt:
             self._index = int(self._jumps[self._t // self.abrupt_interval - 1])
         obs, info = self._observe(abrupt, invalid)
         cost = self.action_cost if a != NO_ACTION else 0.0
-        info["reward_quality"], info["reward_action_cost"] = (1.0 if info["in_zone"] else 0.0), -cost
+        info["reward_quality"] = 1.0 if info["q"] >= self.reward_margin else 0.0
+        info["reward_action_cost"] = -cost
         reward = info["reward_quality"] - cost
         terminated = bool(invalid and self.terminate_on_invalid)
         truncated = self._t >= self.max_episode_steps
         return obs, reward, terminated, truncated, info
 
     def render(self):
-        v, s, k = self._vehicle, self._index, int(self._captures[self._t])
+        v, s, k = self._vehicle, self._index, int(self._captures[min(self._t, self.max_episode_steps)])
         return self.data.images[v, s, k].transpose(1, 2, 0).copy()
 
 
@@ -266,7 +272,7 @@ class IlluminationVectorEnv(gym.vector.VectorEnv):
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.step_size, self.abrupt_interval = self.single.step_size, self.single.abrupt_interval
         self.T, self.terminate_on_invalid = self.single.max_episode_steps, self.single.terminate_on_invalid
-        self.action_cost = self.single.action_cost
+        self.action_cost, self.reward_margin = self.single.action_cost, self.single.reward_margin
         self._episodes = self.single._episodes
         V, S, C = self.data.shape
         n = self.num_envs
@@ -340,7 +346,7 @@ class IlluminationVectorEnv(gym.vector.VectorEnv):
         else:
             abrupt = np.zeros(self.num_envs, bool)
         obs, info = self._gather(abrupt, invalid)
-        info["reward_quality"] = np.where(live & info["in_zone"], 1.0, 0.0)
+        info["reward_quality"] = np.where(live & (info["q"] >= self.reward_margin), 1.0, 0.0)
         info["reward_action_cost"] = np.where(live & (a != NO_ACTION), -self.action_cost, 0.0)
         reward = info["reward_quality"] + info["reward_action_cost"]
         terminated = invalid & self.terminate_on_invalid
