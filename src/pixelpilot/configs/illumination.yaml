@@ -46,6 +46,8 @@ task:
   abrupt_band: 0.05             # abrupt jumps land in the top/bottom 5 % of settings
   train_abrupt_interval: 100
   action_cost: 0.05             # not in the paper: breaks the tie between staying and stepping inside the zone
+  train_zone_fraction: 0.15     # not in the paper: training rewards a stricter zone (15 % of training images),
+                                # so the agent settles inside the evaluated 20 % zone, not on its noisy edge
   eval_iterations: 2000         # paper section IV
   eval_abrupt_interval: 250
   quality:

@@ -66,7 +66,7 @@ class IlluminationTaskConfig(BaseModel):
     eval_iterations: int = Field(2000, ge=10)            # paper section IV: 2000 iterations
     eval_abrupt_interval: int = Field(250, ge=1)         # abrupt change "at regular intervals"
     eval_seed: int = 12345
-    feedback_tune_iterations: int = Field(1000, ge=10)   # per candidate, on training images
+    feedback_tune_iterations: int = Field(2000, ge=10)   # per candidate and sequence, on training images
 
     @model_validator(mode="after")
     def _check(self) -> "IlluminationTaskConfig":
@@ -197,8 +197,11 @@ def run(options: TaskOptions) -> dict:
     # feedback controller tuned on the training vehicles' training images
     tune_envs = protocol_envs(task, manifests, quality, task.train_vehicles, "train", task.feedback_tune_iterations)
     _, _, mean_l = image_stats(train_data.images, quality.threshold)
+    # each candidate is scored on two sequences other than the evaluation's, so that the choice does not
+    # hinge on where one sequence's abrupt jumps land
     setpoint, deadband, tune_frac = tune_feedback(
-        lambda p: trace_metrics(run_protocol(tune_envs, p, seed=task.eval_seed + 1)).in_zone_fraction,
+        lambda p: float(np.mean([trace_metrics(run_protocol(tune_envs, p, seed=task.eval_seed + k)).in_zone_fraction
+                                 for k in (1, 2)])),
         mean_l[train_data.in_zone])
     say(f"feedback controller: setpoint L* {setpoint}, deadband {deadband} (in zone {tune_frac:.3f} on training images)")
 

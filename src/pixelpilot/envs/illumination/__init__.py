@@ -22,4 +22,9 @@ Choices where the paper is silent (all configurable in the task config):
 * an abrupt change jumps to a setting in the top or bottom 5 % of the 400 sorted settings;
 * an action moves 25 settings (from the darkest settings to the zone in about 12 steps, the paper's
   "approximately 10 transitions").
+
+Departures from the paper in the default config (configs/illumination.yaml; the paper config keeps
+eq. 5 as is): a small cost per increase/decrease (0.05) and a training reward on a stricter zone (the
+15 % best training images instead of 20 %), so the agent stops inside the zone rather than dithering or
+stopping on its edge, where a new capture's noise can drop q below 0. Evaluation always uses q >= 0.
 """
