@@ -25,9 +25,10 @@ import torch
 
 from pixelpilot.config import AgentConfig, NetworkConfig, load_config
 from pixelpilot.training.evaluate import evaluate_run
-from pixelpilot.training.loop import train
+from pixelpilot.training.loop import auto_threads, train
 
 ROOT = Path(__file__).resolve().parents[1]
+SB3_THREADS = torch.get_num_threads()  # torch's default, read before anything changes it
 
 
 def machine() -> str:
@@ -39,8 +40,7 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, torch {torch.__version__}, "
-            f"torch threads {torch.get_num_threads()}")
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, torch {torch.__version__}"
 
 
 def eval_sb3(model, episodes=20, seed=1_000_000) -> float:
@@ -60,6 +60,7 @@ def eval_sb3(model, episodes=20, seed=1_000_000) -> float:
 
 def run_sb3(seed: int, steps: int) -> tuple[float, float]:
     from stable_baselines3 import DQN
+    torch.set_num_threads(SB3_THREADS)  # what a user of SB3 gets: torch's default, one per core
     env = gym.make("CartPole-v1")
     model = DQN("MlpPolicy", env, learning_rate=2.3e-3, batch_size=64, buffer_size=100_000,
                 learning_starts=1000, gamma=0.99, target_update_interval=10, train_freq=256,
@@ -105,7 +106,8 @@ def bench_cartpole(seeds, steps) -> str:
         f"**{ratio:.2f}x** |",
         "",
         "Return: mean of 20 greedy evaluation episodes (seeds 1,000,000+) after training. "
-        "Target: >= 3x faster at an equal return.",
+        f"Each library runs with its default torch threads: SB3 {SB3_THREADS} (torch's default), pixelpilot "
+        f"{auto_threads()} (train.torch_threads: 0 = half the cores). Target: >= 3x faster at an equal return.",
     ])
 
 
@@ -177,8 +179,8 @@ def illumination_default_resolution() -> int:
 
 
 def main(seeds=(0, 1, 2), steps=50_000, update_resolutions=None) -> str:
-    torch.set_num_threads(max(1, (os.cpu_count() or 2) // 2))
     parts = [f"Machine: {machine()}.", "", bench_cartpole(seeds, steps), ""]
+    torch.set_num_threads(auto_threads())
     rows = [bench_update("nature", 84)]
     print(rows[-1], flush=True)
     res = (update_resolutions or {}).get("illumination", illumination_default_resolution())
@@ -189,7 +191,10 @@ def main(seeds=(0, 1, 2), steps=50_000, update_resolutions=None) -> str:
         "",
         "The floor is the same DQN update (Double DQN target, Huber loss, gradient clipping, Adam) "
         "written bare on preallocated tensors; the learner adds replay sampling, uint8 transfer and "
-        "bookkeeping. Target: overhead under 15%. Medians of 30 interleaved updates.",
+        "bookkeeping. Target: overhead under 15%. Medians of 30 interleaved updates, "
+        f"{auto_threads()} torch thread(s). The last column is a single forward + backward + Adam step "
+        "of the online network alone, which a DQN update cannot match: it also evaluates the target "
+        "network (and, for Double DQN, the online network) on the next observations.",
         "",
         "| network | input | batch | learner updates/s | floor updates/s | overhead | single fwd+bwd+step/s |",
         "|---|---|---|---|---|---|---|",
