@@ -37,7 +37,7 @@ eval:
 task:
   train_vehicles: [white_sedan, red_hatchback, black_suv]   # section IV: three cars
   unseen_vehicles: [silver_sedan, blue_suv, yellow_compact]
-  cache_dir: ~/.cache/pixelpilot/illumination
+  cache_dir: null               # $PIXELPILOT_CACHE/illumination or ~/.cache/pixelpilot/illumination
   resolution: 224               # section III.B.3: 224x224 colour images
   captures: 3                   # section III.A: 3 images per combination
   step_size: 25

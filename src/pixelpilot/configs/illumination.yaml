@@ -39,7 +39,9 @@ eval:
 task:
   train_vehicles: [white_sedan, red_hatchback, black_suv]
   unseen_vehicles: [silver_sedan, blue_suv, yellow_compact]
-  cache_dir: ~/.cache/pixelpilot/illumination   # rendered datasets, one folder per vehicle and scene hash
+  # manifests: [/path/to/rig/manifest.csv]   # your own captures (vehicle,lamp1,lamp2,capture,path): nothing is
+  #                                          # rendered; name its vehicles in train_vehicles/unseen_vehicles
+  cache_dir: null               # rendered datasets; null: $PIXELPILOT_CACHE/illumination or ~/.cache/pixelpilot/illumination
   resolution: 32                # paper 224; 32x32 holds the brightness cues and trains ~3x faster than 64x64
   captures: 3                   # paper section III.A
   step_size: 25                 # settings per action: from the darkest settings to the zone in ~12 steps

@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator  # noqa: E402
 from pixelpilot.config import RunConfig, config_from_dict, load_config, validate_section  # noqa: E402
 from pixelpilot.envs.illumination.baselines import (feedback_policy, no_action_policy, oracle_policy,  # noqa: E402
                                                     random_policy, tune_feedback)
-from pixelpilot.envs.illumination.env import IlluminationEnv, resolve_data  # noqa: E402
+from pixelpilot.envs.illumination.env import IlluminationEnv, default_cache_dir, resolve_data  # noqa: E402
 from pixelpilot.envs.illumination.protocol import Trace, run_protocol, trace_metrics  # noqa: E402
 from pixelpilot.envs.illumination.quality import QualityConfig, image_stats  # noqa: E402
 from pixelpilot.envs.illumination.studio import PAPER_LEVELS, StudioConfig, render_dataset  # noqa: E402
@@ -42,7 +42,9 @@ class IlluminationTaskConfig(BaseModel):
     unseen_vehicles: list[str] = Field(default_factory=lambda: ["silver_sedan", "blue_suv", "yellow_compact"])
     # Captured datasets: manifest.csv files from a real rig; when set, nothing is rendered.
     manifests: list[str] | None = None
-    cache_dir: str = "~/.cache/pixelpilot/illumination"   # rendered datasets, keyed by scene hash
+    # rendered datasets, one folder per vehicle and scene hash; None: $PIXELPILOT_CACHE/illumination,
+    # else ~/.cache/pixelpilot/illumination (where gymnasium.make of the env without data renders too)
+    cache_dir: str | None = None
     resolution: int = Field(32, ge=8, le=512)     # square observation side (paper: 224)
     # Studio (rendered datasets only); see pixelpilot.envs.illumination.studio.StudioConfig
     levels: list[int] = Field(default_factory=lambda: list(PAPER_LEVELS))  # paper: 20 DALI levels per lamp
@@ -107,8 +109,8 @@ def prepare_data(task: IlluminationTaskConfig, quiet: bool) -> tuple[list[str], 
                           captures=task.captures, dimming_curve=task.dimming_curve,  # type: ignore[arg-type]
                           lamp_power=task.lamp_power, ambient=task.ambient, flicker=task.flicker,
                           noise_std=task.noise_std, seed=task.render_seed)
-    manifests, seconds = render_dataset([*task.train_vehicles, *task.unseen_vehicles], studio, task.cache_dir,
-                                        quiet=quiet)
+    cache = Path(task.cache_dir).expanduser() if task.cache_dir else default_cache_dir()
+    manifests, seconds = render_dataset([*task.train_vehicles, *task.unseen_vehicles], studio, cache, quiet=quiet)
     return [str(m) for m in manifests], seconds
 
 
