@@ -14,7 +14,7 @@ def _illumination_kwargs(tmp_path_factory):
     cache = tmp_path_factory.mktemp("illum")
     manifests, _ = render_dataset(["white_sedan"], StudioConfig(width=16, height=16, levels=(0, 120, 254)),
                                   cache, quiet=True)
-    return {"manifests": [str(m) for m in manifests], "step_size": 1, "max_episode_steps": 30}
+    return {"manifests": [str(m) for m in manifests], "step_size": 1, "episode_length": 30}
 
 
 # env id -> function(tmp_path_factory) -> kwargs that make a small instance. A new env must be added

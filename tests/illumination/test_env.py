@@ -11,7 +11,7 @@ from illum_handmade import ZONE_QUALITY, zone_vehicle
 
 def _kw(**over):
     kw = dict(vehicle_data=[zone_vehicle(), zone_vehicle(name="other", zone=range(4, 9))], quality=ZONE_QUALITY,
-              step_size=3, max_episode_steps=40)
+              step_size=3, episode_length=40)
     kw.update(over)
     return kw
 
@@ -66,15 +66,15 @@ def test_terminate_on_invalid_transition():
     assert term and info["invalid_action"] and info["level_index"] == 0
 
 
-def test_truncation_after_max_episode_steps():
-    env = IlluminationEnv(**_kw(max_episode_steps=7))
+def test_truncation_after_episode_length():
+    env = IlluminationEnv(**_kw(episode_length=7))
     env.reset(seed=0)
     flags = [env.step(1)[3] for _ in range(7)]
     assert flags == [False] * 6 + [True]
 
 
 def test_abrupt_change_schedule():
-    env = IlluminationEnv(**_kw(abrupt_interval=6, abrupt_band=0.1, max_episode_steps=60))
+    env = IlluminationEnv(**_kw(abrupt_interval=6, abrupt_band=0.1, episode_length=60))
     env.reset(seed=4)
     seen_high = seen_low = False
     for t in range(1, 61):
@@ -103,7 +103,7 @@ def _run_pair(vec, sync, steps, seed, rng):
 
 @pytest.mark.parametrize("terminate", [False, True])
 def test_vector_env_frames_equal_sync_vector_env(terminate):
-    kw = _kw(max_episode_steps=9, abrupt_interval=4, terminate_on_invalid=terminate)
+    kw = _kw(episode_length=9, abrupt_interval=4, terminate_on_invalid=terminate)
     vec = IlluminationVectorEnv(num_envs=5, **kw)
     sync = gym.vector.SyncVectorEnv([lambda: IlluminationEnv(**kw) for _ in range(5)])
     _run_pair(vec, sync, 60, seed=11, rng=np.random.default_rng(0))
@@ -131,7 +131,7 @@ def test_bad_settings_raise_user_errors():
 
 
 def test_reward_margin_and_action_cost_change_the_reward_not_the_zone():
-    env = IlluminationEnv(**_kw(reward_margin=0.05, action_cost=0.1, max_episode_steps=100))
+    env = IlluminationEnv(**_kw(reward_margin=0.05, action_cost=0.1, episode_length=100))
     env.reset(seed=0)
     env.action_space.seed(0)
     seen_zone = False

@@ -26,7 +26,7 @@ def test_recovery_counts_on_hand_made_sequence():
 
 def test_oracle_recovers_in_the_fewest_steps_on_hand_made_env():
     env = IlluminationEnv(vehicle_data=[zone_vehicle()], quality=ZONE_QUALITY, step_size=3,
-                          max_episode_steps=200, abrupt_interval=20, abrupt_band=0.1)
+                          episode_length=200, abrupt_interval=20, abrupt_band=0.1)
     (tr,) = run_protocol([env], oracle_policy(env.data, 3), seed=5)
     expected = {0: 4, 1: 3, 18: 2, 19: 2}   # counted by hand, see test_reachable_distance_by_hand
     times, steps, ok = recovery_counts(tr.in_zone, tr.abrupt)
@@ -41,7 +41,7 @@ def test_oracle_recovers_in_the_fewest_steps_on_hand_made_env():
 
 
 def test_same_sequence_for_every_policy():
-    kw = dict(vehicle_data=[zone_vehicle()], quality=ZONE_QUALITY, step_size=3, max_episode_steps=100,
+    kw = dict(vehicle_data=[zone_vehicle()], quality=ZONE_QUALITY, step_size=3, episode_length=100,
               abrupt_interval=10)
     a = run_protocol([IlluminationEnv(**kw)], no_action_policy(), seed=2)[0]
     b = run_protocol([IlluminationEnv(**kw)], random_policy(0), seed=2)[0]

@@ -22,7 +22,7 @@ def _tiny_overrides(cache: Path) -> list[str]:
         "task.train_abrupt_interval": 20, "task.feedback_tune_iterations": 20,
         "train.total_timesteps": 400, "agent.learning_starts": 100, "replay.capacity": 500,
         "train.log_interval": 100, "train.checkpoint_interval": 400, "env.num_envs": 2,
-        "env.kwargs.max_episode_steps": 50, "agent.target_update_interval": 100,
+        "env.kwargs.episode_length": 50, "agent.target_update_interval": 100,
     }
     out = []
     for k, v in sets.items():
@@ -77,7 +77,7 @@ def test_shipped_configs_validate(name, tmp_path):
     if name == "illumination-paper.yaml":   # paper 000 Table 2 / section III.B.3
         assert task.resolution == 224 and cfg.replay.capacity == 1000 and cfg.agent.gamma == 0.99
         assert cfg.train.total_timesteps == 1000 * 500 and cfg.agent.target_update_interval == 10 * 500
-        assert cfg.env.kwargs["max_episode_steps"] == 500
+        assert cfg.env.kwargs["episode_length"] == 500
 
 
 @pytest.mark.slow

@@ -5,7 +5,7 @@ env:
   num_envs: 1                   # the paper steps one rig
   vectorization: native
   kwargs:
-    max_episode_steps: 500      # Table 2 / Procedure 1: 500 steps per episode
+    episode_length: 500      # Table 2 / Procedure 1: 500 steps per episode
     terminate_on_invalid: true  # section IV: "terminated earlier if the agent selects ... an inapplicable transition"
 network:
   name: illumination            # Table 2 / Fig. 5: 4 conv layers 16/32/64/128 + one FC layer

@@ -6,7 +6,7 @@ env:
   num_envs: 4                   # batched natively (identical frames to SyncVectorEnv)
   vectorization: native
   kwargs:
-    max_episode_steps: 500      # paper Procedure 1: 500 steps per episode
+    episode_length: 500      # paper Procedure 1: 500 steps per episode
     terminate_on_invalid: false # paper ends an episode on an inapplicable transition; clipping teaches more per step
 network:
   name: illumination            # paper Table 2: 4 conv 16/32/64/128 + FC 128

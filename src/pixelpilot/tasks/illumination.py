@@ -126,7 +126,7 @@ def _env_kwargs(task: IlluminationTaskConfig, manifests: list[str], quality: Qua
 def protocol_envs(task: IlluminationTaskConfig, manifests: list[str], quality: QualityConfig,
                   vehicles: list[str], split: str, iterations: int) -> list[IlluminationEnv]:
     return [IlluminationEnv(**_env_kwargs(task, manifests, quality, vehicles=[v], split=split,
-                                          max_episode_steps=iterations,
+                                          episode_length=iterations,
                                           abrupt_interval=task.eval_abrupt_interval,
                                           terminate_on_invalid=False))
             for v in vehicles]

@@ -11,7 +11,7 @@ The reward is paper eq. 5 (1 if the new image's quality q >= 0, else 0), minus a
 indifferent between staying and stepping inside the zone, and steps at the zone's edge leave it).
 ``reward_margin`` > 0 rewards only q >= margin (a stricter zone for training, so the agent aims for the
 zone's interior, where every capture is in the zone); ``info["in_zone"]`` is always q >= 0. Episodes are truncated after
-``max_episode_steps`` (paper: 500); with ``terminate_on_invalid`` an action that would leave the range
+``episode_length`` (paper: 500); with ``terminate_on_invalid`` an action that would leave the range
 ends the episode (the paper's "inapplicable transition"), otherwise it is clipped. Every
 ``abrupt_interval`` steps the setting jumps to a very high or very low level (the top or bottom
 ``abrupt_band`` share of settings), simulating an abrupt change of the ambient light (section IV).
@@ -175,7 +175,7 @@ class IlluminationEnv(gym.Env):
     def __init__(self, manifests: Sequence[str] | None = None, vehicles: Sequence[str] | None = None,
                  split: str = "all", split_seed: int = 0, test_fraction: float = 1 / 3,
                  resolution: int | None = None, quality: dict | None = None, step_size: int = 20,
-                 max_episode_steps: int = 500, abrupt_interval: int = 0, abrupt_band: float = 0.05,
+                 episode_length: int = 500, abrupt_interval: int = 0, abrupt_band: float = 0.05,
                  terminate_on_invalid: bool = False, action_cost: float = 0.0, reward_margin: float = 0.0,
                  vehicle_data: Sequence[VehicleImages] | None = None, render_mode: str | None = None):
         self.data = resolve_data(manifests, vehicles, split, split_seed, test_fraction, resolution, quality,
@@ -183,28 +183,30 @@ class IlluminationEnv(gym.Env):
         V, S, C = self.data.shape
         if not 1 <= step_size < S:
             raise PixelpilotError(f"step_size={step_size} must be between 1 and {S - 1} (the settings count - 1)")
-        if max_episode_steps < 1:
-            raise PixelpilotError(f"max_episode_steps={max_episode_steps} must be >= 1")
+        # Not called max_episode_steps: gymnasium.make() takes that name for its own TimeLimit wrapper
+        # and never passes it on, so the env and its native batch would disagree on episode length.
+        if episode_length < 1:
+            raise PixelpilotError(f"episode_length={episode_length} must be >= 1")
         if abrupt_interval < 0 or not 0.0 < abrupt_band <= 0.5:
             raise PixelpilotError("abrupt_interval must be >= 0 (0: none) and abrupt_band in (0, 0.5]")
-        self.step_size, self.max_episode_steps = int(step_size), int(max_episode_steps)
+        self.step_size, self.episode_length = int(step_size), int(episode_length)
         self.abrupt_interval, self.terminate_on_invalid = int(abrupt_interval), bool(terminate_on_invalid)
         if not 0.0 <= action_cost < 1.0:
             raise PixelpilotError(f"action_cost={action_cost} must be in [0, 1)")
         self.action_cost = float(action_cost)
         self.reward_margin = float(reward_margin)
         self.render_mode = render_mode
-        self._episodes = _Episodes(V, S, C, self.max_episode_steps, self.abrupt_interval, abrupt_band)
+        self._episodes = _Episodes(V, S, C, self.episode_length, self.abrupt_interval, abrupt_band)
         self.observation_space = gym.spaces.Box(0, 255, self.data.images.shape[3:], np.uint8)
         self.action_space = gym.spaces.Discrete(3)
         self._vehicle = self._index = self._t = 0
-        self._captures = np.zeros(self.max_episode_steps + 1, np.int64)
+        self._captures = np.zeros(self.episode_length + 1, np.int64)
         self._jumps = np.zeros(0, np.int64)
 
     # ---------------------------------------------------------------------------------------
     def _observe(self, abrupt: bool, invalid: bool) -> tuple[np.ndarray, dict]:
         # min(): stepping on after truncation without a reset reuses the last draw instead of failing
-        v, s, k = self._vehicle, self._index, int(self._captures[min(self._t, self.max_episode_steps)])
+        v, s, k = self._vehicle, self._index, int(self._captures[min(self._t, self.episode_length)])
         obs = self.data.images[v, s, k].copy()
         t = self.data.terms
         info = {
@@ -244,11 +246,11 @@ class IlluminationEnv(gym.Env):
         info["reward_action_cost"] = -cost
         reward = info["reward_quality"] - cost
         terminated = bool(invalid and self.terminate_on_invalid)
-        truncated = self._t >= self.max_episode_steps
+        truncated = self._t >= self.episode_length
         return obs, reward, terminated, truncated, info
 
     def render(self):
-        v, s, k = self._vehicle, self._index, int(self._captures[min(self._t, self.max_episode_steps)])
+        v, s, k = self._vehicle, self._index, int(self._captures[min(self._t, self.episode_length)])
         return self.data.images[v, s, k].transpose(1, 2, 0).copy()
 
 
@@ -271,7 +273,7 @@ class IlluminationVectorEnv(gym.vector.VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.step_size, self.abrupt_interval = self.single.step_size, self.single.abrupt_interval
-        self.T, self.terminate_on_invalid = self.single.max_episode_steps, self.single.terminate_on_invalid
+        self.T, self.terminate_on_invalid = self.single.episode_length, self.single.terminate_on_invalid
         self.action_cost, self.reward_margin = self.single.action_cost, self.single.reward_margin
         self._episodes = self.single._episodes
         V, S, C = self.data.shape

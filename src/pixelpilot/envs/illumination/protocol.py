@@ -118,9 +118,9 @@ def trace_metrics(traces: Sequence[Trace]) -> Metrics:
 
 def run_protocol(envs: Sequence[IlluminationEnv], policy: PolicyFn, seed: int = 0) -> list[Trace]:
     """Step the envs in lockstep with ``policy`` for their full episode; returns one trace per env."""
-    T = envs[0].max_episode_steps
-    if any(e.max_episode_steps != T for e in envs):
-        raise ValueError("protocol envs must share max_episode_steps (the run length)")
+    T = envs[0].episode_length
+    if any(e.episode_length != T for e in envs):
+        raise ValueError("protocol envs must share episode_length (the run length)")
     n = len(envs)
     results = [e.reset(seed=seed + 7919 * i) for i, e in enumerate(envs)]
     obs = np.stack([r[0] for r in results])
