@@ -31,12 +31,8 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _overrides(args) -> list[str]:
-    out = list(args.overrides)
-    if args.seed is not None:
-        out.append(f"train.seed={args.seed}")
-    if args.device is not None:
-        out.append(f"train.device={args.device}")
-    return out
+    from pixelpilot.tasks import cli_overrides
+    return cli_overrides(args.overrides, args.seed, args.device)
 
 
 def build_parser() -> argparse.ArgumentParser:

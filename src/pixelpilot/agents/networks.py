@@ -55,18 +55,23 @@ def _conv_out(body: nn.Module, c: int, h: int, w: int) -> int:
         return int(np.prod(body(torch.zeros(1, c, h, w)).shape[1:]))
 
 
-def nature_tower(c: int, h: int, w: int, cfg: NetworkConfig) -> tuple[nn.Module, int]:
-    f = cfg.filters or [32, 64, 64]
-    pad = cfg.conv_padding or [0, 0, 0]
-    if len(f) != 3 or len(pad) != 3:
-        raise ConfigError("network.filters/conv_padding: the nature network has 3 conv layers; give 3 values")
+def _three_conv_tower(c: int, h: int, w: int, filters: list[int], pad: list[int], what: str
+                      ) -> tuple[nn.Module, int]:
+    """Conv 8x8/4, 4x4/2, 3x3/1 with ReLUs (Mnih et al. 2015), flattened."""
+    if len(filters) != 3 or len(pad) != 3:
+        raise ConfigError(f"network.filters/conv_padding: {what} has 3 conv layers; give 3 values")
     body = nn.Sequential(
-        nn.Conv2d(c, f[0], 8, stride=4, padding=pad[0]), nn.ReLU(),
-        nn.Conv2d(f[0], f[1], 4, stride=2, padding=pad[1]), nn.ReLU(),
-        nn.Conv2d(f[1], f[2], 3, stride=1, padding=pad[2]), nn.ReLU(),
+        nn.Conv2d(c, filters[0], 8, stride=4, padding=pad[0]), nn.ReLU(),
+        nn.Conv2d(filters[0], filters[1], 4, stride=2, padding=pad[1]), nn.ReLU(),
+        nn.Conv2d(filters[1], filters[2], 3, stride=1, padding=pad[2]), nn.ReLU(),
         nn.Flatten(),
     )
     return body, _conv_out(body, c, h, w)
+
+
+def nature_tower(c: int, h: int, w: int, cfg: NetworkConfig) -> tuple[nn.Module, int]:
+    return _three_conv_tower(c, h, w, cfg.filters or [32, 64, 64], cfg.conv_padding or [0, 0, 0],
+                             "the nature network")
 
 
 def illumination_tower(c: int, h: int, w: int, cfg: NetworkConfig) -> tuple[nn.Module, int]:
@@ -98,17 +103,8 @@ def navigation_tower(c: int, h: int, w: int, cfg: NetworkConfig) -> tuple[nn.Mod
 def two_branch_tower(c: int, h: int, w: int, cfg: NetworkConfig) -> tuple[nn.Module, int]:
     # Paper 004 section II.A.d: three conv layers of 64 filters with kernels 8, 4 and 3 per sensor.
     # Strides are not given: 4, 2, 1 as in the Nature DQN they follow.
-    f = cfg.filters or [64, 64, 64]
-    pad = cfg.conv_padding or [0, 0, 0]
-    if len(f) != 3 or len(pad) != 3:
-        raise ConfigError("network.filters/conv_padding: two_branch towers have 3 conv layers; give 3 values")
-    body = nn.Sequential(
-        nn.Conv2d(c, f[0], 8, stride=4, padding=pad[0]), nn.ReLU(),
-        nn.Conv2d(f[0], f[1], 4, stride=2, padding=pad[1]), nn.ReLU(),
-        nn.Conv2d(f[1], f[2], 3, stride=1, padding=pad[2]), nn.ReLU(),
-        nn.Flatten(),
-    )
-    return body, _conv_out(body, c, h, w)
+    return _three_conv_tower(c, h, w, cfg.filters or [64, 64, 64], cfg.conv_padding or [0, 0, 0],
+                             "each two_branch tower")
 
 
 TowerFn = Callable[[int, int, int, NetworkConfig], tuple[nn.Module, int]]

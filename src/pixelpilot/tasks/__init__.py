@@ -26,6 +26,16 @@ class TaskOptions:
     extra: dict = field(default_factory=dict)  # task-specific CLI flags (e.g. dream=True)
 
 
+def cli_overrides(overrides: list[str], seed: int | None = None, device: str | None = None) -> list[str]:
+    """--set overrides plus the --seed/--device shortcuts, in that order."""
+    out = list(overrides)
+    if seed is not None:
+        out.append(f"train.seed={seed}")
+    if device is not None:
+        out.append(f"train.device={device}")
+    return out
+
+
 TaskFn = Callable[[TaskOptions], dict]
 
 # name -> "module:function"; modules are imported only when the task runs.

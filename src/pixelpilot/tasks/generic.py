@@ -7,7 +7,7 @@ from pathlib import Path
 from pixelpilot.config import load_config
 from pixelpilot.io import atomic_write_json, atomic_write_text
 from pixelpilot.reporting.plots import plot_training_curve
-from pixelpilot.tasks import TaskOptions
+from pixelpilot.tasks import TaskOptions, cli_overrides
 from pixelpilot.training.evaluate import evaluate_run
 from pixelpilot.training.loop import train
 
@@ -15,12 +15,7 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 
 
 def task_overrides(options: TaskOptions) -> list[str]:
-    out = list(options.overrides)
-    if options.seed is not None:
-        out.append(f"train.seed={options.seed}")
-    if options.device is not None:
-        out.append(f"train.device={options.device}")
-    return out
+    return cli_overrides(options.overrides, options.seed, options.device)
 
 
 def run_config(options: TaskOptions, default_config: Path) -> dict:
