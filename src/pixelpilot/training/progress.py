@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 
+from rich.console import Console
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -24,6 +25,8 @@ class TrainProgress:
             TextColumn("{task.fields[sps]:>7} steps/s"), TextColumn("return {task.fields[ret]:>8}"),
             TextColumn("eps {task.fields[eps]:.3f}"), TimeElapsedColumn(), TimeRemainingColumn(),
             transient=False, refresh_per_second=4 if sys.stderr.isatty() else 0.2,
+            # Logs (no terminal) get a fixed, wide line instead of rich's 80-column default.
+            console=Console(stderr=True, width=None if sys.stderr.isatty() else 130),
         )
         self.task = self.progress.add_task(description, total=total, completed=start, sps="-", ret="-", eps=1.0)
         self.progress.start()
