@@ -178,7 +178,7 @@ def illumination_default_resolution() -> int:
     return int((data.get("task") or {}).get("resolution") or 224)
 
 
-def main(seeds=(0, 1, 2), steps=50_000, update_resolutions=None) -> str:
+def main(seeds=(0, 1, 2, 3, 4), steps=50_000, update_resolutions=None) -> str:
     parts = [f"Machine: {machine()}.", "", bench_cartpole(seeds, steps), ""]
     torch.set_num_threads(auto_threads())
     rows = [bench_update("nature", 84)]
@@ -205,7 +205,7 @@ def main(seeds=(0, 1, 2), steps=50_000, update_resolutions=None) -> str:
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     ap.add_argument("--steps", type=int, default=50_000)
     a = ap.parse_args()
     print(main(a.seeds, a.steps))

@@ -18,6 +18,23 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from pixelpilot.io import atomic_write_text
 
 
+def _sections(path: Path) -> dict[str, str]:
+    """'## ' sections of an existing BENCHMARKS.md, keyed by a title prefix they start with."""
+    if not path.is_file():
+        return {}
+    out, cur, title = {}, [], None
+    for line in path.read_text().splitlines():
+        if line.startswith("## "):
+            if title:
+                out[title] = "\n".join(cur).rstrip()
+            title, cur = line[3:].split(" (")[0], [line]
+        elif title:
+            cur.append(line)
+    if title:
+        out[title] = "\n".join(cur).rstrip()
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", choices=["core", "illumination"], nargs="+")
@@ -34,8 +51,12 @@ def main() -> None:
              f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "
              f"{dt.date.today().isoformat()}. Ratios are measured side by side in one run on the same "
              "machine; absolute times depend on the machine and on what else runs on it.", ""]
+    previous = _sections(args.out) if args.only else {}
     for key, title, fn in sections:
         if args.only and key not in args.only:
+            kept = previous.get(title.split(" (")[0])
+            if kept:  # keep the last measured section as it was
+                parts += [kept, ""]
             continue
         t = time.perf_counter()
         print(f"== {title}", flush=True)
