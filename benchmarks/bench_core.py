@@ -25,7 +25,7 @@ import torch
 
 from pixelpilot.config import AgentConfig, NetworkConfig, load_config
 from pixelpilot.training.evaluate import evaluate_run
-from pixelpilot.training.loop import auto_threads, train
+from pixelpilot.training.loop import auto_threads, train, training_round
 
 ROOT = Path(__file__).resolve().parents[1]
 SB3_THREADS = torch.get_num_threads()  # torch's default, read before anything changes it
@@ -124,16 +124,26 @@ def _floor_step(q, q_t, opt, obs, nxt, act, rew, disc, double):
     opt.step()
 
 
-def bench_update(net_name: str, res: int, batch: int = 32, n: int = 30) -> str:
+def bench_update(net_name: str, res: int, batch: int = 32, n: int = 30, double: bool = True,
+                 round_steps: int = 1) -> str:
+    """``res`` is the image side, or for ``mlp`` the length of the observation vector. With
+    ``round_steps`` > 1 the learner runs whole training rounds as the training loop does (batches drawn
+    together, target net evaluated once) and the floor runs as many bare updates."""
     from pixelpilot.agents.dqn import DQNLearner
     from pixelpilot.replay import ReplayBuffer
-    space = gym.spaces.Box(0, 255, (3, res, res), np.uint8)
+    if net_name == "mlp":
+        space = gym.spaces.Box(-np.inf, np.inf, (res,), np.float32)
+        frames = np.random.default_rng(1).standard_normal((64, 1, res)).astype(np.float32)
+        shown = f"{res} floats"
+    else:
+        space = gym.spaces.Box(0, 255, (3, res, res), np.uint8)
+        frames = np.random.default_rng(1).integers(0, 256, (64, 1, 3, res, res), dtype=np.uint8)
+        shown = f"{res}x{res}"
     acts = gym.spaces.Discrete(3)
-    agent = AgentConfig(double=True)
+    agent = AgentConfig(double=double)
     learner = DQNLearner(space, acts, agent, NetworkConfig(name=net_name), "cpu")
     buf = ReplayBuffer(space, capacity=2000, verbose=False)
     rng = np.random.default_rng(0)
-    frames = rng.integers(0, 256, (64, 1, 3, res, res), dtype=np.uint8)
     for i in range(600):
         buf.add(frames[i % 64], rng.integers(0, 3, 1), rng.random(1), frames[(i + 1) % 64],
                 np.array([False]), np.array([i % 100 == 99]))
@@ -144,16 +154,22 @@ def bench_update(net_name: str, res: int, batch: int = 32, n: int = 30) -> str:
     act, rew, disc = torch.from_numpy(b.actions), torch.from_numpy(b.rewards), torch.from_numpy(b.discounts)
 
     def floor():
-        _floor_step(q, q_t, opt, obs, nxt, act, rew, disc, True)
+        for _ in range(round_steps):
+            _floor_step(q, q_t, opt, obs, nxt, act, rew, disc, double)
 
     def full():
-        learner.update(buf.sample(batch))
+        if round_steps == 1:
+            learner.update(buf.sample(batch))
+        else:
+            for _ in training_round(learner, buf, round_steps, batch, 1.0):
+                pass
 
     def bare():  # a single forward + backward + step, for reference
-        loss = q(obs).sum()
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+        for _ in range(round_steps):
+            loss = q(obs).sum()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
 
     for fn in (floor, full, bare):
         for _ in range(3):
@@ -164,9 +180,9 @@ def bench_update(net_name: str, res: int, batch: int = 32, n: int = 30) -> str:
             t = time.perf_counter()
             fn()
             times[name].append(time.perf_counter() - t)
-    med = {k: float(np.median(v)) for k, v in times.items()}
+    med = {k: float(np.median(v)) / round_steps for k, v in times.items()}
     over = med["full"] / med["floor"] - 1
-    return (f"| {net_name} | {res}x{res} | {batch} | {1 / med['full']:.1f} | {1 / med['floor']:.1f} | "
+    return (f"| {net_name}{'' if double else ' (vanilla DQN)'} | {shown} | {batch} | {1 / med['full']:.1f} | {1 / med['floor']:.1f} | "
             f"**{over * 100:+.1f}%** | {1 / med['bare']:.1f} |")
 
 
@@ -186,6 +202,9 @@ def main(seeds=(0, 1, 2, 3, 4), steps=50_000, update_resolutions=None) -> str:
     res = (update_resolutions or {}).get("illumination", illumination_default_resolution())
     rows.append(bench_update("illumination", res))
     print(rows[-1], flush=True)
+    # the CartPole network of (a): 256x256 MLP, batch 64, vanilla DQN as in SB3
+    rows.append(bench_update("mlp", 4, batch=64, n=10, double=False, round_steps=128))
+    print(rows[-1], flush=True)
     parts += [
         "### (b) learner update throughput vs the floor",
         "",
@@ -194,7 +213,9 @@ def main(seeds=(0, 1, 2, 3, 4), steps=50_000, update_resolutions=None) -> str:
         "bookkeeping. Target: overhead under 15%. Medians of 30 interleaved updates, "
         f"{auto_threads()} torch thread(s). The last column is a single forward + backward + Adam step "
         "of the online network alone, which a DQN update cannot match: it also evaluates the target "
-        "network (and, for Double DQN, the online network) on the next observations.",
+        "network (and, for Double DQN, the online network) on the next observations. The mlp row is (a)'s "
+        "CartPole network, timed over whole 128-step training rounds as in (a): its floor is what bounds the "
+        "CartPole speed-up, since SB3 runs the same kernels.",
         "",
         "| network | input | batch | learner updates/s | floor updates/s | overhead | single fwd+bwd+step/s |",
         "|---|---|---|---|---|---|---|",
