@@ -197,3 +197,21 @@ def test_save_and_load_roundtrip(tmp_path):
     other = ReplayBuffer(vec_space(), capacity=100, n_step=2, gamma=0.5, verbose=False)
     other.load(tmp_path / "r")
     assert transitions(other) == transitions(buf)
+
+
+def test_end_episodes_closes_running_episodes_at_their_newest_frame():
+    # as after a resume: episode 3 (30, 31 -> 32) is cut, then a new episode starts at frame 50
+    buf = scripted_buffer(n_step=3, gamma=0.5)
+    buf.end_episodes()
+    add(buf, 50, 1, 8.0, 51)
+    add(buf, 51, 0, 9.0, 52)
+    t = transitions(buf)
+    # the cut episode truncates: it bootstraps from its true next frame and never reaches frame 50
+    assert t[30.0] == (9.5, 0.25, 32.0, 1)
+    assert t[31.0] == (7.0, 0.5, 32.0, 0)
+    # the new episode is stored from its own first frame
+    assert t[50.0] == (8.0 + 0.5 * 9.0, 0.25, 52.0, 1)
+    assert t[51.0] == (9.0, 0.5, 52.0, 0)
+    buf.end_episodes()
+    buf.end_episodes()  # idempotent
+    assert len(transitions(buf)) == 9

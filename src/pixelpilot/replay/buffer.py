@@ -212,6 +212,21 @@ class ReplayBuffer:
         self.pos[envs] = (p + np.where(end, 2, 1)) % L
         self.has_current[envs] = ~end
 
+    def end_episodes(self) -> None:
+        """Close every stream's running episode, as a truncation at its newest frame.
+
+        Call this when the envs are reset outside the normal flow (a resumed run starts new episodes):
+        the last stored transition then bootstraps from its true next frame, and no transition or
+        n-step return spans the cut.
+        """
+        envs = np.flatnonzero(self.has_current)
+        if envs.size == 0:
+            return
+        last = (self.pos[envs] - 1) % self.L
+        self.ended[envs, last] = True
+        self.pos[envs] = (self.pos[envs] + 1) % self.L  # keep the newest frame as the final frame
+        self.has_current[envs] = False
+
     # ------------------------------------------------------------------ sampling
     def _sample_uniform(self, batch_size: int) -> np.ndarray:
         filled = self.filled.astype(np.float64)

@@ -146,6 +146,7 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
         recent.extend(state.get("recent_returns", []))
         if state.get("has_replay"):
             replay.load(ckpt_path / "replay")
+            replay.end_episodes()  # the envs restart below: the interrupted episodes end here
         if not quiet:
             print(f"resuming {run_dir} from step {c.env_steps:,}"
                   f"{'' if state.get('has_replay') else ' (replay not saved: refilling it)'}", flush=True)
@@ -154,8 +155,8 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
         atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     logger = RunLogger(run_dir, resume_step=c.env_steps if ckpt_path is not None else None)
 
-    save_replay = (tc.save_replay == "always" or
-                          (tc.save_replay == "auto" and replay.nbytes <= tc.save_replay_max_mib * 2**20))
+    save_replay = tc.save_replay == "always" or (
+        tc.save_replay == "auto" and replay.nbytes <= tc.save_replay_max_mib * 2**20)
 
     def checkpoint() -> None:
         c.updates = learner.num_updates
@@ -190,7 +191,6 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
     t0 = time.perf_counter()
     t_log, steps_log = t0, c.env_steps
     wall0 = c.wall_clock_s
-    epsilon = linear_schedule(ac.exploration_initial_eps, ac.exploration_final_eps, explore_steps, c.env_steps)
 
     progress = TrainProgress(total, start=c.env_steps, disable=quiet)
     try:
