@@ -41,7 +41,8 @@ def add_noise(x: np.ndarray, std: float, rng: np.random.Generator, low, high) ->
     """Gaussian sensor noise of standard deviation ``std`` (the reading's units), rounded and clipped."""
     if std == 0:
         return x.copy()
-    return clip_to(x.astype(np.float64) + rng.normal(0.0, std, x.shape), low, high, x.dtype)
+    noisy = x.astype(np.float32) + np.float32(std) * rng.standard_normal(x.shape, dtype=np.float32)
+    return clip_to(noisy, low, high, x.dtype)
 
 
 def patch_corner(shape: tuple[int, ...], size: int, rng: np.random.Generator) -> tuple[int, int, int]:
@@ -53,10 +54,14 @@ def patch_corner(shape: tuple[int, ...], size: int, rng: np.random.Generator) ->
 
 
 def occlude(x: np.ndarray, corner: tuple[int, int, int], value: float, low, high) -> np.ndarray:
-    """A square patch painted with a constant ``value`` on every channel (a sticker on the lens)."""
+    """A square patch painted with a constant ``value`` on every channel (a sticker on the lens),
+    clipped into [low, high] element by element."""
     r, c, s = corner
     y = x.copy()
-    y[..., r:r + s, c:c + s] = clip_to(np.array(value), np.min(low), np.max(high), x.dtype)
+    patch = np.full(y[..., r:r + s, c:c + s].shape, value, np.float64)
+    lo = np.broadcast_to(low, x.shape)[..., r:r + s, c:c + s]
+    hi = np.broadcast_to(high, x.shape)[..., r:r + s, c:c + s]
+    y[..., r:r + s, c:c + s] = clip_to(patch, lo, hi, x.dtype)
     return y
 
 
@@ -80,10 +85,10 @@ def change_pixels(x: np.ndarray, count: int, rng: np.random.Generator, low, high
     search the pixel and colour by differential evolution; we draw them, which needs no model)."""
     y = x.copy()
     h, w = x.shape[-2], x.shape[-1]
-    lo, hi = float(np.min(low)), float(np.max(high))
+    lo, hi = np.broadcast_to(low, x.shape), np.broadcast_to(high, x.shape)
     lead = x.shape[:-2]
     for _ in range(count):
         r, c = int(rng.integers(h)), int(rng.integers(w))
         bits = rng.integers(0, 2, size=lead)
-        y[..., r, c] = np.where(bits == 1, hi, lo).astype(x.dtype)
+        y[..., r, c] = np.where(bits == 1, hi[..., r, c], lo[..., r, c]).astype(x.dtype)
     return y

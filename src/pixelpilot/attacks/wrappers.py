@@ -118,24 +118,22 @@ class ObservationAttack(gym.ObservationWrapper):
         self.t += 1
         self.active = self.is_active()
         obs = self.observation(obs)
-        info = dict(info)
-        info["attack_active"] = bool(info.get("attack_active", False) or self.active)
+        # in place, as gymnasium's own wrappers add their info keys
+        info["attack_active"] = bool(self.active or info.get("attack_active", False))
         return obs, info
 
     def is_active(self) -> bool:
         return self.schedule.next()
 
     def observation(self, obs):
+        # perturb.py's functions return readings inside [low, high] with the input's dtype, and an
+        # unattacked reading is the env's own, so nothing needs clipping here (the tests check it)
         if not isinstance(obs, dict):
-            return self._clip(None, self.attack_key(None, obs, self.active))
+            return self.attack_key(None, obs, self.active)
         out = dict(obs)
         for k in self.keys:
-            out[k] = self._clip(k, self.attack_key(k, obs[k], self.active))
+            out[k] = self.attack_key(k, obs[k], self.active)
         return out
-
-    def _clip(self, key, x: np.ndarray) -> np.ndarray:
-        space = _leaf(self.observation_space, key)
-        return P.clip_to(x, space.low, space.high, space.dtype)
 
     def on_reset(self) -> None:
         """Per-episode state (patch positions, recordings)."""
@@ -147,15 +145,26 @@ class ObservationAttack(gym.ObservationWrapper):
 class DoSObservation(ObservationAttack):
     """Denial of service: while the schedule is on, the reading is lost and replaced by ``fill``."""
 
+    def __init__(self, env: gym.Env, spec: AttackSpec | str):
+        super().__init__(env, spec)
+        self.fills = {}
+        for k in self.keys:  # the constant fills, computed once
+            space = _leaf(self.observation_space, k)
+            zero = np.zeros(space.shape, space.dtype)
+            self.fills[k] = P.dos_fill(zero, "nodata" if self.attack["fill"] == "nodata" else "zeros", None,
+                                       space.low, space.high, self.attack["value"])
+
     def on_reset(self):
         self.held: dict[Any, np.ndarray] = {}
 
     def attack_key(self, key, x, active):
         if not active:
-            self.held[key] = x.copy()
+            if self.attack["fill"] == "hold":
+                self.held[key] = x.copy()  # an env may reuse its buffer
             return x
-        space = _leaf(self.observation_space, key)
-        return P.dos_fill(x, self.attack["fill"], self.held.get(key), space.low, space.high, self.attack["value"])
+        if self.attack["fill"] == "hold" and key in self.held:
+            return self.held[key].copy()
+        return self.fills[key].copy()
 
 
 class ReplayObservation(ObservationAttack):
@@ -279,7 +288,6 @@ class _ActionAttack(gym.Wrapper):
         if seed is not None:
             self.rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, _salt(self.attack.text)])
         self.on_reset()
-        info = dict(info)
         info.setdefault("attack_active", False)
         return obs, info
 
@@ -289,8 +297,7 @@ class _ActionAttack(gym.Wrapper):
     def step(self, action):
         applied, hit = self.transmit(int(action))
         obs, reward, terminated, truncated, info = self.env.step(applied)
-        info = dict(info)
-        info["attack_active"] = bool(info.get("attack_active", False) or hit)
+        info["attack_active"] = bool(hit or info.get("attack_active", False))
         info["applied_action"] = applied
         return obs, reward, terminated, truncated, info
 
