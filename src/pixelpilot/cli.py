@@ -3,6 +3,7 @@
     pixelpilot train    [--config FILE] [--set KEY=VALUE ...] [--out DIR | --resume DIR]
     pixelpilot evaluate --run DIR [--episodes N] [--seed N] [--epsilon E]
     pixelpilot run      TASK [--out DIR] [--config FILE] [--set KEY=VALUE ...]
+    pixelpilot attack   --run DIR --out DIR [--attack SPEC ...] [--episodes N] [--defense detector]
     pixelpilot envs
 
 Errors the user can fix print one line and exit with status 2.
@@ -59,6 +60,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="output folder (default runs/<task>)")
     p.add_argument("--dream", action="store_true", help="(navigation) train with dream worlds too")
 
+    p = sub.add_parser("attack", help="evaluate a trained run under attacks (paper 004); writes metrics.json, "
+                       "report.md and figures into --out")
+    p.add_argument("--run", type=Path, required=True, metavar="DIR")
+    p.add_argument("--attack", dest="attacks", action="append", default=[], metavar="SPEC",
+                   help="e.g. dos:schedule=duty,duty=0.5 or pgd:eps=4/255,steps=10 (repeatable; "
+                        "none: the default grid, see pixelpilot.attacks.spec)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    p.add_argument("--episodes", type=int, help="episodes per attack (default 10), seeds seed..seed+N-1")
+    p.add_argument("--seed", type=int, help="first episode seed (default: the run's eval.seed)")
+    p.add_argument("--checkpoint", choices=["latest", "best"], help="default: best if the run has one")
+    p.add_argument("--defense", metavar="SPEC", help="detector[:fallback=hold|K]: replay/freeze detector")
+    p.add_argument("--no-sensor-table", action="store_true", help="skip the per-sensor DoS/replay grid")
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
+
     sub.add_parser("envs", help="list pixelpilot's registered environments")
     return parser
 
@@ -111,6 +126,18 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_attack(args) -> int:
+    from pixelpilot.attacks.evaluate import run_attack_grid
+
+    m = run_attack_grid(args.run, args.attacks or None, episodes=args.episodes, seed=args.seed, out=args.out,
+                        checkpoint=args.checkpoint, defense=args.defense, per_sensor=not args.no_sensor_table,
+                        device=args.device)
+    print(f"wrote {args.out}/metrics.json and {args.out}/report.md")
+    print(json.dumps({"clean": round(m["clean"]["mean_return"], 4),
+                      **{t: round(m["attacks"][t]["mean_return"], 4) for t in m["ranking"]}}))
+    return 0
+
+
 def cmd_envs(args) -> int:
     import pixelpilot.envs as pe
     for env_id, (entry, vec) in pe.ENVS.items():
@@ -123,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     args = build_parser().parse_args(argv)
     try:
-        return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "envs": cmd_envs}[args.command](args)
+        return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,
+                "envs": cmd_envs}[args.command](args)
     except PixelpilotError as exc:
         print(f"pixelpilot: error: {exc}", file=sys.stderr)
         return 2

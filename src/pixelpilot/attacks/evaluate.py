@@ -36,6 +36,7 @@ from pixelpilot.errors import PixelpilotError
 
 DEFAULT_EPISODES = 10
 CALIBRATION_SEED_OFFSET = 100_000  # detector calibration episodes: seeds far from the evaluation seeds
+CALIBRATION_EPISODES = 20          # at least; thresholds from a handful of episodes underestimate clean runs
 
 
 @dataclass
@@ -352,7 +353,13 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
 
         detector = None
         if defense_opts is not None:
-            calib = run(None, record=True, run_seeds=[CALIBRATION_SEED_OFFSET + s for s in seeds])
+            calib_seeds = [CALIBRATION_SEED_OFFSET + seed + i for i in range(max(episodes, CALIBRATION_EPISODES))]
+            calib_envs = envs + [make_env(cfg.env, evaluation=True) for _ in range(len(calib_seeds) - len(envs))]
+            try:
+                calib = play(calib_envs, policy, calib_seeds, epsilon, record_readings=True)
+            finally:
+                for e in calib_envs[len(envs):]:
+                    e.close()
             detector = ReplayFreezeDetector(window=defense_opts["window"], tile=defense_opts["tile"],
                                             min_run=defense_opts["min_run"]).fit(calib.readings)
             clean_monitored = run(None, guard=detector)
@@ -388,7 +395,7 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
     }
     if detector is not None:
         metrics["detector"] = {**detector.summary(), "fallback": defense_opts["fallback"],
-                               "calibration_seeds": [CALIBRATION_SEED_OFFSET + s for s in seeds]}
+                               "calibration_seeds": calib_seeds}
     if out is not None:
         from pixelpilot.attacks.report import write_report
         write_report(Path(out), metrics, clean_log, logs, policy, space)
