@@ -154,6 +154,7 @@ def test_largest_blob_wins_and_specks_are_ignored():
     img[5, 80] = OBSTACLE_RGB                         # one red speck in cell (0, 11)
     res = parse_frame(chw(img), BIG)
     assert res.reason == "ok" and res.layout.start == (3, 3) and res.layout.goal == (8, 2)
+    assert res.layout.meta["blobs"] == {"agent": 1, "goal": 1}  # the specks are under min_blob_pixels
     assert res.layout.blocked[0, 11] and res.layout.blocked.sum() == 1
     res = parse_frame(chw(img), BIG, min_obstacle_pixels=2)
     assert not res.layout.blocked.any()

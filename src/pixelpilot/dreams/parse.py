@@ -59,18 +59,21 @@ def colour_masks(img_chw: np.ndarray, min_value: int = 100, min_margin: int = 50
     return out
 
 
+def blobs(mask: np.ndarray, min_pixels: int) -> list[tuple[int, float, float]]:
+    """(area, y, x) of every 8-connected component of ``mask`` with >= ``min_pixels`` pixels, largest
+    first (ties: the order OpenCV labels them, i.e. top-most first)."""
+    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    out = [(int(stats[k, cv2.CC_STAT_AREA]), float(centroids[k, 1]), float(centroids[k, 0])) for k in range(1, n)]
+    out = [b for b in out if b[0] >= min_pixels]
+    out.sort(key=lambda b: -b[0])  # stable: equal areas keep OpenCV's order
+    return out
+
+
 def largest_blob(mask: np.ndarray, min_pixels: int) -> tuple[float, float] | None:
     """Centroid (y, x) of the largest 8-connected component of ``mask``, or None if it has fewer than
-    ``min_pixels`` pixels (ties: the first component OpenCV labels, i.e. the top-most)."""
-    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    if n <= 1:
-        return None
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    k = int(np.argmax(areas))
-    if areas[k] < min_pixels:
-        return None
-    cx, cy = centroids[1 + k]
-    return float(cy), float(cx)
+    ``min_pixels`` pixels."""
+    found = blobs(mask, min_pixels)
+    return (found[0][1], found[0][2]) if found else None
 
 
 def drop_specks(mask: np.ndarray, min_pixels: int) -> np.ndarray:
@@ -104,21 +107,25 @@ def parse_frame(img_chw: np.ndarray, spec: WorldSpec, block_fraction: float = 0.
 
     ``min_blob_pixels`` defaults to :func:`default_min_blob_pixels`. ``min_obstacle_pixels`` = 1 keeps
     every red pixel (any of them blocks its cell, as in real frames); raise it to ignore red specks.
-    The layout's ``meta`` holds the shortest path and the pixel counts of each colour."""
+    The layout's ``meta`` holds the shortest path, the pixel count of each colour and the number of
+    agent- and goal-sized blobs (more than one: an amalgamated, surreal sample; the largest wins)."""
     img = np.asarray(img_chw)
     if img.shape[1:] != (spec.size, spec.size):
         raise ValueError(f"frame is {img.shape[1:]}, the world is {spec.size}x{spec.size}")
     masks = colour_masks(img, min_value=min_value, min_margin=min_margin)
     min_blob = default_min_blob_pixels(spec) if min_blob_pixels is None else int(min_blob_pixels)
-    agent_xy = largest_blob(masks["blue"], min_blob)
-    if agent_xy is None:
+    agents = blobs(masks["blue"], min_blob)
+    if not agents:
         return ParseResult(None, "no_agent")
-    goal_xy = largest_blob(masks["green"], min_blob)
-    if goal_xy is None:
+    goals = blobs(masks["green"], min_blob)
+    if not goals:
         return ParseResult(None, "no_goal")
-    start, goal = pixel_to_cell(*agent_xy, spec), pixel_to_cell(*goal_xy, spec)
+    start, goal = pixel_to_cell(*agents[0][1:], spec), pixel_to_cell(*goals[0][1:], spec)
     obstacles = drop_specks(masks["red"], min_obstacle_pixels)
-    meta = {"pixels": {k: int(v.sum()) for k, v in masks.items()}}
+    # Extra agent/goal blobs are dropped (the dream world is redrawn from the layout with one of each);
+    # their count says how surreal the sample was.
+    meta = {"pixels": {k: int(v.sum()) for k, v in masks.items()},
+            "blobs": {"agent": len(agents), "goal": len(goals)}}
     layout = layout_from_masks(obstacles, start, goal, spec, block_fraction=block_fraction, source="dream",
                                meta=meta)
     if start == goal or layout.blocked[start] or layout.blocked[goal]:
@@ -152,5 +159,5 @@ def parse_batch(imgs: np.ndarray, spec: WorldSpec, **kwargs) -> tuple[list[Layou
     return [r.layout for r in results if r.layout is not None], count_reasons(results)
 
 
-__all__ = ["REASONS", "ParseResult", "colour_masks", "count_reasons", "default_min_blob_pixels", "drop_specks",
+__all__ = ["REASONS", "ParseResult", "blobs", "colour_masks", "count_reasons", "default_min_blob_pixels", "drop_specks",
            "largest_blob", "parse_batch", "parse_frame", "parse_frames", "pixel_to_cell"]
