@@ -22,6 +22,7 @@ def _illumination_kwargs(tmp_path_factory):
 KWARGS = {
     "pixelpilot/PixelProbe-v0": lambda f: {},
     "pixelpilot/Illumination-v0": _illumination_kwargs,
+    "pixelpilot/Navigation-v0": lambda f: {"size": 36, "max_steps": 15},
 }
 
 

@@ -19,6 +19,10 @@ ENVS: dict[str, tuple[str, str | None]] = {
         "pixelpilot.envs.illumination.env:IlluminationEnv",
         "pixelpilot.envs.illumination.env:IlluminationVectorEnv",
     ),
+    "pixelpilot/Navigation-v0": (
+        "pixelpilot.envs.navigation.env:NavigationEnv",
+        "pixelpilot.envs.navigation.env:NavigationVectorEnv",
+    ),
 }
 
 

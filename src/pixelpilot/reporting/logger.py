@@ -1,4 +1,5 @@
-"""Run logging: progress.jsonl rows (one JSON object a line) and TensorBoard scalars."""
+"""Run logging: progress.jsonl rows (one JSON object a line), episodes.jsonl (one row per finished
+training episode), evaluations.jsonl and TensorBoard scalars."""
 
 from __future__ import annotations
 
@@ -50,6 +51,11 @@ class RunLogger:
         if resume_step is not None and self.eval_path.exists():
             kept = [r for r in read_progress(self.eval_path) if r.get("step", 0) <= resume_step]
             atomic_write_text(self.eval_path, "".join(json.dumps(r) + "\n" for r in kept))
+        self.episodes_path = Path(run_dir) / "episodes.jsonl"
+        if resume_step is not None and self.episodes_path.exists():
+            kept = [r for r in read_progress(self.episodes_path) if r.get("step", 0) <= resume_step]
+            atomic_write_text(self.episodes_path, "".join(json.dumps(r) + "\n" for r in kept))
+        self._episodes: list[str] = []
         self.fh = open(self.path, "a", buffering=1)
         self.tb = None
         if tensorboard:
@@ -57,6 +63,7 @@ class RunLogger:
             self.tb = SummaryWriter(str(Path(run_dir) / "tb"), purge_step=resume_step)
 
     def log(self, row: dict) -> None:
+        self.flush_episodes()
         row = {k: _clean(v) for k, v in row.items()}
         self.fh.write(json.dumps(row) + "\n")
         self.fh.flush()
@@ -66,13 +73,27 @@ class RunLogger:
                 if row.get(key) is not None:
                     self.tb.add_scalar(tag, row[key], step)
 
+    def log_episode(self, row: dict) -> None:
+        """One finished training episode (step, return, length, success); written with ``log``."""
+        self._episodes.append(json.dumps({k: _clean(v) for k, v in row.items()}) + "\n")
+
+    def flush_episodes(self) -> None:
+        if self._episodes:
+            with open(self.episodes_path, "a") as fh:
+                fh.write("".join(self._episodes))
+            self._episodes = []
+
     def log_eval(self, row: dict) -> None:
         with open(self.eval_path, "a") as fh:
             fh.write(json.dumps({k: _clean(v) for k, v in row.items()}) + "\n")
         if self.tb is not None:
             self.tb.add_scalar("eval/mean_return", row["mean_return"], row["step"])
+            for key in ("success_rate", "collision_rate"):
+                if row.get(key) is not None:
+                    self.tb.add_scalar(f"eval/{key}", row[key], row["step"])
 
     def close(self) -> None:
+        self.flush_episodes()
         self.fh.close()
         if self.tb is not None:
             self.tb.close()

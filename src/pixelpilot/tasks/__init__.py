@@ -42,6 +42,8 @@ TaskFn = Callable[[TaskOptions], dict]
 TASKS: dict[str, str] = {
     "cartpole": "pixelpilot.tasks.generic:run_cartpole",
     "illumination": "pixelpilot.tasks.illumination:run",
+    "navigation": "pixelpilot.tasks.navigation:run",
+    "navigation-compare": "pixelpilot.tasks.navigation:run_compare",
 }
 
 

@@ -40,6 +40,8 @@ class StepResult:
     n_real: int                                   # transitions stored this step
     finished_returns: list[float] = field(default_factory=list)
     finished_lengths: list[int] = field(default_factory=list)
+    # the env's own outcome flags at the end of each finished episode, where its infos carry them
+    finished_success: list[bool | None] = field(default_factory=list)
 
 
 class Collector:
@@ -73,13 +75,19 @@ class Collector:
             stored = with_final_obs(next_obs, infos, done) if done.any() else next_obs
             self.replay.add(self.obs, actions, rewards, stored, terminated, truncated)
         self.obs = next_obs
-        self.ep_return += np.where(real, rewards, 0.0)
+        # Episode returns in the task's own reward: envs that shape their training reward report the
+        # unshaped one in info["unshaped_reward"]; replay keeps the reward the agent learns from.
+        base = infos.get("unshaped_reward") if isinstance(infos, dict) else None
+        self.ep_return += np.where(real, rewards if base is None else base, 0.0)
         self.ep_length += real
         result = StepResult(int(real.sum()))
         if done.any():
             idx = np.flatnonzero(done)
             result.finished_returns = [float(x) for x in self.ep_return[idx]]
             result.finished_lengths = [int(x) for x in self.ep_length[idx]]
+            flag = infos.get("is_success") if isinstance(infos, dict) else None
+            result.finished_success = ([bool(flag[i]) for i in idx] if flag is not None and np.ndim(flag) == 1
+                                       else [None] * idx.size)
             self.ep_return[idx] = 0.0
             self.ep_length[idx] = 0
         return result

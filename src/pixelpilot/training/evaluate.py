@@ -81,21 +81,22 @@ def run_episodes(policy, cfg: RunConfig, episodes: int, seed: int, epsilon: floa
     """Play ``episodes`` episodes on the evaluation env, episode i seeded with ``seed + i``."""
     env = make_env(cfg.env, evaluation=True)
     rng = np.random.default_rng(seed)
-    returns, lengths, actions = [], [], []
+    returns, lengths, actions, outcomes = [], [], [], []
     try:
         for i in range(episodes):
             obs, _ = env.reset(seed=seed + i)
-            total, n, done = 0.0, 0, False
+            total, n, done, info = 0.0, 0, False, {}
             while not done:
                 batch = ({k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None])
                 a = int(policy.act(batch, epsilon, rng)[0])
                 actions.append(a)
-                obs, r, term, trunc, _ = env.step(a)
+                obs, r, term, trunc, info = env.step(a)
                 total += float(r)
                 n += 1
                 done = term or trunc
             returns.append(total)
             lengths.append(n)
+            outcomes.append(info)
     finally:
         env.close()
     r = np.array(returns)
@@ -108,7 +109,18 @@ def run_episodes(policy, cfg: RunConfig, episodes: int, seed: int, epsilon: floa
         "mean_length": float(np.mean(lengths)),
         "action_distribution": (np.bincount(actions, minlength=n_actions) / max(len(actions), 1)).tolist(),
         "returns": [float(x) for x in r],
+        **outcome_rates(outcomes),
     }
+
+
+def outcome_rates(final_infos: list[dict]) -> dict:
+    """success_rate / collision_rate from the envs' final-step infos, where the env reports them."""
+    out = {}
+    for key, name in (("is_success", "success_rate"), ("collision", "collision_rate")):
+        flags = [bool(info[key]) for info in final_infos if key in info]
+        if flags and len(flags) == len(final_infos):
+            out[name] = float(np.mean(flags))
+    return out
 
 
 def evaluate_run(run_dir: str | Path, episodes: int | None = None, seed: int | None = None,

@@ -39,6 +39,7 @@ class TrainResult:
     env_steps: int
     wall_clock_s: float
     episode_returns: list[float] = field(default_factory=list)
+    dream_env_steps: int = 0
 
 
 @dataclass
@@ -51,6 +52,8 @@ class Counters:
     best_eval_return: float | None = None
     resumes: int = 0
     wall_clock_s: float = 0.0
+    dream_env_steps: int = 0  # transitions collected in dream worlds (sleep phases), not real steps
+    sleep_phases: int = 0
 
 
 def auto_threads() -> int:
@@ -96,7 +99,15 @@ def training_round(learner: DQNLearner, replay: ReplayBuffer, gradient_steps: in
         done += n
 
 
-def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False) -> TrainResult:
+def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False,
+          sleep=None) -> TrainResult:
+    """Train from ``cfg`` into ``run_dir`` (``resume``: continue its last checkpoint).
+
+    ``sleep``: an optional phase scheduler (e.g. :class:`pixelpilot.dreams.schedule.DreamSchedule`)
+    with ``due(env_steps)``, ``run(learner, replay, env_steps, epsilon) -> dict``, ``state_dict()``
+    and ``load_state_dict(d)``. Whenever it is due, the real ("wake") collection pauses and it runs
+    a phase of its own with the same learner; its rows go to progress.jsonl with ``phase: sleep``.
+    """
     run_dir = Path(run_dir)
     cfg_dict = cfg.model_dump(mode="json")
     ckpt = Checkpointer(run_dir, keep=cfg.train.keep_checkpoints)
@@ -118,12 +129,12 @@ def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool
     seed_everything(tc.seed)
     envs = make_vector_env(cfg.env)
     try:
-        return _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet)
+        return _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet, sleep)
     finally:
         envs.close()
 
 
-def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> TrainResult:
+def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet, sleep) -> TrainResult:
     tc, ac, rc = cfg.train, cfg.agent, cfg.replay
     n_envs = envs.num_envs
     learner = DQNLearner(envs.single_observation_space, envs.single_action_space, ac, cfg.network, device)
@@ -144,6 +155,8 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
         rng.bit_generator.state = state["rng"]["actions"]
         torch.set_rng_state(torch.tensor(state["rng"]["torch"], dtype=torch.uint8))
         recent.extend(state.get("recent_returns", []))
+        if sleep is not None:
+            sleep.load_state_dict(state.get("sleep") or {})
         if state.get("has_replay"):
             replay.load(ckpt_path / "replay")
             replay.end_episodes()  # the envs restart below: the interrupted episodes end here
@@ -163,6 +176,8 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
         state = {"counters": c.__dict__, "config_digest": config_digest(cfg_dict),
                  "rng": {"actions": rng.bit_generator.state, "torch": torch.get_rng_state().tolist()},
                  "recent_returns": list(recent)}
+        if sleep is not None:
+            state["sleep"] = sleep.state_dict()
         ckpt.save(c.env_steps, learner.tensors(), learner.optimizer, state, replay if save_replay else None)
 
     # Envs cannot be checkpointed; a resumed run starts fresh episodes from a new seed.
@@ -182,7 +197,8 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
     def periodic_eval() -> None:
         m = run_episodes(learner, cfg, ec.episodes, ec.seed, ac.eval_epsilon)
         row = {"step": c.env_steps, "mean_return": m["mean_return"], "return_ci95": m["return_ci95"],
-               "mean_length": m["mean_length"]}
+               "mean_length": m["mean_length"], "dream_env_steps": c.dream_env_steps,
+               **{k: m[k] for k in ("success_rate", "collision_rate") if k in m}}
         logger.log_eval(row)
         if c.best_eval_return is None or m["mean_return"] > c.best_eval_return:
             c.best_eval_return = m["mean_return"]
@@ -206,7 +222,8 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
             prev_steps = c.env_steps
             c.env_steps += step.n_real
             c.vector_steps += 1
-            for ret, length in zip(step.finished_returns, step.finished_lengths):
+            for ret, length, ok in zip(step.finished_returns, step.finished_lengths, step.finished_success):
+                logger.log_episode({"step": c.env_steps, "return": ret, "length": length, "success": ok})
                 window_returns.append(ret)
                 window_lengths.append(length)
                 recent.append(ret)
@@ -225,6 +242,13 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
                     loss_sum = info.loss if loss_sum is None else loss_sum + info.loss
                     q_sum = info.mean_q if q_sum is None else q_sum + info.mean_q
                     loss_n += 1
+
+            if sleep is not None and c.env_steps < total and sleep.due(c.env_steps):
+                info = sleep.run(learner, replay, c.env_steps, float(epsilon))
+                c.dream_env_steps += int(info.get("dream_env_steps", 0))
+                c.sleep_phases += 1
+                logger.log({"step": c.env_steps, "phase": "sleep", "updates": learner.num_updates,
+                            "dream_env_steps_total": c.dream_env_steps, **info})
 
             if c.env_steps >= next_log or c.env_steps >= total:
                 now = time.perf_counter()
@@ -259,7 +283,7 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet) -> Trai
     finally:
         progress.close()
         logger.close()
-    return TrainResult(learner, run_dir, c.env_steps, c.wall_clock_s, list(recent))
+    return TrainResult(learner, run_dir, c.env_steps, c.wall_clock_s, list(recent), c.dream_env_steps)
 
 
 def load_counters(run_dir: Path) -> dict:

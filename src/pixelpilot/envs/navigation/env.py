@@ -1,0 +1,314 @@
+"""``pixelpilot/Navigation-v0``: paper 001's image world as a gymnasium env.
+
+Observation: uint8 [3, H, W] RGB (default 84x84). Actions: 4 moves (up, down, left, right) or, with
+``actions=8``, the diagonals too; each moves the agent one cell. Rewards (paper Table 1):
+``move_reward`` (-1) per move, ``collision_reward`` (-300) for entering an obstacle cell (the episode
+terminates), ``goal_reward`` (+25) for entering the goal cell (terminates). The terminal step earns
+its event reward only (not the move cost as well): an optimal episode of n moves returns
+25 - (n - 1), which matches the paper's final +19 for paths of about 7 moves. Moving off the image
+is blocked (the agent stays, -1) unless ``wall="collide"``. ``max_steps`` truncates.
+
+``shaping`` > 0 (not in the paper, off by default) adds potential-based shaping for training:
+F = gamma * phi(s') - phi(s) with phi = -shaping * (free-path moves to the goal), which leaves the
+optimal policy unchanged (Ng et al. 1999) and tells the agent after every move whether it got
+closer. ``info["unshaped_reward"]`` then carries the Table 1 reward, which is what pixelpilot logs
+as episode returns; evaluation envs should run with ``shaping: 0``.
+
+Layouts come from layout seeds in three disjoint splits (``layout_split``): train (seeds 3k),
+val (3k+1: periodic evaluation and the best checkpoint) and test (3k+2: the final report), so the
+reported layouts were never seen in training nor used to pick the weights; ``num_layouts`` limits
+the pool of distinct layouts per split. ``layouts=`` (a list of :class:`Layout`, e.g. parsed dreams)
+replaces the generator: each episode picks one at random. infos carry ``is_success``,
+``collision`` and ``layout_seed`` on every step.
+
+``NavigationEnv`` draws with OpenCV and is the reference; ``NavigationVectorEnv`` is the natively
+batched numpy version (same frames for the same seeds, tested pixel for pixel), with gymnasium's
+next-step autoreset.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+
+from pixelpilot.envs.navigation.layout import (AGENT_RGB, GOAL_RGB, OBSTACLE_RGB, Layout, WorldSpec,
+                                               background_chw, generate_layout, goal_distances)
+
+MOVES4 = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.int64)
+MOVES8 = np.concatenate([MOVES4, np.array([(-1, -1), (-1, 1), (1, -1), (1, 1)], dtype=np.int64)])
+ACTION_NAMES = ("up", "down", "left", "right", "up_left", "up_right", "down_left", "down_right")
+LAYOUT_SEEDS = 2**30  # seed pool per split when num_layouts is None
+
+
+def make_spec(size: int, grid: int, obstacles, obstacle_cells, min_goal_distance: int,
+              margin: int | None) -> WorldSpec:
+    return WorldSpec(size=int(size), grid=int(grid), obstacles=tuple(int(x) for x in obstacles),
+                     obstacle_cells=tuple(int(x) for x in obstacle_cells),
+                     min_goal_distance=int(min_goal_distance), margin=margin)
+
+
+SPLITS = {"train": 0, "val": 1, "test": 2}
+
+
+def layout_seed(rng: np.random.Generator, split: str, num_layouts: int | None) -> int:
+    """Draw a layout seed of the split: seeds 3k train, 3k+1 validate (periodic evaluation, best
+    checkpoint), 3k+2 test (the final report); "all" draws from every seed."""
+    k = int(rng.integers(num_layouts or LAYOUT_SEEDS))
+    if split == "all":
+        return k
+    return 3 * k + SPLITS[split]
+
+
+class _Settings:
+    """Arguments shared by the single and the batched env, validated once."""
+
+    def __init__(self, size=84, grid=12, actions=4, obstacles=(3, 6), obstacle_cells=(1, 3),
+                 min_goal_distance=3, margin=None, max_steps=100, move_reward=-1.0, collision_reward=-300.0,
+                 goal_reward=25.0, wall: Literal["block", "collide"] = "block",
+                 layout_split: Literal["train", "val", "test", "all"] = "train", num_layouts=None,
+                 layouts: list[Layout] | None = None, shaping: float = 0.0, shaping_gamma: float = 0.99):
+        if actions not in (4, 8):
+            raise ValueError(f"actions must be 4 or 8, got {actions}")
+        if wall not in ("block", "collide"):
+            raise ValueError(f"wall must be 'block' or 'collide', got {wall!r}")
+        if layout_split not in ("train", "val", "test", "all"):
+            raise ValueError(f"layout_split must be train, val, test or all, got {layout_split!r}")
+        if max_steps < 1:
+            raise ValueError("max_steps must be >= 1")
+        if num_layouts is not None and num_layouts < 1:
+            raise ValueError("num_layouts must be >= 1 or None")
+        self.spec = make_spec(size, grid, obstacles, obstacle_cells, min_goal_distance, margin)
+        self.moves = MOVES4 if actions == 4 else MOVES8
+        self.max_steps = int(max_steps)
+        self.move_reward, self.collision_reward, self.goal_reward = (float(move_reward), float(collision_reward),
+                                                                      float(goal_reward))
+        self.wall = wall
+        self.split, self.num_layouts = layout_split, num_layouts
+        if layouts is not None:
+            layouts = list(layouts)
+            if not layouts:
+                raise ValueError("layouts is empty; pass at least one Layout or None for generated layouts")
+            g = self.spec.grid
+            for lay in layouts:
+                if lay.blocked.shape != (g, g) or lay.obstacle_mask.shape != (self.spec.size,) * 2:
+                    raise ValueError(f"a layout is for a different world (blocked {lay.blocked.shape}, mask "
+                                     f"{lay.obstacle_mask.shape}); expected grid {g} and size {self.spec.size}")
+        self.layouts = layouts
+        if shaping < 0 or not 0.0 <= shaping_gamma <= 1.0:
+            raise ValueError("shaping must be >= 0 and shaping_gamma in [0, 1]")
+        self.shaping, self.shaping_gamma = float(shaping), float(shaping_gamma)
+
+    def distances(self, lay: Layout) -> np.ndarray:
+        return goal_distances(lay.blocked, tuple(lay.goal), self.moves)
+
+    def shaping_term(self, d_before, d_after, terminated):
+        """Potential-based shaping F = gamma * phi(s') - phi(s), phi = -shaping * (moves to the goal),
+        phi = 0 at terminal states (Ng et al. 1999): it leaves the optimal policy unchanged."""
+        phi_after = np.where(terminated, 0.0, -self.shaping * d_after)
+        return self.shaping_gamma * phi_after + self.shaping * d_before
+
+    def next_layout(self, rng: np.random.Generator) -> Layout:
+        if self.layouts is not None:
+            return self.layouts[int(rng.integers(len(self.layouts)))]
+        return generate_layout(layout_seed(rng, self.split, self.num_layouts), self.spec)
+
+    def spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
+        s = self.spec.size
+        return gym.spaces.Box(0, 255, (3, s, s), np.uint8), gym.spaces.Discrete(len(self.moves))
+
+
+def _rgb_to_bgr(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
+    return rgb[2], rgb[1], rgb[0]
+
+
+class NavigationEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        self.s = _Settings(**kwargs)
+        self.spec_world = self.s.spec
+        self.observation_space, self.action_space = self.s.spaces()
+        self.render_mode = render_mode
+        self.layout: Layout | None = None
+        self.pos = (0, 0)
+        self.t = 0
+        self._frame: np.ndarray | None = None
+
+    def _draw(self) -> np.ndarray:
+        """The frame, drawn with OpenCV (BGR canvas, returned as RGB CHW)."""
+        spec, lay = self.s.spec, self.layout
+        canvas = np.zeros((spec.size, spec.size, 3), dtype=np.uint8)
+        if lay.rects is not None:
+            for r0, c0, r1, c1 in lay.rects:
+                y0, x0, _, _ = spec.cell_box(r0, c0)
+                _, _, y1, x1 = spec.cell_box(r1, c1)
+                cv2.rectangle(canvas, (x0, y0), (x1, y1), _rgb_to_bgr(OBSTACLE_RGB), thickness=cv2.FILLED)
+        else:  # dream layout: the red mask in whatever shape it has
+            canvas[lay.obstacle_mask] = _rgb_to_bgr(OBSTACLE_RGB)
+        for cell, rgb in ((lay.goal, GOAL_RGB), (self.pos, AGENT_RGB)):
+            y0, x0, y1, x1 = spec.cell_box(*cell, spec.inset)
+            cv2.rectangle(canvas, (x0, y0), (x1, y1), _rgb_to_bgr(rgb), thickness=cv2.FILLED)
+        rgb = cv2.cvtColor(canvas, cv2.COLOR_BGR2RGB)
+        self._frame = rgb
+        return np.ascontiguousarray(rgb.transpose(2, 0, 1))
+
+    def _info(self, success=False, collision=False) -> dict:
+        return {"is_success": success, "collision": collision, "layout_seed": self.layout.seed,
+                "agent": self.pos, "goal": self.layout.goal}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.layout = (options or {}).get("layout") or self.s.next_layout(self.np_random)
+        self.pos = tuple(self.layout.start)
+        self.t = 0
+        self._dist = self.s.distances(self.layout) if self.s.shaping else None
+        return self._draw(), self._info()
+
+    def step(self, action):
+        if self.layout is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        g = self.s.spec.grid
+        dr, dc = self.s.moves[int(action)]
+        before = self.pos
+        r, c = self.pos[0] + int(dr), self.pos[1] + int(dc)
+        self.t += 1
+        success = collision = False
+        if not (0 <= r < g and 0 <= c < g):
+            if self.s.wall == "collide":
+                collision = True
+            r, c = self.pos  # blocked by the image edge (or crashed into it): stays in place
+        self.pos = (r, c)
+        if not collision and self.layout.blocked[r, c]:
+            collision = True
+        if not collision and (r, c) == tuple(self.layout.goal):
+            success = True
+        base = (self.s.collision_reward if collision else self.s.goal_reward if success else self.s.move_reward)
+        terminated = success or collision
+        truncated = (not terminated) and self.t >= self.s.max_steps
+        info = self._info(success, collision)
+        reward = base
+        if self._dist is not None:
+            reward = base + float(self.s.shaping_term(self._dist[before], self._dist[r, c], terminated))
+            info["unshaped_reward"] = base
+        return self._draw(), reward, terminated, truncated, info
+
+    def render(self):
+        return None if self._frame is None else self._frame.copy()
+
+
+class NavigationVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` navigation worlds stepped together with numpy, no Python loop per env per step.
+
+    Each env keeps its background (obstacles + goal) from its last reset; a step moves all agents,
+    looks up ``blocked``/goal cells, copies the backgrounds and paints each agent marker with one
+    fancy-indexed write. Layouts are generated (or picked) only at resets, per env, from the env's
+    own generator seeded like gymnasium's SyncVectorEnv (env i gets ``seed + i``), so the frames
+    equal those of ``NavigationEnv``.
+    """
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, copy: bool = True, **kwargs):
+        self.s = _Settings(**kwargs)
+        spec = self.s.spec
+        self.num_envs = int(num_envs)
+        self.single_observation_space, self.single_action_space = self.s.spaces()
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
+        self.render_mode = render_mode
+        self.copy = copy
+        n, g, hw = self.num_envs, spec.grid, spec.size * spec.size
+        self._rngs = [seeding.np_random(None)[0] for _ in range(n)]
+        self._bg = np.zeros((n, 3, spec.size, spec.size), dtype=np.uint8)
+        self._blocked = np.zeros((n, g, g), dtype=bool)
+        self._goal = np.zeros((n, 2), dtype=np.int64)
+        self._seed = np.full(n, -1, dtype=np.int64)
+        self._pos = np.zeros((n, 2), dtype=np.int64)
+        self._t = np.zeros(n, dtype=np.int64)
+        self._needs_reset = np.ones(n, dtype=bool)
+        self._dist = np.zeros((n, g, g), dtype=np.int64)
+        self._marker = spec.marker_pixels()                      # [G*G, P]
+        self._agent_rgb = np.array(AGENT_RGB, dtype=np.uint8)[None, :, None]   # [1, 3, 1]
+        self._obs = np.zeros((n, 3, hw), dtype=np.uint8)
+        self._moves = self.s.moves
+        self._rows3 = np.arange(n)[:, None, None]
+        self._chan3 = np.arange(3)[None, :, None]
+
+    def _reset_envs(self, idx: np.ndarray) -> None:
+        spec = self.s.spec
+        for i in idx:
+            lay = self.s.next_layout(self._rngs[i])
+            self._bg[i] = background_chw(lay, spec)
+            self._blocked[i] = lay.blocked
+            self._goal[i] = lay.goal
+            self._seed[i] = lay.seed
+            self._pos[i] = lay.start
+            if self.s.shaping:
+                self._dist[i] = self.s.distances(lay)
+        self._t[idx] = 0
+        self._needs_reset[idx] = False
+
+    def _render(self) -> np.ndarray:
+        n, g = self.num_envs, self.s.spec.grid
+        if self.copy:  # a fresh array each step (callers may keep it)
+            obs = self._bg.reshape(n, 3, -1).copy()
+        else:          # one buffer, overwritten by the next step
+            obs = self._obs
+            np.copyto(obs, self._bg.reshape(n, 3, -1))
+        pix = self._marker[self._pos[:, 0] * g + self._pos[:, 1]]  # [N, P]
+        obs[self._rows3, self._chan3, pix[:, None, :]] = self._agent_rgb
+        return obs.reshape(n, 3, self.s.spec.size, self.s.spec.size)
+
+    def _infos(self, success: np.ndarray, collision: np.ndarray) -> dict:
+        return {"is_success": success, "collision": collision, "layout_seed": self._seed.copy(),
+                "agent": self._pos.copy(), "goal": self._goal.copy()}
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._reset_envs(np.arange(self.num_envs))
+        z = np.zeros(self.num_envs, dtype=bool)
+        return self._render(), self._infos(z, z.copy())
+
+    def step(self, actions):
+        a = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+        g = self.s.spec.grid
+        restart = np.flatnonzero(self._needs_reset)
+        live = ~self._needs_reset
+        before = self._pos
+        new = self._pos + self._moves[a]
+        off = ((new < 0) | (new >= g)).any(axis=1)
+        collision = off & live if self.s.wall == "collide" else np.zeros(self.num_envs, dtype=bool)
+        new = np.where(off[:, None], self._pos, new)
+        new = np.where(live[:, None], new, self._pos)
+        self._pos = new
+        hit = self._blocked[np.arange(self.num_envs), new[:, 0], new[:, 1]]
+        collision |= hit & live
+        success = (new == self._goal).all(axis=1) & live & ~collision
+        self._t += live
+        reward = np.where(collision, self.s.collision_reward,
+                          np.where(success, self.s.goal_reward, self.s.move_reward))
+        reward = np.where(live, reward, 0.0)
+        terminated = success | collision
+        truncated = live & ~terminated & (self._t >= self.s.max_steps)
+        infos = self._infos(success, collision)
+        if self.s.shaping:
+            rows = np.arange(self.num_envs)
+            f = self.s.shaping_term(self._dist[rows, before[:, 0], before[:, 1]],
+                                    self._dist[rows, new[:, 0], new[:, 1]], terminated)
+            infos["unshaped_reward"] = reward
+            reward = reward + np.where(live, f, 0.0)
+        if restart.size:
+            self._reset_envs(restart)
+        self._needs_reset = terminated | truncated
+        return self._render(), reward, terminated, truncated, infos
+
+    def render(self):
+        return self._render().transpose(0, 2, 3, 1)
+
+
+__all__ = ["ACTION_NAMES", "MOVES4", "MOVES8", "NavigationEnv", "NavigationVectorEnv", "layout_seed", "make_spec"]
