@@ -51,6 +51,9 @@ class AgentConfig(_Section):
     prioritized: bool = False
     n_step: int = Field(1, ge=1, le=100)
     gamma: float = Field(0.99, ge=0.0, le=1.0)
+    # The learner's targets use reward * reward_scale (replay and logs keep the env's reward): large
+    # rewards such as a -300 crash would otherwise take thousands of Huber-clipped steps to learn.
+    reward_scale: float = Field(1.0, gt=0.0)
     learning_rate: float = Field(1e-4, gt=0.0, le=1.0)
     adam_eps: float = Field(1e-8, gt=0.0)
     batch_size: int = Field(32, ge=1)

@@ -111,6 +111,8 @@ class DQNLearner:
         obs = to_tensor(batch.obs, dev)
         actions = torch.from_numpy(batch.actions).to(dev)
         rewards = torch.from_numpy(batch.rewards).to(dev)
+        if cfg.reward_scale != 1.0:
+            rewards = rewards * cfg.reward_scale  # n-step returns are linear in the rewards: exact
         discounts = torch.from_numpy(batch.discounts).to(dev)
         with torch.no_grad():
             if next_q_target is None or cfg.double:

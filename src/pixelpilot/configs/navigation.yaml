@@ -34,6 +34,7 @@ agent:
   dueling: true
   n_step: 3
   gamma: 0.97
+  reward_scale: 0.01            # targets in units of 100 reward: the -300 crash is -3
   learning_rate: 5.0e-4
   batch_size: 32
   learning_starts: 2000
