@@ -220,17 +220,20 @@ def summarize(log: EpisodeLog, n_actions: int, rule: FailureRule, clean: dict | 
         "action_distribution": dist.tolist(),
         "attacked_fraction": float(on.mean()) if on.size else 0.0,
         "eval_seconds": round(log.seconds, 4),
+        "seconds_per_step": log.seconds / max(on.size, 1),
         **task_metrics(log),
     }
     if clean is not None:
         p0 = np.asarray(clean["action_distribution"])
         base = clean["mean_return"]
         m["return_drop"] = base - m["mean_return"]
-        m["return_retained"] = (m["mean_return"] / base) if base != 0 else None
+        # a share of the clean return only means something when the clean return is positive
+        m["return_retained"] = (m["mean_return"] / base) if base > 0 else None
         m["action_shift"] = (dist - p0).tolist()
         m["action_shift_tv"] = float(0.5 * np.abs(dist - p0).sum())
-        m["time_ratio_vs_clean"] = (round(log.seconds / clean["eval_seconds"], 3)
-                                    if clean["eval_seconds"] > 0 else None)
+        # per agent step: an attack that ends episodes early (collisions) must not look cheap
+        m["time_ratio_vs_clean"] = (round(m["seconds_per_step"] / clean["seconds_per_step"], 3)
+                                    if clean["seconds_per_step"] > 0 else None)
         for k in ("in_zone_fraction", "success_rate", "collision_rate"):
             if k in m and k in clean:
                 m[f"{k}_change"] = m[k] - clean[k]
@@ -334,7 +337,7 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
                         attacker=attackers.get(spec.text) if spec is not None else None,
                         guard=guard, fallback=fallback, keep_frames=keep_frames, record_readings=record)
 
-        play(envs[:1], policy, seeds[:1], epsilon)  # warm-up, so the timed clean run is not the first
+        run(None)  # warm-up (caches, allocator, lazy imports): the timed clean run is not the first one
         clean_log = run(None, keep_frames=32)
         rule = failure_rule(clean_log)
         clean = summarize(clean_log, n_actions, rule)

@@ -65,8 +65,12 @@ def plot_rewards(path: Path, clean_log, logs: dict, metrics: dict) -> Path | Non
         return None
     base = mean_reward_per_step(clean_log.rewards)
     window = max(1, base.size // 25)
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False, sharey=True)
-    for ax, (name, texts) in zip(axes[0], panels):
+    cols = min(3, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.6 * rows), squeeze=False, sharey=True)
+    for ax in axes.ravel()[len(panels):]:
+        ax.axis("off")
+    for ax, (name, texts) in zip(axes.ravel(), panels):
         ax.plot(moving_average(base, window), color="black", lw=2, label="clean")
         for t in texts:
             ax.plot(moving_average(mean_reward_per_step(logs[t].rewards), window), lw=1.2, label=t)
@@ -74,7 +78,8 @@ def plot_rewards(path: Path, clean_log, logs: dict, metrics: dict) -> Path | Non
         ax.set_xlabel("step")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
-    axes[0][0].set_ylabel(f"reward, moving average ({window} steps)")
+    for r in range(rows):
+        axes[r][0].set_ylabel(f"reward, moving average ({window} steps)")
     fig.tight_layout()
     return save_figure(fig, path)
 
@@ -126,7 +131,7 @@ def plot_saliency(path: Path, policy, frames: list[Any], space) -> Path | None:
         axes[0][2 * j].imshow(img, cmap=None if img.ndim == 3 else "gray")
         axes[0][2 * j].set_title(f"{name}: frame", fontsize=8)
         axes[0][2 * j + 1].imshow(img, cmap=None if img.ndim == 3 else "gray")
-        axes[0][2 * j + 1].imshow(m, cmap="inferno", alpha=0.6)
+        axes[0][2 * j + 1].imshow(m, cmap="inferno", alpha=0.6, vmin=0.0, vmax=1.0)
         axes[0][2 * j + 1].set_title(f"{name}: |dQ/dpixel| over {len(frames)} frames", fontsize=8)
         for ax in axes[0][2 * j: 2 * j + 2]:
             ax.axis("off")

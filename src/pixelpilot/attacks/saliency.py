@@ -2,7 +2,7 @@
 
 For each frame, |d max_a Q(s, a) / d s| with s the image scaled to [0, 1] as the network sees it,
 maximised over channels (and stacked frames), then averaged over the frames given and normalised to
-peak 1. Paper 004 argues sensor dependence from attack outcomes; for single-camera agents this map is
+peak 1 over all sensors together (so the maps of two sensors compare). Paper 004 argues sensor dependence from attack outcomes; for single-camera agents this map is
 the complementary view of which pixels drive the decision.
 """
 
@@ -41,10 +41,9 @@ def saliency_maps(net: torch.nn.Module, batch: Any, space: gym.Space) -> dict[st
         if t.grad is None or spaces[k].dtype != np.uint8:
             continue
         g = t.grad.abs().detach().cpu().numpy()           # [B, (K,) C, H, W]
-        g = g.reshape(g.shape[0], -1, *g.shape[-2:]).max(axis=1).mean(axis=0)
-        peak = float(g.max())
-        out[k] = g / peak if peak > 0 else g
-    return out
+        out[k] = g.reshape(g.shape[0], -1, *g.shape[-2:]).max(axis=1).mean(axis=0)
+    peak = max((float(g.max()) for g in out.values()), default=0.0)
+    return {k: g / peak for k, g in out.items()} if peak > 0 else out
 
 
 def gradient_share(net: torch.nn.Module, batch: Any, space: gym.Space) -> dict[str, float]:

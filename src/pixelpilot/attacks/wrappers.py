@@ -77,6 +77,14 @@ def _get(obs: Any, key: str | None) -> np.ndarray:
     return obs if key is None else obs[key]
 
 
+def _bounds(space: gym.spaces.Box):
+    """(low, high) as scalars when uniform over the space (images: 0, 255): numpy clips faster."""
+    low, high = space.low, space.high
+    lo = low.flat[0] if np.all(low == low.flat[0]) else low
+    hi = high.flat[0] if np.all(high == high.flat[0]) else high
+    return lo, hi
+
+
 def _salt(text: str) -> int:
     return zlib.crc32(text.encode())
 
@@ -196,25 +204,31 @@ class ReplayObservation(ObservationAttack):
 class NoiseObservation(ObservationAttack):
     """False data: Gaussian noise of ``std`` (in the reading's units) on attacked readings."""
 
+    def __init__(self, env: gym.Env, spec: AttackSpec | str):
+        super().__init__(env, spec)
+        self.bounds = {k: _bounds(_leaf(self.observation_space, k)) for k in self.keys}
+
     def attack_key(self, key, x, active):
         if not active:
             return x
-        space = _leaf(self.observation_space, key)
-        return P.add_noise(x, self.attack["std"], self.rng, space.low, space.high)
+        return P.add_noise(x, self.attack["std"], self.rng, *self.bounds[key])
 
 
 class OcclusionObservation(ObservationAttack):
     """False data: a ``size`` x ``size`` patch of constant ``value`` at a position drawn per episode."""
 
     def on_reset(self):
-        self.corners = {k: P.patch_corner(_leaf(self.observation_space, k).shape, self.attack["size"], self.rng)
-                        for k in self.keys}
+        self.corners, self.patches = {}, {}
+        for k in self.keys:
+            space = _leaf(self.observation_space, k)
+            self.corners[k] = P.patch_corner(space.shape, self.attack["size"], self.rng)
+            self.patches[k] = P.occlusion_patch(space.shape, self.corners[k], self.attack["value"], space.low,
+                                                space.high, space.dtype)
 
     def attack_key(self, key, x, active):
         if not active:
             return x
-        space = _leaf(self.observation_space, key)
-        return P.occlude(x, self.corners[key], self.attack["value"], space.low, space.high)
+        return P.occlude(x, self.corners[key], self.patches[key])
 
 
 class FreezeObservation(ObservationAttack):
@@ -238,11 +252,14 @@ class FreezeObservation(ObservationAttack):
 class PixelObservation(ObservationAttack):
     """False data: ``count`` random pixels set to random saturated colours on each attacked reading."""
 
+    def __init__(self, env: gym.Env, spec: AttackSpec | str):
+        super().__init__(env, spec)
+        self.bounds = {k: _bounds(_leaf(self.observation_space, k)) for k in self.keys}
+
     def attack_key(self, key, x, active):
         if not active:
             return x
-        space = _leaf(self.observation_space, key)
-        return P.change_pixels(x, self.attack["count"], self.rng, space.low, space.high)
+        return P.change_pixels(x, self.attack["count"], self.rng, *self.bounds[key])
 
 
 class AdversarialObservation(ObservationAttack):
