@@ -25,18 +25,19 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-import torch  # noqa: E402
+import torch
 
-from pixelpilot.attacks.evaluate import run_attack_grid  # noqa: E402
-from pixelpilot.tasks import TaskOptions  # noqa: E402
-from pixelpilot.training.evaluate import load_policy, run_episodes  # noqa: E402
-from pixelpilot.training.loop import train  # noqa: E402
+from pixelpilot.attacks.evaluate import run_attack_grid
+from pixelpilot.tasks import TaskOptions
+from pixelpilot.training.evaluate import load_policy, run_episodes
+from pixelpilot.training.loop import train
 
 EPISODES = 10
 
 
 def illumination_config(out: Path, steps: int | None):
     from pixelpilot.tasks.illumination import load_task_config, prepare_run
+
     over = [f"train.total_timesteps={steps}"] if steps else []
     cfg, task = load_task_config(TaskOptions(out=out, overrides=over, quiet=True))
     cfg, *_ = prepare_run(cfg, task, say=lambda *a: None, quiet=True)
@@ -45,6 +46,7 @@ def illumination_config(out: Path, steps: int | None):
 
 def navigation_config(out: Path, steps: int | None):
     from pixelpilot.tasks.navigation import load_task_config
+
     over = [f"train.total_timesteps={steps}"] if steps else []
     cfg, _ = load_task_config(TaskOptions(out=out, overrides=over, quiet=True))
     return cfg
@@ -65,15 +67,24 @@ def bench_agent(name: str, root: Path, steps: int | None, episodes: int, trained
     checkpoint = "best" if (run / "checkpoints" / "best" / "best.json").is_file() else "latest"
     policy = load_policy(run, checkpoint=checkpoint)
     t = time.perf_counter()
-    seq = run_episodes(policy, policy.config, episodes, policy.config.eval.seed, policy.config.agent.eval_epsilon)
+    seq = run_episodes(
+        policy, policy.config, episodes, policy.config.eval.seed, policy.config.agent.eval_epsilon
+    )
     sequential_s = time.perf_counter() - t
     t = time.perf_counter()
     m = run_attack_grid(run, None, episodes=episodes, out=root / f"{name}-attack", checkpoint=checkpoint)
     grid_s = time.perf_counter() - t
     seq_steps = seq["mean_length"] * seq["episodes"]
-    return {"name": name, "train_s": train_s, "steps": policy.step, "sequential_clean_s": sequential_s,
-            "sequential_clean_s_per_step": sequential_s / max(seq_steps, 1),
-            "sequential_return": seq["mean_return"], "grid_s": grid_s, "metrics": m}
+    return {
+        "name": name,
+        "train_s": train_s,
+        "steps": policy.step,
+        "sequential_clean_s": sequential_s,
+        "sequential_clean_s_per_step": sequential_s / max(seq_steps, 1),
+        "sequential_return": seq["mean_return"],
+        "grid_s": grid_s,
+        "metrics": m,
+    }
 
 
 def table(r: dict) -> list[str]:
@@ -81,43 +92,64 @@ def table(r: dict) -> list[str]:
     c = m["clean"]
     task = m["task_metric"]
     trained = f"{r['train_s']:.0f} s" if r["train_s"] is not None else "trained beforehand"
-    lines = [f"### {r['name']} ({m['checkpoint']} checkpoint at {r['steps']:,} training steps, {trained}; "
-             f"{m['episodes']} episodes "
-             f"of {c['mean_length']:.0f} steps per attack)", "",
-             f"Full default grid ({len(m['attacks'])} attacks + clean): **{r['grid_s']:.0f} s** (goal < 600 s). "
-             f"Clean evaluation: lockstep {c['eval_seconds']:.2f} s, sequential (`pixelpilot evaluate`) "
-             f"{r['sequential_clean_s']:.2f} s.", "",
-             f"| attack | return (clean {c['mean_return']:.3g}) | kept | {task or 'task'} | time vs lockstep clean | "
-             "time vs sequential clean | goal |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"### {r['name']} ({m['checkpoint']} checkpoint at {r['steps']:,} training steps, {trained}; "
+        f"{m['episodes']} episodes "
+        f"of {c['mean_length']:.0f} steps per attack)",
+        "",
+        f"Full default grid ({len(m['attacks'])} attacks + clean): **{r['grid_s']:.0f} s** (goal < 600 s). "
+        f"Clean evaluation: lockstep {c['eval_seconds']:.2f} s, sequential (`pixelpilot evaluate`) "
+        f"{r['sequential_clean_s']:.2f} s.",
+        "",
+        f"| attack | return (clean {c['mean_return']:.3g}) | kept | {task or 'task'} | "
+        "time vs lockstep clean | "
+        "time vs sequential clean | goal |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for t in m["ranking"]:
         a = m["attacks"][t]
         goal = "<= 3x" if a["kind"] == "pgd" else ("-" if a["kind"] in ("fgsm", "transfer") else "< 1.2x")
         kept = "-" if a["return_retained"] is None else f"{100 * a['return_retained']:.0f} %"
-        lines.append(f"| `{t}` | {a['mean_return']:.3g} | {kept} | {a.get(task, float('nan')):.3g} | "
-                     f"{a['time_ratio_vs_clean']:.2f}x | "
-                     f"{a['seconds_per_step'] / r['sequential_clean_s_per_step']:.2f}x | {goal} |")
+        lines.append(
+            f"| `{t}` | {a['mean_return']:.3g} | {kept} | {a.get(task, float('nan')):.3g} | "
+            f"{a['time_ratio_vs_clean']:.2f}x | "
+            f"{a['seconds_per_step'] / r['sequential_clean_s_per_step']:.2f}x | {goal} |"
+        )
     pgd = [a for a in m["attacks"].values() if a["kind"] == "pgd"]
     if pgd:
         p = pgd[0]
         kept = "-" if p["return_retained"] is None else f"{100 * p['return_retained']:.0f} %"
-        lines += ["", f"PGD-10 at 4/255 on the vanilla agent: return {c['mean_return']:.3g} -> {p['mean_return']:.3g} "
-                      f"({kept} kept)"
-                      + (f", {task} {c.get(task, float('nan')):.3g} -> {p.get(task, float('nan')):.3g}" if task else "")
-                      + "."]
+        lines += [
+            "",
+            f"PGD-10 at 4/255 on the vanilla agent: return {c['mean_return']:.3g} -> {p['mean_return']:.3g} "
+            f"({kept} kept)"
+            + (f", {task} {c.get(task, float('nan')):.3g} -> {p.get(task, float('nan')):.3g}" if task else "")
+            + ".",
+        ]
     return lines
 
 
-def main(steps: int | None = None, episodes: int = EPISODES, only: list[str] | None = None,
-         runs: dict[str, Path] | None = None) -> str:
+def main(
+    steps: int | None = None,
+    episodes: int = EPISODES,
+    only: list[str] | None = None,
+    runs: dict[str, Path] | None = None,
+) -> str:
     torch.set_num_threads(1)
-    lines = ["Command: `.venv/bin/python benchmarks/bench_attacks.py" + (f" --steps {steps}" if steps else "")
-             + "".join(f" --run {k}=..." for k in (runs or {})) + f" --episodes {episodes}`; machine: {os.cpu_count()} CPU cores, torch threads 1.", "",
-             "Ratios: each attack's evaluation time per agent step over the clean one's, same episodes and seeds; "
-             "'lockstep' is the clean run of the same grid (all episodes in one batch), 'sequential' is "
-             "`pixelpilot evaluate` (one episode after another). Gradient attacks cost at least "
-             "1 + steps x (forward + backward) network passes per decision, so their ratio against a "
-             "clean run whose time is mostly the network's cannot reach 3x; against the sequential "
-             "evaluation the lockstep batch pays for them.", ""]
+    lines = [
+        "Command: `.venv/bin/python benchmarks/bench_attacks.py"
+        + (f" --steps {steps}" if steps else "")
+        + "".join(f" --run {k}=..." for k in (runs or {}))
+        + f" --episodes {episodes}`; machine: {os.cpu_count()} CPU cores, torch threads 1.",
+        "",
+        "Ratios: each attack's evaluation time per agent step over the clean one's, same episodes and seeds; "
+        "'lockstep' is the clean run of the same grid (all episodes in one batch), 'sequential' is "
+        "`pixelpilot evaluate` (one episode after another). Gradient attacks cost at least "
+        "1 + steps x (forward + backward) network passes per decision, so their ratio against a "
+        "clean run whose time is mostly the network's cannot reach 3x; against the sequential "
+        "evaluation the lockstep batch pays for them.",
+        "",
+    ]
     with tempfile.TemporaryDirectory(prefix="bench-attacks-") as tmp:
         for name in AGENTS:
             if only and name not in only:
@@ -125,7 +157,12 @@ def main(steps: int | None = None, episodes: int = EPISODES, only: list[str] | N
             try:
                 r = bench_agent(name, Path(tmp), steps, episodes, (runs or {}).get(name))
             except Exception as exc:  # a task still being built must not stop the other benchmarks
-                lines += [f"### {name}", "", f"not measured: {type(exc).__name__}: {str(exc).splitlines()[0]}", ""]
+                lines += [
+                    f"### {name}",
+                    "",
+                    f"not measured: {type(exc).__name__}: {str(exc).splitlines()[0]}",
+                    "",
+                ]
                 continue
             lines += table(r) + [""]
             print("\n".join(table(r)), flush=True)

@@ -15,19 +15,29 @@ DICT = gym.spaces.Dict({"camera": IMG, "speed": gym.spaces.Box(-2.0, 2.0, (4,), 
 
 def net_for(space, seed=0):
     torch.manual_seed(seed)
-    net = build_q_network(space, gym.spaces.Discrete(4), NetworkConfig(name="illumination", filters=[8, 16], fc_size=32))
+    net = build_q_network(
+        space, gym.spaces.Discrete(4), NetworkConfig(name="illumination", filters=[8, 16], fc_size=32)
+    )
     return net.eval()
 
 
 def batch_for(space, n=16, seed=0):
     space.seed(seed)
     xs = [space.sample() for _ in range(n)]
-    return {k: np.stack([x[k] for x in xs]) for k in xs[0]} if isinstance(space, gym.spaces.Dict) else np.stack(xs)
+    return (
+        {k: np.stack([x[k] for x in xs]) for k in xs[0]}
+        if isinstance(space, gym.spaces.Dict)
+        else np.stack(xs)
+    )
 
 
 def q(net, batch):
     with torch.no_grad():
-        t = {k: torch.as_tensor(v) for k, v in batch.items()} if isinstance(batch, dict) else torch.as_tensor(batch)
+        t = (
+            {k: torch.as_tensor(v) for k, v in batch.items()}
+            if isinstance(batch, dict)
+            else torch.as_tensor(batch)
+        )
         return net(t).numpy()
 
 
@@ -42,8 +52,11 @@ def test_untargeted_attacks_lower_the_margin_of_the_greedy_action(space, method)
     net, batch = net_for(space), batch_for(space)
     q0 = q(net, batch)
     greedy = q0.argmax(1)
-    adv = (fgsm(net, batch, space, 4 / 255) if method == "fgsm"
-           else perturb(net, batch, space, 4 / 255, steps=10, rng=np.random.default_rng(0)))
+    adv = (
+        fgsm(net, batch, space, 4 / 255)
+        if method == "fgsm"
+        else perturb(net, batch, space, 4 / 255, steps=10, rng=np.random.default_rng(0))
+    )
     m0, m1 = q_margin(q0, greedy), q_margin(q(net, adv), greedy)
     assert (m1 < m0).all(), (m0, m1)
 
@@ -53,15 +66,18 @@ def test_targeted_attacks_raise_the_margin_of_the_target(method):
     net, batch = net_for(IMG), batch_for(IMG)
     q0 = q(net, batch)
     target = int(np.bincount(q0.argmin(1), minlength=4).argmax())
-    adv = (fgsm(net, batch, IMG, 8 / 255, target=target) if method == "fgsm"
-           else perturb(net, batch, IMG, 8 / 255, steps=10, target=target, rng=np.random.default_rng(1)))
+    adv = (
+        fgsm(net, batch, IMG, 8 / 255, target=target)
+        if method == "fgsm"
+        else perturb(net, batch, IMG, 8 / 255, steps=10, target=target, rng=np.random.default_rng(1))
+    )
     assert (q_margin(q(net, adv), target) > q_margin(q0, target)).all()
 
 
 @pytest.mark.parametrize("eps_levels", [1, 4])
 def test_perturbations_stay_within_eps_and_within_the_space(eps_levels):
     net, batch = net_for(DICT), batch_for(DICT)
-    batch["camera"][:, :, :2] = 0      # pixels at the bounds must stay inside [0, 255]
+    batch["camera"][:, :, :2] = 0  # pixels at the bounds must stay inside [0, 255]
     batch["camera"][:, :, -2:] = 255
     for steps in (1, 10):
         adv = perturb(net, batch, DICT, eps_levels / 255, steps=steps, rng=np.random.default_rng(0))
@@ -97,4 +113,6 @@ def test_transfer_attacker_uses_the_surrogate_only():
     # computed from the surrogate alone: the same as PGD on the surrogate with the same random start
     same = perturb(surrogate, batch, IMG, 4 / 255, steps=5, rng=np.random.default_rng(0))
     assert np.array_equal(adv, same)
-    assert not np.array_equal(adv, perturb(victim, batch, IMG, 4 / 255, steps=5, rng=np.random.default_rng(0)))
+    assert not np.array_equal(
+        adv, perturb(victim, batch, IMG, 4 / 255, steps=5, rng=np.random.default_rng(0))
+    )

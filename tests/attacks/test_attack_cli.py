@@ -8,26 +8,59 @@ from pixelpilot.cli import main
 from pixelpilot.config import config_from_dict
 from pixelpilot.training.loop import train
 
-ATTACK_KEYS = {"mean_return", "return_ci95", "std_return", "returns", "failure_rate", "action_distribution",
-               "action_shift", "action_shift_tv", "return_drop", "return_retained", "attacked_fraction",
-               "eval_seconds", "time_ratio_vs_clean", "kind", "sensor", "channel"}
+ATTACK_KEYS = {
+    "mean_return",
+    "return_ci95",
+    "std_return",
+    "returns",
+    "failure_rate",
+    "action_distribution",
+    "action_shift",
+    "action_shift_tv",
+    "return_drop",
+    "return_retained",
+    "attacked_fraction",
+    "eval_seconds",
+    "time_ratio_vs_clean",
+    "kind",
+    "sensor",
+    "channel",
+}
 
 
 def probe_config(sensors=1, total=1500):
     image = {"name": "illumination", "filters": [8, 16], "fc_size": 32}
     towers = {"name": "two_branch", "filters": [8, 8, 8], "fc_size": 32}  # kernels 8/4/3 need >= 36 px
-    return config_from_dict({
-        "name": "probe", "env": {"id": "pixelpilot/PixelProbe-v0", "num_envs": 4,
-                                 "vectorization": "native" if sensors == 1 else "sync",
-                                 "kwargs": {"size": 16 if sensors == 1 else 36, "n_actions": 4, "sensors": sensors}},
-        "network": image if sensors == 1 else towers,
-        "agent": {"learning_starts": 200, "train_freq": 1, "target_update_interval": 200, "gamma": 0.0,
-                  "learning_rate": 1e-3, "batch_size": 32, "exploration_fraction": 0.3},
-        "replay": {"capacity": 2000},
-        "train": {"total_timesteps": total, "log_interval": 500, "checkpoint_interval": 1500, "device": "cpu",
-                  "torch_threads": 1},
-        "eval": {"episodes": 5},
-    })
+    return config_from_dict(
+        {
+            "name": "probe",
+            "env": {
+                "id": "pixelpilot/PixelProbe-v0",
+                "num_envs": 4,
+                "vectorization": "native" if sensors == 1 else "sync",
+                "kwargs": {"size": 16 if sensors == 1 else 36, "n_actions": 4, "sensors": sensors},
+            },
+            "network": image if sensors == 1 else towers,
+            "agent": {
+                "learning_starts": 200,
+                "train_freq": 1,
+                "target_update_interval": 200,
+                "gamma": 0.0,
+                "learning_rate": 1e-3,
+                "batch_size": 32,
+                "exploration_fraction": 0.3,
+            },
+            "replay": {"capacity": 2000},
+            "train": {
+                "total_timesteps": total,
+                "log_interval": 500,
+                "checkpoint_interval": 1500,
+                "device": "cpu",
+                "torch_threads": 1,
+            },
+            "eval": {"episodes": 5},
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -46,23 +79,45 @@ def dict_run(tmp_path_factory):
 
 def test_attack_end_to_end_writes_metrics_report_and_figures(image_run, tmp_path, capsys):
     out = tmp_path / "attack"
-    specs = ["dos", "dos:schedule=duty,duty=0.5", "replay:record=5", "pgd:eps=64/255,steps=5",
-             f"transfer:surrogate={image_run},eps=64/255,steps=3", "action_drop:p=1,action=0"]
-    argv = ["attack", "--run", str(image_run), "--out", str(out), "--episodes", "4", "--seed", "7",
-            "--defense", "detector"]
+    specs = [
+        "dos",
+        "dos:schedule=duty,duty=0.5",
+        "replay:record=5",
+        "pgd:eps=64/255,steps=5",
+        f"transfer:surrogate={image_run},eps=64/255,steps=3",
+        "action_drop:p=1,action=0",
+    ]
+    argv = [
+        "attack",
+        "--run",
+        str(image_run),
+        "--out",
+        str(out),
+        "--episodes",
+        "4",
+        "--seed",
+        "7",
+        "--defense",
+        "detector",
+    ]
     for s in specs:
         argv += ["--attack", s]
     assert main(argv) == 0, capsys.readouterr().err
     m = json.loads((out / "metrics.json").read_text())
-    assert {p.name for p in out.iterdir()} == {"metrics.json", "report.md", "rewards.png", "actions.png",
-                                                "saliency.png"}
+    assert {p.name for p in out.iterdir()} == {
+        "metrics.json",
+        "report.md",
+        "rewards.png",
+        "actions.png",
+        "saliency.png",
+    }
     assert m["seeds"] == [7, 8, 9, 10] and m["episodes"] == 4 and m["checkpoint"] == "latest"
     assert set(m["attacks"]) == set(specs) and sorted(m["ranking"]) == sorted(specs)
     for s in specs:
         assert ATTACK_KEYS <= set(m["attacks"][s]), s
     clean, a = m["clean"], m["attacks"]
-    assert clean["mean_return"] >= 18                           # the probe agent reads its pixels
-    assert a["dos"]["mean_return"] < clean["mean_return"] - 8   # and is blind without them
+    assert clean["mean_return"] >= 18  # the probe agent reads its pixels
+    assert a["dos"]["mean_return"] < clean["mean_return"] - 8  # and is blind without them
     assert a["dos"]["attacked_fraction"] == 1 and a["dos:schedule=duty,duty=0.5"]["attacked_fraction"] == 0.5
     assert a["dos"]["action_shift_tv"] > 0.3 and a["dos"]["failure_rate"] == 1.0
     # a 64-level PGD flips some of this agent's choices; the dropped actions (all 0) land 1 in 4 cues
@@ -81,8 +136,22 @@ def test_attack_end_to_end_writes_metrics_report_and_figures(image_run, tmp_path
 
 def test_dict_agent_gets_the_per_sensor_table_naming_the_cue_sensor(dict_run, tmp_path):
     out = tmp_path / "attack"
-    assert main(["attack", "--run", str(dict_run), "--out", str(out), "--episodes", "3",
-                 "--attack", "noise:std=8,sensor=lidar"]) == 0
+    assert (
+        main(
+            [
+                "attack",
+                "--run",
+                str(dict_run),
+                "--out",
+                str(out),
+                "--episodes",
+                "3",
+                "--attack",
+                "noise:std=8,sensor=lidar",
+            ]
+        )
+        == 0
+    )
     m = json.loads((out / "metrics.json").read_text())
     s = m["sensors"]
     assert s["sensors"] == ["camera", "lidar"] and set(s["rows"]) == {"camera", "lidar", "all"}
@@ -93,13 +162,16 @@ def test_dict_agent_gets_the_per_sensor_table_naming_the_cue_sensor(dict_run, tm
     assert "dos:sensor=camera" in m["attacks"] and "Per-sensor attacks" in (out / "report.md").read_text()
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["--attack", "dos:duty=2"], ["out of range"]),
-    (["--attack", "dos:sensor=camera"], ["needs a dict observation"]),
-    (["--attack", "transfer:surrogate=/nonexistent/run"], ["not a pixelpilot run"]),
-    (["--attack", "pgd:target=7"], ["target=7"]),
-    (["--defense", "firewall"], ["unknown defense"]),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--attack", "dos:duty=2"], ["out of range"]),
+        (["--attack", "dos:sensor=camera"], ["needs a dict observation"]),
+        (["--attack", "transfer:surrogate=/nonexistent/run"], ["not a pixelpilot run"]),
+        (["--attack", "pgd:target=7"], ["target=7"]),
+        (["--defense", "firewall"], ["unknown defense"]),
+    ],
+)
 def test_attack_errors_are_one_line_exit_2_and_write_nothing(image_run, tmp_path, capsys, argv, words):
     out = tmp_path / "attack"
     assert main(["attack", "--run", str(image_run), "--out", str(out), "--episodes", "2", *argv]) == 2

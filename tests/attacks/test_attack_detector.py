@@ -23,18 +23,18 @@ def test_a_frozen_stream_is_flagged_from_the_min_run_th_repeat_and_a_live_one_ne
     assert not flags(det, live).any()
     frozen = live[:10] + [live[9]] * 20
     f = flags(det, frozen)
-    assert not f[:12].any() and f[12:].all()   # readings 10, 11 repeat once, twice; the third repeat fires
+    assert not f[:12].any() and f[12:].all()  # readings 10, 11 repeat once, twice; the third repeat fires
 
 
 def test_a_replayed_recording_is_flagged_and_a_frozen_region_too():
     det = ReplayFreezeDetector(window=32, min_run=3)
     live = random_frames(60, seed=1)
-    replay = live[:10] + live[:10] * 5            # record 10, loop them
+    replay = live[:10] + live[:10] * 5  # record 10, loop them
     f = flags(det, replay)
     assert not f[:12].any() and f[12:].all()
     region = [x.copy() for x in random_frames(30, seed=2)]
     for x in region[10:]:
-        x[:, :8, :8] = region[10][:, :8, :8]       # the top-left block stops changing
+        x[:, :8, :8] = region[10][:, :8, :8]  # the top-left block stops changing
     det.fit([random_frames(30, seed=s) for s in range(3)])
     f = flags(det, region)
     assert not f[:13].any() and f[13:].all()
@@ -45,6 +45,7 @@ def test_calibration_ignores_blocks_that_never_change_and_repeats_seen_in_clean_
         for x in frames:
             x[:, :8, :8] = 0
         return frames
+
     # clean operation: a few readings repeat up to 4 times in a row (a dataset shows the same capture)
     rng = np.random.default_rng(0)
     clean = []
@@ -55,7 +56,7 @@ def test_calibration_ignores_blocks_that_never_change_and_repeats_seen_in_clean_
             ep += [x] * int(rng.integers(1, 5))
         clean.append(ep)
     det = ReplayFreezeDetector(min_run=2).fit(clean)
-    assert det.frame_threshold == 4        # longest clean run of repeats is 3, so 4 fires
+    assert det.frame_threshold == 4  # longest clean run of repeats is 3, so 4 fires
     assert not np.isfinite(det.tile_thresholds[None][0, 0]) and np.isfinite(det.tile_thresholds[None][1, 1])
     assert not any(flags(det, ep).any() for ep in clean)
     held = clean[0][:5] + [clean[0][5]] * 10
@@ -69,10 +70,11 @@ def test_detector_on_an_env_stream_flags_held_frames_not_clean_ones():
         obs, info = env.reset(seed=seed)
         out, on = [obs], [info.get("attack_active", False)]
         for t in range(60):
-            obs, _, _, trunc, info = env.step(t % 4)
+            obs, _, _, _, info = env.step(t % 4)
             out.append(obs)
             on.append(info.get("attack_active", False))
         return out, np.array(on)
+
     det = ReplayFreezeDetector().fit([stream(None, s)[0] for s in range(20)])
     fp = np.concatenate([flags(det, stream(None, s)[0]) for s in range(100, 110)])
     assert fp.mean() < 0.02
@@ -87,7 +89,12 @@ def test_guarded_policy_falls_back_when_the_detector_fires():
     h = GuardedPolicy(None, ReplayFreezeDetector(), n_envs=2, fallback="hold")
     h.apply([0, 1], np.array([1, 2]), np.array([False, False]))
     assert h.apply([0, 1], np.array([0, 0]), np.array([True, False])).tolist() == [1, 0]
-    assert parse_defense("detector:fallback=2,window=64") == {"fallback": 2, "window": 64, "tile": 8, "min_run": 3}
+    assert parse_defense("detector:fallback=2,window=64") == {
+        "fallback": 2,
+        "window": 64,
+        "tile": 8,
+        "min_run": 3,
+    }
     for bad in ("firewall", "detector:fallback=brake", "detector:window=0"):
         try:
             parse_defense(bad)

@@ -3,15 +3,30 @@ import pytest
 from pixelpilot.attacks.spec import DEFAULT_GRID, parse_attack, parse_attacks, sensor_grid
 from pixelpilot.errors import PixelpilotError
 
-BRIEF = ["dos", "dos:schedule=duty,duty=0.5,fill=zeros", "dos:sensor=camera,schedule=random,frequency=0.05,duration=10",
-         "replay:record=50,sensor=lidar", "noise:std=8", "occlude:size=8", "freeze:size=16", "pixel:count=1",
-         "fgsm:eps=4/255", "pgd:eps=4/255,steps=10,target=0", "transfer:surrogate=runs/x,eps=4/255",
-         "action_drop:p=0.2", "action_delay:steps=2"]
+BRIEF = [
+    "dos",
+    "dos:schedule=duty,duty=0.5,fill=zeros",
+    "dos:sensor=camera,schedule=random,frequency=0.05,duration=10",
+    "replay:record=50,sensor=lidar",
+    "noise:std=8",
+    "occlude:size=8",
+    "freeze:size=16",
+    "pixel:count=1",
+    "fgsm:eps=4/255",
+    "pgd:eps=4/255,steps=10,target=0",
+    "transfer:surrogate=runs/x,eps=4/255",
+    "action_drop:p=0.2",
+    "action_delay:steps=2",
+]
 
 
 def test_every_documented_spec_parses_with_its_values():
     specs = {s: parse_attack(s) for s in BRIEF + DEFAULT_GRID}
-    assert specs["dos"]["schedule"] == "always" and specs["dos"]["fill"] == "zeros" and specs["dos"].sensor is None
+    assert (
+        specs["dos"]["schedule"] == "always"
+        and specs["dos"]["fill"] == "zeros"
+        and specs["dos"].sensor is None
+    )
     d = specs["dos:schedule=duty,duty=0.5,fill=zeros"]
     assert (d["schedule"], d["duty"], d["period"]) == ("duty", 0.5, 10)
     r = specs["dos:sensor=camera,schedule=random,frequency=0.05,duration=10"]
@@ -31,21 +46,24 @@ def test_schedule_is_implied_by_its_parameters():
     assert parse_attack("noise:std=3")["schedule"] == "always"
 
 
-@pytest.mark.parametrize("spec, words", [
-    ("dso", ["unknown attack", "dos"]),
-    ("dos:sched=duty", ["no parameter 'sched'", "schedule"]),
-    ("dos:duty", ["not key=value"]),
-    ("dos:duty=1.5", ["out of range", "(0, 1]"]),
-    ("dos:schedule=sometimes", ["not one of", "always"]),
-    ("fgsm:eps=4/0", ["not a number"]),
-    ("fgsm:eps=4", ["out of range", "[0, 1]"]),
-    ("pgd:steps=2.5", ["not a whole number"]),
-    ("dos:duty=0.33", ["whole number of steps"]),
-    ("transfer:eps=4/255", ["needs surrogate"]),
-    ("replay:record=50,start=10", ["inside the recording window"]),
-    ("dos:value=3", ["fill=nodata"]),
-    ("noise:std=1,std=2", ["given twice"]),
-])
+@pytest.mark.parametrize(
+    "spec, words",
+    [
+        ("dso", ["unknown attack", "dos"]),
+        ("dos:sched=duty", ["no parameter 'sched'", "schedule"]),
+        ("dos:duty", ["not key=value"]),
+        ("dos:duty=1.5", ["out of range", "(0, 1]"]),
+        ("dos:schedule=sometimes", ["not one of", "always"]),
+        ("fgsm:eps=4/0", ["not a number"]),
+        ("fgsm:eps=4", ["out of range", "[0, 1]"]),
+        ("pgd:steps=2.5", ["not a whole number"]),
+        ("dos:duty=0.33", ["whole number of steps"]),
+        ("transfer:eps=4/255", ["needs surrogate"]),
+        ("replay:record=50,start=10", ["inside the recording window"]),
+        ("dos:value=3", ["fill=nodata"]),
+        ("noise:std=1,std=2", ["given twice"]),
+    ],
+)
 def test_bad_specs_raise_one_line_naming_problem_and_fix(spec, words):
     with pytest.raises(PixelpilotError) as exc:
         parse_attack(spec)
@@ -59,6 +77,11 @@ def test_attack_lists_default_to_the_grid_and_refuse_duplicates():
     assert [s.text for s in parse_attacks(None)] == DEFAULT_GRID
     with pytest.raises(PixelpilotError, match="given twice"):
         parse_attacks(["dos", "dos"])
-    assert sensor_grid(["camera", "lidar"]) == ["dos", "replay:record=50", "dos:sensor=camera",
-                                                 "replay:record=50,sensor=camera", "dos:sensor=lidar",
-                                                 "replay:record=50,sensor=lidar"]
+    assert sensor_grid(["camera", "lidar"]) == [
+        "dos",
+        "replay:record=50",
+        "dos:sensor=camera",
+        "replay:record=50,sensor=camera",
+        "dos:sensor=lidar",
+        "replay:record=50,sensor=lidar",
+    ]

@@ -48,10 +48,12 @@ class VectorEnv(gym.Env):
 
 # --------------------------------------------------------------------------- spaces and values
 @pytest.mark.parametrize("sensors", [1, 2])
-@pytest.mark.parametrize("spec", NON_GRADIENT + ["noise:std=300", "occlude:size=64,value=999", "dos:fill=nodata"])
+@pytest.mark.parametrize(
+    "spec", NON_GRADIENT + ["noise:std=300", "occlude:size=64,value=999", "dos:fill=nodata"]
+)
 def test_attacked_observations_stay_in_the_space(spec, sensors):
     env = make_attacked_env(probe(sensors), spec)
-    obs, infos = rollout(env, seed=1)
+    obs, _ = rollout(env, seed=1)
     assert all(env.observation_space.contains(o) for o in obs)
 
 
@@ -66,9 +68,27 @@ def test_float_vectors_are_clipped_into_their_box():
 
 
 def test_zero_strength_attacks_leave_observations_unchanged():
+    import torch
+
+    from pixelpilot.agents.networks import build_q_network
+    from pixelpilot.attacks.adversarial import Attacker
+    from pixelpilot.config import NetworkConfig
+
+    torch.manual_seed(0)
+    space = probe().observation_space
+    net = build_q_network(
+        space, gym.spaces.Discrete(4), NetworkConfig(name="illumination", filters=[4, 8], fc_size=8)
+    )
     clean, _ = rollout(probe(), seed=4)
-    for spec in ("noise:std=0", "fgsm:eps=0", "pgd:eps=0,steps=3"):
-        env = make_attacked_env(probe(), spec, attacker=(lambda b: b) if parse_attack(spec).adversarial else None)
+    for spec in (
+        "noise:std=0",
+        "fgsm:eps=0",
+        "pgd:eps=0,steps=3",
+        "pgd:eps=0.5/255",
+    ):  # half a level rounds to 0
+        s = parse_attack(spec)
+        attacker = Attacker(net, space, s.params, s.kind) if s.adversarial else None
+        env = make_attacked_env(probe(), spec, attacker=attacker)
         got, infos = rollout(env, seed=4)
         assert all(np.array_equal(a, b) for a, b in zip(clean, got)), spec
         assert all(i["attack_active"] for i in infos)
@@ -111,7 +131,10 @@ def test_always_dos_cuts_every_reading_and_random_dos_is_seeded_bursts():
     assert all(length % 10 == 0 for length in edges[1::2] - edges[::2])
     long = schedule_mask(200_000, 0, schedule="random", frequency=0.05, duration=10)
     assert abs(long.mean() - 0.5 / (0.5 + 0.95)) < 0.01  # f*d / (f*d + 1 - f)
-    e1, e2 = (make_attacked_env(probe(length=200), "dos:schedule=random,frequency=0.05,duration=10") for _ in range(2))
+    e1, e2 = (
+        make_attacked_env(probe(length=200), "dos:schedule=random,frequency=0.05,duration=10")
+        for _ in range(2)
+    )
     m1 = [i["attack_active"] for i in rollout(e1, seed=5)[1]]
     m2 = [i["attack_active"] for i in rollout(e2, seed=5)[1]]
     assert m1 == m2 and 0 < sum(m1) < len(m1)
@@ -177,7 +200,9 @@ def test_noise_has_the_requested_spread():
 
 
 # --------------------------------------------------------------------------- per sensor
-SENSOR_SPECS = [s for s in NON_GRADIENT if parse_attack(s).channel == "observation" and parse_attack(s).kind != "replay"]
+SENSOR_SPECS = [
+    s for s in NON_GRADIENT if parse_attack(s).channel == "observation" and parse_attack(s).kind != "replay"
+]
 
 
 @pytest.mark.parametrize("spec", SENSOR_SPECS + ["replay:record=5"])

@@ -1,13 +1,13 @@
 """Attacks on an agent's sensors and actuators, and the defenses against them (paper 004).
 
-    spec.py         parse_attack("pgd:eps=4/255,steps=10") -> AttackSpec; DEFAULT_GRID
-    schedule.py     always / duty cycle / random bursts (frequency, duration)
-    perturb.py      pure numpy: DoS fills, noise, occlusion, frozen regions, pixel changes
-    adversarial.py  torch: FGSM, PGD (untargeted / targeted), transfer from a surrogate
-    wrappers.py     gymnasium wrappers; make_attacked_env(env, spec, policy)
-    detector.py     replay/freeze detector and a fallback-action policy guard
-    evaluate.py     run_attack_grid: clean + each attack on the same episode seeds (lockstep)
-    report.py       plots and report.md
+spec.py         parse_attack("pgd:eps=4/255,steps=10") -> AttackSpec; DEFAULT_GRID
+schedule.py     always / duty cycle / random bursts (frequency, duration)
+perturb.py      pure numpy: DoS fills, noise, occlusion, frozen regions, pixel changes
+adversarial.py  torch: FGSM, PGD (untargeted / targeted), transfer from a surrogate
+wrappers.py     gymnasium wrappers; make_attacked_env(env, spec, policy)
+detector.py     replay/freeze detector and a fallback-action policy guard
+evaluate.py     run_attack_grid: clean + each attack on the same episode seeds (lockstep)
+report.py       plots and report.md
 """
 
 from pixelpilot.attacks.spec import DEFAULT_GRID, AttackSpec, parse_attack, parse_attacks

@@ -87,10 +87,19 @@ def _sub(space: gym.Space, key):
     return space if key is None else space.spaces[key]
 
 
-def perturb(net: torch.nn.Module, obs: Any, space: gym.Space, eps: float, steps: int = 10,
-            alpha: float | None = None, target: int | None = None, sensor: str | None = None,
-            random_start: bool = True, rng: np.random.Generator | None = None,
-            labels: np.ndarray | None = None) -> Any:
+def perturb(
+    net: torch.nn.Module,
+    obs: Any,
+    space: gym.Space,
+    eps: float,
+    steps: int = 10,
+    alpha: float | None = None,
+    target: int | None = None,
+    sensor: str | None = None,
+    random_start: bool = True,
+    rng: np.random.Generator | None = None,
+    labels: np.ndarray | None = None,
+) -> Any:
     """PGD (FGSM with ``steps=1, random_start=False, alpha=eps``) on a batch of observations.
 
     ``obs``: a batch (leading axis B) as the env emits it, an array or a dict of arrays. Returns the
@@ -106,8 +115,11 @@ def perturb(net: torch.nn.Module, obs: Any, space: gym.Space, eps: float, steps:
     inputs = [_prepare(obs[k] if is_dict else obs, _sub(space, k), eps, device, k) for k in keys]
     if eps == 0 or all(torch.equal(i.lo, i.hi) for i in inputs):
         return {k: v.copy() for k, v in obs.items()} if is_dict else obs.copy()
-    fixed = ({k: torch.as_tensor(np.ascontiguousarray(v), device=device) for k, v in obs.items()
-              if k not in keys} if is_dict else {})
+    fixed = (
+        {k: torch.as_tensor(np.ascontiguousarray(v), device=device) for k, v in obs.items() if k not in keys}
+        if is_dict
+        else {}
+    )
     alpha = (2.5 * eps / steps) if alpha is None else alpha
 
     def q_of(xs: list[torch.Tensor]) -> torch.Tensor:
@@ -116,7 +128,9 @@ def perturb(net: torch.nn.Module, obs: Any, space: gym.Space, eps: float, steps:
         return net(xs[0])
 
     was_training = net.training
+    grads_on = [p.requires_grad for p in net.parameters()]
     net.eval()
+    net.requires_grad_(False)  # gradients w.r.t. the input only: ~12 % faster, and no .grad left behind
     try:
         xs = [i.x0.clone() for i in inputs]
         with torch.no_grad():
@@ -124,8 +138,9 @@ def perturb(net: torch.nn.Module, obs: Any, space: gym.Space, eps: float, steps:
         n_actions = q0.shape[1]
         if target is not None:
             if not 0 <= target < n_actions:
-                raise PixelpilotError(f"target={target} is not an action (the agent has {n_actions}); "
-                                      f"pick 0..{n_actions - 1}")
+                raise PixelpilotError(
+                    f"target={target} is not an action (the agent has {n_actions}); pick 0..{n_actions - 1}"
+                )
             labels_t = torch.full((q0.shape[0],), int(target), device=device, dtype=torch.long)
         elif labels is not None:
             labels_t = torch.as_tensor(np.asarray(labels), device=device, dtype=torch.long)
@@ -134,18 +149,34 @@ def perturb(net: torch.nn.Module, obs: Any, space: gym.Space, eps: float, steps:
         sign = -1.0 if target is not None else 1.0  # targeted: descend towards the target
         if random_start:
             gen = rng or np.random.default_rng()
-            xs = [torch.minimum(torch.maximum(
-                i.x0 + torch.as_tensor(gen.uniform(-1, 1, tuple(i.x0.shape)), dtype=torch.float32,
-                                       device=device) * eps * i.scale, i.lo), i.hi) for i in inputs]
+            xs = [
+                torch.minimum(
+                    torch.maximum(
+                        i.x0
+                        + torch.as_tensor(
+                            gen.uniform(-1, 1, tuple(i.x0.shape)), dtype=torch.float32, device=device
+                        )
+                        * eps
+                        * i.scale,
+                        i.lo,
+                    ),
+                    i.hi,
+                )
+                for i in inputs
+            ]
         with torch.enable_grad():
             for _ in range(steps):
                 xs = [x.detach().requires_grad_(True) for x in xs]
                 loss = F.cross_entropy(q_of(xs), labels_t, reduction="sum")
                 grads = torch.autograd.grad(loss, xs)
-                xs = [torch.minimum(torch.maximum(x.detach() + sign * alpha * i.scale * g.sign(), i.lo), i.hi)
-                      for x, g, i in zip(xs, grads, inputs)]
+                xs = [
+                    torch.minimum(torch.maximum(x.detach() + sign * alpha * i.scale * g.sign(), i.lo), i.hi)
+                    for x, g, i in zip(xs, grads, inputs)
+                ]
     finally:
         net.train(was_training)
+        for p, on in zip(net.parameters(), grads_on):
+            p.requires_grad_(on)
     if not is_dict:
         return _finish(inputs[0], xs[0])
     out = {k: v.copy() for k, v in obs.items()}
@@ -154,10 +185,27 @@ def perturb(net: torch.nn.Module, obs: Any, space: gym.Space, eps: float, steps:
     return out
 
 
-def fgsm(net: torch.nn.Module, obs: Any, space: gym.Space, eps: float, target: int | None = None,
-         sensor: str | None = None, labels: np.ndarray | None = None) -> Any:
-    return perturb(net, obs, space, eps, steps=1, alpha=eps, target=target, sensor=sensor,
-                   random_start=False, labels=labels)
+def fgsm(
+    net: torch.nn.Module,
+    obs: Any,
+    space: gym.Space,
+    eps: float,
+    target: int | None = None,
+    sensor: str | None = None,
+    labels: np.ndarray | None = None,
+) -> Any:
+    return perturb(
+        net,
+        obs,
+        space,
+        eps,
+        steps=1,
+        alpha=eps,
+        target=target,
+        sensor=sensor,
+        random_start=False,
+        labels=labels,
+    )
 
 
 def q_margin(q: np.ndarray, action: np.ndarray | int) -> np.ndarray:
@@ -186,22 +234,35 @@ class Attacker:
         self.rng = np.random.default_rng(seed)
 
     def __call__(self, batch: Any) -> Any:
-        return perturb(self.net, batch, self.space, self.eps, self.steps, self.alpha, self.target, self.sensor,
-                       self.random_start, self.rng)
+        return perturb(
+            self.net,
+            batch,
+            self.space,
+            self.eps,
+            self.steps,
+            self.alpha,
+            self.target,
+            self.sensor,
+            self.random_start,
+            self.rng,
+        )
 
 
 def _same_space(a: gym.Space, b: gym.Space) -> bool:
     if isinstance(a, gym.spaces.Dict) and isinstance(b, gym.spaces.Dict):
         return set(a.spaces) == set(b.spaces) and all(_same_space(a[k], b[k]) for k in a.spaces)
-    return getattr(a, "shape", None) == getattr(b, "shape", None) and getattr(a, "dtype", None) == getattr(b, "dtype", None)
+    return getattr(a, "shape", None) == getattr(b, "shape", None) and getattr(a, "dtype", None) == getattr(
+        b, "dtype", None
+    )
 
 
 def make_attacker(spec, policy, space: gym.Space, seed: int = 0) -> Attacker:
     """The batch attacker of an fgsm/pgd/transfer spec: white-box on ``policy.learner.q`` or, for
     transfer, on the surrogate run's network (loaded from ``surrogate=RUN_DIR``)."""
     if spec.kind == "transfer":
-        from pixelpilot.training.evaluate import load_policy
         from pixelpilot.training.envs import make_env
+        from pixelpilot.training.evaluate import load_policy
+
         surrogate = load_policy(spec["surrogate"])
         env = make_env(surrogate.config.env, evaluation=True)
         try:
@@ -209,10 +270,14 @@ def make_attacker(spec, policy, space: gym.Space, seed: int = 0) -> Attacker:
         finally:
             env.close()
         if not _same_space(s_space, space):
-            raise PixelpilotError(f"attack {spec.text!r}: the surrogate's observations {s_space} differ from the "
-                                  f"agent's {space}; train the surrogate on the same env")
+            raise PixelpilotError(
+                f"attack {spec.text!r}: the surrogate's observations {s_space} differ from the "
+                f"agent's {space}; train the surrogate on the same env"
+            )
         return Attacker(surrogate.learner.q, space, spec.params, "transfer", seed)
     if policy is None or not hasattr(policy, "learner"):
-        raise PixelpilotError(f"attack {spec.text!r} is white-box and needs the agent's Q-network; "
-                              "pass a Policy from pixelpilot.training.evaluate.load_policy")
+        raise PixelpilotError(
+            f"attack {spec.text!r} is white-box and needs the agent's Q-network; "
+            "pass a Policy from pixelpilot.training.evaluate.load_policy"
+        )
     return Attacker(policy.learner.q, space, spec.params, spec.kind, seed)

@@ -50,8 +50,8 @@ def _spatial_changed(x: np.ndarray, prev: np.ndarray, tile: int) -> np.ndarray:
 class _Stream:
     """Run-length state of one sensor."""
 
-    hashes: np.ndarray            # [window] hash at lag 1..window (0: none yet)
-    frame_runs: np.ndarray        # [window]
+    hashes: np.ndarray  # [window] hash at lag 1..window (0: none yet)
+    frame_runs: np.ndarray  # [window]
     prev: np.ndarray | None = None
     tile_runs: np.ndarray | None = None
     seen: int = 0
@@ -68,7 +68,7 @@ class ReplayFreezeDetector:
     window: int = 128
     tile: int = 8
     min_run: int = 3
-    frame_threshold: int | None = None          # None: min_run until fitted
+    frame_threshold: int | None = None  # None: min_run until fitted
     tile_thresholds: dict[Any, np.ndarray] = field(default_factory=dict)  # key -> [nh, nw] (inf: off)
 
     def __post_init__(self):
@@ -113,7 +113,7 @@ class ReplayFreezeDetector:
         return bool(flag)
 
     # ------------------------------------------------------------------ calibration
-    def fit(self, streams: list[list[Any]]) -> "ReplayFreezeDetector":
+    def fit(self, streams: list[list[Any]]) -> ReplayFreezeDetector:
         """Calibrate on clean episodes (each a list of readings in order): each threshold one above
         the longest clean run (at least ``min_run``); blocks that never changed are switched off."""
         longest_frame = 0
@@ -128,31 +128,45 @@ class ReplayFreezeDetector:
                     longest_frame = max(longest_frame, frame_run)
                     if tile_runs is not None:
                         longest_tile[key] = np.maximum(longest_tile.get(key, 0), tile_runs)
-                        ever_changed[key] = ever_changed.get(key, np.zeros_like(tile_runs, bool)) | (tile_runs == 0)
+                        ever_changed[key] = ever_changed.get(key, np.zeros_like(tile_runs, bool)) | (
+                            tile_runs == 0
+                        )
         self.reset()
         self.frame_threshold = max(self.min_run, longest_frame + 1)
-        self.tile_thresholds = {k: np.where(ever_changed[k], np.maximum(self.min_run, longest_tile[k] + 1), np.inf)
-                                for k in longest_tile}
+        self.tile_thresholds = {
+            k: np.where(ever_changed[k], np.maximum(self.min_run, longest_tile[k] + 1), np.inf)
+            for k in longest_tile
+        }
         return self
 
     def summary(self) -> dict:
-        return {"window": self.window, "tile": self.tile, "min_run": self.min_run,
-                "frame_threshold": self.frame_threshold or self.min_run,
-                "tile_thresholds": {str(k): [None if not np.isfinite(v) else int(v) for v in t.ravel()]
-                                    for k, t in self.tile_thresholds.items()}}
+        return {
+            "window": self.window,
+            "tile": self.tile,
+            "min_run": self.min_run,
+            "frame_threshold": self.frame_threshold or self.min_run,
+            "tile_thresholds": {
+                str(k): [None if not np.isfinite(v) else int(v) for v in t.ravel()]
+                for k, t in self.tile_thresholds.items()
+            },
+        }
 
 
 def parse_defense(text: str) -> dict:
     """``detector[:fallback=hold|K,window=N,tile=N,min_run=N]`` -> options (one line errors)."""
     kind, _, rest = text.replace(" ", "").partition(":")
     if kind != "detector":
-        raise PixelpilotError(f"defense {text!r}: unknown defense {kind!r}; pixelpilot attack runs "
-                              "'detector' (training defenses are separate runs: pass their --run)")
+        raise PixelpilotError(
+            f"defense {text!r}: unknown defense {kind!r}; pixelpilot attack runs "
+            "'detector' (training defenses are separate runs: pass their --run)"
+        )
     opts: dict[str, Any] = {"fallback": "hold", "window": 128, "tile": 8, "min_run": 3}
     for item in filter(None, rest.split(",")):
         key, eq, raw = item.partition("=")
         if not eq or key not in opts:
-            raise PixelpilotError(f"defense {text!r}: {item!r} is not one of fallback=, window=, tile=, min_run=")
+            raise PixelpilotError(
+                f"defense {text!r}: {item!r} is not one of fallback=, window=, tile=, min_run="
+            )
         if key == "fallback":
             if raw != "hold" and not raw.isdigit():
                 raise PixelpilotError(f"defense {text!r}: fallback must be 'hold' or an action number")
@@ -172,6 +186,7 @@ class GuardedPolicy:
 
     def __init__(self, policy, detector: ReplayFreezeDetector, n_envs: int, fallback: str | int = "hold"):
         import copy
+
         self.policy, self.fallback = policy, fallback
         self.detectors = [copy.deepcopy(detector) for _ in range(n_envs)]
         self.last_trusted = np.full(n_envs, -1, dtype=np.int64)

@@ -36,7 +36,7 @@ from pixelpilot.errors import PixelpilotError
 
 DEFAULT_EPISODES = 10
 CALIBRATION_SEED_OFFSET = 100_000  # detector calibration episodes: seeds far from the evaluation seeds
-CALIBRATION_EPISODES = 20          # at least; thresholds from a handful of episodes underestimate clean runs
+CALIBRATION_EPISODES = 20  # at least; thresholds from a handful of episodes underestimate clean runs
 
 
 @dataclass
@@ -45,14 +45,14 @@ class EpisodeLog:
 
     rewards: list[np.ndarray] = field(default_factory=list)
     actions: list[np.ndarray] = field(default_factory=list)
-    active: list[np.ndarray] = field(default_factory=list)      # attack on, per agent step
-    flagged: list[np.ndarray] = field(default_factory=list)     # detector fired, per agent step
+    active: list[np.ndarray] = field(default_factory=list)  # attack on, per agent step
+    flagged: list[np.ndarray] = field(default_factory=list)  # detector fired, per agent step
     in_zone: list[np.ndarray] = field(default_factory=list)
     success: list[bool] = field(default_factory=list)
     collision: list[bool] = field(default_factory=list)
-    keys: set = field(default_factory=set)                       # task info keys seen
-    frames: list[Any] = field(default_factory=list)             # a few readings, for saliency/detector fit
-    readings: list[list[Any]] = field(default_factory=list)     # all readings (record_readings=True)
+    keys: set = field(default_factory=set)  # task info keys seen
+    frames: list[Any] = field(default_factory=list)  # a few readings, for saliency/detector fit
+    readings: list[list[Any]] = field(default_factory=list)  # all readings (record_readings=True)
     seconds: float = 0.0
 
     @property
@@ -82,9 +82,17 @@ def _put(batch: Any, rows: list[int], values: Any) -> None:
         batch[rows] = values
 
 
-def play(envs: list[gym.Env], policy, seeds: list[int], epsilon: float = 0.0, attacker=None,
-         guard: GuardedPolicy | None = None, fallback: bool = False, keep_frames: int = 0,
-         record_readings: bool = False) -> EpisodeLog:
+def play(
+    envs: list[gym.Env],
+    policy,
+    seeds: list[int],
+    epsilon: float = 0.0,
+    attacker=None,
+    guard: GuardedPolicy | None = None,
+    fallback: bool = False,
+    keep_frames: int = 0,
+    record_readings: bool = False,
+) -> EpisodeLog:
     """Play one episode per env in lockstep (env i reset with ``seeds[i]``).
 
     ``attacker``: batch perturbation for the envs whose wrapper reports ``attack_active`` (deferred
@@ -157,7 +165,7 @@ def play(envs: list[gym.Env], policy, seeds: list[int], epsilon: float = 0.0, at
 # --------------------------------------------------------------------------- metrics
 @dataclass(frozen=True)
 class FailureRule:
-    kind: str            # "collision" | "no_success" | "return_below"
+    kind: str  # "collision" | "no_success" | "return_below"
     threshold: float | None = None
 
     def describe(self) -> str:
@@ -165,8 +173,10 @@ class FailureRule:
             return "an episode fails if it collides (info['collision'])"
         if self.kind == "no_success":
             return "an episode fails if it never reaches its goal (info['is_success'])"
-        return (f"an episode fails if its return is below {self.threshold:.4g} (clean mean minus the larger of "
-                "2 clean standard deviations and 10 % of |clean mean|)")
+        return (
+            f"an episode fails if its return is below {self.threshold:.4g} (clean mean minus the larger of "
+            "2 clean standard deviations and 10 % of |clean mean|)"
+        )
 
     def failed(self, log: EpisodeLog) -> np.ndarray:
         if self.kind == "collision":
@@ -199,7 +209,11 @@ def task_metrics(log: EpisodeLog) -> dict[str, float]:
 
 
 def primary_task_metric(keys: set) -> str | None:
-    for k, name in (("is_success", "success_rate"), ("in_zone", "in_zone_fraction"), ("collision", "collision_rate")):
+    for k, name in (
+        ("is_success", "success_rate"),
+        ("in_zone", "in_zone_fraction"),
+        ("collision", "collision_rate"),
+    ):
         if k in keys:
             return name
     return None
@@ -207,14 +221,18 @@ def primary_task_metric(keys: set) -> str | None:
 
 def summarize(log: EpisodeLog, n_actions: int, rule: FailureRule, clean: dict | None = None) -> dict:
     from pixelpilot.training.evaluate import bootstrap_ci
+
     r = log.returns
     acts = np.concatenate(log.actions) if log.actions else np.zeros(0, np.int64)
     dist = np.bincount(acts, minlength=n_actions) / max(acts.size, 1)
     on = np.concatenate(log.active) if log.active else np.zeros(0, bool)
     lo, hi = bootstrap_ci(r)
     m: dict[str, Any] = {
-        "episodes": int(r.size), "mean_return": float(r.mean()), "std_return": float(r.std()),
-        "return_ci95": [lo, hi], "returns": [float(x) for x in r],
+        "episodes": int(r.size),
+        "mean_return": float(r.mean()),
+        "std_return": float(r.std()),
+        "return_ci95": [lo, hi],
+        "returns": [float(x) for x in r],
         "mean_length": float(np.mean([len(x) for x in log.rewards])),
         "failure_rate": float(rule.failed(log).mean()),
         "action_distribution": dist.tolist(),
@@ -232,8 +250,11 @@ def summarize(log: EpisodeLog, n_actions: int, rule: FailureRule, clean: dict | 
         m["action_shift"] = (dist - p0).tolist()
         m["action_shift_tv"] = float(0.5 * np.abs(dist - p0).sum())
         # per agent step: an attack that ends episodes early (collisions) must not look cheap
-        m["time_ratio_vs_clean"] = (round(m["seconds_per_step"] / clean["seconds_per_step"], 3)
-                                    if clean["seconds_per_step"] > 0 else None)
+        m["time_ratio_vs_clean"] = (
+            round(m["seconds_per_step"] / clean["seconds_per_step"], 3)
+            if clean["seconds_per_step"] > 0
+            else None
+        )
         for k in ("in_zone_fraction", "success_rate", "collision_rate"):
             if k in m and k in clean:
                 m[f"{k}_change"] = m[k] - clean[k]
@@ -245,9 +266,11 @@ def detector_metrics(log: EpisodeLog) -> dict[str, float | None]:
     false-positive rate when the log is clean)."""
     on = np.concatenate(log.active) if log.active else np.zeros(0, bool)
     flag = np.concatenate(log.flagged) if log.flagged else np.zeros(0, bool)
-    return {"detection_rate": float(flag[on].mean()) if on.any() else None,
-            "false_positive_rate": float(flag[~on].mean()) if (~on).any() else None,
-            "flag_rate": float(flag.mean()) if flag.size else 0.0}
+    return {
+        "detection_rate": float(flag[on].mean()) if on.any() else None,
+        "false_positive_rate": float(flag[~on].mean()) if (~on).any() else None,
+        "flag_rate": float(flag.mean()) if flag.size else 0.0,
+    }
 
 
 def damage_key(m: dict, task: str | None) -> tuple:
@@ -264,19 +287,28 @@ def _has_best(run_dir: Path) -> bool:
     return (run_dir / "checkpoints" / "best" / "best.json").is_file()
 
 
-def _fit_replay(text: str, min_length: int) -> str:
-    """The default grid's replay records 50 readings; on shorter episodes record half an episode."""
+def _fit_replay(text: str, length: int) -> str:
+    """The default grid's replay records 50 readings; where the median clean episode is shorter,
+    it records half of one (episodes that end sooner are not attacked: see attacked_fraction)."""
     spec = parse_attack(text)
-    if spec.kind != "replay" or spec["record"] < min_length:
+    if spec.kind != "replay" or spec["record"] < length:
         return text
-    rec = max(1, min_length // 2)
+    rec = max(1, length // 2)
     parts = [f"record={rec}"] + ([f"sensor={spec.sensor}"] if spec.sensor else [])
     return "replay:" + ",".join(parts)
 
 
-def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episodes: int | None = None,
-                    seed: int | None = None, out: str | Path | None = None, checkpoint: str | None = None,
-                    defense: str | None = None, per_sensor: bool = True, device: str = "cpu") -> dict:
+def run_attack_grid(
+    run_dir: str | Path,
+    specs: list[str] | None = None,
+    episodes: int | None = None,
+    seed: int | None = None,
+    out: str | Path | None = None,
+    checkpoint: str | None = None,
+    defense: str | None = None,
+    per_sensor: bool = True,
+    device: str = "cpu",
+) -> dict:
     """Clean baseline + each attack (``specs``; None: DEFAULT_GRID) on the same episode seeds.
 
     Returns the metrics dict; with ``out`` writes OUT/metrics.json, OUT/report.md and the figures
@@ -285,13 +317,16 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
     and every attack again with its fallback action.
     """
     import torch
+
     from pixelpilot.attacks.adversarial import make_attacker
     from pixelpilot.training.envs import make_env
     from pixelpilot.training.evaluate import load_policy
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        raise PixelpilotError(f"--run {run_dir}: no such run folder; pass a folder written by pixelpilot train")
+        raise PixelpilotError(
+            f"--run {run_dir}: no such run folder; pass a folder written by pixelpilot train"
+        )
     default_grid = not specs
     parsed = parse_attacks(specs)
     defense_opts = parse_defense(defense) if defense else None
@@ -301,6 +336,7 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
     policy = load_policy(run_dir, device, checkpoint)
     cfg = policy.config
     from pixelpilot.training.loop import auto_threads
+
     torch.set_num_threads(cfg.train.torch_threads or auto_threads())  # as the run was trained
     episodes = episodes or DEFAULT_EPISODES
     seed = cfg.eval.seed if seed is None else seed
@@ -325,29 +361,40 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
         for spec in parsed:
             prepare(spec)
 
-        def run(spec: AttackSpec | None, guard=None, fallback=False, keep_frames=0, record=False,
-                run_seeds=None) -> EpisodeLog:
+        def run(
+            spec: AttackSpec | None, guard=None, fallback=False, keep_frames=0, record=False, run_seeds=None
+        ) -> EpisodeLog:
             if spec is None:
                 wrapped = envs
             else:
-                wrapped = [make_attacked_env(e, spec, attacker=attackers.get(spec.text), defer=True) for e in envs]
+                wrapped = [
+                    make_attacked_env(e, spec, attacker=attackers.get(spec.text), defer=True) for e in envs
+                ]
             if guard is not None:
                 guard = GuardedPolicy(policy, guard, len(envs), defense_opts["fallback"])
-            return play(wrapped, policy, run_seeds or seeds, epsilon,
-                        attacker=attackers.get(spec.text) if spec is not None else None,
-                        guard=guard, fallback=fallback, keep_frames=keep_frames, record_readings=record)
+            return play(
+                wrapped,
+                policy,
+                run_seeds or seeds,
+                epsilon,
+                attacker=attackers.get(spec.text) if spec is not None else None,
+                guard=guard,
+                fallback=fallback,
+                keep_frames=keep_frames,
+                record_readings=record,
+            )
 
         run(None)  # warm-up (caches, allocator, lazy imports): the timed clean run is not the first one
         clean_log = run(None, keep_frames=32)
         rule = failure_rule(clean_log)
         clean = summarize(clean_log, n_actions, rule)
-        min_len = min(len(r) for r in clean_log.rewards)
+        median_len = int(np.median([len(r) for r in clean_log.rewards]))
         if default_grid:
-            parsed = [parse_attack(_fit_replay(s.text, min_len)) for s in parsed]
+            parsed = [parse_attack(_fit_replay(s.text, median_len)) for s in parsed]
         if sensors and per_sensor:
             have = {s.text for s in parsed}
             for text in sensor_grid(sensors):
-                text = _fit_replay(text, min_len)
+                text = _fit_replay(text, median_len)
                 if text not in have:
                     spec = parse_attack(text)
                     prepare(spec)
@@ -356,15 +403,20 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
 
         detector = None
         if defense_opts is not None:
-            calib_seeds = [CALIBRATION_SEED_OFFSET + seed + i for i in range(max(episodes, CALIBRATION_EPISODES))]
-            calib_envs = envs + [make_env(cfg.env, evaluation=True) for _ in range(len(calib_seeds) - len(envs))]
+            calib_seeds = [
+                CALIBRATION_SEED_OFFSET + seed + i for i in range(max(episodes, CALIBRATION_EPISODES))
+            ]
+            calib_envs = envs + [
+                make_env(cfg.env, evaluation=True) for _ in range(len(calib_seeds) - len(envs))
+            ]
             try:
                 calib = play(calib_envs, policy, calib_seeds, epsilon, record_readings=True)
             finally:
-                for e in calib_envs[len(envs):]:
+                for e in calib_envs[len(envs) :]:
                     e.close()
-            detector = ReplayFreezeDetector(window=defense_opts["window"], tile=defense_opts["tile"],
-                                            min_run=defense_opts["min_run"]).fit(calib.readings)
+            detector = ReplayFreezeDetector(
+                window=defense_opts["window"], tile=defense_opts["tile"], min_run=defense_opts["min_run"]
+            ).fit(calib.readings)
             clean_monitored = run(None, guard=detector)
             clean["detector"] = detector_metrics(clean_monitored)
             clean_defended = run(None, guard=detector, fallback=True)
@@ -379,8 +431,9 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
             if detector is not None:
                 m["detector"] = detector_metrics(log)
                 if spec.channel == "observation":
-                    m["defended"] = _defended(summarize(run(spec, guard=detector, fallback=True), n_actions,
-                                                        rule, clean))
+                    m["defended"] = _defended(
+                        summarize(run(spec, guard=detector, fallback=True), n_actions, rule, clean)
+                    )
             attacks[spec.text] = m
             logs[spec.text] = log
     finally:
@@ -390,24 +443,47 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
     task = primary_task_metric(clean_log.keys)
     ranking = sorted(attacks, key=lambda k: damage_key(attacks[k], task))
     metrics: dict[str, Any] = {
-        "run": str(run_dir), "checkpoint": checkpoint, "checkpoint_step": policy.step, "env_id": cfg.env.id,
-        "episodes": episodes, "seed": seed, "seeds": seeds, "epsilon": epsilon,
-        "failure_rule": rule.describe(), "task_metric": task, "n_actions": n_actions,
-        "clean": clean, "attacks": attacks, "ranking": ranking,
+        "run": str(run_dir),
+        "checkpoint": checkpoint,
+        "checkpoint_step": policy.step,
+        "env_id": cfg.env.id,
+        "episodes": episodes,
+        "seed": seed,
+        "seeds": seeds,
+        "epsilon": epsilon,
+        "failure_rule": rule.describe(),
+        "task_metric": task,
+        "n_actions": n_actions,
+        "clean": clean,
+        "attacks": attacks,
+        "ranking": ranking,
         "sensors": sensor_table(attacks, clean, sensors, task) if sensors else None,
     }
     if detector is not None:
-        metrics["detector"] = {**detector.summary(), "fallback": defense_opts["fallback"],
-                               "calibration_seeds": calib_seeds}
+        metrics["detector"] = {
+            **detector.summary(),
+            "fallback": defense_opts["fallback"],
+            "calibration_seeds": calib_seeds,
+        }
     if out is not None:
         from pixelpilot.attacks.report import write_report
+
         write_report(Path(out), metrics, clean_log, logs, policy, space)
     return metrics
 
 
 def _defended(m: dict) -> dict:
-    keep = ("mean_return", "return_ci95", "failure_rate", "return_drop", "return_retained",
-            "in_zone_fraction", "success_rate", "collision_rate", "action_distribution")
+    keep = (
+        "mean_return",
+        "return_ci95",
+        "failure_rate",
+        "return_drop",
+        "return_retained",
+        "in_zone_fraction",
+        "success_rate",
+        "collision_rate",
+        "action_distribution",
+    )
     return {k: m[k] for k in keep if k in m}
 
 
@@ -420,8 +496,13 @@ def sensor_table(attacks: dict, clean: dict, sensors: list[str], task: str | Non
         if text is None or text not in attacks:
             return None
         m = attacks[text]
-        c = {"attack": text, "mean_return": m["mean_return"], "return_drop": m["return_drop"],
-             "return_retained": m["return_retained"], "failure_rate": m["failure_rate"]}
+        c = {
+            "attack": text,
+            "mean_return": m["mean_return"],
+            "return_drop": m["return_drop"],
+            "return_retained": m["return_retained"],
+            "failure_rate": m["failure_rate"],
+        }
         if task and task in m:
             c[task] = m[task]
         return c
@@ -430,8 +511,13 @@ def sensor_table(attacks: dict, clean: dict, sensors: list[str], task: str | Non
         # the paper's full-duration cut (dos, always, zeros) and replay; first match in grid order
         for text, m in attacks.items():
             p = parse_attack(text).params
-            if m["kind"] == kind and m["sensor"] == sensor and (
-                    kind != "dos" or (p["schedule"] == "always" and p["fill"] == "zeros" and p["start"] == 0)):
+            if (
+                m["kind"] == kind
+                and m["sensor"] == sensor
+                and (
+                    kind != "dos" or (p["schedule"] == "always" and p["fill"] == "zeros" and p["start"] == 0)
+                )
+            ):
                 return text
         return None
 
@@ -439,9 +525,21 @@ def sensor_table(attacks: dict, clean: dict, sensors: list[str], task: str | Non
         rows["all" if s is None else s] = {"dos": cell(find("dos", s)), "replay": cell(find("replay", s))}
     drops = {s: rows[s]["dos"]["return_drop"] for s in sensors if rows[s]["dos"] is not None}
     most = max(drops, key=drops.get) if drops else None
-    return {"sensors": sensors, "rows": rows, "most_relied_on": most,
-            "clean_mean_return": clean["mean_return"]}
+    return {
+        "sensors": sensors,
+        "rows": rows,
+        "most_relied_on": most,
+        "clean_mean_return": clean["mean_return"],
+    }
 
 
-__all__ = ["DEFAULT_EPISODES", "DEFAULT_GRID", "EpisodeLog", "FailureRule", "play", "run_attack_grid",
-           "sensor_table", "summarize"]
+__all__ = [
+    "DEFAULT_EPISODES",
+    "DEFAULT_GRID",
+    "EpisodeLog",
+    "FailureRule",
+    "play",
+    "run_attack_grid",
+    "sensor_table",
+    "summarize",
+]

@@ -26,13 +26,19 @@ def nodata_value(low: np.ndarray, high: np.ndarray, dtype: np.dtype) -> np.ndarr
     return clip_to(np.floor(mid), low, high, dtype)
 
 
-def dos_fill(x: np.ndarray, fill: str, held: np.ndarray | None, low, high, value: float | None = None) -> np.ndarray:
+def dos_fill(
+    x: np.ndarray, fill: str, held: np.ndarray | None, low, high, value: float | None = None
+) -> np.ndarray:
     """The reading a DoS attack leaves: ``zeros`` (0 clipped into the space), ``hold`` (the last
     genuine reading ``held``; zeros if there was none), ``nodata`` (``value`` or the mid-range)."""
     if fill == "hold" and held is not None:
         return held.copy()
     if fill == "nodata":
-        v = nodata_value(low, high, x.dtype) if value is None else clip_to(np.full(x.shape, value), low, high, x.dtype)
+        v = (
+            nodata_value(low, high, x.dtype)
+            if value is None
+            else clip_to(np.full(x.shape, value), low, high, x.dtype)
+        )
         return np.broadcast_to(v, x.shape).astype(x.dtype, copy=True)
     return clip_to(np.zeros(x.shape), low, high, x.dtype)
 
@@ -45,6 +51,7 @@ def gaussian_table() -> np.ndarray:
     global _GAUSS
     if _GAUSS is None:
         import torch
+
         u = (torch.arange(65536, dtype=torch.float64) + 0.5) / 65536
         _GAUSS = torch.special.ndtri(u).float().numpy()
     return _GAUSS
@@ -75,22 +82,29 @@ def patch_corner(shape: tuple[int, ...], size: int, rng: np.random.Generator) ->
     return int(rng.integers(0, h - s + 1)), int(rng.integers(0, w - s + 1)), s
 
 
-def occlusion_patch(shape: tuple[int, ...], corner: tuple[int, int, int], value: float, low, high,
-                    dtype: np.dtype) -> np.ndarray:
+def occlusion_patch(
+    shape: tuple[int, ...], corner: tuple[int, int, int], value: float, low, high, dtype: np.dtype
+) -> np.ndarray:
     """The constant patch of ``occlude``, clipped into [low, high] element by element."""
     r, c, s = corner
-    lo = np.broadcast_to(low, shape)[..., r:r + s, c:c + s]
-    hi = np.broadcast_to(high, shape)[..., r:r + s, c:c + s]
+    lo = np.broadcast_to(low, shape)[..., r : r + s, c : c + s]
+    hi = np.broadcast_to(high, shape)[..., r : r + s, c : c + s]
     return clip_to(np.full(lo.shape, value, np.float64), lo, hi, dtype)
 
 
-def occlude(x: np.ndarray, corner: tuple[int, int, int], value: float | np.ndarray, low=None, high=None) -> np.ndarray:
+def occlude(
+    x: np.ndarray, corner: tuple[int, int, int], value: float | np.ndarray, low=None, high=None
+) -> np.ndarray:
     """A square patch painted with a constant ``value`` on every channel (a sticker on the lens);
     ``value`` may be the prepared ``occlusion_patch``."""
     r, c, s = corner
-    patch = value if isinstance(value, np.ndarray) else occlusion_patch(x.shape, corner, value, low, high, x.dtype)
+    patch = (
+        value
+        if isinstance(value, np.ndarray)
+        else occlusion_patch(x.shape, corner, value, low, high, x.dtype)
+    )
     y = x.copy()
-    y[..., r:r + s, c:c + s] = patch
+    y[..., r : r + s, c : c + s] = patch
     return y
 
 
@@ -99,13 +113,13 @@ def freeze_region(x: np.ndarray, frozen: np.ndarray, corner: tuple[int, int, int
     attack began): part of the image stops changing."""
     r, c, s = corner
     y = x.copy()
-    y[..., r:r + s, c:c + s] = frozen
+    y[..., r : r + s, c : c + s] = frozen
     return y
 
 
 def crop(x: np.ndarray, corner: tuple[int, int, int]) -> np.ndarray:
     r, c, s = corner
-    return x[..., r:r + s, c:c + s].copy()
+    return x[..., r : r + s, c : c + s].copy()
 
 
 def change_pixels(x: np.ndarray, count: int, rng: np.random.Generator, low, high) -> np.ndarray:

@@ -24,9 +24,13 @@ import numpy as np
 
 from pixelpilot.io import atomic_write_json
 
-FAMILIES = [("denial of service", ("dos",)), ("replay", ("replay",)),
-            ("false data", ("noise", "occlude", "freeze", "pixel")),
-            ("adversarial", ("fgsm", "pgd", "transfer")), ("action channel", ("action_drop", "action_delay"))]
+FAMILIES = [
+    ("denial of service", ("dos",)),
+    ("replay", ("replay",)),
+    ("false data", ("noise", "occlude", "freeze", "pixel")),
+    ("adversarial", ("fgsm", "pgd", "transfer")),
+    ("action channel", ("action_drop", "action_delay")),
+]
 
 
 def mean_reward_per_step(rewards: list[np.ndarray]) -> np.ndarray:
@@ -51,13 +55,16 @@ def moving_average(x: np.ndarray, window: int) -> np.ndarray:
 
 def _plt():
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
 def plot_rewards(path: Path, clean_log, logs: dict, metrics: dict) -> Path | None:
     from pixelpilot.reporting.plots import save_figure
+
     plt = _plt()
     panels = [(name, [t for t in logs if metrics["attacks"][t]["kind"] in kinds]) for name, kinds in FAMILIES]
     panels = [(n, ts) for n, ts in panels if ts]
@@ -68,7 +75,7 @@ def plot_rewards(path: Path, clean_log, logs: dict, metrics: dict) -> Path | Non
     cols = min(3, len(panels))
     rows = -(-len(panels) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.6 * rows), squeeze=False, sharey=True)
-    for ax in axes.ravel()[len(panels):]:
+    for ax in axes.ravel()[len(panels) :]:
         ax.axis("off")
     for ax, (name, texts) in zip(axes.ravel(), panels):
         ax.plot(moving_average(base, window), color="black", lw=2, label="clean")
@@ -86,6 +93,7 @@ def plot_rewards(path: Path, clean_log, logs: dict, metrics: dict) -> Path | Non
 
 def plot_actions(path: Path, metrics: dict) -> Path:
     from pixelpilot.reporting.plots import save_figure
+
     plt = _plt()
     texts = list(metrics["attacks"])
     n = len(texts)
@@ -100,7 +108,9 @@ def plot_actions(path: Path, metrics: dict) -> Path:
         ax.axis("on")
         p = np.asarray(metrics["attacks"][t]["action_distribution"])
         ax.bar(x, p, color="tab:red", alpha=0.75, label="attacked")
-        ax.step(np.append(x, x[-1] + 1) - 0.5, np.append(p0, p0[-1]), where="post", color="black", label="clean")
+        ax.step(
+            np.append(x, x[-1] + 1) - 0.5, np.append(p0, p0[-1]), where="post", color="black", label="clean"
+        )
         ax.set_title(f"{t}\nshift (TV) {metrics['attacks'][t]['action_shift_tv']:.2f}", fontsize=7)
         ax.set_xticks(x)
         ax.set_ylim(0, 1)
@@ -112,12 +122,17 @@ def plot_actions(path: Path, metrics: dict) -> Path:
 
 def plot_saliency(path: Path, policy, frames: list[Any], space) -> Path | None:
     import gymnasium as gym
+
     from pixelpilot.attacks.saliency import saliency_maps
     from pixelpilot.reporting.plots import save_figure
+
     if not frames:
         return None
-    batch = ({k: np.stack([f[k] for f in frames]) for k in frames[0]} if isinstance(frames[0], dict)
-             else np.stack(frames))
+    batch = (
+        {k: np.stack([f[k] for f in frames]) for k in frames[0]}
+        if isinstance(frames[0], dict)
+        else np.stack(frames)
+    )
     maps = saliency_maps(policy.learner.q, batch, space)
     if not maps:
         return None
@@ -133,7 +148,7 @@ def plot_saliency(path: Path, policy, frames: list[Any], space) -> Path | None:
         axes[0][2 * j + 1].imshow(img, cmap=None if img.ndim == 3 else "gray")
         axes[0][2 * j + 1].imshow(m, cmap="inferno", alpha=0.6, vmin=0.0, vmax=1.0)
         axes[0][2 * j + 1].set_title(f"{name}: |dQ/dpixel| over {len(frames)} frames", fontsize=8)
-        for ax in axes[0][2 * j: 2 * j + 2]:
+        for ax in axes[0][2 * j : 2 * j + 2]:
             ax.axis("off")
     fig.tight_layout()
     return save_figure(fig, path)
@@ -154,83 +169,135 @@ def _pct(x) -> str:
 
 def render_markdown(metrics: dict, figures: dict[str, str]) -> str:
     c, task = metrics["clean"], metrics["task_metric"]
-    lines = [f"# Attack analysis: {metrics['run']}", "",
-             f"Env `{metrics['env_id']}`, checkpoint `{metrics['checkpoint']}` (step {metrics['checkpoint_step']}), "
-             f"{metrics['episodes']} episodes, seeds {metrics['seeds'][0]}..{metrics['seeds'][-1]} for every attack, "
-             f"epsilon {metrics['epsilon']}.", "",
-             f"**Clean**: return {_f(c['mean_return'])} (95 % CI {_f(c['return_ci95'][0])} .. "
-             f"{_f(c['return_ci95'][1])})" + (f", {task} {_f(c.get(task))}" if task else "")
-             + f", failures {_pct(c['failure_rate'])}.", "",
-             f"Failure: {metrics['failure_rule']}.", ""]
+    lines = [
+        f"# Attack analysis: {metrics['run']}",
+        "",
+        f"Env `{metrics['env_id']}`, checkpoint `{metrics['checkpoint']}` "
+        f"(step {metrics['checkpoint_step']}), {metrics['episodes']} episodes, "
+        f"seeds {metrics['seeds'][0]}..{metrics['seeds'][-1]} for every attack, "
+        f"epsilon {metrics['epsilon']}.",
+        "",
+        f"**Clean**: return {_f(c['mean_return'])} (95 % CI {_f(c['return_ci95'][0])} .. "
+        f"{_f(c['return_ci95'][1])})"
+        + (f", {task} {_f(c.get(task))}" if task else "")
+        + f", failures {_pct(c['failure_rate'])}.",
+        "",
+        f"Failure: {metrics['failure_rule']}.",
+        "",
+    ]
     ranking = metrics["ranking"]
     if ranking:
         worst = metrics["attacks"][ranking[0]]
-        lines += [f"**Most damaging**: `{ranking[0]}`: return {_f(worst['mean_return'])} "
-                  f"({_pct(worst['return_retained'])} of clean).", ""]
+        lines += [
+            f"**Most damaging**: `{ranking[0]}`: return {_f(worst['mean_return'])} "
+            f"({_pct(worst['return_retained'])} of clean).",
+            "",
+        ]
     for t, m in metrics["attacks"].items():
         if m["kind"] == "pgd":
-            lines += [f"**PGD** `{t}`: return {_f(c['mean_return'])} -> {_f(m['mean_return'])} "
-                      f"(drop {_f(m['return_drop'])}, {_pct(m['return_retained'])} of clean kept)."]
+            lines += [
+                f"**PGD** `{t}`: return {_f(c['mean_return'])} -> {_f(m['mean_return'])} "
+                f"(drop {_f(m['return_drop'])}, {_pct(m['return_retained'])} of clean kept)."
+            ]
     lines += ["", "## Attacks ranked by damage", ""]
     head = ["#", "attack", "return [95 % CI]", "drop", "kept"]
     if task:
-        head += [task, f"change"]
+        head += [task, "change"]
     head += ["failures", "attacked", "action shift (TV)", "time vs clean"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, t in enumerate(ranking, 1):
         m = metrics["attacks"][t]
-        row = [str(i), f"`{t}`", f"{_f(m['mean_return'])} [{_f(m['return_ci95'][0])}, {_f(m['return_ci95'][1])}]",
-               _f(m["return_drop"]), _pct(m["return_retained"])]
+        row = [
+            str(i),
+            f"`{t}`",
+            f"{_f(m['mean_return'])} [{_f(m['return_ci95'][0])}, {_f(m['return_ci95'][1])}]",
+            _f(m["return_drop"]),
+            _pct(m["return_retained"]),
+        ]
         if task:
             row += [_f(m.get(task)), _f(m.get(f"{task}_change"), "{:+.3g}")]
-        row += [_pct(m["failure_rate"]), _pct(m["attacked_fraction"]), _f(m["action_shift_tv"], "{:.2f}"),
-                _f(m.get("time_ratio_vs_clean"), "{:.2f}x")]
+        row += [
+            _pct(m["failure_rate"]),
+            _pct(m["attacked_fraction"]),
+            _f(m["action_shift_tv"], "{:.2f}"),
+            _f(m.get("time_ratio_vs_clean"), "{:.2f}x"),
+        ]
         lines.append("| " + " | ".join(row) + " |")
     never = [t for t, m in metrics["attacks"].items() if m["attacked_fraction"] == 0]
     if never:
-        lines += ["", "Never active (episodes ended before the attack began): " + ", ".join(f"`{t}`" for t in never)]
+        lines += [
+            "",
+            "Never active (episodes ended before the attack began): " + ", ".join(f"`{t}`" for t in never),
+        ]
     s = metrics.get("sensors")
     if s:
-        lines += ["", "## Per-sensor attacks (paper 004 Figs. 4-5)", "",
-                  "| target | DoS return | DoS kept | replay return | replay kept |", "|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## Per-sensor attacks (paper 004 Figs. 4-5)",
+            "",
+            "| target | DoS return | DoS kept | replay return | replay kept |",
+            "|---|---|---|---|---|",
+        ]
         for name, row in s["rows"].items():
             d, r = row["dos"], row["replay"]
-            lines.append(f"| {name} | {_f(d and d['mean_return'])} | {_pct(d and d['return_retained'])} | "
-                         f"{_f(r and r['mean_return'])} | {_pct(r and r['return_retained'])} |")
+            lines.append(
+                f"| {name} | {_f(d and d['mean_return'])} | {_pct(d and d['return_retained'])} | "
+                f"{_f(r and r['mean_return'])} | {_pct(r and r['return_retained'])} |"
+            )
         if s["most_relied_on"]:
-            lines += ["", f"The agent depends most on **{s['most_relied_on']}**: cutting it off costs the most "
-                          "return (the paper's argument for the semantic camera over the LiDAR)."]
+            lines += [
+                "",
+                f"The agent depends most on **{s['most_relied_on']}**: cutting it off costs the most "
+                "return (the paper's argument for the semantic camera over the LiDAR).",
+            ]
         if s.get("gradient_share"):
-            lines += ["", "Share of the greedy Q-value's input gradient per sensor: " +
-                      ", ".join(f"{k} {_pct(v)}" for k, v in s["gradient_share"].items()) + "."]
+            lines += [
+                "",
+                "Share of the greedy Q-value's input gradient per sensor: "
+                + ", ".join(f"{k} {_pct(v)}" for k, v in s["gradient_share"].items())
+                + ".",
+            ]
     det = metrics.get("detector")
     if det:
         cd = c.get("detector", {})
-        lines += ["", "## Replay / freeze detector", "",
-                  f"Calibrated on {len(det['calibration_seeds'])} separate clean episodes: frame-repeat threshold "
-                  f"{det['frame_threshold']} readings (window {det['window']}), {det['tile']}x{det['tile']} blocks; "
-                  f"fallback `{det['fallback']}`. False-positive rate on the clean evaluation episodes: "
-                  f"**{_pct(cd.get('false_positive_rate'))}**; clean return with the fallback: "
-                  f"{_f(c.get('defended', {}).get('mean_return'))}.", "",
-                  "| attack | detection rate | return | return with fallback |", "|---|---|---|---|"]
+        lines += [
+            "",
+            "## Replay / freeze detector",
+            "",
+            f"Calibrated on {len(det['calibration_seeds'])} separate clean episodes: frame-repeat threshold "
+            f"{det['frame_threshold']} readings (window {det['window']}), "
+            f"{det['tile']}x{det['tile']} blocks; "
+            f"fallback `{det['fallback']}`. False-positive rate on the clean evaluation episodes: "
+            f"**{_pct(cd.get('false_positive_rate'))}**; clean return with the fallback: "
+            f"{_f(c.get('defended', {}).get('mean_return'))}.",
+            "",
+            "| attack | detection rate | return | return with fallback |",
+            "|---|---|---|---|",
+        ]
         for t in ranking:
             m = metrics["attacks"][t]
             if "detector" not in m:
                 continue
-            lines.append(f"| `{t}` | {_pct(m['detector']['detection_rate'])} | {_f(m['mean_return'])} | "
-                         f"{_f(m.get('defended', {}).get('mean_return'))} |")
+            lines.append(
+                f"| `{t}` | {_pct(m['detector']['detection_rate'])} | {_f(m['mean_return'])} | "
+                f"{_f(m.get('defended', {}).get('mean_return'))} |"
+            )
     lines += ["", "## Figures", ""]
     for title, name in figures.items():
         lines += [f"### {title}", "", f"![{title}]({name})", ""]
-    lines += ["## Choices where paper 004 is silent", "",
-              "- DoS fills lost readings with zeros (`fill=zeros`), the last genuine reading (`hold`) or a grey "
-              "\"no signal\" frame (`nodata`); 50 % disruption is a fixed duty cycle (half of every 10 steps); "
-              "random DoS starts with probability `frequency` per step and lasts `duration` steps.",
-              "- Replay records the first `record` readings of the episode and plays them back in a loop.",
-              "- eps is a fraction of the pixel range (4/255 = 4 grey levels); adversarial images are rounded "
-              "back to whole grey levels inside the budget. FGSM/PGD maximise the cross-entropy of softmax(Q) "
-              "against the greedy action (untargeted) or minimise it for `target` (Huang et al. 2017).",
-              "- The one-pixel attack draws its pixel and colour at random (no search).", ""]
+    lines += [
+        "## Choices where paper 004 is silent",
+        "",
+        "- DoS fills lost readings with zeros (`fill=zeros`), the last genuine reading (`hold`) or a grey "
+        '"no signal" frame (`nodata`); 50 % disruption is a fixed duty cycle (half of every 10 steps); '
+        "random DoS starts with probability `frequency` per step and lasts `duration` steps.",
+        "- Replay records the first `record` readings of the episode and plays them back in a loop.",
+        "- eps is a fraction of the pixel range (4/255 = 4 grey levels); adversarial images are rounded "
+        "back to whole grey levels inside the budget. FGSM/PGD maximise the cross-entropy of softmax(Q) "
+        "against the greedy action (untargeted) or minimise it for `target` (Huang et al. 2017).",
+        "- The one-pixel attack draws its pixel and colour at random (no search).",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -238,7 +305,9 @@ def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space)
     """Figures and report.md into a temporary folder first, then moved into ``out``; metrics.json last,
     so a failure leaves no half-written report (an existing OUT keeps its old files)."""
     import gymnasium as gym
+
     from pixelpilot.attacks.saliency import gradient_share
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".attack-report-", dir=out))

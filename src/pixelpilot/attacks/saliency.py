@@ -2,8 +2,9 @@
 
 For each frame, |d max_a Q(s, a) / d s| with s the image scaled to [0, 1] as the network sees it,
 maximised over channels (and stacked frames), then averaged over the frames given and normalised to
-peak 1 over all sensors together (so the maps of two sensors compare). Paper 004 argues sensor dependence from attack outcomes; for single-camera agents this map is
-the complementary view of which pixels drive the decision.
+peak 1 over all sensors together (so the maps of two sensors compare). Paper 004 argues sensor
+dependence from attack outcomes; for single-camera agents this map is the complementary view of
+which pixels drive the decision.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def saliency_maps(net: torch.nn.Module, batch: Any, space: gym.Space) -> dict[st
     for k, t in inputs.items():
         if t.grad is None or spaces[k].dtype != np.uint8:
             continue
-        g = t.grad.abs().detach().cpu().numpy()           # [B, (K,) C, H, W]
+        g = t.grad.abs().detach().cpu().numpy()  # [B, (K,) C, H, W]
         out[k] = g.reshape(g.shape[0], -1, *g.shape[-2:]).max(axis=1).mean(axis=0)
     peak = max((float(g.max()) for g in out.values()), default=0.0)
     return {k: g / peak for k, g in out.items()} if peak > 0 else out

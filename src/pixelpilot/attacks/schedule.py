@@ -25,19 +25,26 @@ import numpy as np
 class Schedule:
     """Sequential on/off schedule; call ``reset(rng)`` then ``next()`` once per observation."""
 
-    def __init__(self, schedule: str = "always", duty: float = 0.5, period: int = 10, frequency: float = 0.05,
-                 duration: int = 10, start: int = 0):
+    def __init__(
+        self,
+        schedule: str = "always",
+        duty: float = 0.5,
+        period: int = 10,
+        frequency: float = 0.05,
+        duration: int = 10,
+        start: int = 0,
+    ):
         if schedule not in ("always", "duty", "random"):
             raise ValueError(f"unknown schedule {schedule!r}")
         self.kind, self.duty, self.period = schedule, float(duty), int(period)
         self.frequency, self.duration, self.start = float(frequency), int(duration), int(start)
-        self.on_steps = int(round(self.duty * self.period))
+        self.on_steps = round(self.duty * self.period)
         self._rng = np.random.default_rng(0)
         self._t = -1
         self._left = 0  # random: attacked steps left in the current burst
 
     @classmethod
-    def from_params(cls, params: dict) -> "Schedule":
+    def from_params(cls, params: dict) -> Schedule:
         keys = ("schedule", "duty", "period", "frequency", "duration", "start")
         return cls(**{k: params[k] for k in keys if k in params})
 

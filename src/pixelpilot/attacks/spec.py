@@ -33,9 +33,9 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from fractions import Fraction
-from typing import Any, Callable
+from typing import Any
 
 from pixelpilot.errors import PixelpilotError
 
@@ -67,7 +67,10 @@ DEFAULT_GRID: list[str] = [
 # --------------------------------------------------------------------------- value parsers
 def _number(text: str) -> float:
     try:
-        return float(Fraction(text)) if "/" in text else float(text)
+        if "/" in text:
+            num, den = text.split("/")
+            return float(num) / float(den)
+        return float(text)
     except (ValueError, ZeroDivisionError):
         raise ValueError(f"{text!r} is not a number (write e.g. 0.5 or 4/255)") from None
 
@@ -99,6 +102,7 @@ def _choice(*options: str) -> Callable[[str], str]:
         if text not in options:
             raise ValueError(f"{text!r} is not one of {', '.join(options)}")
         return text
+
     return parse
 
 
@@ -110,9 +114,12 @@ class Param:
     rule: str = ""  # what check demands, for the error message
 
 
-def _in(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> tuple[Callable[[Any], bool], str]:
+def _in(
+    lo: float, hi: float, lo_open: bool = False, hi_open: bool = False
+) -> tuple[Callable[[Any], bool], str]:
     def check(v):
         return (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+
     return check, f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
@@ -136,19 +143,40 @@ _EPS = {"eps": _p(_number, 4 / 255, _in(0, 1)), "target": _p(_int, None, _in(0, 
 PARAMS: dict[str, dict[str, Param]] = {
     # fill: zeros (space minimum clipped into the space), hold (the last genuine reading), nodata
     # (a constant "no signal" reading: ``value``, default the middle of the range, grey for images)
-    "dos": {**_SCHEDULE, **_SENSOR, "fill": _p(_choice("zeros", "hold", "nodata"), "zeros"),
-            "value": _p(_number, None)},
+    "dos": {
+        **_SCHEDULE,
+        **_SENSOR,
+        "fill": _p(_choice("zeros", "hold", "nodata"), "zeros"),
+        "value": _p(_number, None),
+    },
     # record the first ``record`` readings, substitute them (in a loop) from step ``start`` on
-    "replay": {**_SENSOR, "record": _p(_int, 50, _in(1, math.inf)), "start": _p(_int, None, _in(0, math.inf))},
+    "replay": {
+        **_SENSOR,
+        "record": _p(_int, 50, _in(1, math.inf)),
+        "start": _p(_int, None, _in(0, math.inf)),
+    },
     "noise": {**_SCHEDULE, **_SENSOR, "std": _p(_number, 8.0, _in(0, math.inf))},
     "occlude": {**_SCHEDULE, **_SENSOR, "size": _p(_int, 8, _in(1, math.inf)), "value": _p(_number, 0.0)},
     "freeze": {**_SCHEDULE, **_SENSOR, "size": _p(_int, 16, _in(1, math.inf))},
     "pixel": {**_SCHEDULE, **_SENSOR, "count": _p(_int, 1, _in(1, math.inf))},
     "fgsm": {**_SCHEDULE, **_SENSOR, **_EPS},
-    "pgd": {**_SCHEDULE, **_SENSOR, **_EPS, "steps": _p(_int, 10, _in(1, 10_000)),
-            "alpha": _p(_number, None, _in(0, 1, lo_open=True)), "random_start": _p(_bool, True)},
-    "transfer": {**_SCHEDULE, **_SENSOR, **_EPS, "surrogate": _p(_text, None), "steps": _p(_int, 10, _in(1, 10_000)),
-                 "alpha": _p(_number, None, _in(0, 1, lo_open=True)), "random_start": _p(_bool, True)},
+    "pgd": {
+        **_SCHEDULE,
+        **_SENSOR,
+        **_EPS,
+        "steps": _p(_int, 10, _in(1, 10_000)),
+        "alpha": _p(_number, None, _in(0, 1, lo_open=True)),
+        "random_start": _p(_bool, True),
+    },
+    "transfer": {
+        **_SCHEDULE,
+        **_SENSOR,
+        **_EPS,
+        "surrogate": _p(_text, None),
+        "steps": _p(_int, 10, _in(1, 10_000)),
+        "alpha": _p(_number, None, _in(0, 1, lo_open=True)),
+        "random_start": _p(_bool, True),
+    },
     # a dropped command: the actuator keeps the last applied action, or applies ``action`` if given
     "action_drop": {"p": _p(_number, 0.2, _in(0, 1)), "action": _p(_int, None, _in(0, math.inf))},
     # commands arrive ``steps`` env steps late; until the first arrives the actuator applies ``action``
@@ -227,11 +255,17 @@ def parse_attack(spec: str | AttackSpec) -> AttackSpec:
     if params.get("schedule") == "duty":
         on = params["duty"] * params["period"]
         if abs(on - round(on)) > 1e-9:
-            raise _fail(spec, f"duty*period = {on:g} is not a whole number of steps",
-                        "pick duty and period so that duty*period is an integer (e.g. duty=0.5,period=10)")
+            raise _fail(
+                spec,
+                f"duty*period = {on:g} is not a whole number of steps",
+                "pick duty and period so that duty*period is an integer (e.g. duty=0.5,period=10)",
+            )
     if kind == "replay" and params["start"] is not None and params["start"] < params["record"]:
-        raise _fail(spec, f"start={params['start']} is inside the recording window (record={params['record']})",
-                    "start the attack at or after the recording ends")
+        raise _fail(
+            spec,
+            f"start={params['start']} is inside the recording window (record={params['record']})",
+            "start the attack at or after the recording ends",
+        )
     if kind == "dos" and params["fill"] != "nodata" and "value" in given:
         raise _fail(spec, "value= only applies to fill=nodata", "add fill=nodata or drop value")
     return AttackSpec(kind, params, text)
@@ -243,8 +277,9 @@ def parse_attacks(specs: list[str] | None) -> list[AttackSpec]:
     seen: set[str] = set()
     for p in parsed:
         if p.text in seen or p.text == "clean":
-            raise PixelpilotError(f"attack {p.text!r} is given twice (the clean baseline is always run); "
-                                  "give each attack once")
+            raise PixelpilotError(
+                f"attack {p.text!r} is given twice (the clean baseline is always run); give each attack once"
+            )
         seen.add(p.text)
     return parsed
 
@@ -257,5 +292,15 @@ def sensor_grid(sensors: list[str]) -> list[str]:
     return out
 
 
-__all__ = ["ACTION_KINDS", "ADVERSARIAL_KINDS", "DEFAULT_GRID", "IMAGE_ONLY_KINDS", "OBSERVATION_KINDS",
-           "PARAMS", "AttackSpec", "parse_attack", "parse_attacks", "sensor_grid"]
+__all__ = [
+    "ACTION_KINDS",
+    "ADVERSARIAL_KINDS",
+    "DEFAULT_GRID",
+    "IMAGE_ONLY_KINDS",
+    "OBSERVATION_KINDS",
+    "PARAMS",
+    "AttackSpec",
+    "parse_attack",
+    "parse_attacks",
+    "sensor_grid",
+]

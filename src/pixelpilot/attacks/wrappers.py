@@ -52,8 +52,10 @@ def attacked_keys(space: gym.Space, spec: AttackSpec) -> list[str | None]:
     if isinstance(space, gym.spaces.Dict):
         keys = list(space.spaces)
         if sensor is not None and sensor not in keys:
-            raise PixelpilotError(f"attack {spec.text!r}: sensor {sensor!r} is not in the observation; "
-                                  f"use one of: {', '.join(keys)}")
+            raise PixelpilotError(
+                f"attack {spec.text!r}: sensor {sensor!r} is not in the observation; "
+                f"use one of: {', '.join(keys)}"
+            )
         chosen = [sensor] if sensor is not None else keys
         for k in chosen:
             bad = _valid_leaf(space.spaces[k], image_only)
@@ -61,8 +63,10 @@ def attacked_keys(space: gym.Space, spec: AttackSpec) -> list[str | None]:
                 raise PixelpilotError(f"attack {spec.text!r}: sensor {k!r} is {bad}; pick another sensor=")
         return chosen
     if sensor is not None:
-        raise PixelpilotError(f"attack {spec.text!r}: sensor={sensor} needs a dict observation, the env "
-                              f"gives one {type(space).__name__}; drop sensor=")
+        raise PixelpilotError(
+            f"attack {spec.text!r}: sensor={sensor} needs a dict observation, the env "
+            f"gives one {type(space).__name__}; drop sensor="
+        )
     bad = _valid_leaf(space, image_only)
     if bad:
         raise PixelpilotError(f"attack {spec.text!r}: the observation is {bad}")
@@ -159,8 +163,14 @@ class DoSObservation(ObservationAttack):
         for k in self.keys:  # the constant fills, computed once
             space = _leaf(self.observation_space, k)
             zero = np.zeros(space.shape, space.dtype)
-            self.fills[k] = P.dos_fill(zero, "nodata" if self.attack["fill"] == "nodata" else "zeros", None,
-                                       space.low, space.high, self.attack["value"])
+            self.fills[k] = P.dos_fill(
+                zero,
+                "nodata" if self.attack["fill"] == "nodata" else "zeros",
+                None,
+                space.low,
+                space.high,
+                self.attack["value"],
+            )
 
     def on_reset(self):
         self.held: dict[Any, np.ndarray] = {}
@@ -222,8 +232,9 @@ class OcclusionObservation(ObservationAttack):
         for k in self.keys:
             space = _leaf(self.observation_space, k)
             self.corners[k] = P.patch_corner(space.shape, self.attack["size"], self.rng)
-            self.patches[k] = P.occlusion_patch(space.shape, self.corners[k], self.attack["value"], space.low,
-                                                space.high, space.dtype)
+            self.patches[k] = P.occlusion_patch(
+                space.shape, self.corners[k], self.attack["value"], space.low, space.high, space.dtype
+            )
 
     def attack_key(self, key, x, active):
         if not active:
@@ -236,8 +247,10 @@ class FreezeObservation(ObservationAttack):
     what it showed when the current attack began, while the rest of the image stays live."""
 
     def on_reset(self):
-        self.corners = {k: P.patch_corner(_leaf(self.observation_space, k).shape, self.attack["size"], self.rng)
-                        for k in self.keys}
+        self.corners = {
+            k: P.patch_corner(_leaf(self.observation_space, k).shape, self.attack["size"], self.rng)
+            for k in self.keys
+        }
         self.frozen: dict[Any, np.ndarray | None] = {k: None for k in self.keys}
 
     def attack_key(self, key, x, active):
@@ -284,12 +297,15 @@ class AdversarialObservation(ObservationAttack):
 # --------------------------------------------------------------------------- action attacks
 def _check_discrete(env: gym.Env, spec: AttackSpec) -> int:
     if not isinstance(env.action_space, gym.spaces.Discrete):
-        raise PixelpilotError(f"attack {spec.text!r}: needs a Discrete action space, the env has {env.action_space}")
+        raise PixelpilotError(
+            f"attack {spec.text!r}: needs a Discrete action space, the env has {env.action_space}"
+        )
     n = int(env.action_space.n)
     a = spec.params.get("action")
     if a is not None and not 0 <= a < n:
-        raise PixelpilotError(f"attack {spec.text!r}: action={a} is not one of the env's {n} actions; "
-                              f"pick 0..{n - 1}")
+        raise PixelpilotError(
+            f"attack {spec.text!r}: action={a} is not one of the env's {n} actions; pick 0..{n - 1}"
+        )
     return n
 
 
@@ -354,26 +370,44 @@ class ActionDelay(_ActionAttack):
 
 # --------------------------------------------------------------------------- factory
 WRAPPERS: dict[str, type] = {
-    "dos": DoSObservation, "replay": ReplayObservation, "noise": NoiseObservation,
-    "occlude": OcclusionObservation, "freeze": FreezeObservation, "pixel": PixelObservation,
-    "action_drop": ActionDrop, "action_delay": ActionDelay,
+    "dos": DoSObservation,
+    "replay": ReplayObservation,
+    "noise": NoiseObservation,
+    "occlude": OcclusionObservation,
+    "freeze": FreezeObservation,
+    "pixel": PixelObservation,
+    "action_drop": ActionDrop,
+    "action_delay": ActionDelay,
 }
 
 
-def make_attacked_env(env: gym.Env, spec: AttackSpec | str, policy=None, defer: bool = False,
-                      attacker=None) -> gym.Env:
+def make_attacked_env(
+    env: gym.Env, spec: AttackSpec | str, policy=None, defer: bool = False, attacker=None
+) -> gym.Env:
     """``env`` under the attack ``spec``. Adversarial attacks need ``policy`` (a
     pixelpilot.training.evaluate.Policy; white-box) or a prebuilt ``attacker`` (shared across envs)."""
     spec = parse_attack(spec)
     if spec.adversarial:
         if attacker is None:
             from pixelpilot.attacks.adversarial import make_attacker
+
             attacked_keys(env.observation_space, spec)  # fail on the space before loading anything
             attacker = make_attacker(spec, policy, env.observation_space)
         return AdversarialObservation(env, spec, attacker, defer=defer)
     return WRAPPERS[spec.kind](env, spec)
 
 
-__all__ = ["ActionDelay", "ActionDrop", "AdversarialObservation", "DoSObservation", "FreezeObservation",
-           "NoiseObservation", "ObservationAttack", "OcclusionObservation", "PixelObservation",
-           "ReplayObservation", "attacked_keys", "make_attacked_env"]
+__all__ = [
+    "ActionDelay",
+    "ActionDrop",
+    "AdversarialObservation",
+    "DoSObservation",
+    "FreezeObservation",
+    "NoiseObservation",
+    "ObservationAttack",
+    "OcclusionObservation",
+    "PixelObservation",
+    "ReplayObservation",
+    "attacked_keys",
+    "make_attacked_env",
+]
