@@ -21,8 +21,8 @@ def one_thread():
 
 
 def tiny_config(**kw):
-    base = dict(image_size=8, block_out_channels=[8, 16], norm_num_groups=4, batch_size=16, learning_rate=3e-3,
-                train_steps=40, sample_steps=5, sample_batch=16, seed=0)
+    base = {"image_size": 8, "block_out_channels": [8, 16], "norm_num_groups": 4, "batch_size": 16,
+            "learning_rate": 3e-3, "train_steps": 40, "sample_steps": 5, "sample_batch": 16, "seed": 0}
     base.update(kw)
     return DiffusionConfig(**base)
 

@@ -4,10 +4,24 @@ import cv2
 import numpy as np
 import pytest
 
-from pixelpilot.dreams.parse import (REASONS, colour_masks, count_reasons, parse_batch, parse_frame,
-                                     parse_frames, pixel_to_cell)
-from pixelpilot.envs.navigation.layout import (AGENT_RGB, GOAL_RGB, OBSTACLE_RGB, WorldSpec, frame_chw,
-                                               generate_layout, shortest_path)
+from pixelpilot.dreams.parse import (
+    REASONS,
+    colour_masks,
+    count_reasons,
+    parse_batch,
+    parse_frame,
+    parse_frames,
+    pixel_to_cell,
+)
+from pixelpilot.envs.navigation.layout import (
+    AGENT_RGB,
+    GOAL_RGB,
+    OBSTACLE_RGB,
+    WorldSpec,
+    frame_chw,
+    generate_layout,
+    shortest_path,
+)
 
 SMALL = WorldSpec(size=24, grid=12)   # 2 px per cell, markers fill their cell
 BIG = WorldSpec(size=84, grid=12)     # 7 px per cell, markers inset by 1 px
@@ -134,8 +148,8 @@ def test_noisy_off_colour_frame_still_parses():
     layout = generate_layout(11, BIG)
     frame = frame_chw(layout, BIG).astype(np.int16)
     rng = np.random.default_rng(0)
-    # dim and tint the pure colours (255 -> ~170..230, 0 -> up to ~60) and add pixel noise
-    off = np.where(frame == 255, rng.integers(170, 231, frame.shape), rng.integers(0, 61, frame.shape))
+    # dim and tint the pure colours (255 -> 170..230, 0 -> 0..40) and add pixel noise
+    off = np.where(frame == 255, rng.integers(170, 231, frame.shape), rng.integers(0, 41, frame.shape))
     off = np.clip(off + rng.normal(0, 8, frame.shape), 0, 255).astype(np.uint8)
     # blur the edges the way a diffusion sample does
     off = chw(cv2.GaussianBlur(off.transpose(1, 2, 0), (3, 3), 0.7))
@@ -143,6 +157,18 @@ def test_noisy_off_colour_frame_still_parses():
     assert res.reason == "ok"
     assert res.layout.start == layout.start and res.layout.goal == layout.goal
     np.testing.assert_array_equal(res.layout.blocked, layout.blocked)
+
+
+def test_dim_markers_parse():
+    """An 84x84 world trained at 24x24 samples markers at about half brightness (INTER_AREA)."""
+    img = blank(BIG)
+    paint_cell(img, BIG, (2, 9), (10, 20, 110))
+    paint_cell(img, BIG, (7, 1), (15, 105, 30))
+    paint_cell(img, BIG, (5, 5), (120, 30, 20), inset=0)
+    res = parse_frame(chw(img), BIG)
+    assert res.reason == "ok" and res.layout.start == (2, 9) and res.layout.goal == (7, 1)
+    assert res.layout.blocked.sum() == 1 and res.layout.blocked[5, 5]
+    assert parse_frame(chw(img), BIG, min_value=128).reason == "no_agent"
 
 
 def test_largest_blob_wins_and_specks_are_ignored():
@@ -167,7 +193,7 @@ def test_largest_blob_wins_and_specks_are_ignored():
 
 
 def test_colour_masks_thresholds():
-    px = np.array([[255, 0, 0], [180, 60, 40], [90, 0, 0], [200, 0, 200], [120, 120, 120], [40, 220, 90],
+    px = np.array([[255, 0, 0], [180, 60, 40], [70, 0, 0], [200, 0, 200], [120, 120, 120], [40, 220, 90],
                    [0, 0, 0], [60, 70, 255]], np.uint8)
     m = colour_masks(chw(px[None]))
     assert m["red"][0].tolist() == [True, True, False, False, False, False, False, False]

@@ -2,7 +2,14 @@
 samples into playable navigation layouts."""
 
 from pixelpilot.dreams.diffusion import DiffusionConfig, DreamModel
-from pixelpilot.dreams.parse import REASONS, ParseResult, count_reasons, parse_batch, parse_frame, parse_frames
+from pixelpilot.dreams.parse import (
+           REASONS,
+           ParseResult,
+           count_reasons,
+           parse_batch,
+           parse_frame,
+           parse_frames,
+)
 
 __all__ = ["REASONS", "DiffusionConfig", "DreamModel", "ParseResult", "count_reasons", "parse_batch",
            "parse_frame", "parse_frames"]

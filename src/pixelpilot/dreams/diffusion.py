@@ -7,17 +7,27 @@ It names no architecture, schedule or sampler. Our choices, and why:
 * ``diffusers.UNet2DModel`` trained from scratch, with a DDPM noise schedule (``DDPMScheduler``, 1000
   steps) for training and DDIM (``DDIMScheduler``, 20 steps, eta = 0, "trailing" spacing so the first
   step starts from pure noise) for sampling: 50x fewer network calls than DDPM sampling.
-* Tiny by default: two resolution levels of 32 and 64 channels, one ResNet layer per block, attention
-  only in the middle block (at half resolution a 24x24 frame is 144 tokens, cheap). Navigation frames
-  are flat colours on black; a few hundred Adam steps on one CPU core learn them well enough that most
-  samples parse into playable layouts (benchmarks/bench_dreams.py measures how many).
+* Tiny by default: two resolution levels of 16 and 32 channels (165k parameters), one ResNet layer
+  per block, attention only in the middle block (at half resolution a 24x24 frame is 144 tokens).
+  Navigation frames are flat colours on black; 300 Adam steps (batch 32) on one CPU core learn them
+  well enough that nearly every sample parses into a playable layout (benchmarks/bench_dreams.py).
 * Train at the world's own resolution when it is small (24x24 = 12 cells x 2 px); larger worlds
   (84x84) are resized to ``image_size`` with ``cv2.INTER_AREA`` for training, and samples are resized
-  back with ``cv2.INTER_NEAREST``, so they stay flat-coloured and the parser sees crisp blobs.
-* ``prediction_type = "sample"`` (the network predicts the clean frame x0, not the noise): on these
-  flat, few-colour frames x0-prediction gives usable samples after far fewer steps than epsilon-
-  prediction in our measurements (benchmarks/bench_dreams.py); ``epsilon`` and ``v_prediction``
-  remain options.
+  back with ``cv2.INTER_NEAREST``, so they stay flat-coloured and the parser sees crisp blobs. 84 -> 24
+  keeps cell edges on pixel edges (7 px -> 2 px per cell).
+* ``marker_weight`` = 10: the agent and goal markers are 8 of 576 pixels in a 24x24 frame, and plain
+  MSE spends a few hundred steps on the obstacles first. Without the weight, 2000 frames and 300-400
+  steps gave samples without an agent or a goal: 0/128 valid ([16, 32, 64], x0-prediction, 400 steps)
+  and 16/128 ([32, 64], 300 steps); with it, 128/128 ([16, 32, 64], 400 steps; [16, 32], 300 steps;
+  weight 4: 124/128). Measured on 24x24 worlds, seed 0, 128 samples.
+* ``prediction_type = "sample"`` (the network predicts the clean frame x0, not the noise): with the
+  marker weight and [16, 32, 64] channels, epsilon-prediction gave 111/128 valid after 300 steps (red
+  specks blocking the agent or the path: 12 overlap, 5 unreachable); x0-prediction gave 128/128
+  (400 steps with those channels, 300 steps with [16, 32]). ``epsilon`` and ``v_prediction`` remain
+  options.
+* The cosine schedule (``squaredcos_cap_v2``, Nichol and Dhariwal 2021) rather than DDPM's linear
+  one: they found that the linear schedule destroys small images' information early and wastes the
+  last noise levels. Not compared here; ``beta_schedule`` switches it.
 * Dihedral augmentation (random flips and 90-degree rotations): the world has no preferred direction,
   so these are frames the agent could have seen; they multiply the variety of a small frame set.
 * :meth:`DreamModel.fit` continues from the current weights and optimizer state, so the wake/sleep
@@ -48,7 +58,7 @@ class DiffusionConfig(BaseModel):
 
     image_size: int = Field(24, ge=4)          # train/sample side in pixels (frames resized to it)
     in_channels: int = Field(3, ge=1)          # RGB
-    block_out_channels: list[int] = Field(default_factory=lambda: [32, 64])  # channels per UNet level
+    block_out_channels: list[int] = Field(default_factory=lambda: [16, 32])  # channels per UNet level
     layers_per_block: int = Field(1, ge=1)     # ResNet layers per UNet block
     norm_num_groups: int = Field(8, ge=1)      # GroupNorm groups; must divide every block's channels
     mid_attention: bool = True                 # self-attention in the UNet's middle block
@@ -62,8 +72,8 @@ class DiffusionConfig(BaseModel):
     augment: bool = True                       # random dihedral flips/rotations of training frames
     # Extra loss weight on pixels that are green or blue in the clean frame (the goal and agent
     # markers): 1.4% of a 24x24 frame's pixels, yet a sample without them is unplayable. 0: plain MSE.
-    marker_weight: float = Field(0.0, ge=0)
-    train_steps: int = Field(400, ge=1)        # optimizer steps per fit() call unless told otherwise
+    marker_weight: float = Field(10.0, ge=0)
+    train_steps: int = Field(300, ge=1)        # optimizer steps per fit() call unless told otherwise
     sample_steps: int = Field(20, ge=1)        # DDIM steps per sample
     sample_batch: int = Field(64, ge=1)        # samples per network call
     eta: float = Field(0.0, ge=0, le=1)        # DDIM eta (0: deterministic given the initial noise)

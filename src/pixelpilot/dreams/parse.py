@@ -8,7 +8,10 @@ amalgamate can be distorted or surreal"). The parser keeps what an episode needs
 * a pixel has colour c when channel c is bright (``>= min_value``) and beats the other two channels
   by ``min_margin``. Channel dominance, not exact equality, so blurred edges (e.g. (180, 40, 30)) and
   tinted pixels still count, while dark noise and mixed colours (purple, yellow, grey) count as
-  background. The paper is silent on this; these thresholds are ours.
+  background. The paper is silent on this; these thresholds are ours. ``min_value`` = 80 rather than
+  128: an 84x84 world trained at 24x24 has markers that ``cv2.INTER_AREA`` dims to about half
+  brightness (a 5x5 marker in a 7x7 cell), and its samples keep them dim; with 100 instead of 80,
+  7% instead of 3% of such samples lost their agent or goal (benchmarks/bench_dreams.py setup).
 * agent = the largest 8-connected blue blob, goal = the largest green blob (``cv2.connectedComponents
   WithStats``); each sits on the cell under its centroid. Blobs smaller than ``min_blob_pixels`` do
   not count: a speck of blue is noise, not an agent.
@@ -45,7 +48,7 @@ class ParseResult:
         return self.reason == "ok"
 
 
-def colour_masks(img_chw: np.ndarray, min_value: int = 100, min_margin: int = 50) -> dict[str, np.ndarray]:
+def colour_masks(img_chw: np.ndarray, min_value: int = 80, min_margin: int = 50) -> dict[str, np.ndarray]:
     """[H, W] bool masks ``red``, ``green``, ``blue``: the channel is >= ``min_value`` and exceeds both
     other channels by >= ``min_margin``. The masks are disjoint (one channel can dominate at most)."""
     img = np.asarray(img_chw)
@@ -102,7 +105,7 @@ def default_min_blob_pixels(spec: WorldSpec) -> int:
 
 def parse_frame(img_chw: np.ndarray, spec: WorldSpec, block_fraction: float = 0.0,
                 min_blob_pixels: int | None = None, min_obstacle_pixels: int = 1, min_distance: int = 1,
-                min_value: int = 100, min_margin: int = 50) -> ParseResult:
+                min_value: int = 80, min_margin: int = 50) -> ParseResult:
     """One uint8 [3, H, W] frame (H = W = ``spec.size``) -> :class:`ParseResult`.
 
     ``min_blob_pixels`` defaults to :func:`default_min_blob_pixels`. ``min_obstacle_pixels`` = 1 keeps

@@ -1,0 +1,141 @@
+"""Dream benchmarks (issue 4, item 3 goals): diffusion training time, DDIM samples/s, and the share of
+dream samples that parse into playable layouts after a realistic fit, on one CPU thread.
+
+    .venv/bin/python benchmarks/bench_dreams.py [--frames 2000] [--steps 300] [--samples 256] [--sizes 24 84]
+                                                [--out runs/bench-dreams]
+
+Real frames are what the agent would have seen: generated layouts (``generate_layout``) with the agent
+on random free cells (``frame_chw``), 4 frames per layout. The 84x84 world is trained and sampled at
+24x24 (``image_size``; 2 px per cell, as the 24x24 world) and resized back. ``run()`` returns the
+figures as a dict; ``main()`` returns a markdown section for BENCHMARKS.md. A grid figure of real
+frames beside dream samples (each titled with its parse) is written per world size into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pixelpilot.dreams.diffusion import DiffusionConfig, DreamModel
+from pixelpilot.dreams.parse import count_reasons, parse_frames
+from pixelpilot.dreams.report import dream_grid_figure
+from pixelpilot.envs.navigation.layout import WorldSpec, frame_chw, generate_layout, shortest_path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def real_frames(spec: WorldSpec, n: int, seed: int = 0, per_layout: int = 4) -> tuple[np.ndarray, set[bytes]]:
+    """``n`` uint8 [3, H, W] frames: layouts from seeds ``seed*100000, +1, ...``, the agent on
+    ``per_layout`` random free cells of each that connect to the goal (never the goal's). Also the set of their blocked grids
+    (bytes), to tell dream layouts that copy a seen one from new ones."""
+    rng = np.random.default_rng(seed)
+    out, seen = [], set()
+    s = seed * 100_000
+    while len(out) < n:
+        lay = generate_layout(s, spec)
+        s += 1
+        seen.add(np.packbits(lay.blocked).tobytes())
+        # cells an agent can stand on in a real episode: free and connected to the goal
+        free = [(int(r), int(c)) for r, c in np.argwhere(~lay.blocked)
+                if (r, c) != lay.goal and shortest_path(lay.blocked, (int(r), int(c)), lay.goal) is not None]
+        for k in rng.choice(len(free), size=min(per_layout, len(free)), replace=False):
+            out.append(frame_chw(lay, spec, free[int(k)]))
+    return np.stack(out[:n]), seen
+
+
+def bench_world(size: int, frames: int = 2000, steps: int = 300, samples: int = 256, out: Path | None = None,
+                config: DiffusionConfig | None = None, seed: int = 0) -> dict:
+    """Fit a fresh default model on ``frames`` real frames of a ``size`` x ``size`` world (12x12 grid)
+    for ``steps`` steps, then sample and parse ``samples`` dreams."""
+    spec = WorldSpec(size=size, grid=12)
+    cfg = config or DiffusionConfig(seed=seed)
+    x, seen = real_frames(spec, frames, seed=seed)
+    real_counts = count_reasons(parse_frames(x, spec))
+    model = DreamModel(cfg, world_size=size)
+    t = time.perf_counter()
+    losses = model.fit(x, steps=steps)
+    fit_s = time.perf_counter() - t
+    model.sample(8, seed=10_000 + seed)  # warm-up (first-call allocations)
+    t = time.perf_counter()
+    dreams = model.sample(samples, seed=1 + seed)
+    sample_s = time.perf_counter() - t
+    results = parse_frames(dreams, spec)
+    counts = count_reasons(results)
+    ok = [r.layout for r in results if r.layout is not None]
+    novel = sum(np.packbits(lay.blocked).tobytes() not in seen for lay in ok)
+    extra = sum(lay.meta["blobs"]["agent"] > 1 or lay.meta["blobs"]["goal"] > 1 for lay in ok)
+    row = {
+        "world": f"{size}x{size}", "image_size": cfg.image_size, "frames": frames, "train_steps": steps,
+        "batch_size": cfg.batch_size, "parameters": model.num_parameters, "fit_s": fit_s,
+        "fit_ms_per_step": 1000 * fit_s / steps, "loss_first_10": float(np.mean(losses[:10])),
+        "loss_last_10": float(np.mean(losses[-10:])), "samples": samples, "sample_steps": cfg.sample_steps,
+        "samples_per_s": samples / sample_s, "valid_fraction": counts["ok"] / samples, "counts": counts,
+        "real_valid_fraction": real_counts["ok"] / frames,
+        "novel_fraction_of_valid": novel / max(1, len(ok)),
+        "extra_blobs_fraction_of_valid": extra / max(1, len(ok)),
+        "shortest_path_mean": float(np.mean([lay.meta["shortest_path"] for lay in ok])) if ok else None,
+    }
+    if out is not None:
+        fig = dream_grid_figure(x[:32], dreams[:32], results[:32], Path(out) / f"dreams_{size}.png",
+                                title=f"{size}x{size} world, trained at {cfg.image_size}x{cfg.image_size}: "
+                                      f"{frames} frames, {steps} steps ({fit_s:.0f} s)")
+        row["figure"] = str(fig)
+    return row
+
+
+def run(sizes: tuple[int, ...] = (24, 84), frames: int = 2000, steps: int = 300, samples: int = 256,
+        out: Path | None = ROOT / "runs" / "bench-dreams", seed: int = 0) -> dict:
+    """Every figure, one world size after another, on one torch thread (restored afterwards)."""
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        rows = [bench_world(s, frames=frames, steps=steps, samples=samples, out=out, seed=seed) for s in sizes]
+    finally:
+        torch.set_num_threads(prev)
+    return {"torch_threads": 1, "torch": torch.__version__, "cpus": os.cpu_count(),
+            "machine": platform.processor() or platform.machine(), "worlds": rows}
+
+
+def main(**kwargs) -> str:
+    """The markdown section for BENCHMARKS.md."""
+    res = run(**kwargs)
+    lines = ["## Dreams (paper 001)", "",
+             (f"Machine: {res['machine']}, {res['cpus']} CPUs, torch {res['torch']}, 1 torch thread. Command: "
+              "`.venv/bin/python benchmarks/bench_dreams.py`. Default `DiffusionConfig`; real frames = generated "
+              "layouts with the agent on random free cells."), "",
+             ("| world (trained at) | fit: frames, steps | fit time | samples/s (DDIM steps) | valid fraction "
+              "| rejected | new layouts / extra blobs (of valid) |"), "|---|---|---|---|---|---|---|"]
+    for r in res["worlds"]:
+        rejected = ", ".join(f"{k} {v}" for k, v in r["counts"].items() if k != "ok" and v) or "none"
+        lines.append(f"| {r['world']} ({r['image_size']}x{r['image_size']}) | {r['frames']}, {r['train_steps']} "
+                     f"(batch {r['batch_size']}) | {r['fit_s']:.0f} s ({r['fit_ms_per_step']:.0f} ms/step) | "
+                     f"{r['samples_per_s']:.1f} ({r['sample_steps']}) | {r['valid_fraction']:.3f} "
+                     f"({r['counts']['ok']}/{r['samples']}) | {rejected} | {r['novel_fraction_of_valid']:.2f} / "
+                     f"{r['extra_blobs_fraction_of_valid']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--samples", type=int, default=256)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[24, 84])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "bench-dreams")
+    ap.add_argument("--json", action="store_true", help="print run()'s dict instead of the markdown")
+    a = ap.parse_args()
+    kw = {"sizes": tuple(a.sizes), "frames": a.frames, "steps": a.steps, "samples": a.samples, "out": a.out,
+          "seed": a.seed}
+    if a.json:
+        print(json.dumps(run(**kw), indent=2))
+    else:
+        sys.stdout.write(main(**kw))
