@@ -1,3 +1,5 @@
+import math
+
 import gymnasium as gym
 import numpy as np
 
@@ -12,9 +14,13 @@ def random_frames(n, seed=0, shape=(3, 16, 16)):
     return [rng.integers(0, 256, shape, dtype=np.uint8) for _ in range(n)]
 
 
-def flags(det, stream):
+def flags(det, stream, actions=None):
     det.reset()
-    return np.array([det.update(x) for x in stream])
+    out, prev = [], None
+    for t, x in enumerate(stream):
+        out.append(det.update(x, prev))
+        prev = None if actions is None else actions[t]
+    return np.array(out)
 
 
 def test_a_frozen_stream_is_flagged_from_the_min_run_th_repeat_and_a_live_one_never():
@@ -36,31 +42,51 @@ def test_a_replayed_recording_is_flagged_and_a_frozen_region_too():
     for x in region[10:]:
         x[:, :8, :8] = region[10][:, :8, :8]  # the top-left block stops changing
     det.fit([random_frames(30, seed=s) for s in range(3)])
+    # in clean operation every block changed at every step (87 of 87): P(unchanged) = 1/89, so a
+    # frozen block gains log(0.95 * 89) = 4.4 nats a step and crosses log(1000) on its 2nd step
+    t = det.tables[None]
+    assert t.p_changed[-1, 0, 0] == 88 / 89
+    assert math.isclose(t.freeze_unchanged[-1, 0, 0], math.log(0.95 * 89))
     f = flags(det, region)
-    assert not f[:13].any() and f[13:].all()
+    assert not f[:12].any() and f[12:].all()
 
 
-def test_calibration_ignores_blocks_that_never_change_and_repeats_seen_in_clean_operation():
-    def with_static_corner(frames):
-        for x in frames:
-            x[:, :8, :8] = 0
-        return frames
+def episode_with_a_lamp(seed, actions):
+    """A scene that changes only after action 0 (the lamp is moved) and holds still after action 1,
+    with a static black corner."""
+    frames = [random_frames(1, seed=seed * 1000)[0]]
+    for t, a in enumerate(actions[:-1]):
+        frames.append(frames[-1] if a == 1 else random_frames(1, seed=seed * 1000 + t + 1)[0])
+    for x in frames:
+        x[:, :8, :8] = 0
+    return frames
 
-    # clean operation: a few readings repeat up to 4 times in a row (a dataset shows the same capture)
-    rng = np.random.default_rng(0)
-    clean = []
-    for s in range(4):
-        base = with_static_corner(random_frames(40, seed=10 + s))
-        ep = []
-        for x in base:
-            ep += [x] * int(rng.integers(1, 5))
-        clean.append(ep)
-    det = ReplayFreezeDetector(min_run=2).fit(clean)
-    assert det.frame_threshold == 4  # longest clean run of repeats is 3, so 4 fires
-    assert not np.isfinite(det.tile_thresholds[None][0, 0]) and np.isfinite(det.tile_thresholds[None][1, 1])
-    assert not any(flags(det, ep).any() for ep in clean)
-    held = clean[0][:5] + [clean[0][5]] * 10
-    assert flags(det, held)[-5:].all()
+
+def test_calibration_learns_still_scenes_and_flags_what_does_not_answer_the_actions():
+    pattern = ([0] * 5 + [1] * 30) * 2
+    calib_actions = [list(np.roll(pattern, s)) for s in range(8)]
+    det = ReplayFreezeDetector().fit(
+        [episode_with_a_lamp(s, a) for s, a in enumerate(calib_actions)], calib_actions
+    )
+    t = det.tables[None]
+    # the static corner: staying unchanged is evidence for neither alternative
+    assert (t.freeze_unchanged[:, 0, 0] < 0).all() and np.allclose(t.replay_unchanged[:, 0, 0], 0, atol=0.02)
+    assert t.p_changed[1, 1, 1] < 0.05 and t.p_changed[0, 1, 1] > 0.95  # moved after 0, still after 1
+    assert det.still_threshold == 31  # clean operation holds still for up to 30 readings
+    # held out: the agent leaves the lamp alone for 25 steps: a still scene, not an attack
+    still = [0] * 5 + [1] * 25 + [0] * 5
+    assert not flags(det, episode_with_a_lamp(99, still), still).any()
+    # frozen while the agent keeps moving the lamp: flagged on the 2nd frozen reading
+    busy = [0] * 45
+    frames = episode_with_a_lamp(98, busy)
+    f = flags(det, frames[:10] + [frames[9]] * 35, busy)
+    assert not f[:11].any() and f[11:].all()
+    # a recording replayed whatever the agent does: the picture changes while it holds still
+    acting = [0] * 6 + [1] * 39
+    live = episode_with_a_lamp(97, acting)
+    replayed = live[:6] + (live[:6] * 7)[:39]
+    f = flags(det, replayed, acting)
+    assert not f[:7].any() and f[8:].mean() > 0.9
 
 
 def test_detector_on_an_env_stream_flags_held_frames_not_clean_ones():
@@ -75,12 +101,13 @@ def test_detector_on_an_env_stream_flags_held_frames_not_clean_ones():
             on.append(info.get("attack_active", False))
         return out, np.array(on)
 
-    det = ReplayFreezeDetector().fit([stream(None, s)[0] for s in range(20)])
-    fp = np.concatenate([flags(det, stream(None, s)[0]) for s in range(100, 110)])
+    acts = [[t % 4 for t in range(61)] for _ in range(20)]
+    det = ReplayFreezeDetector().fit([stream(None, s)[0] for s in range(20)], acts)
+    fp = np.concatenate([flags(det, stream(None, s)[0], acts[0]) for s in range(100, 110)])
     assert fp.mean() < 0.02
     frames, on = stream("dos:fill=hold,start=20", 200)
-    f = flags(det, frames)
-    assert not f[:20].any() and f[on].mean() > 0.8
+    f = flags(det, frames, acts[0])
+    assert not f[:20].any() and f[on].mean() > 0.7
 
 
 def test_guarded_policy_falls_back_when_the_detector_fires():

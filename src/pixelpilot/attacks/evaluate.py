@@ -129,6 +129,8 @@ def play(
         flags = guard.flags(live, seen) if guard is not None else np.zeros(len(live), bool)
         if guard is not None and fallback:
             actions = guard.apply(live, actions, flags)
+        if guard is not None:
+            guard.sent(live, actions)
         still = []
         for j, i in enumerate(live):
             a = int(actions[j])
@@ -416,7 +418,7 @@ def run_attack_grid(
                     e.close()
             detector = ReplayFreezeDetector(
                 window=defense_opts["window"], tile=defense_opts["tile"], min_run=defense_opts["min_run"]
-            ).fit(calib.readings)
+            ).fit(calib.readings, [list(a) for a in calib.actions])
             clean_monitored = run(None, guard=detector)
             clean["detector"] = detector_metrics(clean_monitored)
             clean_defended = run(None, guard=detector, fallback=True)

@@ -264,9 +264,11 @@ def render_markdown(metrics: dict, figures: dict[str, str]) -> str:
             "",
             "## Replay / freeze detector",
             "",
-            f"Calibrated on {len(det['calibration_seeds'])} separate clean episodes: frame-repeat threshold "
-            f"{det['frame_threshold']} readings (window {det['window']}), "
-            f"{det['tile']}x{det['tile']} blocks; "
+            f"Calibrated on {len(det['calibration_seeds'])} separate clean episodes: still run "
+            f"{det['still_threshold']} identical readings, replay run {det['replay_threshold']} "
+            f"(window {det['window']}), {det['tile']}x{det['tile']} block CUSUMs "
+            f"{det['freeze_cusum_threshold_nats']:.1f} / {det['replay_cusum_threshold_nats']:.1f} nats "
+            "(freeze / replay); "
             f"fallback `{det['fallback']}`. False-positive rate on the clean evaluation episodes: "
             f"**{_pct(cd.get('false_positive_rate'))}**; clean return with the fallback: "
             f"{_f(c.get('defended', {}).get('mean_return'))}.",
