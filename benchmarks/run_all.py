@@ -37,7 +37,7 @@ def _sections(path: Path) -> dict[str, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", choices=["core", "illumination"], nargs="+")
+    ap.add_argument("--only", choices=["core", "illumination", "attacks"], nargs="+")
     ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
     args = ap.parse_args()
     import bench_core
@@ -47,6 +47,8 @@ def main() -> None:
         sections.append(("illumination", "Illumination (issue 3)", bench_illumination.main))
     except ImportError as exc:
         print(f"skipping illumination benchmarks: {exc}")
+    import bench_attacks
+    sections.append(("attacks", "Attacks (issue 5)", bench_attacks.main))
     parts = ["# Benchmarks", "",
              f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "
              f"{dt.date.today().isoformat()}. Ratios are measured side by side in one run on the same "

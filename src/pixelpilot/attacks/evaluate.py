@@ -221,7 +221,15 @@ def primary_task_metric(keys: set) -> str | None:
     return None
 
 
-def summarize(log: EpisodeLog, n_actions: int, rule: FailureRule, clean: dict | None = None) -> dict:
+def summarize(
+    log: EpisodeLog,
+    n_actions: int,
+    rule: FailureRule,
+    clean: dict | None = None,
+    clean_seconds_per_step: float | None = None,
+) -> dict:
+    """Metrics of one play; with ``clean``, also the changes from it. Time ratios are per agent step,
+    against ``clean_seconds_per_step`` (default: the clean play's own)."""
     from pixelpilot.training.evaluate import bootstrap_ci
 
     r = log.returns
@@ -252,11 +260,8 @@ def summarize(log: EpisodeLog, n_actions: int, rule: FailureRule, clean: dict | 
         m["action_shift"] = (dist - p0).tolist()
         m["action_shift_tv"] = float(0.5 * np.abs(dist - p0).sum())
         # per agent step: an attack that ends episodes early (collisions) must not look cheap
-        m["time_ratio_vs_clean"] = (
-            round(m["seconds_per_step"] / clean["seconds_per_step"], 3)
-            if clean["seconds_per_step"] > 0
-            else None
-        )
+        base_t = clean_seconds_per_step or clean["seconds_per_step"]
+        m["time_ratio_vs_clean"] = round(m["seconds_per_step"] / base_t, 3) if base_t > 0 else None
         for k in ("in_zone_fraction", "success_rate", "collision_rate"):
             if k in m and k in clean:
                 m[f"{k}_change"] = m[k] - clean[k]
@@ -403,7 +408,7 @@ def run_attack_grid(
                     parsed.append(spec)
                     have.add(text)
 
-        detector = None
+        detector, time_base = None, None
         if defense_opts is not None:
             calib_seeds = [
                 CALIBRATION_SEED_OFFSET + seed + i for i in range(max(episodes, CALIBRATION_EPISODES))
@@ -421,6 +426,8 @@ def run_attack_grid(
             ).fit(calib.readings, [list(a) for a in calib.actions])
             clean_monitored = run(None, guard=detector)
             clean["detector"] = detector_metrics(clean_monitored)
+            # attacks then run with the detector watching: time them against a watched clean run
+            time_base = clean_monitored.seconds / max(sum(len(r) for r in clean_monitored.rewards), 1)
             clean_defended = run(None, guard=detector, fallback=True)
             clean["defended"] = _defended(summarize(clean_defended, n_actions, rule, clean))
 
@@ -428,7 +435,7 @@ def run_attack_grid(
         logs: dict[str, EpisodeLog] = {}
         for spec in parsed:
             log = run(spec, guard=detector)
-            m = summarize(log, n_actions, rule, clean)
+            m = summarize(log, n_actions, rule, clean, time_base)
             m.update(kind=spec.kind, sensor=spec.sensor, channel=spec.channel)
             if detector is not None:
                 m["detector"] = detector_metrics(log)
