@@ -116,3 +116,23 @@ def test_transfer_attacker_uses_the_surrogate_only():
     assert not np.array_equal(
         adv, perturb(victim, batch, IMG, 4 / 255, steps=5, rng=np.random.default_rng(0))
     )
+
+
+def test_the_wrapper_attacks_a_single_env_like_the_batch_function():
+    from types import SimpleNamespace
+
+    import pixelpilot.envs  # noqa: F401
+    from pixelpilot.attacks.wrappers import make_attacked_env
+
+    env = gym.make("pixelpilot/PixelProbe-v0", size=16)
+    net = net_for(env.observation_space)
+    policy = SimpleNamespace(learner=SimpleNamespace(q=net))
+    attacked = make_attacked_env(
+        gym.make("pixelpilot/PixelProbe-v0", size=16), "fgsm:eps=8/255", policy=policy
+    )
+    clean, _ = env.reset(seed=3)
+    adv, info = attacked.reset(seed=3)
+    assert info["attack_active"] and np.abs(adv.astype(int) - clean).max() == 8
+    assert np.array_equal(adv, fgsm(net, clean[None], env.observation_space, 8 / 255)[0])
+    greedy = q(net, clean[None]).argmax(1)
+    assert q_margin(q(net, adv[None]), greedy)[0] < q_margin(q(net, clean[None]), greedy)[0]

@@ -304,15 +304,15 @@ def render_markdown(metrics: dict, figures: dict[str, str]) -> str:
 
 
 def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space) -> None:
-    """Figures and report.md into a temporary folder first, then moved into ``out``; metrics.json last,
-    so a failure leaves no half-written report (an existing OUT keeps its old files)."""
+    """Figures and report.md into a temporary folder beside ``out`` first, then moved into ``out``;
+    metrics.json last, so a failure leaves no half-written report (an existing OUT keeps its files)."""
     import gymnasium as gym
 
     from pixelpilot.attacks.saliency import gradient_share
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".attack-report-", dir=out))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
     try:
         figures: dict[str, str] = {}
         if plot_rewards(tmp / "rewards.png", clean_log, logs, metrics):
@@ -327,6 +327,7 @@ def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space)
             metrics["sensors"]["gradient_share"] = gradient_share(policy.learner.q, batch, space)
         metrics["files"] = sorted([*figures.values(), "report.md", "metrics.json"])
         (tmp / "report.md").write_text(render_markdown(metrics, figures))
+        out.mkdir(exist_ok=True)
         for name in [*figures.values(), "report.md"]:
             os.replace(tmp / name, out / name)
         atomic_write_json(out / "metrics.json", metrics)
