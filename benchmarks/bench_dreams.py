@@ -2,7 +2,7 @@
 dream samples that parse into playable layouts after a realistic fit, on one CPU thread.
 
     .venv/bin/python benchmarks/bench_dreams.py [--frames 2000] [--steps 300] [--samples 256] [--sizes 24 84]
-                                                [--out runs/bench-dreams]
+                                                [--out runs/bench-dreams] [--json runs/bench-dreams/result.json]
 
 Real frames are what the agent would have seen: generated layouts (``generate_layout``) with the agent
 on random free cells (``frame_chw``), 4 frames per layout. The 84x84 world is trained and sampled at
@@ -58,7 +58,8 @@ def bench_world(size: int, frames: int = 2000, steps: int = 300, samples: int = 
     spec = WorldSpec(size=size, grid=12)
     cfg = config or DiffusionConfig(seed=seed)
     x, seen = real_frames(spec, frames, seed=seed)
-    real_counts = count_reasons(parse_frames(x, spec))
+    real_results = parse_frames(x, spec)
+    real_counts = count_reasons(real_results)
     model = DreamModel(cfg, world_size=size)
     t = time.perf_counter()
     losses = model.fit(x, steps=steps)
@@ -81,14 +82,32 @@ def bench_world(size: int, frames: int = 2000, steps: int = 300, samples: int = 
         "real_valid_fraction": real_counts["ok"] / frames,
         "novel_fraction_of_valid": novel / max(1, len(ok)),
         "extra_blobs_fraction_of_valid": extra / max(1, len(ok)),
-        "shortest_path_mean": float(np.mean([lay.meta["shortest_path"] for lay in ok])) if ok else None,
+        # Does a dream look like the real world? Blocked cells and marker blobs per valid layout, and the
+        # same for the real frames (a valid fraction near 1 alone would not tell a copy from a mess).
+        **{f"{key}_{name}": float(np.mean(values)) if values else None
+           for name, lays in (("dream", ok), ("real", [r.layout for r in real_results if r.layout is not None]))
+           for key, values in (("blocked_cells_mean", [int(lay.blocked.sum()) for lay in lays]),
+                               ("agent_blobs_mean", [lay.meta["blobs"]["agent"] for lay in lays]),
+                               ("goal_blobs_mean", [lay.meta["blobs"]["goal"] for lay in lays]),
+                               ("shortest_path_mean", [lay.meta["shortest_path"] for lay in lays]))},
     }
     if out is not None:
-        fig = dream_grid_figure(x[:32], dreams[:32], results[:32], Path(out) / f"dreams_{size}.png",
+        fig = dream_grid_figure(x[:24], dreams[:24], results[:24], Path(out) / f"dreams_{size}.png", spec=spec,
+                                columns=6,
                                 title=f"{size}x{size} world, trained at {cfg.image_size}x{cfg.image_size}: "
                                       f"{frames} frames, {steps} steps ({fit_s:.0f} s)")
         row["figure"] = str(fig)
     return row
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def run(sizes: tuple[int, ...] = (24, 84), frames: int = 2000, steps: int = 300, samples: int = 256,
@@ -101,25 +120,32 @@ def run(sizes: tuple[int, ...] = (24, 84), frames: int = 2000, steps: int = 300,
     finally:
         torch.set_num_threads(prev)
     return {"torch_threads": 1, "torch": torch.__version__, "cpus": os.cpu_count(),
-            "machine": platform.processor() or platform.machine(), "worlds": rows}
+            "machine": cpu_name(), "worlds": rows}
 
 
 def main(**kwargs) -> str:
-    """The markdown section for BENCHMARKS.md."""
-    res = run(**kwargs)
+    """The markdown section for BENCHMARKS.md (``kwargs`` go to :func:`run`)."""
+    return markdown(run(**kwargs))
+
+
+def markdown(res: dict) -> str:
     lines = ["## Dreams (paper 001)", "",
              (f"Machine: {res['machine']}, {res['cpus']} CPUs, torch {res['torch']}, 1 torch thread. Command: "
               "`.venv/bin/python benchmarks/bench_dreams.py`. Default `DiffusionConfig`; real frames = generated "
               "layouts with the agent on random free cells."), "",
              ("| world (trained at) | fit: frames, steps | fit time | samples/s (DDIM steps) | valid fraction "
-              "| rejected | new layouts / extra blobs (of valid) |"), "|---|---|---|---|---|---|---|"]
+              "| rejected | agent / goal blobs per valid dream (real: 1 / 1) | blocked cells, path: dream vs real "
+              "| valid dreams with a new obstacle grid |"),
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in res["worlds"]:
         rejected = ", ".join(f"{k} {v}" for k, v in r["counts"].items() if k != "ok" and v) or "none"
         lines.append(f"| {r['world']} ({r['image_size']}x{r['image_size']}) | {r['frames']}, {r['train_steps']} "
                      f"(batch {r['batch_size']}) | {r['fit_s']:.0f} s ({r['fit_ms_per_step']:.0f} ms/step) | "
                      f"{r['samples_per_s']:.1f} ({r['sample_steps']}) | {r['valid_fraction']:.3f} "
-                     f"({r['counts']['ok']}/{r['samples']}) | {rejected} | {r['novel_fraction_of_valid']:.2f} / "
-                     f"{r['extra_blobs_fraction_of_valid']:.2f} |")
+                     f"({r['counts']['ok']}/{r['samples']}) | {rejected} | {r['agent_blobs_mean_dream'] or 0:.2f} / "
+                     f"{r['goal_blobs_mean_dream'] or 0:.2f} | {r['blocked_cells_mean_dream'] or 0:.1f} vs "
+                     f"{r['blocked_cells_mean_real']:.1f}, {r['shortest_path_mean_dream'] or 0:.1f} vs "
+                     f"{r['shortest_path_mean_real']:.1f} | {r['novel_fraction_of_valid']:.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -131,11 +157,12 @@ if __name__ == "__main__":
     ap.add_argument("--sizes", type=int, nargs="+", default=[24, 84])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "bench-dreams")
-    ap.add_argument("--json", action="store_true", help="print run()'s dict instead of the markdown")
+    ap.add_argument("--json", type=Path, help="also write run()'s dict to this file")
     a = ap.parse_args()
     kw = {"sizes": tuple(a.sizes), "frames": a.frames, "steps": a.steps, "samples": a.samples, "out": a.out,
           "seed": a.seed}
+    result = run(**kw)
     if a.json:
-        print(json.dumps(run(**kw), indent=2))
-    else:
-        sys.stdout.write(main(**kw))
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps(result, indent=2) + "\n")
+    sys.stdout.write(markdown(result))

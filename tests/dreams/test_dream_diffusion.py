@@ -133,5 +133,8 @@ def test_dream_grid_figure(frames, tmp_path):
                              columns=4)
     img = matplotlib.image.imread(path)
     assert img.ndim == 3 and img.shape[1] > img.shape[0]  # two panels side by side
+    wide = matplotlib.image.imread(dream_grid_figure(frames[:4], np.concatenate([frames[:6], broken]), results,
+                                                     tmp_path / "grid3.png", columns=4, spec=TINY))
+    assert wide.shape[1] > 1.3 * img.shape[1]  # a third panel: the parsed layouts
     with pytest.raises(ValueError, match="parse results"):
         dream_grid_figure(frames[:2], frames[:3], results[:2], tmp_path / "bad.png")
