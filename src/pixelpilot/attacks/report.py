@@ -142,7 +142,7 @@ def plot_saliency(path: Path, policy, frames: list[Any], space) -> Path | None:
         first = frames[0][key] if isinstance(space, gym.spaces.Dict) else frames[0]
         img = first.reshape(-1, *first.shape[-2:])[-3:] if first.ndim > 2 else first
         img = np.transpose(img, (1, 2, 0)) if img.shape[0] == 3 else img[0]
-        name = key or "camera"
+        name = key or "observation"
         axes[0][2 * j].imshow(img, cmap=None if img.ndim == 3 else "gray")
         axes[0][2 * j].set_title(f"{name}: frame", fontsize=8)
         axes[0][2 * j + 1].imshow(img, cmap=None if img.ndim == 3 else "gray")
