@@ -10,10 +10,10 @@ projecting back onto the ball and the valid range after each.
 Scaling. pixelpilot Q-networks take uint8 images and divide by 255 themselves (``ImageInput``); a
 *float* image is passed through unchanged, so it must already be in [0, 1]. Gradients are therefore
 taken w.r.t. ``x/255`` (images) or the raw float vector. ``eps`` is a fraction of the input's range:
-for uint8 images that is ``round(eps*255)`` grey levels (4/255 -> 4), and the result is rounded back to
-uint8: since the clean image and the budget are whole grey levels, the rounded image stays inside
-the eps-ball and inside [0, 255]. Float Box vectors use ``eps*(high - low)`` (or ``eps`` when the
-bounds are infinite) and are clipped into the space.
+for uint8 images that is ``floor(eps*255)`` whole grey levels (4/255 -> 4), and the result is
+rounded back to uint8: since the clean image and the budget are whole grey levels, the rounded image
+stays inside the eps-ball and inside [0, 255]. Float Box vectors use ``eps*(high - low)`` (or
+``eps`` in the vector's own units where the bounds are infinite) and are clipped into the space.
 """
 
 from __future__ import annotations
@@ -61,7 +61,8 @@ def _prepare(obs: np.ndarray, space: gym.spaces.Box, eps: float, device: torch.d
         return _Input(key, x0, lo, hi, 1.0, True, np.dtype(np.uint8))
     x0 = torch.as_tensor(np.ascontiguousarray(obs), device=device).float()
     low, high = np.asarray(space.low, np.float64), np.asarray(space.high, np.float64)
-    span = np.where(np.isfinite(high - low), high - low, 1.0)
+    # bounds at float32's max (gymnasium's "unbounded", e.g. CartPole's velocities) count as infinite
+    span = np.where(np.isfinite(high - low) & (high - low < 1e30), high - low, 1.0)
     scale = torch.as_tensor(span, dtype=torch.float32, device=device)
     lo = torch.maximum(x0 - eps * scale, torch.as_tensor(low, dtype=torch.float32, device=device))
     hi = torch.minimum(x0 + eps * scale, torch.as_tensor(high, dtype=torch.float32, device=device))

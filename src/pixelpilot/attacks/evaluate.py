@@ -365,8 +365,16 @@ def run_attack_grid(
             if spec.adversarial and spec.text not in attackers:
                 attackers[spec.text] = make_attacker(spec, policy, space, seed=seed)
 
-        for spec in parsed:
-            prepare(spec)
+        skipped: dict[str, str] = {}
+        for spec in list(parsed):
+            try:
+                prepare(spec)
+            except PixelpilotError as exc:
+                if not default_grid:
+                    raise
+                # the default grid on an env it does not fit (e.g. image attacks on vector observations)
+                skipped[spec.text] = str(exc)
+                parsed.remove(spec)
 
         def run(
             spec: AttackSpec | None, guard=None, fallback=False, keep_frames=0, record=False, run_seeds=None
@@ -465,6 +473,7 @@ def run_attack_grid(
         "n_actions": n_actions,
         "clean": clean,
         "attacks": attacks,
+        "skipped": skipped,
         "ranking": ranking,
         "sensors": sensor_table(attacks, clean, sensors, task) if sensors else None,
     }

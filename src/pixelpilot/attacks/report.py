@@ -223,6 +223,8 @@ def render_markdown(metrics: dict, figures: dict[str, str]) -> str:
             _f(m.get("time_ratio_vs_clean"), "{:.2f}x"),
         ]
         lines.append("| " + " | ".join(row) + " |")
+    for t, why in metrics.get("skipped", {}).items():
+        lines += ["", f"Skipped `{t}`: {why}"]
     never = [t for t, m in metrics["attacks"].items() if m["attacked_fraction"] == 0]
     if never:
         lines += [
