@@ -11,6 +11,14 @@ report.py       plots and report.md
 """
 
 from pixelpilot.attacks.spec import DEFAULT_GRID, AttackSpec, parse_attack, parse_attacks
+from pixelpilot.attacks.vector import make_attacked_vector_env
 from pixelpilot.attacks.wrappers import make_attacked_env
 
-__all__ = ["DEFAULT_GRID", "AttackSpec", "make_attacked_env", "parse_attack", "parse_attacks"]
+__all__ = [
+    "DEFAULT_GRID",
+    "AttackSpec",
+    "make_attacked_env",
+    "make_attacked_vector_env",
+    "parse_attack",
+    "parse_attacks",
+]

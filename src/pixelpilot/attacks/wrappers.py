@@ -110,15 +110,9 @@ class ObservationAttack(gym.ObservationWrapper):
         self.t = -1
         self.active = False
 
-    # seeded from the env's reset seed and the spec: the same episode seed gives the same attack
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
-        if seed is not None:
-            self.rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, _salt(self.attack.text)])
-        if self.schedule is not None:
-            self.schedule.reset(self.rng)
-        self.t = -1
-        self.on_reset()
+        self.begin(seed)
         return self._attack(obs, info)
 
     def step(self, action):
@@ -126,10 +120,24 @@ class ObservationAttack(gym.ObservationWrapper):
         obs, info = self._attack(obs, info)
         return obs, reward, terminated, truncated, info
 
-    def _attack(self, obs, info):
+    def begin(self, seed: int | None) -> None:
+        """Start an episode. Seeded from the env's reset seed and the spec, so the same episode seed
+        gives the same attack; without a seed the generator continues (as gymnasium envs do)."""
+        if seed is not None:
+            self.rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, _salt(self.attack.text)])
+        if self.schedule is not None:
+            self.schedule.reset(self.rng)
+        self.t = -1
+        self.on_reset()
+
+    def attack_reading(self, obs):
+        """The next reading of the episode, attacked or not (sets ``self.active``)."""
         self.t += 1
         self.active = self.is_active()
-        obs = self.observation(obs)
+        return self.observation(obs)
+
+    def _attack(self, obs, info):
+        obs = self.attack_reading(obs)
         # in place, as gymnasium's own wrappers add their info keys
         info["attack_active"] = bool(self.active or info.get("attack_active", False))
         return obs, info
@@ -318,11 +326,15 @@ class _ActionAttack(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
+        self.begin(seed)
+        info.setdefault("attack_active", False)
+        return obs, info
+
+    def begin(self, seed: int | None) -> None:
+        """Start an episode (seeded as the observation attacks are)."""
         if seed is not None:
             self.rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, _salt(self.attack.text)])
         self.on_reset()
-        info.setdefault("attack_active", False)
-        return obs, info
 
     def on_reset(self) -> None:
         pass
