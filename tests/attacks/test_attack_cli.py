@@ -170,6 +170,7 @@ def test_dict_agent_gets_the_per_sensor_table_naming_the_cue_sensor(dict_run, tm
         (["--attack", "transfer:surrogate=/nonexistent/run"], ["not a pixelpilot run"]),
         (["--attack", "pgd:target=7"], ["target=7"]),
         (["--defense", "firewall"], ["unknown defense"]),
+        (["--defense", "detector:fallback=9"], ["fallback=9", "0..3"]),
     ],
 )
 def test_attack_errors_are_one_line_exit_2_and_write_nothing(image_run, tmp_path, capsys, argv, words):

@@ -352,6 +352,12 @@ def run_attack_grid(
     envs = [make_env(cfg.env, evaluation=True) for _ in range(episodes)]
     try:
         space, n_actions = envs[0].observation_space, int(envs[0].action_space.n)
+        fb = defense_opts["fallback"] if defense_opts else "hold"
+        if fb != "hold" and not 0 <= fb < n_actions:
+            raise PixelpilotError(
+                f"--defense {defense}: fallback={fb} is not one of the agent's {n_actions} "
+                f"actions; pick 0..{n_actions - 1} or hold"
+            )
         sensors = list(space.spaces) if isinstance(space, gym.spaces.Dict) else []
 
         # validate every attack against this env and build the attackers before playing anything
