@@ -50,6 +50,7 @@ class DreamConfig(BaseModel):
     min_layouts: int = Field(4, ge=1)            # fewer valid dream layouts: skip the phase (and say so)
     num_envs: int = Field(8, ge=1)               # dream worlds stepped together
     replay_capacity: int = Field(50_000, ge=1000)
+    learning_starts: int = Field(1000, ge=1)     # dream transitions stored before sleep updates begin
     epsilon: float | None = Field(None, ge=0.0, le=1.0)  # exploration in dreams (None: the wake epsilon)
     block_fraction: float = Field(0.0, ge=0.0, lt=1.0)   # parser: red share that blocks a cell
     diffusion: DiffusionConfig = Field(default_factory=DiffusionConfig)
@@ -170,7 +171,7 @@ class DreamSchedule:
             if (steps // ac.target_update_interval) > syncs:
                 learner.update_target()
                 syncs = steps // ac.target_update_interval
-            if len(self.replay) >= max(ac.batch_size, 1000) and vector_steps % ac.train_freq == 0:
+            if len(self.replay) >= max(ac.batch_size, c.learning_starts) and vector_steps % ac.train_freq == 0:
                 for _ in training_round(learner, self.replay, ac.gradient_steps, ac.batch_size, 1.0):
                     pass
         learner.update_target()  # wake resumes from a target that has seen the dream updates
