@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 import torch
 
-from pixelpilot.dreams.diffusion import DiffusionConfig, DreamModel, dihedral, marker_pixels, resize_frames
+from pixelpilot.dreams.diffusion import (
+    DiffusionConfig,
+    DreamModel,
+    dihedral,
+    marker_pixels,
+    resize_frames,
+    to_unit,
+)
 from pixelpilot.dreams.parse import parse_frames
 from pixelpilot.dreams.report import dream_grid_figure
 from pixelpilot.envs.navigation.layout import WorldSpec, frame_chw, generate_layout
@@ -88,6 +95,20 @@ def test_world_size_is_resized_to_image_size():
     np.testing.assert_array_equal(out[:, :, ::2, ::2], out[:, :, 1::2, 1::2])
     with pytest.raises(ValueError, match=r"uint8 \[N, 3, 16, 16\]"):
         model.fit(frames[:, :, :8, :8])
+
+
+def test_84_world_shrinks_to_the_24_world_frame():
+    """Pixel-centre shrinking (the default) turns an 84x84 frame (7 px cells, 5x5 markers) into exactly
+    the 24x24 frame (2 px cells, 2x2 markers) of the same layout; area averaging dims the markers."""
+    big, small = WorldSpec(size=84, grid=12), WorldSpec(size=24, grid=12)
+    f84 = np.stack([frame_chw(generate_layout(s, big), big) for s in range(4)])
+    f24 = np.stack([frame_chw(generate_layout(s, small), small) for s in range(4)])
+    model = DreamModel(DiffusionConfig(image_size=24), world_size=84)
+    torch.testing.assert_close(model._prepare(f84), to_unit(f24), rtol=0, atol=0)
+    area = DreamModel(DiffusionConfig(image_size=24, downscale="area"), world_size=84)._prepare(f84)
+    assert float(area.max(dim=1).values.max()) == 1.0  # obstacles stay full red
+    marker = f24[:, 2] == 255  # agent cells in the 24x24 frame
+    assert float(area[:, 2][torch.from_numpy(marker)].max()) < 0.2  # blue ~ 130 of 255, not 255
 
 
 def test_resize_frames_area_and_identity():

@@ -12,22 +12,34 @@ It names no architecture, schedule or sampler. Our choices, and why:
   Navigation frames are flat colours on black; 300 Adam steps (batch 32) on one CPU core learn them
   well enough that nearly every sample parses into a playable layout (benchmarks/bench_dreams.py).
 * Train at the world's own resolution when it is small (24x24 = 12 cells x 2 px); larger worlds
-  (84x84) are resized to ``image_size`` with ``cv2.INTER_AREA`` for training, and samples are resized
-  back with ``cv2.INTER_NEAREST``, so they stay flat-coloured and the parser sees crisp blobs. 84 -> 24
-  keeps cell edges on pixel edges (7 px -> 2 px per cell).
-* ``marker_weight`` = 10: the agent and goal markers are 8 of 576 pixels in a 24x24 frame, and plain
+  (84x84) are shrunk to ``image_size`` for training and samples are enlarged back with
+  ``cv2.INTER_NEAREST``, so they stay flat-coloured and the parser sees crisp blobs. 84 -> 24 keeps
+  cell edges on pixel edges (7 px -> 2 px per cell). Shrinking is ``downscale = "nearest"``
+  (``cv2.INTER_NEAREST_EXACT``: pixel centres) by default, not ``cv2.INTER_AREA`` as first planned:
+  area averaging blends the 84x84 world's inset 5x5 markers with the black round them to half
+  brightness, and the model's samples then often lost them (74/256 valid with the weight below, 249/256
+  only with weight 10 and extra markers in half the samples), where pixel centres turn an 84x84 frame
+  into exactly the 24x24 frame of the same layout (126/128 valid, the 24x24 world's figure). Area
+  averaging remains an option for worlds whose details are thinner than a sampling step.
+* ``marker_weight`` = 3: the agent and goal markers are 8 of 576 pixels in a 24x24 frame, and plain
   MSE spends a few hundred steps on the obstacles first. Without the weight, 2000 frames and 300-400
   steps gave samples without an agent or a goal: 0/128 valid ([16, 32, 64], x0-prediction, 400 steps)
-  and 16/128 ([32, 64], 300 steps); with it, 128/128 ([16, 32, 64], 400 steps; [16, 32], 300 steps;
-  weight 4: 124/128). Measured on 24x24 worlds, seed 0, 128 samples.
+  and 16/128 ([32, 64], 300 steps). With [16, 32] and 300 steps, weight 3 gave 126/128 valid with
+  1.05 agent and 1.07 goal blobs per valid sample (real frames: 1 and 1); weight 5: 128/128 but 1.65
+  agent blobs; weight 10: 128/128 but extra markers in 94% of samples. Extra blobs do not reach the
+  agent (the parser keeps the largest; the dream world is redrawn from the layout), but samples that
+  look like the real frames are the point. Valid fraction alone is no measure of quality: weight 10
+  after only 50 steps gives 128/128 valid samples that are blurred blobs. Measured on 24x24 worlds,
+  seed 0, 128 samples (benchmarks/bench_dreams.py setup).
 * ``prediction_type = "sample"`` (the network predicts the clean frame x0, not the noise): with the
-  marker weight and [16, 32, 64] channels, epsilon-prediction gave 111/128 valid after 300 steps (red
+  marker weight at 10 and [16, 32, 64] channels, epsilon-prediction gave 111/128 valid after 300 steps (red
   specks blocking the agent or the path: 12 overlap, 5 unreachable); x0-prediction gave 128/128
   (400 steps with those channels, 300 steps with [16, 32]). ``epsilon`` and ``v_prediction`` remain
   options.
 * The cosine schedule (``squaredcos_cap_v2``, Nichol and Dhariwal 2021) rather than DDPM's linear
   one: they found that the linear schedule destroys small images' information early and wastes the
-  last noise levels. Not compared here; ``beta_schedule`` switches it.
+  last noise levels. Here (weight 10, [16, 32]) linear gave 122/128 valid after 100 steps where
+  cosine gave 127/128; both 128/128 after 300. ``beta_schedule`` switches it.
 * Dihedral augmentation (random flips and 90-degree rotations): the world has no preferred direction,
   so these are frames the agent could have seen; they multiply the variety of a small frame set.
 * :meth:`DreamModel.fit` continues from the current weights and optimizer state, so the wake/sleep
@@ -58,6 +70,8 @@ class DiffusionConfig(BaseModel):
 
     image_size: int = Field(24, ge=4)          # train/sample side in pixels (frames resized to it)
     in_channels: int = Field(3, ge=1)          # RGB
+    # How frames larger than image_size are shrunk for training (module docstring).
+    downscale: Literal["area", "nearest"] = "nearest"
     block_out_channels: list[int] = Field(default_factory=lambda: [16, 32])  # channels per UNet level
     layers_per_block: int = Field(1, ge=1)     # ResNet layers per UNet block
     norm_num_groups: int = Field(8, ge=1)      # GroupNorm groups; must divide every block's channels
@@ -71,8 +85,9 @@ class DiffusionConfig(BaseModel):
     max_grad_norm: float | None = Field(1.0, gt=0)  # gradient clipping (None: off)
     augment: bool = True                       # random dihedral flips/rotations of training frames
     # Extra loss weight on pixels that are green or blue in the clean frame (the goal and agent
-    # markers): 1.4% of a 24x24 frame's pixels, yet a sample without them is unplayable. 0: plain MSE.
-    marker_weight: float = Field(10.0, ge=0)
+    # markers): 1.4% of a 24x24 frame's pixels, yet a sample without them is unplayable. 0: plain MSE;
+    # higher: fewer samples without markers, more with extra ones (module docstring).
+    marker_weight: float = Field(3.0, ge=0)
     train_steps: int = Field(300, ge=1)        # optimizer steps per fit() call unless told otherwise
     sample_steps: int = Field(20, ge=1)        # DDIM steps per sample
     sample_batch: int = Field(64, ge=1)        # samples per network call
@@ -195,7 +210,8 @@ class DreamModel:
                              f"{frames.dtype} {frames.shape}")
         if len(frames) == 0:
             raise ValueError("fit() got no frames")
-        return to_unit(resize_frames(frames, self.config.image_size, cv2.INTER_AREA)).to(self.device)
+        interpolation = cv2.INTER_AREA if self.config.downscale == "area" else cv2.INTER_NEAREST_EXACT
+        return to_unit(resize_frames(frames, self.config.image_size, interpolation)).to(self.device)
 
     def fit(self, frames: np.ndarray, steps: int | None = None,
             progress: Callable[[int, int, float], None] | None = None) -> list[float]:

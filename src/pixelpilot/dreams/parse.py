@@ -9,9 +9,9 @@ amalgamate can be distorted or surreal"). The parser keeps what an episode needs
   by ``min_margin``. Channel dominance, not exact equality, so blurred edges (e.g. (180, 40, 30)) and
   tinted pixels still count, while dark noise and mixed colours (purple, yellow, grey) count as
   background. The paper is silent on this; these thresholds are ours. ``min_value`` = 80 rather than
-  128: an 84x84 world trained at 24x24 has markers that ``cv2.INTER_AREA`` dims to about half
-  brightness (a 5x5 marker in a 7x7 cell), and its samples keep them dim; with 100 instead of 80,
-  7% instead of 3% of such samples lost their agent or goal (benchmarks/bench_dreams.py setup).
+  128 keeps dim markers: an 84x84 world trained at 24x24 with area averaging (``DiffusionConfig.
+  downscale = "area"``) has markers at about half brightness and samples that keep them dim; with 100
+  instead of 80, 7% instead of 3% of such samples lost their agent or goal.
 * agent = the largest 8-connected blue blob, goal = the largest green blob (``cv2.connectedComponents
   WithStats``); each sits on the cell under its centroid. Blobs smaller than ``min_blob_pixels`` do
   not count: a speck of blue is noise, not an agent.
