@@ -91,6 +91,7 @@ def test_world_size_is_resized_to_image_size():
     model.fit(frames, steps=2)
     out = model.sample(3, seed=0)
     assert out.shape == (3, 3, 16, 16) and out.dtype == np.uint8
+    assert model.sample(0).shape == (0, 3, 16, 16)
     # nearest-neighbour upsampling: every 2x2 block is one sampled pixel
     np.testing.assert_array_equal(out[:, :, ::2, ::2], out[:, :, 1::2, 1::2])
     with pytest.raises(ValueError, match=r"uint8 \[N, 3, 16, 16\]"):

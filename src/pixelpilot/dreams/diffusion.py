@@ -113,6 +113,8 @@ def resize_frames(frames: np.ndarray, size: int, interpolation: int) -> np.ndarr
     """uint8 [N, C, H, W] -> [N, C, size, size] with OpenCV (a copy-free no-op when already that size)."""
     if frames.shape[-1] == size and frames.shape[-2] == size:
         return frames
+    if len(frames) == 0:
+        return np.zeros((0, frames.shape[1], size, size), frames.dtype)
     hwc = np.moveaxis(frames, 1, -1)
     out = np.stack([cv2.resize(np.ascontiguousarray(f), (size, size), interpolation=interpolation) for f in hwc])
     if out.ndim == 3:  # cv2 drops a single channel
