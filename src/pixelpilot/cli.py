@@ -4,6 +4,8 @@
     pixelpilot evaluate --run DIR [--episodes N] [--seed N] [--epsilon E]
     pixelpilot run      TASK [--out DIR] [--config FILE] [--set KEY=VALUE ...]
     pixelpilot attack   --run DIR --out DIR [--attack SPEC ...] [--episodes N] [--defense detector]
+                        [--compare VANILLA_RUN_OR_ATTACK_OUT]
+    pixelpilot defend   --run DIR --defense SPEC [--defense SPEC] --out DIR [--set defense.KEY=VALUE]
     pixelpilot envs
 
 Errors the user can fix print one line and exit with status 2.
@@ -73,6 +75,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--defense", metavar="SPEC", help="detector[:fallback=hold|K]: replay/freeze detector")
     p.add_argument("--no-sensor-table", action="store_true", help="skip the per-sensor DoS/replay grid")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
+    p.add_argument("--compare", type=Path, metavar="DIR",
+                   help="a vanilla run (or its attack --out folder): run the same grid on it too and write "
+                        "OUT/comparison.md (vanilla vs this run: %% of clean kept, the 80%% goal)")
+
+    p = sub.add_parser("defend", help="retrain a defended copy of a run (same config and budget + a training "
+                       "defense), comparable with it under pixelpilot attack")
+    p.add_argument("--run", type=Path, required=True, metavar="DIR", help="the vanilla run")
+    p.add_argument("--defense", dest="defenses", action="append", default=[], metavar="SPEC",
+                   help="augment[:dos,noise,occlude,freeze,pixel,dos_hold] or "
+                        "adversarial[:eps=4/255,steps=3,fraction=0.5,alpha=A,start_step=N] (repeatable)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="defense.KEY=VALUE",
+                   help="e.g. --set 'defense.augment=[\"noise:std=16\"]' (only defense.* keys)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     sub.add_parser("envs", help="list pixelpilot's registered environments")
     return parser
@@ -129,12 +145,43 @@ def cmd_run(args) -> int:
 def cmd_attack(args) -> int:
     from pixelpilot.attacks.evaluate import run_attack_grid
 
+    if args.compare is not None:
+        return _attack_compare(args)
     m = run_attack_grid(args.run, args.attacks or None, episodes=args.episodes, seed=args.seed, out=args.out,
                         checkpoint=args.checkpoint, defense=args.defense, per_sensor=not args.no_sensor_table,
                         device=args.device)
     print(f"wrote {args.out}/metrics.json and {args.out}/report.md")
     print(json.dumps({"clean": round(m["clean"]["mean_return"], 4),
                       **{t: round(m["attacks"][t]["mean_return"], 4) for t in m["ranking"]}}))
+    return 0
+
+
+def _attack_compare(args) -> int:
+    from pixelpilot.attacks.compare import compare_grids, render_comparison, staged_baseline, train_seconds
+    from pixelpilot.attacks.evaluate import run_attack_grid
+    from pixelpilot.io import atomic_write_text
+
+    kw = {"checkpoint": args.checkpoint, "defense": args.defense, "per_sensor": not args.no_sensor_table,
+          "device": args.device}
+    with staged_baseline(args.compare, args.out, args.attacks or None, args.episodes, args.seed, kw) as base:
+        m = run_attack_grid(args.run, base.specs, episodes=base.episodes, seed=base.seed, out=args.out, **kw)
+        c = compare_grids(base.metrics, {"defended": m}, train_s={"vanilla": base.train_s,
+                                                                   "defended": train_seconds(args.run)})
+        atomic_write_text(args.out / "comparison.json", json.dumps(c, indent=2))
+        atomic_write_text(args.out / "comparison.md", render_comparison(c))
+        base.commit()
+    print(f"wrote {args.out}/metrics.json, {args.out}/report.md and {args.out}/comparison.md")
+    s = c["summary"]["defended"]
+    print(json.dumps({"goal_met": f"{s['goal_met']}/{s['attacks']}", "misses": s["misses"]}))
+    return 0
+
+
+def cmd_defend(args) -> int:
+    from pixelpilot.attacks.defenses import defend
+
+    result = defend(args.run, args.defenses, args.out, overrides=args.overrides, quiet=args.quiet)
+    print(json.dumps({"run_dir": str(result.run_dir), "env_steps": result.env_steps,
+                      "wall_clock_s": round(result.wall_clock_s, 2)}))
     return 0
 
 
@@ -151,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,
-                "envs": cmd_envs}[args.command](args)
+                "defend": cmd_defend, "envs": cmd_envs}[args.command](args)
     except PixelpilotError as exc:
         print(f"pixelpilot: error: {exc}", file=sys.stderr)
         return 2

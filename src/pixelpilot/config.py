@@ -13,7 +13,15 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from pixelpilot.errors import ConfigError
 
@@ -106,6 +114,74 @@ class EvalConfig(_Section):
     interval: int = Field(0, ge=0)
 
 
+def _fraction_of_range(value: float | str, name: str) -> float:
+    """``4/255`` or ``0.0157``: a budget as a fraction of the observation's range, as attack specs write it."""
+    from pixelpilot.attacks.spec import _number
+
+    v = _number(value) if isinstance(value, str) else float(value)
+    if not 0.0 < v <= 1.0:
+        raise ValueError(f"{name}={value} is not in (0, 1]; it is a fraction of the observation's range "
+                         "(4 grey levels of a uint8 image: 4/255)")
+    return v
+
+
+class AdversarialTrainingConfig(_Section):
+    """PGD adversarial training (Madry et al. 2018, for DQN as in Pattanaik et al. 2018): a share of
+    every batch's observations is replaced by PGD examples against the current online Q-network."""
+
+    # L-inf budget, a fraction of the observation's range as in the attack specs: "4/255" = 4 grey levels
+    eps: float | str = "4/255"
+    steps: int = Field(3, ge=1, le=100)       # PGD-3: cheap enough for 2 CPU cores (PGD-10 evaluates)
+    alpha: float | str | None = None          # step size (fraction of range); null: 2.5*eps/steps (Madry)
+    fraction: float = Field(0.5, gt=0.0, le=1.0)  # share of each batch replaced by PGD examples
+    start_step: int = Field(0, ge=0)          # env steps before the first adversarial batch
+
+    @field_validator("eps", "alpha", mode="before")
+    @classmethod
+    def _budget(cls, v, info):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, str))):
+            raise ValueError(f"{info.field_name} must be a number such as 4/255 or 0.0157")
+        if isinstance(v, int):
+            v = float(v)
+        if v is not None:
+            _fraction_of_range(v, info.field_name)
+        return v
+
+    @property
+    def eps_value(self) -> float:
+        return _fraction_of_range(self.eps, "eps")
+
+    @property
+    def alpha_value(self) -> float | None:
+        return None if self.alpha is None else _fraction_of_range(self.alpha, "alpha")
+
+
+class DefenseConfig(_Section):
+    """Training defenses (paper 004 issue 5; see pixelpilot.attacks.defenses). Only the training
+    envs are attacked; evaluation envs never are."""
+
+    # attack specs put on the training envs (observation attacks with a schedule, e.g.
+    # "dos:schedule=random,frequency=0.05,duration=5", "noise:std=8,frequency=0.1,duration=10");
+    # each spec's own schedule decides when it is on, the specs are applied one after the other
+    augment: list[str] = Field(default_factory=list)
+    adversarial: AdversarialTrainingConfig | None = None
+
+    @field_validator("augment")
+    @classmethod
+    def _specs(cls, v: list[str]) -> list[str]:
+        from pixelpilot.attacks.defenses import check_augment_spec
+        from pixelpilot.errors import PixelpilotError
+
+        for text in v:
+            try:
+                check_augment_spec(text)
+            except PixelpilotError as exc:
+                raise ValueError(str(exc)) from None
+        if len(set(v)) != len(v):
+            raise ValueError("an attack is listed twice; list each once")
+        return v
+
+
 class RunConfig(_Section):
     name: str = "run"
     env: EnvConfig = Field(default_factory=EnvConfig)
@@ -116,6 +192,16 @@ class RunConfig(_Section):
     eval: EvalConfig = Field(default_factory=EvalConfig)
     # Task-specific settings, validated by the task itself (see validate_section).
     task: dict[str, Any] = Field(default_factory=dict)
+    # Training defenses (null: none). Left out of the saved config when null, so that runs without a
+    # defense keep byte-identical config.yaml files.
+    defense: DefenseConfig | None = None
+
+    @model_serializer(mode="wrap")
+    def _omit_no_defense(self, handler):
+        data = handler(self)
+        if isinstance(data, dict) and data.get("defense", 0) is None:
+            del data["defense"]
+        return data
 
     @model_validator(mode="after")
     def _check(self) -> RunConfig:

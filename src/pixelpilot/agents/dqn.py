@@ -17,7 +17,7 @@ from torch import nn
 
 from pixelpilot.agents.losses import td_loss, td_targets
 from pixelpilot.agents.networks import build_q_network
-from pixelpilot.config import AgentConfig, NetworkConfig
+from pixelpilot.config import AdversarialTrainingConfig, AgentConfig, NetworkConfig
 from pixelpilot.replay.buffer import Batch
 
 
@@ -56,8 +56,13 @@ class UpdateInfo:
 
 class DQNLearner:
     def __init__(self, observation_space: gym.Space, action_space: gym.Space, agent: AgentConfig,
-                 network: NetworkConfig, device: torch.device | str = "cpu"):
+                 network: NetworkConfig, device: torch.device | str = "cpu",
+                 adversarial: AdversarialTrainingConfig | None = None, seed: int = 0):
         self.cfg = agent
+        # PGD adversarial training (pixelpilot.attacks.defenses): the share of each batch perturbed
+        self.adversarial = adversarial
+        self.observation_space = observation_space
+        self._adv_rng = np.random.default_rng([seed, 0xAD7])
         self.device = torch.device(device)
         if self.device.type == "cpu":
             # Adam's second moments decay into denormal floats, which run ~5x slower on x86 CPUs;
@@ -106,9 +111,19 @@ class DQNLearner:
         can evaluate it once for all of a round's batches (same math, fewer, larger matmuls)."""
         return self.q_target(to_tensor(next_obs, self.device))
 
-    def update(self, batch: Batch, next_q_target: torch.Tensor | None = None) -> UpdateInfo:
+    def update(self, batch: Batch, next_q_target: torch.Tensor | None = None,
+               adversarial: bool = False) -> UpdateInfo:
+        """One gradient step. ``adversarial`` (needs ``self.adversarial``): a share of the batch's
+        observations become PGD examples against the online net; targets use the clean next_obs."""
         cfg, dev = self.cfg, self.device
-        obs = to_tensor(batch.obs, dev)
+        obs_np = batch.obs
+        if adversarial and self.adversarial is not None:
+            from pixelpilot.attacks.defenses import adversarial_batch
+
+            a = self.adversarial
+            obs_np, _ = adversarial_batch(self.q, obs_np, self.observation_space, a.eps_value, a.steps,
+                                          a.fraction, self._adv_rng, a.alpha_value)
+        obs = to_tensor(obs_np, dev)
         actions = torch.from_numpy(batch.actions).to(dev)
         rewards = torch.from_numpy(batch.rewards).to(dev)
         if cfg.reward_scale != 1.0:

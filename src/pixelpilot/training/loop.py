@@ -74,14 +74,14 @@ ROUND_BYTES = 64 * 2**20  # observations sampled at once for one training round
 
 
 def training_round(learner: DQNLearner, replay: ReplayBuffer, gradient_steps: int, batch_size: int,
-                   beta: float):
+                   beta: float, adversarial: bool = False):
     """``gradient_steps`` updates. With uniform replay the round's batches are drawn at once (i.i.d.
     draws either way) and the fixed target net is evaluated on all of them in one forward pass;
     prioritized replay samples each batch after the previous priorities were updated."""
     if learner.cfg.prioritized or gradient_steps == 1:
         for _ in range(gradient_steps):
             batch = replay.sample(batch_size, beta=beta)
-            info = learner.update(batch)
+            info = learner.update(batch, adversarial=adversarial)
             replay.update_priorities(batch.indices, info.td_errors)
             yield info
         return
@@ -95,7 +95,7 @@ def training_round(learner: DQNLearner, replay: ReplayBuffer, gradient_steps: in
         next_q = learner.target_values(big.next_obs)
         for i in range(n):
             sl = slice(i * batch_size, (i + 1) * batch_size)
-            yield learner.update(big.slice(sl), next_q_target=next_q[sl])
+            yield learner.update(big.slice(sl), next_q_target=next_q[sl], adversarial=adversarial)
         done += n
 
 
@@ -129,6 +129,15 @@ def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool
     seed_everything(tc.seed)
     envs = make_vector_env(cfg.env)
     try:
+        if cfg.defense is not None and cfg.defense.augment:
+            from pixelpilot.attacks.defenses import augment_training_env
+
+            # training envs only: periodic and final evaluations build their own, unattacked envs
+            envs = augment_training_env(envs, cfg.defense.augment)
+    except BaseException:
+        envs.close()
+        raise
+    try:
         return _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet, sleep)
     finally:
         envs.close()
@@ -137,7 +146,9 @@ def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool
 def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet, sleep) -> TrainResult:
     tc, ac, rc = cfg.train, cfg.agent, cfg.replay
     n_envs = envs.num_envs
-    learner = DQNLearner(envs.single_observation_space, envs.single_action_space, ac, cfg.network, device)
+    adv = cfg.defense.adversarial if cfg.defense is not None else None
+    learner = DQNLearner(envs.single_observation_space, envs.single_action_space, ac, cfg.network, device,
+                         adversarial=adv, seed=tc.seed)
     replay = ReplayBuffer(envs.single_observation_space, rc.capacity, n_envs, frame_stack=rc.frame_stack,
                           n_step=ac.n_step, gamma=ac.gamma, prioritized=ac.prioritized, alpha=rc.alpha,
                           priority_eps=rc.priority_eps, seed=tc.seed + 1, max_memory_fraction=rc.max_memory_fraction,
@@ -238,7 +249,8 @@ def _train(cfg, cfg_dict, run_dir, envs, device, ckpt, ckpt_path, quiet, sleep) 
             if (c.env_steps >= ac.learning_starts and len(replay) >= ac.batch_size
                     and c.vector_steps % ac.train_freq == 0):
                 beta = rc.beta0 + (1.0 - rc.beta0) * min(1.0, c.env_steps / total)
-                for info in training_round(learner, replay, ac.gradient_steps, ac.batch_size, beta):
+                adv_on = adv is not None and c.env_steps >= adv.start_step
+                for info in training_round(learner, replay, ac.gradient_steps, ac.batch_size, beta, adv_on):
                     loss_sum = info.loss if loss_sum is None else loss_sum + info.loss
                     q_sum = info.mean_q if q_sum is None else q_sum + info.mean_q
                     loss_n += 1

@@ -1,0 +1,229 @@
+"""Training defenses: attack augmentation and PGD adversarial training (issue 5, paper 004).
+
+Both are a ``defense:`` section of the run config (:class:`pixelpilot.config.DefenseConfig`), so a
+defended run is an ordinary run whose config.yaml differs from its vanilla twin only there, and
+``pixelpilot attack`` compares the two on the same grid.
+
+Attack augmentation (``defense.augment: [SPEC, ...]``). The *training* vector env is wrapped with
+each spec in turn (``make_attacked_vector_env``; the evaluation envs, periodic or final, are built
+separately and never attacked). Each spec's own schedule decides when it is on, so random bursts
+(``frequency``, ``duration``) are the natural form. Replay stores what the agent saw (the attacked
+reading, for ``obs`` and ``next_obs`` alike): a deployed agent only ever has the attacked reading,
+so that is the state its Q-values must be right for; a clean copy does not exist on a real sensor.
+Refused: adversarial kinds (that is ``defense.adversarial``), ``replay`` (it has no schedule and,
+once it starts, shows the recording for the rest of the episode), full-time ``dos`` of the whole
+state (the agent would never see its sensor) and the action channel (not a reading).
+
+PGD adversarial training (``defense.adversarial: {eps, steps, alpha, fraction, start_step}``).
+From ``start_step`` env steps on, the first ``fraction`` of every sampled batch (replay batches are
+i.i.d., so that is a random share) has its observations replaced by untargeted PGD examples against
+the current online Q-network (pushed away from its greedy action; ``attacks.adversarial.perturb``,
+random start, the same eps units as the attack specs). The TD target stays computed on the *clean*
+next observations: the target says what the clean state is worth, and training
+``Q(s + delta, a) -> r + gamma * max Q'(s')`` teaches the network that a perturbation inside the
+ball does not change that worth (Madry et al. 2018's min-max with the DQN loss, as in Pattanaik
+et al. 2018); perturbing ``s'`` as well would move the targets with the attack instead. Prioritized
+replay gets the adversarial rows' TD errors, so the states the attack hurts most are drawn more.
+Cost per update: ``steps`` forward+backward passes and one forward on ``fraction * batch_size``
+rows on top of the update (measured in BENCHMARKS.md).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from pixelpilot.attacks.spec import ACTION_KINDS, ADVERSARIAL_KINDS, AttackSpec, parse_attack
+from pixelpilot.errors import PixelpilotError
+
+# `augment:NAME,...` shorthands of `pixelpilot defend`: random bursts of each false-data attack.
+# dos: ~20 % of readings lost in 5-step bursts (start prob. 0.05 per step); noise: ~50 % of readings
+# with 8-grey-level noise (the grid's noise:std=8) in 10-step bursts.
+AUGMENT_PRESETS: dict[str, str] = {
+    "dos": "dos:schedule=random,frequency=0.05,duration=5",
+    "dos_hold": "dos:fill=hold,schedule=random,frequency=0.05,duration=5",
+    "noise": "noise:std=8,schedule=random,frequency=0.1,duration=10",
+    "occlude": "occlude:size=8,schedule=random,frequency=0.05,duration=10",
+    "freeze": "freeze:size=16,schedule=random,frequency=0.05,duration=10",
+    "pixel": "pixel:count=1,schedule=random,frequency=0.1,duration=10",
+}
+DEFAULT_AUGMENT = ("dos", "noise")
+ADVERSARIAL_KEYS = ("eps", "steps", "alpha", "fraction", "start_step")
+
+
+# --------------------------------------------------------------------------- attack augmentation
+def check_augment_spec(text: str) -> AttackSpec:
+    """Parse one augmentation spec and refuse the kinds training cannot use (one-line errors)."""
+    spec = parse_attack(text)
+    if spec.kind in ADVERSARIAL_KINDS:
+        raise PixelpilotError(
+            f"defense.augment {text!r}: {spec.kind} is adversarial; use defense.adversarial "
+            "(PGD examples in the update) instead"
+        )
+    if spec.kind in ACTION_KINDS:
+        raise PixelpilotError(
+            f"defense.augment {text!r}: augmentation attacks readings, not actions; "
+            f"use one of dos, noise, occlude, freeze, pixel"
+        )
+    if spec.kind == "replay":
+        raise PixelpilotError(
+            f"defense.augment {text!r}: replay has no schedule and replays to the episode's end; "
+            "use dos/noise/occlude/freeze/pixel with schedule=random"
+        )
+    if spec.kind == "dos" and spec["schedule"] == "always" and spec.sensor is None:
+        raise PixelpilotError(
+            f"defense.augment {text!r}: a full-time DoS of the whole state leaves nothing to learn "
+            "from; add schedule=random,frequency=0.05,duration=5 (or duty=..., or sensor=KEY)"
+        )
+    return spec
+
+
+def augment_training_env(envs: gym.vector.VectorEnv, specs: list[str]) -> gym.vector.VectorEnv:
+    """The training vector env under every augmentation spec, one wrapper per spec (each checks the
+    observation space and keeps readings inside it; randomness seeded from the reset seed)."""
+    from pixelpilot.attacks.vector import make_attacked_vector_env
+
+    for text in specs:
+        envs = make_attacked_vector_env(envs, check_augment_spec(text))
+    return envs
+
+
+# --------------------------------------------------------------------------- adversarial training
+def adversarial_batch(
+    net: Any,
+    obs: Any,
+    space: gym.Space,
+    eps: float,
+    steps: int,
+    fraction: float,
+    rng: np.random.Generator,
+    alpha: float | None = None,
+) -> tuple[Any, int]:
+    """``obs`` with its first ``round(fraction * B)`` rows replaced by untargeted PGD examples
+    against ``net`` (random start); returns the new batch (the input is not modified) and the
+    number of perturbed rows. Rows stay in the eps-ball and in the space (uint8 stays uint8)."""
+    from pixelpilot.attacks.adversarial import perturb
+
+    is_dict = isinstance(obs, dict)
+    b = len(next(iter(obs.values()))) if is_dict else len(obs)
+    k = min(b, math.floor(fraction * b + 0.5))
+    if k == 0:
+        return obs, 0
+    head = {key: v[:k] for key, v in obs.items()} if is_dict else obs[:k]
+    adv = perturb(net, head, space, eps, steps=steps, alpha=alpha, random_start=True, rng=rng)
+    if is_dict:
+        out = {key: np.concatenate([adv[key], v[k:]]) for key, v in obs.items()}
+    else:
+        out = np.concatenate([adv, obs[k:]])
+    return out, k
+
+
+# --------------------------------------------------------------------------- `pixelpilot defend`
+def _fail(text: str, problem: str, fix: str) -> PixelpilotError:
+    return PixelpilotError(f"defense {text!r}: {problem}; {fix}")
+
+
+def parse_defense_specs(specs: list[str]) -> dict:
+    """``--defense`` specs of ``pixelpilot defend`` -> a ``defense:`` config section (a dict).
+
+    - ``augment``: the presets ``dos,noise``; ``augment:dos,noise,occlude``: named presets
+      (see AUGMENT_PRESETS); full specs go in the config (``--set defense.augment=[...]``).
+    - ``adversarial``: PGD-3 at 4/255 on half of each batch; ``adversarial:eps=4/255,steps=3,
+      fraction=0.5,alpha=1/255,start_step=0``.
+
+    Several specs combine (``--defense augment --defense adversarial``); each kind once.
+    """
+    from pixelpilot.config import AdversarialTrainingConfig, validate_section
+
+    if not specs:
+        raise PixelpilotError("defend needs --defense SPEC: augment[:dos,noise,...] or adversarial[:eps=4/255,...]")
+    out: dict[str, Any] = {}
+    for text in specs:
+        kind, _, rest = str(text).replace(" ", "").partition(":")
+        items = [x for x in rest.split(",") if x]
+        if kind in out:
+            raise _fail(text, f"{kind} is given twice", "give each defense once")
+        if kind == "augment":
+            names = items or list(DEFAULT_AUGMENT)
+            for n in names:
+                if n not in AUGMENT_PRESETS:
+                    raise _fail(text, f"unknown augmentation {n!r}", f"use: {', '.join(AUGMENT_PRESETS)}")
+            if len(set(names)) != len(names):
+                raise _fail(text, "an augmentation is named twice", "name each once")
+            out["augment"] = [AUGMENT_PRESETS[n] for n in names]
+        elif kind == "adversarial":
+            section: dict[str, Any] = {}
+            for item in items:
+                key, eq, raw = item.partition("=")
+                if not eq or key not in ADVERSARIAL_KEYS:
+                    raise _fail(text, f"{item!r} is not one of {', '.join(k + '=' for k in ADVERSARIAL_KEYS)}",
+                                "write e.g. adversarial:eps=4/255,steps=3")
+                if key in section:
+                    raise _fail(text, f"{key!r} is given twice", "give each parameter once")
+                if key in ("eps", "alpha"):
+                    section[key] = raw
+                else:
+                    try:
+                        section[key] = float(raw) if key == "fraction" else int(raw)
+                    except ValueError:
+                        raise _fail(text, f"{key}={raw} is not a number", f"fix the value of {key}") from None
+            try:
+                validate_section(AdversarialTrainingConfig, section, "adversarial", source=f"defense {text!r}")
+            except PixelpilotError as exc:
+                raise PixelpilotError(str(exc).split("; fix it")[0] + "; fix the value in --defense") from None
+            out["adversarial"] = section
+        else:
+            raise _fail(text, f"unknown defense {kind!r}",
+                        "use augment[:dos,noise,...] or adversarial[:eps=4/255,steps=3,fraction=0.5]")
+    return out
+
+
+def defended_config(cfg, specs: list[str], overrides: list[str] | None = None):
+    """The vanilla run's config plus the defense (same env, agent, budget and seed: comparable).
+    ``overrides`` may only touch ``defense.*``."""
+    from pixelpilot.config import apply_overrides, config_from_dict
+
+    if cfg.defense is not None:
+        raise PixelpilotError("--run already trained with a defense; pass the vanilla run it came from")
+    for item in overrides or []:
+        if not item.strip().startswith("defense."):
+            raise PixelpilotError(
+                f"--set {item}: defend keeps the run's config so the two runs compare; only defense.* "
+                "may be set (train a new vanilla run to change anything else)"
+            )
+    data = cfg.model_dump(mode="json")
+    data["defense"] = parse_defense_specs(specs)
+    apply_overrides(data, list(overrides or []))
+    return config_from_dict(data, source="defense")
+
+
+def defend(run_dir, specs: list[str], out, overrides: list[str] | None = None, quiet: bool = False):
+    """Retrain a defended copy of ``run_dir`` into ``out``; everything is checked before ``out`` is
+    written (the env is built and wrapped first by ``train``)."""
+    from pathlib import Path
+
+    from pixelpilot.training.checkpoints import saved_config
+    from pixelpilot.training.loop import train
+
+    run_dir, out = Path(run_dir), Path(out)
+    if not run_dir.is_dir():
+        raise PixelpilotError(f"--run {run_dir}: no such run folder; pass a folder written by pixelpilot train")
+    cfg = defended_config(saved_config(run_dir), specs, overrides)
+    if out.exists() and any(out.iterdir()):
+        raise PixelpilotError(f"--out {out} is not empty; choose a new folder for the defended run")
+    return train(cfg, out, quiet=quiet)
+
+
+__all__ = [
+    "AUGMENT_PRESETS",
+    "DEFAULT_AUGMENT",
+    "adversarial_batch",
+    "augment_training_env",
+    "check_augment_spec",
+    "defend",
+    "defended_config",
+    "parse_defense_specs",
+]
