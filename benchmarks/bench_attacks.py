@@ -6,11 +6,19 @@ cores), each attack's evaluation time against the clean evaluation's (goal: PGD-
 clean evaluation of `pixelpilot evaluate` (one episode after the other, batch 1), and what PGD at
 4/255 costs the vanilla agent.
 
+Training defenses (illumination): defended copies of the vanilla agent (`pixelpilot defend`, same
+config, budget and seed) with PGD adversarial training and with attack augmentation, on the same
+grid and seeds: % of its own clean return each keeps under every attack against the 80 % goal,
+their training wall-clock against the vanilla run's, and the cost of one learner update and of
+one augmented env step side by side with the plain ones.
+
     .venv/bin/python benchmarks/bench_attacks.py [--steps N] [--episodes N] [--only illumination]
                                                  [--run illumination=DIR ...]
+                                                 [--defended adversarial=DIR ...] [--no-defenses]
 
 ``--steps`` shortens the agents' training (default: each task's default config) for a quick look;
-``--run NAME=DIR`` measures an already trained run instead of training one.
+``--run NAME=DIR`` measures an already trained run instead of training one; ``--defended
+NAME=DIR`` an already defended copy of the illumination run (NAME in DEFENSES).
 """
 
 from __future__ import annotations
@@ -27,12 +35,16 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 import torch
 
+from pixelpilot.attacks.compare import compare_grids, render_comparison, train_seconds
 from pixelpilot.attacks.evaluate import run_attack_grid
 from pixelpilot.tasks import TaskOptions
 from pixelpilot.training.evaluate import load_policy, run_episodes
 from pixelpilot.training.loop import train
 
 EPISODES = 10
+# `pixelpilot defend --defense ...` of each defended copy (the defaults: PGD-3 at 4/255 on half of
+# each batch; random DoS bursts and noise bursts, see pixelpilot.attacks.defenses.AUGMENT_PRESETS)
+DEFENSES = {"adversarial": ["adversarial"], "augment": ["augment"]}
 
 
 def illumination_config(out: Path, steps: int | None):
@@ -77,6 +89,7 @@ def bench_agent(name: str, root: Path, steps: int | None, episodes: int, trained
     seq_steps = seq["mean_length"] * seq["episodes"]
     return {
         "name": name,
+        "run": run,
         "train_s": train_s,
         "steps": policy.step,
         "sequential_clean_s": sequential_s,
@@ -129,11 +142,107 @@ def table(r: dict) -> list[str]:
     return lines
 
 
+def update_and_step_costs(cfg, repeats: int = 300) -> dict:
+    """ms per learner update (batch as configured) plain vs PGD adversarial training (the default
+    AdversarialTrainingConfig), and us per vector env step plain vs under the default augmentation;
+    interleaved side by side in this process, medians of 5 rounds."""
+    import numpy as np
+
+    from pixelpilot.agents.dqn import DQNLearner
+    from pixelpilot.attacks.defenses import AUGMENT_PRESETS, DEFAULT_AUGMENT, augment_training_env
+    from pixelpilot.config import AdversarialTrainingConfig
+    from pixelpilot.replay.buffer import Batch
+    from pixelpilot.training.envs import make_vector_env
+
+    envs = make_vector_env(cfg.env)
+    space, act = envs.single_observation_space, envs.single_action_space
+    adv_cfg = AdversarialTrainingConfig()
+    learner = DQNLearner(space, act, cfg.agent, cfg.network, "cpu", adversarial=adv_cfg)
+    rng = np.random.default_rng(0)
+    b = cfg.agent.batch_size
+    obs = rng.integers(0, 256, (b, *space.shape), dtype=np.uint8)
+    batch = Batch(obs, rng.integers(0, act.n, b), rng.random(b).astype(np.float32),
+                  np.full(b, 0.95, np.float32), obs[::-1].copy(), np.ones(b, np.float32), np.arange(b))
+    aug = augment_training_env(make_vector_env(cfg.env), [AUGMENT_PRESETS[n] for n in DEFAULT_AUGMENT])
+    actions = rng.integers(0, act.n, (repeats, envs.num_envs))
+
+    def updates(adv: bool) -> float:
+        t = time.perf_counter()
+        for _ in range(repeats // 3):
+            learner.update(batch, adversarial=adv)
+        return (time.perf_counter() - t) / (repeats // 3) * 1e3
+
+    def steps(e) -> float:
+        e.reset(seed=0)
+        t = time.perf_counter()
+        for a in actions:
+            e.step(a)
+        return (time.perf_counter() - t) / repeats * 1e6
+
+    rounds = {"plain": [], "adversarial": [], "env": [], "augmented": []}
+    try:
+        updates(False), updates(True)  # warm-up
+        for _ in range(5):
+            rounds["plain"].append(updates(False))
+            rounds["adversarial"].append(updates(True))
+            rounds["env"].append(steps(envs))
+            rounds["augmented"].append(steps(aug))
+    finally:
+        envs.close()
+        aug.close()
+    med = {k: float(np.median(v)) for k, v in rounds.items()}
+    return {**med, "adv_cfg": adv_cfg, "batch": b, "num_envs": cfg.env.num_envs}
+
+
+def bench_defenses(r: dict, root: Path, episodes: int, trained: dict[str, Path] | None = None) -> list[str]:
+    """Defended copies of the vanilla run ``r`` (trained now, or given), on the vanilla grid."""
+    from pixelpilot.attacks.defenses import defend
+    from pixelpilot.training.checkpoints import saved_config
+
+    vanilla = r["metrics"]
+    grids, train_s, defense = {}, {"vanilla": r["train_s"] or train_seconds(r["run"])}, {}
+    for name, specs in DEFENSES.items():
+        run = (trained or {}).get(name)
+        if run is None:
+            run = root / f"{r['name']}-{name}"
+            defend(r["run"], specs, run, quiet=True)
+        train_s[name] = train_seconds(run)
+        defense[name] = saved_config(run).defense
+        grids[name] = run_attack_grid(run, list(vanilla["attacks"]), episodes=vanilla["episodes"],
+                                      seed=vanilla["seed"], checkpoint=vanilla["checkpoint"])
+    c = compare_grids(vanilla, grids, train_s=train_s)
+    cost = update_and_step_costs(load_policy(r["run"]).config)
+    a = defense["adversarial"].adversarial
+    body = render_comparison(c).split("\n", 2)[2]  # without its title: this is a subsection
+    return [
+        f"### Training defenses on the {r['name']} agent (`pixelpilot defend`, same config, steps and seed)",
+        "",
+        (
+            f"- `adversarial`: PGD-{a.steps} at eps {a.eps} (random start, alpha 2.5*eps/steps) replacing "
+            f"{a.fraction:.0%} of every batch's observations, TD targets on the clean next observations."
+        ),
+        "- `augment`: the training envs under " + ", ".join(f"`{x}`" for x in defense["augment"].augment)
+        + "; replay stores the attacked readings.",
+        "",
+        body.rstrip(),
+        "",
+        (
+            f"Cost side by side (this process, medians of 5 rounds): one learner update (batch {cost['batch']}) "
+            f"{cost['plain']:.2f} ms plain, {cost['adversarial']:.2f} ms with adversarial training "
+            f"(**{cost['adversarial'] / cost['plain']:.2f}x**); one vector env step ({cost['num_envs']} envs) "
+            f"{cost['env']:.0f} us plain, {cost['augmented']:.0f} us augmented "
+            f"(**{cost['augmented'] / cost['env']:.2f}x**)."
+        ),
+    ]
+
+
 def main(
     steps: int | None = None,
     episodes: int = EPISODES,
     only: list[str] | None = None,
     runs: dict[str, Path] | None = None,
+    defenses: bool = True,
+    defended: dict[str, Path] | None = None,
 ) -> str:
     torch.set_num_threads(1)
     lines = [
@@ -166,6 +275,13 @@ def main(
                 continue
             lines += table(r) + [""]
             print("\n".join(table(r)), flush=True)
+            if defenses and name == "illumination":
+                try:
+                    d = bench_defenses(r, Path(tmp), episodes, defended)
+                except Exception as exc:  # noqa: BLE001 - report it, keep the other sections
+                    d = ["### Training defenses", "", f"not measured: {type(exc).__name__}: {exc}".splitlines()[0]]
+                lines += d + [""]
+                print("\n".join(d), flush=True)
     return "\n".join(lines)
 
 
@@ -175,8 +291,12 @@ if __name__ == "__main__":
     ap.add_argument("--episodes", type=int, default=EPISODES)
     ap.add_argument("--only", nargs="+", choices=list(AGENTS))
     ap.add_argument("--run", action="append", default=[], metavar="NAME=DIR", help="use a trained run")
+    ap.add_argument("--defended", action="append", default=[], metavar="NAME=DIR",
+                    help=f"use a defended copy of the illumination run ({', '.join(DEFENSES)})")
+    ap.add_argument("--no-defenses", action="store_true", help="skip the training defenses")
     a = ap.parse_args()
     runs = {k: Path(v) for k, _, v in (r.partition("=") for r in a.run)}
-    text = main(a.steps, a.episodes, a.only, runs)
+    defended = {k: Path(v) for k, _, v in (r.partition("=") for r in a.defended)}
+    text = main(a.steps, a.episodes, a.only, runs, not a.no_defenses, defended)
     print(text)
     sys.exit(0)

@@ -8,6 +8,8 @@ wrappers.py     gymnasium wrappers; make_attacked_env(env, spec, policy)
 detector.py     replay/freeze detector and a fallback-action policy guard
 evaluate.py     run_attack_grid: clean + each attack on the same episode seeds (lockstep)
 report.py       plots and report.md
+defenses.py     training defenses: attack augmentation, PGD adversarial training, pixelpilot defend
+compare.py      vanilla vs defended on the same grid: % of clean kept, the 80 % goal
 """
 
 from pixelpilot.attacks.spec import DEFAULT_GRID, AttackSpec, parse_attack, parse_attacks
