@@ -37,7 +37,7 @@ def _sections(path: Path) -> dict[str, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", choices=["core", "illumination", "attacks"], nargs="+")
+    ap.add_argument("--only", choices=["core", "illumination", "navigation", "dreams", "attacks"], nargs="+")
     ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
     args = ap.parse_args()
     import bench_core
@@ -47,6 +47,10 @@ def main() -> None:
         sections.append(("illumination", "Illumination (issue 3)", bench_illumination.main))
     except ImportError as exc:
         print(f"skipping illumination benchmarks: {exc}")
+    import bench_dreams
+    import bench_navigation
+    sections.append(("navigation", "Navigation (issue 4)", bench_navigation.main))
+    sections.append(("dreams", "Dreams (issue 4)", bench_dreams.main))
     import bench_attacks
     sections.append(("attacks", "Attacks (issue 5)", bench_attacks.main))
     parts = ["# Benchmarks", "",

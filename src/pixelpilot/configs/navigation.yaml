@@ -1,26 +1,27 @@
 # Navigation (paper 001): a DQN moves the blue agent to the green goal past red obstacles, on
-# layouts it has never seen (evaluation uses the odd layout seeds, training the even ones).
-# Departures from the paper, and values it does not give, are noted.
+# layouts it has never seen (layout seeds split three ways: train / val for the periodic evaluation
+# and best checkpoint / test for the report). Trains on 2 CPU cores in minutes; the 84x84 world of
+# the env's defaults is configs/navigation-84.yaml. Departures from the paper, and values it does not
+# give, are noted.
 name: navigation
 env:
   id: pixelpilot/Navigation-v0
-  num_envs: 8
+  num_envs: 4
   vectorization: native         # numpy batch, frames identical to the OpenCV env
   kwargs:
-    size: 24                    # world default 84x84; 24x24 (2 px per cell) holds the same state and the
-                                # paper's conv network trains ~25x faster on 2 CPU cores (BENCHMARKS.md)
-    grid: 12
+    size: 16                    # env default 84 (12x12 grid, 7 px cells); 16x16 with an 8x8 grid keeps 2 px per
+    grid: 8                     # cell and trains ~20x faster per update on 2 CPU cores (BENCHMARKS.md)
     actions: 4
-    obstacles: [3, 6]
-    obstacle_cells: [1, 3]
+    obstacles: [2, 4]           # rectangles per layout
+    obstacle_cells: [1, 2]      # their width and height in cells
     min_goal_distance: 3
-    max_steps: 50
+    max_steps: 32
     move_reward: -1.0           # paper Table 1
     collision_reward: -300.0    # paper Table 1
     goal_reward: 25.0           # paper Table 1
     layout_split: train
-    shaping: 1.0                # not in the paper: potential-based shaping (policy-invariant, Ng et al. 1999),
-    shaping_gamma: 0.97         # = agent.gamma; logged returns and all evaluations use Table 1 rewards only
+    shaping: 10.0               # not in the paper: potential-based shaping (policy-invariant, Ng et al. 1999);
+    shaping_gamma: 0.9          # = agent.gamma. Returns in logs and every evaluation use Table 1 rewards only
   eval_kwargs:
     shaping: 0.0
     layout_split: val           # periodic evaluation on held-out layouts (the report uses the test split)
@@ -32,13 +33,13 @@ network:
 agent:
   double: true
   dueling: true
-  n_step: 3
-  gamma: 0.97
+  n_step: 1
+  gamma: 0.9                    # paths are <= ~14 moves: a 10-step horizon learns faster than 0.99 (measured)
   reward_scale: 0.01            # targets in units of 100 reward: the -300 crash is -3
   learning_rate: 5.0e-4
-  batch_size: 32
+  batch_size: 64
   learning_starts: 2000
-  train_freq: 1                 # one update per vector step = every 8 env steps
+  train_freq: 1                 # one update per vector step = every 4 env steps
   gradient_steps: 1
   target_update_interval: 2000
   loss: huber
@@ -48,13 +49,29 @@ agent:
 replay:
   capacity: 100000
 train:
-  total_timesteps: 150000
+  total_timesteps: 80000
   seed: 0
   device: cpu
   torch_threads: 1
   save_replay: never
-  log_interval: 5000
-  checkpoint_interval: 25000
+  log_interval: 2000
+  checkpoint_interval: 20000
 eval:
   episodes: 100
-  interval: 10000
+  interval: 5000
+task:
+  eval_episodes: 300            # final evaluation on test layouts
+  table2_block: 100             # paper Table 2: mean reward per 100 episodes
+  dream:                        # used with --dream (pixelpilot.dreams.schedule.DreamConfig)
+    start_steps: 5000           # first sleep after 5k real steps
+    wake_steps: 5000            # then one sleep phase per 5k real steps
+    sleep_ratio: 1.0            # dream steps per real step
+    refresh_every: 2            # refit the dream model every 2nd sleep phase on the real frames so far
+    fit_steps: 300
+    refresh_steps: 100
+    frames: 2000
+    pool_size: 128
+    num_envs: 4
+    learning_starts: 1000
+    diffusion:
+      image_size: 16            # the world's own resolution (other settings: DiffusionConfig defaults)

@@ -108,7 +108,8 @@ class DreamSchedule:
         t0 = time.perf_counter()
         samples = self.model.sample(c.pool_size, seed=int(self.rng.integers(2**31)))
         sample_s = time.perf_counter() - t0
-        results = parse_frames(samples, self.spec, block_fraction=c.block_fraction)
+        results = parse_frames(samples, self.spec, block_fraction=c.block_fraction,
+                               min_distance=self.spec.min_goal_distance)
         counts = count_reasons(results)
         for k, v in counts.items():
             self.counts[k] = self.counts.get(k, 0) + v
@@ -210,8 +211,9 @@ class DreamSchedule:
         if self.phases and self.model is not None:
             # the pool is not saved: resample it from the reloaded model
             samples = self.model.sample(self.cfg.pool_size, seed=int(self.rng.integers(2**31)))
-            self.layouts = [r.layout for r in parse_frames(samples, self.spec, block_fraction=self.cfg.block_fraction)
-                            if r.ok]
+            results = parse_frames(samples, self.spec, block_fraction=self.cfg.block_fraction,
+                                   min_distance=self.spec.min_goal_distance)
+            self.layouts = [r.layout for r in results if r.ok]
 
 
 __all__ = ["DreamConfig", "DreamSchedule"]

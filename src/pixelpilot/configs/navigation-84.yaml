@@ -1,0 +1,75 @@
+# Navigation (paper 001) in the env's default world: 84x84 RGB, a 12x12 grid of 7 px cells. The
+# paper's conv network costs ~25x more per update here than in configs/navigation.yaml's 16x16
+# world, so this config is meant for a GPU (--device cuda); values as in navigation.yaml otherwise.
+name: navigation-84
+env:
+  id: pixelpilot/Navigation-v0
+  num_envs: 8
+  vectorization: native         # numpy batch, frames identical to the OpenCV env
+  kwargs:
+    size: 84
+    grid: 12
+    actions: 4
+    obstacles: [3, 6]           # rectangles per layout
+    obstacle_cells: [1, 3]      # their width and height in cells
+    min_goal_distance: 3
+    max_steps: 50
+    move_reward: -1.0           # paper Table 1
+    collision_reward: -300.0    # paper Table 1
+    goal_reward: 25.0           # paper Table 1
+    layout_split: train
+    shaping: 10.0               # not in the paper: potential-based shaping (policy-invariant, Ng et al. 1999);
+    shaping_gamma: 0.95         # = agent.gamma. Returns in logs and every evaluation use Table 1 rewards only
+  eval_kwargs:
+    shaping: 0.0
+    layout_split: val           # periodic evaluation on held-out layouts (the report uses the test split)
+network:
+  name: navigation              # paper 2.2: 2 x [Conv -> ReLU -> MaxPool -> Dropout] + FC
+  filters: [32, 64]             # not given in the paper
+  fc_size: 256
+  dropout: 0.1                  # not given in the paper
+agent:
+  double: true
+  dueling: true
+  n_step: 1
+  gamma: 0.95
+  reward_scale: 0.01            # targets in units of 100 reward: the -300 crash is -3
+  learning_rate: 5.0e-4
+  batch_size: 64
+  learning_starts: 2000
+  train_freq: 1                 # one update per vector step = every 4 env steps
+  gradient_steps: 1
+  target_update_interval: 2000
+  loss: huber
+  exploration_initial_eps: 1.0
+  exploration_final_eps: 0.02
+  exploration_fraction: 0.3
+replay:
+  capacity: 100000
+train:
+  total_timesteps: 300000
+  seed: 0
+  device: auto
+  torch_threads: 0
+  save_replay: never
+  log_interval: 2000
+  checkpoint_interval: 20000
+eval:
+  episodes: 100
+  interval: 5000
+task:
+  eval_episodes: 300            # final evaluation on test layouts
+  table2_block: 100             # paper Table 2: mean reward per 100 episodes
+  dream:                        # used with --dream (pixelpilot.dreams.schedule.DreamConfig)
+    start_steps: 5000           # first sleep after 5k real steps
+    wake_steps: 5000            # then one sleep phase per 5k real steps
+    sleep_ratio: 1.0            # dream steps per real step
+    refresh_every: 2            # refit the dream model every 2nd sleep phase on the real frames so far
+    fit_steps: 300
+    refresh_steps: 100
+    frames: 2000
+    pool_size: 128
+    num_envs: 4
+    learning_starts: 1000
+    diffusion:
+      image_size: 24            # frames downscaled to 24x24 for the diffusion model, samples scaled back
