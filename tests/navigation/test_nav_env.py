@@ -165,3 +165,17 @@ def test_shaping_is_potential_based_and_unshaped_reward_is_table1():
     assert term and info["is_success"]
     # sum_t gamma^t F_t telescopes to gamma^T phi(s_T) - phi(s_0) = 0 - (-d(s_0))
     assert disc_f == pytest.approx(float(dist[lay.start]))
+
+
+def test_value_potential_makes_optimal_moves_worth_zero():
+    env = make(shaping=1.0, shaping_gamma=0.9, shaping_potential="value")
+    lay = hand_layout(env.s.spec, [(2, 0), (2, 1)], start=(0, 0), goal=(4, 0))
+    env.reset(seed=0, options={"layout": lay})
+    path = [RIGHT, RIGHT, DOWN, DOWN, DOWN, DOWN, LEFT, LEFT]     # around the wall, the shortest path
+    shaped = [env.step(a)[1] for a in path]
+    assert shaped == pytest.approx([0.0] * len(path), abs=1e-9)
+    env.reset(seed=0, options={"layout": lay})
+    _, r_away, *_ = env.step(UP)                                 # into the edge: stays, costs more than 0
+    assert r_away < -1.0
+    with pytest.raises(ValueError, match="shaping_potential"):
+        make(shaping=1.0, shaping_potential="magic")

@@ -70,7 +70,8 @@ class _Settings:
                  min_goal_distance=3, margin=None, max_steps=100, move_reward=-1.0, collision_reward=-300.0,
                  goal_reward=25.0, wall: Literal["block", "collide"] = "block",
                  layout_split: Literal["train", "val", "test", "all"] = "train", num_layouts=None,
-                 layouts: list[Layout] | None = None, shaping: float = 0.0, shaping_gamma: float = 0.99):
+                 layouts: list[Layout] | None = None, shaping: float = 0.0, shaping_gamma: float = 0.99,
+                 shaping_potential: Literal["distance", "value"] = "distance"):
         if actions not in (4, 8):
             raise ValueError(f"actions must be 4 or 8, got {actions}")
         if wall not in ("block", "collide"):
@@ -100,16 +101,33 @@ class _Settings:
         self.layouts = layouts
         if shaping < 0 or not 0.0 <= shaping_gamma <= 1.0:
             raise ValueError("shaping must be >= 0 and shaping_gamma in [0, 1]")
+        if shaping_potential not in ("distance", "value"):
+            raise ValueError(f"shaping_potential must be 'distance' or 'value', got {shaping_potential!r}")
         self.shaping, self.shaping_gamma = float(shaping), float(shaping_gamma)
+        self.shaping_potential = shaping_potential
 
     def distances(self, lay: Layout) -> np.ndarray:
         return goal_distances(lay.blocked, tuple(lay.goal), self.moves)
 
+    def potential(self, d):
+        """phi(s) from the free-path distance d to the goal. "distance": -shaping * d. "value":
+        shaping * the Table 1 return of walking that path, -(1 - g^(d-1)) / (1 - g) + goal * g^(d-1)
+        with g = shaping_gamma (the optimal value where no obstacle is in the way), so that the
+        shaped optimal Q is about 0 for the best move in every state and the network only has to
+        learn the gaps between moves."""
+        d = np.asarray(d, dtype=np.float64)
+        if self.shaping_potential == "distance":
+            return -self.shaping * d
+        g = self.shaping_gamma
+        k = np.maximum(d - 1.0, 0.0)
+        walk = k if g >= 1.0 else (1.0 - g ** k) / (1.0 - g)
+        return self.shaping * (self.move_reward * walk + self.goal_reward * g ** k)
+
     def shaping_term(self, d_before, d_after, terminated):
-        """Potential-based shaping F = gamma * phi(s') - phi(s), phi = -shaping * (moves to the goal),
-        phi = 0 at terminal states (Ng et al. 1999): it leaves the optimal policy unchanged."""
-        phi_after = np.where(terminated, 0.0, -self.shaping * d_after)
-        return self.shaping_gamma * phi_after + self.shaping * d_before
+        """Potential-based shaping F = gamma * phi(s') - phi(s), phi = 0 at terminal states
+        (Ng et al. 1999): it leaves the optimal policy unchanged."""
+        phi_after = np.where(terminated, 0.0, self.potential(d_after))
+        return self.shaping_gamma * phi_after - self.potential(d_before)
 
     def next_layout(self, rng: np.random.Generator) -> Layout:
         if self.layouts is not None:
