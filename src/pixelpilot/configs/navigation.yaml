@@ -35,7 +35,8 @@ agent:
   dueling: true
   n_step: 1
   gamma: 0.9                    # paths are <= ~14 moves: a 10-step horizon learns faster than 0.99 (measured)
-  reward_scale: 0.01            # targets in units of 100 reward: the -300 crash is -3
+  reward_scale: 0.1             # targets in units of 10 reward: Huber (delta 1) then treats the -300 crash as an
+                                # outlier and the few-reward gaps between moves in its quadratic range (measured)
   learning_rate: 5.0e-4
   batch_size: 64
   learning_starts: 2000
