@@ -109,6 +109,14 @@ def main(argv: list[str] | None = None) -> str:
             lo, hi = v["success_rate_ci95"]
             lines.append(f"| {name} | {v['success_rate_mean']:.3f} ({lo:.3f} to {hi:.3f}) | {v['steps_to_target']} | "
                          f"{v['real_env_steps']:,} | {v['dream_env_steps']:,} | {v['wall_clock_s_mean']:.0f} s |")
+        lines += ["", "Real env steps to reach each validation success level (mean over seeds; - : not every seed "
+                  "reached it):", "", "| level | real only | dream | dream / real |", "|---|---|---|---|"]
+        for t in s["thresholds"]:
+            def mean(v):
+                return f"{np.mean(v):,.0f}" if v and all(x is not None for x in v) else "-"
+            rr = s["real_steps_ratio_by_threshold"].get(str(t))
+            lines.append(f"| {t:.1f} | {mean(s['real']['steps_to_threshold'][str(t)])} | "
+                         f"{mean(s['dream']['steps_to_threshold'][str(t)])} | {'-' if rr is None else f'{rr:.2f}'} |")
         ratio = s["real_steps_ratio"]
         lines += ["", (f"Real-step ratio dream / real-only to reach {s['target']:.2f}: **{ratio:.2f}** "
                        f"(goal <= 0.5: {'met' if s['goal']['met'] else 'NOT met'})." if ratio is not None else

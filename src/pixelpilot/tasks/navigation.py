@@ -81,6 +81,9 @@ def table2(episodes: list[dict], block: int) -> list[dict]:
     return rows
 
 
+THRESHOLDS = [0.5, 0.6, 0.7, 0.8, 0.9]
+
+
 def steps_to_target(evals: list[dict], target: float) -> int | None:
     """Real env steps at the first periodic evaluation whose success rate reaches ``target``."""
     for row in evals:
@@ -202,11 +205,13 @@ def run_compare(options: TaskOptions) -> dict:
             variants[name].append(row)
             say(f"[{name} seed {seed}] success {row['success_rate']:.3f}, steps to {task.compare_target:.2f}: "
                 f"{row['steps_to_target']}")
-    summary: dict = {"seeds": seeds, "target": task.compare_target}
+    summary: dict = {"seeds": seeds, "target": task.compare_target, "thresholds": THRESHOLDS}
     for name, rows in variants.items():
         sr = np.array([r["success_rate"] for r in rows])
         reached = [r["steps_to_target"] for r in rows]
         summary[name] = {
+            # real steps each seed needed to reach each validation success level (None: never)
+            "steps_to_threshold": {str(t): [steps_to_target(r["evals"], t) for r in rows] for t in THRESHOLDS},
             "success_rate_mean": float(sr.mean()), "success_rate_ci95": list(bootstrap_ci(sr)),
             "steps_to_target": reached,
             "steps_to_target_mean": (float(np.mean(reached)) if all(x is not None for x in reached) else None),
@@ -216,6 +221,12 @@ def run_compare(options: TaskOptions) -> dict:
         }
     real_t, dream_t = summary["real"]["steps_to_target_mean"], summary["dream"]["steps_to_target_mean"]
     summary["real_steps_ratio"] = (dream_t / real_t) if real_t and dream_t else None
+    # the same ratio at every level both variants reached on all seeds
+    summary["real_steps_ratio_by_threshold"] = {}
+    for t in THRESHOLDS:
+        a, b = summary["real"]["steps_to_threshold"][str(t)], summary["dream"]["steps_to_threshold"][str(t)]
+        if a and b and all(x is not None for x in a + b):
+            summary["real_steps_ratio_by_threshold"][str(t)] = float(np.mean(b) / np.mean(a))
     summary["goal"] = {"target": "dream reaches the target with <= 0.5x the real steps of real-only",
                        "met": bool(summary["real_steps_ratio"] is not None and summary["real_steps_ratio"] <= 0.5)}
     summary["runs"] = variants

@@ -153,6 +153,14 @@ def write_report(out: Path, run_dir: Path, metrics: dict, task) -> Path:
     return atomic_write_text(out / "report.md", "\n".join(lines))
 
 
+def _mean_or_dash(values: list) -> str:
+    return f"{np.mean(values):,.0f}" if values and all(v is not None for v in values) else "-"
+
+
+def _ratio(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}"
+
+
 def write_comparison(out: Path, summary: dict) -> Path:
     from pixelpilot.training.evaluate import bootstrap_ci
 
@@ -191,6 +199,12 @@ def write_comparison(out: Path, summary: dict) -> Path:
         (f"Dream runs needed {ratio:.2f}x the real env steps of real-only runs to reach {summary['target']:.2f} "
          f"(goal <= 0.5x: {'met' if summary['goal']['met'] else 'NOT met'})." if ratio is not None else
          f"Not every run reached {summary['target']:.2f} success, so no step ratio is given (goal NOT shown)."),
+        "",
+        "Real env steps to reach each validation success level (mean over seeds; - : not every seed reached it):",
+        "",
+        "| level | real only | dream | dream / real |", "|---|---|---|---|",
+        *[f"| {t:.1f} | {_mean_or_dash(r['steps_to_threshold'][str(t)])} | {_mean_or_dash(d['steps_to_threshold'][str(t)])} "
+          f"| {_ratio(summary['real_steps_ratio_by_threshold'].get(str(t)))} |" for t in summary["thresholds"]],
         "", "![comparison](comparison.png)", "",
     ]
     return atomic_write_text(out / "report.md", "\n".join(lines))
