@@ -35,7 +35,7 @@ def test_bad_dream_config_is_one_line_exit_2(tmp_path, capsys):
                "--set", "task.dream.wake_steps=0"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "task.dream.wake_steps" in err[0]
-    assert not (tmp_path / "x" / "run").exists()
+    assert not (tmp_path / "x").exists()
 
 
 def test_sleep_phase_plays_dream_layouts_and_trains_the_learner(tmp_path):
@@ -90,3 +90,10 @@ def test_table2_blocks_and_steps_to_target():
     assert [r["episode"] for r in rows] == [99, 199] and rows[0]["reward"] == 49.5
     evals = [{"step": 1, "success_rate": 0.5}, {"step": 2, "success_rate": 0.91}, {"step": 3, "success_rate": 0.2}]
     assert steps_to_target(evals, 0.9) == 2 and steps_to_target(evals, 0.95) is None
+
+
+def test_bad_env_argument_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):
+    rc = main(["run", "navigation", "--quiet", "--out", str(tmp_path / "y"), "--set", "env.kwargs.actions=5"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "env.kwargs" in err[0] and "actions must be 4 or 8" in err[0]
+    assert not (tmp_path / "y").exists()

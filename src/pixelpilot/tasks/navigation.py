@@ -116,13 +116,21 @@ def evaluate_test(run_dir: Path, task: NavigationTaskConfig) -> dict:
     return m
 
 
+def check_envs(cfg: RunConfig) -> None:
+    """Build the training and evaluation envs once, so that bad env arguments fail before any output."""
+    from pixelpilot.training.envs import make_env
+    for evaluation in (False, True):
+        make_env(cfg.env, evaluation=evaluation).close()
+
+
 def run(options: TaskOptions) -> dict:
     out = Path(options.out)
-    out.mkdir(parents=True, exist_ok=True)
     cfg, task = load_task_config(options)
     source = str(options.config or default_config_path())
     if task.dream_enabled:
         dream_config(task, source)  # validate before any work
+    check_envs(cfg)
+    out.mkdir(parents=True, exist_ok=True)
     say = (lambda *a: None) if options.quiet else (lambda *a: print(*a, flush=True))
     run_dir = out / "run"
     t0 = time.perf_counter()
@@ -179,11 +187,12 @@ def run_compare(options: TaskOptions) -> dict:
     from pixelpilot.reporting.logger import read_progress
 
     out = Path(options.out)
-    out.mkdir(parents=True, exist_ok=True)
     cfg0, task = load_task_config(TaskOptions(out=out, config=options.config, overrides=options.overrides,
                                               device=options.device, quiet=options.quiet))
     source = str(options.config or default_config_path())
     dream_config(task, source)
+    check_envs(cfg0)
+    out.mkdir(parents=True, exist_ok=True)
     say = (lambda *a: None) if options.quiet else (lambda *a: print(*a, flush=True))
     seeds = [options.seed] if options.seed is not None else task.compare_seeds
     variants: dict = {"real": [], "dream": []}

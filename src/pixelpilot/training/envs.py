@@ -26,7 +26,7 @@ def make_env(cfg: EnvConfig, evaluation: bool = False, **extra) -> gym.Env:
     except gym.error.Error as exc:
         raise PixelpilotError(f"env.id: cannot make {cfg.id!r} ({exc}); use a gymnasium id or one of: "
                               f"{_known()}") from None
-    except TypeError as exc:
+    except (TypeError, ValueError) as exc:
         raise PixelpilotError(f"env.kwargs: {cfg.id} rejects its arguments ({exc}); fix env.kwargs") from None
 
 
@@ -46,7 +46,7 @@ def make_vector_env(cfg: EnvConfig, num_envs: int | None = None, evaluation: boo
                                   f"({exc}); use env.vectorization=sync") from None
         raise PixelpilotError(f"env.id: cannot make {cfg.id!r} ({exc}); use a gymnasium id or one of: "
                               f"{_known()}") from None
-    except TypeError as exc:
+    except (TypeError, ValueError) as exc:
         raise PixelpilotError(f"env.kwargs: {cfg.id} rejects its arguments ({exc}); fix env.kwargs") from None
 
 
