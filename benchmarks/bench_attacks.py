@@ -43,8 +43,8 @@ from pixelpilot.training.loop import train
 
 EPISODES = 10
 # `pixelpilot defend --defense ...` of each defended copy (the defaults: PGD-3 at 4/255 on half of
-# each batch; random DoS bursts and noise bursts, see pixelpilot.attacks.defenses.AUGMENT_PRESETS)
-DEFENSES = {"adversarial": ["adversarial"], "augment": ["augment"]}
+# each batch; random DoS bursts; DoS and noise bursts, see pixelpilot.attacks.defenses.AUGMENT_PRESETS)
+DEFENSES = {"adversarial": ["adversarial"], "augment": ["augment"], "augment_dos_noise": ["augment:dos,noise"]}
 
 
 def illumination_config(out: Path, steps: int | None):
@@ -144,12 +144,12 @@ def table(r: dict) -> list[str]:
 
 def update_and_step_costs(cfg, repeats: int = 300) -> dict:
     """ms per learner update (batch as configured) plain vs PGD adversarial training (the default
-    AdversarialTrainingConfig), and us per vector env step plain vs under the default augmentation;
+    AdversarialTrainingConfig), and us per vector env step plain vs under DoS + noise augmentation;
     interleaved side by side in this process, medians of 5 rounds."""
     import numpy as np
 
     from pixelpilot.agents.dqn import DQNLearner
-    from pixelpilot.attacks.defenses import AUGMENT_PRESETS, DEFAULT_AUGMENT, augment_training_env
+    from pixelpilot.attacks.defenses import AUGMENT_PRESETS, augment_training_env
     from pixelpilot.config import AdversarialTrainingConfig
     from pixelpilot.replay.buffer import Batch
     from pixelpilot.training.envs import make_vector_env
@@ -163,7 +163,7 @@ def update_and_step_costs(cfg, repeats: int = 300) -> dict:
     obs = rng.integers(0, 256, (b, *space.shape), dtype=np.uint8)
     batch = Batch(obs, rng.integers(0, act.n, b), rng.random(b).astype(np.float32),
                   np.full(b, 0.95, np.float32), obs[::-1].copy(), np.ones(b, np.float32), np.arange(b))
-    aug = augment_training_env(make_vector_env(cfg.env), [AUGMENT_PRESETS[n] for n in DEFAULT_AUGMENT])
+    aug = augment_training_env(make_vector_env(cfg.env), [AUGMENT_PRESETS[n] for n in ("dos", "noise")])
     actions = rng.integers(0, act.n, (repeats, envs.num_envs))
 
     def updates(adv: bool) -> float:
@@ -213,6 +213,10 @@ def bench_defenses(r: dict, root: Path, episodes: int, trained: dict[str, Path] 
     c = compare_grids(vanilla, grids, train_s=train_s)
     cost = update_and_step_costs(load_policy(r["run"]).config)
     a = defense["adversarial"].adversarial
+    from pixelpilot.training.loop import load_counters
+
+    counters = load_counters(Path(r["run"]))
+    updates, vsteps = counters["updates"], counters["vector_steps"]
     body = render_comparison(c).split("\n", 2)[2]  # without its title: this is a subsection
     return [
         f"### Training defenses on the {r['name']} agent (`pixelpilot defend`, same config, steps and seed)",
@@ -221,8 +225,12 @@ def bench_defenses(r: dict, root: Path, episodes: int, trained: dict[str, Path] 
             f"- `adversarial`: PGD-{a.steps} at eps {a.eps} (random start, alpha 2.5*eps/steps) replacing "
             f"{a.fraction:.0%} of every batch's observations, TD targets on the clean next observations."
         ),
-        "- `augment`: the training envs under " + ", ".join(f"`{x}`" for x in defense["augment"].augment)
-        + "; replay stores the attacked readings.",
+        *(
+            f"- `{n}`: the training envs under " + ", ".join(f"`{x}`" for x in defense[n].augment)
+            + "; replay stores the attacked readings."
+            for n in defense
+            if defense[n].augment
+        ),
         "",
         body.rstrip(),
         "",
@@ -230,8 +238,18 @@ def bench_defenses(r: dict, root: Path, episodes: int, trained: dict[str, Path] 
             f"Cost side by side (this process, medians of 5 rounds): one learner update (batch {cost['batch']}) "
             f"{cost['plain']:.2f} ms plain, {cost['adversarial']:.2f} ms with adversarial training "
             f"(**{cost['adversarial'] / cost['plain']:.2f}x**); one vector env step ({cost['num_envs']} envs) "
-            f"{cost['env']:.0f} us plain, {cost['augmented']:.0f} us augmented "
+            f"{cost['env']:.0f} us plain, {cost['augmented']:.0f} us under DoS + noise bursts "
             f"(**{cost['augmented'] / cost['env']:.2f}x**)."
+        ),
+        "",
+        (
+            "The wall-clocks above come from runs trained one after the other on a machine shared with "
+            "other work, so they carry its load; the side-by-side costs say what each defense adds: "
+            f"{updates:,} updates x {cost['adversarial'] - cost['plain']:.2f} ms = "
+            f"**{updates * (cost['adversarial'] - cost['plain']) / 1e3:.0f} s** for adversarial training, "
+            f"{vsteps:,} vector steps x {cost['augmented'] - cost['env']:.0f} us = "
+            f"**{vsteps * (cost['augmented'] - cost['env']) / 1e6:.0f} s** for augmentation, on top of the "
+            f"vanilla run's {train_s['vanilla']:.0f} s."
         ),
     ]
 
@@ -249,6 +267,8 @@ def main(
         "Command: `.venv/bin/python benchmarks/bench_attacks.py"
         + (f" --steps {steps}" if steps else "")
         + "".join(f" --run {k}=..." for k in (runs or {}))
+        + "".join(f" --defended {k}=..." for k in (defended or {}))
+        + ("" if defenses else " --no-defenses")
         + f" --episodes {episodes}`; machine: {os.cpu_count()} CPU cores, torch threads 1.",
         "",
         "Ratios: each attack's evaluation time per agent step over the clean one's, same episodes and seeds; "

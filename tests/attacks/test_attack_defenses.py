@@ -245,7 +245,8 @@ def test_defend_refuses_a_defended_run_and_a_missing_one(vanilla_run, tmp_path, 
 
 
 def test_parse_defense_specs_presets():
-    assert parse_defense_specs(["augment"]) == {"augment": [AUGMENT_PRESETS["dos"], AUGMENT_PRESETS["noise"]]}
+    assert parse_defense_specs(["augment"]) == {"augment": [AUGMENT_PRESETS["dos"]]}
+    assert parse_defense_specs(["augment:dos,noise"]) == {"augment": [AUGMENT_PRESETS["dos"], AUGMENT_PRESETS["noise"]]}
     assert parse_defense_specs(["adversarial"]) == {"adversarial": {}}
     with pytest.raises(PixelpilotError, match="augment:dos"):
         parse_defense_specs(["augment:dos,dos"])

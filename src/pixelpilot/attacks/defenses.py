@@ -42,6 +42,10 @@ from pixelpilot.errors import PixelpilotError
 # `augment:NAME,...` shorthands of `pixelpilot defend`: random bursts of each false-data attack.
 # dos: ~20 % of readings lost in 5-step bursts (start prob. 0.05 per step); noise: ~50 % of readings
 # with 8-grey-level noise (the grid's noise:std=8) in 10-step bursts.
+# Plain `augment` is DoS bursts only. Measured on the illumination agent (one seed each, BENCHMARKS.md):
+# dos alone keeps 98 % of the vanilla clean return and 89-94 % of its own under duty/random DoS;
+# adding the noise bursts cost the clean return (dos+noise 55 % of vanilla, noise alone 87 %) and
+# bought nothing, since the vanilla agent already keeps 100 % under noise:std=8.
 AUGMENT_PRESETS: dict[str, str] = {
     "dos": "dos:schedule=random,frequency=0.05,duration=5",
     "dos_hold": "dos:fill=hold,schedule=random,frequency=0.05,duration=5",
@@ -50,7 +54,7 @@ AUGMENT_PRESETS: dict[str, str] = {
     "freeze": "freeze:size=16,schedule=random,frequency=0.05,duration=10",
     "pixel": "pixel:count=1,schedule=random,frequency=0.1,duration=10",
 }
-DEFAULT_AUGMENT = ("dos", "noise")
+DEFAULT_AUGMENT = ("dos",)
 ADVERSARIAL_KEYS = ("eps", "steps", "alpha", "fraction", "start_step")
 
 
@@ -129,7 +133,7 @@ def _fail(text: str, problem: str, fix: str) -> PixelpilotError:
 def parse_defense_specs(specs: list[str]) -> dict:
     """``--defense`` specs of ``pixelpilot defend`` -> a ``defense:`` config section (a dict).
 
-    - ``augment``: the presets ``dos,noise``; ``augment:dos,noise,occlude``: named presets
+    - ``augment``: the ``dos`` preset; ``augment:dos,noise,occlude``: named presets
       (see AUGMENT_PRESETS); full specs go in the config (``--set defense.augment=[...]``).
     - ``adversarial``: PGD-3 at 4/255 on half of each batch; ``adversarial:eps=4/255,steps=3,
       fraction=0.5,alpha=1/255,start_step=0``.
