@@ -25,7 +25,10 @@ ball does not change that worth (Madry et al. 2018's min-max with the DQN loss, 
 et al. 2018); perturbing ``s'`` as well would move the targets with the attack instead. Prioritized
 replay gets the adversarial rows' TD errors, so the states the attack hurts most are drawn more.
 Cost per update: ``steps`` forward+backward passes and one forward on ``fraction * batch_size``
-rows on top of the update (measured in BENCHMARKS.md).
+rows on top of the update. Measured on the illumination agent (2 CPU cores, 1 torch thread; the
+defaults PGD-3, fraction 0.5): an update costs 2.4x a plain one, and the default 80,000-step
+training took 441 s against the vanilla run's 186 s back to back (2.4x); augmentation adds ~0.1 ms
+per vector step (~2 s per run). Both defenses are deterministic for a seed (bit-identical reruns).
 """
 
 from __future__ import annotations
@@ -190,7 +193,7 @@ def defended_config(cfg, specs: list[str], overrides: list[str] | None = None):
     ``overrides`` may only touch ``defense.*``."""
     from pixelpilot.config import apply_overrides, config_from_dict
 
-    if cfg.defense is not None:
+    if cfg.defense is not None and (cfg.defense.augment or cfg.defense.adversarial is not None):
         raise PixelpilotError("--run already trained with a defense; pass the vanilla run it came from")
     for item in overrides or []:
         if not item.strip().startswith("defense."):
