@@ -39,6 +39,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", choices=["core", "illumination", "navigation", "dreams", "attacks"], nargs="+")
     ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
+    ap.add_argument("--attack-run", action="append", default=[], metavar="NAME=DIR",
+                    help="attacks: measure this trained run instead of training one (illumination, navigation)")
+    ap.add_argument("--attack-defended", action="append", default=[], metavar="NAME=DIR",
+                    help="attacks: an already defended copy of the illumination run")
     args = ap.parse_args()
     import bench_core
     sections = [("core", "Core learner (issue 2)", bench_core.main)]
@@ -52,7 +56,10 @@ def main() -> None:
     sections.append(("navigation", "Navigation (issue 4)", bench_navigation.main))
     sections.append(("dreams", "Dreams (issue 4)", bench_dreams.main))
     import bench_attacks
-    sections.append(("attacks", "Attacks (issue 5)", bench_attacks.main))
+    pairs = lambda items: {k: Path(v) for k, _, v in (i.partition("=") for i in items)}  # noqa: E731
+    runs, defended = pairs(args.attack_run), pairs(args.attack_defended)
+    sections.append(("attacks", "Attacks (issue 5)",
+                     lambda: bench_attacks.main(runs=runs or None, defended=defended or None)))
     parts = ["# Benchmarks", "",
              f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "
              f"{dt.date.today().isoformat()}. Ratios are measured side by side in one run on the same "
