@@ -98,11 +98,13 @@ def main(argv: list[str] | None = None) -> str:
     lines.append("")
     if not args.skip_compare:
         s = run_compare(args.out, args.seeds)
+        shown = args.out.relative_to(ROOT) if args.out.is_relative_to(ROOT) else args.out
         lines += ["### Real-only vs dream-augmented (configs/navigation.yaml, test layouts)", "",
-                  f"`pixelpilot run navigation-compare --out {args.out}` with seeds {s['seeds']}; report and "
-                  f"plot in `{args.out}/report.md`.", "",
+                  f"`pixelpilot run navigation-compare --out {shown}` with seeds {s['seeds']}; report and "
+                  f"plot in `{shown}/report.md`. Each run's test success is over 300 episodes on test "
+                  "layouts (never trained on, never used to pick the checkpoint); the CI is over seeds.", "",
                   "| variant | test success mean (95% CI) | real steps to "
-                  f"{s['target']:.2f} (validation), per seed | real env steps | dream env steps | wall clock per run |",
+                  f"{s['target']:.2f} (validation), per seed | real env steps | dream env steps | training wall clock per run |",
                   "|---|---|---|---|---|---|"]
         for name in ("real", "dream"):
             v = s[name]
@@ -120,7 +122,11 @@ def main(argv: list[str] | None = None) -> str:
         ratio = s["real_steps_ratio"]
         lines += ["", (f"Real-step ratio dream / real-only to reach {s['target']:.2f}: **{ratio:.2f}** "
                        f"(goal <= 0.5: {'met' if s['goal']['met'] else 'NOT met'})." if ratio is not None else
-                       "Not every run reached the target, so there is no step ratio (goal NOT met)."), ""]
+                       "Not every run reached the target, so there is no step ratio (goal NOT met)."), "",
+                  f"Success goal (>= 0.95 on held-out layouts): real-only {s['real']['success_rate_mean']:.3f}, "
+                  f"dream {s['dream']['success_rate_mean']:.3f}: "
+                  f"{'met' if min(s['real']['success_rate_mean'], s['dream']['success_rate_mean']) >= 0.95 else 'NOT met'}. "
+                  "Wall clocks are for 3 runs training side by side on the 2 cores.", ""]
     return "\n".join(lines)
 
 

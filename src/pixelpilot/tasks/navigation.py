@@ -151,7 +151,8 @@ def run(options: TaskOptions) -> dict:
     return metrics
 
 
-def summarize(run_dir: Path, task: NavigationTaskConfig, m: dict, counters: dict, sleep) -> dict:
+def summarize(run_dir: Path, task: NavigationTaskConfig, m: dict, counters: dict, sleep,
+              dream: bool | None = None) -> dict:
     from pixelpilot.reporting.logger import read_progress
 
     evals = read_progress(run_dir / "evaluations.jsonl")
@@ -168,7 +169,7 @@ def summarize(run_dir: Path, task: NavigationTaskConfig, m: dict, counters: dict
         "goals": {"success_rate": {"value": m.get("success_rate", 0.0), "target": f">= {task.success_target}",
                                    "met": m.get("success_rate", 0.0) >= task.success_target}},
     }
-    if task.dream_enabled:
+    if task.dream_enabled if dream is None else dream:
         metrics["dream_env_steps"] = int(counters.get("dream_env_steps", 0))
         metrics["sleep_phases"] = int(counters.get("sleep_phases", 0))
         vf = sleep.valid_fraction if sleep is not None else None
@@ -196,17 +197,19 @@ def run_compare(options: TaskOptions) -> dict:
     say = (lambda *a: None) if options.quiet else (lambda *a: print(*a, flush=True))
     seeds = [options.seed] if options.seed is not None else task.compare_seeds
     variants: dict = {"real": [], "dream": []}
+    # the comparison's own settings do not belong to the runs' configs (a rerun resumes them)
+    run_overrides = [o for o in options.overrides if not o.split("=", 1)[0].strip().startswith("task.compare_")]
     for seed in seeds:
         for name in ("real", "dream"):
             cfg = load_config(options.config or default_config_path(),
-                              cli_overrides(options.overrides, seed, options.device))
+                              cli_overrides(run_overrides, seed, options.device))
             run_dir = out / f"{name}-seed{seed}"
             say(f"[{name} seed {seed}] training")
             t0 = time.perf_counter()
             _, sleep = train_variant(cfg, task, run_dir, name == "dream", options.quiet, source, say)
             m = evaluate_test(run_dir, task)
             counters = load_counters(run_dir)
-            row = summarize(run_dir, task, m, counters, sleep)
+            row = summarize(run_dir, task, m, counters, sleep, dream=name == "dream")
             row.update(seed=seed, wall_clock_s=round(time.perf_counter() - t0, 2),
                        evals=[{k: r.get(k) for k in ("step", "success_rate", "mean_return", "dream_env_steps")}
                               for r in read_progress(run_dir / "evaluations.jsonl")])
@@ -226,7 +229,7 @@ def run_compare(options: TaskOptions) -> dict:
             "steps_to_target_mean": (float(np.mean(reached)) if all(x is not None for x in reached) else None),
             "real_env_steps": int(np.mean([r["real_env_steps"] for r in rows])),
             "dream_env_steps": int(np.mean([r.get("dream_env_steps", 0) for r in rows])),
-            "wall_clock_s_mean": float(np.mean([r["wall_clock_s"] for r in rows])),
+            "wall_clock_s_mean": float(np.mean([r["train_wall_clock_s"] for r in rows])),  # training, all sessions
         }
     real_t, dream_t = summary["real"]["steps_to_target_mean"], summary["dream"]["steps_to_target_mean"]
     summary["real_steps_ratio"] = (dream_t / real_t) if real_t and dream_t else None

@@ -190,7 +190,7 @@ def write_comparison(out: Path, summary: dict) -> Path:
         f"Seeds {summary['seeds']}; both variants get the same real env step budget "
         f"({r['real_env_steps']:,}); the dream runs also play {d['dream_env_steps']:,} dream steps.", "",
         "| variant | test success (mean, 95% CI) | real steps to reach "
-        f"{summary['target']:.2f} on validation, per seed | wall clock per run |",
+        f"{summary['target']:.2f} on validation, per seed | training wall clock per run |",
         "|---|---|---|---|",
         f"| real only | {r['success_rate_mean']:.3f} ({r['success_rate_ci95'][0]:.3f} to {r['success_rate_ci95'][1]:.3f}) "
         f"| {r['steps_to_target']} | {r['wall_clock_s_mean']:.0f} s |",
