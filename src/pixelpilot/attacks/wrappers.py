@@ -219,12 +219,16 @@ class ReplayObservation(ObservationAttack):
         return rec[(self.t - self.start) % len(rec)].copy()
 
 
-class NoiseObservation(ObservationAttack):
-    """False data: Gaussian noise of ``std`` (in the reading's units) on attacked readings."""
+class _BoundedAttack(ObservationAttack):
+    """An observation attack that needs each attacked key's (low, high) bounds."""
 
     def __init__(self, env: gym.Env, spec: AttackSpec | str):
         super().__init__(env, spec)
         self.bounds = {k: _bounds(_leaf(self.observation_space, k)) for k in self.keys}
+
+
+class NoiseObservation(_BoundedAttack):
+    """False data: Gaussian noise of ``std`` (in the reading's units) on attacked readings."""
 
     def attack_key(self, key, x, active):
         if not active:
@@ -270,12 +274,8 @@ class FreezeObservation(ObservationAttack):
         return P.freeze_region(x, self.frozen[key], self.corners[key])
 
 
-class PixelObservation(ObservationAttack):
+class PixelObservation(_BoundedAttack):
     """False data: ``count`` random pixels set to random saturated colours on each attacked reading."""
-
-    def __init__(self, env: gym.Env, spec: AttackSpec | str):
-        super().__init__(env, spec)
-        self.bounds = {k: _bounds(_leaf(self.observation_space, k)) for k in self.keys}
 
     def attack_key(self, key, x, active):
         if not active:
