@@ -5,8 +5,6 @@ import json
 import pytest
 
 from pixelpilot.cli import main
-from pixelpilot.config import config_from_dict
-from pixelpilot.training.loop import train
 
 ATTACK_KEYS = {
     "mean_return",
@@ -26,55 +24,6 @@ ATTACK_KEYS = {
     "sensor",
     "channel",
 }
-
-
-def probe_config(sensors=1, total=1500):
-    image = {"name": "illumination", "filters": [8, 16], "fc_size": 32}
-    towers = {"name": "two_branch", "filters": [8, 8, 8], "fc_size": 32}  # kernels 8/4/3 need >= 36 px
-    return config_from_dict(
-        {
-            "name": "probe",
-            "env": {
-                "id": "pixelpilot/PixelProbe-v0",
-                "num_envs": 4,
-                "vectorization": "native" if sensors == 1 else "sync",
-                "kwargs": {"size": 16 if sensors == 1 else 36, "n_actions": 4, "sensors": sensors},
-            },
-            "network": image if sensors == 1 else towers,
-            "agent": {
-                "learning_starts": 200,
-                "train_freq": 1,
-                "target_update_interval": 200,
-                "gamma": 0.0,
-                "learning_rate": 1e-3,
-                "batch_size": 32,
-                "exploration_fraction": 0.3,
-            },
-            "replay": {"capacity": 2000},
-            "train": {
-                "total_timesteps": total,
-                "log_interval": 500,
-                "checkpoint_interval": 1500,
-                "device": "cpu",
-                "torch_threads": 1,
-            },
-            "eval": {"episodes": 5},
-        }
-    )
-
-
-@pytest.fixture(scope="module")
-def image_run(tmp_path_factory):
-    run = tmp_path_factory.mktemp("runs") / "image"
-    train(probe_config(1), run, quiet=True)
-    return run
-
-
-@pytest.fixture(scope="module")
-def dict_run(tmp_path_factory):
-    run = tmp_path_factory.mktemp("runs") / "dict"
-    train(probe_config(2), run, quiet=True)
-    return run
 
 
 def test_attack_end_to_end_writes_metrics_report_and_figures(image_run, tmp_path, capsys):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from test_attack_cli import probe_config
+from probe_runs import probe_config
 
 import pixelpilot.envs  # noqa: F401
 from pixelpilot.agents.dqn import DQNLearner
@@ -159,19 +159,12 @@ def test_adversarial_update_changes_weights_and_keeps_clean_td_targets():
 
 
 # --------------------------------------------------------------------------- defend + compare
-@pytest.fixture(scope="module")
-def vanilla_run(tmp_path_factory):
-    run = tmp_path_factory.mktemp("runs") / "vanilla"
-    train(probe_config(1), run, quiet=True)
-    return run
-
-
-def test_defend_end_to_end_then_attack_compare(vanilla_run, tmp_path, capsys):
+def test_defend_end_to_end_then_attack_compare(image_run, tmp_path, capsys):
     out = tmp_path / "defended"
-    argv = ["defend", "--run", str(vanilla_run), "--out", str(out), "--quiet",
+    argv = ["defend", "--run", str(image_run), "--out", str(out), "--quiet",
             "--defense", "adversarial:eps=16/255,steps=2", "--defense", "augment:noise"]
     assert main(argv) == 0, capsys.readouterr().err
-    v = yaml.safe_load((vanilla_run / "config.yaml").read_text())
+    v = yaml.safe_load((image_run / "config.yaml").read_text())
     d = yaml.safe_load((out / "config.yaml").read_text())
     assert d.pop("defense") == {
         "augment": [AUGMENT_PRESETS["noise"]],
@@ -181,7 +174,7 @@ def test_defend_end_to_end_then_attack_compare(vanilla_run, tmp_path, capsys):
 
     cmp_out = tmp_path / "cmp"
     specs = ["dos:frequency=0.2,duration=3", "pgd:eps=16/255,steps=3"]
-    argv = ["attack", "--run", str(out), "--compare", str(vanilla_run), "--out", str(cmp_out), "--episodes", "3"]
+    argv = ["attack", "--run", str(out), "--compare", str(image_run), "--out", str(cmp_out), "--episodes", "3"]
     for s in specs:
         argv += ["--attack", s]
     assert main(argv) == 0, capsys.readouterr().err
@@ -224,15 +217,15 @@ def test_defend_end_to_end_then_attack_compare(vanilla_run, tmp_path, capsys):
         (["--defense", "augment", "--set", "defense.augment=['noise:sensor=lidar']"], ["sensor"]),
     ],
 )
-def test_defend_errors_are_one_line_exit_2_and_write_nothing(vanilla_run, tmp_path, capsys, argv, words):
+def test_defend_errors_are_one_line_exit_2_and_write_nothing(image_run, tmp_path, capsys, argv, words):
     out = tmp_path / "defended"
-    assert main(["defend", "--run", str(vanilla_run), "--out", str(out), "--quiet", *argv]) == 2
+    assert main(["defend", "--run", str(image_run), "--out", str(out), "--quiet", *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and all(w in err for w in words), err
     assert not out.exists()
 
 
-def test_defend_refuses_a_defended_run_and_a_missing_one(vanilla_run, tmp_path, capsys):
+def test_defend_refuses_a_defended_run_and_a_missing_one(image_run, tmp_path, capsys):
     run = tmp_path / "d"
     (run).mkdir()
     cfg = probe_config(1).model_dump(mode="json")
