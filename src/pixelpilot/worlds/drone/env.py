@@ -1,0 +1,566 @@
+"""``pixelpilot/ActiveShooting-v0``: paper 002's drone active shooting (frontal close-up of a person).
+
+Each episode picks one person of the pool (the split's: 10 train or 4 test people, by name; or the
+``people`` kwarg), turns every person of the pool to a random heading (paper 2.1: "rotated to a random
+orientation so that the background appearing in the shot is different"), and places the drone in
+front of the person's face, pointing at it. The agent sees the drone camera's RGB frame, uint8
+``[3, size, size]`` (paper: 200x200; default 84x84 here for CPUs, see benchmarks/bench_drone.py).
+
+Actions (paper 2.1, in its order; AirSim velocity commands held for ``action_duration`` = 0.3 s,
+applied kinematically, i.e. without AirSim's acceleration lag):
+
+====  ============  ==================================================  ======================
+ id    name          motion                                              step (paper values)
+====  ============  ==================================================  ======================
+ 0     forward       along the camera's look direction (horizontal)     0.3 m/s x 0.3 s = 0.09 m
+ 1     backward      against it                                          0.09 m
+ 2     left          to the left of the look direction                  0.09 m
+ 3     right         to the right                                        0.09 m
+ 4     up            world +z                                            0.09 m
+ 5     down          world -z                                            0.15 m/s -> 0.045 m
+ 6     rotate_left   yaw counter-clockwise                               10 deg/s x 0.3 s = 3 deg
+ 7     rotate_right  yaw clockwise                                       3 deg
+ 8     stay          nothing                                             -
+====  ============  ==================================================  ======================
+
+Reward (paper eq. 4, r_s = 90, r_p = 10, r_n = 100, d1 = 0.1, theta1 = 0.1, d2 = 1.13, theta2 = 0.4),
+evaluated on the pose after the action:
+
+* ``-r_n`` and the episode terminates when d > d2, theta > theta2, the drone collides, or the face
+  leaves the frame (paper 2.1 ends the episode on each; eq. 4's "loses the human subject");
+* ``(1 - d) + r_p (+ r_s if the action was stay)`` when d < d1 and theta < theta1;
+* ``1 - d`` otherwise.
+
+The failure case is checked first (eq. 4 lists it third; the cases cannot overlap with the paper's
+values, but a collision inside the d1 ball is punished, not rewarded). The episode does not end on
+reaching the shot: the agent is paid to hold it (r_s) until ``max_steps`` (200: 20 s at the paper's
+~10 steps per second) truncates.
+
+Choices where the paper is ambiguous (eq. 2-3), each tested in tests/drone/test_env.py:
+
+* **Target viewpoint fp** (eq. 2): the point ``shot_distance`` (1.5 m) in front of the face along the
+  face normal (the ``face_<name>`` site's x axis, horizontal), at the face's height. The paper gives
+  no distance; 1.5 m with ``fovy`` 45 deg frames head and shoulders ("frontal close-up").
+* **td** (eq. 3, "the person's face direction with respect to the drone's camera") is the vector from
+  the camera to the face, and **ld** the camera's optical axis (level: the gimbal is fixed). So theta
+  says whether the camera points at the face; whether the shot is frontal is measured by d, since fp
+  lies on the face normal. At fp pointing at the face both errors are 0. (The other reading, td =
+  minus the face normal, would make theta a frontal-ness angle that is nonzero at the paper's start
+  poses "pointing at it"; with it theta2 = 0.4 rad would end most episodes at the first step.) With
+  fovy 45 deg the frame's half-width is 0.39 rad, so theta2 = 0.4 rad is about "the face leaves the
+  frame" sideways.
+* **Start poses** ("a random position in front of the human model's face, pointing at it"): fp plus
+  an offset uniform in +-0.8 m along the face normal and across it and +-0.15 m in height
+  (``start_box``), yaw pointing at the face. d2 = 1.13 = 0.8 * sqrt(2) is the corner of that box,
+  and the mean start distance (~0.62 m) matches the stay baseline's 0.60 of paper Table 2. Starts with
+  d >= d2 - 0.05, a collision, or an obstructed fp are redrawn (with a new heading of the person).
+* **Collision**: the drone is a sphere of ``drone_radius`` (0.2 m, the quadrotor's span) around the
+  camera; it collides when its distance to any geom (ground, buildings, props, people) is < 0
+  (``mujoco.mj_geomDistance``).
+* **is_success** is true on the last step of an episode that ends inside d1 and theta1 (the paper
+  evaluates the shot the agent holds at the end); ``in_zone`` says it for every step.
+
+Infos (every step, and at reset with zero rewards): ``distance_error`` (d, m), ``angle_error``
+(theta, rad), ``in_zone``, ``is_success``, ``collision``, ``face_in_frame``, ``person``, and the
+reward terms ``reward_distance`` (1 - d or 0), ``reward_proximity`` (r_p or 0), ``reward_stay``
+(r_s or 0), ``reward_penalty`` (-r_n or 0), which sum to the reward.
+
+``ActiveShootingEnv`` is the single env; ``ActiveShootingVectorEnv`` steps ``num_envs`` episodes
+(one MjData each) of one model with one renderer, with the same frames as gymnasium's SyncVectorEnv
+of the single env (env i seeded ``seed + i``) and next-step autoreset.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL backend)
+
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from gymnasium.utils import seeding  # noqa: E402
+
+from pixelpilot.core.errors import PixelpilotError  # noqa: E402
+from pixelpilot.core.metrics import METRICS_KEY, InfoMetric  # noqa: E402
+from pixelpilot.worlds.drone.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec  # noqa: E402
+from pixelpilot.worlds.drone.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml  # noqa: E402
+
+ACTION_NAMES = ("forward", "backward", "left", "right", "up", "down", "rotate_left", "rotate_right", "stay")
+STAY = 8
+
+METRICS = (
+    InfoMetric("distance_error", "mean_distance_error", "final", higher_is_better=False),
+    InfoMetric("angle_error", "mean_angle_error", "final", higher_is_better=False),
+    InfoMetric("is_success", "success_rate", "any", role="success"),
+    InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
+)
+INFO_KEYS = ("distance_error", "angle_error", "in_zone", "is_success", "collision", "face_in_frame", "person",
+             "reward_distance", "reward_proximity", "reward_stay", "reward_penalty")
+
+
+@dataclass(frozen=True)
+class DroneSettings:
+    """The env's keyword arguments (shared by the single and the batched env), validated once."""
+
+    size: int = 84                         # frame side in pixels; paper 2.1: 200
+    split: str = "train"                   # train | test | all: which people the episodes draw from
+    people: tuple[str, ...] | None = None  # explicit pool of people (overrides split)
+    train_people: tuple[str, ...] = TRAIN_PEOPLE   # paper Fig. 2 a-j
+    test_people: tuple[str, ...] = TEST_PEOPLE     # paper Fig. 2 k-n
+    max_steps: int = 200                   # paper 2.1: 20 s, about 200 steps
+    shot_distance: float = 1.5             # fp: this far in front of the face (not given in the paper)
+    fovy: float = 45.0                     # camera vertical field of view, degrees (square frames)
+    speed: float = 0.3                     # paper 2.1: m/s for forward/backward/left/right/up
+    down_speed: float = 0.15               # paper 2.1: m/s for down
+    yaw_rate: float = 10.0                 # paper 2.1: deg/s for the rotations
+    action_duration: float = 0.3           # paper 2.1: s each velocity command is held
+    start_box: tuple[float, float, float] = (0.8, 0.8, 0.15)  # start offset half-widths around fp
+    turn_people: bool = True               # random heading of every person each episode
+    drone_radius: float = 0.2              # collision sphere around the camera, m
+    r_s: float = 90.0                      # paper eq. 4 and 2.3
+    r_p: float = 10.0
+    r_n: float = 100.0
+    d1: float = 0.1
+    theta1: float = 0.1
+    d2: float = 1.13
+    theta2: float = 0.4
+    pool: tuple[str, ...] = field(default=(), init=False)
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> DroneSettings:
+        names = [f.name for f in fields(cls) if f.init]
+        for key in kwargs:
+            if key not in names:
+                near = difflib.get_close_matches(key, names, n=1)
+                hint = f"did you mean '{near[0]}'?" if near else f"valid: {', '.join(names)}"
+                raise PixelpilotError(f"ActiveShooting-v0 has no kwarg '{key}'; {hint}")
+        for key in ("people", "train_people", "test_people", "start_box"):
+            v = kwargs.get(key)
+            if v is not None and not isinstance(v, (str, bytes)):
+                try:
+                    kwargs[key] = tuple(v)
+                except TypeError:
+                    raise PixelpilotError(f"kwarg '{key}' must be a list, got {v!r}") from None
+        s = cls(**kwargs)
+        s._validate()
+        return s
+
+    def _validate(self) -> None:
+        def bad(key: str, fix: str) -> PixelpilotError:
+            return PixelpilotError(f"kwarg '{key}'={getattr(self, key)!r} is invalid; {fix}")
+
+        if not isinstance(self.size, (int, np.integer)) or isinstance(self.size, bool) or not 16 <= self.size <= 1024:
+            raise bad("size", "use an integer number of pixels from 16 to 1024 (paper: 200)")
+        if self.split not in ("train", "test", "all"):
+            raise bad("split", "use 'train', 'test' or 'all'")
+        for key in ("people", "train_people", "test_people"):
+            names = getattr(self, key)
+            if names is None:
+                continue
+            if isinstance(names, (str, bytes)):
+                raise bad(key, f"give a list of names, e.g. [{names!r}]")
+            unknown = [n for n in names if n not in PEOPLE_BY_NAME]
+            if unknown:
+                raise PixelpilotError(f"kwarg '{key}' names unknown person {unknown[0]!r}; choose from: "
+                                      f"{', '.join(PEOPLE_BY_NAME)}")
+            if not names or len(set(names)) != len(names):
+                raise bad(key, "give at least one person, each once")
+        if set(self.train_people) & set(self.test_people):
+            both = sorted(set(self.train_people) & set(self.test_people))
+            raise PixelpilotError(f"kwargs 'train_people' and 'test_people' share {both}; the split must be disjoint")
+        if not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
+            raise bad("max_steps", "use an integer >= 1 (paper: 200)")
+        for key in ("shot_distance", "speed", "down_speed", "yaw_rate", "action_duration", "drone_radius",
+                    "d1", "theta1", "d2", "theta2"):
+            if not isinstance(getattr(self, key), (int, float)) or not getattr(self, key) > 0:
+                raise bad(key, "use a number > 0")
+        if not 5.0 <= self.fovy <= 150.0:
+            raise bad("fovy", "use degrees between 5 and 150")
+        if len(self.start_box) != 3 or any(not isinstance(x, (int, float)) or x < 0 for x in self.start_box):
+            raise bad("start_box", "give three half-widths >= 0 (along the face normal, across, up), e.g. [0.8, 0.8, 0.15]")
+        if self.start_box[0] + self.drone_radius + 0.3 > self.shot_distance:
+            raise bad("start_box", f"the start box reaches into the head; keep start_box[0] <= shot_distance - "
+                                   f"{self.drone_radius + 0.3:.2f}")
+        if not (self.d1 < self.d2 and self.theta1 < self.theta2):
+            raise bad("d1", "need d1 < d2 and theta1 < theta2")
+        for key in ("r_s", "r_p", "r_n"):
+            if not isinstance(getattr(self, key), (int, float)):
+                raise bad(key, "use a number")
+        pool = self.people if self.people is not None else {
+            "train": self.train_people, "test": self.test_people, "all": self.train_people + self.test_people}[self.split]
+        object.__setattr__(self, "pool", tuple(pool))
+
+    @property
+    def step_lengths(self) -> tuple[float, float, float]:
+        """(horizontal and up move m, down move m, yaw change rad) per action."""
+        t = self.action_duration
+        return self.speed * t, self.down_speed * t, math.radians(self.yaw_rate) * t
+
+
+def apply_action(pos: np.ndarray, yaw: float, action: int, s: DroneSettings) -> tuple[np.ndarray, float]:
+    """The drone pose after ``action`` (kinematic velocity command, body frame for the moves)."""
+    move, down, turn = s.step_lengths
+    c, sn = math.cos(yaw), math.sin(yaw)
+    pos = np.array(pos, dtype=np.float64)
+    if action == 0:
+        pos[:2] += move * np.array([c, sn])
+    elif action == 1:
+        pos[:2] -= move * np.array([c, sn])
+    elif action == 2:
+        pos[:2] += move * np.array([-sn, c])
+    elif action == 3:
+        pos[:2] -= move * np.array([-sn, c])
+    elif action == 4:
+        pos[2] += move
+    elif action == 5:
+        pos[2] -= down
+    elif action == 6:
+        yaw += turn
+    elif action == 7:
+        yaw -= turn
+    elif action != STAY:
+        raise ValueError(f"action must be in 0..8, got {action}")
+    return pos, math.atan2(math.sin(yaw), math.cos(yaw))
+
+
+def look_direction(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw), math.sin(yaw), 0.0])
+
+
+def errors(pos: np.ndarray, yaw: float, face: np.ndarray, target: np.ndarray) -> tuple[float, float]:
+    """Paper eq. 2 (distance of the camera to the target viewpoint fp) and eq. 3 (angle between the
+    camera's look direction and the direction from the camera to the face)."""
+    d = float(np.linalg.norm(target - pos))
+    td = face - pos
+    cos = float(td @ look_direction(yaw)) / max(float(np.linalg.norm(td)), 1e-12)
+    return d, math.acos(max(-1.0, min(1.0, cos)))
+
+
+def face_in_frame(pos: np.ndarray, yaw: float, face: np.ndarray, fovy_deg: float) -> bool:
+    """Whether the face centre projects inside the (square) frame of a level camera."""
+    v = face - pos
+    f = look_direction(yaw)
+    left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    z = float(v @ f)
+    if z <= 1e-6:
+        return False
+    t = math.tan(math.radians(fovy_deg) / 2)
+    return abs(float(v @ left)) / z < t and abs(float(v[2])) / z < t
+
+
+@dataclass
+class GroundTruth:
+    """What the scripted baselines may know: the drone pose and the face pose."""
+
+    position: np.ndarray        # camera position (m)
+    yaw: float                  # camera heading (rad)
+    face: np.ndarray            # face site position
+    normal: np.ndarray          # face normal (unit, horizontal)
+    target: np.ndarray          # target viewpoint fp
+    person: str
+
+
+@dataclass
+class _Slot:
+    """One episode's state on its own MjData."""
+
+    data: mujoco.MjData
+    rng: np.random.Generator
+    person: str = ""
+    pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw: float = 0.0
+    face: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    normal: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    target: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    t: int = 0
+
+
+class DroneWorld:
+    """The compiled city for one pool of people, and the episode logic on any of its MjData."""
+
+    def __init__(self, s: DroneSettings):
+        self.s = s
+        self.people: tuple[PersonSpec, ...] = tuple(PEOPLE_BY_NAME[n] for n in s.pool)
+        self.model = mujoco.MjModel.from_xml_string(scene_xml(self.people, s.size, s.fovy, s.drone_radius))
+        m = self.model
+        self.cam_id = m.camera("drone_cam").id
+        self.drone_mocap = int(m.body("drone").mocapid[0])
+        self.probe = m.geom("drone_probe").id
+        self.person_mocap = {p.name: int(m.body(f"person_{p.name}").mocapid[0]) for p in self.people}
+        self.face_site = {p.name: m.site(f"face_{p.name}").id for p in self.people}
+        drone_body = m.body("drone").id
+        self.obstacles = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] != drone_body], dtype=np.int64)
+        self.rbound = m.geom_rbound[self.obstacles].copy()
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[DRONE_GROUP] = 0     # the drone's camera does not see the drone
+        self.option.geomgroup[HIDDEN_GROUP] = 0
+        self.option.sitegroup[:] = 0
+
+    # ---- poses ----------------------------------------------------------------------------
+    def _set_drone(self, data: mujoco.MjData, pos: np.ndarray, yaw: float) -> None:
+        data.mocap_pos[self.drone_mocap] = pos
+        data.mocap_quat[self.drone_mocap] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        mujoco.mj_forward(self.model, data)  # mocap -> body and camera poses (the render reads them)
+
+    def _turn_people(self, data: mujoco.MjData, yaws: dict[str, float]) -> None:
+        for name, yaw in yaws.items():
+            data.mocap_quat[self.person_mocap[name]] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+
+    def min_distance(self, data: mujoco.MjData, pos: np.ndarray, limit: float = 1.0) -> float:
+        """Distance from the drone's collision sphere (placed at ``pos``) to the nearest geom, up to
+        ``limit``; < 0 means overlap. Requires the drone body already at ``pos`` (mj_forward)."""
+        centre = data.geom_xpos[self.obstacles]
+        near = np.linalg.norm(centre - pos, axis=1) - self.rbound < self.s.drone_radius + limit
+        best = limit
+        for g in self.obstacles[near]:
+            best = min(best, mujoco.mj_geomDistance(self.model, data, self.probe, int(g), limit, None))
+        return best
+
+    # ---- episodes -------------------------------------------------------------------------
+    def reset(self, slot: _Slot, options: dict | None = None) -> dict:
+        s, rng, data, options = self.s, slot.rng, slot.data, options or {}
+        person = options.get("person")
+        if person is not None and person not in self.person_mocap:
+            raise PixelpilotError(f"reset option 'person'={person!r} is not in this env's pool {list(self.person_mocap)}")
+        for _attempt in range(200):
+            name = person or self.people[int(rng.integers(len(self.people)))].name
+            if s.turn_people:
+                yaws = {p.name: float(rng.uniform(-math.pi, math.pi)) for p in self.people}
+            else:  # everyone faces the street: north pavement (y > 0) looks south, south looks north
+                yaws = {p.name: (-math.pi / 2 if p.home[1] > 0 else math.pi / 2) for p in self.people}
+            if "person_yaw" in options:
+                yaws[name] = float(options["person_yaw"])
+            offset = np.array(options["offset"], dtype=np.float64) if "offset" in options else \
+                rng.uniform(-1.0, 1.0, size=3) * np.array(s.start_box)
+            self._turn_people(data, yaws)
+            mujoco.mj_forward(self.model, data)
+            site = self.face_site[name]
+            face = data.site_xpos[site].copy()
+            normal = data.site_xmat[site].reshape(3, 3)[:, 0].copy()
+            normal[2] = 0.0
+            normal /= np.linalg.norm(normal)
+            across = np.array([-normal[1], normal[0], 0.0])
+            target = face + s.shot_distance * normal
+            pos = target + offset[0] * normal + offset[1] * across + np.array([0.0, 0.0, offset[2]])
+            v = face - pos
+            yaw = float(options.get("yaw", math.atan2(v[1], v[0])))
+            if "offset" in options:
+                break
+            if np.linalg.norm(pos - target) >= s.d2 - 0.05:
+                continue
+            self._set_drone(data, target, yaw)
+            if self.min_distance(data, target, 0.3) < 0.1:   # the shot itself must be free
+                continue
+            self._set_drone(data, pos, yaw)
+            if self.min_distance(data, pos, 0.3) < 0.05:
+                continue
+            break
+        else:  # pragma: no cover - the homes are laid out to be clear
+            raise RuntimeError("no collision-free start pose found in 200 tries")
+        slot.person, slot.face, slot.normal, slot.target = name, face, normal, target
+        slot.pos, slot.yaw, slot.t = pos, math.atan2(math.sin(yaw), math.cos(yaw)), 0
+        self._set_drone(data, slot.pos, slot.yaw)
+        d, theta = errors(slot.pos, slot.yaw, face, target)
+        return self._info(slot, d, theta, False, False, False, (0.0, 0.0, 0.0, 0.0))
+
+    def step(self, slot: _Slot, action: int) -> tuple[float, bool, bool, dict]:
+        s = self.s
+        slot.pos, slot.yaw = apply_action(slot.pos, slot.yaw, int(action), s)
+        slot.t += 1
+        self._set_drone(slot.data, slot.pos, slot.yaw)
+        d, theta = errors(slot.pos, slot.yaw, slot.face, slot.target)
+        collision = self.min_distance(slot.data, slot.pos, 0.05) < 0.0
+        visible = face_in_frame(slot.pos, slot.yaw, slot.face, s.fovy)
+        failed = collision or not visible or d > s.d2 or theta > s.theta2
+        in_zone = (not failed) and d < s.d1 and theta < s.theta1
+        if failed:
+            terms = (0.0, 0.0, 0.0, -s.r_n)
+        elif in_zone:
+            terms = (1.0 - d, s.r_p, s.r_s if int(action) == STAY else 0.0, 0.0)
+        else:
+            terms = (1.0 - d, 0.0, 0.0, 0.0)
+        truncated = (not failed) and slot.t >= s.max_steps
+        info = self._info(slot, d, theta, in_zone, in_zone and truncated, collision, terms, visible)
+        return float(sum(terms)), failed, truncated, info
+
+    def _info(self, slot: _Slot, d: float, theta: float, in_zone: bool, success: bool, collision: bool,
+              terms: tuple[float, float, float, float], visible: bool = True) -> dict:
+        return {"distance_error": d, "angle_error": theta, "in_zone": bool(in_zone), "is_success": bool(success),
+                "collision": bool(collision), "face_in_frame": bool(visible), "person": slot.person,
+                "reward_distance": terms[0], "reward_proximity": terms[1], "reward_stay": terms[2],
+                "reward_penalty": terms[3]}
+
+    def ground_truth(self, slot: _Slot) -> GroundTruth:
+        return GroundTruth(slot.pos.copy(), slot.yaw, slot.face.copy(), slot.normal.copy(), slot.target.copy(),
+                           slot.person)
+
+    # ---- pixels ---------------------------------------------------------------------------
+    def open_renderer(self, height: int | None = None, width: int | None = None) -> mujoco.Renderer:
+        h, w = height or self.s.size, width or self.s.size
+        vis = self.model.vis.global_
+        vis.offwidth, vis.offheight = max(vis.offwidth, w), max(vis.offheight, h)
+        try:
+            return mujoco.Renderer(self.model, height=h, width=w)
+        except Exception as exc:  # no EGL/OSMesa: say which packages give one
+            raise PixelpilotError(
+                f"MuJoCo could not open an offscreen renderer ({exc}); install Mesa EGL "
+                "(apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) or set MUJOCO_GL=osmesa") from None
+
+    def frame(self, renderer: mujoco.Renderer, slot: _Slot) -> np.ndarray:
+        """The drone camera's frame, uint8 [3, H, W]."""
+        renderer.update_scene(slot.data, camera=self.cam_id, scene_option=self.option)
+        return np.ascontiguousarray(renderer.render().transpose(2, 0, 1))
+
+    def overview(self, renderer: mujoco.Renderer, slot: _Slot, distance: float = 4.0, azimuth: float | None = None,
+                 elevation: float = -30.0) -> np.ndarray:
+        """An outside view (HWC) of the person and the drone (paper Fig. 4b), drone drawn."""
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = (slot.face + slot.pos) / 2
+        cam.distance = distance
+        side = math.degrees(math.atan2(slot.normal[1], slot.normal[0])) + 60.0
+        cam.azimuth = side if azimuth is None else azimuth
+        cam.elevation = elevation
+        opt = mujoco.MjvOption()
+        opt.geomgroup[DRONE_GROUP] = 1     # MuJoCo draws groups 0-2 only by default
+        renderer.update_scene(slot.data, camera=cam, scene_option=opt)
+        return renderer.render().copy()
+
+
+def _spaces(s: DroneSettings) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
+    return gym.spaces.Box(0, 255, (3, s.size, s.size), np.uint8), gym.spaces.Discrete(len(ACTION_NAMES))
+
+
+class ActiveShootingEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any):
+        self.settings = DroneSettings.from_kwargs(**kwargs)
+        if render_mode not in (None, "rgb_array"):
+            raise PixelpilotError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None")
+        self.render_mode = render_mode
+        self.observation_space, self.action_space = _spaces(self.settings)
+        self.world = DroneWorld(self.settings)
+        self._renderer = self.world.open_renderer()
+        self._overview: mujoco.Renderer | None = None
+        self._slot: _Slot | None = None
+        self._frame: np.ndarray | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if self._slot is None:
+            self._slot = _Slot(mujoco.MjData(self.world.model), self.np_random)
+        self._slot.rng = self.np_random
+        info = self.world.reset(self._slot, options)
+        self._frame = self.world.frame(self._renderer, self._slot)
+        return self._frame, info
+
+    def step(self, action):
+        if self._slot is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        reward, terminated, truncated, info = self.world.step(self._slot, int(action))
+        self._frame = self.world.frame(self._renderer, self._slot)
+        return self._frame, reward, terminated, truncated, info
+
+    def ground_truth(self) -> GroundTruth:
+        if self._slot is None:
+            raise gym.error.ResetNeeded("call reset() before ground_truth()")
+        return self.world.ground_truth(self._slot)
+
+    def render(self):
+        return None if self._frame is None else self._frame.transpose(1, 2, 0).copy()
+
+    def render_overview(self, height: int = 240, width: int = 320, **camera: float) -> np.ndarray:
+        """An outside view of the drone and its person (HWC uint8), e.g. for paper Fig. 4b."""
+        if self._slot is None:
+            raise gym.error.ResetNeeded("call reset() before render_overview()")
+        if self._overview is None or (self._overview.height, self._overview.width) != (height, width):
+            if self._overview is not None:
+                self._overview.close()
+            self._overview = self.world.open_renderer(height, width)
+        return self.world.overview(self._overview, self._slot, **camera)
+
+    def close(self):
+        for r in (self._renderer, self._overview):
+            if r is not None:
+                r.close()
+        self._renderer = self._overview = None
+
+
+class ActiveShootingVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` episodes on one compiled model and one renderer (one MjData each).
+
+    Env i draws from its own generator seeded ``seed + i``, as gymnasium's SyncVectorEnv seeds its
+    copies, and renders with the same model and scene options, so frames equal the single env's.
+    Autoreset is next-step: the step after an episode ends returns the new episode's first frame,
+    reward 0 and its reset info.
+    """
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any):
+        self.settings = DroneSettings.from_kwargs(**kwargs)
+        self.num_envs = int(num_envs)
+        self.single_observation_space, self.single_action_space = _spaces(self.settings)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
+                         METRICS_KEY: METRICS}
+        self.render_mode = render_mode
+        self.world = DroneWorld(self.settings)
+        self._renderer = self.world.open_renderer()
+        self._slots = [_Slot(mujoco.MjData(self.world.model), seeding.np_random(None)[0])
+                       for _ in range(self.num_envs)]
+        self._needs_reset = np.ones(self.num_envs, dtype=bool)
+        self._obs = None
+
+    def _infos(self, infos: list[dict]) -> dict:
+        out: dict[str, Any] = {}
+        for key in INFO_KEYS:
+            vals = [i[key] for i in infos]
+            out[key] = np.array(vals, dtype=object if key == "person" else None)
+            out[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+        return out
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
+            for slot, sd in zip(self._slots, seeds):
+                slot.rng = seeding.np_random(sd)[0]
+        infos = [self.world.reset(slot, options) for slot in self._slots]
+        self._needs_reset[:] = False
+        self._obs = np.stack([self.world.frame(self._renderer, slot) for slot in self._slots])
+        return self._obs, self._infos(infos)
+
+    def step(self, actions):
+        a = np.asarray(actions).reshape(self.num_envs)
+        rewards = np.zeros(self.num_envs)
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        infos = []
+        for i, slot in enumerate(self._slots):
+            if self._needs_reset[i]:
+                infos.append(self.world.reset(slot))
+            else:
+                rewards[i], terminated[i], truncated[i], info = self.world.step(slot, int(a[i]))
+                infos.append(info)
+        self._needs_reset = terminated | truncated
+        self._obs = np.stack([self.world.frame(self._renderer, slot) for slot in self._slots])
+        return self._obs, rewards, terminated, truncated, self._infos(infos)
+
+    def ground_truth(self, i: int) -> GroundTruth:
+        return self.world.ground_truth(self._slots[i])
+
+    def render(self):
+        return None if self._obs is None else self._obs.transpose(0, 2, 3, 1).copy()
+
+    def close_extras(self, **kwargs):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+__all__ = ["ACTION_NAMES", "ActiveShootingEnv", "ActiveShootingVectorEnv", "DroneSettings", "DroneWorld",
+           "GroundTruth", "METRICS", "STAY", "apply_action", "errors", "face_in_frame", "look_direction"]

@@ -1,0 +1,30 @@
+"""The scripted controller (knows the face pose) reaches and holds the shot from the paper's start
+poses; the stay baseline keeps its start error."""
+
+import numpy as np
+
+from pixelpilot.worlds.drone.baselines import ScriptedController, run_episode, stay_policy
+from pixelpilot.worlds.drone.env import ActiveShootingEnv
+
+
+def _backward(truth):
+    return 1
+
+
+def test_scripted_controller_succeeds_on_most_train_episodes():
+    env = ActiveShootingEnv(size=32, max_steps=60)
+    ctrl = ScriptedController(env.settings)
+    scripted = [run_episode(env, ctrl, seed=100 + k) for k in range(12)]
+    stay = [run_episode(env, stay_policy, seed=100 + k) for k in range(12)]
+    away = [run_episode(env, _backward, seed=100 + k) for k in range(12)]
+    env.close()
+    assert sum(r["is_success"] for r in scripted) >= 11
+    assert not any(r["collision"] for r in scripted)
+    assert np.mean([r["distance_error"] for r in scripted]) < 0.1
+    # stay never moves: its final error is the start error, ~0.6 m (paper Table 2: 0.60)
+    assert 0.3 < np.mean([r["distance_error"] for r in stay]) < 0.9
+    assert not any(r["is_success"] for r in stay)
+    # walking toward the shot earns more than staying, which earns more than walking away
+    ret = {k: np.mean([r["return"] for r in v]) for k, v in (("scripted", scripted), ("stay", stay), ("away", away))}
+    assert ret["scripted"] > 2000 > ret["stay"] > 0 > ret["away"], ret
+    assert all(r["terminated"] for r in away)
