@@ -35,15 +35,15 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 import torch
 
-from pixelpilot.attacks.compare import compare_grids, render_comparison, train_seconds
-from pixelpilot.attacks.evaluate import run_attack_grid
-from pixelpilot.tasks import TaskOptions
-from pixelpilot.training.evaluate import load_policy, run_episodes
+from pixelpilot.robustness.compare import compare_grids, render_comparison, train_seconds
+from pixelpilot.robustness.evaluate import run_attack_grid
+from pixelpilot.tasks.registry import TaskOptions
+from pixelpilot.evaluation.evaluate import load_policy, run_episodes
 from pixelpilot.training.loop import train
 
 EPISODES = 10
 # `pixelpilot defend --defense ...` of each defended copy (the defaults: PGD-3 at 4/255 on half of
-# each batch; random DoS bursts; DoS and noise bursts, see pixelpilot.attacks.defenses.AUGMENT_PRESETS)
+# each batch; random DoS bursts; DoS and noise bursts, see pixelpilot.robustness.defenses.AUGMENT_PRESETS)
 DEFENSES = {"adversarial": ["adversarial"], "augment": ["augment"], "augment_dos_noise": ["augment:dos,noise"]}
 
 
@@ -149,10 +149,10 @@ def update_and_step_costs(cfg, repeats: int = 300) -> dict:
     import numpy as np
 
     from pixelpilot.agents.dqn import DQNLearner
-    from pixelpilot.attacks.defenses import AUGMENT_PRESETS, augment_training_env
+    from pixelpilot.robustness.defenses import AUGMENT_PRESETS, augment_training_env
     from pixelpilot.config import AdversarialTrainingConfig
     from pixelpilot.replay.buffer import Batch
-    from pixelpilot.training.envs import make_vector_env
+    from pixelpilot.envs.make import make_vector_env
 
     envs = make_vector_env(cfg.env)
     space, act = envs.single_observation_space, envs.single_action_space
@@ -196,8 +196,8 @@ def update_and_step_costs(cfg, repeats: int = 300) -> dict:
 
 def bench_defenses(r: dict, root: Path, episodes: int, trained: dict[str, Path] | None = None) -> list[str]:
     """Defended copies of the vanilla run ``r`` (trained now, or given), on the vanilla grid."""
-    from pixelpilot.attacks.defenses import defend
-    from pixelpilot.training.checkpoints import saved_config
+    from pixelpilot.robustness.defenses import defend
+    from pixelpilot.runs.checkpoints import saved_config
 
     vanilla = r["metrics"]
     grids, train_s, defense = {}, {"vanilla": r["train_s"] or train_seconds(r["run"])}, {}

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from pixelpilot.config import AgentConfig, NetworkConfig, load_config
-from pixelpilot.training.evaluate import evaluate_run
+from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.training.loop import auto_threads, train, training_round
 
 ROOT = Path(__file__).resolve().parents[1]

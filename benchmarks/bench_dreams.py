@@ -28,7 +28,7 @@ import torch
 from pixelpilot.dreams.diffusion import DiffusionConfig, DreamModel
 from pixelpilot.dreams.parse import count_reasons, parse_frames
 from pixelpilot.dreams.report import dream_grid_figure
-from pixelpilot.envs.navigation.layout import WorldSpec, frame_chw, generate_layout, shortest_path
+from pixelpilot.worlds.navigation.layout import WorldSpec, frame_chw, generate_layout, shortest_path
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -24,8 +24,8 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from pixelpilot.config import NetworkConfig  # noqa: E402
-from pixelpilot.envs.illumination.env import IlluminationVectorEnv  # noqa: E402
-from pixelpilot.envs.illumination.studio import StudioConfig, render_dataset  # noqa: E402
+from pixelpilot.worlds.illumination.env import IlluminationVectorEnv  # noqa: E402
+from pixelpilot.worlds.illumination.studio import StudioConfig, render_dataset  # noqa: E402
 
 TRAIN_VEHICLES = ["white_sedan", "red_hatchback", "black_suv"]
 DEFAULT_RES = 32  # configs/illumination.yaml task.resolution
@@ -54,7 +54,7 @@ def bench_decision(resolution: int, repeats: int = 300) -> float:
     """Median ms for one image (uint8) -> greedy action, Table 2 network, one CPU thread."""
     import gymnasium as gym
 
-    from pixelpilot.agents.networks import build_q_network
+    from pixelpilot.models.networks import build_q_network
 
     space = gym.spaces.Box(0, 255, (3, resolution, resolution), np.uint8)
     net = build_q_network(space, gym.spaces.Discrete(3), NetworkConfig(name="illumination"))
@@ -78,7 +78,7 @@ def bench_decision(resolution: int, repeats: int = 300) -> float:
 def bench_render(resolution: int = DEFAULT_RES, cache: Path | None = None) -> tuple[float, int]:
     """Seconds to render the 3 training vehicles (3 x 400 settings x 3 captures). Into ``cache`` when
     it does not hold them yet (so later steps reuse them), else into a fresh temporary folder."""
-    from pixelpilot.envs.illumination.studio import VEHICLES
+    from pixelpilot.worlds.illumination.studio import VEHICLES
 
     cfg = StudioConfig(width=resolution, height=resolution)
     n = len(TRAIN_VEHICLES) * len(cfg.levels) ** 2 * cfg.captures
@@ -96,7 +96,7 @@ def bench_render(resolution: int = DEFAULT_RES, cache: Path | None = None) -> tu
 
 def bench_train() -> dict:
     """The default config end to end (``pixelpilot run illumination``) in a temporary folder."""
-    from pixelpilot.tasks import TaskOptions
+    from pixelpilot.tasks.registry import TaskOptions
     from pixelpilot.tasks.illumination import run
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-illum-run-"))
@@ -115,7 +115,7 @@ def bench_paper_episode(steps_after_start: int = 300) -> dict:
     """Per-episode wall-clock of configs/illumination-paper.yaml (224x224, one env, one update per
     step), measured over ``steps_after_start`` training steps after learning_starts and scaled to the
     paper's 500-step episode."""
-    from pixelpilot.tasks import TaskOptions
+    from pixelpilot.tasks.registry import TaskOptions
     from pixelpilot.tasks.illumination import default_config_path, load_task_config, prepare_run
     from pixelpilot.training.loop import train
 
@@ -144,7 +144,7 @@ class _Lines(list):
 
 
 def main(skip_train: bool = False, skip_render: bool = False) -> str:
-    from pixelpilot.envs.illumination.env import default_cache_dir
+    from pixelpilot.worlds.illumination.env import default_cache_dir
 
     studio = StudioConfig(width=DEFAULT_RES, height=DEFAULT_RES)
     manifests, _ = render_dataset(TRAIN_VEHICLES, studio, default_cache_dir(), quiet=True)

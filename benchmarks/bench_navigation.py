@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pixelpilot.envs.navigation.env import NavigationEnv, NavigationVectorEnv
-from pixelpilot.envs.navigation.torch_env import TorchNavigationBatch
+from pixelpilot.worlds.navigation.env import NavigationEnv, NavigationVectorEnv
+from pixelpilot.worlds.navigation.torch_env import TorchNavigationBatch
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -73,7 +73,7 @@ def bench_env(num_envs: int = 256, steps: int = 400) -> list[dict]:
 
 
 def run_compare(out: Path, seeds: list[int]) -> dict:
-    from pixelpilot.tasks import TaskOptions
+    from pixelpilot.tasks.registry import TaskOptions
     from pixelpilot.tasks.navigation import run_compare as compare
     return compare(TaskOptions(out=out, overrides=[f"task.compare_seeds={json.dumps(seeds)}"], quiet=True))
 

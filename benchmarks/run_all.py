@@ -15,7 +15,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from pixelpilot.io import atomic_write_text
+from pixelpilot.core.io import atomic_write_text
 
 
 def _sections(path: Path) -> dict[str, str]:

@@ -1,7 +1,4 @@
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+import pixelpilot.core.gl  # noqa: F401  (before mujoco: the offscreen GL backend)
 
 import gymnasium as gym
 import numpy as np

@@ -4,7 +4,7 @@ import pytest
 
 from pixelpilot.cli import main
 from pixelpilot.config import load_config
-from pixelpilot.errors import ConfigError
+from pixelpilot.core.errors import ConfigError
 
 GOOD = """
 name: t

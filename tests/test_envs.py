@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import pixelpilot.envs as pe
+import pixelpilot.worlds as pe
 
 
 def _illumination_kwargs(tmp_path_factory):
-    from pixelpilot.envs.illumination.studio import StudioConfig, render_dataset
+    from pixelpilot.worlds.illumination.studio import StudioConfig, render_dataset
     cache = tmp_path_factory.mktemp("illum")
     manifests, _ = render_dataset(["white_sedan"], StudioConfig(width=16, height=16, levels=(0, 120, 254)),
                                   cache, quiet=True)
@@ -23,6 +23,7 @@ KWARGS = {
     "pixelpilot/PixelProbe-v0": lambda f: {},
     "pixelpilot/Illumination-v0": _illumination_kwargs,
     "pixelpilot/Navigation-v0": lambda f: {"size": 36, "max_steps": 15},
+    "pixelpilot/ActiveShooting-v0": lambda f: {"size": 32, "max_steps": 20},
 }
 
 

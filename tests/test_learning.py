@@ -4,7 +4,7 @@ from pathlib import Path
 
 from pixelpilot.config import load_config
 from pixelpilot.reporting.logger import read_progress
-from pixelpilot.training.evaluate import evaluate_run
+from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.training.loop import train
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"

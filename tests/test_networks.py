@@ -4,9 +4,9 @@ import pytest
 import torch
 
 from pixelpilot.agents.dqn import DQNLearner
-from pixelpilot.agents.networks import DuelingHead, build_q_network
+from pixelpilot.models.networks import DuelingHead, build_q_network
 from pixelpilot.config import AgentConfig, NetworkConfig
-from pixelpilot.errors import ConfigError
+from pixelpilot.core.errors import ConfigError
 from pixelpilot.replay import ReplayBuffer
 
 

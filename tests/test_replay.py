@@ -2,7 +2,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.replay import ReplayBuffer, SumTree
 from pixelpilot.training.collector import Collector
 

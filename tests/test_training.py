@@ -10,7 +10,7 @@ import numpy as np
 from pixelpilot.cli import main
 from pixelpilot.config import config_from_dict
 from pixelpilot.reporting.logger import read_progress
-from pixelpilot.training.evaluate import evaluate_run, load_policy
+from pixelpilot.evaluation.evaluate import evaluate_run, load_policy
 from pixelpilot.training.loop import train
 
 TIMING = {"steps_per_s", "time_s"}

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
-from pixelpilot.errors import PixelpilotError
-
-CONFIG_DIR = Path(__file__).parent / "configs"
+import pixelpilot.core.gl  # noqa: F401  (before any task imports mujoco: the offscreen GL backend)
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.tasks import commands
+from pixelpilot.tasks.registry import TaskOptions, cli_overrides, get_task
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -34,7 +34,6 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _overrides(args) -> list[str]:
-    from pixelpilot.tasks import cli_overrides
     return cli_overrides(args.overrides, args.seed, args.device)
 
 
@@ -67,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run", type=Path, required=True, metavar="DIR")
     p.add_argument("--attack", dest="attacks", action="append", default=[], metavar="SPEC",
                    help="e.g. dos:schedule=duty,duty=0.5 or pgd:eps=4/255,steps=10 (repeatable; "
-                        "none: the default grid, see pixelpilot.attacks.spec)")
+                        "none: the default grid, see pixelpilot.robustness.spec)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
     p.add_argument("--episodes", type=int, help="episodes per attack (default 10), seeds seed..seed+N-1")
     p.add_argument("--seed", type=int, help="first episode seed (default: the run's eval.seed)")
@@ -95,42 +94,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_train(args) -> int:
-    from pixelpilot.config import config_from_dict, load_config
-    from pixelpilot.training.checkpoints import saved_config
-    from pixelpilot.training.loop import train
-
-    overrides = _overrides(args)
-    if args.resume is not None:
-        if args.out is not None:
-            raise PixelpilotError("pass either --resume DIR or --out DIR, not both")
-        if args.config is not None:
-            cfg = load_config(args.config, overrides)
-        else:
-            base = saved_config(args.resume).model_dump(mode="json")
-            cfg = load_config(None, overrides, base=base) if overrides else config_from_dict(base)
-        result = train(cfg, args.resume, resume=True, quiet=args.quiet)
-    else:
-        cfg = load_config(args.config, overrides)
-        out = args.out or Path("runs") / cfg.name
-        result = train(cfg, out, quiet=args.quiet)
+    result = commands.train_command(args.config, _overrides(args), args.out, args.resume, args.quiet)
     print(json.dumps({"run_dir": str(result.run_dir), "env_steps": result.env_steps,
                       "wall_clock_s": round(result.wall_clock_s, 2)}))
     return 0
 
 
 def cmd_evaluate(args) -> int:
-    from pixelpilot.training.evaluate import evaluate_run
-
-    m = evaluate_run(args.run, episodes=args.episodes, seed=args.seed, epsilon=args.epsilon, device=args.device,
-                     checkpoint=args.checkpoint)
-    summary = {k: m[k] for k in ("episodes", "mean_return", "return_ci95", "mean_length") if k in m}
-    print(json.dumps(summary))
+    print(json.dumps(commands.evaluate_command(args.run, args.episodes, args.seed, args.epsilon, args.device,
+                                               args.checkpoint)))
     return 0
 
 
 def cmd_run(args) -> int:
-    from pixelpilot.tasks import TaskOptions, get_task
-
     fn = get_task(args.task)
     out = args.out or Path("runs") / args.task
     opts = TaskOptions(out=out, config=args.config, overrides=list(args.overrides), seed=args.seed,
@@ -143,58 +119,32 @@ def cmd_run(args) -> int:
 
 
 def cmd_attack(args) -> int:
-    from pixelpilot.attacks.evaluate import run_attack_grid
-
+    kw = {"attacks": args.attacks, "episodes": args.episodes, "seed": args.seed, "checkpoint": args.checkpoint,
+          "defense": args.defense, "per_sensor": not args.no_sensor_table, "device": args.device}
     if args.compare is not None:
-        return _attack_compare(args)
-    m = run_attack_grid(args.run, args.attacks or None, episodes=args.episodes, seed=args.seed, out=args.out,
-                        checkpoint=args.checkpoint, defense=args.defense, per_sensor=not args.no_sensor_table,
-                        device=args.device)
-    print(f"wrote {args.out}/metrics.json and {args.out}/report.md")
-    print(json.dumps({"clean": round(m["clean"]["mean_return"], 4),
-                      **{t: round(m["attacks"][t]["mean_return"], 4) for t in m["ranking"]}}))
-    return 0
-
-
-def _attack_compare(args) -> int:
-    from pixelpilot.attacks.compare import compare_grids, render_comparison, staged_baseline, train_seconds
-    from pixelpilot.attacks.evaluate import run_attack_grid
-    from pixelpilot.io import atomic_write_text
-
-    kw = {"checkpoint": args.checkpoint, "defense": args.defense, "per_sensor": not args.no_sensor_table,
-          "device": args.device}
-    with staged_baseline(args.compare, args.out, args.attacks or None, args.episodes, args.seed, kw) as base:
-        m = run_attack_grid(args.run, base.specs, episodes=base.episodes, seed=base.seed, out=args.out, **kw)
-        c = compare_grids(base.metrics, {"defended": m}, train_s={"vanilla": base.train_s,
-                                                                   "defended": train_seconds(args.run)})
-        atomic_write_text(args.out / "comparison.json", json.dumps(c, indent=2))
-        atomic_write_text(args.out / "comparison.md", render_comparison(c))
-        base.commit()
-    print(f"wrote {args.out}/metrics.json, {args.out}/report.md and {args.out}/comparison.md")
-    s = c["summary"]["defended"]
-    print(json.dumps({"goal_met": f"{s['goal_met']}/{s['attacks']}", "misses": s["misses"]}))
+        summary = commands.attack_compare_command(args.run, args.compare, args.out, **kw)
+        print(f"wrote {args.out}/metrics.json, {args.out}/report.md and {args.out}/comparison.md")
+    else:
+        summary = commands.attack_command(args.run, args.out, **kw)
+        print(f"wrote {args.out}/metrics.json and {args.out}/report.md")
+    print(json.dumps(summary))
     return 0
 
 
 def cmd_defend(args) -> int:
-    from pixelpilot.attacks.defenses import defend
-
-    result = defend(args.run, args.defenses, args.out, overrides=args.overrides, quiet=args.quiet)
+    result = commands.defend_command(args.run, args.defenses, args.out, overrides=args.overrides, quiet=args.quiet)
     print(json.dumps({"run_dir": str(result.run_dir), "env_steps": result.env_steps,
                       "wall_clock_s": round(result.wall_clock_s, 2)}))
     return 0
 
 
 def cmd_envs(args) -> int:
-    import pixelpilot.envs as pe
-    for env_id, (entry, vec) in pe.ENVS.items():
+    for env_id, entry, vec in commands.list_envs():
         print(f"{env_id:32s} {entry}{'  (native batch)' if vec else ''}")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     args = build_parser().parse_args(argv)
     try:
         return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,

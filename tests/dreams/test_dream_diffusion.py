@@ -14,7 +14,7 @@ from pixelpilot.dreams.diffusion import (
 )
 from pixelpilot.dreams.parse import parse_frames
 from pixelpilot.dreams.report import dream_grid_figure
-from pixelpilot.envs.navigation.layout import WorldSpec, frame_chw, generate_layout
+from pixelpilot.worlds.navigation.layout import WorldSpec, frame_chw, generate_layout
 
 TINY = WorldSpec(size=8, grid=4, obstacles=(1, 2), obstacle_cells=(1, 2), min_goal_distance=1)
 

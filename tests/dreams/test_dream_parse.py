@@ -13,7 +13,7 @@ from pixelpilot.dreams.parse import (
     parse_frames,
     pixel_to_cell,
 )
-from pixelpilot.envs.navigation.layout import (
+from pixelpilot.worlds.navigation.layout import (
     AGENT_RGB,
     GOAL_RGB,
     OBSTACLE_RGB,

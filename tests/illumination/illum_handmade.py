@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pixelpilot.envs.illumination.dataset import VehicleImages
+from pixelpilot.worlds.illumination.dataset import VehicleImages
 
 
 def zone_vehicle(n_settings: int = 20, zone=range(10, 15), captures: int = 2, size: int = 8,

@@ -2,8 +2,8 @@ import cv2
 import numpy as np
 import pytest
 
-from pixelpilot.envs.illumination.dataset import load_vehicles, read_manifest, split_captures
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.worlds.illumination.dataset import load_vehicles, read_manifest, split_captures
+from pixelpilot.core.errors import PixelpilotError
 
 
 def _write(tmp_path, rows, make_images=True, header="vehicle,lamp1,lamp2,capture,path"):

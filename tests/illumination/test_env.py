@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import pixelpilot.envs  # noqa: F401  (registers pixelpilot/Illumination-v0)
-from pixelpilot.envs.illumination.env import IlluminationEnv, IlluminationVectorEnv
+import pixelpilot.worlds  # noqa: F401  (registers pixelpilot/Illumination-v0)
+from pixelpilot.worlds.illumination.env import IlluminationEnv, IlluminationVectorEnv
 
 from illum_handmade import ZONE_QUALITY, zone_vehicle
 
@@ -123,7 +123,7 @@ def test_make_vec_uses_native_batch():
 
 
 def test_bad_settings_raise_user_errors():
-    from pixelpilot.errors import PixelpilotError
+    from pixelpilot.core.errors import PixelpilotError
     with pytest.raises(PixelpilotError, match="step_size"):
         IlluminationEnv(**_kw(step_size=0))
     with pytest.raises(PixelpilotError, match="quality settings"):

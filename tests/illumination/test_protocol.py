@@ -1,9 +1,9 @@
 import numpy as np
 
-from pixelpilot.envs.illumination.baselines import (no_action_policy, oracle_policy, random_policy,
+from pixelpilot.worlds.illumination.baselines import (no_action_policy, oracle_policy, random_policy,
                                                     reachable_distance)
-from pixelpilot.envs.illumination.env import DECREASE, INCREASE, NO_ACTION, IlluminationEnv
-from pixelpilot.envs.illumination.protocol import Trace, recovery_counts, run_protocol, trace_metrics
+from pixelpilot.worlds.illumination.env import DECREASE, INCREASE, NO_ACTION, IlluminationEnv
+from pixelpilot.tasks.illumination.protocol import Trace, recovery_counts, run_protocol, trace_metrics
 
 from illum_handmade import ZONE_QUALITY, zone_vehicle
 
@@ -63,8 +63,8 @@ def test_reversals_count_flips_in_zone_only():
 
 
 def test_feedback_controller_acts_on_mean_lightness():
-    from pixelpilot.envs.illumination.baselines import feedback_policy
-    from pixelpilot.envs.illumination.quality import mean_lightness
+    from pixelpilot.worlds.illumination.baselines import feedback_policy
+    from pixelpilot.worlds.illumination.quality import mean_lightness
 
     dark, mid, bright = (np.full((3, 4, 4), v, np.uint8) for v in (40, 128, 230))
     sp = mean_lightness(mid)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from pixelpilot.envs.illumination.quality import (QualityConfig, calibrate_c, combined_level, entropy,
+from pixelpilot.worlds.illumination.quality import (QualityConfig, calibrate_c, combined_level, entropy,
                                                   luminance_fraction, quality_terms, reward, user_weight)
 
 

@@ -2,9 +2,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from pixelpilot.envs.illumination.dataset import load_vehicles, read_manifest
-from pixelpilot.envs.illumination.quality import mean_lightness
-from pixelpilot.envs.illumination.studio import VEHICLES, StudioConfig, lamp_output, render_vehicle
+from pixelpilot.worlds.illumination.dataset import load_vehicles, read_manifest
+from pixelpilot.worlds.illumination.quality import mean_lightness
+from pixelpilot.worlds.illumination.studio import VEHICLES, StudioConfig, lamp_output, render_vehicle
 
 from conftest import TINY_LEVELS
 

@@ -69,7 +69,7 @@ def test_bad_task_key_exits_2(tmp_path):
 
 @pytest.mark.parametrize("name", ["illumination.yaml", "illumination-paper.yaml"])
 def test_shipped_configs_validate(name, tmp_path):
-    from pixelpilot.tasks import TaskOptions
+    from pixelpilot.tasks.registry import TaskOptions
     from pixelpilot.tasks.illumination import default_config_path, load_task_config
 
     cfg, task = load_task_config(TaskOptions(out=tmp_path, config=default_config_path().with_name(name)))
@@ -83,7 +83,7 @@ def test_shipped_configs_validate(name, tmp_path):
 @pytest.mark.slow
 def test_default_config_reaches_the_goals(tmp_path):
     """Learning threshold of issue 3 with the shipped default config (about 5 minutes on 2 cores)."""
-    from pixelpilot.tasks import TaskOptions
+    from pixelpilot.tasks.registry import TaskOptions
     from pixelpilot.tasks.illumination import run
 
     m = run(TaskOptions(out=tmp_path / "demo", quiet=True))

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 import torch
 
-from pixelpilot.envs.navigation.env import NavigationEnv, NavigationVectorEnv, layout_seed
-from pixelpilot.envs.navigation.layout import (Layout, WorldSpec, cells_mask, connected, frame_chw,
+from pixelpilot.worlds.navigation.env import NavigationEnv, NavigationVectorEnv, layout_seed
+from pixelpilot.worlds.navigation.layout import (Layout, WorldSpec, cells_mask, connected, frame_chw,
                                                generate_layout, goal_distances, layout_from_masks)
-from pixelpilot.envs.navigation.torch_env import TorchNavigationBatch
+from pixelpilot.worlds.navigation.torch_env import TorchNavigationBatch
 
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 

@@ -45,8 +45,8 @@ def test_sleep_phase_plays_dream_layouts_and_trains_the_learner(tmp_path):
     from pixelpilot.dreams.diffusion import DiffusionConfig, DreamModel
     from pixelpilot.dreams.parse import parse_frames
     from pixelpilot.dreams.schedule import DreamConfig, DreamSchedule
-    from pixelpilot.envs.navigation.env import NavigationVectorEnv
-    from pixelpilot.envs.navigation.layout import WorldSpec, frame_chw, generate_layout
+    from pixelpilot.worlds.navigation.env import NavigationVectorEnv
+    from pixelpilot.worlds.navigation.layout import WorldSpec, frame_chw, generate_layout
     from pixelpilot.replay.buffer import ReplayBuffer
     from pixelpilot.training.collector import Collector
 

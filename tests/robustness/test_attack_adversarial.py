@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 import torch
 
-from pixelpilot.agents.networks import build_q_network
-from pixelpilot.attacks.adversarial import Attacker, fgsm, perturb, q_margin
-from pixelpilot.attacks.spec import parse_attack
+from pixelpilot.models.networks import build_q_network
+from pixelpilot.robustness.adversarial import Attacker, fgsm, perturb, q_margin
+from pixelpilot.robustness.spec import parse_attack
 from pixelpilot.config import NetworkConfig
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.errors import PixelpilotError
 
 IMG = gym.spaces.Box(0, 255, (3, 16, 16), np.uint8)
 DICT = gym.spaces.Dict({"camera": IMG, "speed": gym.spaces.Box(-2.0, 2.0, (4,), np.float32)})
@@ -121,8 +121,8 @@ def test_transfer_attacker_uses_the_surrogate_only():
 def test_the_wrapper_attacks_a_single_env_like_the_batch_function():
     from types import SimpleNamespace
 
-    import pixelpilot.envs  # noqa: F401
-    from pixelpilot.attacks.wrappers import make_attacked_env
+    import pixelpilot.worlds  # noqa: F401
+    from pixelpilot.robustness.wrappers import make_attacked_env
 
     env = gym.make("pixelpilot/PixelProbe-v0", size=16)
     net = net_for(env.observation_space)

@@ -10,15 +10,21 @@ import torch
 import yaml
 from probe_runs import probe_config
 
-import pixelpilot.envs  # noqa: F401
+import pixelpilot.worlds  # noqa: F401
 from pixelpilot.agents.dqn import DQNLearner
-from pixelpilot.attacks.compare import compare_grids, render_comparison
-from pixelpilot.attacks.defenses import AUGMENT_PRESETS, adversarial_batch, parse_defense_specs
+from pixelpilot.robustness.compare import compare_grids, render_comparison
 from pixelpilot.cli import main
-from pixelpilot.config import AdversarialTrainingConfig, config_from_dict, config_to_yaml, load_config
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.config import config_from_dict, config_to_yaml, load_config
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.replay.buffer import Batch
-from pixelpilot.training.loop import train
+from pixelpilot.robustness.defenses import (
+    AUGMENT_PRESETS,
+    AdversarialBatches,
+    AdversarialTrainingConfig,
+    adversarial_batch,
+    parse_defense_specs,
+)
+from pixelpilot.tasks.common import train_config as train
 
 PROBE_COLOURS = {0, 40, 220, 250}  # a clean PixelProbe frame: black, and the cue's three channels
 
@@ -47,7 +53,7 @@ def test_configs_without_a_defense_load_and_save_as_before():
 
 # --------------------------------------------------------------------------- augmentation
 def test_augmentation_attacks_what_replay_stores_and_never_the_evaluation_env(tmp_path, monkeypatch):
-    import pixelpilot.training.evaluate as ev
+    import pixelpilot.evaluation.evaluate as ev
     from pixelpilot.training import loop
 
     stored, evaluated = [], []
@@ -97,15 +103,15 @@ def test_random_dos_augmentation_blanks_about_its_share_of_training_frames(tmp_p
 
 
 # --------------------------------------------------------------------------- adversarial training
-def probe_learner(adversarial=None, seed=0):
+def probe_learner(seed=0):
     space = gym.spaces.Box(0, 255, (3, 16, 16), np.uint8)
     cfg = probe_config(1)
     torch.manual_seed(seed)
-    return DQNLearner(space, gym.spaces.Discrete(4), cfg.agent, cfg.network, "cpu", adversarial=adversarial), space
+    return DQNLearner(space, gym.spaces.Discrete(4), cfg.agent, cfg.network, "cpu"), space
 
 
 def probe_batch(n=32, seed=0):
-    from pixelpilot.envs.probe import render_cue
+    from pixelpilot.worlds.probe import render_cue
 
     rng = np.random.default_rng(seed)
     obs = render_cue(rng.integers(0, 4, n), 16, 4, noise=rng.integers(0, 60, (n, 3, 16, 16)).astype(np.uint8))
@@ -137,14 +143,14 @@ def test_adversarial_batch_perturbs_its_share_within_eps_and_stays_uint8():
 
 
 def test_adversarial_update_changes_weights_and_keeps_clean_td_targets():
-    adv_cfg = AdversarialTrainingConfig(eps="8/255", steps=2, fraction=0.5)
-    learner, _ = probe_learner(adv_cfg)
-    plain, _ = probe_learner(None)
+    adv = AdversarialBatches(AdversarialTrainingConfig(eps="8/255", steps=2, fraction=0.5))
+    learner, _ = probe_learner()
+    plain, _ = probe_learner()
     w0 = [p.detach().clone() for p in learner.q.parameters()]
     seen = []
     learner.q_target.register_forward_hook(lambda m, inp, out: seen.append(inp[0].numpy().copy()))
     b = probe_batch()
-    learner.update(b, adversarial=True)
+    learner.update(b, transform=adv)
     plain.update(b)
     changed = [not torch.equal(a, p) for a, p in zip(w0, learner.q.parameters())]
     assert all(changed)
@@ -152,8 +158,8 @@ def test_adversarial_update_changes_weights_and_keeps_clean_td_targets():
     np.testing.assert_array_equal(seen[0], b.next_obs)
     # and the update differs from the clean one from the same weights (the PGD rows count)
     assert any(not torch.equal(a, p) for a, p in zip(learner.q.parameters(), plain.q.parameters()))
-    # adversarial=False on an adversarial learner is the plain update
-    l2, _ = probe_learner(adv_cfg)
+    # no transform is the plain update
+    l2, _ = probe_learner()
     l2.update(b)
     assert all(torch.equal(a, p) for a, p in zip(l2.q.parameters(), plain.q.parameters()))
 

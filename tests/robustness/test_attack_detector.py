@@ -3,10 +3,10 @@ import math
 import gymnasium as gym
 import numpy as np
 
-import pixelpilot.envs  # noqa: F401
-from pixelpilot.attacks.detector import GuardedPolicy, ReplayFreezeDetector, parse_defense
-from pixelpilot.attacks.wrappers import make_attacked_env
-from pixelpilot.errors import PixelpilotError
+import pixelpilot.worlds  # noqa: F401
+from pixelpilot.robustness.detector import GuardedPolicy, ReplayFreezeDetector, parse_defense
+from pixelpilot.robustness.wrappers import make_attacked_env
+from pixelpilot.core.errors import PixelpilotError
 
 
 def random_frames(n, seed=0, shape=(3, 16, 16)):

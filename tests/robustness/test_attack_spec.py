@@ -1,7 +1,7 @@
 import pytest
 
-from pixelpilot.attacks.spec import DEFAULT_GRID, parse_attack, parse_attacks, sensor_grid
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.robustness.spec import DEFAULT_GRID, parse_attack, parse_attacks, sensor_grid
+from pixelpilot.core.errors import PixelpilotError
 
 BRIEF = [
     "dos",

@@ -2,9 +2,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import pixelpilot.envs  # noqa: F401
-from pixelpilot.attacks.vector import make_attacked_vector_env
-from pixelpilot.attacks.wrappers import make_attacked_env
+import pixelpilot.worlds  # noqa: F401
+from pixelpilot.robustness.vector import make_attacked_vector_env
+from pixelpilot.robustness.wrappers import make_attacked_env
 
 KW = {"size": 16, "n_actions": 4, "episode_length": 5}
 SPECS = [

@@ -2,11 +2,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import pixelpilot.envs  # noqa: F401
-from pixelpilot.attacks.schedule import schedule_mask
-from pixelpilot.attacks.spec import DEFAULT_GRID, parse_attack
-from pixelpilot.attacks.wrappers import make_attacked_env
-from pixelpilot.errors import PixelpilotError
+import pixelpilot.worlds  # noqa: F401
+from pixelpilot.robustness.schedule import schedule_mask
+from pixelpilot.robustness.spec import DEFAULT_GRID, parse_attack
+from pixelpilot.robustness.wrappers import make_attacked_env
+from pixelpilot.core.errors import PixelpilotError
 
 NON_GRADIENT = [s for s in DEFAULT_GRID if not parse_attack(s).adversarial]
 
@@ -70,8 +70,8 @@ def test_float_vectors_are_clipped_into_their_box():
 def test_zero_strength_attacks_leave_observations_unchanged():
     import torch
 
-    from pixelpilot.agents.networks import build_q_network
-    from pixelpilot.attacks.adversarial import Attacker
+    from pixelpilot.models.networks import build_q_network
+    from pixelpilot.robustness.adversarial import Attacker
     from pixelpilot.config import NetworkConfig
 
     torch.manual_seed(0)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -16,26 +17,32 @@ import torch
 from torch import nn
 
 from pixelpilot.agents.losses import td_loss, td_targets
-from pixelpilot.agents.networks import build_q_network
-from pixelpilot.config import AdversarialTrainingConfig, AgentConfig, NetworkConfig
+from pixelpilot.config import AgentConfig, NetworkConfig
+from pixelpilot.core.batch import batch_size, map_obs
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.models.networks import build_q_network
 from pixelpilot.replay.buffer import Batch
+
+# (online Q-network, observation batch, observation space) -> observation batch of the same shape:
+# e.g. adversarial examples for robust training (pixelpilot.robustness.defenses).
+ObsTransform = Callable[[nn.Module, Any, gym.Space], Any]
 
 
 def resolve_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name == "cuda" and not torch.cuda.is_available():
-        from pixelpilot.errors import PixelpilotError
         raise PixelpilotError("train.device=cuda but no CUDA device is available; use --device cpu or auto")
     return torch.device(name)
 
 
 def to_tensor(obs: Any, device: torch.device) -> Any:
     """numpy (or dict of numpy) -> torch on ``device``; uint8 stays uint8 (the network scales it)."""
-    if isinstance(obs, dict):
-        return {k: to_tensor(v, device) for k, v in obs.items()}
-    t = torch.as_tensor(np.ascontiguousarray(obs))
-    return t.to(device, non_blocking=True) if t.device != device else t
+    def one(x: Any) -> torch.Tensor:
+        t = torch.as_tensor(np.ascontiguousarray(x))
+        return t.to(device, non_blocking=True) if t.device != device else t
+
+    return map_obs(one, obs)
 
 
 def make_adam(params, lr: float, eps: float) -> torch.optim.Optimizer:
@@ -56,13 +63,9 @@ class UpdateInfo:
 
 class DQNLearner:
     def __init__(self, observation_space: gym.Space, action_space: gym.Space, agent: AgentConfig,
-                 network: NetworkConfig, device: torch.device | str = "cpu",
-                 adversarial: AdversarialTrainingConfig | None = None, seed: int = 0):
+                 network: NetworkConfig, device: torch.device | str = "cpu"):
         self.cfg = agent
-        # PGD adversarial training (pixelpilot.attacks.defenses): the share of each batch perturbed
-        self.adversarial = adversarial
         self.observation_space = observation_space
-        self._adv_rng = np.random.default_rng([seed, 0xAD7])
         self.device = torch.device(device)
         if self.device.type == "cpu":
             # Adam's second moments decay into denormal floats, which run ~5x slower on x86 CPUs;
@@ -97,7 +100,7 @@ class DQNLearner:
 
     def act(self, obs: Any, epsilon: float, rng: np.random.Generator) -> np.ndarray:
         """Epsilon-greedy actions for a whole batch of envs in one forward pass."""
-        n = len(next(iter(obs.values()))) if isinstance(obs, dict) else len(obs)
+        n = batch_size(obs)
         explore = rng.random(n) < epsilon
         random_actions = rng.integers(0, self.n_actions, size=n)
         if explore.all():
@@ -112,17 +115,11 @@ class DQNLearner:
         return self.q_target(to_tensor(next_obs, self.device))
 
     def update(self, batch: Batch, next_q_target: torch.Tensor | None = None,
-               adversarial: bool = False) -> UpdateInfo:
-        """One gradient step. ``adversarial`` (needs ``self.adversarial``): a share of the batch's
-        observations become PGD examples against the online net; targets use the clean next_obs."""
+               transform: ObsTransform | None = None) -> UpdateInfo:
+        """One gradient step. ``transform`` (optional) replaces the batch's observations before the
+        loss (e.g. by adversarial examples); the targets always use the stored next observations."""
         cfg, dev = self.cfg, self.device
-        obs_np = batch.obs
-        if adversarial and self.adversarial is not None:
-            from pixelpilot.attacks.defenses import adversarial_batch
-
-            a = self.adversarial
-            obs_np, _ = adversarial_batch(self.q, obs_np, self.observation_space, a.eps_value, a.steps,
-                                          a.fraction, self._adv_rng, a.alpha_value)
+        obs_np = batch.obs if transform is None else transform(self.q, batch.obs, self.observation_space)
         obs = to_tensor(obs_np, dev)
         actions = torch.from_numpy(batch.actions).to(dev)
         rewards = torch.from_numpy(batch.rewards).to(dev)

@@ -1,18 +1,15 @@
-"""Typed, validated run configuration.
+"""Typed, validated run configuration: the core sections and a registry for the others.
 
 A run is described by one YAML file with the sections below. Every section rejects unknown keys,
-wrong types and out-of-range values with one line naming the key. ``--set a.b=value`` overrides a
-value (the value is parsed as YAML, so ``--set agent.double=false`` gives a bool). Names follow
-Stable-Baselines3 where one exists, so users recognise them.
+wrong types and out-of-range values with one line naming the key. Names follow Stable-Baselines3
+where one exists, so users recognise them. Layers above the core (training defenses, for one)
+register their own top-level section with :func:`register_section`; ``config`` imports none of them.
 """
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -23,7 +20,8 @@ from pydantic import (
     model_validator,
 )
 
-from pixelpilot.errors import ConfigError
+PositiveInt = Annotated[int, Field(ge=1)]
+NonNegativeInt = Annotated[int, Field(ge=0)]
 
 
 class _Section(BaseModel):
@@ -40,17 +38,53 @@ class EnvConfig(_Section):
     vectorization: Literal["sync", "async", "native"] = "sync"
 
 
-class NetworkConfig(_Section):
-    # nature | illumination | navigation | two_branch | mlp (see pixelpilot.agents.networks)
+class EncoderConfig(_Section):
+    """One encoder (a tower per sensor key): a registered name, ``conv`` with ``layers``, or a
+    plug-in ``"package.module:factory"`` (see pixelpilot.models.encoders)."""
+
+    # nature | illumination | navigation | two_branch | conv | mlp, or "module:factory"
     name: str = "mlp"
-    hidden_sizes: list[int] = Field(default_factory=lambda: [256, 256])  # mlp layers
-    filters: list[int] | None = None        # conv filters per layer (network default if null)
+    hidden_sizes: list[PositiveInt] = Field(default_factory=lambda: [256, 256])  # mlp layers
+    filters: list[PositiveInt] | None = None  # conv filters per layer (network default if null)
     # Zero-padding per conv layer (network default if null). nature: [0, 0, 0] as in Mnih et al. 2015;
     # paper 002 Table 1's sizes (200 -> 49 -> 24 -> 22) need [0, 1, 0].
-    conv_padding: list[int] | None = None
-    fc_size: int | None = Field(None, ge=1)  # width of the FC layer (network default if null)
+    conv_padding: list[NonNegativeInt] | None = None
+    # conv: one entry per layer, [filters, kernel, stride] with optional padding and max-pool size,
+    # e.g. the MinAtar net: [[16, 3, 1]] with fc_size 128
+    layers: list[list[int]] | None = None
     dropout: float = Field(0.25, ge=0.0, lt=1.0)  # navigation network's Dropout layers
+    layer_norm: bool = False  # LayerNorm after each hidden layer (conv: per channel map; FC; mlp)
+
+    @field_validator("layers")
+    @classmethod
+    def _layers(cls, v: list[list[int]] | None) -> list[list[int]] | None:
+        for i, layer in enumerate(v or []):
+            if not 3 <= len(layer) <= 5:
+                raise ValueError(f"layer {i} is {layer}; write [filters, kernel, stride] with optional "
+                                 "padding and pool, e.g. [16, 3, 1]")
+            f, k, s, *rest = layer
+            if f < 1 or k < 1 or s < 1 or any(x < 0 for x in rest) or (len(rest) == 2 and rest[1] < 1):
+                raise ValueError(f"layer {i} is {layer}; filters, kernel, stride and pool must be >= 1 "
+                                 "and padding >= 0")
+        if v is not None and not v:
+            raise ValueError("conv needs at least one layer, e.g. [[16, 3, 1]]")
+        return v
+
+
+class NetworkConfig(EncoderConfig):
+    fc_size: int | None = Field(None, ge=1)  # width of the FC layer (network default if null)
     dueling_hidden: int | None = Field(None, ge=1)  # hidden width of the dueling streams
+    # Per-sensor encoders of a dict observation: key -> a name or an encoder section; keys not named
+    # use the network's own encoder. e.g. {camera: nature, lidar: {name: conv, layers: [[32, 5, 2]]}}
+    encoders: dict[str, str | EncoderConfig] = Field(default_factory=dict)
+
+    def encoder_for(self, key: str) -> EncoderConfig:
+        spec = self.encoders.get(key)
+        if spec is None:
+            return self
+        if isinstance(spec, str):
+            return EncoderConfig(name=spec, dropout=self.dropout, layer_norm=self.layer_norm)
+        return spec
 
 
 class AgentConfig(_Section):
@@ -114,72 +148,22 @@ class EvalConfig(_Section):
     interval: int = Field(0, ge=0)
 
 
-def _fraction_of_range(value: float | str, name: str) -> float:
-    """``4/255`` or ``0.0157``: a budget as a fraction of the observation's range, as attack specs write it."""
-    from pixelpilot.attacks.spec import _number
-
-    v = _number(value) if isinstance(value, str) else float(value)
-    if not 0.0 < v <= 1.0:
-        raise ValueError(f"{name}={value} is not in (0, 1]; it is a fraction of the observation's range "
-                         "(4 grey levels of a uint8 image: 4/255)")
-    return v
+# Top-level sections that layers above ``config`` add (name -> pydantic model), e.g. ``defense``.
+SECTIONS: dict[str, type[BaseModel]] = {}
 
 
-class AdversarialTrainingConfig(_Section):
-    """PGD adversarial training (Madry et al. 2018, for DQN as in Pattanaik et al. 2018): a share of
-    every batch's observations is replaced by PGD examples against the current online Q-network."""
-
-    # L-inf budget, a fraction of the observation's range as in the attack specs: "4/255" = 4 grey levels
-    eps: float | str = "4/255"
-    steps: int = Field(3, ge=1, le=100)       # PGD-3: cheap enough for 2 CPU cores (PGD-10 evaluates)
-    alpha: float | str | None = None          # step size (fraction of range); null: 2.5*eps/steps (Madry)
-    fraction: float = Field(0.5, gt=0.0, le=1.0)  # share of each batch replaced by PGD examples
-    start_step: int = Field(0, ge=0)          # env steps before the first adversarial batch
-
-    @field_validator("eps", "alpha", mode="before")
-    @classmethod
-    def _budget(cls, v, info):
-        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, str))):
-            raise ValueError(f"{info.field_name} must be a number such as 4/255 or 0.0157")
-        if isinstance(v, int):
-            v = float(v)
-        if v is not None:
-            _fraction_of_range(v, info.field_name)
-        return v
-
-    @property
-    def eps_value(self) -> float:
-        return _fraction_of_range(self.eps, "eps")
-
-    @property
-    def alpha_value(self) -> float | None:
-        return None if self.alpha is None else _fraction_of_range(self.alpha, "alpha")
+def register_section(name: str, model: type[BaseModel]) -> None:
+    """Let ``name:`` appear in run configs, validated by ``model`` (left out of config.yaml if null)."""
+    SECTIONS[name] = model
 
 
-class DefenseConfig(_Section):
-    """Training defenses (paper 004 issue 5; see pixelpilot.attacks.defenses). Only the training
-    envs are attacked; evaluation envs never are."""
-
-    # attack specs put on the training envs (observation attacks with a schedule, e.g.
-    # "dos:schedule=random,frequency=0.05,duration=5", "noise:std=8,frequency=0.1,duration=10");
-    # each spec's own schedule decides when it is on, the specs are applied one after the other
-    augment: list[str] = Field(default_factory=list)
-    adversarial: AdversarialTrainingConfig | None = None
-
-    @field_validator("augment")
-    @classmethod
-    def _specs(cls, v: list[str]) -> list[str]:
-        from pixelpilot.attacks.defenses import check_augment_spec
-        from pixelpilot.errors import PixelpilotError
-
-        for text in v:
-            try:
-                check_augment_spec(text)
-            except PixelpilotError as exc:
-                raise ValueError(str(exc)) from None
-        if len(set(v)) != len(v):
-            raise ValueError("an attack is listed twice; list each once")
-        return v
+def _nested_error(exc: ValidationError) -> str:
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"])
+    if err["type"] == "extra_forbidden":
+        return f"unknown key '{loc}'; remove it or check its spelling"
+    msg = err["msg"].removeprefix("Value error, ")
+    return f"{loc}: {msg}" if loc else msg
 
 
 class RunConfig(_Section):
@@ -192,15 +176,34 @@ class RunConfig(_Section):
     eval: EvalConfig = Field(default_factory=EvalConfig)
     # Task-specific settings, validated by the task itself (see validate_section).
     task: dict[str, Any] = Field(default_factory=dict)
-    # Training defenses (null: none). Left out of the saved config when null, so that runs without a
-    # defense keep byte-identical config.yaml files.
-    defense: DefenseConfig | None = None
+    # Training defenses (null: none; the schema is registered by pixelpilot.robustness.defenses).
+    # Left out of the saved config when null, so runs without one keep byte-identical config.yaml.
+    defense: Any = None
+
+    @field_validator("defense", mode="before")
+    @classmethod
+    def _registered(cls, v: Any, info) -> Any:
+        if v is None:
+            return None
+        model = SECTIONS.get(info.field_name)
+        if model is None:
+            raise ValueError(f"the {info.field_name} section is not available here; remove it")
+        if isinstance(v, model):
+            return v
+        try:
+            return model.model_validate(v)
+        except ValidationError as exc:
+            raise ValueError(_nested_error(exc)) from None
 
     @model_serializer(mode="wrap")
-    def _omit_no_defense(self, handler):
+    def _omit_unset_sections(self, handler):
         data = handler(self)
-        if isinstance(data, dict) and data.get("defense", 0) is None:
-            del data["defense"]
+        if isinstance(data, dict):
+            for name in ("defense",):
+                if data.get(name, 0) is None:
+                    del data[name]
+                elif isinstance(getattr(self, name), BaseModel):
+                    data[name] = getattr(self, name).model_dump(mode="json")
         return data
 
     @model_validator(mode="after")
@@ -208,111 +211,3 @@ class RunConfig(_Section):
         if self.agent.exploration_final_eps > self.agent.exploration_initial_eps:
             raise ValueError("agent.exploration_final_eps must be <= agent.exploration_initial_eps")
         return self
-
-
-# --------------------------------------------------------------------------------------------
-# YAML loading. PyYAML follows YAML 1.1, where "1e-3" is a string; accept it as a float, as users
-# expect.
-
-
-class _Loader(yaml.SafeLoader):
-    pass
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-        |\.[0-9_]+(?:[eE][-+][0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-        re.VERBOSE,
-    ),
-    list("-+0123456789."),
-)
-
-
-def parse_yaml(text: str, source: str = "<string>") -> Any:
-    try:
-        return yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" line {mark.line + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{source}:{where} malformed YAML ({problem}); fix the file's syntax") from None
-
-
-def _format_error(exc: ValidationError, prefix: str, source: str) -> str:
-    err = exc.errors()[0]
-    loc = ".".join(str(p) for p in (prefix, *err["loc"]) if p != "")
-    if err["type"] == "extra_forbidden":
-        return f"{source}: unknown key '{loc}'; remove it or check its spelling"
-    value = err.get("input")
-    shown = "" if isinstance(value, dict) else f" (got {value!r})"
-    msg = err["msg"].removeprefix("Value error, ")
-    where = f"'{loc}'" if loc else "config"
-    return f"{source}: {where}: {msg}{shown}; fix it in the file or with --set {loc or 'KEY'}=VALUE"
-
-
-def apply_overrides(data: dict, overrides: list[str]) -> dict:
-    """Apply ``a.b=value`` overrides (value parsed as YAML) to a nested dict, in place."""
-    for item in overrides:
-        if "=" not in item:
-            raise ConfigError(f"override {item!r} is not KEY=VALUE; write it as --set agent.gamma=0.99")
-        key, raw = item.split("=", 1)
-        parts = [p for p in key.strip().split(".") if p]
-        if not parts:
-            raise ConfigError(f"override {item!r} has an empty key; write it as --set agent.gamma=0.99")
-        node = data
-        for p in parts[:-1]:
-            child = node.get(p)
-            if child is None:
-                child = node[p] = {}
-            if not isinstance(child, dict):
-                raise ConfigError(f"override {item!r}: '{p}' is not a section")
-            node = child
-        node[parts[-1]] = parse_yaml(raw, source=f"--set {key}")
-    return data
-
-
-def config_from_dict(data: Any, source: str = "config") -> RunConfig:
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: top level must be a mapping of sections (env, agent, ...)")
-    try:
-        return RunConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_format_error(exc, "", source)) from None
-
-
-def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
-                base: dict | None = None) -> RunConfig:
-    """Load a YAML config (or start from ``base``), apply overrides, validate."""
-    data: Any = dict(base or {})
-    source = "config"
-    if path is not None:
-        path = Path(path)
-        source = str(path)
-        if not path.is_file():
-            raise ConfigError(f"config file {path} not found; pass an existing YAML file")
-        data = parse_yaml(path.read_text(), source=source)
-        if data is None:
-            data = {}
-        if not isinstance(data, dict):
-            raise ConfigError(f"{source}: top level must be a mapping of sections (env, agent, ...)")
-    data = apply_overrides(data, list(overrides or []))
-    return config_from_dict(data, source=source)
-
-
-def config_to_yaml(cfg: RunConfig) -> str:
-    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)
-
-
-def validate_section(model: type[BaseModel], data: Any, prefix: str, source: str = "config") -> Any:
-    """Validate a task's own section (``task:``) with its pydantic model, one-line errors."""
-    try:
-        return model.model_validate(data or {})
-    except ValidationError as exc:
-        raise ConfigError(_format_error(exc, prefix, source)) from None

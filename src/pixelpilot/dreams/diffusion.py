@@ -62,7 +62,7 @@ import torch
 import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from pixelpilot.io import atomic_write_json
+from pixelpilot.core.io import atomic_write_json
 
 
 class DiffusionConfig(BaseModel):

@@ -16,12 +16,12 @@ amalgamate can be distorted or surreal"). The parser keeps what an episode needs
   WithStats``); each sits on the cell under its centroid. Blobs smaller than ``min_blob_pixels`` do
   not count: a speck of blue is noise, not an agent.
 * obstacles = the red mask in whatever shape it has, minus red specks smaller than
-  ``min_obstacle_pixels``; :func:`~pixelpilot.envs.navigation.layout.layout_from_masks` blocks every
+  ``min_obstacle_pixels``; :func:`~pixelpilot.worlds.navigation.layout.layout_from_masks` blocks every
   cell the mask touches (or more than ``block_fraction`` of it).
 
 Rejection reasons, checked in this order: ``no_agent``, ``no_goal``, ``overlap`` (agent and goal in the
 same cell, or either on a blocked cell), ``unreachable`` (no 4-connected free path,
-:func:`~pixelpilot.envs.navigation.layout.shortest_path`), ``too_close`` (a path shorter than
+:func:`~pixelpilot.worlds.navigation.layout.shortest_path`), ``too_close`` (a path shorter than
 ``min_distance`` moves; with the default of 1 this never fires, since ``overlap`` already catches the
 same cell). ``ok`` is a playable layout.
 """
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pixelpilot.envs.navigation.layout import Layout, WorldSpec, layout_from_masks, shortest_path
+from pixelpilot.worlds.navigation.layout import Layout, WorldSpec, layout_from_masks, shortest_path
 
 REASONS = ("ok", "no_agent", "no_goal", "overlap", "unreachable", "too_close")
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from pixelpilot.dreams.parse import ParseResult, count_reasons
-from pixelpilot.envs.navigation.layout import WorldSpec, frame_chw
+from pixelpilot.worlds.navigation.layout import WorldSpec, frame_chw
 from pixelpilot.reporting.plots import save_figure
 
 

@@ -30,10 +30,11 @@ from pixelpilot.agents.dqn import DQNLearner
 from pixelpilot.config import RunConfig
 from pixelpilot.dreams.diffusion import DiffusionConfig, DreamModel
 from pixelpilot.dreams.parse import count_reasons, parse_frames
-from pixelpilot.envs.navigation.env import NavigationVectorEnv, make_spec
-from pixelpilot.io import atomic_write, atomic_write_json
+from pixelpilot.worlds.navigation.env import NavigationVectorEnv, make_spec
+from pixelpilot.core.io import atomic_write, atomic_write_json
 from pixelpilot.replay.buffer import ReplayBuffer
 from pixelpilot.training.collector import Collector
+from pixelpilot.training.step import UpdateClock, collect_and_learn
 
 
 class DreamConfig(BaseModel):
@@ -146,8 +147,6 @@ class DreamSchedule:
         self.collector.reset(seed=int(self.rng.integers(2**31)))
 
     def run(self, learner: DQNLearner, real: ReplayBuffer, env_steps: int, epsilon: float) -> dict:
-        from pixelpilot.training.loop import training_round
-
         c, ac = self.cfg, self.run_cfg.agent
         t0 = time.perf_counter()
         fit = self._fit(real) if (self.phases % c.refresh_every == 0 or self.model is None) else None
@@ -158,23 +157,17 @@ class DreamSchedule:
         self._envs()
         eps = c.epsilon if c.epsilon is not None else epsilon
         n_target = int(round(c.sleep_ratio * c.wake_steps))
-        steps = vector_steps = syncs = 0
+        # dream transitions stored before sleep updates begin count across phases (the replay persists)
+        clock = UpdateClock(ac, max(ac.batch_size, c.learning_starts), self.dream_steps // ac.target_update_interval)
+        steps = vector_steps = 0
         returns, successes = [], []
-        obs = self.collector.obs
         while steps < n_target:
-            actions = learner.act(obs, eps, self.rng)
-            res = self.collector.step(actions)
-            obs = self.collector.obs
-            steps += res.n_real
+            out = collect_and_learn(learner, self.collector, self.replay, clock, self.dream_steps + steps,
+                                    vector_steps, eps, self.rng)
+            steps += out.step.n_real
             vector_steps += 1
-            returns += res.finished_returns
-            successes += [s for s in res.finished_success if s is not None]
-            if (steps // ac.target_update_interval) > syncs:
-                learner.update_target()
-                syncs = steps // ac.target_update_interval
-            if len(self.replay) >= max(ac.batch_size, c.learning_starts) and vector_steps % ac.train_freq == 0:
-                for _ in training_round(learner, self.replay, ac.gradient_steps, ac.batch_size, 1.0):
-                    pass
+            returns += out.step.finished_returns
+            successes += [s for s in out.step.finished_success if s is not None]
         learner.update_target()  # wake resumes from a target that has seen the dream updates
         self.dream_steps += steps
         return {"dream_env_steps": steps, "dream_layouts": len(self.layouts),
@@ -189,6 +182,10 @@ class DreamSchedule:
             return {}
         return {"dream_fit_s": fit["fit_s"], "dream_valid": fit["valid"], "dream_sampled": fit["sampled"],
                 "dream_loss": fit["loss_last"]}
+
+    def fields(self) -> dict:
+        """Added to the run's progress and evaluation rows."""
+        return {"dream_env_steps": self.dream_steps, "sleep_phases": self.phases}
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:

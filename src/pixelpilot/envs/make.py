@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 from pixelpilot.config import EnvConfig
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.errors import PixelpilotError
 
 _MODES = {"sync": "sync", "async": "async", "native": "vector_entry_point"}
 
@@ -15,12 +15,10 @@ def env_kwargs(cfg: EnvConfig, evaluation: bool = False) -> dict:
 
 
 def _known() -> str:
-    import pixelpilot.envs as pe
-    return ", ".join(sorted(pe.ENVS))
+    return ", ".join(sorted(k for k in gym.registry if k.startswith("pixelpilot/")))
 
 
 def make_env(cfg: EnvConfig, evaluation: bool = False, **extra) -> gym.Env:
-    import pixelpilot.envs  # noqa: F401  (registers pixelpilot/* ids)
     try:
         return gym.make(cfg.id, **{**env_kwargs(cfg, evaluation), **extra})
     except gym.error.Error as exc:
@@ -31,7 +29,6 @@ def make_env(cfg: EnvConfig, evaluation: bool = False, **extra) -> gym.Env:
 
 
 def make_vector_env(cfg: EnvConfig, num_envs: int | None = None, evaluation: bool = False) -> gym.vector.VectorEnv:
-    import pixelpilot.envs  # noqa: F401
     n = num_envs or cfg.num_envs
     mode = _MODES[cfg.vectorization]
     kwargs = env_kwargs(cfg, evaluation)

@@ -1,126 +1,48 @@
-"""Evaluation: load a trained run's policy and measure it on unseen episodes."""
+"""Evaluation: a policy on seeded, unseen episodes of the run's evaluation env."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import torch
 
-from pixelpilot.agents.dqn import DQNLearner, resolve_device
 from pixelpilot.config import RunConfig
-from pixelpilot.errors import PixelpilotError
-from pixelpilot.io import atomic_write_json
-from pixelpilot.training.checkpoints import Checkpointer, saved_config
-from pixelpilot.training.envs import make_env
+from pixelpilot.core.io import atomic_write_json
+from pixelpilot.envs import make_env
+from pixelpilot.evaluation.policy import Policy, load_policy
+from pixelpilot.evaluation.rollout import Episodes, epsilon_greedy, rollout
+from pixelpilot.evaluation.stats import bootstrap_ci
 
 
-@dataclass
-class Policy:
-    """A trained Q-network with the config it was trained with."""
-
-    learner: DQNLearner
-    config: RunConfig
-    step: int
-
-    @property
-    def network(self) -> torch.nn.Module:
-        return self.learner.q
-
-    def q_values(self, obs: Any) -> np.ndarray:
-        return self.learner.q_values(obs).cpu().numpy()
-
-    def act(self, obs: Any, epsilon: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
-        if epsilon <= 0.0:
-            return self.learner.greedy(obs)
-        return self.learner.act(obs, epsilon, rng or np.random.default_rng())
-
-    __call__ = act
-
-
-def load_policy(run_dir: str | Path, device: str = "cpu", checkpoint: str = "latest") -> Policy:
-    """The run's latest checkpoint, or ``checkpoint="best"``: the best periodic evaluation."""
-    run_dir = Path(run_dir)
-    cfg = saved_config(run_dir)
-    if checkpoint == "best":
-        model, step = Checkpointer(run_dir).load_best()
-    else:
-        model, _, state = Checkpointer.load(Checkpointer(run_dir).latest(), "cpu")
-        step = int(state["counters"]["env_steps"])
-    env = make_env(cfg.env, evaluation=True)
-    try:
-        learner = DQNLearner(env.observation_space, env.action_space, cfg.agent, cfg.network,
-                             resolve_device(device))
-    finally:
-        env.close()
-    try:
-        learner.load_tensors({k: v.to(learner.device) for k, v in model.items()})
-    except RuntimeError as exc:
-        raise PixelpilotError(f"the {checkpoint} checkpoint does not fit the network in {run_dir}/config.yaml "
-                              f"({str(exc).splitlines()[0]}); the run folder is inconsistent") from None
-    learner.q.eval()
-    return Policy(learner, cfg, step)
-
-
-def bootstrap_ci(values: np.ndarray, level: float = 0.95, n: int = 2000, seed: int = 0) -> tuple[float, float]:
-    """Percentile bootstrap confidence interval of the mean."""
-    values = np.asarray(values, dtype=np.float64)
-    if values.size == 0:
-        return float("nan"), float("nan")
-    if values.size == 1:
-        return float(values[0]), float(values[0])
-    rng = np.random.default_rng(seed)
-    means = rng.choice(values, size=(n, values.size), replace=True).mean(axis=1)
-    lo, hi = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
-    return float(lo), float(hi)
-
-
-def run_episodes(policy, cfg: RunConfig, episodes: int, seed: int, epsilon: float = 0.0) -> dict:
-    """Play ``episodes`` episodes on the evaluation env, episode i seeded with ``seed + i``."""
-    env = make_env(cfg.env, evaluation=True)
-    rng = np.random.default_rng(seed)
-    returns, lengths, actions, outcomes = [], [], [], []
-    try:
-        for i in range(episodes):
-            obs, _ = env.reset(seed=seed + i)
-            total, n, done, info = 0.0, 0, False, {}
-            while not done:
-                batch = ({k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None])
-                a = int(policy.act(batch, epsilon, rng)[0])
-                actions.append(a)
-                obs, r, term, trunc, info = env.step(a)
-                total += float(r)
-                n += 1
-                done = term or trunc
-            returns.append(total)
-            lengths.append(n)
-            outcomes.append(info)
-    finally:
-        env.close()
-    r = np.array(returns)
+def episode_summary(ep: Episodes, n_actions: int) -> dict:
+    """Return statistics, the action distribution and the world's declared metrics of a rollout."""
+    r = ep.returns
     lo, hi = bootstrap_ci(r)
-    n_actions = int(env.action_space.n)
     return {
-        "episodes": episodes, "seed": seed, "epsilon": epsilon,
-        "mean_return": float(r.mean()), "std_return": float(r.std()),
+        "episodes": int(r.size), "mean_return": float(r.mean()), "std_return": float(r.std()),
         "return_ci95": [lo, hi], "min_return": float(r.min()), "max_return": float(r.max()),
-        "mean_length": float(np.mean(lengths)),
-        "action_distribution": (np.bincount(actions, minlength=n_actions) / max(len(actions), 1)).tolist(),
+        "mean_length": float(ep.lengths.mean()),
+        "action_distribution": ep.action_distribution(n_actions).tolist(),
         "returns": [float(x) for x in r],
-        **outcome_rates(outcomes),
+        **ep.summary,
     }
 
 
-def outcome_rates(final_infos: list[dict]) -> dict:
-    """success_rate / collision_rate from the envs' final-step infos, where the env reports them."""
-    out = {}
-    for key, name in (("is_success", "success_rate"), ("collision", "collision_rate")):
-        flags = [bool(info[key]) for info in final_infos if key in info]
-        if flags and len(flags) == len(final_infos):
-            out[name] = float(np.mean(flags))
-    return out
+def run_episodes(policy, cfg: RunConfig, episodes: int, seed: int, epsilon: float = 0.0,
+                 num_envs: int | None = None) -> dict:
+    """Play ``episodes`` episodes on the evaluation env, episode i seeded with ``seed + i``
+    (``num_envs`` of them at once, default ``eval.num_envs``; the results do not depend on it at
+    epsilon 0)."""
+    n = max(1, min(num_envs or cfg.eval.num_envs, episodes))
+    envs = [make_env(cfg.env, evaluation=True) for _ in range(n)]
+    try:
+        ep = rollout(envs, epsilon_greedy(policy, epsilon, np.random.default_rng(seed)),
+                     [seed + i for i in range(episodes)])
+        n_actions = int(envs[0].action_space.n)
+    finally:
+        for e in envs:
+            e.close()
+    return {"seed": seed, "epsilon": epsilon, **episode_summary(ep, n_actions)}
 
 
 def evaluate_run(run_dir: str | Path, episodes: int | None = None, seed: int | None = None,
@@ -135,3 +57,6 @@ def evaluate_run(run_dir: str | Path, episodes: int | None = None, seed: int | N
     if write:
         atomic_write_json(Path(run_dir) / "metrics.json", metrics)
     return metrics
+
+
+__all__ = ["Policy", "bootstrap_ci", "episode_summary", "evaluate_run", "load_policy", "run_episodes"]

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from pixelpilot.config import NetworkConfig
-from pixelpilot.errors import ConfigError
+from pixelpilot.core.errors import ConfigError
 
 
 def _is_image(space: gym.spaces.Space) -> bool:

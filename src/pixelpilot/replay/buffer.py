@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 import numpy as np
 
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.replay.sum_tree import SumTree
 
 

@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from pixelpilot.io import atomic_write_text
+from pixelpilot.core.io import atomic_write_text
 
 # progress.jsonl key -> TensorBoard tag (CleanRL-style names)
 TB_TAGS = {

@@ -4,12 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+from pixelpilot.reporting.mpl import plt
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-
-from pixelpilot.io import atomic_write
+from pixelpilot.core.io import atomic_write
 from pixelpilot.reporting.logger import read_progress
 
 

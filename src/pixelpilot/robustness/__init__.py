@@ -12,9 +12,9 @@ defenses.py     training defenses: attack augmentation, PGD adversarial training
 compare.py      vanilla vs defended on the same grid: % of clean kept, the 80 % goal
 """
 
-from pixelpilot.attacks.spec import DEFAULT_GRID, AttackSpec, parse_attack, parse_attacks
-from pixelpilot.attacks.vector import make_attacked_vector_env
-from pixelpilot.attacks.wrappers import make_attacked_env
+from pixelpilot.robustness.spec import DEFAULT_GRID, AttackSpec, parse_attack, parse_attacks
+from pixelpilot.robustness.vector import make_attacked_vector_env
+from pixelpilot.robustness.wrappers import make_attacked_env
 
 __all__ = [
     "DEFAULT_GRID",

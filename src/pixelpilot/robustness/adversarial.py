@@ -26,7 +26,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.errors import PixelpilotError
 
 
 def _is_image(space: gym.spaces.Box) -> bool:
@@ -261,8 +261,8 @@ def make_attacker(spec, policy, space: gym.Space, seed: int = 0) -> Attacker:
     """The batch attacker of an fgsm/pgd/transfer spec: white-box on ``policy.learner.q`` or, for
     transfer, on the surrogate run's network (loaded from ``surrogate=RUN_DIR``)."""
     if spec.kind == "transfer":
-        from pixelpilot.training.envs import make_env
-        from pixelpilot.training.evaluate import load_policy
+        from pixelpilot.envs.make import make_env
+        from pixelpilot.evaluation.evaluate import load_policy
 
         surrogate = load_policy(spec["surrogate"])
         env = make_env(surrogate.config.env, evaluation=True)
@@ -279,6 +279,6 @@ def make_attacker(spec, policy, space: gym.Space, seed: int = 0) -> Attacker:
     if policy is None or not hasattr(policy, "learner"):
         raise PixelpilotError(
             f"attack {spec.text!r} is white-box and needs the agent's Q-network; "
-            "pass a Policy from pixelpilot.training.evaluate.load_policy"
+            "pass a Policy from pixelpilot.evaluation.evaluate.load_policy"
         )
     return Attacker(policy.learner.q, space, spec.params, spec.kind, seed)

@@ -19,7 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.robustness.grid import run_attack_grid
+from pixelpilot.training.loop import load_counters
 
 GOAL = 0.8  # issue 5: a defended agent keeps at least 80 % of its clean score under the same attack
 
@@ -155,7 +157,6 @@ def train_seconds(run: str | Path | None) -> float | None:
     if run is None:
         return None
     try:
-        from pixelpilot.training.loop import load_counters
 
         return float(load_counters(Path(run))["wall_clock_s"])
     except (OSError, KeyError, ValueError, PixelpilotError):
@@ -183,7 +184,7 @@ class Baseline:
             self.staged = None
 
 
-def _attack_metrics(path: Path) -> dict | None:
+def read_attack_metrics(path: Path) -> dict | None:
     f = path / "metrics.json"
     if not f.is_file():
         return None
@@ -200,12 +201,10 @@ def staged_baseline(base: str | Path, out: str | Path, specs, episodes, seed, gr
     with ``specs``/``episodes``/``seed``, staged beside OUT and moved to OUT/vanilla on commit) or
     the --out folder of an earlier ``pixelpilot attack`` on it (reused: its attacks, episodes and
     seed then define the grid). Nothing is left behind if the comparison fails."""
-    from pixelpilot.attacks.evaluate import run_attack_grid
-
     base, out = Path(base), Path(out)
     if not base.is_dir():
         raise PixelpilotError(f"--compare {base}: no such folder; pass the vanilla run or its attack --out folder")
-    done = _attack_metrics(base)
+    done = read_attack_metrics(base)
     if done is not None:
         if (specs and set(specs) != set(done["attacks"])) or (episodes and episodes != done["episodes"]) or (
             seed is not None and seed != done["seed"]
@@ -227,4 +226,4 @@ def staged_baseline(base: str | Path, out: str | Path, specs, episodes, seed, gr
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-__all__ = ["GOAL", "Baseline", "compare_grids", "render_comparison", "staged_baseline", "train_seconds"]
+__all__ = ["GOAL", "Baseline", "read_attack_metrics", "compare_grids", "render_comparison", "staged_baseline", "train_seconds"]

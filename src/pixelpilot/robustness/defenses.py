@@ -1,6 +1,6 @@
 """Training defenses: attack augmentation and PGD adversarial training (issue 5, paper 004).
 
-Both are a ``defense:`` section of the run config (:class:`pixelpilot.config.DefenseConfig`), so a
+Both are a ``defense:`` section of the run config (:class:`DefenseConfig`, registered with the config schema below), so a
 defended run is an ordinary run whose config.yaml differs from its vanilla twin only there, and
 ``pixelpilot attack`` compares the two on the same grid.
 
@@ -34,13 +34,20 @@ per vector step (~2 s per run). Both defenses are deterministic for a seed (bit-
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from pixelpilot.attacks.spec import ACTION_KINDS, ADVERSARIAL_KINDS, AttackSpec, parse_attack
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.config import apply_overrides, config_from_dict, register_section, validate_section
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.numbers import fraction_of_range
+from pixelpilot.robustness.adversarial import perturb
+from pixelpilot.robustness.spec import ACTION_KINDS, ADVERSARIAL_KINDS, AttackSpec, parse_attack
+from pixelpilot.robustness.vector import make_attacked_vector_env
+from pixelpilot.training.hooks import TrainHooks
 
 # `augment:NAME,...` shorthands of `pixelpilot defend`: random bursts of each false-data attack.
 # dos: ~20 % of readings lost in 5-step bursts (start prob. 0.05 per step); noise: ~50 % of readings
@@ -59,6 +66,67 @@ AUGMENT_PRESETS: dict[str, str] = {
 }
 DEFAULT_AUGMENT = ("dos",)
 ADVERSARIAL_KEYS = ("eps", "steps", "alpha", "fraction", "start_step")
+
+
+# --------------------------------------------------------------------------- the config section
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True)
+
+
+class AdversarialTrainingConfig(_Section):
+    """PGD adversarial training (Madry et al. 2018, for DQN as in Pattanaik et al. 2018): a share of
+    every batch's observations is replaced by PGD examples against the current online Q-network."""
+
+    # L-inf budget, a fraction of the observation's range as in the attack specs: "4/255" = 4 grey levels
+    eps: float | str = "4/255"
+    steps: int = Field(3, ge=1, le=100)       # PGD-3: cheap enough for 2 CPU cores (PGD-10 evaluates)
+    alpha: float | str | None = None          # step size (fraction of range); null: 2.5*eps/steps (Madry)
+    fraction: float = Field(0.5, gt=0.0, le=1.0)  # share of each batch replaced by PGD examples
+    start_step: int = Field(0, ge=0)          # env steps before the first adversarial batch
+
+    @field_validator("eps", "alpha", mode="before")
+    @classmethod
+    def _budget(cls, v, info):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, str))):
+            raise ValueError(f"{info.field_name} must be a number such as 4/255 or 0.0157")
+        if isinstance(v, int):
+            v = float(v)
+        if v is not None:
+            fraction_of_range(v, info.field_name)
+        return v
+
+    @property
+    def eps_value(self) -> float:
+        return fraction_of_range(self.eps, "eps")
+
+    @property
+    def alpha_value(self) -> float | None:
+        return None if self.alpha is None else fraction_of_range(self.alpha, "alpha")
+
+
+class DefenseConfig(_Section):
+    """Training defenses (paper 004). Only the training envs are attacked; evaluation envs never are."""
+
+    # attack specs put on the training envs (observation attacks with a schedule, e.g.
+    # "dos:schedule=random,frequency=0.05,duration=5", "noise:std=8,frequency=0.1,duration=10");
+    # each spec's own schedule decides when it is on, the specs are applied one after the other
+    augment: list[str] = Field(default_factory=list)
+    adversarial: AdversarialTrainingConfig | None = None
+
+    @field_validator("augment")
+    @classmethod
+    def _specs(cls, v: list[str]) -> list[str]:
+        for text in v:
+            try:
+                check_augment_spec(text)
+            except PixelpilotError as exc:
+                raise ValueError(str(exc)) from None
+        if len(set(v)) != len(v):
+            raise ValueError("an attack is listed twice; list each once")
+        return v
+
+
+register_section("defense", DefenseConfig)
 
 
 # --------------------------------------------------------------------------- attack augmentation
@@ -91,8 +159,6 @@ def check_augment_spec(text: str) -> AttackSpec:
 def augment_training_env(envs: gym.vector.VectorEnv, specs: list[str]) -> gym.vector.VectorEnv:
     """The training vector env under every augmentation spec, one wrapper per spec (each checks the
     observation space and keeps readings inside it; randomness seeded from the reset seed)."""
-    from pixelpilot.attacks.vector import make_attacked_vector_env
-
     for text in specs:
         envs = make_attacked_vector_env(envs, check_augment_spec(text))
     return envs
@@ -112,8 +178,6 @@ def adversarial_batch(
     """``obs`` with its first ``round(fraction * B)`` rows replaced by untargeted PGD examples
     against ``net`` (random start); returns the new batch (the input is not modified) and the
     number of perturbed rows. Rows stay in the eps-ball and in the space (uint8 stays uint8)."""
-    from pixelpilot.attacks.adversarial import perturb
-
     is_dict = isinstance(obs, dict)
     b = len(next(iter(obs.values()))) if is_dict else len(obs)
     k = min(b, math.floor(fraction * b + 0.5))
@@ -126,6 +190,35 @@ def adversarial_batch(
     else:
         out = np.concatenate([adv, obs[k:]])
     return out, k
+
+
+class AdversarialBatches:
+    """The ``batch_transform`` hook of PGD adversarial training: the first ``fraction`` of each
+    sampled batch becomes PGD examples against the online Q-network (seeded per run)."""
+
+    def __init__(self, cfg: AdversarialTrainingConfig, seed: int = 0):
+        self.cfg = cfg
+        self.rng = np.random.default_rng([seed, 0xAD7])
+
+    def __call__(self, net: Any, obs: Any, space: gym.Space) -> Any:
+        c = self.cfg
+        return adversarial_batch(net, obs, space, c.eps_value, c.steps, c.fraction, self.rng, c.alpha_value)[0]
+
+
+def defense_hooks(cfg, hooks: TrainHooks | None = None) -> TrainHooks:
+    """The training hooks of a run config's ``defense:`` section (``hooks`` kept for the rest)."""
+    hooks = replace(hooks) if hooks is not None else TrainHooks()
+    d = cfg.defense
+    if d is None:
+        return hooks
+    hooks.sections = hooks.sections | {"defense"}
+    if d.augment:
+        specs = list(d.augment)
+        hooks.wrap_env = lambda envs: augment_training_env(envs, specs)
+    if d.adversarial is not None:
+        hooks.batch_transform = AdversarialBatches(d.adversarial, cfg.train.seed)
+        hooks.batch_transform_start = d.adversarial.start_step
+    return hooks
 
 
 # --------------------------------------------------------------------------- `pixelpilot defend`
@@ -143,8 +236,6 @@ def parse_defense_specs(specs: list[str]) -> dict:
 
     Several specs combine (``--defense augment --defense adversarial``); each kind once.
     """
-    from pixelpilot.config import AdversarialTrainingConfig, validate_section
-
     if not specs:
         raise PixelpilotError("defend needs --defense SPEC: augment[:dos,noise,...] or adversarial[:eps=4/255,...]")
     out: dict[str, Any] = {}
@@ -191,8 +282,6 @@ def parse_defense_specs(specs: list[str]) -> dict:
 def defended_config(cfg, specs: list[str], overrides: list[str] | None = None):
     """The vanilla run's config plus the defense (same env, agent, budget and seed: comparable).
     ``overrides`` may only touch ``defense.*``."""
-    from pixelpilot.config import apply_overrides, config_from_dict
-
     if cfg.defense is not None and (cfg.defense.augment or cfg.defense.adversarial is not None):
         raise PixelpilotError("--run already trained with a defense; pass the vanilla run it came from")
     for item in overrides or []:
@@ -207,30 +296,16 @@ def defended_config(cfg, specs: list[str], overrides: list[str] | None = None):
     return config_from_dict(data, source="defense")
 
 
-def defend(run_dir, specs: list[str], out, overrides: list[str] | None = None, quiet: bool = False):
-    """Retrain a defended copy of ``run_dir`` into ``out``; everything is checked before ``out`` is
-    written (the env is built and wrapped first by ``train``)."""
-    from pathlib import Path
-
-    from pixelpilot.training.checkpoints import saved_config
-    from pixelpilot.training.loop import train
-
-    run_dir, out = Path(run_dir), Path(out)
-    if not run_dir.is_dir():
-        raise PixelpilotError(f"--run {run_dir}: no such run folder; pass a folder written by pixelpilot train")
-    cfg = defended_config(saved_config(run_dir), specs, overrides)
-    if out.exists() and any(out.iterdir()):
-        raise PixelpilotError(f"--out {out} is not empty; choose a new folder for the defended run")
-    return train(cfg, out, quiet=quiet)
-
-
 __all__ = [
     "AUGMENT_PRESETS",
     "DEFAULT_AUGMENT",
     "adversarial_batch",
     "augment_training_env",
     "check_augment_spec",
-    "defend",
+    "AdversarialBatches",
+    "AdversarialTrainingConfig",
+    "DefenseConfig",
+    "defense_hooks",
     "defended_config",
     "parse_defense_specs",
 ]

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.errors import PixelpilotError
 
 MIN_EVIDENCE = math.log(1000.0)  # nats: never flag on less than a 1-in-1000 event under clean operation
 EVIDENCE_MARGIN = math.log(10.0)

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from pixelpilot.io import atomic_write_json
+from pixelpilot.reporting.mpl import plt
+from pixelpilot.core.io import atomic_write_json
 
 FAMILIES = [
     ("denial of service", ("dos",)),
@@ -54,11 +55,6 @@ def moving_average(x: np.ndarray, window: int) -> np.ndarray:
 
 
 def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     return plt
 
 
@@ -123,7 +119,7 @@ def plot_actions(path: Path, metrics: dict) -> Path:
 def plot_saliency(path: Path, policy, frames: list[Any], space) -> Path | None:
     import gymnasium as gym
 
-    from pixelpilot.attacks.saliency import saliency_maps
+    from pixelpilot.robustness.saliency import saliency_maps
     from pixelpilot.reporting.plots import save_figure
 
     if not frames:
@@ -310,7 +306,7 @@ def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space)
     metrics.json last, so a failure leaves no half-written report (an existing OUT keeps its files)."""
     import gymnasium as gym
 
-    from pixelpilot.attacks.saliency import gradient_share
+    from pixelpilot.robustness.saliency import gradient_share
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -37,7 +37,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.numbers import parse_number
 
 OBSERVATION_KINDS = ("dos", "replay", "noise", "occlude", "freeze", "pixel", "fgsm", "pgd", "transfer")
 ACTION_KINDS = ("action_drop", "action_delay")
@@ -65,14 +66,7 @@ DEFAULT_GRID: list[str] = [
 
 
 # --------------------------------------------------------------------------- value parsers
-def _number(text: str) -> float:
-    try:
-        if "/" in text:
-            num, den = text.split("/")
-            return float(num) / float(den)
-        return float(text)
-    except (ValueError, ZeroDivisionError):
-        raise ValueError(f"{text!r} is not a number (write e.g. 0.5 or 4/255)") from None
+_number = parse_number
 
 
 def _int(text: str) -> int:

@@ -18,8 +18,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from pixelpilot.attacks.spec import AttackSpec, parse_attack
-from pixelpilot.attacks.wrappers import make_attacked_env
+from pixelpilot.robustness.spec import AttackSpec, parse_attack
+from pixelpilot.robustness.wrappers import make_attacked_env
 
 
 class _Spaces(gym.Env):
@@ -63,13 +63,13 @@ def _seeds(seed: int | list[int | None] | None, n: int) -> list[int | None]:
 
 class AttackedVectorEnv(gym.vector.VectorWrapper):
     def __init__(self, envs: gym.vector.VectorEnv, spec: AttackSpec | str, policy=None, attacker=None):
-        from pixelpilot.training.envs import autoreset_mode
+        from pixelpilot.envs.make import autoreset_mode
 
         super().__init__(envs)
         self.attack = parse_attack(spec)
         single_obs, single_act = envs.single_observation_space, envs.single_action_space
         if self.attack.adversarial and attacker is None:
-            from pixelpilot.attacks.adversarial import make_attacker
+            from pixelpilot.robustness.adversarial import make_attacker
 
             attacker = make_attacker(self.attack, policy, single_obs)
         self.attacker = attacker

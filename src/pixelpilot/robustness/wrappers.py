@@ -24,10 +24,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from pixelpilot.attacks import perturb as P
-from pixelpilot.attacks.schedule import Schedule
-from pixelpilot.attacks.spec import IMAGE_ONLY_KINDS, AttackSpec, parse_attack
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.robustness import perturb as P
+from pixelpilot.robustness.schedule import Schedule
+from pixelpilot.robustness.spec import IMAGE_ONLY_KINDS, AttackSpec, parse_attack
+from pixelpilot.core.errors import PixelpilotError
 
 
 # --------------------------------------------------------------------------- spaces
@@ -397,11 +397,11 @@ def make_attacked_env(
     env: gym.Env, spec: AttackSpec | str, policy=None, defer: bool = False, attacker=None
 ) -> gym.Env:
     """``env`` under the attack ``spec``. Adversarial attacks need ``policy`` (a
-    pixelpilot.training.evaluate.Policy; white-box) or a prebuilt ``attacker`` (shared across envs)."""
+    pixelpilot.evaluation.evaluate.Policy; white-box) or a prebuilt ``attacker`` (shared across envs)."""
     spec = parse_attack(spec)
     if spec.adversarial:
         if attacker is None:
-            from pixelpilot.attacks.adversarial import make_attacker
+            from pixelpilot.robustness.adversarial import make_attacker
 
             attacked_keys(env.observation_space, spec)  # fail on the space before loading anything
             attacker = make_attacker(spec, policy, env.observation_space)

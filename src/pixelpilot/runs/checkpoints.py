@@ -24,8 +24,8 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from pixelpilot.config import RunConfig, config_from_dict, parse_yaml
-from pixelpilot.errors import PixelpilotError
-from pixelpilot.io import atomic_write_json
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.io import atomic_write_json
 
 
 def saved_config(run_dir: str | Path) -> RunConfig:

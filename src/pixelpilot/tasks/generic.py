@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from pixelpilot.config import load_config
-from pixelpilot.io import atomic_write_json, atomic_write_text
+from pixelpilot.core.io import atomic_write_json, atomic_write_text
+from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.reporting.plots import plot_training_curve
-from pixelpilot.tasks import TaskOptions, cli_overrides
-from pixelpilot.training.evaluate import evaluate_run
-from pixelpilot.training.loop import train
+from pixelpilot.tasks.common import check_envs, resumable, task_run_dir, train_config
+from pixelpilot.tasks.registry import TaskOptions, cli_overrides
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 
@@ -19,21 +19,22 @@ def task_overrides(options: TaskOptions) -> list[str]:
 
 
 def run_config(options: TaskOptions, default_config: Path) -> dict:
-    """Train (resuming if ``out`` holds an unfinished run), evaluate, plot, write report.md."""
+    """Train into OUT/run (resuming if it holds an unfinished run), evaluate, plot, write OUT/report.md."""
     cfg = load_config(options.config or default_config, task_overrides(options))
     out = Path(options.out)
-    resume = (out / "config.yaml").exists()
-    result = train(cfg, out, resume=resume, quiet=options.quiet)
-    best = cfg.eval.interval > 0 and (out / "checkpoints" / "best").is_dir()
-    metrics = evaluate_run(out, write=False, checkpoint="best" if best else "latest")
+    run_dir = task_run_dir(out)
+    check_envs(cfg)
+    result = train_config(cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
+    best = cfg.eval.interval > 0 and (run_dir / "checkpoints" / "best").is_dir()
+    metrics = evaluate_run(run_dir, write=False, checkpoint="best" if best else "latest")
     metrics.update(train_env_steps=result.env_steps, train_wall_clock_s=round(result.wall_clock_s, 2))
     atomic_write_json(out / "metrics.json", metrics)
-    plot_training_curve(out / "progress.jsonl", out / "training_curve.png", title=f"{cfg.name}: {cfg.env.id}")
+    plot_training_curve(run_dir / "progress.jsonl", out / "training_curve.png", title=f"{cfg.name}: {cfg.env.id}")
     lo, hi = metrics["return_ci95"]
     atomic_write_text(out / "report.md", "\n".join([
         f"# {cfg.name}: {cfg.env.id}",
         "",
-        f"Trained {result.env_steps:,} env steps in {result.wall_clock_s:.1f} s.",
+        f"Trained {result.env_steps:,} env steps in {result.wall_clock_s:.1f} s (the run: `run/`).",
         "",
         "| metric | value |", "|---|---|",
         f"| evaluation episodes | {metrics['episodes']} (seeds from {metrics['seed']}) |",

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.errors import PixelpilotError
 
 
 @dataclass
@@ -51,4 +51,5 @@ def get_task(name: str) -> TaskFn:
     if name not in TASKS:
         raise PixelpilotError(f"unknown task {name!r}; choose one of: {', '.join(sorted(TASKS))}")
     module, fn = TASKS[name].split(":")
+    # imported by name when the task runs: task modules pull in heavy libraries (mujoco, diffusers)
     return getattr(importlib.import_module(module), fn)

@@ -14,24 +14,20 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
+from pixelpilot.core import batch as B
+
+from pixelpilot.core.metrics import by_role, declared_metrics, task_reward_key
+from pixelpilot.envs import autoreset_mode
 from pixelpilot.replay.buffer import ReplayBuffer
-from pixelpilot.training.envs import autoreset_mode
 
 
 def with_final_obs(next_obs, infos: dict, done: np.ndarray):
     """same_step autoreset: next_obs with the reset observation of finished envs replaced by the
     true final one from ``info["final_obs"]``."""
     final, has = infos.get("final_obs"), infos.get("_final_obs", done)
-    idx = np.flatnonzero(has)
-    if isinstance(next_obs, dict):
-        out = {k: v.copy() for k, v in next_obs.items()}
-        for i in idx:
-            for k in out:
-                out[k][i] = final[i][k]
-        return out
-    out = next_obs.copy()
-    for i in idx:
-        out[i] = final[i]
+    out = B.copy(next_obs)
+    for i in np.flatnonzero(has):
+        B.put(out, i, final[i])
     return out
 
 
@@ -40,7 +36,7 @@ class StepResult:
     n_real: int                                   # transitions stored this step
     finished_returns: list[float] = field(default_factory=list)
     finished_lengths: list[int] = field(default_factory=list)
-    # the env's own outcome flags at the end of each finished episode, where its infos carry them
+    # the world's declared success flag at the end of each finished episode, where it declares one
     finished_success: list[bool | None] = field(default_factory=list)
 
 
@@ -53,6 +49,10 @@ class Collector:
         self.prev_done = np.zeros(n, dtype=bool)
         self.ep_return = np.zeros(n, dtype=np.float64)
         self.ep_length = np.zeros(n, dtype=np.int64)
+        # the task's own reward where the world trains on a shaped one; its declared success flag
+        self.reward_key = task_reward_key(envs)
+        success = by_role(declared_metrics(envs), "success")
+        self.success_key = success.key if success is not None else None
 
     def reset(self, seed: int | None = None):
         self.obs, _ = self.envs.reset(seed=seed)
@@ -75,9 +75,9 @@ class Collector:
             stored = with_final_obs(next_obs, infos, done) if done.any() else next_obs
             self.replay.add(self.obs, actions, rewards, stored, terminated, truncated)
         self.obs = next_obs
-        # Episode returns in the task's own reward: envs that shape their training reward report the
-        # unshaped one in info["unshaped_reward"]; replay keeps the reward the agent learns from.
-        base = infos.get("unshaped_reward") if isinstance(infos, dict) else None
+        # Episode returns in the task's own reward (the world declares the info key that carries it
+        # when it shapes its training reward); replay keeps the reward the agent learns from.
+        base = infos.get(self.reward_key) if self.reward_key and isinstance(infos, dict) else None
         self.ep_return += np.where(real, rewards if base is None else base, 0.0)
         self.ep_length += real
         result = StepResult(int(real.sum()))
@@ -85,7 +85,7 @@ class Collector:
             idx = np.flatnonzero(done)
             result.finished_returns = [float(x) for x in self.ep_return[idx]]
             result.finished_lengths = [int(x) for x in self.ep_length[idx]]
-            flag = infos.get("is_success") if isinstance(infos, dict) else None
+            flag = infos.get(self.success_key) if self.success_key and isinstance(infos, dict) else None
             result.finished_success = ([bool(flag[i]) for i in idx] if flag is not None and np.ndim(flag) == 1
                                        else [None] * idx.size)
             self.ep_return[idx] = 0.0

@@ -12,16 +12,20 @@ import gymnasium as gym
 # id -> (entry_point, vector_entry_point or None)
 ENVS: dict[str, tuple[str, str | None]] = {
     "pixelpilot/PixelProbe-v0": (
-        "pixelpilot.envs.probe:PixelProbeEnv",
-        "pixelpilot.envs.probe:PixelProbeVectorEnv",
+        "pixelpilot.worlds.probe:PixelProbeEnv",
+        "pixelpilot.worlds.probe:PixelProbeVectorEnv",
     ),
     "pixelpilot/Illumination-v0": (
-        "pixelpilot.envs.illumination.env:IlluminationEnv",
-        "pixelpilot.envs.illumination.env:IlluminationVectorEnv",
+        "pixelpilot.worlds.illumination.env:IlluminationEnv",
+        "pixelpilot.worlds.illumination.env:IlluminationVectorEnv",
     ),
     "pixelpilot/Navigation-v0": (
-        "pixelpilot.envs.navigation.env:NavigationEnv",
-        "pixelpilot.envs.navigation.env:NavigationVectorEnv",
+        "pixelpilot.worlds.navigation.env:NavigationEnv",
+        "pixelpilot.worlds.navigation.env:NavigationVectorEnv",
+    ),
+    "pixelpilot/ActiveShooting-v0": (
+        "pixelpilot.worlds.drone.env:ActiveShootingEnv",
+        "pixelpilot.worlds.drone.env:ActiveShootingVectorEnv",
     ),
 }
 

@@ -10,25 +10,29 @@ The ``task:`` section of the config is validated by :class:`IlluminationTaskConf
 from __future__ import annotations
 
 import importlib.resources
-import os
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import pixelpilot.core.gl  # noqa: E402,F401  (before mujoco: picks the offscreen GL backend)
 
 import numpy as np  # noqa: E402
 from pydantic import BaseModel, ConfigDict, Field, model_validator  # noqa: E402
 
 from pixelpilot.config import RunConfig, config_from_dict, load_config, validate_section  # noqa: E402
-from pixelpilot.envs.illumination.baselines import (feedback_policy, no_action_policy, oracle_policy,  # noqa: E402
+from pixelpilot.worlds.illumination.baselines import (feedback_policy, no_action_policy, oracle_policy,  # noqa: E402
                                                     random_policy, tune_feedback)
-from pixelpilot.envs.illumination.env import IlluminationEnv, default_cache_dir, resolve_data  # noqa: E402
-from pixelpilot.envs.illumination.protocol import Trace, run_protocol, trace_metrics  # noqa: E402
-from pixelpilot.envs.illumination.quality import QualityConfig, image_stats  # noqa: E402
-from pixelpilot.envs.illumination.studio import PAPER_LEVELS, StudioConfig, render_dataset  # noqa: E402
-from pixelpilot.errors import PixelpilotError  # noqa: E402
-from pixelpilot.io import atomic_write_json  # noqa: E402
-from pixelpilot.tasks import TaskOptions  # noqa: E402
+from pixelpilot.worlds.illumination.env import (IlluminationEnv, calibrate_c_per_vehicle, default_cache_dir,  # noqa: E402
+                                                 resolve_data)
+from pixelpilot.tasks.illumination.protocol import Trace, run_protocol, trace_metrics  # noqa: E402
+from pixelpilot.worlds.illumination.quality import QualityConfig, image_stats  # noqa: E402
+from pixelpilot.worlds.illumination.studio import PAPER_LEVELS, StudioConfig, render_dataset  # noqa: E402
+from pixelpilot.core.errors import PixelpilotError  # noqa: E402
+from pixelpilot.core.io import atomic_write_json  # noqa: E402
+from pixelpilot.evaluation.evaluate import load_policy  # noqa: E402
+from pixelpilot.tasks.common import resumable, say_fn, task_run_dir, train_config  # noqa: E402
+from pixelpilot.tasks.illumination.report import write_report  # noqa: E402
+from pixelpilot.tasks.registry import TaskOptions  # noqa: E402
+from pixelpilot.training.loop import load_counters  # noqa: E402
 
 ENV_ID = "pixelpilot/Illumination-v0"
 
@@ -46,7 +50,7 @@ class IlluminationTaskConfig(BaseModel):
     # else ~/.cache/pixelpilot/illumination (where gymnasium.make of the env without data renders too)
     cache_dir: str | None = None
     resolution: int = Field(32, ge=8, le=512)     # square observation side (paper: 224)
-    # Studio (rendered datasets only); see pixelpilot.envs.illumination.studio.StudioConfig
+    # Studio (rendered datasets only); see pixelpilot.worlds.illumination.studio.StudioConfig
     levels: list[int] = Field(default_factory=lambda: list(PAPER_LEVELS))  # paper: 20 DALI levels per lamp
     captures: int = Field(3, ge=2)                # paper: 3 captures per setting
     dimming_curve: str = "linear"
@@ -152,8 +156,6 @@ def prepare_run(cfg: RunConfig, task: IlluminationTaskConfig, say=print, quiet: 
                               task.resolution, quality, None)
     say(f"quality shift c = {quality.c:.4f}; training images in the zone: {train_data.in_zone.mean():.3f}")
     if task.train_zone_fraction is not None:
-        from pixelpilot.envs.illumination.env import calibrate_c_per_vehicle
-
         t = train_data.terms
         lvl = np.broadcast_to(train_data.level[:, :, None], t["q"].shape)
         strict = quality.model_copy(update={"zone_fraction": task.train_zone_fraction})
@@ -169,50 +171,26 @@ def prepare_run(cfg: RunConfig, task: IlluminationTaskConfig, say=print, quiet: 
     return config_from_dict(data, source="illumination task"), manifests, quality, train_data
 
 
-def run(options: TaskOptions) -> dict:
-    out = Path(options.out)
-    out.mkdir(parents=True, exist_ok=True)
-    cfg, task = load_task_config(options)
-    say = (lambda *a: None) if options.quiet else (lambda *a: print(*a, flush=True))
-
-    run_cfg, manifests, quality, train_data = prepare_run(cfg, task, say, options.quiet)
-    from pixelpilot.training.evaluate import load_policy
-    from pixelpilot.training.loop import load_counters, train
-
-    run_dir = out / "run"
-    resume = (run_dir / "config.yaml").is_file()  # a re-run continues (or just re-evaluates) the run
-    result = train(run_cfg, run_dir, resume=resume, quiet=options.quiet)
-    counters = load_counters(run_dir)
-    train_s = float(counters.get("wall_clock_s", result.wall_clock_s))
-    say(f"trained {result.env_steps} env steps in {train_s:.1f} s")
-
-    # 4. evaluate the DQN and the baselines on the same sequences (paper section IV)
-    policy = load_policy(run_dir)
-
-    def dqn(obs: np.ndarray, info: dict) -> np.ndarray:
-        return policy.act(obs)
-
+def _evaluate_all(task, manifests, quality, train_data, policy, say) -> tuple[dict, dict, dict]:
+    """The DQN and the baselines on the same sequences (paper section IV): metrics and traces."""
     T = task.eval_iterations
     groups = {"test": (task.train_vehicles, "test"), "unseen": (task.unseen_vehicles, "all")}
     envs = {g: protocol_envs(task, manifests, quality, vs, split, T) for g, (vs, split) in groups.items() if vs}
-
-    # feedback controller tuned on the training vehicles' training images
+    # feedback controller tuned on the training vehicles' training images; each candidate is scored on
+    # two sequences other than the evaluation's, so the choice does not hinge on where one sequence's
+    # abrupt jumps land
     tune_envs = protocol_envs(task, manifests, quality, task.train_vehicles, "train", task.feedback_tune_iterations)
     _, _, mean_l = image_stats(train_data.images, quality.threshold)
-    # each candidate is scored on two sequences other than the evaluation's, so that the choice does not
-    # hinge on where one sequence's abrupt jumps land
     setpoint, deadband, tune_frac = tune_feedback(
         lambda p: float(np.mean([trace_metrics(run_protocol(tune_envs, p, seed=task.eval_seed + k)).in_zone_fraction
                                  for k in (1, 2)])),
         mean_l[train_data.in_zone])
     say(f"feedback controller: setpoint L* {setpoint}, deadband {deadband} (in zone {tune_frac:.3f} on training images)")
-
-    policies = {"dqn": lambda: dqn, "random": lambda: random_policy(task.eval_seed),
+    policies = {"dqn": lambda: (lambda obs, info: policy.act(obs)), "random": lambda: random_policy(task.eval_seed),
                 "no_action": lambda: no_action_policy(), "feedback": lambda: feedback_policy(setpoint, deadband),
                 "oracle": lambda: oracle_policy([e.data for es in envs.values() for e in es], task.step_size)}
     traces: dict[str, dict[str, list[Trace]]] = {}
     metrics: dict = {"baselines": {}}
-    t_eval = time.perf_counter()
     # All groups' envs step in one lockstep run (one network forward per step for all vehicles).
     all_envs = [e for es in envs.values() for e in es]
     bounds, start = {}, 0
@@ -224,9 +202,8 @@ def run(options: TaskOptions) -> dict:
         traces[name] = {}
         entry: dict = {"per_vehicle": {}}
         for g, (a, b) in bounds.items():
-            tr = all_traces[a:b]
-            traces[name][g] = tr
-            entry[g], per = _group_metrics(tr)
+            traces[name][g] = all_traces[a:b]
+            entry[g], per = _group_metrics(all_traces[a:b])
             entry["per_vehicle"].update(per)
         if name == "dqn":
             metrics.update(entry["test"])
@@ -236,10 +213,12 @@ def run(options: TaskOptions) -> dict:
             metrics["per_vehicle"] = entry["per_vehicle"]
         else:
             metrics["baselines"][name] = entry
-    eval_s = time.perf_counter() - t_eval
+    feedback = {"setpoint": setpoint, "deadband": deadband, "tune_in_zone_fraction": tune_frac}
+    return metrics, traces, feedback
 
-    test, unseen = metrics["test"], metrics.get("unseen", {})
-    goals = {
+
+def _goals(test: dict, unseen: dict, train_s: float) -> dict:
+    return {
         "in_zone_fraction_test": {"value": test["in_zone_fraction"], "target": ">= 0.95",
                                   "met": test["in_zone_fraction"] >= 0.95},
         "in_zone_fraction_unseen": {"value": unseen.get("in_zone_fraction"), "target": ">= 0.90",
@@ -248,35 +227,52 @@ def run(options: TaskOptions) -> dict:
                                 "met": test["recovery_ratio"] is not None and test["recovery_ratio"] <= 1.2},
         "training_wall_clock_s": {"value": train_s, "target": "<= 600", "met": train_s <= 600},
     }
+
+
+def _notes(task, quality, feedback: dict, unseen: dict) -> list[str]:
+    q = quality
+    return [f"feedback controller tuned on training images: setpoint mean L* = {feedback['setpoint']}, "
+            f"deadband = {feedback['deadband']}",
+            f"recovery ratio on unseen vehicles: {unseen.get('recovery_ratio')}",
+            f"quality metric: q = {q.w1} E/{q.entropy_scale:g} + {q.w2} w(level) L + c; w = N({q.mu}, {q.sigma}) "
+            f"scaled to {'peak 1' if q.weight_norm == 'peak' else 'the raw pdf'}; level = {q.combined_level} of the "
+            f"two lamps; L = share of pixels with L* >= {q.threshold:g} (0-255); c calibrated so that each training "
+            f"vehicle has >= {q.zone_fraction:.0%} of its training images in the zone",
+            f"abrupt changes jump to the top or bottom {task.abrupt_band:.0%} of the sorted settings; "
+            f"training reward action cost {task.action_cost}",
+            "recovery_steps_optimal_mean: fewest moves to a setting with an in-zone capture (a lower bound); "
+            "reversals: an increase right after a decrease or vice versa, chosen on an in-zone image"]
+
+
+def run(options: TaskOptions) -> dict:
+    out = Path(options.out)
+    cfg, task = load_task_config(options)
+    out.mkdir(parents=True, exist_ok=True)
+    say = say_fn(options.quiet)
+    run_cfg, manifests, quality, train_data = prepare_run(cfg, task, say, options.quiet)
+    run_dir = task_run_dir(out)
+    # a re-run continues (or just re-evaluates) the run
+    result = train_config(run_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
+    train_s = float(load_counters(run_dir).get("wall_clock_s", result.wall_clock_s))
+    say(f"trained {result.env_steps} env steps in {train_s:.1f} s")
+    t_eval = time.perf_counter()
+    metrics, traces, feedback = _evaluate_all(task, manifests, quality, train_data, load_policy(run_dir), say)
+    test, unseen = metrics["test"], metrics.get("unseen", {})
     metrics.update({
-        "goals": goals,
+        "goals": _goals(test, unseen, train_s),
         "train_vehicles": list(task.train_vehicles), "unseen_vehicles": list(task.unseen_vehicles),
-        "iterations": T, "abrupt_interval": task.eval_abrupt_interval, "step_size": task.step_size,
+        "iterations": task.eval_iterations, "abrupt_interval": task.eval_abrupt_interval, "step_size": task.step_size,
         "quality": {"c": quality.c, "w1": quality.w1, "w2": quality.w2, "zone_fraction": quality.zone_fraction,
                     "train_images_in_zone": float(train_data.in_zone.mean())},
-        "feedback": {"setpoint": setpoint, "deadband": deadband, "tune_in_zone_fraction": tune_frac},
+        "feedback": feedback,
         "training": {"wall_clock_s": train_s, "env_steps": int(result.env_steps)},
         "dataset": {"manifests": manifests, "resolution": task.resolution,
                     "settings": int(train_data.shape[1]), "captures": task.captures},
-        "eval_s": eval_s,
+        "eval_s": time.perf_counter() - t_eval,
     })
     atomic_write_json(out / "metrics.json", metrics)
-
-    from pixelpilot.envs.illumination.report import write_report
-
-    q = quality
-    notes = [f"feedback controller tuned on training images: setpoint mean L* = {setpoint}, deadband = {deadband}",
-             f"recovery ratio on unseen vehicles: {unseen.get('recovery_ratio')}",
-             f"quality metric: q = {q.w1} E/{q.entropy_scale:g} + {q.w2} w(level) L + c; w = N({q.mu}, {q.sigma}) "
-             f"scaled to {'peak 1' if q.weight_norm == 'peak' else 'the raw pdf'}; level = {q.combined_level} of the "
-             f"two lamps; L = share of pixels with L* >= {q.threshold:g} (0-255); c calibrated so that each training "
-             f"vehicle has >= {q.zone_fraction:.0%} of its training images in the zone",
-             f"abrupt changes jump to the top or bottom {task.abrupt_band:.0%} of the sorted settings; "
-             f"training reward action cost {task.action_cost}",
-             "recovery_steps_optimal_mean: fewest moves to a setting with an in-zone capture (a lower bound); "
-             "reversals: an increase right after a decrease or vice versa, chosen on an in-zone image"]
     write_report(out, metrics, train_data, traces["dqn"]["test"], traces["dqn"].get("unseen", []),
-                 run_dir / "progress.jsonl", notes)
+                 run_dir / "progress.jsonl", _notes(task, quality, feedback, unseen))
     say(f"in zone: test {test['in_zone_fraction']:.3f}, unseen {unseen.get('in_zone_fraction')}; "
         f"recovery ratio {test['recovery_ratio']}; report: {out / 'report.md'}")
     return metrics

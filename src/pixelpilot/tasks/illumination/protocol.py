@@ -26,8 +26,9 @@ from typing import Sequence
 
 import numpy as np
 
-from pixelpilot.envs.illumination.baselines import PolicyFn, reachable_distance, zone_sets
-from pixelpilot.envs.illumination.env import DECREASE, INCREASE, IlluminationEnv
+from pixelpilot.worlds.illumination.baselines import PolicyFn, reachable_distance, zone_sets
+from pixelpilot.evaluation.rollout import rollout
+from pixelpilot.worlds.illumination.env import DECREASE, INCREASE, IlluminationEnv
 
 METRIC_KEYS = ("in_zone_fraction", "recovery_steps_mean", "recovery_steps_optimal_mean", "recovery_ratio",
                "reversals_per_100_steps")
@@ -116,40 +117,52 @@ def trace_metrics(traces: Sequence[Trace]) -> Metrics:
                    100.0 * flips / max(steps, 1), len(rec), unrec, steps, rec, opt)
 
 
+class _Recorder:
+    """Level index, q and abrupt flags of every env at t = 0..T (index 0: the reset observation)."""
+
+    def __init__(self, n: int, T: int):
+        self.T = T
+        self.idx = np.zeros((n, T + 1), np.int64)
+        self.q = np.zeros((n, T + 1))
+        self.abrupt = np.zeros((n, T + 1), bool)
+        self.t = np.zeros(n, np.int64)
+        self.last: list[dict] = [{} for _ in range(n)]
+
+    def _record(self, slot: int, info: dict) -> None:
+        t = self.t[slot]
+        self.idx[slot, t], self.q[slot, t], self.abrupt[slot, t] = info["level_index"], info["q"], info["abrupt_change"]
+        self.last[slot] = info
+
+    def on_reset(self, slot: int, episode: int, obs, info: dict) -> None:
+        self._record(slot, info)
+
+    def on_step(self, slot: int, episode: int, seen, action: int, reward: float, info: dict) -> None:
+        self.t[slot] += 1
+        self._record(slot, info)
+
+    def on_end(self, slot: int, episode: int, info: dict) -> None:
+        if self.t[slot] < self.T:
+            raise RuntimeError("a protocol env ended early; build it with terminate_on_invalid=False")
+
+
 def run_protocol(envs: Sequence[IlluminationEnv], policy: PolicyFn, seed: int = 0) -> list[Trace]:
     """Step the envs in lockstep with ``policy`` for their full episode; returns one trace per env."""
     T = envs[0].episode_length
     if any(e.episode_length != T for e in envs):
         raise ValueError("protocol envs must share episode_length (the run length)")
     n = len(envs)
-    results = [e.reset(seed=seed + 7919 * i) for i, e in enumerate(envs)]
-    obs = np.stack([r[0] for r in results])
-    infos = [r[1] for r in results]
-    idx = np.zeros((n, T + 1), np.int64)
-    q = np.zeros((n, T + 1))
-    abrupt = np.zeros((n, T + 1), bool)
-    actions = np.zeros((n, T), np.int64)
+    rec = _Recorder(n, T)
 
-    def record(t: int, infos: list[dict]) -> None:
-        for i, inf in enumerate(infos):
-            idx[i, t], q[i, t], abrupt[i, t] = inf["level_index"], inf["q"], inf["abrupt_change"]
-
-    record(0, infos)
-    for t in range(T):
+    def act(obs: np.ndarray, slots: list[int], infos: list[dict]) -> np.ndarray:
         batch_info = {k: np.array([inf[k] for inf in infos]) for k in ("vehicle", "level_index", "q", "in_zone")}
-        a = np.asarray(policy(obs, batch_info), dtype=np.int64).reshape(n)
-        actions[:, t] = a
-        out = [e.step(int(ai)) for e, ai in zip(envs, a)]
-        obs = np.stack([o[0] for o in out])
-        infos = [o[4] for o in out]
-        record(t + 1, infos)
-        if t + 1 < T and any(o[2] or o[3] for o in out):
-            raise RuntimeError("a protocol env ended early; build it with terminate_on_invalid=False")
+        return np.asarray(policy(obs, batch_info), dtype=np.int64).reshape(len(slots))
+
+    ep = rollout(envs, act, [seed + 7919 * i for i in range(n)], [rec])
     traces = []
     for i, e in enumerate(envs):
         d = e.data
         zone_any, _ = zone_sets(d)
-        v = infos[i]["vehicle"]
-        traces.append(Trace(d.vehicles[v], idx[i], d.level[v][idx[i]], q[i], q[i] >= 0, abrupt[i], actions[i],
-                            reachable_distance(zone_any[v], e.step_size), zone_any[v], d.level[v]))
+        v = rec.last[i]["vehicle"]
+        traces.append(Trace(d.vehicles[v], rec.idx[i], d.level[v][rec.idx[i]], rec.q[i], rec.q[i] >= 0, rec.abrupt[i],
+                            ep.actions[i], reachable_distance(zone_any[v], e.step_size), zone_any[v], d.level[v]))
     return traces

@@ -8,15 +8,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from pixelpilot.reporting.mpl import plt
 import numpy as np  # noqa: E402
 
-from pixelpilot.envs.illumination.env import ACTION_NAMES, EnvData  # noqa: E402
-from pixelpilot.envs.illumination.protocol import METRIC_KEYS, Trace  # noqa: E402
-from pixelpilot.io import atomic_write, atomic_write_text  # noqa: E402
+from pixelpilot.worlds.illumination.env import ACTION_NAMES, EnvData  # noqa: E402
+from pixelpilot.tasks.illumination.protocol import METRIC_KEYS, Trace  # noqa: E402
+from pixelpilot.core.io import atomic_write, atomic_write_text  # noqa: E402
 
 
 def _save(fig, path: Path) -> Path:

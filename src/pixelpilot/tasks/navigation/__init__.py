@@ -14,61 +14,28 @@ The ``task:`` section is validated by :class:`NavigationTaskConfig`.
 
 from __future__ import annotations
 
-import importlib.resources
 import time
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
-from pixelpilot.config import RunConfig, config_from_dict, load_config, validate_section
-from pixelpilot.errors import PixelpilotError
-from pixelpilot.io import atomic_write_json, atomic_write_text
-from pixelpilot.tasks import TaskOptions, cli_overrides
-
-ENV_ID = "pixelpilot/Navigation-v0"
-
-
-class NavigationTaskConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    eval_episodes: int = Field(200, ge=1)        # final evaluation on test layouts
-    eval_seed: int = 2_000_000                   # episode seeds of the final evaluation
-    table2_block: int = Field(100, ge=1)         # paper Table 2: mean reward per 100 episodes
-    success_target: float = Field(0.95, gt=0.0, le=1.0)   # issue goal on held-out layouts
-    compare_target: float = Field(0.90, gt=0.0, le=1.0)   # success rate the comparison times
-    compare_seeds: list[int] = Field(default_factory=lambda: [0, 1, 2])
-    dream_enabled: bool = False                  # --dream sets it
-    dream: dict = Field(default_factory=dict)    # pixelpilot.dreams.schedule.DreamConfig
-
-
-def default_config_path() -> Path:
-    return Path(str(importlib.resources.files("pixelpilot") / "configs" / "navigation.yaml"))
-
-
-def load_task_config(options: TaskOptions) -> tuple[RunConfig, NavigationTaskConfig]:
-    path = options.config or default_config_path()
-    overrides = cli_overrides(options.overrides, options.seed, options.device)
-    if options.extra.get("dream"):
-        overrides.append("task.dream_enabled=true")
-    cfg = load_config(path, overrides)
-    task = validate_section(NavigationTaskConfig, cfg.task, prefix="task", source=str(path))
-    if cfg.env.id != ENV_ID:
-        raise PixelpilotError(f"{path}: env.id must be {ENV_ID} for the navigation task; fix env.id")
-    return cfg, task
-
-
-def dream_config(task: NavigationTaskConfig, source: str):
-    from pixelpilot.dreams.schedule import DreamConfig
-    return validate_section(DreamConfig, task.dream, prefix="task.dream", source=source)
-
-
-def test_config(cfg: RunConfig) -> RunConfig:
-    """The run's config with evaluation on the test layouts (never trained on, never used to pick)."""
-    data = cfg.model_dump(mode="json")
-    data["env"]["eval_kwargs"] = {**data["env"]["eval_kwargs"], "layout_split": "test"}
-    return config_from_dict(data, source="navigation test")
-
+from pixelpilot.config import RunConfig, load_config
+from pixelpilot.core.io import atomic_write_json
+from pixelpilot.dreams.schedule import DreamSchedule
+from pixelpilot.evaluation.evaluate import bootstrap_ci, load_policy, run_episodes
+from pixelpilot.reporting.logger import read_progress
+from pixelpilot.runs.folder import RUN_SUBDIR
+from pixelpilot.tasks.common import check_envs, resumable, say_fn, train_config
+from pixelpilot.tasks.navigation.config import (
+    NavigationTaskConfig,
+    default_config_path,
+    dream_config,
+    load_task_config,
+    test_config,
+)
+from pixelpilot.tasks.navigation.report import write_comparison, write_report
+from pixelpilot.tasks.registry import TaskOptions, cli_overrides
+from pixelpilot.training.loop import load_state
 
 def table2(episodes: list[dict], block: int) -> list[dict]:
     """Paper Table 2: mean training reward of each block of ``block`` episodes (episode index of the
@@ -94,33 +61,28 @@ def steps_to_target(evals: list[dict], target: float) -> int | None:
 
 def train_variant(cfg: RunConfig, task: NavigationTaskConfig, run_dir: Path, dream: bool, quiet: bool,
                   source: str, say=print):
-    from pixelpilot.training.loop import train
-
     sleep = None
     if dream:
-        from pixelpilot.dreams.schedule import DreamSchedule
         sleep = DreamSchedule(cfg, dream_config(task, source), run_dir, device=cfg.train.device
                               if cfg.train.device != "auto" else "cpu", say=say)
-    resume = (run_dir / "config.yaml").is_file()
-    return train(cfg, run_dir, resume=resume, quiet=quiet, sleep=sleep), sleep
+    return train_config(cfg, run_dir, resume=resumable(run_dir), quiet=quiet, sleep=sleep), sleep
+
+
+def counters_of(run_dir: Path) -> dict:
+    """The run's counters, with the dream schedule's step and phase counts where it has them."""
+    state = load_state(run_dir)
+    sleep = state.get("sleep") or {}
+    return {**state["counters"], "dream_env_steps": int(sleep.get("dream_steps", 0)),
+            "sleep_phases": int(sleep.get("phases", 0))}
 
 
 def evaluate_test(run_dir: Path, task: NavigationTaskConfig) -> dict:
-    from pixelpilot.training.evaluate import load_policy, run_episodes
-
     best = (run_dir / "checkpoints" / "best").is_dir()
     policy = load_policy(run_dir, checkpoint="best" if best else "latest")
     m = run_episodes(policy, test_config(policy.config), task.eval_episodes, task.eval_seed)
     m["checkpoint"] = "best" if best else "latest"
     m["checkpoint_step"] = policy.step
     return m
-
-
-def check_envs(cfg: RunConfig) -> None:
-    """Build the training and evaluation envs once, so that bad env arguments fail before any output."""
-    from pixelpilot.training.envs import make_env
-    for evaluation in (False, True):
-        make_env(cfg.env, evaluation=evaluation).close()
 
 
 def run(options: TaskOptions) -> dict:
@@ -131,12 +93,11 @@ def run(options: TaskOptions) -> dict:
         dream_config(task, source)  # validate before any work
     check_envs(cfg)
     out.mkdir(parents=True, exist_ok=True)
-    say = (lambda *a: None) if options.quiet else (lambda *a: print(*a, flush=True))
-    run_dir = out / "run"
+    say = say_fn(options.quiet)
+    run_dir = out / RUN_SUBDIR
     t0 = time.perf_counter()
     result, sleep = train_variant(cfg, task, run_dir, task.dream_enabled, options.quiet, source, say)
-    from pixelpilot.training.loop import load_counters
-    counters = load_counters(run_dir)
+    counters = counters_of(run_dir)
     say(f"trained {counters['env_steps']:,} real env steps"
         + (f" + {counters.get('dream_env_steps', 0):,} dream steps" if task.dream_enabled else "")
         + f" in {counters['wall_clock_s']:.1f} s")
@@ -144,7 +105,6 @@ def run(options: TaskOptions) -> dict:
     metrics = summarize(run_dir, task, m, counters, sleep)
     metrics["wall_clock_s"] = round(time.perf_counter() - t0, 2)
     atomic_write_json(out / "metrics.json", metrics)
-    from pixelpilot.tasks.navigation_report import write_report
     write_report(out, run_dir, metrics, task)
     say(f"test layouts: success {metrics['success_rate']:.3f}, collisions {metrics['collision_rate']:.3f}, "
         f"mean reward {metrics['mean_reward']:.1f}; report: {out / 'report.md'}")
@@ -153,8 +113,6 @@ def run(options: TaskOptions) -> dict:
 
 def summarize(run_dir: Path, task: NavigationTaskConfig, m: dict, counters: dict, sleep,
               dream: bool | None = None) -> dict:
-    from pixelpilot.reporting.logger import read_progress
-
     evals = read_progress(run_dir / "evaluations.jsonl")
     episodes = read_progress(run_dir / "episodes.jsonl")
     metrics = {
@@ -183,10 +141,6 @@ def summarize(run_dir: Path, task: NavigationTaskConfig, m: dict, counters: dict
 
 
 def run_compare(options: TaskOptions) -> dict:
-    from pixelpilot.training.evaluate import bootstrap_ci
-    from pixelpilot.training.loop import load_counters
-    from pixelpilot.reporting.logger import read_progress
-
     out = Path(options.out)
     cfg0, task = load_task_config(TaskOptions(out=out, config=options.config, overrides=options.overrides,
                                               device=options.device, quiet=options.quiet))
@@ -194,7 +148,7 @@ def run_compare(options: TaskOptions) -> dict:
     dream_config(task, source)
     check_envs(cfg0)
     out.mkdir(parents=True, exist_ok=True)
-    say = (lambda *a: None) if options.quiet else (lambda *a: print(*a, flush=True))
+    say = say_fn(options.quiet)
     seeds = [options.seed] if options.seed is not None else task.compare_seeds
     variants: dict = {"real": [], "dream": []}
     # the comparison's own settings do not belong to the runs' configs (a rerun resumes them)
@@ -208,7 +162,7 @@ def run_compare(options: TaskOptions) -> dict:
             t0 = time.perf_counter()
             _, sleep = train_variant(cfg, task, run_dir, name == "dream", options.quiet, source, say)
             m = evaluate_test(run_dir, task)
-            counters = load_counters(run_dir)
+            counters = counters_of(run_dir)
             row = summarize(run_dir, task, m, counters, sleep, dream=name == "dream")
             row.update(seed=seed, wall_clock_s=round(time.perf_counter() - t0, 2),
                        evals=[{k: r.get(k) for k in ("step", "success_rate", "mean_return", "dream_env_steps")}
@@ -243,7 +197,6 @@ def run_compare(options: TaskOptions) -> dict:
                        "met": bool(summary["real_steps_ratio"] is not None and summary["real_steps_ratio"] <= 0.5)}
     summary["runs"] = variants
     atomic_write_json(out / "comparison.json", summary)
-    from pixelpilot.tasks.navigation_report import write_comparison
     write_comparison(out, summary)
     return {k: v for k, v in summary.items() if k != "runs"}
 

@@ -5,13 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import cv2
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from pixelpilot.reporting.mpl import plt
 import numpy as np  # noqa: E402
 
-from pixelpilot.io import atomic_write_text  # noqa: E402
+from pixelpilot.core.io import atomic_write_text  # noqa: E402
+from pixelpilot.envs import make_env  # noqa: E402
+from pixelpilot.evaluation.evaluate import bootstrap_ci, load_policy  # noqa: E402
+from pixelpilot.evaluation.rollout import rollout  # noqa: E402
+from pixelpilot.runs.checkpoints import saved_config  # noqa: E402
+from pixelpilot.tasks.navigation.config import test_config  # noqa: E402
+from pixelpilot.worlds.navigation.env import make_spec  # noqa: E402
 from pixelpilot.reporting.logger import read_progress  # noqa: E402
 from pixelpilot.reporting.plots import plot_training_curve, save_figure  # noqa: E402
 
@@ -34,37 +37,39 @@ def plot_success(run_dir: Path, path: Path, title: str) -> Path | None:
     return save_figure(fig, path)
 
 
+class _Paths:
+    """The first frame and the agent's cell path of each episode (rollout callback)."""
+
+    def __init__(self):
+        self.first: dict[int, np.ndarray] = {}
+        self.cells: dict[int, list] = {}
+
+    def on_reset(self, slot: int, episode: int, obs, info: dict) -> None:
+        self.first[episode] = obs.transpose(1, 2, 0).copy()
+        self.cells[episode] = [tuple(info["agent"])]
+
+    def on_step(self, slot: int, episode: int, seen, action: int, reward: float, info: dict) -> None:
+        self.cells[episode].append(tuple(info["agent"]))
+
+
 def trajectories(run_dir: Path, n: int = 6, seed: int = 3_000_000) -> list[tuple[np.ndarray, list, str, float]]:
     """Greedy episodes of the trained agent on test layouts: (first frame HWC, path cells, outcome, return)."""
-    from pixelpilot.tasks.navigation import test_config
-    from pixelpilot.training.envs import make_env
-    from pixelpilot.training.evaluate import load_policy
-
     best = (run_dir / "checkpoints" / "best").is_dir()
     policy = load_policy(run_dir, checkpoint="best" if best else "latest")
     env = make_env(test_config(policy.config).env, evaluation=True)
-    out = []
+    paths = _Paths()
     try:
-        for i in range(n):
-            obs, info = env.reset(seed=seed + i)
-            first = obs.transpose(1, 2, 0).copy()
-            path, total, done = [tuple(info["agent"])], 0.0, False
-            while not done:
-                obs, r, term, trunc, info = env.step(int(policy.act(obs[None])[0]))
-                path.append(tuple(info["agent"]))
-                total += r
-                done = term or trunc
-            outcome = "goal" if info["is_success"] else "collision" if info["collision"] else "timeout"
-            out.append((first, path, outcome, total))
+        ep = rollout([env], lambda obs, slots, infos: policy.act(obs), [seed + i for i in range(n)], [paths])
     finally:
         env.close()
+    out = []
+    for e, info in enumerate(ep.final_infos):
+        outcome = "goal" if info["is_success"] else "collision" if info["collision"] else "timeout"
+        out.append((paths.first[e], paths.cells[e], outcome, float(ep.rewards[e].sum())))
     return out
 
 
 def plot_trajectories(run_dir: Path, path: Path) -> Path:
-    from pixelpilot.training.checkpoints import saved_config
-    from pixelpilot.envs.navigation.env import make_spec
-
     kw = saved_config(run_dir).env.kwargs
     spec = make_spec(kw.get("size", 84), kw.get("grid", 12), kw.get("obstacles", (3, 6)),
                      kw.get("obstacle_cells", (1, 3)), kw.get("min_goal_distance", 3), kw.get("margin"))
@@ -162,8 +167,6 @@ def _ratio(x: float | None) -> str:
 
 
 def write_comparison(out: Path, summary: dict) -> Path:
-    from pixelpilot.training.evaluate import bootstrap_ci
-
     fig, ax = plt.subplots(figsize=(6.6, 3.8))
     for name, color in (("real", "tab:blue"), ("dream", "tab:purple")):
         runs = summary["runs"][name]

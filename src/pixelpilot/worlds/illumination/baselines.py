@@ -12,8 +12,8 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
-from pixelpilot.envs.illumination.env import DECREASE, INCREASE, NO_ACTION, EnvData
-from pixelpilot.envs.illumination.quality import lightness
+from pixelpilot.worlds.illumination.env import DECREASE, INCREASE, NO_ACTION, EnvData
+from pixelpilot.worlds.illumination.quality import lightness
 
 
 class PolicyFn(Protocol):

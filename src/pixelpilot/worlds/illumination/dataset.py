@@ -25,8 +25,8 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from pixelpilot.envs.illumination.quality import combined_level
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.worlds.illumination.quality import combined_level
+from pixelpilot.core.errors import PixelpilotError
 
 COLUMNS = ("vehicle", "lamp1", "lamp2", "capture", "path")
 

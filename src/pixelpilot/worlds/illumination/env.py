@@ -35,11 +35,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
-from pixelpilot.envs.illumination.dataset import VehicleImages, load_vehicles, split_captures
-from pixelpilot.envs.illumination.quality import QualityConfig, calibrate_c, image_stats, quality_terms
-from pixelpilot.errors import PixelpilotError
+from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
+from pixelpilot.worlds.illumination.dataset import VehicleImages, load_vehicles, split_captures
+from pixelpilot.worlds.illumination.quality import QualityConfig, calibrate_c, image_stats, quality_terms
+from pixelpilot.core.errors import PixelpilotError
 
 DECREASE, NO_ACTION, INCREASE = 0, 1, 2
+# What generic code reads from this world's infos: the share of in-zone images (pixelpilot.core.metrics).
+METRICS = (InfoMetric("in_zone", "in_zone_fraction", "mean"),)
 ACTION_NAMES = ("decrease", "no action", "increase")
 DEFAULT_TRAIN_VEHICLES = ("white_sedan", "red_hatchback", "black_suv")
 
@@ -105,7 +108,7 @@ def _data_cached(spec_json: str) -> EnvData:
     quality = QualityConfig(**spec["quality"])
     manifests = spec["manifests"]
     if manifests is None:
-        from pixelpilot.envs.illumination.studio import StudioConfig, render_dataset
+        from pixelpilot.worlds.illumination.studio import StudioConfig, render_dataset
 
         manifests, _ = render_dataset(spec["vehicles"] or DEFAULT_TRAIN_VEHICLES, StudioConfig(),
                                       default_cache_dir(), quiet=True)
@@ -170,7 +173,7 @@ class IlluminationEnv(gym.Env):
     :class:`QualityConfig` settings; pass ``c`` there to use a constant calibrated elsewhere.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2, METRICS_KEY: METRICS}
 
     def __init__(self, manifests: Sequence[str] | None = None, vehicles: Sequence[str] | None = None,
                  split: str = "all", split_seed: int = 0, test_fraction: float = 1 / 3,
@@ -266,7 +269,7 @@ class IlluminationVectorEnv(gym.vector.VectorEnv):
         self.num_envs, self.copy = int(num_envs), bool(copy)
         self.data = self.single.data
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP,
-                         "render_modes": [], "render_fps": 2}
+                         "render_modes": [], "render_fps": 2, METRICS_KEY: METRICS}
         self.render_mode = None
         self.single_observation_space = self.single.observation_space
         self.single_action_space = self.single.action_space

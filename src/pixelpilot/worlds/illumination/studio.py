@@ -28,13 +28,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Literal, Sequence
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import pixelpilot.core.gl  # noqa: E402,F401  (before mujoco: picks the offscreen GL backend)
 
 import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pixelpilot.errors import PixelpilotError  # noqa: E402
+from pixelpilot.core.errors import PixelpilotError  # noqa: E402
 
 # Bump when the scene or the render procedure changes: it is part of every cache key.
 STUDIO_VERSION = 1

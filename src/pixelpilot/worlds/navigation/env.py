@@ -35,7 +35,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
-from pixelpilot.envs.navigation.layout import (AGENT_RGB, GOAL_RGB, OBSTACLE_RGB, Layout, WorldSpec,
+from pixelpilot.core.metrics import METRICS_KEY, TASK_REWARD_KEY, InfoMetric
+from pixelpilot.worlds.navigation.layout import (AGENT_RGB, GOAL_RGB, OBSTACLE_RGB, Layout, WorldSpec,
                                                background_chw, generate_layout, goal_distances)
 
 MOVES4 = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.int64)
@@ -143,8 +144,16 @@ def _rgb_to_bgr(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
     return rgb[2], rgb[1], rgb[0]
 
 
+# What generic code reads from this world's infos (pixelpilot.core.metrics).
+METRICS = (
+    InfoMetric("is_success", "success_rate", "any", role="success"),
+    InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
+)
+DECLARED = {METRICS_KEY: METRICS, TASK_REWARD_KEY: "unshaped_reward"}
+
+
 class NavigationEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, **DECLARED}
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         self.s = _Settings(**kwargs)
@@ -235,7 +244,8 @@ class NavigationVectorEnv(gym.vector.VectorEnv):
         self.single_observation_space, self.single_action_space = self.s.spaces()
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
-        self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
+        self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
+                         **DECLARED}
         self.render_mode = render_mode
         self.copy = copy
         n, g, hw = self.num_envs, spec.grid, spec.size * spec.size

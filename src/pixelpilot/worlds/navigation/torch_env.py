@@ -12,8 +12,8 @@ import numpy as np
 import torch
 from gymnasium.utils import seeding
 
-from pixelpilot.envs.navigation.env import _Settings
-from pixelpilot.envs.navigation.layout import AGENT_RGB, background_chw
+from pixelpilot.worlds.navigation.env import _Settings
+from pixelpilot.worlds.navigation.layout import AGENT_RGB, background_chw
 
 
 class TorchNavigationBatch:

@@ -1,0 +1,28 @@
+"""Run configuration: the typed schema (``schema``) and its loader (``loader``)."""
+
+from pixelpilot.config.loader import (
+    apply_overrides,
+    config_from_dict,
+    config_to_yaml,
+    load_config,
+    parse_yaml,
+    validate_section,
+)
+from pixelpilot.config.schema import (
+    SECTIONS,
+    AgentConfig,
+    EncoderConfig,
+    EnvConfig,
+    EvalConfig,
+    NetworkConfig,
+    ReplayConfig,
+    RunConfig,
+    TrainConfig,
+    register_section,
+)
+
+__all__ = [
+    "SECTIONS", "AgentConfig", "EncoderConfig", "EnvConfig", "EvalConfig", "NetworkConfig", "ReplayConfig",
+    "RunConfig", "TrainConfig", "apply_overrides", "config_from_dict", "config_to_yaml", "load_config",
+    "parse_yaml", "register_section", "validate_section",
+]

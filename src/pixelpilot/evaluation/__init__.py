@@ -1,0 +1,1 @@
+"""Evaluation: the rollout engine, trained policies, seeded evaluations and their statistics."""

@@ -1,0 +1,96 @@
+"""The CLI's commands as functions: ``cli.py`` parses arguments and calls these (and the task registry).
+
+Each takes plain values, does the work through the layers below, and returns what the CLI prints.
+Folders given with ``--run`` may be a run or a task's ``--out`` folder (:func:`find_run`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+
+from pixelpilot.config import config_from_dict, load_config
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.io import atomic_write_text
+from pixelpilot.evaluation.evaluate import evaluate_run
+from pixelpilot.robustness.compare import compare_grids, render_comparison, staged_baseline, train_seconds
+from pixelpilot.robustness.defenses import defended_config
+from pixelpilot.robustness.grid import run_attack_grid
+from pixelpilot.runs.checkpoints import saved_config
+from pixelpilot.runs.folder import find_run
+from pixelpilot.tasks.common import train_config
+from pixelpilot.training.loop import TrainResult
+
+
+def train_command(config: Path | None, overrides: list[str], out: Path | None, resume: Path | None,
+                  quiet: bool) -> TrainResult:
+    if resume is not None:
+        if out is not None:
+            raise PixelpilotError("pass either --resume DIR or --out DIR, not both")
+        run_dir = find_run(resume, "--resume")
+        if config is not None:
+            cfg = load_config(config, overrides)
+        else:
+            base = saved_config(run_dir).model_dump(mode="json")
+            cfg = load_config(None, overrides, base=base) if overrides else config_from_dict(base)
+        return train_config(cfg, run_dir, resume=True, quiet=quiet)
+    cfg = load_config(config, overrides)
+    return train_config(cfg, out or Path("runs") / cfg.name, quiet=quiet)
+
+
+def evaluate_command(run: Path, episodes: int | None, seed: int | None, epsilon: float | None, device: str,
+                     checkpoint: str) -> dict:
+    m = evaluate_run(find_run(run), episodes=episodes, seed=seed, epsilon=epsilon, device=device,
+                     checkpoint=checkpoint)
+    return {k: m[k] for k in ("episodes", "mean_return", "return_ci95", "mean_length") if k in m}
+
+
+def attack_command(run: Path, out: Path, attacks: list[str], episodes: int | None, seed: int | None,
+                   checkpoint: str | None, defense: str | None, per_sensor: bool, device: str) -> dict:
+    m = run_attack_grid(find_run(run), attacks or None, episodes=episodes, seed=seed, out=out,
+                        checkpoint=checkpoint, defense=defense, per_sensor=per_sensor, device=device)
+    return {"clean": round(m["clean"]["mean_return"], 4),
+            **{t: round(m["attacks"][t]["mean_return"], 4) for t in m["ranking"]}}
+
+
+def attack_compare_command(run: Path, compare: Path, out: Path, attacks: list[str], episodes: int | None,
+                           seed: int | None, checkpoint: str | None, defense: str | None, per_sensor: bool,
+                           device: str) -> dict:
+    run = find_run(run)
+    if not (Path(compare) / "metrics.json").is_file() or (Path(compare) / "config.yaml").is_file():
+        compare = find_run(compare, "--compare")
+    kw = {"checkpoint": checkpoint, "defense": defense, "per_sensor": per_sensor, "device": device}
+    with staged_baseline(compare, out, attacks or None, episodes, seed, kw) as base:
+        m = run_attack_grid(run, base.specs, episodes=base.episodes, seed=base.seed, out=out, **kw)
+        c = compare_grids(base.metrics, {"defended": m}, train_s={"vanilla": base.train_s,
+                                                                   "defended": train_seconds(run)})
+        atomic_write_text(out / "comparison.json", json.dumps(c, indent=2))
+        atomic_write_text(out / "comparison.md", render_comparison(c))
+        base.commit()
+    s = c["summary"]["defended"]
+    return {"goal_met": f"{s['goal_met']}/{s['attacks']}", "misses": s["misses"]}
+
+
+def defend_command(run: Path, specs: list[str], out: Path, overrides: list[str] | None = None,
+                   quiet: bool = False) -> TrainResult:
+    """Retrain a defended copy of a run into ``out``; everything is checked before ``out`` is written."""
+    run_dir, out = find_run(run), Path(out)
+    cfg = defended_config(saved_config(run_dir), specs, overrides)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise PixelpilotError(f"--out {out} is not an empty folder; choose a new folder for the defended run")
+    return train_config(cfg, out, quiet=quiet)
+
+
+def list_envs() -> list[tuple[str, str, bool]]:
+    """pixelpilot's registered envs: (id, entry point, has a native batch)."""
+    out = []
+    for env_id, spec in sorted(gym.registry.items()):
+        if env_id.startswith("pixelpilot/"):
+            out.append((env_id, str(spec.entry_point), spec.vector_entry_point is not None))
+    return out
+
+
+__all__ = ["attack_command", "attack_compare_command", "defend_command", "evaluate_command", "list_envs",
+           "train_command"]

@@ -1,0 +1,48 @@
+"""What every task shares: training a config with its hooks, and the task folder's layout.
+
+``pixelpilot run TASK --out DIR`` keeps its trained run in ``DIR/run/`` (see
+:mod:`pixelpilot.runs.folder`) and writes metrics.json, report.md and figures into ``DIR``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pixelpilot.config import RunConfig
+from pixelpilot.envs import make_env
+from pixelpilot.robustness.defenses import defense_hooks
+from pixelpilot.runs.folder import RUN_SUBDIR, find_run
+from pixelpilot.training.hooks import TrainHooks
+from pixelpilot.training.loop import TrainResult, train
+
+
+def hooks_for(cfg: RunConfig, sleep=None) -> TrainHooks:
+    """The training hooks a config asks for: its ``defense:`` section, plus an optional sleep phase."""
+    return defense_hooks(cfg, TrainHooks(sleep=sleep))
+
+
+def train_config(cfg: RunConfig, run_dir: Path, resume: bool = False, quiet: bool = False,
+                 sleep=None) -> TrainResult:
+    return train(cfg, run_dir, resume=resume, quiet=quiet, hooks=hooks_for(cfg, sleep))
+
+
+def task_run_dir(out: Path) -> Path:
+    return Path(out) / RUN_SUBDIR
+
+
+def resumable(run_dir: Path) -> bool:
+    """A task rerun on the same --out continues its run where it has one."""
+    return (run_dir / "config.yaml").is_file()
+
+
+def check_envs(cfg: RunConfig) -> None:
+    """Build the training and evaluation envs once, so bad env arguments fail before any output."""
+    for evaluation in (False, True):
+        make_env(cfg.env, evaluation=evaluation).close()
+
+
+def say_fn(quiet: bool):
+    return (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
+
+
+__all__ = ["check_envs", "find_run", "hooks_for", "resumable", "say_fn", "task_run_dir", "train_config"]
