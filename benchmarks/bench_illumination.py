@@ -54,7 +54,7 @@ def bench_decision(resolution: int, repeats: int = 300) -> float:
     """Median ms for one image (uint8) -> greedy action, Table 2 network, one CPU thread."""
     import gymnasium as gym
 
-    from pixelpilot.models.networks import build_q_network
+    from pixelpilot.models import build_q_network
 
     space = gym.spaces.Box(0, 255, (3, resolution, resolution), np.uint8)
     net = build_q_network(space, gym.spaces.Discrete(3), NetworkConfig(name="illumination"))

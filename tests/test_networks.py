@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from pixelpilot.agents.dqn import DQNLearner
-from pixelpilot.models.networks import DuelingHead, build_q_network
+from pixelpilot.models import DuelingHead, build_q_network
 from pixelpilot.config import AgentConfig, NetworkConfig
 from pixelpilot.core.errors import ConfigError
 from pixelpilot.replay import ReplayBuffer

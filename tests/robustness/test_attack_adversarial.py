@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from pixelpilot.models.networks import build_q_network
+from pixelpilot.models import build_q_network
 from pixelpilot.robustness.adversarial import Attacker, fgsm, perturb, q_margin
 from pixelpilot.robustness.spec import parse_attack
 from pixelpilot.config import NetworkConfig

@@ -70,7 +70,7 @@ def test_float_vectors_are_clipped_into_their_box():
 def test_zero_strength_attacks_leave_observations_unchanged():
     import torch
 
-    from pixelpilot.models.networks import build_q_network
+    from pixelpilot.models import build_q_network
     from pixelpilot.robustness.adversarial import Attacker
     from pixelpilot.config import NetworkConfig
 

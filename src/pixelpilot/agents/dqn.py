@@ -20,7 +20,7 @@ from pixelpilot.agents.losses import td_loss, td_targets
 from pixelpilot.config import AgentConfig, NetworkConfig
 from pixelpilot.core.batch import batch_size, map_obs
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.models.networks import build_q_network
+from pixelpilot.models import build_q_network
 from pixelpilot.replay.buffer import Batch
 
 # (online Q-network, observation batch, observation space) -> observation batch of the same shape:
