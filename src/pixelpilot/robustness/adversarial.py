@@ -27,6 +27,8 @@ import torch
 import torch.nn.functional as F
 
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.envs.make import make_env
+from pixelpilot.evaluation.evaluate import load_policy
 
 
 def _is_image(space: gym.spaces.Box) -> bool:
@@ -261,9 +263,6 @@ def make_attacker(spec, policy, space: gym.Space, seed: int = 0) -> Attacker:
     """The batch attacker of an fgsm/pgd/transfer spec: white-box on ``policy.learner.q`` or, for
     transfer, on the surrogate run's network (loaded from ``surrogate=RUN_DIR``)."""
     if spec.kind == "transfer":
-        from pixelpilot.envs.make import make_env
-        from pixelpilot.evaluation.evaluate import load_policy
-
         surrogate = load_policy(spec["surrogate"])
         env = make_env(surrogate.config.env, evaluation=True)
         try:

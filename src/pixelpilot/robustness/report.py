@@ -24,6 +24,9 @@ import numpy as np
 
 from pixelpilot.reporting.mpl import plt
 from pixelpilot.core.io import atomic_write_json
+from pixelpilot.reporting.plots import save_figure
+from pixelpilot.robustness.saliency import saliency_maps
+from pixelpilot.robustness.saliency import gradient_share
 
 FAMILIES = [
     ("denial of service", ("dos",)),
@@ -59,8 +62,6 @@ def _plt():
 
 
 def plot_rewards(path: Path, clean_log, logs: dict, metrics: dict) -> Path | None:
-    from pixelpilot.reporting.plots import save_figure
-
     plt = _plt()
     panels = [(name, [t for t in logs if metrics["attacks"][t]["kind"] in kinds]) for name, kinds in FAMILIES]
     panels = [(n, ts) for n, ts in panels if ts]
@@ -88,8 +89,6 @@ def plot_rewards(path: Path, clean_log, logs: dict, metrics: dict) -> Path | Non
 
 
 def plot_actions(path: Path, metrics: dict) -> Path:
-    from pixelpilot.reporting.plots import save_figure
-
     plt = _plt()
     texts = list(metrics["attacks"])
     n = len(texts)
@@ -119,8 +118,6 @@ def plot_actions(path: Path, metrics: dict) -> Path:
 def plot_saliency(path: Path, policy, frames: list[Any], space) -> Path | None:
     import gymnasium as gym
 
-    from pixelpilot.robustness.saliency import saliency_maps
-    from pixelpilot.reporting.plots import save_figure
 
     if not frames:
         return None
@@ -306,7 +303,6 @@ def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space)
     metrics.json last, so a failure leaves no half-written report (an existing OUT keeps its files)."""
     import gymnasium as gym
 
-    from pixelpilot.robustness.saliency import gradient_share
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

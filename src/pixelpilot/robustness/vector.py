@@ -20,6 +20,8 @@ import numpy as np
 
 from pixelpilot.robustness.spec import AttackSpec, parse_attack
 from pixelpilot.robustness.wrappers import make_attacked_env
+from pixelpilot.envs.make import autoreset_mode
+from pixelpilot.robustness.adversarial import make_attacker
 
 
 class _Spaces(gym.Env):
@@ -63,14 +65,10 @@ def _seeds(seed: int | list[int | None] | None, n: int) -> list[int | None]:
 
 class AttackedVectorEnv(gym.vector.VectorWrapper):
     def __init__(self, envs: gym.vector.VectorEnv, spec: AttackSpec | str, policy=None, attacker=None):
-        from pixelpilot.envs.make import autoreset_mode
-
         super().__init__(envs)
         self.attack = parse_attack(spec)
         single_obs, single_act = envs.single_observation_space, envs.single_action_space
         if self.attack.adversarial and attacker is None:
-            from pixelpilot.robustness.adversarial import make_attacker
-
             attacker = make_attacker(self.attack, policy, single_obs)
         self.attacker = attacker
         self.states = [

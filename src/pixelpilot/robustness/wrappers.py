@@ -28,6 +28,7 @@ from pixelpilot.robustness import perturb as P
 from pixelpilot.robustness.schedule import Schedule
 from pixelpilot.robustness.spec import IMAGE_ONLY_KINDS, AttackSpec, parse_attack
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.robustness.adversarial import make_attacker
 
 
 # --------------------------------------------------------------------------- spaces
@@ -401,8 +402,6 @@ def make_attacked_env(
     spec = parse_attack(spec)
     if spec.adversarial:
         if attacker is None:
-            from pixelpilot.robustness.adversarial import make_attacker
-
             attacked_keys(env.observation_space, spec)  # fail on the space before loading anything
             attacker = make_attacker(spec, policy, env.observation_space)
         return AdversarialObservation(env, spec, attacker, defer=defer)

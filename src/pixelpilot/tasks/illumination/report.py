@@ -14,6 +14,7 @@ import numpy as np  # noqa: E402
 from pixelpilot.worlds.illumination.env import ACTION_NAMES, EnvData  # noqa: E402
 from pixelpilot.tasks.illumination.protocol import METRIC_KEYS, Trace  # noqa: E402
 from pixelpilot.core.io import atomic_write, atomic_write_text  # noqa: E402
+from pixelpilot.reporting.plots import plot_training_curve
 
 
 def _save(fig, path: Path) -> Path:
@@ -109,7 +110,6 @@ def fig6_training(progress_jsonl: Path, out: Path) -> Path | None:
     """Paper Fig. 6: the per-episode (normalised) return during training."""
     if not Path(progress_jsonl).is_file():
         return None
-    from pixelpilot.reporting.plots import plot_training_curve
 
     return plot_training_curve(progress_jsonl, out, title="illumination: training (paper Fig. 6)")
 

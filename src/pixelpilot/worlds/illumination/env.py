@@ -108,6 +108,7 @@ def _data_cached(spec_json: str) -> EnvData:
     quality = QualityConfig(**spec["quality"])
     manifests = spec["manifests"]
     if manifests is None:
+        # deferred: the studio imports mujoco and an OpenGL backend, which stepping the env never needs
         from pixelpilot.worlds.illumination.studio import StudioConfig, render_dataset
 
         manifests, _ = render_dataset(spec["vehicles"] or DEFAULT_TRAIN_VEHICLES, StudioConfig(),
