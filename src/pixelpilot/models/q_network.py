@@ -9,10 +9,10 @@ key a tower of its own (``{camera: nature, lidar: {name: conv, layers: [[32, 5, 
 from __future__ import annotations
 
 import gymnasium as gym
-import numpy as np
 import torch
 from torch import nn
 
+from pixelpilot.core import batch as B
 from pixelpilot.config import NetworkConfig
 from pixelpilot.core.errors import ConfigError
 from pixelpilot.models.towers import build_tower, default_fc, is_image
@@ -104,11 +104,8 @@ def build_q_network(space: gym.Space, action_space: gym.Space, cfg: NetworkConfi
     if not isinstance(action_space, gym.spaces.Discrete):
         raise ConfigError(f"DQN needs a Discrete action space, got {action_space}; pick a discrete env")
     net = QNetwork(space, int(action_space.n), cfg, dueling=dueling)
-    sample = space.sample()
     with torch.no_grad():
-        x = ({k: torch.as_tensor(np.asarray(v)[None]) for k, v in sample.items()} if isinstance(sample, dict)
-             else torch.as_tensor(np.asarray(sample)[None]))
-        out = net(x)
+        out = net(B.map_obs(torch.as_tensor, B.expand(space.sample())))
     if tuple(out.shape) != (1, int(action_space.n)):
         raise ConfigError(f"network: the Q-network gives shape {tuple(out.shape)} for one observation, not "
                           f"(1, {int(action_space.n)}); fix the network settings or the plug-in")

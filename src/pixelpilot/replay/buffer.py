@@ -29,12 +29,12 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 import numpy as np
 
+from pixelpilot.core import batch as B
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.replay.sum_tree import SumTree
 
 
-def _take(x: Any, sl: slice) -> Any:
-    return {k: v[sl] for k, v in x.items()} if isinstance(x, dict) else x[sl]
+_take = B.take
 
 
 class Batch(NamedTuple):
@@ -52,9 +52,7 @@ class Batch(NamedTuple):
 
     @property
     def nbytes(self) -> int:
-        def size(x):
-            return sum(v.nbytes for v in x.values()) if isinstance(x, dict) else x.nbytes
-        return size(self.obs) + size(self.next_obs)
+        return B.nbytes(self.obs) + B.nbytes(self.next_obs)
 
 
 def available_memory_bytes() -> int:

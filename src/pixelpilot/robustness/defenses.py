@@ -41,6 +41,7 @@ import gymnasium as gym
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from pixelpilot.core import batch as B
 from pixelpilot.config import apply_overrides, config_from_dict, register_section, validate_section
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.numbers import fraction_of_range
@@ -178,18 +179,12 @@ def adversarial_batch(
     """``obs`` with its first ``round(fraction * B)`` rows replaced by untargeted PGD examples
     against ``net`` (random start); returns the new batch (the input is not modified) and the
     number of perturbed rows. Rows stay in the eps-ball and in the space (uint8 stays uint8)."""
-    is_dict = isinstance(obs, dict)
-    b = len(next(iter(obs.values()))) if is_dict else len(obs)
+    b = B.batch_size(obs)
     k = min(b, math.floor(fraction * b + 0.5))
     if k == 0:
         return obs, 0
-    head = {key: v[:k] for key, v in obs.items()} if is_dict else obs[:k]
-    adv = perturb(net, head, space, eps, steps=steps, alpha=alpha, random_start=True, rng=rng)
-    if is_dict:
-        out = {key: np.concatenate([adv[key], v[k:]]) for key, v in obs.items()}
-    else:
-        out = np.concatenate([adv, obs[k:]])
-    return out, k
+    adv = perturb(net, B.take(obs, slice(0, k)), space, eps, steps=steps, alpha=alpha, random_start=True, rng=rng)
+    return B.concat([adv, B.take(obs, slice(k, None))]), k
 
 
 class AdversarialBatches:

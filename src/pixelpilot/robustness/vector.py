@@ -18,6 +18,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from pixelpilot.core import batch as B
+from pixelpilot.core.seeding import vector_seeds
 from pixelpilot.robustness.spec import AttackSpec, parse_attack
 from pixelpilot.robustness.wrappers import make_attacked_env
 from pixelpilot.envs.make import autoreset_mode
@@ -37,30 +39,14 @@ class _Spaces(gym.Env):
         raise NotImplementedError
 
 
-def _row(batch: Any, i: int) -> Any:
-    return {k: v[i] for k, v in batch.items()} if isinstance(batch, dict) else batch[i]
-
-
-def _set_row(batch: Any, i: int, value: Any) -> None:
-    if isinstance(batch, dict):
-        for k in batch:
-            batch[k][i] = value[k]
-    else:
-        batch[i] = value
+_row, _set_row = B.row, B.put
 
 
 def _copy(batch: Any) -> Any:
-    return (
-        {k: np.array(v, copy=True) for k, v in batch.items()} if isinstance(batch, dict) else np.array(batch)
-    )
+    return B.map_obs(lambda v: np.array(v, copy=True), batch)
 
 
-def _seeds(seed: int | list[int | None] | None, n: int) -> list[int | None]:
-    if seed is None:
-        return [None] * n
-    if isinstance(seed, (int, np.integer)):
-        return [int(seed) + i for i in range(n)]
-    return list(seed)
+_seeds = vector_seeds
 
 
 class AttackedVectorEnv(gym.vector.VectorWrapper):
@@ -93,13 +79,8 @@ class AttackedVectorEnv(gym.vector.VectorWrapper):
             active[i] = self.states[i].active
         if self.attacker is not None and active.any():
             idx = np.flatnonzero(active)
-            part = {k: v[idx] for k, v in out.items()} if isinstance(out, dict) else out[idx]
-            adv = self.attacker(part)
-            if isinstance(out, dict):
-                for k in out:
-                    out[k][idx] = adv[k]
-            else:
-                out[idx] = adv
+            adv = self.attacker(B.take(out, idx))
+            B.put(out, idx, adv)
         return out, active
 
     def reset(self, *, seed=None, options=None):
@@ -132,15 +113,7 @@ class AttackedVectorEnv(gym.vector.VectorWrapper):
             for i in np.flatnonzero(has):
                 info["final_obs"][i] = self.states[i].attack_reading(final[i])
                 if self.attacker is not None and self.states[i].active:
-                    one = (
-                        {k: v[None] for k, v in final[i].items()}
-                        if isinstance(final[i], dict)
-                        else final[i][None]
-                    )
-                    adv = self.attacker(one)
-                    info["final_obs"][i] = (
-                        {k: v[0] for k, v in adv.items()} if isinstance(adv, dict) else adv[0]
-                    )
+                    info["final_obs"][i] = B.row(self.attacker(B.expand(info["final_obs"][i])), 0)
         if self.mode == "same_step":
             for i in np.flatnonzero(done):
                 self.states[i].begin(None)

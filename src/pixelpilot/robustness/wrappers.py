@@ -24,6 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from pixelpilot.core import batch as B
 from pixelpilot.robustness import perturb as P
 from pixelpilot.robustness.schedule import Schedule
 from pixelpilot.robustness.spec import IMAGE_ONLY_KINDS, AttackSpec, parse_attack
@@ -298,9 +299,7 @@ class AdversarialObservation(ObservationAttack):
     def observation(self, obs):
         if not self.active or self.defer:
             return obs
-        batch = {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
-        out = self.attacker(batch)
-        return {k: v[0] for k, v in out.items()} if isinstance(out, dict) else out[0]
+        return B.row(self.attacker(B.expand(obs)), 0)
 
 
 # --------------------------------------------------------------------------- action attacks

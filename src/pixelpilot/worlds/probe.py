@@ -17,6 +17,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
+from pixelpilot.core.seeding import rngs_for
+
 SENSOR_NAMES = ("camera", "lidar")
 _CUE_COLOUR = np.array([250, 220, 40], dtype=np.uint8)[:, None, None]
 
@@ -111,9 +113,7 @@ class PixelProbeVectorEnv(gym.vector.VectorEnv):
         self._needs_reset = np.zeros(num_envs, dtype=bool)
 
     def reset(self, *, seed=None, options=None):
-        if seed is not None:
-            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._rngs = rngs_for(seed, self._rngs)  # as SyncVectorEnv seeds its sub-envs
         self._t[:] = 0
         self._cell = np.array([int(r.integers(self.n)) for r in self._rngs])
         self._needs_reset[:] = False

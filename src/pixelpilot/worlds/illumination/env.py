@@ -35,6 +35,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
+from pixelpilot.core.seeding import rngs_for
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
 from pixelpilot.worlds.illumination.dataset import VehicleImages, load_vehicles, split_captures
 from pixelpilot.worlds.illumination.quality import QualityConfig, calibrate_c, image_stats, quality_terms
@@ -315,17 +316,8 @@ class IlluminationVectorEnv(gym.vector.VectorEnv):
         return (self._obs.copy() if self.copy else self._obs), info
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict | None = None):
-        if seed is None:
-            seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(self.num_envs)]  # as SyncVectorEnv does
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
-        for i, s in enumerate(seeds):
-            if s is not None or self._rngs[i] is None:
-                self._rngs[i] = seeding.np_random(s)[0]
+        self._rngs = rngs_for(seed, self._rngs)  # as SyncVectorEnv seeds its sub-envs
+        for i in range(self.num_envs):
             self._reset_env(i)
         self._needs_reset[:] = False
         n = self.num_envs

@@ -35,6 +35,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
+from pixelpilot.core.seeding import rngs_for
 from pixelpilot.core.metrics import METRICS_KEY, TASK_REWARD_KEY, InfoMetric
 from pixelpilot.worlds.navigation.layout import (AGENT_RGB, GOAL_RGB, OBSTACLE_RGB, Layout, WorldSpec,
                                                background_chw, generate_layout, goal_distances)
@@ -295,9 +296,7 @@ class NavigationVectorEnv(gym.vector.VectorEnv):
                 "agent": self._pos.copy(), "goal": self._goal.copy()}
 
     def reset(self, *, seed=None, options=None):
-        if seed is not None:
-            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._rngs = rngs_for(seed, self._rngs)  # as SyncVectorEnv seeds its sub-envs
         self._reset_envs(np.arange(self.num_envs))
         z = np.zeros(self.num_envs, dtype=bool)
         return self._render(), self._infos(z, z.copy())
