@@ -90,6 +90,29 @@ def _sub(space: gym.Space, key):
     return space if key is None else space.spaces[key]
 
 
+def _labels(q0: torch.Tensor, target: int | None, labels: np.ndarray | None) -> torch.Tensor:
+    """The action each row is pushed towards (targeted) or away from (untargeted)."""
+    n_actions = q0.shape[1]
+    if target is not None:
+        if not 0 <= target < n_actions:
+            raise PixelpilotError(
+                f"target={target} is not an action (the agent has {n_actions}); pick 0..{n_actions - 1}"
+            )
+        return torch.full((q0.shape[0],), int(target), device=q0.device, dtype=torch.long)
+    if labels is not None:
+        return torch.as_tensor(np.asarray(labels), device=q0.device, dtype=torch.long)
+    return q0.argmax(dim=1)
+
+
+def _random_start(inputs, eps: float, gen: np.random.Generator, device) -> list[torch.Tensor]:
+    """A uniform start inside the eps-ball (and the space's bounds) of each input."""
+    out = []
+    for i in inputs:
+        noise = torch.as_tensor(gen.uniform(-1, 1, tuple(i.x0.shape)), dtype=torch.float32, device=device)
+        out.append(torch.minimum(torch.maximum(i.x0 + noise * eps * i.scale, i.lo), i.hi))
+    return out
+
+
 def perturb(
     net: torch.nn.Module,
     obs: Any,
@@ -138,35 +161,10 @@ def perturb(
         xs = [i.x0.clone() for i in inputs]
         with torch.no_grad():
             q0 = q_of(xs)
-        n_actions = q0.shape[1]
-        if target is not None:
-            if not 0 <= target < n_actions:
-                raise PixelpilotError(
-                    f"target={target} is not an action (the agent has {n_actions}); pick 0..{n_actions - 1}"
-                )
-            labels_t = torch.full((q0.shape[0],), int(target), device=device, dtype=torch.long)
-        elif labels is not None:
-            labels_t = torch.as_tensor(np.asarray(labels), device=device, dtype=torch.long)
-        else:
-            labels_t = q0.argmax(dim=1)
+        labels_t = _labels(q0, target, labels)
         sign = -1.0 if target is not None else 1.0  # targeted: descend towards the target
         if random_start:
-            gen = rng or np.random.default_rng()
-            xs = [
-                torch.minimum(
-                    torch.maximum(
-                        i.x0
-                        + torch.as_tensor(
-                            gen.uniform(-1, 1, tuple(i.x0.shape)), dtype=torch.float32, device=device
-                        )
-                        * eps
-                        * i.scale,
-                        i.lo,
-                    ),
-                    i.hi,
-                )
-                for i in inputs
-            ]
+            xs = _random_start(inputs, eps, rng or np.random.default_rng(), device)
         with torch.enable_grad():
             for _ in range(steps):
                 xs = [x.detach().requires_grad_(True) for x in xs]

@@ -160,7 +160,7 @@ def _pct(x) -> str:
     return "-" if x is None else f"{100 * x:.0f} %"
 
 
-def render_markdown(metrics: dict, figures: dict[str, str]) -> str:
+def _summary_lines(metrics: dict) -> list[str]:
     c, task = metrics["clean"], metrics["task_metric"]
     lines = [
         f"# Attack analysis: {metrics['run']}",
@@ -192,13 +192,18 @@ def render_markdown(metrics: dict, figures: dict[str, str]) -> str:
                 f"**PGD** `{t}`: return {_f(c['mean_return'])} -> {_f(m['mean_return'])} "
                 f"(drop {_f(m['return_drop'])}, {_pct(m['return_retained'])} of clean kept)."
             ]
-    lines += ["", "## Attacks ranked by damage", ""]
+    return lines
+
+
+def _ranking_lines(metrics: dict) -> list[str]:
+    task = metrics["task_metric"]
+    lines = ["", "## Attacks ranked by damage", ""]
     head = ["#", "attack", "return [95 % CI]", "drop", "kept"]
     if task:
         head += [task, "change"]
     head += ["failures", "attacked", "action shift (TV)", "time vs clean"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for i, t in enumerate(ranking, 1):
+    for i, t in enumerate(metrics["ranking"], 1):
         m = metrics["attacks"][t]
         row = [
             str(i),
@@ -224,78 +229,93 @@ def render_markdown(metrics: dict, figures: dict[str, str]) -> str:
             "",
             "Never active (episodes ended before the attack began): " + ", ".join(f"`{t}`" for t in never),
         ]
-    s = metrics.get("sensors")
-    if s:
+    return lines
+
+
+def _sensor_lines(s: dict | None) -> list[str]:
+    if not s:
+        return []
+    lines = [
+        "",
+        "## Per-sensor attacks (paper 004 Figs. 4-5)",
+        "",
+        "| target | DoS return | DoS kept | replay return | replay kept |",
+        "|---|---|---|---|---|",
+    ]
+    for name, row in s["rows"].items():
+        d, r = row["dos"], row["replay"]
+        lines.append(
+            f"| {name} | {_f(d and d['mean_return'])} | {_pct(d and d['return_retained'])} | "
+            f"{_f(r and r['mean_return'])} | {_pct(r and r['return_retained'])} |"
+        )
+    if s["most_relied_on"]:
         lines += [
             "",
-            "## Per-sensor attacks (paper 004 Figs. 4-5)",
-            "",
-            "| target | DoS return | DoS kept | replay return | replay kept |",
-            "|---|---|---|---|---|",
+            f"The agent depends most on **{s['most_relied_on']}**: cutting it off costs the most "
+            "return (the paper's argument for the semantic camera over the LiDAR).",
         ]
-        for name, row in s["rows"].items():
-            d, r = row["dos"], row["replay"]
-            lines.append(
-                f"| {name} | {_f(d and d['mean_return'])} | {_pct(d and d['return_retained'])} | "
-                f"{_f(r and r['mean_return'])} | {_pct(r and r['return_retained'])} |"
-            )
-        if s["most_relied_on"]:
-            lines += [
-                "",
-                f"The agent depends most on **{s['most_relied_on']}**: cutting it off costs the most "
-                "return (the paper's argument for the semantic camera over the LiDAR).",
-            ]
-        if s.get("gradient_share"):
-            lines += [
-                "",
-                "Share of the greedy Q-value's input gradient per sensor: "
-                + ", ".join(f"{k} {_pct(v)}" for k, v in s["gradient_share"].items())
-                + ".",
-            ]
-    det = metrics.get("detector")
-    if det:
-        cd = c.get("detector", {})
+    if s.get("gradient_share"):
         lines += [
             "",
-            "## Replay / freeze detector",
-            "",
-            f"Calibrated on {len(det['calibration_seeds'])} separate clean episodes: still run "
-            f"{det['still_threshold']} identical readings, replay run {det['replay_threshold']} "
-            f"(window {det['window']}), {det['tile']}x{det['tile']} block CUSUMs "
-            f"{det['freeze_cusum_threshold_nats']:.1f} / {det['replay_cusum_threshold_nats']:.1f} nats "
-            "(freeze / replay); "
-            f"fallback `{det['fallback']}`. False-positive rate on the clean evaluation episodes: "
-            f"**{_pct(cd.get('false_positive_rate'))}**; clean return with the fallback: "
-            f"{_f(c.get('defended', {}).get('mean_return'))}.",
-            "",
-            "| attack | detection rate | return | return with fallback |",
-            "|---|---|---|---|",
+            "Share of the greedy Q-value's input gradient per sensor: "
+            + ", ".join(f"{k} {_pct(v)}" for k, v in s["gradient_share"].items())
+            + ".",
         ]
-        for t in ranking:
-            m = metrics["attacks"][t]
-            if "detector" not in m:
-                continue
+    return lines
+
+
+def _detector_lines(metrics: dict) -> list[str]:
+    det, c = metrics.get("detector"), metrics["clean"]
+    if not det:
+        return []
+    cd = c.get("detector", {})
+    lines = [
+        "",
+        "## Replay / freeze detector",
+        "",
+        f"Calibrated on {len(det['calibration_seeds'])} separate clean episodes: still run "
+        f"{det['still_threshold']} identical readings, replay run {det['replay_threshold']} "
+        f"(window {det['window']}), {det['tile']}x{det['tile']} block CUSUMs "
+        f"{det['freeze_cusum_threshold_nats']:.1f} / {det['replay_cusum_threshold_nats']:.1f} nats "
+        "(freeze / replay); "
+        f"fallback `{det['fallback']}`. False-positive rate on the clean evaluation episodes: "
+        f"**{_pct(cd.get('false_positive_rate'))}**; clean return with the fallback: "
+        f"{_f(c.get('defended', {}).get('mean_return'))}.",
+        "",
+        "| attack | detection rate | return | return with fallback |",
+        "|---|---|---|---|",
+    ]
+    for t in metrics["ranking"]:
+        m = metrics["attacks"][t]
+        if "detector" in m:
             lines.append(
                 f"| `{t}` | {_pct(m['detector']['detection_rate'])} | {_f(m['mean_return'])} | "
                 f"{_f(m.get('defended', {}).get('mean_return'))} |"
             )
-    lines += ["", "## Figures", ""]
+    return lines
+
+
+CHOICES = [
+    "## Choices where paper 004 is silent",
+    "",
+    "- DoS fills lost readings with zeros (`fill=zeros`), the last genuine reading (`hold`) or a grey "
+    '"no signal" frame (`nodata`); 50 % disruption is a fixed duty cycle (half of every 10 steps); '
+    "random DoS starts with probability `frequency` per step and lasts `duration` steps.",
+    "- Replay records the first `record` readings of the episode and plays them back in a loop.",
+    "- eps is a fraction of the pixel range (4/255 = 4 grey levels); adversarial images are rounded "
+    "back to whole grey levels inside the budget. FGSM/PGD maximise the cross-entropy of softmax(Q) "
+    "against the greedy action (untargeted) or minimise it for `target` (Huang et al. 2017).",
+    "- The one-pixel attack draws its pixel and colour at random (no search).",
+    "",
+]
+
+
+def render_markdown(metrics: dict, figures: dict[str, str]) -> str:
+    lines = _summary_lines(metrics) + _ranking_lines(metrics) + _sensor_lines(metrics.get("sensors"))
+    lines += _detector_lines(metrics) + ["", "## Figures", ""]
     for title, name in figures.items():
         lines += [f"### {title}", "", f"![{title}]({name})", ""]
-    lines += [
-        "## Choices where paper 004 is silent",
-        "",
-        "- DoS fills lost readings with zeros (`fill=zeros`), the last genuine reading (`hold`) or a grey "
-        '"no signal" frame (`nodata`); 50 % disruption is a fixed duty cycle (half of every 10 steps); '
-        "random DoS starts with probability `frequency` per step and lasts `duration` steps.",
-        "- Replay records the first `record` readings of the episode and plays them back in a loop.",
-        "- eps is a fraction of the pixel range (4/255 = 4 grey levels); adversarial images are rounded "
-        "back to whole grey levels inside the budget. FGSM/PGD maximise the cross-entropy of softmax(Q) "
-        "against the greedy action (untargeted) or minimise it for `target` (Huang et al. 2017).",
-        "- The one-pixel attack draws its pixel and colour at random (no search).",
-        "",
-    ]
-    return "\n".join(lines)
+    return "\n".join(lines + CHOICES)
 
 
 def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space) -> None:
