@@ -230,3 +230,18 @@ def test_bad_kwargs_name_the_kwarg_and_the_fix(kwargs, key):
     msg = str(err.value)
     assert f"'{key}'" in msg and "\n" not in msg
     assert any(w in msg for w in ("use", "choose", "did you mean", "give", "keep", "must"))
+
+
+def test_outside_views_draw_the_quadrotor_and_the_drone_camera_never_does(env):
+    # (its camera sits inside the frame with the arms outside its field of view, and group 3 is hidden)
+    obs, _ = env.reset(seed=0, options={"person": "ben", "person_yaw": math.pi / 2 - 0.3})
+    m = env.world.model
+    mats = [m.material(n).id for n in ("drone_body", "rotor_front", "rotor_back")]
+    side = env.render_overview(96, 128)
+    saved = m.mat_rgba[mats].copy()
+    m.mat_rgba[mats, 3] = 0.0          # make the quadrotor invisible
+    try:
+        np.testing.assert_array_equal(env.world.frame(env._renderer, env._slot), obs)
+        assert not np.array_equal(env.render_overview(96, 128), side)
+    finally:
+        m.mat_rgba[mats] = saved
