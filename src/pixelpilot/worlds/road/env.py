@@ -1,0 +1,342 @@
+"""``pixelpilot/Driving-v0``: paper 004's DQN driver (Aikins, Jagtap and Gao; CARLA) in a MuJoCo road world.
+
+Observation (paper section II.A.a): three consecutive simulation frames per env step, as
+``Dict(lidar=uint8[3, S, S], camera=uint8[9, S, S])``: the LiDAR bird's-eye images of the three
+frames and the three semantic camera frames (RGB in CARLA's palette), oldest first. ``flat=True``
+gives the paper's single state ``uint8[12, S, S]`` (LiDAR channels first). The paper uses S = 150;
+the default here is 64, which renders and trains faster on CPUs (benchmarks/bench_driving.py).
+
+Actions: ``Discrete(6)`` in Table I's order (0 brake, 1 forward, 2/3 forward with 25 % left/right
+steer, 4/5 with 50 % left/right steer; throttle 60 %). The simulation runs at 20 Hz and every env
+step holds the action for 3 frames (section II.A.e).
+
+Reward (section II.A.c), summed over the step's three frames (the paper records the "cumulative
+reward" of the three simulation steps), each term also in ``info`` under its own name:
+
+    r = -200 r_col + r_radar + r_speed + r_cont + r_steer + r_proxi
+
+- ``r_col``: 1 on a frame with an ego contact (MuJoCo contacts with vehicles, pedestrians,
+  buildings, poles, trees, parked cars), else 0. The paper writes r_col = -1 and -200 r_col, which
+  would reward crashes; the intent (a -200 penalty) is what is implemented.
+- ``r_radar``: -1 when the nearest obstacle in a forward radar cone is closer than 3 m, else 0.
+  The cone is not given: 7 rays over 30 degrees from the front bumper at 0.6 m height.
+- ``r_speed`` = -0.0017 v^2 + 0.1167 v - 1 with v in km/h (it peaks at 34.3 km/h, +1.0).
+- ``r_cont``: +0.1 per frame (the paper does not give the value), ``cont_reward``.
+- ``r_steer`` = -alpha^2 with alpha the action's steer in [-1, 1].
+- ``r_proxi`` from the semantic camera: five proximity lines from the bottom centre of the frame,
+  at -40, -20, 0, 20, 40 degrees from the vertical and half the frame's height long, one per steer
+  value of Table I (the paper draws "proximity lines" but gives none of their geometry); a line is
+  blocked if it crosses a pixel that is not road or road line. The action's line (the centre line for
+  brake) decides: blocked and driving on: -0.5; clear and driving on: +0.25; braking with the line
+  blocked: +0.5; braking with it clear: 0.
+
+Episodes (section II.A.e): truncated at the first step that reaches 500 frames (167 steps, 25 s),
+terminated on a collision. Added here: the route (``route_length`` m of road from the start) ends
+the episode by truncation when the ego reaches its end (``is_success``): truncation, so a learner
+bootstraps and has no reason to dawdle; ``terminate_off_road`` (off by default, as in the paper)
+ends it when the ego leaves the carriageway.
+
+Info keys on every step: ``collision``, ``collided_with`` (a CARLA tag or ""), ``off_road`` (the
+ego's centre beyond a kerb or off the road's ends), ``speed_kmh``, ``route_completion`` (the
+furthest share of the route reached, in [0, 1]), ``is_success``, the six reward terms, ``radar_m``
+and ``road_seed``.
+
+Roads: each reset draws a road seed from the env's generator (``num_roads`` limits them to a pool
+of that many, whose compiled scenes are kept), ``road_seed`` fixes one road. World and sensor details
+are in :mod:`roads`, :mod:`scene`, :mod:`traffic`, :mod:`sensors` and :mod:`vehicle`.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, fields
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
+from pixelpilot.worlds.road.roads import Road, RoadSpec, generate_road
+from pixelpilot.worlds.road.scene import SceneSpec
+from pixelpilot.worlds.road.sensors import line_pixels, lines_blocked
+from pixelpilot.worlds.road.vehicle import ACTION_NAMES, ACTIONS, BicycleParams
+from pixelpilot.worlds.road.world import RoadWorld, SensorSpec, WorldSpec
+
+METRICS = (
+    InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
+    InfoMetric("off_road", "off_road_rate", "any", higher_is_better=False),
+    InfoMetric("speed_kmh", "mean_speed_kmh", "mean"),
+    InfoMetric("route_completion", "route_completion", "final"),
+)
+REWARD_TERMS = ("r_col", "r_radar", "r_speed", "r_cont", "r_steer", "r_proxi")
+PROXI_ANGLES_DEG = (-40.0, -20.0, 0.0, 20.0, 40.0)   # one line per Table I steer value, left to right
+STEER_LINE = {-0.5: 0, -0.25: 1, 0.0: 2, 0.25: 3, 0.5: 4}
+ROAD_SEEDS = 2**31 - 1
+MAX_CACHED_WORLDS = 8
+
+
+def speed_reward(v_kmh):
+    """Paper 004's r_speed for a speed in km/h."""
+    v = np.asarray(v_kmh, dtype=np.float64)
+    return -0.0017 * v * v + 0.1167 * v - 1.0
+
+
+def proximity_reward(blocked: bool, braking: bool) -> float:
+    if braking:
+        return 0.5 if blocked else 0.0
+    return -0.5 if blocked else 0.25
+
+
+@dataclass(frozen=True)
+class DrivingConfig:
+    """The env's keyword arguments (``gym.make("pixelpilot/Driving-v0", **kwargs)``)."""
+
+    size: int = 64                    # S: camera and BEV images are S x S (paper: 150)
+    flat: bool = False                # one uint8[12, S, S] state instead of the dict
+    camera: str = "semantic"          # semantic (paper) or rgb: what the camera frames show
+    frames_per_step: int = 3          # paper: 3 simulation frames per env step
+    fps: float = 20.0                 # paper: 20 Hz
+    max_frames: int = 500             # paper: 500 simulation steps
+    vehicles: int = 12                # traffic cars (IDM + MOBIL)
+    pedestrians: int = 6              # at the road's crossings
+    lanes_forward: int = 2
+    lanes_backward: int = 1
+    route_length: float = 150.0       # m (about 19 s at 34 km/h: completable in the 25 s episode)
+    curves: bool = True
+    junctions: bool = True
+    parked_cars: bool = True
+    road_seed: int | None = None      # one fixed road; None: a road per reset
+    num_roads: int | None = None      # pool of road seeds (None: any seed)
+    start_lane: int | None = None     # forward lane the ego starts in (0 = rightmost); None: random
+    initial_speed_kmh: float = 0.0
+    fov_deg: float = 90.0
+    lidar_channels: int = 16
+    lidar_azimuth: int = 360
+    lidar_range: float = 32.0
+    lidar_noise: float = 0.02
+    bev_range: float = 25.0
+    collision_weight: float = 200.0   # paper: -200 r_col
+    cont_reward: float = 0.1          # not given in the paper
+    radar_distance: float = 3.0       # paper: 3 m
+    radar_cone_deg: float = 30.0      # not given in the paper
+    max_steer_deg: float = 35.0
+    terminate_off_road: bool = False
+
+    @classmethod
+    def from_kwargs(cls, kwargs: dict[str, Any]) -> DrivingConfig:
+        names = {f.name for f in fields(cls)}
+        for k in kwargs:
+            if k not in names:
+                raise PixelpilotError(f"Driving-v0 has no argument {k!r}; remove it or use one of: "
+                                      f"{', '.join(sorted(names))}")
+        cfg = cls(**kwargs)
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        def bad(name: str, fix: str) -> PixelpilotError:
+            return PixelpilotError(f"Driving-v0 argument {name}={getattr(self, name)!r} is invalid; {fix}")
+
+        ints = {"size": 16, "frames_per_step": 1, "max_frames": 1, "lanes_forward": 1, "lidar_channels": 1,
+                "lidar_azimuth": 4, "vehicles": 0, "pedestrians": 0, "lanes_backward": 0}
+        for name, lo in ints.items():
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
+                raise bad(name, f"pass an integer >= {lo}")
+        if self.size > 512:
+            raise bad("size", "pass at most 512 (paper: 150)")
+        if self.camera not in ("semantic", "rgb"):
+            raise bad("camera", "pass 'semantic' or 'rgb'")
+        positive = ("fps", "route_length", "fov_deg", "lidar_range", "bev_range", "radar_distance",
+                    "radar_cone_deg", "max_steer_deg")
+        for name in positive:
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0:
+                raise bad(name, "pass a number > 0")
+        for name in ("lidar_noise", "initial_speed_kmh", "collision_weight"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
+                raise bad(name, "pass a number >= 0")
+        if not isinstance(self.cont_reward, (int, float)) or isinstance(self.cont_reward, bool):
+            raise bad("cont_reward", "pass a number")
+        if self.fov_deg >= 170:
+            raise bad("fov_deg", "pass a field of view below 170 degrees (CARLA's default is 90)")
+        for name in ("road_seed", "num_roads", "start_lane"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 0):
+                raise bad(name, "pass a non-negative integer or None")
+        if self.num_roads is not None and self.num_roads < 1:
+            raise bad("num_roads", "pass an integer >= 1 or None")
+        if self.start_lane is not None and self.start_lane >= self.lanes_forward:
+            raise bad("start_lane", f"pass a forward lane index below lanes_forward={self.lanes_forward}")
+        for name in ("flat", "curves", "junctions", "parked_cars", "terminate_off_road"):
+            if not isinstance(getattr(self, name), bool):
+                raise bad(name, "pass true or false")
+
+    def road_spec(self) -> RoadSpec:
+        return RoadSpec(lanes_forward=self.lanes_forward, lanes_backward=self.lanes_backward,
+                        route_length=float(self.route_length), curves=self.curves, junctions=self.junctions,
+                        parked_cars=self.parked_cars)
+
+    def world_spec(self) -> WorldSpec:
+        return WorldSpec(
+            scene=SceneSpec(vehicles=self.vehicles, pedestrians=self.pedestrians, camera_size=self.size,
+                            fov_deg=float(self.fov_deg)),
+            sensors=SensorSpec(camera=self.camera, lidar_channels=self.lidar_channels,
+                               lidar_azimuth=self.lidar_azimuth, lidar_range=float(self.lidar_range),
+                               lidar_noise=float(self.lidar_noise), bev_range=float(self.bev_range),
+                               radar_distance=float(self.radar_distance),
+                               radar_cone_deg=float(self.radar_cone_deg)),
+            bicycle=BicycleParams(max_steer_deg=float(self.max_steer_deg)),
+            fps=float(self.fps))
+
+
+class DrivingEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20, METRICS_KEY: METRICS}
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        if render_mode not in (None, "rgb_array"):
+            raise PixelpilotError(f"Driving-v0 render_mode={render_mode!r} is invalid; pass 'rgb_array' or None")
+        self.cfg = DrivingConfig.from_kwargs(kwargs)
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=int(round(self.cfg.fps / self.cfg.frames_per_step)))
+        s, k = self.cfg.size, self.cfg.frames_per_step
+        if self.cfg.flat:
+            self.observation_space = gym.spaces.Box(0, 255, (4 * k, s, s), np.uint8)
+        else:
+            self.observation_space = gym.spaces.Dict({
+                "lidar": gym.spaces.Box(0, 255, (k, s, s), np.uint8),
+                "camera": gym.spaces.Box(0, 255, (3 * k, s, s), np.uint8)})
+        self.action_space = gym.spaces.Discrete(len(ACTIONS))
+        self._road_spec, self._world_spec = self.cfg.road_spec(), self.cfg.world_spec()
+        self._worlds: OrderedDict[int, RoadWorld] = OrderedDict()
+        self.world: RoadWorld | None = None
+        self._lines = line_pixels(s, PROXI_ANGLES_DEG, 0.5)
+        self._lidar = np.zeros((k, s, s), np.uint8)
+        self._camera = np.zeros((3 * k, s, s), np.uint8)
+        self._progress = 0.0
+        self._ended = True
+
+    # ---------------------------------------------------------------------------------------
+    @property
+    def road(self) -> Road:
+        return self.world.road
+
+    def _world_for(self, seed: int) -> RoadWorld:
+        if seed in self._worlds:
+            self._worlds.move_to_end(seed)
+            return self._worlds[seed]
+        world = RoadWorld(generate_road(seed, self._road_spec), self._world_spec)
+        self._worlds[seed] = world
+        while len(self._worlds) > MAX_CACHED_WORLDS:
+            _, old = self._worlds.popitem(last=False)
+            old.close()
+        return world
+
+    def _sense_into(self, j: int) -> np.ndarray:
+        classes, frame, bev = self.world.sense(self._noise_rng)
+        self._lidar[j] = bev
+        self._camera[3 * j: 3 * j + 3] = frame.transpose(2, 0, 1)
+        return classes
+
+    def _obs(self):
+        if self.cfg.flat:
+            return np.concatenate([self._lidar, self._camera])
+        return {"lidar": self._lidar.copy(), "camera": self._camera.copy()}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        c = self.cfg
+        if c.road_seed is not None:
+            road_seed = int(c.road_seed)
+        else:
+            road_seed = int(self.np_random.integers(c.num_roads or ROAD_SEEDS))
+        # the world's motion and the sensors' noise draw from separate generators, so that the same
+        # seed gives the same traffic at any sensor resolution
+        sim_seed, noise_seed = self.np_random.integers(2**63 - 1, size=2)
+        self._sim_rng, self._noise_rng = np.random.default_rng(sim_seed), np.random.default_rng(noise_seed)
+        self.world = self._world_for(road_seed)
+        self.world.reset(self._sim_rng, initial_speed=c.initial_speed_kmh / 3.6, lane=c.start_lane)
+        self._road_seed = road_seed
+        self._progress = 0.0
+        self._frames = 0
+        self._ended = False
+        # the first state: the ego holds still (or coasts at its initial speed) for one step's frames
+        for j in range(c.frames_per_step):
+            self.world.frame(0.0, 0.0, 0.0, self._sim_rng)
+            self._sense_into(j)
+        info = self._info(False, "", np.inf, dict.fromkeys(REWARD_TERMS, 0.0), False)
+        return self._obs(), info
+
+    def _route_completion(self) -> float:
+        s = self.world.ego_frenet[0]
+        done = (s - self.road.start_s) / self.road.spec.route_length
+        self._progress = max(self._progress, float(np.clip(done, 0.0, 1.0)))
+        return self._progress
+
+    def _off_road(self) -> bool:
+        s, d, _ = self.world.ego_frenet
+        sp = self.road.spec
+        return bool(d < sp.edge_right or d > sp.edge_left or s <= 0.0 or s >= self.road.length)
+
+    def _info(self, collision: bool, collided_with: str, radar: float, terms: dict, success: bool) -> dict:
+        info = {"collision": bool(collision), "collided_with": collided_with, "off_road": self._off_road(),
+                "speed_kmh": float(self.world.ego.v * 3.6), "route_completion": self._route_completion(),
+                "is_success": bool(success), "radar_m": float(radar), "road_seed": self._road_seed}
+        info.update({k: float(v) for k, v in terms.items()})
+        return info
+
+    def step(self, action):
+        if self._ended or self.world is None:
+            raise gym.error.ResetNeeded("call reset() before step() (the episode has ended)")
+        a = int(action)
+        if not 0 <= a < len(ACTIONS):
+            raise PixelpilotError(f"Driving-v0 action {action!r} is invalid; pass an integer in 0..5")
+        throttle, brake, steer = ACTIONS[a]
+        braking = brake > 0
+        line = self._lines_index(steer)
+        c = self.cfg
+        terms = dict.fromkeys(REWARD_TERMS, 0.0)
+        collision, collided_with, radar = False, "", np.inf
+        for j in range(c.frames_per_step):
+            if not collision:
+                ev = self.world.frame(throttle, brake, steer, self._sim_rng)
+                self._frames += 1
+                collision, collided_with, radar = ev.collision, ev.collided_with, ev.radar
+                classes = self._sense_into(j)
+                terms["r_col"] += float(ev.collision)
+                terms["r_radar"] += -1.0 if ev.radar < c.radar_distance else 0.0
+                terms["r_speed"] += float(speed_reward(self.world.ego.v * 3.6))
+                terms["r_cont"] += c.cont_reward
+                terms["r_steer"] += -steer * steer
+                terms["r_proxi"] += proximity_reward(bool(lines_blocked(classes, [self._lines[line]])[0]), braking)
+            else:  # the crash ends the episode: the remaining frames repeat the crash frame
+                self._lidar[j] = self._lidar[j - 1]
+                self._camera[3 * j: 3 * j + 3] = self._camera[3 * j - 3: 3 * j]
+        reward = -c.collision_weight * terms["r_col"] + sum(terms[k] for k in REWARD_TERMS[1:])
+        success = self.world.ego_frenet[0] >= self.road.route_end_s
+        info = self._info(collision, collided_with, radar, terms, success)
+        terminated = collision or (c.terminate_off_road and info["off_road"])
+        truncated = not terminated and (success or self._frames >= c.max_frames)
+        self._ended = terminated or truncated
+        return self._obs(), float(reward), bool(terminated), bool(truncated), info
+
+    @staticmethod
+    def _lines_index(steer: float) -> int:
+        return STEER_LINE[round(float(steer), 2)]
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self.world is None:
+            return None
+        return self.world.chase_frame()
+
+    def close(self):
+        for w in self._worlds.values():
+            w.close()
+        self._worlds.clear()
+        self.world = None
+
+
+__all__ = ["ACTION_NAMES", "DrivingConfig", "DrivingEnv", "METRICS", "REWARD_TERMS", "proximity_reward",
+           "speed_reward"]

@@ -1,0 +1,277 @@
+"""MJCF of a road world: road surface, markings, kerbs, pavements, props, traffic, pedestrians, ego.
+
+Geom names start with the prefix that :mod:`sensors` maps to a CARLA tag (``road_``, ``line_``,
+``kerb_``, ``walk_``, ``bld_``, ``tree_``, ``pole_``, ``parked_``, ``car_``, ``ped_``, ``ego_``,
+``ground``). Geom groups say who sees and touches what:
+
+- 0 ground plane: cameras and LiDAR;
+- 1 static obstacles (buildings, trees, poles, parked cars): cameras, LiDAR, radar, ego contacts;
+- 2 traffic and pedestrians (mocap bodies moved by :mod:`traffic`): the same;
+- 3 road paint, kerbs and pavements (flat meshes): cameras only;
+- 4 the ego (a body on x/y slide and yaw hinge joints, so MuJoCo reports its contacts with the world
+  and with mocap bodies): hidden from its own cameras.
+
+Contacts only happen between the ego (contype 2) and obstacles (conaffinity 2); the model is never
+stepped: poses are written, then ``mj_kinematics``, ``mj_camlight`` and ``mj_collision`` run.
+Rendering is set up for CPUs (Mesa llvmpipe): no shadows, no offscreen multisampling, coarse
+tessellation. ``statistic extent`` is fixed so that the clip planes are in metres (znear 0.1 m,
+zfar 120 m) whatever the road's length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pixelpilot.worlds.road.roads import Road
+from pixelpilot.worlds.road.vehicle import EGO_DIMENSIONS
+
+CAR_LENGTH, CAR_WIDTH = 4.5, 1.9
+PED_RADIUS = 0.28
+CAR_COLOURS = ((0.75, 0.1, 0.1), (0.1, 0.2, 0.6), (0.85, 0.85, 0.85), (0.1, 0.1, 0.1), (0.5, 0.5, 0.55),
+               (0.9, 0.7, 0.1), (0.15, 0.45, 0.2))
+HIDDEN_Z = -50.0  # where inactive actors wait (below the ground)
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    vehicles: int = 12
+    pedestrians: int = 6
+    camera_size: int = 64
+    fov_deg: float = 90.0
+    camera_pitch_deg: float = 8.0       # downward
+    lidar_height: float = 1.9
+
+
+def _fmt(a: np.ndarray) -> str:
+    return " ".join(f"{v:.3f}" for v in np.asarray(a).reshape(-1))
+
+
+def _samples(road: Road, s0: float, s1: float) -> np.ndarray:
+    inner = road.s[(road.s > s0) & (road.s < s1)]
+    return np.concatenate([[s0], inner, [s1]])
+
+
+def prism_mesh(road: Road, s0: float, s1: float, d0: float, d1: float, z0: float, z1: float):
+    """Vertices and faces of a strip along the road between offsets d0 < d1, from z0 up to z1:
+    the top face and both long sides (z0 == z1: the top face only)."""
+    s = _samples(road, s0, s1)
+    n = len(s)
+    xr, yr, _ = road.frenet_to_world(s, np.full(n, d0))
+    xl, yl, _ = road.frenet_to_world(s, np.full(n, d1))
+    if z1 - z0 < 1e-6:
+        v = np.stack([np.stack([xr, yr, np.full(n, z1)], -1), np.stack([xl, yl, np.full(n, z1)], -1)], 1)
+        k = np.arange(n - 1) * 2
+        f = np.concatenate([np.stack([k, k + 2, k + 3], -1), np.stack([k, k + 3, k + 1], -1)])
+        return v.reshape(-1, 3), f
+    v = np.stack([np.stack([xr, yr, np.full(n, z0)], -1), np.stack([xr, yr, np.full(n, z1)], -1),
+                  np.stack([xl, yl, np.full(n, z1)], -1), np.stack([xl, yl, np.full(n, z0)], -1)], 1)
+    k = np.arange(n - 1) * 4
+    f = np.concatenate([
+        np.stack([k + 1, k + 5, k + 6], -1), np.stack([k + 1, k + 6, k + 2], -1),   # top
+        np.stack([k + 0, k + 4, k + 5], -1), np.stack([k + 0, k + 5, k + 1], -1),   # right side
+        np.stack([k + 3, k + 2, k + 6], -1), np.stack([k + 3, k + 6, k + 7], -1),   # left side
+    ])
+    return v.reshape(-1, 3), f
+
+
+def quads_mesh(road: Road, s0, s1, d0, d1, z: float):
+    """One flat mesh of many small quads (dashes, zebra stripes), each from its end points."""
+    s0, s1, d0, d1 = (np.atleast_1d(np.asarray(a, dtype=np.float64)) for a in (s0, s1, d0, d1))
+    corners = [road.frenet_to_world(s, d)[:2] for s, d in ((s0, d0), (s1, d0), (s1, d1), (s0, d1))]
+    v = np.stack([np.stack([x, y, np.full(len(s0), z)], -1) for x, y in corners], 1)   # (Q, 4, 3)
+    k = np.arange(len(s0)) * 4
+    f = np.concatenate([np.stack([k, k + 1, k + 2], -1), np.stack([k, k + 2, k + 3], -1)])
+    return v.reshape(-1, 3), f
+
+
+def _intervals(road: Road, s0: float, s1: float, gaps: np.ndarray, half: float) -> list[tuple[float, float]]:
+    """[s0, s1] minus [g - half, g + half] for each gap centre."""
+    out, cur = [], s0
+    for g in np.sort(gaps):
+        a, b = g - half, g + half
+        if b <= cur or a >= s1:
+            continue
+        if a > cur:
+            out.append((cur, a))
+        cur = max(cur, b)
+    if cur < s1:
+        out.append((cur, s1))
+    return [(a, b) for a, b in out if b - a > 0.5]
+
+
+def _mesh_geom(assets: list, geoms: list, name: str, verts: np.ndarray, faces: np.ndarray, material: str,
+               group: int = 3) -> None:
+    if len(faces) == 0:
+        return
+    assets.append(f'<mesh name="m_{name}" vertex="{_fmt(verts)}" face="{" ".join(map(str, faces.reshape(-1)))}" '
+                  'inertia="shell"/>')
+    geoms.append(f'<geom name="{name}" type="mesh" mesh="m_{name}" material="{material}" group="{group}" '
+                 'contype="0" conaffinity="0"/>')
+
+
+def _box(name, pos, yaw, size, rgba, group, solid=True) -> str:
+    col = 'contype="0" conaffinity="2"' if solid else 'contype="0" conaffinity="0"'
+    return (f'<geom name="{name}" type="box" pos="{_fmt(pos)}" euler="0 0 {np.rad2deg(yaw):.2f}" '
+            f'size="{_fmt(size)}" rgba="{_fmt(rgba)} 1" group="{group}" {col}/>')
+
+
+def road_geoms(road: Road) -> tuple[list[str], list[str]]:
+    """Assets and static geoms of the road, its markings, pavements and props."""
+    sp = road.spec
+    L = road.length
+    assets: list[str] = []
+    g: list[str] = []
+    w, nf, nb = sp.lane_width, sp.lanes_forward, sp.lanes_backward
+    er, el = sp.edge_right, sp.edge_left
+    _mesh_geom(assets, g, "road_main", *prism_mesh(road, 0.0, L, er, el, 0.02, 0.02), "asphalt")
+    # markings: solid centre line (two-way roads), dashed lines between lanes of one direction, solid
+    # lines between the outer lanes and the parking strips
+    solid = [(-nf * w, 0.12), (nb * w, 0.12)]
+    if nb > 0 and nf > 0:
+        solid += [(-0.12, 0.1), (0.12, 0.1)]
+    for i, (dc, lw) in enumerate(solid):
+        _mesh_geom(assets, g, f"line_solid{i}", *prism_mesh(road, 0.0, L, dc - lw / 2, dc + lw / 2, 0.03, 0.03),
+                   "white" if abs(dc) > 0.5 else "yellow")
+    dash0 = np.arange(0.0, L - 3.0, 9.0)
+    keep = ~road.in_gap(dash0 + 1.5, 2.0)
+    dash_d = [-(i + 1) * w for i in range(nf - 1)] + [(j + 1) * w for j in range(nb - 1)]
+    if dash_d and keep.any():
+        s0 = np.tile(dash0[keep], len(dash_d))
+        dd = np.repeat(dash_d, keep.sum())
+        _mesh_geom(assets, g, "line_dashes", *quads_mesh(road, s0, s0 + 3.0, dd - 0.06, dd + 0.06, 0.03), "white")
+    if len(road.crosswalks):
+        stripes = np.arange(er + 0.5, el - 0.5, 1.0)
+        cs = np.repeat(road.crosswalks, len(stripes))
+        dz = np.tile(stripes, len(road.crosswalks))
+        _mesh_geom(assets, g, "line_zebra", *quads_mesh(road, cs - 1.5, cs + 1.5, dz, dz + 0.5, 0.03), "white")
+    # kerbs and pavements, broken by side streets
+    half = sp.side_street_width / 2
+    for side, edge in ((-1, er), (1, el)):
+        a, b = abs(edge), abs(edge) + sp.kerb_width
+        c = b + sp.sidewalk_width
+        for k, (s0, s1) in enumerate(_intervals(road, 0.0, L, road.junctions, half)):
+            lo, hi = sorted((side * a, side * b))
+            _mesh_geom(assets, g, f"kerb_{side}_{k}", *prism_mesh(road, s0, s1, lo, hi, 0.0, sp.kerb_height), "kerb")
+            lo, hi = sorted((side * b, side * c))
+            _mesh_geom(assets, g, f"walk_{side}_{k}", *prism_mesh(road, s0, s1, lo, hi, 0.0, sp.kerb_height - 0.01),
+                       "pavement")
+    # side streets: a surface square across the main road's pavements and 40 m out, with pavements
+    for j, sj in enumerate(road.junctions):
+        for side, edge in ((-1, er), (1, el)):
+            d_mid = side * (abs(edge) + 20.0)
+            x, y, h = road.frenet_to_world(sj, d_mid)
+            g.append(_box(f"road_side{j}_{side}", (x, y, 0.01), h, (half, 20.0 + 0.5, 0.01), (0.2, 0.2, 0.22), 3,
+                          solid=False))
+            for off in (-1, 1):
+                x, y, _ = road.frenet_to_world(sj + off * (half + sp.sidewalk_width / 2),
+                                               side * (abs(edge) + sp.kerb_width + 20.0 + sp.sidewalk_width / 2))
+                g.append(_box(f"walk_side{j}_{side}_{off}", (x, y, sp.kerb_height / 2), h,
+                              (sp.sidewalk_width / 2, 20.0, sp.kerb_height / 2), (0.6, 0.6, 0.58), 3, solid=False))
+    pr = road.props
+    for i, (s, side, d, length, depth, height, tint) in enumerate(pr.buildings):
+        x, y, h = road.frenet_to_world(s, d)
+        shade = 0.35 + 0.4 * tint
+        g.append(_box(f"bld_{i}", (x, y, height / 2), h, (length / 2, depth / 2, height / 2),
+                      (shade, shade * 0.95, shade * 0.9), 1))
+    for i, (s, d, scale) in enumerate(pr.trees):
+        x, y, _ = road.frenet_to_world(s, d)
+        g.append(f'<geom name="tree_trunk{i}" type="cylinder" pos="{x:.3f} {y:.3f} {1.4 * scale:.3f}" '
+                 f'size="{0.18 * scale:.3f} {1.4 * scale:.3f}" rgba="0.35 0.25 0.15 1" group="1" '
+                 'contype="0" conaffinity="2"/>')
+        g.append(f'<geom name="tree_crown{i}" type="ellipsoid" pos="{x:.3f} {y:.3f} {3.8 * scale:.3f}" '
+                 f'size="{1.6 * scale:.3f} {1.6 * scale:.3f} {1.4 * scale:.3f}" rgba="0.2 0.45 0.15 1" group="1" '
+                 'contype="0" conaffinity="2"/>')
+    for i, (s, d) in enumerate(pr.poles):
+        x, y, h = road.frenet_to_world(s, d)
+        g.append(f'<geom name="pole_{i}" type="cylinder" pos="{x:.3f} {y:.3f} 3.5" size="0.1 3.5" '
+                 'rgba="0.45 0.45 0.48 1" group="1" contype="0" conaffinity="2"/>')
+    for i, (s, d, tint) in enumerate(pr.parked):
+        x, y, h = road.frenet_to_world(s, d)
+        rgb = CAR_COLOURS[int(tint * len(CAR_COLOURS)) % len(CAR_COLOURS)]
+        g.append(_box(f"parked_body{i}", (x, y, 0.65), h, (CAR_LENGTH / 2, CAR_WIDTH / 2, 0.4), rgb, 1))
+        g.append(_box(f"parked_cabin{i}", (x - 0.3 * np.cos(h), y - 0.3 * np.sin(h), 1.3), h,
+                      (1.2, CAR_WIDTH / 2 - 0.1, 0.3), (0.1, 0.12, 0.15), 1))
+    return assets, g
+
+
+def actor_bodies(n_vehicles: int, n_peds: int) -> list[str]:
+    out = []
+    for i in range(n_vehicles):
+        rgb = CAR_COLOURS[i % len(CAR_COLOURS)]
+        out.append(f'<body name="car{i}" mocap="true" pos="0 0 {HIDDEN_Z}">'
+                   f'<geom name="car_body{i}" type="box" pos="0 0 0.65" size="{CAR_LENGTH / 2} {CAR_WIDTH / 2} 0.4" '
+                   f'rgba="{_fmt(rgb)} 1" group="2" contype="0" conaffinity="2"/>'
+                   f'<geom name="car_cabin{i}" type="box" pos="-0.3 0 1.3" size="1.2 {CAR_WIDTH / 2 - 0.1} 0.3" '
+                   'rgba="0.1 0.12 0.15 1" group="2" contype="0" conaffinity="2"/></body>')
+    for i in range(n_peds):
+        out.append(f'<body name="ped{i}" mocap="true" pos="0 0 {HIDDEN_Z}">'
+                   f'<geom name="ped_body{i}" type="capsule" pos="0 0 0.85" size="{PED_RADIUS} 0.55" '
+                   'rgba="0.2 0.3 0.6 1" group="2" contype="0" conaffinity="2"/>'
+                   f'<geom name="ped_head{i}" type="sphere" pos="0 0 1.62" size="0.14" rgba="0.85 0.65 0.5 1" '
+                   'group="2" contype="0" conaffinity="2"/></body>')
+    return out
+
+
+def ego_body(spec: SceneSpec) -> str:
+    length, width, _ = EGO_DIMENSIONS
+    cam_x = 0.2 * length
+    pitch = spec.camera_pitch_deg
+    # camera looks along +x (MuJoCo cameras look along their -z): xyaxes = (0,-1,0) and (sin p, 0, cos p)
+    p = np.deg2rad(pitch)
+    return (f'<body name="ego" pos="0 0 0">'
+            '<joint name="ego_x" type="slide" axis="1 0 0"/><joint name="ego_y" type="slide" axis="0 1 0"/>'
+            '<joint name="ego_yaw" type="hinge" axis="0 0 1"/>'
+            f'<geom name="ego_body" type="box" pos="0 0 0.7" size="{length / 2} {width / 2} 0.4" '
+            'rgba="0.9 0.9 0.95 1" group="4" contype="2" conaffinity="0" mass="1500"/>'
+            f'<geom name="ego_cabin" type="box" pos="-0.3 0 1.35" size="1.2 {width / 2 - 0.1} 0.3" '
+            'rgba="0.1 0.12 0.15 1" group="4" contype="2" conaffinity="0" mass="100"/>'
+            f'<camera name="front" pos="{cam_x:.3f} 0 1.6" xyaxes="0 -1 0 {np.sin(p):.4f} 0 {np.cos(p):.4f}" '
+            f'fovy="{spec.fov_deg}"/>'
+            '<camera name="chase" pos="-9 0 4.5" xyaxes="0 -1 0 0.35 0 0.94" fovy="70"/>'
+            f'<site name="lidar" pos="0 0 {spec.lidar_height}"/>'
+            f'<site name="radar" pos="{length / 2 + 0.05:.3f} 0 0.6"/>'
+            '</body>')
+
+
+def scene_xml(road: Road, spec: SceneSpec) -> str:
+    assets, geoms = road_geoms(road)
+    size = max(int(spec.camera_size), 256)  # the chase camera renders 256 px
+    cx, cy = road.xy.mean(0)
+    ground = float(np.abs(road.xy - (cx, cy)).max()) + 150.0
+    return f"""<mujoco model="road_world">
+  <compiler angle="degree"/>
+  <statistic extent="100" center="0 0 0"/>
+  <option timestep="0.05"/>
+  <visual>
+    <global offwidth="{size}" offheight="{size}"/>
+    <quality shadowsize="0" offsamples="0" numslices="8" numstacks="4" numquads="1"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.4 0.4 0.4" specular="0 0 0"/>
+    <map znear="0.001" zfar="1.2"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.9" rgb2="0.85 0.9 0.95" width="32" height="32"/>
+    <material name="asphalt" rgba="0.22 0.22 0.24 1" specular="0"/>
+    <material name="white" rgba="0.95 0.95 0.95 1" specular="0"/>
+    <material name="yellow" rgba="0.95 0.8 0.1 1" specular="0"/>
+    <material name="kerb" rgba="0.7 0.7 0.68 1" specular="0"/>
+    <material name="pavement" rgba="0.6 0.6 0.58 1" specular="0"/>
+    <material name="grass" rgba="0.35 0.5 0.25 1" specular="0"/>
+    {''.join(assets)}
+  </asset>
+  <worldbody>
+    <light name="sun" directional="true" pos="0 0 100" dir="0.3 0.2 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
+    <!-- a finite plane with one grid square: an infinite plane is drawn as 1 m quads out to zfar (slow on CPUs) -->
+    <geom name="ground" type="plane" size="{ground:.1f} {ground:.1f} {ground:.1f}" pos="{cx:.2f} {cy:.2f} 0" material="grass"
+          group="0" contype="0" conaffinity="0"/>
+    {''.join(geoms)}
+    {''.join(actor_bodies(spec.vehicles, spec.pedestrians))}
+    {ego_body(spec)}
+  </worldbody>
+</mujoco>
+"""
+
+
+__all__ = ["CAR_LENGTH", "CAR_WIDTH", "HIDDEN_Z", "PED_RADIUS", "SceneSpec", "actor_bodies", "prism_mesh",
+           "quads_mesh", "road_geoms", "scene_xml"]

@@ -1,0 +1,201 @@
+"""Sensors of the road world: a semantic camera in CARLA's palette, an RGB camera, a LiDAR with a
+bird's-eye image, a short forward radar, and the proximity lines of paper 004's r_proxi.
+
+Semantic camera: MuJoCo's segmentation render gives each pixel the id of the geom it shows; a lookup
+table maps geom ids to CARLA 0.9.13 semantic tags (the CARLA version of paper 004 section II.A.e) and
+the tags to CARLA's colours, so the camera frames look like CARLA's ``CityScapesPalette`` output.
+Pixels that show no geom are sky.
+
+LiDAR: ``channels`` x ``azimuth`` rays from the roof, cast with ``mujoco.mj_multiRay`` against the
+ground plane, static obstacles and traffic (not the road's paint and kerb meshes, which lie flat on
+the ground), with Gaussian range noise. The hits are drawn into an ego-centred bird's-eye image
+(forward is up, ``bev_range`` metres to each side), brightness rising with the hit's height so that
+ground returns are dim rings and obstacles bright: paper 004 Fig. 1's "2D LiDAR point cloud image".
+"""
+
+from __future__ import annotations
+
+import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL backend)
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+# CARLA 0.9.13 semantic tags and their CityScapesPalette colours (carla/Sensor/SemanticSegmentation).
+CARLA_CLASSES: tuple[tuple[str, tuple[int, int, int]], ...] = (
+    ("unlabeled", (0, 0, 0)),
+    ("building", (70, 70, 70)),
+    ("fence", (100, 40, 40)),
+    ("other", (55, 90, 80)),
+    ("pedestrian", (220, 20, 60)),
+    ("pole", (153, 153, 153)),
+    ("road_line", (157, 234, 50)),
+    ("road", (128, 64, 128)),
+    ("sidewalk", (244, 35, 232)),
+    ("vegetation", (107, 142, 35)),
+    ("vehicle", (0, 0, 142)),
+    ("wall", (102, 102, 156)),
+    ("traffic_sign", (220, 220, 0)),
+    ("sky", (70, 130, 180)),
+    ("ground", (81, 0, 81)),
+    ("bridge", (150, 100, 100)),
+    ("rail_track", (230, 150, 140)),
+    ("guard_rail", (180, 165, 180)),
+    ("traffic_light", (250, 170, 30)),
+    ("static", (110, 190, 160)),
+    ("dynamic", (170, 120, 50)),
+    ("water", (45, 60, 150)),
+    ("terrain", (145, 170, 100)),
+)
+CLASS_NAMES: tuple[str, ...] = tuple(n for n, _ in CARLA_CLASSES)
+CLASS_ID: dict[str, int] = {n: i for i, n in enumerate(CLASS_NAMES)}
+PALETTE = np.array([c for _, c in CARLA_CLASSES], dtype=np.uint8)   # (23, 3)
+
+# Geom name prefix -> semantic tag, for the scene's geoms (scene.py names every geom this way).
+PREFIX_CLASS: dict[str, str] = {
+    "ground": "terrain", "road": "road", "line": "road_line", "kerb": "sidewalk", "walk": "sidewalk",
+    "bld": "building", "tree": "vegetation", "pole": "pole", "parked": "vehicle", "car": "vehicle",
+    "ego": "vehicle", "ped": "pedestrian", "box": "static",
+}
+ROAD_CLASSES = (CLASS_ID["road"], CLASS_ID["road_line"])
+
+
+def geom_classes(model: mujoco.MjModel) -> np.ndarray:
+    """(ngeom + 1,) tag of each geom id + 1 (entry 0: no geom = sky). Unknown prefixes: 'other'."""
+    lut = np.full(model.ngeom + 1, CLASS_ID["other"], dtype=np.uint8)
+    lut[0] = CLASS_ID["sky"]
+    for g in range(model.ngeom):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+        prefix = name.split("_", 1)[0]
+        if prefix in PREFIX_CLASS:
+            lut[g + 1] = CLASS_ID[PREFIX_CLASS[prefix]]
+    return lut
+
+
+class Camera:
+    """Semantic (CARLA palette) or RGB frames of one named camera; one renderer per model, any data.
+
+    ``hide_groups`` are geom groups left out of the picture (the ego's own body)."""
+
+    def __init__(self, model: mujoco.MjModel, size: int, camera: str, hide_groups=(4, 5)):
+        self.model, self.size = model, int(size)
+        self.camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        self.renderer = mujoco.Renderer(model, height=self.size, width=self.size)
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[:] = 1
+        for g in hide_groups:
+            self.option.geomgroup[g] = 0
+        self.lut = geom_classes(model)
+        self._segmenting = False
+
+    def classes(self, data: mujoco.MjData) -> np.ndarray:
+        """(S, S) uint8 semantic tag per pixel."""
+        if not self._segmenting:
+            self.renderer.enable_segmentation_rendering()
+            self._segmenting = True
+        self.renderer.update_scene(data, camera=self.camera, scene_option=self.option)
+        seg = self.renderer.render()
+        ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+        return self.lut[ids + 1]
+
+    def rgb(self, data: mujoco.MjData) -> np.ndarray:
+        """(S, S, 3) uint8 colour frame."""
+        if self._segmenting:
+            self.renderer.disable_segmentation_rendering()
+            self._segmenting = False
+        self.renderer.update_scene(data, camera=self.camera, scene_option=self.option)
+        return self.renderer.render()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def semantic_rgb(classes: np.ndarray) -> np.ndarray:
+    """(..., 3) CARLA palette colours of a tag image."""
+    return PALETTE[classes]
+
+
+def ray_directions(channels: int, azimuth: int, lower_deg: float, upper_deg: float) -> np.ndarray:
+    """(channels * azimuth, 3) unit rays in the sensor frame (x forward, y left, z up), channel-major."""
+    elev = np.deg2rad(np.linspace(lower_deg, upper_deg, channels)) if channels > 1 else np.zeros(1)
+    az = np.arange(azimuth) * (2 * np.pi / azimuth)
+    ce, se = np.cos(elev)[:, None], np.sin(elev)[:, None]
+    d = np.stack([ce * np.cos(az), ce * np.sin(az), np.broadcast_to(se, (channels, azimuth))], -1)
+    return np.ascontiguousarray(d.reshape(-1, 3))
+
+
+class Lidar:
+    """Rays cast from a point with a yaw; returns ranges (-1 where nothing within ``max_range``).
+
+    ``geomgroup``: the geom groups the rays can hit; ``exclude_body``: the sensor's own body."""
+
+    def __init__(self, model: mujoco.MjModel, directions: np.ndarray, max_range: float,
+                 geomgroup=(1, 1, 1, 0, 0, 0), exclude_body: int = -1, noise_std: float = 0.0):
+        self.model = model
+        self.dirs = np.ascontiguousarray(directions, dtype=np.float64)
+        self.n = len(self.dirs)
+        self.max_range = float(max_range)
+        self.geomgroup = np.array(geomgroup, dtype=np.uint8)
+        self.exclude_body = int(exclude_body)
+        self.noise_std = float(noise_std)
+        self._vec = np.zeros((self.n, 3))
+        self._geom = np.zeros(self.n, dtype=np.int32)
+        self._dist = np.zeros(self.n)
+
+    def scan(self, data: mujoco.MjData, origin: np.ndarray, yaw: float,
+             rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(ranges (n,), geom ids (n,)) for the sensor at ``origin`` turned by ``yaw`` about z."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        d = self.dirs
+        v = self._vec
+        v[:, 0] = c * d[:, 0] - s * d[:, 1]
+        v[:, 1] = s * d[:, 0] + c * d[:, 1]
+        v[:, 2] = d[:, 2]
+        mujoco.mj_multiRay(self.model, data, np.asarray(origin, dtype=np.float64), v.reshape(-1), self.geomgroup,
+                           1, self.exclude_body, self._geom, self._dist, None, self.n, self.max_range)
+        dist = self._dist.copy()
+        miss = (dist < 0) | (dist > self.max_range)
+        if self.noise_std > 0 and rng is not None:
+            dist = dist + rng.normal(0.0, self.noise_std, self.n)
+        dist[miss] = -1.0
+        return dist, self._geom.copy()
+
+
+def bev_image(points: np.ndarray, heights: np.ndarray, size: int, half_extent: float,
+              max_height: float = 2.5) -> np.ndarray:
+    """(size, size) uint8 bird's-eye image of sensor-frame points (x forward, y left): ego at the centre,
+    forward up; brightness 60 at ground height rising to 255 at ``max_height`` (higher hits win)."""
+    img = np.zeros((size, size), dtype=np.uint8)
+    if len(points) == 0:
+        return img
+    scale = size / (2.0 * half_extent)
+    row = np.floor((half_extent - points[:, 0]) * scale).astype(np.int64)
+    col = np.floor((half_extent - points[:, 1]) * scale).astype(np.int64)
+    ok = (row >= 0) & (row < size) & (col >= 0) & (col < size)
+    val = np.clip(60.0 + 195.0 * heights[ok] / max_height, 60.0, 255.0).astype(np.uint8)
+    order = np.argsort(val, kind="stable")          # brighter (higher) points written last win
+    img[row[ok][order], col[ok][order]] = val[order]
+    return img
+
+
+def line_pixels(size: int, angles_deg, length: float) -> list[np.ndarray]:
+    """Flat pixel indices of straight lines from the image's bottom centre, ``angles_deg`` from the
+    vertical (negative = left), ``length`` as a share of the image height."""
+    out = []
+    n = max(2, int(np.ceil(length * size)))
+    t = np.linspace(0.0, length * size, n)
+    for a in np.deg2rad(np.asarray(angles_deg, dtype=np.float64)):
+        r = np.clip(np.round(size - 1 - t * np.cos(a)), 0, size - 1).astype(np.int64)
+        c = np.clip(np.round((size - 1) / 2 + t * np.sin(a)), 0, size - 1).astype(np.int64)
+        out.append(np.unique(r * size + c))
+    return out
+
+
+def lines_blocked(classes: np.ndarray, lines: list[np.ndarray], min_pixels: int = 1) -> np.ndarray:
+    """(L,) True where a proximity line crosses at least ``min_pixels`` non-road pixels."""
+    flat = classes.reshape(-1)
+    road = np.isin(flat, ROAD_CLASSES)
+    return np.array([(~road[ln]).sum() >= min_pixels for ln in lines])
+
+
+__all__ = ["CARLA_CLASSES", "CLASS_ID", "CLASS_NAMES", "PALETTE", "PREFIX_CLASS", "Camera", "Lidar",
+           "bev_image", "geom_classes", "line_pixels", "lines_blocked", "ray_directions", "semantic_rgb"]

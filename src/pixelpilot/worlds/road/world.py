@@ -1,0 +1,210 @@
+"""One road world without gymnasium: a compiled scene, the ego, traffic, pedestrians and the sensors.
+
+:class:`RoadWorld` advances one simulation frame at a time (``frame``), senses (``sense``) and
+exposes the ground truth that baselines and tests read (``ego``, ``ego_frenet``, ``traffic``,
+``pedestrians``, ``road``). The env (:mod:`env`) stacks its frames into observations and rewards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL backend)
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from pixelpilot.core.errors import PixelpilotError  # noqa: E402
+from pixelpilot.worlds.road.roads import Road  # noqa: E402
+from pixelpilot.worlds.road.scene import CAR_LENGTH, CAR_WIDTH, HIDDEN_Z, PED_RADIUS, SceneSpec, scene_xml  # noqa: E402
+from pixelpilot.worlds.road.sensors import (CLASS_NAMES, Camera, Lidar, bev_image, ray_directions,  # noqa: E402
+                                           semantic_rgb)
+from pixelpilot.worlds.road.traffic import IDMParams, MOBILParams, Others, Pedestrians, Traffic  # noqa: E402
+from pixelpilot.worlds.road.vehicle import EGO_DIMENSIONS, BicycleParams, EgoState, bicycle_step  # noqa: E402
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    camera: str = "semantic"          # semantic (paper 004) or rgb
+    lidar_channels: int = 16
+    lidar_azimuth: int = 360          # rays per revolution
+    lidar_lower_deg: float = -20.0
+    lidar_upper_deg: float = 10.0
+    lidar_range: float = 32.0         # m
+    lidar_noise: float = 0.02         # m, range noise std
+    bev_range: float = 25.0           # m from the ego to the BEV image's edges
+    radar_distance: float = 3.0       # m, paper 004 r_radar
+    radar_cone_deg: float = 30.0      # full horizontal width of the radar cone (7 rays)
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    scene: SceneSpec = field(default_factory=SceneSpec)
+    sensors: SensorSpec = field(default_factory=SensorSpec)
+    bicycle: BicycleParams = field(default_factory=BicycleParams)
+    idm: IDMParams = field(default_factory=IDMParams)
+    mobil: MOBILParams = field(default_factory=MOBILParams)
+    fps: float = 20.0
+    ego_desired_kmh: float = 34.0     # what traffic assumes the ego wants (MOBIL's prediction of it)
+    traffic_speed_kmh: tuple[float, float] = (25.0, 40.0)
+
+
+@dataclass
+class FrameEvents:
+    collision: bool
+    collided_with: str
+    radar: float            # distance to the nearest obstacle in the radar cone (inf if none)
+
+
+class RoadWorld:
+    def __init__(self, road: Road, spec: WorldSpec):
+        self.road, self.spec = road, spec
+        sc = spec.scene
+        self.model = mujoco.MjModel.from_xml_string(scene_xml(road, sc))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        name2id = lambda kind, name: mujoco.mj_name2id(m, kind, name)  # noqa: E731
+        self.ego_body = name2id(mujoco.mjtObj.mjOBJ_BODY, "ego")
+        self.ego_qpos = np.array([m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, j)]
+                                  for j in ("ego_x", "ego_y", "ego_yaw")])
+        self.car_mocap = np.array([m.body_mocapid[name2id(mujoco.mjtObj.mjOBJ_BODY, f"car{i}")]
+                                   for i in range(sc.vehicles)], dtype=np.int64)
+        self.ped_mocap = np.array([m.body_mocapid[name2id(mujoco.mjtObj.mjOBJ_BODY, f"ped{i}")]
+                                   for i in range(sc.pedestrians)], dtype=np.int64)
+        self.lidar_site = name2id(mujoco.mjtObj.mjOBJ_SITE, "lidar")
+        self.radar_site = name2id(mujoco.mjtObj.mjOBJ_SITE, "radar")
+        self.ego_geoms = np.flatnonzero(m.geom_bodyid == self.ego_body)
+        try:
+            self.camera = Camera(m, sc.camera_size, "front")
+        except Exception as exc:  # no EGL/OSMesa: say which packages give one
+            raise PixelpilotError(
+                f"MuJoCo could not open an offscreen renderer ({exc}); install Mesa EGL "
+                "(apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) or set MUJOCO_GL=osmesa") from None
+        se = spec.sensors
+        self.lidar = Lidar(m, ray_directions(se.lidar_channels, se.lidar_azimuth, se.lidar_lower_deg,
+                                             se.lidar_upper_deg),
+                           se.lidar_range, geomgroup=(1, 1, 1, 0, 0, 0), exclude_body=self.ego_body,
+                           noise_std=se.lidar_noise)
+        half = np.deg2rad(se.radar_cone_deg) / 2
+        az = np.linspace(-half, half, 7)
+        radar_dirs = np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], -1)
+        self.radar = Lidar(m, radar_dirs, max(se.radar_distance * 4, 10.0), geomgroup=(0, 1, 1, 0, 0, 0),
+                           exclude_body=self.ego_body)
+        rs = road.spec
+        self.traffic = Traffic(sc.vehicles, rs.lane_d, rs.lane_dir, rs.lane_width, road.length, spec.idm,
+                               spec.mobil, CAR_LENGTH, CAR_WIDTH, spec.traffic_speed_kmh)
+        wait_d = max(abs(rs.edge_right), rs.edge_left) + rs.kerb_width + 1.0
+        self.pedestrians = Pedestrians(sc.pedestrians, road.crosswalks, wait_d, road.length, PED_RADIUS)
+        self.dt = 1.0 / spec.fps
+        self.ego = EgoState()
+        self.ego_frenet = (road.start_s, 0.0, 0.0)   # s, d, road heading at s
+        self._chase: Camera | None = None
+        self.frames = 0
+
+    # ---------------------------------------------------------------------------------------
+    def reset(self, rng: np.random.Generator, initial_speed: float = 0.0, lane: int | None = None) -> None:
+        rs = self.road.spec
+        lane = int(rng.integers(rs.lanes_forward)) if lane is None else int(lane)
+        s0 = self.road.start_s
+        x, y, h = self.road.frenet_to_world(s0, rs.lane_d[lane])
+        self.ego = EgoState(x=float(x), y=float(y), yaw=float(h), v=float(initial_speed))
+        self.ego_frenet = (s0, float(rs.lane_d[lane]), float(h))
+        self.start_lane = lane
+        self.traffic.reset(rng, keep_clear_s=s0)
+        self.pedestrians.reset(rng)
+        self.frames = 0
+        self._write_poses()
+
+    def _others(self) -> Others:
+        s, d, h = self.ego_frenet
+        length, width, _ = EGO_DIMENSIONS
+        p = self.pedestrians
+        n = p.n if p.active else 0
+        v_along = self.ego.v * np.cos(self.ego.yaw - h)
+        return Others(
+            s=np.concatenate([[s], p.s[:n]]), d=np.concatenate([[d], p.d[:n]]),
+            v_along=np.concatenate([[v_along], np.zeros(n)]),
+            half_len=np.concatenate([[length / 2], np.full(n, p.radius)]),
+            half_width=np.concatenate([[width / 2], np.full(n, p.radius)]),
+            is_vehicle=np.concatenate([[True], np.zeros(n, dtype=bool)]),
+            v0=np.concatenate([[self.spec.ego_desired_kmh / 3.6], np.ones(n)]))
+
+    def _write_poses(self) -> None:
+        d, m = self.data, self.model
+        d.qpos[self.ego_qpos] = (self.ego.x, self.ego.y, self.ego.yaw)
+        t = self.traffic
+        if t.n:
+            x, y, h = self.road.frenet_to_world(t.s, t.d)
+            yaw = h + t.yaw_offset()
+            d.mocap_pos[self.car_mocap] = np.stack([x, y, np.zeros(t.n)], -1)
+            d.mocap_quat[self.car_mocap] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], -1)
+        p = self.pedestrians
+        if p.n:
+            if p.active:
+                x, y, h = self.road.frenet_to_world(p.s, p.d)
+                yaw = h + p.yaw_offset()
+                d.mocap_pos[self.ped_mocap] = np.stack([x, y, np.zeros(p.n)], -1)
+                d.mocap_quat[self.ped_mocap] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], -1)
+            else:
+                d.mocap_pos[self.ped_mocap] = (0.0, 0.0, HIDDEN_Z)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
+
+    def frame(self, throttle: float, brake: float, steer: float, rng: np.random.Generator) -> FrameEvents:
+        """Advance one simulation frame: the ego, then traffic and pedestrians; contacts and radar."""
+        self.ego = bicycle_step(self.ego, throttle, brake, steer, self.dt, self.spec.bicycle)
+        self.ego_frenet = self.road.world_to_frenet(self.ego.x, self.ego.y)
+        self.traffic.step(self.dt, self._others())
+        t = self.traffic
+        veh_s = np.concatenate([t.s, [self.ego_frenet[0]]])
+        veh_dir = np.concatenate([t.direction, [1]])
+        veh_v = np.concatenate([t.v, [self.ego.v]])
+        length, width, _ = EGO_DIMENSIONS
+        s, d, _ = self.ego_frenet
+        self.pedestrians.step(self.dt, veh_s, veh_dir, veh_v, rng,
+                              block=([s], [d], [length / 2], [width / 2]))
+        self._write_poses()
+        mujoco.mj_collision(self.model, self.data)
+        self.frames += 1
+        return FrameEvents(*self._contacts(), radar=self.radar_distance())
+
+    def _contacts(self) -> tuple[bool, str]:
+        d = self.data
+        if d.ncon == 0:
+            return False, ""
+        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+        other = np.where(np.isin(g1, self.ego_geoms), g2, g1)
+        return True, CLASS_NAMES[int(self.camera.lut[int(other[0]) + 1])]
+
+    def radar_distance(self) -> float:
+        dist, _ = self.radar.scan(self.data, self.data.site_xpos[self.radar_site], self.ego.yaw)
+        hit = dist[dist >= 0]
+        return float(hit.min()) if len(hit) else float("inf")
+
+    # ---------------------------------------------------------------------------------------
+    def sense(self, rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(camera classes (S, S), camera frame (S, S, 3), LiDAR BEV (S, S)) of the current frame."""
+        classes = self.camera.classes(self.data)
+        frame = self.camera.rgb(self.data) if self.spec.sensors.camera == "rgb" else semantic_rgb(classes)
+        return classes, frame, self.lidar_bev(rng)
+
+    def lidar_bev(self, rng: np.random.Generator | None = None) -> np.ndarray:
+        dist, _ = self.lidar.scan(self.data, self.data.site_xpos[self.lidar_site], self.ego.yaw, rng)
+        hit = dist >= 0
+        pts = self.lidar.dirs[hit] * dist[hit, None]
+        heights = self.spec.scene.lidar_height + pts[:, 2]
+        return bev_image(pts[:, :2], heights, self.spec.scene.camera_size, self.spec.sensors.bev_range)
+
+    def chase_frame(self, size: int = 256) -> np.ndarray:
+        """RGB frame from behind and above the ego (for people, not the agent)."""
+        if self._chase is None:
+            self._chase = Camera(self.model, size, "chase", hide_groups=(5,))
+        return self._chase.rgb(self.data)
+
+    def close(self) -> None:
+        self.camera.close()
+        if self._chase is not None:
+            self._chase.close()
+
+
+__all__ = ["FrameEvents", "RoadWorld", "SensorSpec", "WorldSpec"]

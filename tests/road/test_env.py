@@ -1,0 +1,116 @@
+"""Driving-v0: gymnasium's checker, spaces, the r_speed polynomial on a straight drive, determinism,
+declared metrics and one-line argument errors."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import pixelpilot.worlds  # noqa: F401  (registers the envs)
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.metrics import declared_metrics
+from pixelpilot.worlds.road.env import REWARD_TERMS, DrivingEnv, speed_reward
+
+SMALL = dict(size=32, lidar_channels=4, lidar_azimuth=90)
+
+
+def test_check_env():
+    env = gym.make("pixelpilot/Driving-v0", **SMALL)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_spaces_and_infos():
+    env = DrivingEnv(**SMALL)
+    obs, info = env.reset(seed=0)
+    assert env.action_space.n == 6
+    assert obs["lidar"].shape == (3, 32, 32) and obs["camera"].shape == (9, 32, 32)
+    assert obs["lidar"].dtype == np.uint8 and obs["camera"].dtype == np.uint8
+    obs, r, term, trunc, info = env.step(1)
+    for key in ("collision", "off_road", "speed_kmh", "route_completion", *REWARD_TERMS):
+        assert key in info
+    total = -200 * info["r_col"] + sum(info[k] for k in REWARD_TERMS[1:])
+    assert r == pytest.approx(total)
+    names = {m.name for m in declared_metrics(env)}
+    assert names == {"collision_rate", "off_road_rate", "mean_speed_kmh", "route_completion"}
+    flat = DrivingEnv(flat=True, **SMALL)
+    fobs, _ = flat.reset(seed=0)
+    assert fobs.shape == (12, 32, 32)
+    np.testing.assert_array_equal(fobs[:3], DrivingEnv(**SMALL).reset(seed=0)[0]["lidar"])   # LiDAR first
+    env.close()
+    flat.close()
+
+
+def test_speed_polynomial_peaks_near_34_kmh():
+    v = np.linspace(0, 80, 8001)
+    assert v[np.argmax(speed_reward(v))] == pytest.approx(34.3, abs=0.05)
+    assert speed_reward(0.0) == -1.0
+    assert speed_reward(34.3) == pytest.approx(-0.0017 * 34.3 ** 2 + 0.1167 * 34.3 - 1)
+
+
+def test_straight_drive_earns_r_speed_as_the_polynomial_says():
+    env = DrivingEnv(size=32, lidar_channels=2, lidar_azimuth=16, curves=False, junctions=False,
+                     parked_cars=False, vehicles=0, pedestrians=0, initial_speed_kmh=20.0, start_lane=0)
+    _, info = env.reset(seed=1)
+    dt = 0.05
+    v = 20.0 / 3.6
+    for _ in range(3):               # the reset holds still: no throttle, no brake, rolling and drag
+        v = v + dt * (-0.1 - 0.0022 * v * v)
+    assert info["speed_kmh"] == pytest.approx(v * 3.6)
+    for _ in range(6):
+        _, r, term, trunc, info = env.step(1)  # 60 % throttle, no steer
+        expected = 0.0
+        for _ in range(3):
+            v = v + dt * (3.5 * 0.6 - 0.1 - 0.0022 * v * v)
+            kmh = 3.6 * v
+            expected += -0.0017 * kmh ** 2 + 0.1167 * kmh - 1
+        assert info["r_speed"] == pytest.approx(expected, rel=1e-9)
+        assert info["speed_kmh"] == pytest.approx(v * 3.6)
+        assert info["r_steer"] == 0.0 and info["r_cont"] == pytest.approx(0.3) and info["r_col"] == 0.0
+        assert info["r_proxi"] == pytest.approx(0.75)    # the road ahead is clear: +0.25 per frame
+        assert not term and not info["off_road"]
+    _, r, _, _, info = env.step(4)   # 50 % left steer
+    assert info["r_steer"] == pytest.approx(-3 * 0.25)
+    env.close()
+
+
+def test_same_seed_same_observations_other_seed_other_road():
+    a, b = DrivingEnv(**SMALL), DrivingEnv(**SMALL)
+    oa, _ = a.reset(seed=7)
+    ob, _ = b.reset(seed=7)
+    for action in (1, 1, 2, 0, 5, 1):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+        oa, ra, *_ = a.step(action)
+        ob, rb, *_ = b.step(action)
+        assert ra == rb
+    oc, _ = DrivingEnv(**SMALL).reset(seed=8)
+    assert not np.array_equal(oc["camera"], a.reset(seed=7)[0]["camera"])
+    a.close()
+    b.close()
+
+
+def test_episode_truncates_at_500_frames():
+    env = DrivingEnv(size=16, lidar_channels=1, lidar_azimuth=8, vehicles=0, pedestrians=0, max_frames=12)
+    env.reset(seed=0)
+    ends = [env.step(0)[3] for _ in range(4)]
+    assert ends == [False, False, False, True]   # 4 steps x 3 frames = 12 frames
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(0)
+    env.close()
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"sizee": 64}, "sizee"),
+    ({"size": 8}, "size"),
+    ({"camera": "depth"}, "camera"),
+    ({"vehicles": -1}, "vehicles"),
+    ({"lidar_range": 0}, "lidar_range"),
+    ({"start_lane": 2, "lanes_forward": 2}, "start_lane"),
+    ({"flat": "yes"}, "flat"),
+])
+def test_bad_kwargs_are_one_line_errors(kwargs, name):
+    with pytest.raises(PixelpilotError) as err:
+        gym.make("pixelpilot/Driving-v0", **kwargs)
+    msg = str(err.value)
+    assert name in msg and "\n" not in msg and ("pass" in msg or "use one of" in msg)

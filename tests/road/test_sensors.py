@@ -1,0 +1,92 @@
+"""LiDAR ranges and bird's-eye pixels, the CARLA palette, the semantic camera's classes."""
+
+import pixelpilot.core.gl  # noqa: F401
+
+import mujoco
+import numpy as np
+import pytest
+
+from pixelpilot.worlds.road.roads import RoadSpec, generate_road
+from pixelpilot.worlds.road.scene import SceneSpec
+from pixelpilot.worlds.road.sensors import (CLASS_ID, CLASS_NAMES, PALETTE, PREFIX_CLASS, Lidar, bev_image,
+                                            geom_classes, line_pixels, lines_blocked, ray_directions)
+from pixelpilot.worlds.road.world import RoadWorld, WorldSpec
+
+BOX_XML = """<mujoco><worldbody>
+  <geom name="box_target" type="box" size="0.5 0.5 0.5" pos="10 0 1"/>
+  <body name="sensor" pos="0 0 1"><geom type="sphere" size="0.2"/></body>
+</worldbody></mujoco>"""
+
+
+def test_lidar_range_to_a_box_at_a_known_distance():
+    m = mujoco.MjModel.from_xml_string(BOX_XML)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    sensor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "sensor")
+    lidar = Lidar(m, ray_directions(1, 4, 0.0, 0.0), 30.0, geomgroup=(1, 1, 1, 1, 1, 1), exclude_body=sensor)
+    dist, geoms = lidar.scan(d, np.array([0.0, 0.0, 1.0]), yaw=0.0)
+    assert dist[0] == pytest.approx(9.5, abs=1e-9)        # the box's near face is at x = 10 - 0.5
+    assert (dist[1:] == -1).all()                         # left, back, right: nothing within range
+    # turned by 90 degrees the box is on the sensor's right (azimuth 270 degrees)
+    dist, _ = lidar.scan(d, np.array([0.0, 0.0, 1.0]), yaw=np.pi / 2)
+    assert dist[3] == pytest.approx(9.5, abs=1e-9) and (dist[:3] == -1).all()
+    # beyond the range: no return
+    far = Lidar(m, ray_directions(1, 4, 0.0, 0.0), 9.0, geomgroup=(1,) * 6, exclude_body=sensor)
+    assert (far.scan(d, np.array([0.0, 0.0, 1.0]), 0.0)[0] == -1).all()
+
+
+def test_bev_puts_a_point_where_it_is():
+    img = bev_image(np.array([[9.5, 0.0], [-5.0, 10.0]]), np.array([1.0, 0.0]), size=50, half_extent=25.0)
+    # 1 px per metre: 9.5 m ahead -> row floor(25 - 9.5) = 15, centre column 25; brightness 60 + 195 / 2.5
+    assert img[15, 25] == int(60 + 195 * 1.0 / 2.5)
+    assert img[30, 15] == 60                              # 5 m behind, 10 m to the left, on the ground
+    assert (img > 0).sum() == 2
+
+
+def test_palette_maps_every_class_to_carla_colours():
+    expected = {"road": (128, 64, 128), "road_line": (157, 234, 50), "sidewalk": (244, 35, 232),
+                "vehicle": (0, 0, 142), "pedestrian": (220, 20, 60), "building": (70, 70, 70),
+                "vegetation": (107, 142, 35), "pole": (153, 153, 153), "sky": (70, 130, 180),
+                "terrain": (145, 170, 100), "static": (110, 190, 160)}
+    for name, rgb in expected.items():
+        assert tuple(PALETTE[CLASS_ID[name]]) == rgb, name
+    assert len({tuple(c) for c in PALETTE}) == len(CLASS_NAMES)   # every class its own colour
+    assert set(PREFIX_CLASS.values()) <= set(CLASS_NAMES)
+
+
+@pytest.fixture(scope="module")
+def world():
+    road = generate_road(3, RoadSpec(curves=False, junctions=False))
+    w = RoadWorld(road, WorldSpec(scene=SceneSpec(vehicles=1, pedestrians=0, camera_size=48)))
+    yield w
+    w.close()
+
+
+def test_every_scene_geom_has_a_class(world):
+    lut = geom_classes(world.model)
+    assert lut[0] == CLASS_ID["sky"]
+    assert (lut[1:] != CLASS_ID["other"]).all()
+
+
+def test_semantic_camera_sees_road_and_a_car_ahead(world):
+    rng = np.random.default_rng(0)
+    world.reset(rng, initial_speed=0.0, lane=0)
+    world.traffic.s[:] = world.road.start_s + 20.0       # a car 20 m ahead in the ego's lane
+    world.traffic.d[:] = world.road.spec.lane_d[0]
+    world.traffic.lane[:] = 0
+    world._write_poses()
+    classes, frame, bev = world.sense(rng)
+    s = classes.shape[0]
+    assert classes[-1, s // 2] == CLASS_ID["road"]       # the road under the bonnet
+    assert classes[0, s // 2] == CLASS_ID["sky"]
+    assert CLASS_ID["vehicle"] in classes[s // 3: 2 * s // 3, s // 3: 2 * s // 3]
+    assert (frame == PALETTE[classes]).all()
+    # the LiDAR sees the car: bright points at its rear, 20 m - 2.25 m ahead
+    row = int((world.spec.sensors.bev_range - 17.75) * s / (2 * world.spec.sensors.bev_range))
+    assert bev[row - 2: row + 2, s // 2 - 3: s // 2 + 3].max() > 100
+    # the proximity line straight ahead (half the image height) does not reach the car at 20 m...
+    lines = line_pixels(s, [0.0], 0.5)
+    assert not lines_blocked(classes, lines)[0]
+    world.traffic.s[:] = world.road.start_s + 6.0        # ... but a car 6 m ahead blocks it
+    world._write_poses()
+    assert lines_blocked(world.camera.classes(world.data), lines)[0]
