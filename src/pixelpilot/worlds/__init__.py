@@ -27,6 +27,7 @@ ENVS: dict[str, tuple[str, str | None]] = {
         "pixelpilot.worlds.drone.env:ActiveShootingEnv",
         "pixelpilot.worlds.drone.env:ActiveShootingVectorEnv",
     ),
+    "pixelpilot/Driving-v0": ("pixelpilot.worlds.road.env:DrivingEnv", None),
 }
 
 
