@@ -90,19 +90,19 @@ def markdown(rows: list[dict], command: str) -> str:
     lines = [
         "## Drone world (ActiveShooting-v0)",
         "",
-        f"`{command}` on {cpu}, {os.cpu_count()} cores, MUJOCO_GL={os.environ.get('MUJOCO_GL')} "
-        f"(train scene: {rows[0]['people']} people, {rows[0]['geoms']} geoms; no MSAA, no shadows).",
+        (f"`{command}` on {cpu}, {os.cpu_count()} cores, MUJOCO_GL={os.environ.get('MUJOCO_GL')} "
+         f"(train scene: {rows[0]['people']} people, {rows[0]['geoms']} geoms; no MSAA, no shadows)."),
         "",
-        "| size | raw render ceiling (ms/frame) | env frame (ms) | env steps/s | env / ceiling | "
-        "native batch steps/s |",
+        ("| size | raw render ceiling (ms/frame) | env frame (ms) | env steps/s | env / ceiling | "
+         "native batch steps/s |"),
         "|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(f"| {r['size']}x{r['size']} | {r['ceiling_ms']:.2f} | {r['frame_ms']:.2f} | "
                      f"{r['env_steps_per_s']:.0f} | {r['ceiling_ratio']:.2f} | "
                      f"{r['vec_steps_per_s']:.0f} ({r['num_envs']} envs) |")
-    lines += ["", "env / ceiling: env steps per second over raw frames per second of the same scene "
-              "(1.0 = the env costs no more than MuJoCo's render)."]
+    lines += ["", ("env / ceiling: env steps per second over raw frames per second of the same scene "
+                   "(1.0 = the env costs no more than MuJoCo's render).")]
     return "\n".join(lines) + "\n"
 
 
@@ -116,7 +116,8 @@ def main(argv: list[str] | None = None) -> str:
     for size in args.sizes:
         r = bench_size(size, args.steps)
         rows.append(r)
-        print(f"{size:>4}x{size:<4} ceiling {r['ceiling_ms']:.2f} ms/frame | env frame {r['frame_ms']:.2f} ms | "
+        print(f"{size:>4}x{size:<4} ceiling {r['ceiling_ms']:.2f} ms/frame | "
+              f"env frame {r['frame_ms']:.2f} ms | "
               f"env {r['env_steps_per_s']:.0f} steps/s (x{r['ceiling_ratio']:.2f} of the ceiling) | "
               f"native batch {r['vec_steps_per_s']:.0f} steps/s", flush=True)
     command = "python benchmarks/bench_drone.py " + " ".join(argv if argv is not None else sys.argv[1:])

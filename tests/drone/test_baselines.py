@@ -25,6 +25,7 @@ def test_scripted_controller_succeeds_on_most_train_episodes():
     assert 0.3 < np.mean([r["distance_error"] for r in stay]) < 0.9
     assert not any(r["is_success"] for r in stay)
     # walking toward the shot earns more than staying, which earns more than walking away
-    ret = {k: np.mean([r["return"] for r in v]) for k, v in (("scripted", scripted), ("stay", stay), ("away", away))}
+    runs = {"scripted": scripted, "stay": stay, "away": away}
+    ret = {k: np.mean([r["return"] for r in v]) for k, v in runs.items()}
     assert ret["scripted"] > 2000 > ret["stay"] > 0 > ret["away"], ret
     assert all(r["terminated"] for r in away)

@@ -51,7 +51,8 @@ def test_walking_toward_the_shot_earns_eq4_rewards(env):
     assert [i["in_zone"] for i in infos] == [False, False, False, True, True, True]
     assert infos[4]["reward_stay"] == 90.0 and infos[4]["reward_proximity"] == 10.0
     for r, i in zip(rewards, infos):
-        assert r == pytest.approx(i["reward_distance"] + i["reward_proximity"] + i["reward_stay"] + i["reward_penalty"])
+        terms = ("reward_distance", "reward_proximity", "reward_stay", "reward_penalty")
+        assert r == pytest.approx(sum(i[k] for k in terms))
     assert not any(i["is_success"] for i in infos)  # success is judged at the episode's end
 
 
@@ -197,7 +198,8 @@ def test_same_seed_same_frames_and_people_turn_between_episodes():
 
 def test_native_batch_matches_sync_vector_env():
     kwargs = {"size": 32, "max_steps": 15}
-    native = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+    native = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                          **kwargs)
     sync = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="sync", **kwargs)
     np.testing.assert_array_equal(native.reset(seed=11)[0], sync.reset(seed=11)[0])
     rng = np.random.default_rng(0)

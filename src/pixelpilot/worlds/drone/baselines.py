@@ -10,7 +10,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -66,9 +66,9 @@ def run_episode(env, policy: Callable[[GroundTruth], int], seed: int | None = No
         any_collision |= bool(info["collision"])
         if terminated or truncated:
             break
-    return {"return": total, "length": steps, "terminated": bool(terminated), "distance_error": info["distance_error"],
-            "angle_error": info["angle_error"], "is_success": bool(info["is_success"]), "collision": any_collision,
-            "person": info["person"]}
+    return {"return": total, "length": steps, "terminated": bool(terminated),
+            "distance_error": info["distance_error"], "angle_error": info["angle_error"],
+            "is_success": bool(info["is_success"]), "collision": any_collision, "person": info["person"]}
 
 
 __all__ = ["ScriptedController", "run_episode", "stay_policy"]

@@ -79,15 +79,16 @@ from typing import Any
 
 import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL backend)
 
-import gymnasium as gym  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from gymnasium.utils import seeding  # noqa: E402
+# isort: split
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium.utils import seeding
 
-from pixelpilot.core.errors import PixelpilotError  # noqa: E402
-from pixelpilot.core.metrics import METRICS_KEY, InfoMetric  # noqa: E402
-from pixelpilot.worlds.drone.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec  # noqa: E402
-from pixelpilot.worlds.drone.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml  # noqa: E402
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
+from pixelpilot.worlds.drone.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec
+from pixelpilot.worlds.drone.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml
 
 ACTION_NAMES = ("forward", "backward", "left", "right", "up", "down", "rotate_left", "rotate_right", "stay")
 STAY = 8
@@ -153,7 +154,8 @@ class DroneSettings:
         def bad(key: str, fix: str) -> PixelpilotError:
             return PixelpilotError(f"kwarg '{key}'={getattr(self, key)!r} is invalid; {fix}")
 
-        if not isinstance(self.size, (int, np.integer)) or isinstance(self.size, bool) or not 16 <= self.size <= 1024:
+        integer = isinstance(self.size, (int, np.integer)) and not isinstance(self.size, bool)
+        if not integer or not 16 <= self.size <= 1024:
             raise bad("size", "use an integer number of pixels from 16 to 1024 (paper: 200)")
         if self.split not in ("train", "test", "all"):
             raise bad("split", "use 'train', 'test' or 'all'")
@@ -171,7 +173,8 @@ class DroneSettings:
                 raise bad(key, "give at least one person, each once")
         if set(self.train_people) & set(self.test_people):
             both = sorted(set(self.train_people) & set(self.test_people))
-            raise PixelpilotError(f"kwargs 'train_people' and 'test_people' share {both}; the split must be disjoint")
+            raise PixelpilotError(f"kwargs 'train_people' and 'test_people' share {both}; the split must be "
+                                  "disjoint")
         if not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
             raise bad("max_steps", "use an integer >= 1 (paper: 200)")
         for key in ("shot_distance", "speed", "down_speed", "yaw_rate", "action_duration", "drone_radius",
@@ -181,17 +184,19 @@ class DroneSettings:
         if not 5.0 <= self.fovy <= 150.0:
             raise bad("fovy", "use degrees between 5 and 150")
         if len(self.start_box) != 3 or any(not isinstance(x, (int, float)) or x < 0 for x in self.start_box):
-            raise bad("start_box", "give three half-widths >= 0 (along the face normal, across, up), e.g. [0.8, 0.8, 0.15]")
+            raise bad("start_box", "give three half-widths >= 0 (along the face normal, across, up), "
+                                   "e.g. [0.8, 0.8, 0.15]")
         if self.start_box[0] + self.drone_radius + 0.3 > self.shot_distance:
-            raise bad("start_box", f"the start box reaches into the head; keep start_box[0] <= shot_distance - "
-                                   f"{self.drone_radius + 0.3:.2f}")
+            raise bad("start_box", "the start box reaches into the head; keep start_box[0] <= "
+                                   f"shot_distance - {self.drone_radius + 0.3:.2f}")
         if not (self.d1 < self.d2 and self.theta1 < self.theta2):
             raise bad("d1", "need d1 < d2 and theta1 < theta2")
         for key in ("r_s", "r_p", "r_n"):
             if not isinstance(getattr(self, key), (int, float)):
                 raise bad(key, "use a number")
-        pool = self.people if self.people is not None else {
-            "train": self.train_people, "test": self.test_people, "all": self.train_people + self.test_people}[self.split]
+        splits = {"train": self.train_people, "test": self.test_people,
+                  "all": self.train_people + self.test_people}
+        pool = self.people if self.people is not None else splits[self.split]
         object.__setattr__(self, "pool", tuple(pool))
 
     @property
@@ -293,7 +298,8 @@ class DroneWorld:
         self.person_mocap = {p.name: int(m.body(f"person_{p.name}").mocapid[0]) for p in self.people}
         self.face_site = {p.name: m.site(f"face_{p.name}").id for p in self.people}
         drone_body = m.body("drone").id
-        self.obstacles = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] != drone_body], dtype=np.int64)
+        self.obstacles = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] != drone_body],
+                                  dtype=np.int64)
         self.rbound = m.geom_rbound[self.obstacles].copy()
         self.option = mujoco.MjvOption()
         self.option.geomgroup[DRONE_GROUP] = 0     # the drone's camera does not see the drone
@@ -325,7 +331,8 @@ class DroneWorld:
         s, rng, data, options = self.s, slot.rng, slot.data, options or {}
         person = options.get("person")
         if person is not None and person not in self.person_mocap:
-            raise PixelpilotError(f"reset option 'person'={person!r} is not in this env's pool {list(self.person_mocap)}")
+            raise PixelpilotError(f"reset option 'person'={person!r} is not in this env's pool "
+                                  f"{list(self.person_mocap)}; pick one of those or None")
         for _attempt in range(200):
             name = person or self.people[int(rng.integers(len(self.people)))].name
             if s.turn_people:
@@ -389,14 +396,15 @@ class DroneWorld:
 
     def _info(self, slot: _Slot, d: float, theta: float, in_zone: bool, success: bool, collision: bool,
               terms: tuple[float, float, float, float], visible: bool = True) -> dict:
-        return {"distance_error": d, "angle_error": theta, "in_zone": bool(in_zone), "is_success": bool(success),
-                "collision": bool(collision), "face_in_frame": bool(visible), "person": slot.person,
+        return {"distance_error": d, "angle_error": theta, "in_zone": bool(in_zone),
+                "is_success": bool(success), "collision": bool(collision), "face_in_frame": bool(visible),
+                "person": slot.person,
                 "reward_distance": terms[0], "reward_proximity": terms[1], "reward_stay": terms[2],
                 "reward_penalty": terms[3]}
 
     def ground_truth(self, slot: _Slot) -> GroundTruth:
-        return GroundTruth(slot.pos.copy(), slot.yaw, slot.face.copy(), slot.normal.copy(), slot.target.copy(),
-                           slot.person)
+        return GroundTruth(slot.pos.copy(), slot.yaw, slot.face.copy(), slot.normal.copy(),
+                           slot.target.copy(), slot.person)
 
     # ---- pixels ---------------------------------------------------------------------------
     def open_renderer(self, height: int | None = None, width: int | None = None) -> mujoco.Renderer:
@@ -415,8 +423,8 @@ class DroneWorld:
         renderer.update_scene(slot.data, camera=self.cam_id, scene_option=self.option)
         return np.ascontiguousarray(renderer.render().transpose(2, 0, 1))
 
-    def overview(self, renderer: mujoco.Renderer, slot: _Slot, distance: float = 4.0, azimuth: float | None = None,
-                 elevation: float = -30.0) -> np.ndarray:
+    def overview(self, renderer: mujoco.Renderer, slot: _Slot, distance: float = 4.0,
+                 azimuth: float | None = None, elevation: float = -30.0) -> np.ndarray:
         """An outside view (HWC) of the person and the drone (paper Fig. 4b), drone drawn."""
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -562,5 +570,17 @@ class ActiveShootingVectorEnv(gym.vector.VectorEnv):
             self._renderer = None
 
 
-__all__ = ["ACTION_NAMES", "ActiveShootingEnv", "ActiveShootingVectorEnv", "DroneSettings", "DroneWorld",
-           "GroundTruth", "METRICS", "STAY", "apply_action", "errors", "face_in_frame", "look_direction"]
+__all__ = [
+    "ACTION_NAMES",
+    "METRICS",
+    "STAY",
+    "ActiveShootingEnv",
+    "ActiveShootingVectorEnv",
+    "DroneSettings",
+    "DroneWorld",
+    "GroundTruth",
+    "apply_action",
+    "errors",
+    "face_in_frame",
+    "look_direction",
+]

@@ -62,26 +62,27 @@ _SKIN = {"light": (0.96, 0.80, 0.69), "fair": (0.92, 0.74, 0.60), "olive": (0.78
 _HAIR = {"black": (0.05, 0.04, 0.04), "brown": (0.30, 0.18, 0.09), "blond": (0.85, 0.70, 0.40),
          "red": (0.60, 0.22, 0.08), "grey": (0.62, 0.62, 0.62), "auburn": (0.42, 0.16, 0.10)}
 
+_P = PersonSpec  # short name for the table
 PEOPLE: tuple[PersonSpec, ...] = (
     # train (paper Fig. 2 a-j)
-    PersonSpec("ana", 1.66, 0.90, _SKIN["fair"], _HAIR["brown"], "long", (0.80, 0.15, 0.20), (0.15, 0.20, 0.40)),
-    PersonSpec("ben", 1.84, 1.10, _SKIN["light"], _HAIR["blond"], "short", (0.20, 0.45, 0.75), (0.25, 0.25, 0.28)),
-    PersonSpec("chidi", 1.79, 1.15, _SKIN["dark"], _HAIR["black"], "short", (0.95, 0.85, 0.20), (0.10, 0.10, 0.12),
+    _P("ana", 1.66, 0.90, _SKIN["fair"], _HAIR["brown"], "long", (0.80, 0.15, 0.20), (0.15, 0.20, 0.40)),
+    _P("ben", 1.84, 1.10, _SKIN["light"], _HAIR["blond"], "short", (0.20, 0.45, 0.75), (0.25, 0.25, 0.28)),
+    _P("chidi", 1.79, 1.15, _SKIN["dark"], _HAIR["black"], "short", (0.95, 0.85, 0.20), (0.10, 0.10, 0.12),
                sleeves=False),
-    PersonSpec("dana", 1.60, 0.95, _SKIN["tan"], _HAIR["black"], "bun", (0.30, 0.65, 0.35), (0.70, 0.60, 0.45)),
-    PersonSpec("emil", 1.90, 0.95, _SKIN["fair"], _HAIR["red"], "short", (0.35, 0.35, 0.38), (0.20, 0.30, 0.55)),
-    PersonSpec("fatima", 1.63, 1.00, _SKIN["brown"], _HAIR["black"], "cap", (0.55, 0.20, 0.55), (0.12, 0.12, 0.14)),
-    PersonSpec("goran", 1.76, 1.25, _SKIN["olive"], _HAIR["grey"], "bald", (0.90, 0.90, 0.88), (0.30, 0.22, 0.15)),
-    PersonSpec("hana", 1.57, 0.85, _SKIN["light"], _HAIR["black"], "long", (0.95, 0.60, 0.70), (0.85, 0.85, 0.80),
+    _P("dana", 1.60, 0.95, _SKIN["tan"], _HAIR["black"], "bun", (0.30, 0.65, 0.35), (0.70, 0.60, 0.45)),
+    _P("emil", 1.90, 0.95, _SKIN["fair"], _HAIR["red"], "short", (0.35, 0.35, 0.38), (0.20, 0.30, 0.55)),
+    _P("fatima", 1.63, 1.00, _SKIN["brown"], _HAIR["black"], "cap", (0.55, 0.20, 0.55), (0.12, 0.12, 0.14)),
+    _P("goran", 1.76, 1.25, _SKIN["olive"], _HAIR["grey"], "bald", (0.90, 0.90, 0.88), (0.30, 0.22, 0.15)),
+    _P("hana", 1.57, 0.85, _SKIN["light"], _HAIR["black"], "long", (0.95, 0.60, 0.70), (0.85, 0.85, 0.80),
                sleeves=False),
-    PersonSpec("ivan", 1.81, 1.05, _SKIN["tan"], _HAIR["brown"], "short", (0.15, 0.15, 0.18), (0.45, 0.40, 0.30)),
-    PersonSpec("jade", 1.70, 0.90, _SKIN["dark"], _HAIR["auburn"], "bun", (0.95, 0.50, 0.10), (0.20, 0.20, 0.45)),
+    _P("ivan", 1.81, 1.05, _SKIN["tan"], _HAIR["brown"], "short", (0.15, 0.15, 0.18), (0.45, 0.40, 0.30)),
+    _P("jade", 1.70, 0.90, _SKIN["dark"], _HAIR["auburn"], "bun", (0.95, 0.50, 0.10), (0.20, 0.20, 0.45)),
     # test (paper Fig. 2 k-n): unseen in training
-    PersonSpec("kofi", 1.86, 1.10, _SKIN["brown"], _HAIR["black"], "short", (0.10, 0.50, 0.50), (0.30, 0.30, 0.30)),
-    PersonSpec("lena", 1.68, 0.90, _SKIN["fair"], _HAIR["blond"], "long", (0.40, 0.25, 0.60), (0.10, 0.10, 0.10)),
-    PersonSpec("mateo", 1.73, 1.20, _SKIN["olive"], _HAIR["black"], "cap", (0.85, 0.30, 0.15), (0.35, 0.45, 0.60),
+    _P("kofi", 1.86, 1.10, _SKIN["brown"], _HAIR["black"], "short", (0.10, 0.50, 0.50), (0.30, 0.30, 0.30)),
+    _P("lena", 1.68, 0.90, _SKIN["fair"], _HAIR["blond"], "long", (0.40, 0.25, 0.60), (0.10, 0.10, 0.10)),
+    _P("mateo", 1.73, 1.20, _SKIN["olive"], _HAIR["black"], "cap", (0.85, 0.30, 0.15), (0.35, 0.45, 0.60),
                sleeves=False),
-    PersonSpec("nora", 1.62, 1.00, _SKIN["light"], _HAIR["grey"], "bun", (0.20, 0.35, 0.20), (0.55, 0.35, 0.25)),
+    _P("nora", 1.62, 1.00, _SKIN["light"], _HAIR["grey"], "bun", (0.20, 0.35, 0.20), (0.55, 0.35, 0.25)),
 )
 
 # Fourteen spots on the two pavements, 6 m apart along the street (scene.py keeps them clear), so
@@ -115,6 +116,14 @@ def person_assets(p: PersonSpec) -> str:
             f'<material name="{n}_shoes" rgba="{_rgba(p.shoes)}" specular="0.4"/>')
 
 
+def _geom(name: str, kind: str, look: str, **attrs: float | tuple[float, ...]) -> str:
+    """One ``<geom>``: ``look`` is a material name or an "r g b a" string; tuples become vectors."""
+    parts = [f'name="{name}" type="{kind}"']
+    parts += [f'{key}="{_v(*val) if isinstance(val, tuple) else _v(val)}"' for key, val in attrs.items()]
+    parts.append(f'rgba="{look}"' if look[0].isdigit() else f'material="{look}"')
+    return "<geom " + " ".join(parts) + "/>"
+
+
 def person_xml(p: PersonSpec, base_z: float) -> str:
     """A mocap body named ``person_<name>`` standing at its home on a surface at ``base_z``."""
     n, H, b = p.name, p.height, p.build
@@ -124,67 +133,64 @@ def person_xml(p: PersonSpec, base_z: float) -> str:
     hx, hy, hz = p.head_radii
     head_z, eye_z = p.head_z, p.eye_z
     tw, td = 0.17 * b * k, 0.10 * b * k     # torso half width and half depth
+    skin, top, hair = f"{n}_skin", f"{n}_top", f"{n}_hair"
     g = []
     for s in (1, -1):
         y = s * 0.085 * b * k
-        g.append(f'<geom name="{n}_leg{s}" type="capsule" fromto="{_v(0, y, leg)} {_v(0, y, 0.09)}" '
-                 f'size="{0.062 * b * k:.4f}" material="{n}_bottom"/>')
-        g.append(f'<geom name="{n}_shoe{s}" type="box" pos="{_v(0.04, y, 0.04)}" size="{_v(0.125 * k, 0.05, 0.04)}" '
-                 f'material="{n}_shoes"/>')
+        g.append(_geom(f"{n}_leg{s}", "capsule", f"{n}_bottom", fromto=(0, y, leg, 0, y, 0.09),
+                       size=0.062 * b * k))
+        g.append(_geom(f"{n}_shoe{s}", "box", f"{n}_shoes", pos=(0.04, y, 0.04),
+                       size=(0.125 * k, 0.05, 0.04)))
         ya, yh = s * (tw + 0.045 * b), s * (tw + 0.065 * b)
-        arm = f"{n}_top" if p.sleeves else f"{n}_skin"
-        g.append(f'<geom name="{n}_arm{s}" type="capsule" fromto="{_v(0, ya, shoulder - 0.04)} '
-                 f'{_v(0.02, yh, 0.50 * H)}" size="{0.043 * b * k:.4f}" material="{arm}"/>')
-        g.append(f'<geom name="{n}_hand{s}" type="sphere" pos="{_v(0.025, yh, 0.47 * H)}" size="{0.045 * k:.4f}" '
-                 f'material="{n}_skin"/>')
-    g.append(f'<geom name="{n}_hips" type="box" pos="{_v(0, 0, leg)}" size="{_v(td * 0.95, tw * 0.92, 0.07 * k)}" '
-             f'material="{n}_bottom"/>')
-    zt = (leg + shoulder) / 2
-    g.append(f'<geom name="{n}_torso" type="box" pos="{_v(0, 0, zt)}" size="{_v(td, tw, (shoulder - leg) / 2)}" '
-             f'material="{n}_top"/>')
-    g.append(f'<geom name="{n}_neck" type="capsule" fromto="{_v(0, 0, shoulder)} {_v(0, 0, head_z - 0.6 * hz)}" '
-             f'size="{0.048 * k:.4f}" material="{n}_skin"/>')
-    g.append(f'<geom name="{n}_head" type="ellipsoid" pos="{_v(0, 0, head_z)}" size="{_v(hx, hy, hz)}" '
-             f'material="{n}_skin"/>')
+        g.append(_geom(f"{n}_arm{s}", "capsule", top if p.sleeves else skin,
+                       fromto=(0, ya, shoulder - 0.04, 0.02, yh, 0.50 * H), size=0.043 * b * k))
+        g.append(_geom(f"{n}_hand{s}", "sphere", skin, pos=(0.025, yh, 0.47 * H), size=0.045 * k))
+    g.append(_geom(f"{n}_hips", "box", f"{n}_bottom", pos=(0, 0, leg), size=(td * 0.95, tw * 0.92, 0.07 * k)))
+    g.append(_geom(f"{n}_torso", "box", top, pos=(0, 0, (leg + shoulder) / 2),
+                   size=(td, tw, (shoulder - leg) / 2)))
+    g.append(_geom(f"{n}_neck", "capsule", skin, fromto=(0, 0, shoulder, 0, 0, head_z - 0.6 * hz),
+                   size=0.048 * k))
+    g.append(_geom(f"{n}_head", "ellipsoid", skin, pos=(0, 0, head_z), size=(hx, hy, hz)))
     # Eyes, nose and mouth on the front of the head: they say where the person looks.
     ey = 0.034 * k
     ex = hx * math.sqrt(max(0.0, 1 - (ey / hy) ** 2 - ((eye_z - head_z) / hz) ** 2))
     for s in (1, -1):
-        g.append(f'<geom name="{n}_eye{s}" type="sphere" pos="{_v(ex - 0.006 * k, s * ey, eye_z)}" '
-                 f'size="{0.015 * k:.4f}" rgba="0.97 0.97 0.95 1"/>')
-        g.append(f'<geom name="{n}_pupil{s}" type="sphere" pos="{_v(ex + 0.004 * k, s * ey, eye_z)}" '
-                 f'size="{0.0085 * k:.4f}" rgba="0.05 0.04 0.04 1"/>')
+        g.append(_geom(f"{n}_eye{s}", "sphere", "0.97 0.97 0.95 1", pos=(ex - 0.006 * k, s * ey, eye_z),
+                       size=0.015 * k))
+        g.append(_geom(f"{n}_pupil{s}", "sphere", "0.05 0.04 0.04 1", pos=(ex + 0.004 * k, s * ey, eye_z),
+                       size=0.0085 * k))
     nz = eye_z - 0.035 * k
     nx = hx * math.sqrt(max(0.0, 1 - ((nz - head_z) / hz) ** 2))
-    g.append(f'<geom name="{n}_nose" type="ellipsoid" pos="{_v(nx, 0, nz)}" size="{_v(0.022 * k, 0.014 * k, 0.026 * k)}" '
-             f'material="{n}_nose"/>')
+    g.append(_geom(f"{n}_nose", "ellipsoid", f"{n}_nose", pos=(nx, 0, nz),
+                   size=(0.022 * k, 0.014 * k, 0.026 * k)))
     mz = eye_z - 0.072 * k
     mx = hx * math.sqrt(max(0.0, 1 - ((mz - head_z) / hz) ** 2))
-    g.append(f'<geom name="{n}_mouth" type="box" pos="{_v(mx - 0.004, 0, mz)}" size="{_v(0.008, 0.024 * k, 0.007 * k)}" '
-             f'material="{n}_lip"/>')
+    g.append(_geom(f"{n}_mouth", "box", f"{n}_lip", pos=(mx - 0.004, 0, mz),
+                   size=(0.008, 0.024 * k, 0.007 * k)))
     # Hair: an ellipsoid a little larger than the head, shifted back and up, so it covers the back and
     # the crown and leaves the face free (the front of the hair is behind the eyes).
     if p.hair_style != "bald":
-        g.append(f'<geom name="{n}_hair" type="ellipsoid" pos="{_v(-0.035 * k, 0, head_z + 0.018 * k)}" '
-                 f'size="{_v(hx * 0.95, hy * 1.08, hz * 0.98)}" material="{n}_hair"/>')
+        g.append(_geom(f"{n}_hair", "ellipsoid", hair, pos=(-0.035 * k, 0, head_z + 0.018 * k),
+                       size=(hx * 0.95, hy * 1.08, hz * 0.98)))
     else:  # a fringe at the back
-        g.append(f'<geom name="{n}_hair" type="ellipsoid" pos="{_v(-0.05 * k, 0, head_z - 0.02 * k)}" '
-                 f'size="{_v(hx * 0.62, hy * 1.02, hz * 0.55)}" material="{n}_hair"/>')
+        g.append(_geom(f"{n}_hair", "ellipsoid", hair, pos=(-0.05 * k, 0, head_z - 0.02 * k),
+                       size=(hx * 0.62, hy * 1.02, hz * 0.55)))
     if p.hair_style == "long":
-        g.append(f'<geom name="{n}_hair_long" type="box" pos="{_v(-0.07 * k, 0, head_z - 0.13 * k)}" '
-                 f'size="{_v(0.035 * k, hy * 1.05, 0.12 * k)}" material="{n}_hair"/>')
+        g.append(_geom(f"{n}_hair_long", "box", hair, pos=(-0.07 * k, 0, head_z - 0.13 * k),
+                       size=(0.035 * k, hy * 1.05, 0.12 * k)))
     elif p.hair_style == "bun":
-        g.append(f'<geom name="{n}_hair_bun" type="sphere" pos="{_v(-0.115 * k, 0, head_z + 0.04 * k)}" '
-                 f'size="{0.045 * k:.4f}" material="{n}_hair"/>')
+        g.append(_geom(f"{n}_hair_bun", "sphere", hair, pos=(-0.115 * k, 0, head_z + 0.04 * k),
+                       size=0.045 * k))
     elif p.hair_style == "cap":
-        g.append(f'<geom name="{n}_cap" type="cylinder" pos="{_v(-0.01 * k, 0, head_z + 0.07 * k)}" '
-                 f'size="{_v(hy * 1.12, 0.035 * k)}" material="{n}_top"/>')
-        g.append(f'<geom name="{n}_visor" type="box" pos="{_v(hx * 0.85, 0, head_z + 0.06 * k)}" '
-                 f'size="{_v(0.05 * k, hy * 0.8, 0.006)}" material="{n}_top"/>')
+        g.append(_geom(f"{n}_cap", "cylinder", top, pos=(-0.01 * k, 0, head_z + 0.07 * k),
+                       size=(hy * 1.12, 0.035 * k)))
+        g.append(_geom(f"{n}_visor", "box", top, pos=(hx * 0.85, 0, head_z + 0.06 * k),
+                       size=(0.05 * k, hy * 0.8, 0.006)))
     fx, _, fz = p.face_offset
     hxp, hyp = p.home
     return (f'<body name="person_{n}" mocap="true" pos="{_v(hxp, hyp, base_z)}">' + "".join(g)
             + f'<site name="face_{n}" pos="{_v(fx, 0, fz)}" size="0.02" rgba="1 0 0 0" group="5"/></body>')
 
 
-__all__ = ["PEOPLE", "PEOPLE_BY_NAME", "PersonSpec", "TEST_PEOPLE", "TRAIN_PEOPLE", "person_assets", "person_xml"]
+__all__ = ["PEOPLE", "PEOPLE_BY_NAME", "TEST_PEOPLE", "TRAIN_PEOPLE", "PersonSpec", "person_assets",
+           "person_xml"]

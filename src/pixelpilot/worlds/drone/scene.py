@@ -19,7 +19,7 @@ floor grid is drawn.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from pixelpilot.worlds.drone.people import PersonSpec, person_assets, person_xml
 
@@ -35,7 +35,8 @@ def _v(*xs: float) -> str:
 
 
 def _box(name: str, pos, size, material: str, extra: str = "") -> str:
-    return f'<geom name="{name}" type="box" pos="{_v(*pos)}" size="{_v(*size)}" material="{material}" {extra}/>'
+    return (f'<geom name="{name}" type="box" pos="{_v(*pos)}" size="{_v(*size)}" material="{material}" '
+            f'{extra}/>')
 
 
 _BUILDINGS = (  # (x centre, half length along x, height, facade material) per side
@@ -57,21 +58,26 @@ def _city() -> str:
     for s, side in ((1, "n"), (-1, "s")):
         yc = s * (STREET_HALF_WIDTH + w)
         g.append(_box(f"pavement_{side}", (0, yc, PAVEMENT_Z / 2), (36, w, PAVEMENT_Z / 2), "tiles"))
-        g.append(_box(f"kerb_{side}", (0, s * (STREET_HALF_WIDTH + 0.1), PAVEMENT_Z / 2 + 0.005), (36, 0.1, PAVEMENT_Z / 2 + 0.005),
-                      "kerb"))
+        kz = PAVEMENT_Z / 2 + 0.005
+        g.append(_box(f"kerb_{side}", (0, s * (STREET_HALF_WIDTH + 0.1), kz), (36, 0.1, kz), "kerb"))
         for j, (xc, hl, h, mat) in enumerate(_BUILDINGS[0 if s > 0 else 1]):
-            g.append(_box(f"building_{side}{j}", (xc, s * (PAVEMENT_OUTER + 7), h / 2), (hl, 7, h / 2), mat))
-            g.append(_box(f"roof_{side}{j}", (xc, s * (PAVEMENT_OUTER + 7), h + 0.3), (hl + 0.1, 7.1, 0.3), "roof"))
-            g.append(_box(f"door_{side}{j}", (xc, s * (PAVEMENT_OUTER - 0.02), 1.2), (0.8, 0.05, 1.2), "door"))
+            yb = s * (PAVEMENT_OUTER + 7)
+            g.append(_box(f"building_{side}{j}", (xc, yb, h / 2), (hl, 7, h / 2), mat))
+            g.append(_box(f"roof_{side}{j}", (xc, yb, h + 0.3), (hl + 0.1, 7.1, 0.3), "roof"))
+            g.append(_box(f"door_{side}{j}", (xc, s * (PAVEMENT_OUTER - 0.02), 1.2), (0.8, 0.05, 1.2),
+                          "door"))
     # buildings across both ends of the street close the view
     g.append(_box("building_w", (-38, 0, 7), (2, 11, 7), "facade_d"))
     g.append(_box("building_e", (38, 0, 9), (2, 11, 9), "facade_a"))
     # trees at the kerb, between the people's spots (3 m from the nearest spot along x)
-    trees = [(x, 5.0) for x in (-21, -15, -9, -3, 3, 9, 15)] + [(x, -5.0) for x in (-18, -12, -6, 0, 6, 12, 18)]
+    trees = ([(x, 5.0) for x in (-21, -15, -9, -3, 3, 9, 15)]
+             + [(x, -5.0) for x in (-18, -12, -6, 0, 6, 12, 18)])
     for i, (x, y) in enumerate(trees):
         r = 1.0 + 0.15 * ((i * 7) % 3)
-        g.append(f'<geom name="trunk{i}" type="cylinder" pos="{_v(x, y, 1.3)}" size="0.14 1.3" material="bark"/>')
-        g.append(f'<geom name="crown{i}" type="ellipsoid" pos="{_v(x, y, 2.6 + r)}" size="{_v(r, r, r * 1.1)}" '
+        g.append(f'<geom name="trunk{i}" type="cylinder" pos="{_v(x, y, 1.3)}" size="0.14 1.3" '
+                 'material="bark"/>')
+        g.append(f'<geom name="crown{i}" type="ellipsoid" pos="{_v(x, y, 2.6 + r)}" '
+                 f'size="{_v(r, r, r * 1.1)}" '
                  f'material="{"leaves_a" if i % 2 else "leaves_b"}"/>')
     # benches against the buildings, lamp posts at the kerb
     benches = [(x, 10.2) for x in (-15, -3, 9)] + [(x, -10.2) for x in (-12, 0, 12)]
@@ -85,7 +91,8 @@ def _city() -> str:
     lamps = [(x, 4.5) for x in (-24, -0, 24)] + [(x, -4.5) for x in (-21, -9, 3)]
     for i, (x, y) in enumerate(lamps):
         s = 1 if y > 0 else -1
-        g.append(f'<geom name="lamp_post{i}" type="cylinder" pos="{_v(x, y, 2.6)}" size="0.07 2.6" material="metal"/>')
+        g.append(f'<geom name="lamp_post{i}" type="cylinder" pos="{_v(x, y, 2.6)}" size="0.07 2.6" '
+                 'material="metal"/>')
         g.append(_box(f"lamp_head{i}", (x, y - s * 0.4, 5.2), (0.15, 0.45, 0.06), "metal"))
     # bus stop at the north kerb's east end: shelter (roof, back glass, posts), bench, sign
     bx, by = 24.0, 6.4
@@ -98,7 +105,8 @@ def _city() -> str:
     g.append(f'<geom name="bus_sign_pole" type="cylinder" pos="{_v(bx - 2.3, 4.6, 1.1)}" size="0.04 1.1" '
              f'material="metal"/>')
     # parked cars in the street
-    for i, (x, y, mat) in enumerate(((-8.0, 2.6, "car_red"), (10.0, -2.6, "car_blue"), (27.0, -2.6, "car_grey"))):
+    cars = ((-8.0, 2.6, "car_red"), (10.0, -2.6, "car_blue"), (27.0, -2.6, "car_grey"))
+    for i, (x, y, mat) in enumerate(cars):
         g.append(_box(f"car_body{i}", (x, y, 0.55), (2.2, 0.9, 0.35), mat))
         g.append(_box(f"car_cabin{i}", (x - 0.2, y, 1.15), (1.2, 0.8, 0.3), "glass"))
         for j, (dx, dy) in enumerate(((1.4, 0.85), (1.4, -0.85), (-1.4, 0.85), (-1.4, -0.85))):
@@ -108,21 +116,24 @@ def _city() -> str:
 
 
 _ASSETS = """
-<texture name="sky" type="skybox" builtin="gradient" rgb1="0.45 0.62 0.85" rgb2="0.92 0.94 0.97" width="64" height="64"/>
-<texture name="asphalt" type="2d" builtin="flat" mark="random" random="0.12" rgb1="0.22 0.22 0.23" markrgb="0.42 0.42 0.40"
+<texture name="sky" type="skybox" builtin="gradient" rgb1="0.45 0.62 0.85" rgb2="0.92 0.94 0.97"
          width="64" height="64"/>
+<texture name="asphalt" type="2d" builtin="flat" mark="random" random="0.12" rgb1="0.22 0.22 0.23"
+         markrgb="0.42 0.42 0.40" width="64" height="64"/>
 <texture name="tiles" type="2d" builtin="checker" mark="edge" rgb1="0.66 0.64 0.60" rgb2="0.58 0.56 0.53"
          markrgb="0.40 0.40 0.38" width="64" height="64"/>
-<texture name="win_a" type="2d" builtin="checker" rgb1="0.78 0.70 0.58" rgb2="0.20 0.26 0.34" width="32" height="32"/>
+<texture name="win_a" type="2d" builtin="checker" rgb1="0.78 0.70 0.58" rgb2="0.20 0.26 0.34"
+         width="32" height="32"/>
 <texture name="win_b" type="2d" builtin="checker" mark="edge" rgb1="0.62 0.33 0.26" rgb2="0.16 0.20 0.28"
          markrgb="0.85 0.85 0.80" width="32" height="32"/>
-<texture name="win_c" type="2d" builtin="checker" rgb1="0.85 0.85 0.82" rgb2="0.30 0.42 0.52" width="32" height="32"/>
+<texture name="win_c" type="2d" builtin="checker" rgb1="0.85 0.85 0.82" rgb2="0.30 0.42 0.52"
+         width="32" height="32"/>
 <texture name="win_d" type="2d" builtin="checker" mark="edge" rgb1="0.45 0.50 0.55" rgb2="0.12 0.14 0.18"
          markrgb="0.70 0.72 0.75" width="32" height="32"/>
-<texture name="leaves" type="2d" builtin="flat" mark="random" random="0.3" rgb1="0.18 0.42 0.16" markrgb="0.35 0.60 0.22"
-         width="32" height="32"/>
-<texture name="bark" type="2d" builtin="flat" mark="random" random="0.3" rgb1="0.30 0.20 0.12" markrgb="0.18 0.12 0.08"
-         width="16" height="16"/>
+<texture name="leaves" type="2d" builtin="flat" mark="random" random="0.3" rgb1="0.18 0.42 0.16"
+         markrgb="0.35 0.60 0.22" width="32" height="32"/>
+<texture name="bark" type="2d" builtin="flat" mark="random" random="0.3" rgb1="0.30 0.20 0.12"
+         markrgb="0.18 0.12 0.08" width="16" height="16"/>
 <material name="asphalt" texture="asphalt" texrepeat="8 8" texuniform="true" specular="0.05"/>
 <material name="tiles" texture="tiles" texrepeat="1 1" texuniform="true" specular="0.05"/>
 <material name="facade_a" texture="win_a" texrepeat="0.6 0.6" texuniform="true" specular="0.1"/>
@@ -152,14 +163,16 @@ _ASSETS = """
 
 def _drone(radius: float, fovy: float) -> str:
     """The quadrotor (group 3), its camera at the front and the collision probe (group 5)."""
-    g = [f'<geom name="drone_frame" type="box" size="0.07 0.05 0.025" material="drone_body" group="{DRONE_GROUP}"/>']
+    g = [(f'<geom name="drone_frame" type="box" size="0.07 0.05 0.025" material="drone_body" '
+          f'group="{DRONE_GROUP}"/>')]
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
         x, y = 0.12 * sx, 0.12 * sy
         g.append(f'<geom name="drone_arm{i}" type="capsule" fromto="0 0 0 {_v(x, y, 0)}" size="0.012" '
                  f'material="drone_body" group="{DRONE_GROUP}"/>')
         g.append(f'<geom name="drone_rotor{i}" type="cylinder" pos="{_v(x, y, 0.03)}" size="0.065 0.004" '
                  f'material="{"rotor_front" if sx > 0 else "rotor_back"}" group="{DRONE_GROUP}"/>')
-    g.append(f'<geom name="drone_probe" type="sphere" size="{radius:.4f}" rgba="0 0 0 0" group="{HIDDEN_GROUP}"/>')
+    g.append(f'<geom name="drone_probe" type="sphere" size="{radius:.4f}" rgba="0 0 0 0" '
+             f'group="{HIDDEN_GROUP}"/>')
     # MuJoCo cameras look along their -z with +y up: xyaxes (0 -1 0) (0 0 1) looks along body +x.
     g.append(f'<camera name="drone_cam" pos="0.08 0 0" xyaxes="0 -1 0 0 0 1" fovy="{fovy:.3f}"/>')
     return '<body name="drone" mocap="true" pos="0 0 1.5">' + "".join(g) + "</body>"
