@@ -29,3 +29,33 @@ def test_scripted_controller_succeeds_on_most_train_episodes():
     ret = {k: np.mean([r["return"] for r in v]) for k, v in runs.items()}
     assert ret["scripted"] > 2000 > ret["stay"] > 0 > ret["away"], ret
     assert all(r["terminated"] for r in away)
+
+
+def test_ground_truth_policy_drives_native_and_sync_batches_alike():
+    import gymnasium as gym
+
+    import pixelpilot.worlds  # noqa: F401
+    from pixelpilot.worlds.drone.baselines import GroundTruthPolicy
+
+    kwargs = {"size": 16, "max_steps": 25}
+    native = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                          **kwargs)
+    sync = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="sync", **kwargs)
+    single = ActiveShootingEnv(**kwargs)
+    ctrl = ScriptedController(single.settings)
+    pn, ps = GroundTruthPolicy(native, ctrl), GroundTruthPolicy(sync, ctrl)
+    on, _ = native.reset(seed=4)
+    os_, _ = sync.reset(seed=4)
+    single.reset(seed=4)
+    assert GroundTruthPolicy(single, ctrl)(None) == ctrl(single.ground_truth())
+    success = np.zeros(2, dtype=bool)
+    for _ in range(25):
+        an, as_ = pn(on), ps(os_)
+        np.testing.assert_array_equal(an, as_)
+        on, _, _, _, info_n = native.step(an)
+        os_, _, _, _, info_s = sync.step(as_)
+        np.testing.assert_array_equal(on, os_)
+        success |= info_n["is_success"]
+    assert success.all()  # both episodes end (truncated at 25 steps) holding the shot
+    for e in (native, sync, single):
+        e.close()

@@ -6,6 +6,9 @@
   lowest ``d + angle_weight * theta`` (eq. 2-3), choosing "stay" once inside d1 and theta1 so that it
   collects r_s as the paper's trained agent does. Moves that would end the episode are never taken.
 * :func:`run_episode` plays one episode of a policy ``f(ground_truth) -> action`` on a single env.
+* :class:`GroundTruthPolicy` wraps such a policy as ``obs -> actions`` for rollout code that only
+  passes observations: it reads the ground truth from the env it was given (a single env, the
+  native batch, or gymnasium's SyncVectorEnv of single envs).
 """
 
 from __future__ import annotations
@@ -52,6 +55,28 @@ class ScriptedController:
         return best
 
 
+def ground_truths(env) -> list[GroundTruth]:
+    """The ground truth of every sub-env of ``env`` (one entry for a single env)."""
+    if hasattr(env, "num_envs") and hasattr(env, "envs"):            # SyncVectorEnv of single envs
+        return [e.unwrapped.ground_truth() for e in env.envs]
+    base = getattr(env, "unwrapped", env)
+    if hasattr(base, "num_envs") and hasattr(base, "world"):          # ActiveShootingVectorEnv
+        return [base.ground_truth(i) for i in range(base.num_envs)]
+    return [base.ground_truth()]
+
+
+class GroundTruthPolicy:
+    """``obs -> action(s)`` from a ground-truth policy and the env it acts in (observations unused)."""
+
+    def __init__(self, env, policy: Callable[[GroundTruth], int]):
+        self.env, self.policy = env, policy
+        self.batched = hasattr(env, "num_envs")
+
+    def __call__(self, obs=None, *args, **kwargs):
+        actions = [self.policy(t) for t in ground_truths(self.env)]
+        return np.asarray(actions, dtype=np.int64) if self.batched else actions[0]
+
+
 def run_episode(env, policy: Callable[[GroundTruth], int], seed: int | None = None,
                 options: dict | None = None) -> dict:
     """One episode of ``policy`` on a single ``ActiveShootingEnv``; returns its return, length and
@@ -71,4 +96,4 @@ def run_episode(env, policy: Callable[[GroundTruth], int], seed: int | None = No
             "is_success": bool(info["is_success"]), "collision": any_collision, "person": info["person"]}
 
 
-__all__ = ["ScriptedController", "run_episode", "stay_policy"]
+__all__ = ["GroundTruthPolicy", "ScriptedController", "ground_truths", "run_episode", "stay_policy"]
