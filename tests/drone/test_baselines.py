@@ -55,6 +55,7 @@ def test_ground_truth_policy_drives_native_and_sync_batches_alike():
         on, _, _, _, info_n = native.step(an)
         os_, _, _, _, info_s = sync.step(as_)
         np.testing.assert_array_equal(on, os_)
+        np.testing.assert_array_equal(info_n["is_success"], info_s["is_success"])
         success |= info_n["is_success"]
     assert success.all()  # both episodes end (truncated at 25 steps) holding the shot
     for e in (native, sync, single):
