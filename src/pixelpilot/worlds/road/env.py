@@ -41,8 +41,9 @@ ego's centre beyond a kerb or off the road's ends), ``speed_kmh``, ``route_compl
 furthest share of the route reached, in [0, 1]), ``is_success``, the six reward terms, ``radar_m``
 and ``road_seed``.
 
-Roads: each reset draws a road seed from the env's generator (``num_roads`` limits them to a pool
-of that many, whose compiled scenes are kept), ``road_seed`` fixes one road. World and sensor details
+Roads: each reset draws a road seed from the env's generator; ``num_roads`` limits them to a pool
+of that many (seeds ``road_seed_offset`` + [0, num_roads): give evaluation another offset for roads
+never trained on), and up to 16 compiled scenes are kept; ``road_seed`` fixes one road. World and sensor details
 are in :mod:`roads`, :mod:`scene`, :mod:`traffic`, :mod:`sensors` and :mod:`vehicle`.
 """
 
@@ -73,7 +74,7 @@ REWARD_TERMS = ("r_col", "r_radar", "r_speed", "r_cont", "r_steer", "r_proxi")
 PROXI_ANGLES_DEG = (-40.0, -20.0, 0.0, 20.0, 40.0)   # one line per Table I steer value, left to right
 STEER_LINE = {-0.5: 0, -0.25: 1, 0.0: 2, 0.25: 3, 0.5: 4}
 ROAD_SEEDS = 2**31 - 1
-MAX_CACHED_WORLDS = 8
+MAX_CACHED_WORLDS = 16   # compiled scenes kept per env (a new one costs ~60 ms)
 
 
 def speed_reward(v_kmh):
@@ -108,6 +109,7 @@ class DrivingConfig:
     parked_cars: bool = True
     road_seed: int | None = None      # one fixed road; None: a road per reset
     num_roads: int | None = None      # pool of road seeds (None: any seed)
+    road_seed_offset: int = 0         # road seeds are offset + [0, num_roads): held-out roads for evaluation
     start_lane: int | None = None     # forward lane the ego starts in (0 = rightmost); None: random
     initial_speed_kmh: float = 0.0
     fov_deg: float = 90.0
@@ -139,7 +141,7 @@ class DrivingConfig:
             return PixelpilotError(f"Driving-v0 argument {name}={getattr(self, name)!r} is invalid; {fix}")
 
         ints = {"size": 16, "frames_per_step": 1, "max_frames": 1, "lanes_forward": 1, "lidar_channels": 1,
-                "lidar_azimuth": 4, "vehicles": 0, "pedestrians": 0, "lanes_backward": 0}
+                "lidar_azimuth": 4, "vehicles": 0, "pedestrians": 0, "lanes_backward": 0, "road_seed_offset": 0}
         for name, lo in ints.items():
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
@@ -251,7 +253,7 @@ class DrivingEnv(gym.Env):
         if c.road_seed is not None:
             road_seed = int(c.road_seed)
         else:
-            road_seed = int(self.np_random.integers(c.num_roads or ROAD_SEEDS))
+            road_seed = c.road_seed_offset + int(self.np_random.integers(c.num_roads or ROAD_SEEDS))
         # the world's motion and the sensors' noise draw from separate generators, so that the same
         # seed gives the same traffic at any sensor resolution
         sim_seed, noise_seed = self.np_random.integers(2**63 - 1, size=2)

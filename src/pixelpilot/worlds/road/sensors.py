@@ -15,6 +15,9 @@ ground returns are dim rings and obstacles bright: paper 004 Fig. 1's "2D LiDAR 
 
 from __future__ import annotations
 
+import os
+from typing import Any
+
 import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL backend)
 
 import mujoco  # noqa: E402
@@ -71,42 +74,82 @@ def geom_classes(model: mujoco.MjModel) -> np.ndarray:
     return lut
 
 
+_GL: dict[str, Any] = {}
+
+
+def _shared_gl_context():
+    """One offscreen GL context per process, shared by every model's render context: creating a context
+    costs ~100 ms on llvmpipe, a model's MjrContext in an existing one ~5 ms, so a new road per reset
+    stays cheap. A forked child (AsyncVectorEnv) makes its own."""
+    if _GL.get("pid") != os.getpid():
+        from mujoco import gl_context
+        if gl_context.GLContext is None:
+            raise RuntimeError("MuJoCo has no offscreen GL backend (MUJOCO_GL)")
+        _GL["ctx"], _GL["pid"] = gl_context.GLContext(64, 64), os.getpid()
+    _GL["ctx"].make_current()
+    return _GL["ctx"]
+
+
 class Camera:
-    """Semantic (CARLA palette) or RGB frames of one named camera; one renderer per model, any data.
+    """Semantic (CARLA palette) or RGB frames of one named camera of a model, for any MjData of it.
 
     ``hide_groups`` are geom groups left out of the picture (the ego's own body)."""
 
     def __init__(self, model: mujoco.MjModel, size: int, camera: str, hide_groups=(4, 5)):
         self.model, self.size = model, int(size)
-        self.camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-        self.renderer = mujoco.Renderer(model, height=self.size, width=self.size)
+        if self.size > min(model.vis.global_.offwidth, model.vis.global_.offheight):
+            raise ValueError(f"camera size {size} exceeds the model's offscreen buffer")
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self.camera.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if self.camera.fixedcamid < 0:
+            raise ValueError(f"the model has no camera {camera!r}")
         self.option = mujoco.MjvOption()
         self.option.geomgroup[:] = 1
         for g in hide_groups:
             self.option.geomgroup[g] = 0
         self.lut = geom_classes(model)
-        self._segmenting = False
+        _shared_gl_context()
+        self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
+        self.scene = mujoco.MjvScene(model, maxgeom=max(1000, 2 * model.ngeom))
+        self.rect = mujoco.MjrRect(0, 0, self.size, self.size)
+        self._rgb = np.empty((self.size, self.size, 3), dtype=np.uint8)
+
+    def _render(self, data: mujoco.MjData, segment: bool) -> np.ndarray:
+        _shared_gl_context()
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
+        mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera, mujoco.mjtCatBit.mjCAT_ALL.value,
+                               self.scene)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segment
+        mujoco.mjr_render(self.rect, self.scene, self.context)
+        mujoco.mjr_readPixels(self._rgb, None, self.rect, self.context)
+        return self._rgb[::-1]                      # OpenGL rows run bottom-up
 
     def classes(self, data: mujoco.MjData) -> np.ndarray:
-        """(S, S) uint8 semantic tag per pixel."""
-        if not self._segmenting:
-            self.renderer.enable_segmentation_rendering()
-            self._segmenting = True
-        self.renderer.update_scene(data, camera=self.camera, scene_option=self.option)
-        seg = self.renderer.render()
-        ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
-        return self.lut[ids + 1]
+        """(S, S) uint8 semantic tag per pixel, from MuJoCo's segmentation render."""
+        img = self._render(data, segment=True).astype(np.int64)
+        segid = img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)   # 0: background, else scene geom + 1
+        n = self.scene.ngeom
+        # scene geom -> semantic tag (geoms that are not model geoms, e.g. decor, show as 'other')
+        tags = np.full(n + 2, CLASS_ID["sky"], dtype=np.uint8)
+        geoms = self.scene.geoms
+        for i in range(n):
+            g = geoms[i]
+            if g.segid >= 0:
+                tags[g.segid + 1] = (self.lut[g.objid + 1] if g.objtype == int(mujoco.mjtObj.mjOBJ_GEOM)
+                                     else CLASS_ID["other"])
+        return tags[np.minimum(segid, n + 1)]
 
     def rgb(self, data: mujoco.MjData) -> np.ndarray:
         """(S, S, 3) uint8 colour frame."""
-        if self._segmenting:
-            self.renderer.disable_segmentation_rendering()
-            self._segmenting = False
-        self.renderer.update_scene(data, camera=self.camera, scene_option=self.option)
-        return self.renderer.render()
+        return self._render(data, segment=False).copy()
 
     def close(self) -> None:
-        self.renderer.close()
+        if self.context is not None:
+            _shared_gl_context()
+            self.context.free()
+            self.context = None
 
 
 def semantic_rgb(classes: np.ndarray) -> np.ndarray:

@@ -1,0 +1,131 @@
+"""Driving benchmarks (issue 13): Driving-v0 env steps/s with both sensors at the paper's resolution
+(12x150x150, 16x360 LiDAR rays) and at the CPU default (12x64x64), where the time goes per frame,
+highway-env's ``highway-fast-v0`` in the same run (when it is installed) as a ratio, and the scripted
+lane keeper's route completion and collision rate over seeds.
+
+    .venv/bin/python benchmarks/bench_driving.py [--steps 300] [--episodes 12]
+
+Random actions; episodes end and reset (a reset builds a new road's scene unless cached), resets are
+included. ``main()`` returns the markdown section for BENCHMARKS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+import pixelpilot.worlds  # noqa: F401  (registers the envs)
+from pixelpilot.worlds.road.baselines import LaneKeepingController, RandomPolicy, run_episode
+from pixelpilot.worlds.road.env import DrivingEnv
+
+CONFIGS = {
+    "paper (12x150x150)": dict(size=150),
+    "CPU default (12x64x64)": dict(size=64),
+}
+
+
+def _sps(env, steps: int, seed: int = 0) -> float:
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    env.step(1)  # warm-up
+    t = time.perf_counter()
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t)
+
+
+def frame_costs(size: int, frames: int = 60) -> dict[str, float]:
+    """Milliseconds per simulation frame: world update (ego, traffic, contacts, radar), semantic render,
+    LiDAR scan + BEV."""
+    env = DrivingEnv(size=size)
+    env.reset(seed=0)
+    w, rng = env.world, np.random.default_rng(0)
+    out = {}
+    for name, fn in (("world update", lambda: w.frame(0.6, 0.0, 0.0, rng)),
+                     ("semantic render", lambda: w.camera.classes(w.data)),
+                     ("LiDAR scan + BEV", lambda: w.lidar_bev(rng))):
+        fn()
+        t = time.perf_counter()
+        for _ in range(frames):
+            fn()
+        out[name] = (time.perf_counter() - t) / frames * 1e3
+    env.close()
+    return out
+
+
+def highway_sps(steps: int) -> float | None:
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    try:
+        import gymnasium as gym
+        import highway_env  # noqa: F401
+    except ImportError:
+        return None
+    env = gym.make("highway-fast-v0")
+    sps = _sps(env, steps)
+    env.close()
+    return sps
+
+
+def scripted(episodes: int) -> dict[str, dict[str, float]]:
+    out = {}
+    for name, make in (("lane keeper", lambda s: LaneKeepingController()), ("random", lambda s: RandomPolicy(s))):
+        env = DrivingEnv(size=16, lidar_channels=1, lidar_azimuth=8)   # the policies read ground truth only
+        runs = [run_episode(env, make(seed), seed) for seed in range(episodes)]
+        env.close()
+        out[name] = {k: float(np.mean([r[k] for r in runs]))
+                     for k in ("route_completion", "is_success", "collision", "off_road", "mean_speed_kmh", "return")}
+    return out
+
+
+def main(argv: list[str] | None = None) -> str:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--episodes", type=int, default=12)
+    args = ap.parse_args(argv or [])
+    lines = ["## Driving (issue 13)", "",
+             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores, MuJoCo on "
+             "Mesa llvmpipe (EGL). Command: `.venv/bin/python benchmarks/bench_driving.py`. Random actions, "
+             "resets (and new roads' scenes) included; both sensors, 3 frames per step.", "",
+             "| env | observation | env steps/s | sim frames/s |", "|---|---|---|---|"]
+    rates = {}
+    for name, kw in CONFIGS.items():
+        env = DrivingEnv(**kw)
+        rates[name] = _sps(env, args.steps)
+        env.close()
+        lines.append(f"| Driving-v0, {name} | Dict(lidar 3xSxS, camera 9xSxS) | {rates[name]:.1f} | "
+                     f"{3 * rates[name]:.0f} |")
+        print(name, rates[name], flush=True)
+    hw = highway_sps(args.steps)
+    if hw is not None:
+        lines.append(f"| highway-env highway-fast-v0 | kinematics 5x5 | {hw:.1f} | {5 * hw:.0f} |")
+        print("highway-fast-v0", hw, flush=True)
+    lines.append("")
+    if hw is not None:
+        ratios = ", ".join(f"{name}: {rates[name] / hw:.2f}" for name in rates)
+        lines += [f"Driving-v0 / highway-fast-v0 steps/s: {ratios}.", ""]
+    else:
+        lines += ["highway-env is not installed (`pip install highway-env`): no ratio.", ""]
+    lines += ["Per simulation frame (ms):", "", "| size | world update | semantic render | LiDAR scan + BEV |",
+              "|---|---|---|---|"]
+    for size in (150, 64):
+        c = frame_costs(size)
+        lines.append(f"| {size} | {c['world update']:.2f} | {c['semantic render']:.2f} | {c['LiDAR scan + BEV']:.2f} |")
+    lines += ["", f"Reference policies over {args.episodes} seeds (route 150 m, 500 frames):", "",
+              "| policy | route completion | routes finished | collision rate | off-road rate | mean km/h | return |",
+              "|---|---|---|---|---|---|---|"]
+    for name, r in scripted(args.episodes).items():
+        lines.append(f"| {name} | {r['route_completion']:.2f} | {r['is_success']:.2f} | {r['collision']:.2f} | "
+                     f"{r['off_road']:.2f} | {r['mean_speed_kmh']:.1f} | {r['return']:.0f} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(main(sys.argv[1:]))

@@ -1,0 +1,60 @@
+# Driving (paper 004, Aikins et al.): a DQN drives a car through a MuJoCo town from a semantic camera
+# and a LiDAR bird's-eye image (pixelpilot/Driving-v0), with the paper's actions, reward terms, frame
+# stacking and episode ends. CPU default for 2 cores / 24 GiB: the same structure as
+# configs/driving-paper.yaml at 64 x 64 px, a smaller replay and a shorter run. Values the paper does
+# not give, and departures from it, are noted.
+name: driving
+env:
+  id: pixelpilot/Driving-v0
+  num_envs: 1
+  vectorization: sync
+  kwargs:
+    size: 64                    # paper: 150. 64 px renders ~2x faster per frame and the towers update
+                                # much faster on CPUs (benchmarks/bench_driving.py)
+    flat: false                 # one tower per sensor key, as the paper's two CNNs
+    camera: semantic
+    frames_per_step: 3          # paper: 3 simulation frames per env step
+    fps: 20.0                   # paper: 20 Hz
+    max_frames: 500             # paper: 500 simulation frames (167 env steps)
+    lidar_channels: 16
+    lidar_azimuth: 360
+    collision_weight: 200.0     # paper: -200 r_col
+    radar_distance: 3.0         # paper: 3 m
+    cont_reward: 0.1            # not given in the paper
+    num_roads: 16               # 16 training roads (their scenes stay compiled; a new road costs ~60 ms)
+  eval_kwargs:
+    road_seed_offset: 100000    # evaluation on roads never trained on
+network:
+  name: two_branch              # paper: one CNN per sensor, kernels 8, 4, 3
+  filters: [32, 64, 64]         # paper: 64, 64, 64; the first layer at 32 halves its cost at 64 px
+  fc_size: 512                  # not given in the paper
+agent:
+  double: true                  # not in the paper (plain DQN): Double DQN is the stabler default
+  dueling: false
+  gamma: 0.99                   # not given in the paper
+  learning_rate: 1.0e-4         # not given in the paper
+  batch_size: 64                # paper: 128; halved for 2 CPU cores
+  learning_starts: 2000
+  train_freq: 4                 # paper: every env step; every 4th keeps updates from dominating on CPUs
+  gradient_steps: 1
+  target_update_interval: 3000  # paper: every 3000 env steps
+  loss: huber                   # paper eq. 4: smooth L1, alpha 1
+  huber_delta: 1.0
+  reward_scale: 0.1             # not in the paper: the -200 crash and the ~+3/step shaping in Huber's quadratic range
+  exploration_initial_eps: 1.0
+  exploration_final_eps: 0.05
+  exploration_fraction: 0.2
+replay:
+  capacity: 50000               # paper: 100,000; 50k states of 12 x 64 x 64 uint8 (49 kB) are ~2.5 GB
+train:
+  total_timesteps: 200000       # paper: 100,000 episodes (16.7M steps); ~1,200 episodes here, about 2-3 h
+                                # of env time alone on 2 cores
+  seed: 0
+  device: cpu
+  torch_threads: 1
+  save_replay: never
+  log_interval: 2000
+  checkpoint_interval: 20000
+eval:
+  episodes: 10
+  interval: 20000
