@@ -5,6 +5,7 @@ BIN       := $(VENV)/bin
 STAMP     := $(VENV)/.installed
 APT_STAMP := $(VENV)/.apt
 OUT       ?= runs/demo
+ARGS      ?=
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
@@ -26,7 +27,7 @@ $(STAMP): pyproject.toml constraints.txt
 	@touch $@
 
 demo: $(APT_STAMP) $(STAMP)
-	$(BIN)/pixelpilot run illumination --out $(OUT)
+	$(BIN)/pixelpilot run illumination --out $(OUT) $(ARGS)
 
 test: $(APT_STAMP) $(STAMP)
 	$(BIN)/python -m pytest -q
