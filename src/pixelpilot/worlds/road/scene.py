@@ -214,6 +214,17 @@ def actor_bodies(n_vehicles: int, n_peds: int) -> list[str]:
     return out
 
 
+def _side_cameras(x: float, pitch: float, fov: float) -> str:
+    """Front cameras turned 45 degrees left and right (for worlds with several vision sensors)."""
+    out = []
+    for name, yaw in (("front_left", np.pi / 4), ("front_right", -np.pi / 4)):
+        c, s = np.cos(yaw), np.sin(yaw)
+        # x axis of the image: the camera's right = (sin yaw, -cos yaw, 0); y axis: up, tilted by the pitch
+        out.append(f'<camera name="{name}" pos="{x:.3f} 0 1.6" xyaxes="{s:.4f} {-c:.4f} 0 '
+                   f'{np.sin(pitch) * c:.4f} {np.sin(pitch) * s:.4f} {np.cos(pitch):.4f}" fovy="{fov}"/>')
+    return "".join(out)
+
+
 def ego_body(spec: SceneSpec) -> str:
     length, width, _ = EGO_DIMENSIONS
     cam_x = 0.2 * length
@@ -230,7 +241,8 @@ def ego_body(spec: SceneSpec) -> str:
             f'<camera name="front" pos="{cam_x:.3f} 0 1.6" xyaxes="0 -1 0 {np.sin(p):.4f} 0 {np.cos(p):.4f}" '
             f'fovy="{spec.fov_deg}"/>'
             '<camera name="chase" pos="-9 0 4.5" xyaxes="0 -1 0 0.35 0 0.94" fovy="70"/>'
-            f'<site name="lidar" pos="0 0 {spec.lidar_height}"/>'
+            + _side_cameras(cam_x, p, spec.fov_deg)
+            + f'<site name="lidar" pos="0 0 {spec.lidar_height}"/>'
             f'<site name="radar" pos="{length / 2 + 0.05:.3f} 0 0.6"/>'
             '</body>')
 

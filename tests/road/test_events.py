@@ -1,0 +1,84 @@
+"""Crashes, the radar, the proximity lines, leaving the road and pedestrians, set up by hand."""
+
+import numpy as np
+import pytest
+
+from pixelpilot.worlds.road.env import DrivingEnv
+from pixelpilot.worlds.road.traffic import Others, Pedestrians, Traffic
+
+QUIET = dict(size=48, lidar_channels=2, lidar_azimuth=16, curves=False, junctions=False, parked_cars=False,
+             pedestrians=0, start_lane=0)
+
+
+def _park_car_ahead(env, gap):
+    """Puts the one traffic car in the ego's lane, its rear ``gap`` m ahead of the ego's front, standing."""
+    w = env.world
+    s, d, _ = w.ego_frenet
+    t = w.traffic
+    t.s[:] = s + 4.7 / 2 + gap + t.length / 2
+    t.d[:] = d
+    t.lane[:] = 0
+    t.v[:] = 0.0
+    t.v0[:] = 1e-3                       # wants to stand still
+    t.cooldown[:] = 1e9                  # and never changes lanes (MOBIL would move it out of the ego's way)
+    w._write_poses()
+
+
+def test_standing_car_ahead_radar_proximity_and_crash():
+    env = DrivingEnv(vehicles=1, **QUIET)
+    env.reset(seed=0)
+    _park_car_ahead(env, 5.0)
+    _, r, term, _, info = env.step(0)    # braking with an obstacle on the centre line: +0.5 per frame
+    assert info["r_proxi"] == pytest.approx(1.5) and info["r_radar"] == 0.0
+    assert info["radar_m"] == pytest.approx(5.0 - 0.05, abs=0.05)   # the radar sits 5 cm ahead of the bumper
+    _, r, term, _, info = env.step(1)    # driving on towards it: -0.5 per frame
+    assert info["r_proxi"] == pytest.approx(-1.5)
+    _park_car_ahead(env, 2.5)
+    _, r, term, _, info = env.step(0)    # closer than 3 m: r_radar -1 per frame
+    assert info["r_radar"] == pytest.approx(-3.0) and not term
+    for _ in range(40):
+        _, r, term, trunc, info = env.step(1)
+        if term:
+            break
+    assert term and not trunc and info["collision"] and info["collided_with"] == "vehicle"
+    assert info["r_col"] == 1.0 and r < -195.0
+    env.close()
+
+
+def test_steering_off_the_road_is_reported_and_can_end_the_episode():
+    for terminate in (False, True):
+        env = DrivingEnv(vehicles=0, initial_speed_kmh=30.0, terminate_off_road=terminate, **QUIET)
+        env.reset(seed=0)
+        offs, term = [], False
+        for _ in range(30):
+            _, _, term, trunc, info = env.step(5)   # 50 % right steer from the rightmost lane
+            offs.append(info["off_road"])
+            if term or trunc:
+                break
+        assert any(offs) and not offs[0]
+        assert term == terminate or info["collision"]
+        env.close()
+
+
+def test_traffic_stops_for_a_pedestrian_in_its_lane():
+    t = Traffic(1, lane_d=np.array([-1.75, 1.75]), lane_dir=np.array([1, -1]), lane_width=3.5, ring=1000.0)
+    t.s[:], t.lane[:], t.v[:], t.v0[:] = 20.0, 0, 10.0, 10.0
+    t.d[:] = -1.75
+    ped = Others(s=np.array([60.0]), d=np.array([-1.5]), v_along=np.zeros(1), half_len=np.full(1, 0.3),
+                 half_width=np.full(1, 0.3), is_vehicle=np.zeros(1, bool), v0=np.ones(1))
+    for _ in range(300):
+        t.step(0.05, ped)
+    assert t.v[0] < 0.05 and 60.0 - 0.3 - (t.s[0] + t.length / 2) > 1.0
+
+
+def test_pedestrians_wait_for_a_near_car_then_cross():
+    rng = np.random.default_rng(0)
+    p = Pedestrians(1, crosswalks=np.array([100.0]), wait_d=8.0, ring=1000.0)
+    p.reset(rng)
+    p.s[:], p.d[:], p.target[:], p.timer[:], p.speed[:] = 100.0, -8.0, 8.0, 0.0, 1.5
+    for _ in range(40):                  # a car 10 m upstream, closing: the pedestrian waits
+        p.step(0.05, np.array([90.0]), np.array([1]), np.array([8.0]), rng)
+    assert p.d[0] == -8.0 and not p.crossing[0]
+    for _ in range(300):                 # the car is gone (far past): 16 m at 1.5 m/s, about 10.7 s
+        p.step(0.05, np.array([400.0]), np.array([1]), np.array([8.0]), rng)
+    assert p.d[0] == pytest.approx(8.0) and not p.crossing[0]
