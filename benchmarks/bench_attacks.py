@@ -36,7 +36,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 import torch
 
 from pixelpilot.robustness.compare import compare_grids, render_comparison, train_seconds
-from pixelpilot.robustness.evaluate import run_attack_grid
+from pixelpilot.robustness.grid import run_attack_grid
 from pixelpilot.tasks.registry import TaskOptions
 from pixelpilot.evaluation.evaluate import load_policy, run_episodes
 from pixelpilot.training.loop import train
@@ -149,15 +149,16 @@ def update_and_step_costs(cfg, repeats: int = 300) -> dict:
     import numpy as np
 
     from pixelpilot.agents.dqn import DQNLearner
-    from pixelpilot.robustness.defenses import AUGMENT_PRESETS, augment_training_env
-    from pixelpilot.config import AdversarialTrainingConfig
+    from pixelpilot.robustness.defenses import (AUGMENT_PRESETS, AdversarialBatches, AdversarialTrainingConfig,
+                                                augment_training_env)
     from pixelpilot.replay.buffer import Batch
     from pixelpilot.envs.make import make_vector_env
 
     envs = make_vector_env(cfg.env)
     space, act = envs.single_observation_space, envs.single_action_space
     adv_cfg = AdversarialTrainingConfig()
-    learner = DQNLearner(space, act, cfg.agent, cfg.network, "cpu", adversarial=adv_cfg)
+    learner = DQNLearner(space, act, cfg.agent, cfg.network, "cpu")
+    transform = AdversarialBatches(adv_cfg, seed=0)
     rng = np.random.default_rng(0)
     b = cfg.agent.batch_size
     obs = rng.integers(0, 256, (b, *space.shape), dtype=np.uint8)
@@ -169,7 +170,7 @@ def update_and_step_costs(cfg, repeats: int = 300) -> dict:
     def updates(adv: bool) -> float:
         t = time.perf_counter()
         for _ in range(repeats // 3):
-            learner.update(batch, adversarial=adv)
+            learner.update(batch, transform=transform if adv else None)
         return (time.perf_counter() - t) / (repeats // 3) * 1e3
 
     def steps(e) -> float:
@@ -196,8 +197,8 @@ def update_and_step_costs(cfg, repeats: int = 300) -> dict:
 
 def bench_defenses(r: dict, root: Path, episodes: int, trained: dict[str, Path] | None = None) -> list[str]:
     """Defended copies of the vanilla run ``r`` (trained now, or given), on the vanilla grid."""
-    from pixelpilot.robustness.defenses import defend
     from pixelpilot.runs.checkpoints import saved_config
+    from pixelpilot.tasks.commands import defend_command as defend
 
     vanilla = r["metrics"]
     grids, train_s, defense = {}, {"vanilla": r["train_s"] or train_seconds(r["run"])}, {}
