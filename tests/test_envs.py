@@ -24,6 +24,7 @@ KWARGS = {
     "pixelpilot/Illumination-v0": _illumination_kwargs,
     "pixelpilot/Navigation-v0": lambda f: {"size": 36, "max_steps": 15},
     "pixelpilot/ActiveShooting-v0": lambda f: {"size": 32, "max_steps": 20},
+    "pixelpilot/Driving-v0": lambda f: {"size": 32, "max_frames": 60},
 }
 
 
