@@ -5,8 +5,9 @@ lane keeper's route completion and collision rate over seeds.
 
     .venv/bin/python benchmarks/bench_driving.py [--steps 300] [--episodes 12]
 
-Random actions; episodes end and reset (a reset builds a new road's scene unless cached), resets are
-included. ``main()`` returns the markdown section for BENCHMARKS.md.
+Random actions; episodes end and reset (often: random driving crashes within ~30 steps), resets are
+included: on a pool of 4 roads whose scenes are compiled before timing (as with ``num_roads`` in the
+configs), and with a new road every reset (the env's default). ``main()`` returns the markdown section for BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -23,14 +24,18 @@ import pixelpilot.worlds  # noqa: F401  (registers the envs)
 from pixelpilot.worlds.road.baselines import LaneKeepingController, RandomPolicy, run_episode
 from pixelpilot.worlds.road.env import DrivingEnv
 
+# name -> (kwargs, road pool warmed up before timing)
 CONFIGS = {
-    "paper (12x150x150)": dict(size=150),
-    "CPU default (12x64x64)": dict(size=64),
+    "paper (12x150x150, 16x360 rays), 4 cached roads": (dict(size=150, lidar_azimuth=360, num_roads=4), True),
+    "CPU default (12x64x64, 16x180 rays), 4 cached roads": (dict(size=64, num_roads=4), True),
+    "CPU default (12x64x64, 16x180 rays), a new road every reset": (dict(size=64), False),
 }
 
 
-def _sps(env, steps: int, seed: int = 0) -> float:
+def _sps(env, steps: int, seed: int = 0, warm_resets: int = 0) -> float:
     rng = np.random.default_rng(seed)
+    for k in range(warm_resets):         # compile the pool's scenes before timing
+        env.reset(seed=seed + k)
     env.reset(seed=seed)
     env.step(1)  # warm-up
     t = time.perf_counter()
@@ -41,10 +46,29 @@ def _sps(env, steps: int, seed: int = 0) -> float:
     return steps / (time.perf_counter() - t)
 
 
-def frame_costs(size: int, frames: int = 60) -> dict[str, float]:
+def reset_costs(size: int = 64, n: int = 8) -> dict[str, float]:
+    """Milliseconds per reset: building a new road's scene, and reusing a cached one."""
+    env = DrivingEnv(size=size)
+    env.reset(seed=0)
+    t = time.perf_counter()
+    for k in range(n):
+        env.reset(seed=1000 + k)
+    new = (time.perf_counter() - t) / n * 1e3
+    env.close()
+    env = DrivingEnv(size=size, road_seed=3)
+    env.reset(seed=0)
+    t = time.perf_counter()
+    for k in range(n):
+        env.reset(seed=k)
+    cached = (time.perf_counter() - t) / n * 1e3
+    env.close()
+    return {"new road": new, "cached road": cached}
+
+
+def frame_costs(size: int, azimuth: int, frames: int = 60) -> dict[str, float]:
     """Milliseconds per simulation frame: world update (ego, traffic, contacts, radar), semantic render,
     LiDAR scan + BEV."""
-    env = DrivingEnv(size=size)
+    env = DrivingEnv(size=size, lidar_azimuth=azimuth)
     env.reset(seed=0)
     w, rng = env.world, np.random.default_rng(0)
     out = {}
@@ -95,9 +119,9 @@ def main(argv: list[str] | None = None) -> str:
              "resets (and new roads' scenes) included; both sensors, 3 frames per step.", "",
              "| env | observation | env steps/s | sim frames/s |", "|---|---|---|---|"]
     rates = {}
-    for name, kw in CONFIGS.items():
+    for name, (kw, warm) in CONFIGS.items():
         env = DrivingEnv(**kw)
-        rates[name] = _sps(env, args.steps)
+        rates[name] = _sps(env, args.steps, warm_resets=12 if warm else 0)
         env.close()
         lines.append(f"| Driving-v0, {name} | Dict(lidar 3xSxS, camera 9xSxS) | {rates[name]:.1f} | "
                      f"{3 * rates[name]:.0f} |")
@@ -112,11 +136,14 @@ def main(argv: list[str] | None = None) -> str:
         lines += [f"Driving-v0 / highway-fast-v0 steps/s: {ratios}.", ""]
     else:
         lines += ["highway-env is not installed (`pip install highway-env`): no ratio.", ""]
-    lines += ["Per simulation frame (ms):", "", "| size | world update | semantic render | LiDAR scan + BEV |",
+    lines += ["Per simulation frame (ms):", "", "| size, rays | world update | semantic render | LiDAR scan + BEV |",
               "|---|---|---|---|"]
-    for size in (150, 64):
-        c = frame_costs(size)
-        lines.append(f"| {size} | {c['world update']:.2f} | {c['semantic render']:.2f} | {c['LiDAR scan + BEV']:.2f} |")
+    for size, azimuth in ((150, 360), (64, 180)):
+        c = frame_costs(size, azimuth)
+        lines.append(f"| {size}, 16x{azimuth} | {c['world update']:.2f} | {c['semantic render']:.2f} | {c['LiDAR scan + BEV']:.2f} |")
+    r = reset_costs()
+    lines += ["", f"Reset at 64 px: {r['new road']:.0f} ms with a new road (generate, compile, upload to the shared GL "
+              f"context), {r['cached road']:.0f} ms on a cached one (both include the first state's 3 frames)."]
     lines += ["", f"Reference policies over {args.episodes} seeds (route 150 m, 500 frames):", "",
               "| policy | route completion | routes finished | collision rate | off-road rate | mean km/h | return |",
               "|---|---|---|---|---|---|---|"]

@@ -14,9 +14,12 @@ from pixelpilot.worlds.road.env import REWARD_TERMS, DrivingEnv, speed_reward
 SMALL = dict(size=32, lidar_channels=4, lidar_azimuth=90)
 
 
-def test_check_env():
-    env = gym.make("pixelpilot/Driving-v0", **SMALL)
-    check_env(env.unwrapped, skip_render_check=True)
+@pytest.mark.parametrize("flat", [False, True])
+def test_check_env(flat):
+    env = gym.make("pixelpilot/Driving-v0", flat=flat, render_mode="rgb_array", **SMALL)
+    check_env(env.unwrapped)
+    env.reset(seed=0)
+    assert env.render().shape == (256, 256, 3)
     env.close()
 
 
@@ -114,3 +117,34 @@ def test_bad_kwargs_are_one_line_errors(kwargs, name):
         gym.make("pixelpilot/Driving-v0", **kwargs)
     msg = str(err.value)
     assert name in msg and "\n" not in msg and ("pass" in msg or "use one of" in msg)
+
+
+def test_traffic_does_not_depend_on_the_sensors():
+    """The world's motion has its own generator: the same seed drives the same traffic at any resolution."""
+    a = DrivingEnv(size=32, lidar_channels=4, lidar_azimuth=90)
+    b = DrivingEnv(size=16, lidar_channels=1, lidar_azimuth=8, lidar_noise=0.5, camera="rgb")
+    a.reset(seed=3)
+    b.reset(seed=3)
+    for action in (1, 1, 1, 3, 1, 0, 1, 2):
+        ia, ib = a.step(action)[4], b.step(action)[4]
+        assert ia["speed_kmh"] == ib["speed_kmh"] and ia["route_completion"] == ib["route_completion"]
+    np.testing.assert_array_equal(a.world.traffic.s, b.world.traffic.s)
+    np.testing.assert_array_equal(a.world.pedestrians.d, b.world.pedestrians.d)
+    a.close()
+    b.close()
+
+
+def test_reaching_the_route_end_truncates_with_success():
+    env = DrivingEnv(size=16, lidar_channels=1, lidar_azimuth=8, vehicles=0, pedestrians=0, curves=False,
+                     route_length=6.0, initial_speed_kmh=36.0)
+    env.reset(seed=0)
+    done = []
+    for _ in range(10):
+        _, _, term, trunc, info = env.step(1)
+        done.append((term, trunc, info["is_success"]))
+        if term or trunc:
+            break
+    # at 10 m/s (a little more under throttle) the reset's 3 frames coast 1.5 m, each step adds >= 1.5 m:
+    # the 6 m are done after the third step, not before
+    assert done[-1] == (False, True, True) and info["route_completion"] == 1.0 and len(done) == 3
+    env.close()

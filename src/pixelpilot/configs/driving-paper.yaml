@@ -16,7 +16,7 @@ env:
     fps: 20.0                   # section II.A.e: 20 FPS
     max_frames: 500             # section II.A.e: times out at 500 simulation steps
     lidar_channels: 16          # not given (CARLA's default LiDAR has 32 channels)
-    lidar_azimuth: 360
+    lidar_azimuth: 360          # not given; 1 degree (CARLA's LiDAR turns at 10 Hz with ~56k points/s)
     collision_weight: 200.0     # section II.A.c: -200 r_col
     radar_distance: 3.0         # section II.A.c: r_radar = -1 within 3 m
     cont_reward: 0.1            # r_cont: not given

@@ -17,7 +17,7 @@ env:
     fps: 20.0                   # paper: 20 Hz
     max_frames: 500             # paper: 500 simulation frames (167 env steps)
     lidar_channels: 16
-    lidar_azimuth: 360
+    lidar_azimuth: 180          # 2 degrees: about one 0.8 m pixel at the BEV's edge (paper config: 360 for 150 px)
     collision_weight: 200.0     # paper: -200 r_col
     radar_distance: 3.0         # paper: 3 m
     cont_reward: 0.1            # not given in the paper

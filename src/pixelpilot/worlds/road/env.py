@@ -30,6 +30,9 @@ reward" of the three simulation steps), each term also in ``info`` under its own
   brake) decides: blocked and driving on: -0.5; clear and driving on: +0.25; braking with the line
   blocked: +0.5; braking with it clear: 0.
 
+Reset gives the first state by running one step's frames without controls (the ego stands, or
+coasts at ``initial_speed_kmh``; traffic moves); those frames do not count towards the 500.
+
 Episodes (section II.A.e): truncated at the first step that reaches 500 frames (167 steps, 25 s),
 terminated on a collision. Added here: the route (``route_length`` m of road from the start) ends
 the episode by truncation when the ego reaches its end (``is_success``): truncation, so a learner
@@ -114,7 +117,8 @@ class DrivingConfig:
     initial_speed_kmh: float = 0.0
     fov_deg: float = 90.0
     lidar_channels: int = 16
-    lidar_azimuth: int = 360
+    lidar_azimuth: int = 180          # rays per channel and turn: 2 degrees, about a pixel at the 64 px BEV's edge
+                                      # (the paper config uses 360 for 150 px); the scan is the largest cost per frame
     lidar_range: float = 32.0
     lidar_noise: float = 0.02
     bev_range: float = 25.0

@@ -244,11 +244,15 @@ class Traffic:
 class Pedestrians:
     """``n`` pedestrians at the road's crossings."""
 
-    def __init__(self, n: int, crosswalks: np.ndarray, wait_d: float, ring: float, radius: float = 0.3,
+    def __init__(self, n: int, crosswalks: np.ndarray, wait_d, ring: float, radius: float = 0.3,
                  clear_distance: float = 15.0, clear_time: float = 4.0):
+        """``wait_d``: where pedestrians wait on the right and left pavements, (d_right < 0, d_left > 0),
+        or one number w for (-w, w)."""
         self.n = int(n)
         self.crosswalks = np.asarray(crosswalks, dtype=np.float64)
-        self.wait_d, self.ring, self.radius = float(wait_d), float(ring), float(radius)
+        w = np.atleast_1d(np.asarray(wait_d, dtype=np.float64))
+        self.wait_right, self.wait_left = (-abs(w[0]), abs(w[0])) if len(w) == 1 else (float(w[0]), float(w[1]))
+        self.ring, self.radius = float(ring), float(radius)
         self.clear_distance, self.clear_time = float(clear_distance), float(clear_time)
         z = np.zeros(self.n)
         self.s, self.d, self.speed, self.timer, self.target = z.copy(), z.copy(), z.copy(), z.copy(), z.copy()
@@ -264,9 +268,9 @@ class Pedestrians:
             return
         cw = rng.integers(len(self.crosswalks), size=self.n)
         self.s = self.crosswalks[cw] + rng.uniform(-1.2, 1.2, self.n)
-        side = np.where(rng.random(self.n) < 0.5, -1.0, 1.0)
-        self.d = side * self.wait_d
-        self.target = -self.d
+        right = rng.random(self.n) < 0.5
+        self.d = np.where(right, self.wait_right, self.wait_left)
+        self.target = np.where(right, self.wait_left, self.wait_right)
         self.speed = rng.uniform(1.1, 1.6, self.n)
         self.timer = rng.uniform(0.0, 15.0, self.n)
         self.crossing[:] = False
@@ -288,7 +292,7 @@ class Pedestrians:
                                       & (ahead > 0) & (ahead < b_hw[None, :] + self.radius + 0.8)).any(axis=1))
         self.paused = np.where(pause, self.paused + dt, 0.0)
         turn = self.paused > 2.0
-        self.target = np.where(turn, -self.target, self.target)
+        self.target = np.where(turn, self._other_side(self.target), self.target)
         self.paused[turn] = 0.0
         upstream = np.mod(np.asarray(veh_dir)[None, :] * (self.s[:, None] - np.asarray(veh_s)[None, :]), self.ring)
         upstream = np.where(upstream > self.ring / 2, upstream - self.ring, upstream)   # negative: passed
@@ -302,8 +306,11 @@ class Pedestrians:
         self.d = np.where(self.crossing & ~(pause & ~turn), self.d + delta, self.d)
         arrived = self.crossing & (np.abs(self.target - self.d) < 1e-6)
         self.crossing &= ~arrived
-        self.target = np.where(arrived, -self.target, self.target)
+        self.target = np.where(arrived, self._other_side(self.target), self.target)
         self.timer = np.where(arrived, rng.uniform(5.0, 25.0, self.n), self.timer)
+
+    def _other_side(self, target: np.ndarray) -> np.ndarray:
+        return np.where(target > 0, self.wait_right, self.wait_left)
 
     def yaw_offset(self) -> np.ndarray:
         return np.where(self.target > self.d, np.pi / 2, -np.pi / 2)

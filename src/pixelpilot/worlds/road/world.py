@@ -93,7 +93,7 @@ class RoadWorld:
         rs = road.spec
         self.traffic = Traffic(sc.vehicles, rs.lane_d, rs.lane_dir, rs.lane_width, road.length, spec.idm,
                                spec.mobil, CAR_LENGTH, CAR_WIDTH, spec.traffic_speed_kmh)
-        wait_d = max(abs(rs.edge_right), rs.edge_left) + rs.kerb_width + 1.0
+        wait_d = (rs.edge_right - rs.kerb_width - 1.0, rs.edge_left + rs.kerb_width + 1.0)   # 1 m onto each pavement
         self.pedestrians = Pedestrians(sc.pedestrians, road.crosswalks, wait_d, road.length, PED_RADIUS)
         self.dt = 1.0 / spec.fps
         self.ego = EgoState()
