@@ -5,19 +5,21 @@ line. The fast tier runs the quick commands; `-m slow` runs them all."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import re
 import shlex
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
+from pixelpilot.cli import main
+
 ROOT = Path(__file__).resolve().parent.parent
-BIN = Path(sys.executable).parent
 SHELL_LANGS = {"bash", "sh", "shell", "console"}
 SKIP = {("make", "test"), ("make", "test-slow")}  # the tests themselves
 SLOW = {("make", "bench"), ("run", "navigation-compare")}
@@ -97,12 +99,31 @@ def budgets(tmp: Path) -> dict[tuple[str, str | None], list[str]]:
     }
 
 
+def _run_pixelpilot(argv: list[str], cwd: Path, env: dict) -> tuple[int, str]:
+    """A pixelpilot command in this process (the console script's own entry point, main), in ``cwd``."""
+    old_cwd, old_env = os.getcwd(), dict(os.environ)
+    err = io.StringIO()
+    try:
+        os.chdir(cwd)
+        os.environ.update(env)
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                rc = main(argv)
+            except SystemExit as exc:  # argparse errors
+                rc = exc.code if isinstance(exc.code, int) else 2
+    finally:
+        os.chdir(old_cwd)
+        os.environ.clear()
+        os.environ.update(old_env)
+    return rc, err.getvalue()
+
+
 def run_tour(commands: list[Command], tmp: Path, include_slow: bool, timeout: int = 600) -> list[str]:
     """Run the commands in ``tmp``; returns what ran. Fails on the first non-zero exit."""
     tmp.mkdir(parents=True, exist_ok=True)
     if not (tmp / "configs").exists():
         (tmp / "configs").symlink_to(ROOT / "src" / "pixelpilot" / "configs")
-    env = {**os.environ, "PIXELPILOT_CACHE": str(tmp / "cache")}
+    env = {"PIXELPILOT_CACHE": str(tmp / "cache")}
     extra = budgets(tmp)
     ran = []
     for cmd in commands:
@@ -111,14 +132,15 @@ def run_tour(commands: list[Command], tmp: Path, include_slow: bool, timeout: in
         add = [] if "--resume" in cmd.argv else extra.get(cmd.key, extra.get((cmd.key[0], None), []))
         if cmd.argv[0] == "make":
             argv = ["make", "-C", str(ROOT), *cmd.argv[1:], f"OUT={tmp / 'runs' / 'demo'}", *add]
+            proc = subprocess.run(argv, cwd=tmp, env={**os.environ, **env}, capture_output=True, text=True,
+                                  timeout=timeout)
+            rc, err = proc.returncode, proc.stderr or proc.stdout
         else:
-            argv = [str(BIN / "pixelpilot"), *cmd.argv[1:], *add, *(["--quiet"] if cmd.key[0] in (
-                "run", "train", "defend") else [])]
-        proc = subprocess.run(argv, cwd=tmp, env=env, capture_output=True, text=True, timeout=timeout)
-        if proc.returncode != 0:
-            tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
-            pytest.fail(f"README.md line {cmd.line}: `{cmd.text}` exited {proc.returncode}: " + " | ".join(tail),
-                        pytrace=False)
+            quiet = ["--quiet"] if cmd.key[0] in ("run", "train", "defend") else []
+            rc, err = _run_pixelpilot([*cmd.argv[1:], *add, *quiet], tmp, env)
+        if rc != 0:
+            tail = err.strip().splitlines()[-3:]
+            pytest.fail(f"README.md line {cmd.line}: `{cmd.text}` exited {rc}: " + " | ".join(tail), pytrace=False)
         ran.append(cmd.text)
     return ran
 
