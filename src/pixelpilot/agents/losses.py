@@ -41,3 +41,28 @@ def n_step_return(rewards: list[float], gamma: float) -> float:
     for r in reversed(rewards):
         total = r + gamma * total
     return total
+
+
+def q_lambda_returns(rewards: torch.Tensor, next_values: torch.Tensor, terminated: torch.Tensor,
+                     episode_end: torch.Tensor, gamma: float, lam: float) -> torch.Tensor:
+    """Peng's Q(lambda) targets of a rollout [T, N] (PQN, Gallici et al. 2024), backwards in time:
+
+        G_t = r_t + gamma * (1 - term_t) * ((1 - l_t) * v_{t+1} + l_t * G_{t+1}),
+        l_t = lambda, or 0 where the episode ends at t (or t is the rollout's last step),
+
+    with ``v_{t+1} = max_a Q(s_{t+1}, a)`` of the *true* next observation (the final one where an
+    episode ends, so a truncation bootstraps from it and a termination does not bootstrap at all).
+    ``episode_end`` marks terminations and truncations; the G of the next episode never leaks back.
+    """
+    T = rewards.shape[0]
+    out = torch.empty_like(rewards)
+    g = next_values[T - 1]
+    for t in range(T - 1, -1, -1):
+        if t == T - 1:
+            mixed = next_values[t]
+        else:
+            l_t = torch.where(episode_end[t], torch.zeros_like(g), torch.full_like(g, lam))
+            mixed = (1 - l_t) * next_values[t] + l_t * g
+        g = rewards[t] + gamma * (~terminated[t]).to(rewards.dtype) * mixed
+        out[t] = g
+    return out

@@ -104,8 +104,10 @@ def build_q_network(space: gym.Space, action_space: gym.Space, cfg: NetworkConfi
     if not isinstance(action_space, gym.spaces.Discrete):
         raise ConfigError(f"DQN needs a Discrete action space, got {action_space}; pick a discrete env")
     net = QNetwork(space, int(action_space.n), cfg, dueling=dueling)
+    net.eval()  # a shape check: no dropout draws from torch's RNG
     with torch.no_grad():
         out = net(B.map_obs(torch.as_tensor, B.expand(space.sample())))
+    net.train()
     if tuple(out.shape) != (1, int(action_space.n)):
         raise ConfigError(f"network: the Q-network gives shape {tuple(out.shape)} for one observation, not "
                           f"(1, {int(action_space.n)}); fix the network settings or the plug-in")

@@ -1,0 +1,108 @@
+"""PQN training: the run loop of :class:`~pixelpilot.training.loop.Trainer` (logs, periodic evaluation,
+checkpoints, resume) with rollouts instead of a replay buffer.
+
+Each vector step's transitions go into a :class:`Rollout` (the collector hands them over as it would
+to a replay, with the true final observations and gymnasium's next-step reset steps masked out);
+every ``agent.num_steps`` vector steps the rollout becomes Q(lambda) targets and ``update_epochs``
+passes of ``num_minibatches`` minibatches (:class:`~pixelpilot.agents.pqn.PQNLearner`), then is
+dropped. A checkpoint holds the network, the optimizer and the counters; a run killed mid-rollout
+resumes with a fresh rollout (environments cannot be checkpointed).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from pixelpilot.agents.pqn import PQNLearner
+from pixelpilot.core import batch as B
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.training.collector import StepResult
+from pixelpilot.training.loop import TRAINERS, Trainer
+
+VALUE_CHUNK = 4096  # next observations valued per forward pass
+
+
+class Rollout:
+    """One rollout of transitions, [T, N], filled through the replay interface the collector uses."""
+
+    def __init__(self):
+        self.obs: list[Any] = []
+        self.next_obs: list[Any] = []
+        self.actions: list[np.ndarray] = []
+        self.rewards: list[np.ndarray] = []
+        self.terminated: list[np.ndarray] = []
+        self.truncated: list[np.ndarray] = []
+        self.valid: list[np.ndarray] = []
+
+    def add(self, obs, actions, rewards, next_obs, terminated, truncated, mask=None) -> None:
+        n = len(actions)
+        self.obs.append(B.copy(obs))
+        self.next_obs.append(B.copy(next_obs))
+        self.actions.append(np.asarray(actions, np.int64).copy())
+        self.rewards.append(np.asarray(rewards, np.float32).copy())
+        self.terminated.append(np.asarray(terminated, bool).copy())
+        self.truncated.append(np.asarray(truncated, bool).copy())
+        self.valid.append(np.ones(n, bool) if mask is None else np.asarray(mask, bool).copy())
+
+    def __len__(self) -> int:
+        return len(self.rewards)
+
+    def clear(self) -> None:
+        self.__init__()
+
+
+class PQNTrainer(Trainer):
+    """Trainer with a PQNLearner and a rollout in place of the DQN learner and its replay."""
+
+    def _make_learner(self, device) -> PQNLearner:
+        if self.hooks.sleep is not None:
+            raise PixelpilotError("agent.algo=pqn has no replay for sleep (dream) phases; train dreams with "
+                                  "agent.algo=dqn")
+        envs = self.envs
+        return PQNLearner(envs.single_observation_space, envs.single_action_space, self.cfg.agent, self.cfg.network,
+                          device)
+
+    def _make_replay(self, quiet: bool) -> Rollout:
+        return Rollout()
+
+    def _advance(self, epsilon: float) -> tuple[StepResult, list]:
+        """One vector step into the rollout; the updates once it is full (or the budget is spent)."""
+        step = self.collector.step(self.learner.act(self.collector.obs, epsilon, self.rng))
+        done = self.c.env_steps + step.n_real >= self.cfg.train.total_timesteps
+        full = len(self.replay) >= self.cfg.agent.num_steps
+        return step, self._learn() if full or (done and len(self.replay)) else []
+
+    def _learn(self) -> list:
+        """Q(lambda) targets on the rollout, then the epochs of minibatch updates; drops the rollout."""
+        ro, ac, lr = self.replay, self.cfg.agent, self.learner
+        if ac.anneal_lr:
+            lr.set_learning_rate(ac.learning_rate * max(0.0, 1.0 - self.c.env_steps / self.cfg.train.total_timesteps))
+        T, N = len(ro), len(ro.rewards[0])
+        flat_next = B.concat(ro.next_obs)
+        values = torch.cat([lr.max_q(B.take(flat_next, slice(i, i + VALUE_CHUNK)))
+                            for i in range(0, T * N, VALUE_CHUNK)]).view(T, N)
+        dev = values.device
+        term = torch.as_tensor(np.stack(ro.terminated), device=dev)
+        end = term | torch.as_tensor(np.stack(ro.truncated), device=dev)
+        returns = lr.targets(torch.as_tensor(np.stack(ro.rewards), device=dev), values, term, end).view(-1)
+        obs, actions = B.concat(ro.obs), torch.as_tensor(np.concatenate(ro.actions), device=dev)
+        rows = np.flatnonzero(np.concatenate(ro.valid))
+        size = max(1, -(-rows.size // ac.num_minibatches))
+        transform = self.hooks.transform_at(self.c.env_steps)
+        infos = []
+        for _ in range(ac.update_epochs):
+            perm = self.rng.permutation(rows)
+            for i in range(0, perm.size, size):
+                mb = perm[i:i + size]
+                t = torch.as_tensor(mb, device=dev)
+                infos.append(lr.update(B.take(obs, mb), actions[t], returns[t], transform))
+        ro.clear()
+        return infos
+
+
+__all__ = ["PQNTrainer", "Rollout"]
+
+TRAINERS["pqn"] = PQNTrainer

@@ -1,0 +1,122 @@
+"""PQN: the Q(lambda) targets by hand, learning a probe task, resume, bad settings, attacks on a PQN run."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from safetensors.torch import load_file
+
+from pixelpilot.agents.losses import q_lambda_returns
+from pixelpilot.cli import main
+from pixelpilot.config import config_from_dict
+from pixelpilot.core.errors import ConfigError
+from pixelpilot.evaluation.evaluate import evaluate_run, load_policy
+from pixelpilot.reporting.logger import read_progress
+from pixelpilot.training.loop import train
+
+PIXELPILOT = [sys.executable, "-m", "pixelpilot.cli"]
+
+
+def test_q_lambda_returns_match_a_hand_computed_rollout():
+    # one env, 5 steps: a truncation after step 1 (bootstraps from its final obs), a termination at step 3
+    r = torch.tensor([[1.0], [2.0], [3.0], [4.0], [5.0]])
+    v = torch.tensor([[10.0], [20.0], [30.0], [40.0], [50.0]])  # max Q of each step's true next obs
+    term = torch.tensor([[False], [False], [False], [True], [False]])
+    end = torch.tensor([[False], [True], [False], [True], [False]])
+    g, lam = 0.9, 0.5
+    G4 = 5 + g * 50                                  # last step: bootstrap only
+    G3 = 4.0                                         # terminated: no bootstrap
+    G2 = 3 + g * ((1 - lam) * 30 + lam * G3)         # v_3 = 30 mixes with G_3 (same episode)
+    G1 = 2 + g * 20                                  # truncated: its own final obs, never G_2
+    G0 = 1 + g * ((1 - lam) * 10 + lam * G1)
+    out = q_lambda_returns(r, v, term, end, g, lam)
+    torch.testing.assert_close(out[:, 0], torch.tensor([G0, G1, G2, G3, G4]))
+    # lambda 0 is one-step Q-learning; lambda 1 is the Monte-Carlo return within an episode
+    torch.testing.assert_close(q_lambda_returns(r, v, term, end, g, 0.0)[:, 0],
+                               torch.tensor([1 + g * 10, G1, 3 + g * 30, 4.0, G4]))
+    mc = q_lambda_returns(r, v, term, end, g, 1.0)[:, 0]
+    assert mc[0] == pytest.approx(1 + g * (2 + g * 20)) and mc[2] == pytest.approx(3 + g * 4)
+
+
+def probe_pqn(total=3000, **agent):
+    return config_from_dict({
+        "name": "probe-pqn",
+        "env": {"id": "pixelpilot/PixelProbe-v0", "num_envs": 8, "vectorization": "native",
+                "kwargs": {"size": 16, "n_actions": 4}},
+        "network": {"name": "illumination", "filters": [8, 16], "fc_size": 32, "layer_norm": True},
+        "agent": {"algo": "pqn", "gamma": 0.0, "learning_rate": 1e-3, "num_steps": 16, "num_minibatches": 4,
+                  "update_epochs": 2, "loss": "mse", "exploration_fraction": 0.3, **agent},
+        "train": {"total_timesteps": total, "log_interval": 500, "checkpoint_interval": 1000, "torch_threads": 1},
+        "eval": {"episodes": 5},
+    })
+
+
+def test_pqn_learns_the_probe_task_in_seconds(tmp_path):
+    t0 = time.perf_counter()
+    result = train(probe_pqn(), tmp_path / "pqn", quiet=True)
+    assert result.env_steps >= 3000 and time.perf_counter() - t0 < 60
+    # the probe: 4 cue colours, act on the cue; 20-step episodes, +1 per right answer
+    m = evaluate_run(tmp_path / "pqn", episodes=10, write=False)
+    assert m["mean_return"] >= 0.9 * 20, m["mean_return"]
+    rows = read_progress(tmp_path / "pqn" / "progress.jsonl")
+    assert rows[-1]["step"] >= 3000 and rows[-1]["updates"] > 0 and rows[-1]["loss"] is not None
+    # a PQN checkpoint holds the online network only (no target network)
+    ckpt = tmp_path / "pqn" / "checkpoints" / json.loads((tmp_path / "pqn" / "checkpoints" / "latest.json").read_text())["path"]
+    keys = list(load_file(ckpt / "model.safetensors"))
+    assert keys and all(k.startswith("q.") for k in keys)
+    assert load_policy(tmp_path / "pqn").step >= 3000
+
+
+def test_pqn_resume_after_sigkill_continues_its_step_counter(tmp_path):
+    cfg = probe_pqn(total=3000).model_dump(mode="json")
+    cfg["train"]["checkpoint_interval"] = 500
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    run = tmp_path / "run"
+    proc = subprocess.Popen([*PIXELPILOT, "train", "--config", str(path), "--out", str(run), "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    latest, killed, deadline = run / "checkpoints" / "latest.json", None, time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if latest.is_file() and json.loads(latest.read_text())["step"] >= 1000:
+            proc.send_signal(signal.SIGKILL)
+            killed = json.loads(latest.read_text())["step"]
+            break
+        time.sleep(0.05)
+    proc.wait()
+    assert killed is not None and proc.returncode == -signal.SIGKILL, "run finished before it was killed"
+    assert main(["train", "--resume", str(run), "--quiet"]) == 0
+    state = json.loads((run / "checkpoints" / json.loads(latest.read_text())["path"] / "state.json").read_text())
+    assert state["counters"]["env_steps"] >= 3000 and state["counters"]["resumes"] == 1
+    steps = [r["step"] for r in read_progress(run / "progress.jsonl")]
+    assert steps == sorted(set(steps))  # one continuous log
+
+
+def test_bad_algo_and_pqn_settings_are_one_line_errors(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="agent.algo"):
+        config_from_dict({"agent": {"algo": "ppo"}})
+    with pytest.raises(ConfigError, match="num_minibatches=64 is more than the 32 transitions"):
+        config_from_dict({"env": {"num_envs": 2}, "agent": {"algo": "pqn", "num_steps": 16, "num_minibatches": 64}})
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump({**probe_pqn().model_dump(mode="json"),
+                                    "env": {"id": "pixel_toy:PixelToy-v0", "vectorization": "native", "num_envs": 4}}))
+    assert main(["train", "--config", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no natively batched version" in err and not (tmp_path / "o").exists()
+
+
+def test_attack_and_defend_work_on_a_pqn_run(tmp_path):
+    train(probe_pqn(total=1500), tmp_path / "pqn", quiet=True)
+    assert main(["attack", "--run", str(tmp_path / "pqn"), "--out", str(tmp_path / "att"), "--episodes", "2",
+                 "--attack", "dos", "--attack", "pgd:eps=8/255,steps=3"]) == 0
+    m = json.loads((tmp_path / "att" / "metrics.json").read_text())
+    assert m["attacks"]["dos"]["mean_return"] < m["clean"]["mean_return"]
+    assert main(["defend", "--run", str(tmp_path / "pqn"), "--defense", "adversarial:steps=1",
+                 "--out", str(tmp_path / "adv"), "--quiet"]) == 0
+    assert yaml.safe_load((tmp_path / "adv" / "config.yaml").read_text())["agent"]["algo"] == "pqn"
+    assert np.isfinite(evaluate_run(tmp_path / "adv", episodes=2, write=False)["mean_return"])
