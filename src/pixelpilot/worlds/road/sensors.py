@@ -23,6 +23,8 @@ import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from pixelpilot.core.errors import PixelpilotError  # noqa: E402
+
 # CARLA 0.9.13 semantic tags and their CityScapesPalette colours (carla/Sensor/SemanticSegmentation).
 CARLA_CLASSES: tuple[tuple[str, tuple[int, int, int]], ...] = (
     ("unlabeled", (0, 0, 0)),
@@ -80,8 +82,14 @@ _GL: dict[str, Any] = {}
 def _shared_gl_context():
     """One offscreen GL context per process, shared by every model's render context: creating a context
     costs ~100 ms on llvmpipe, a model's MjrContext in an existing one ~5 ms, so a new road per reset
-    stays cheap. A forked child (AsyncVectorEnv) makes its own."""
+    stays cheap. A forked child (AsyncVectorEnv) makes its own, unless the parent already had one:
+    EGL hangs in a child forked after it was initialised, so that is refused with the fix."""
     if _GL.get("pid") != os.getpid():
+        if "pid" in _GL:
+            raise PixelpilotError(
+                "a road world was rendered in this process's parent before it forked, and EGL cannot start "
+                "again in a forked child; use AsyncVectorEnv(..., context='spawn') or make the envs only "
+                "in the workers")
         from mujoco import gl_context
         if gl_context.GLContext is None:
             raise RuntimeError("MuJoCo has no offscreen GL backend (MUJOCO_GL)")

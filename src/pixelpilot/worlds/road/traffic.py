@@ -24,6 +24,7 @@ The same functions serve any world with lanes (the mobile-robot scenario reuses 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -117,6 +118,20 @@ class Others:
     v0: np.ndarray          # desired speed used to predict a vehicle's IDM reaction (MOBIL)
 
 
+class _Actors(NamedTuple):
+    """Traffic cars (first) and the others, in the arrays the neighbour search takes."""
+
+    s: np.ndarray
+    d: np.ndarray
+    v_along: np.ndarray
+    speed: np.ndarray
+    half_len: np.ndarray
+    half_width: np.ndarray
+    is_vehicle: np.ndarray
+    v0: np.ndarray
+    direction: np.ndarray
+
+
 class Traffic:
     """``n`` cars on the lanes of a road ring, stepped together."""
 
@@ -157,78 +172,84 @@ class Traffic:
         self.d_dot[:] = 0.0
         self.accel[:] = 0.0
 
-    def step(self, dt: float, others: Others) -> None:
-        n = self.n
-        if n == 0:
-            return
-        direction = self.direction
-        s = np.concatenate([self.s, others.s])
-        d = np.concatenate([self.d, others.d])
+    def _actors(self, others: Others) -> _Actors:
+        n, direction = self.n, self.direction
         v_along = np.concatenate([direction * self.v, others.v_along])
-        half_len = np.concatenate([np.full(n, self.length / 2), others.half_len])
-        half_w = np.concatenate([np.full(n, self.width / 2), others.half_width])
-        is_veh = np.concatenate([np.ones(n, dtype=bool), others.is_vehicle])
-        v0 = np.concatenate([self.v0, others.v0])
-        dirs = np.concatenate([direction, np.ones(len(others.s), dtype=np.int64)])
-        # rows for the ego: its own speed along its direction (+s)
-        speed = np.abs(v_along)
-        occ = lane_occupancy(d, half_w, self.lane_d, self.lane_width)
-        own = occ.copy()
-        own[np.arange(n), self.lane] = True                   # a changing car also follows in its target lane
-        lead_gap, lead_idx, fol_gap, fol_idx = lane_neighbours(s, dirs, half_len, occ, is_veh, self.ring)
+        return _Actors(
+            s=np.concatenate([self.s, others.s]), d=np.concatenate([self.d, others.d]), v_along=v_along,
+            speed=np.abs(v_along), half_len=np.concatenate([np.full(n, self.length / 2), others.half_len]),
+            half_width=np.concatenate([np.full(n, self.width / 2), others.half_width]),
+            is_vehicle=np.concatenate([np.ones(n, dtype=bool), others.is_vehicle]),
+            v0=np.maximum(np.concatenate([self.v0, others.v0]), 0.1),
+            direction=np.concatenate([direction, np.ones(len(others.s), dtype=np.int64)]))
 
-        def v_lead_of(idx, row_dir):                          # leader speed along the row's direction
-            return np.where(idx >= 0, v_along[np.maximum(idx, 0)] * row_dir, 0.0)
+    def _lead_speed(self, act: _Actors, idx: np.ndarray, row_dir: np.ndarray) -> np.ndarray:
+        """Speed of actors ``idx`` (-1: none) along the direction ``row_dir``."""
+        return np.where(idx >= 0, act.v_along[np.maximum(idx, 0)] * row_dir, 0.0)
 
-        cur_gap_l = np.where(own, lead_gap, np.inf)
-        cur_lane = np.argmin(cur_gap_l, axis=1)
-        cur_gap = cur_gap_l[np.arange(len(s)), cur_lane]
-        cur_idx = np.where(np.isfinite(cur_gap), lead_idx[np.arange(len(s)), cur_lane], -1)
-        a_all = np.where(is_veh, idm_acceleration(speed, np.maximum(v0, 0.1), cur_gap, v_lead_of(cur_idx, dirs),
-                                                  self.idm), 0.0)
-        acc = a_all[:n]
+    def _follow(self, act: _Actors, nb: tuple) -> np.ndarray:
+        """IDM acceleration of every vehicle actor behind its nearest leader in any lane it occupies
+        (cars also in the lane they are changing into); 0 for pedestrians."""
+        lead_gap, lead_idx, _, _ = nb
+        own = lane_occupancy(act.d, act.half_width, self.lane_d, self.lane_width)
+        own[np.arange(self.n), self.lane] = True
+        gaps = np.where(own, lead_gap, np.inf)
+        rows = np.arange(len(act.s))
+        lane = np.argmin(gaps, axis=1)
+        gap = gaps[rows, lane]
+        idx = np.where(np.isfinite(gap), lead_idx[rows, lane], -1)
+        acc = idm_acceleration(act.speed, act.v0, gap, self._lead_speed(act, idx, act.direction), self.idm)
+        return np.where(act.is_vehicle, acc, 0.0)
 
-        # MOBIL, for cars not changing and past their cooldown
-        rows = np.arange(n)
-        ready = (np.abs(self.d - self.lane_d[self.lane]) < 1e-6) & (self.cooldown <= 0.0)
-        best_gain = np.full(n, -np.inf)
-        best_lane = self.lane.copy()
-        nl = len(self.lane_d)
+    def _lane_choice(self, act: _Actors, nb: tuple, a_all: np.ndarray) -> np.ndarray:
+        """MOBIL for the cars not changing lanes and past their cooldown: the lane each car drives in next."""
+        lead_gap, lead_idx, fol_gap, fol_idx = nb
+        n, nl, direction = self.n, len(self.lane_d), self.direction
+        rows, lane, acc = np.arange(n), self.lane, a_all[:n]
+        ready = (np.abs(self.d - self.lane_d[lane]) < 1e-6) & (self.cooldown <= 0.0)
+        # the old follower's acceleration if this car left: it would follow this car's leader
+        of, of_gap = fol_idx[rows, lane], fol_gap[rows, lane]
+        of_c = np.maximum(of, 0)
+        a_of = np.where(of >= 0, a_all[of_c], 0.0)
+        a_of_new = np.where(of >= 0, idm_acceleration(
+            act.speed[of_c], act.v0[of_c], of_gap + self.length + lead_gap[rows, lane],
+            self._lead_speed(act, lead_idx[rows, lane], act.direction[of_c]), self.idm), 0.0)
+        best_gain, best_lane = np.full(n, -np.inf), lane.copy()
         for side in (-1, 1):                                  # two candidate lanes, vectorised over cars
-            cand = self.lane + side
-            ok = ready & (cand >= 0) & (cand < nl)
-            cand_c = np.clip(cand, 0, nl - 1)
-            ok &= self.lane_dir[cand_c] == direction
-            nl_gap, nl_idx = lead_gap[rows, cand_c], lead_idx[rows, cand_c]
-            a_self_new = idm_acceleration(self.v, self.v0, nl_gap, v_lead_of(nl_idx, direction), self.idm)
-            nf, nf_gap = fol_idx[rows, cand_c], fol_gap[rows, cand_c]
-            has_nf = nf >= 0
+            cand = np.clip(lane + side, 0, nl - 1)
+            ok = ready & (lane + side >= 0) & (lane + side < nl) & (self.lane_dir[cand] == direction)
+            new_gap, new_idx = lead_gap[rows, cand], lead_idx[rows, cand]
+            a_self_new = idm_acceleration(self.v, self.v0, new_gap, self._lead_speed(act, new_idx, direction),
+                                          self.idm)
+            nf, nf_gap = fol_idx[rows, cand], fol_gap[rows, cand]
             nf_c = np.maximum(nf, 0)
-            a_nf = np.where(has_nf, a_all[nf_c], 0.0)
-            a_nf_new = np.where(has_nf, idm_acceleration(speed[nf_c], np.maximum(v0[nf_c], 0.1), nf_gap,
-                                                         self.v * dirs[nf_c] * direction, self.idm), 0.0)
-            of, of_gap = fol_idx[rows, self.lane], fol_gap[rows, self.lane]
-            has_of = of >= 0
-            of_c = np.maximum(of, 0)
-            old_lead_gap = lead_gap[rows, self.lane]
-            a_of = np.where(has_of, a_all[of_c], 0.0)
-            a_of_new = np.where(has_of, idm_acceleration(
-                speed[of_c], np.maximum(v0[of_c], 0.1), of_gap + self.length + old_lead_gap,
-                v_lead_of(lead_idx[rows, self.lane], dirs[of_c]), self.idm), 0.0)
+            a_nf = np.where(nf >= 0, a_all[nf_c], 0.0)
+            a_nf_new = np.where(nf >= 0, idm_acceleration(act.speed[nf_c], act.v0[nf_c], nf_gap,
+                                                          self.v * act.direction[nf_c] * direction, self.idm), 0.0)
             gain = mobil_gain(acc, a_self_new, a_nf, a_nf_new, a_of, a_of_new, self.mobil.politeness)
-            accept = ok & mobil_accept(gain, a_nf_new, nl_gap, np.where(has_nf, nf_gap, np.inf), self.mobil,
+            accept = ok & mobil_accept(gain, a_nf_new, new_gap, np.where(nf >= 0, nf_gap, np.inf), self.mobil,
                                        self.idm.s0)
             better = accept & (gain > best_gain)
             best_gain = np.where(better, gain, best_gain)
-            best_lane = np.where(better, cand_c, best_lane)
-        change = best_lane != self.lane
-        self.lane = best_lane
+            best_lane = np.where(better, cand, best_lane)
+        return best_lane
+
+    def step(self, dt: float, others: Others) -> None:
+        """Advance ``dt`` seconds: IDM accelerations and MOBIL decisions from the current state, then
+        integrate (speed first) and move changing cars sideways at ``lateral_speed``."""
+        if self.n == 0:
+            return
+        act = self._actors(others)
+        occ = lane_occupancy(act.d, act.half_width, self.lane_d, self.lane_width)
+        nb = lane_neighbours(act.s, act.direction, act.half_len, occ, act.is_vehicle, self.ring)
+        a_all = self._follow(act, nb)
+        new_lane = self._lane_choice(act, nb, a_all)
+        change = new_lane != self.lane
+        self.lane = new_lane
         self.cooldown = np.where(change, self.mobil.delay + self.lane_width / self.mobil.lateral_speed,
                                  self.cooldown - dt)
-
-        # integrate
-        self.accel = acc
-        self.v = np.maximum(0.0, self.v + acc * dt)
+        self.accel = a_all[: self.n]
+        self.v = np.maximum(0.0, self.v + self.accel * dt)
         self.s = np.mod(self.s + self.direction * self.v * dt, self.ring)
         step = self.mobil.lateral_speed * dt
         dd = np.clip(self.lane_d[self.lane] - self.d, -step, step)

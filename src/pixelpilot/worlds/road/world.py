@@ -76,6 +76,8 @@ class RoadWorld:
         self.ego_geoms = np.flatnonzero(m.geom_bodyid == self.ego_body)
         try:
             self.camera = Camera(m, sc.camera_size, "front")
+        except PixelpilotError:
+            raise
         except Exception as exc:  # no EGL/OSMesa: say which packages give one
             raise PixelpilotError(
                 f"MuJoCo could not open an offscreen renderer ({exc}); install Mesa EGL "
