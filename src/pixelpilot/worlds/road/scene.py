@@ -117,17 +117,11 @@ def _box(name, pos, yaw, size, rgba, group, solid=True) -> str:
             f'size="{_fmt(size)}" rgba="{_fmt(rgba)} 1" group="{group}" {col}/>')
 
 
-def road_geoms(road: Road) -> tuple[list[str], list[str]]:
-    """Assets and static geoms of the road, its markings, pavements and props."""
-    sp = road.spec
-    L = road.length
-    assets: list[str] = []
-    g: list[str] = []
+def _markings(road: Road, assets: list, g: list) -> None:
+    """Solid centre line (two-way roads), dashed lines between lanes of one direction, solid lines
+    between the outer lanes and the parking strips, zebra crossings."""
+    sp, L = road.spec, road.length
     w, nf, nb = sp.lane_width, sp.lanes_forward, sp.lanes_backward
-    er, el = sp.edge_right, sp.edge_left
-    _mesh_geom(assets, g, "road_main", *prism_mesh(road, 0.0, L, er, el, 0.02, 0.02), "asphalt")
-    # markings: solid centre line (two-way roads), dashed lines between lanes of one direction, solid
-    # lines between the outer lanes and the parking strips
     solid = [(-nf * w, 0.12), (nb * w, 0.12)]
     if nb > 0 and nf > 0:
         solid += [(-0.12, 0.1), (0.12, 0.1)]
@@ -142,13 +136,17 @@ def road_geoms(road: Road) -> tuple[list[str], list[str]]:
         dd = np.repeat(dash_d, keep.sum())
         _mesh_geom(assets, g, "line_dashes", *quads_mesh(road, s0, s0 + 3.0, dd - 0.06, dd + 0.06, 0.03), "white")
     if len(road.crosswalks):
-        stripes = np.arange(er + 0.5, el - 0.5, 1.0)
+        stripes = np.arange(sp.edge_right + 0.5, sp.edge_left - 0.5, 1.0)
         cs = np.repeat(road.crosswalks, len(stripes))
         dz = np.tile(stripes, len(road.crosswalks))
         _mesh_geom(assets, g, "line_zebra", *quads_mesh(road, cs - 1.5, cs + 1.5, dz, dz + 0.5, 0.03), "white")
-    # kerbs and pavements, broken by side streets
+
+
+def _pavements(road: Road, assets: list, g: list) -> None:
+    """Kerbs and pavements broken by side streets; side streets with their own pavements, 40 m long."""
+    sp, L = road.spec, road.length
     half = sp.side_street_width / 2
-    for side, edge in ((-1, er), (1, el)):
+    for side, edge in ((-1, sp.edge_right), (1, sp.edge_left)):
         a, b = abs(edge), abs(edge) + sp.kerb_width
         c = b + sp.sidewalk_width
         for k, (s0, s1) in enumerate(_intervals(road, 0.0, L, road.junctions, half)):
@@ -157,11 +155,9 @@ def road_geoms(road: Road) -> tuple[list[str], list[str]]:
             lo, hi = sorted((side * b, side * c))
             _mesh_geom(assets, g, f"walk_{side}_{k}", *prism_mesh(road, s0, s1, lo, hi, 0.0, sp.kerb_height - 0.01),
                        "pavement")
-    # side streets: a surface square across the main road's pavements and 40 m out, with pavements
     for j, sj in enumerate(road.junctions):
-        for side, edge in ((-1, er), (1, el)):
-            d_mid = side * (abs(edge) + 20.0)
-            x, y, h = road.frenet_to_world(sj, d_mid)
+        for side, edge in ((-1, sp.edge_right), (1, sp.edge_left)):
+            x, y, h = road.frenet_to_world(sj, side * (abs(edge) + 20.0))
             g.append(_box(f"road_side{j}_{side}", (x, y, 0.01), h, (half, 20.0 + 0.5, 0.01), (0.2, 0.2, 0.22), 3,
                           solid=False))
             for off in (-1, 1):
@@ -169,6 +165,10 @@ def road_geoms(road: Road) -> tuple[list[str], list[str]]:
                                                side * (abs(edge) + sp.kerb_width + 20.0 + sp.sidewalk_width / 2))
                 g.append(_box(f"walk_side{j}_{side}_{off}", (x, y, sp.kerb_height / 2), h,
                               (sp.sidewalk_width / 2, 20.0, sp.kerb_height / 2), (0.6, 0.6, 0.58), 3, solid=False))
+
+
+def _prop_geoms(road: Road, g: list) -> None:
+    """Buildings, trees, street lights and parked cars (group 1: seen by every sensor, solid for the ego)."""
     pr = road.props
     for i, (s, side, d, length, depth, height, tint) in enumerate(pr.buildings):
         x, y, h = road.frenet_to_world(s, d)
@@ -193,6 +193,18 @@ def road_geoms(road: Road) -> tuple[list[str], list[str]]:
         g.append(_box(f"parked_body{i}", (x, y, 0.65), h, (CAR_LENGTH / 2, CAR_WIDTH / 2, 0.4), rgb, 1))
         g.append(_box(f"parked_cabin{i}", (x - 0.3 * np.cos(h), y - 0.3 * np.sin(h), 1.3), h,
                       (1.2, CAR_WIDTH / 2 - 0.1, 0.3), (0.1, 0.12, 0.15), 1))
+
+
+def road_geoms(road: Road) -> tuple[list[str], list[str]]:
+    """Assets and static geoms of the road, its markings, pavements and props."""
+    assets: list[str] = []
+    g: list[str] = []
+    sp = road.spec
+    _mesh_geom(assets, g, "road_main", *prism_mesh(road, 0.0, road.length, sp.edge_right, sp.edge_left, 0.02, 0.02),
+               "asphalt")
+    _markings(road, assets, g)
+    _pavements(road, assets, g)
+    _prop_geoms(road, g)
     return assets, g
 
 
