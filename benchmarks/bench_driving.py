@@ -32,18 +32,29 @@ CONFIGS = {
 }
 
 
-def _sps(env, steps: int, seed: int = 0, warm_resets: int = 0) -> float:
-    rng = np.random.default_rng(seed)
-    for k in range(warm_resets):         # compile the pool's scenes before timing
-        env.reset(seed=seed + k)
-    env.reset(seed=seed)
-    env.step(1)  # warm-up
+def _sps(env, steps: int, rng: np.random.Generator) -> float:
     t = time.perf_counter()
     for _ in range(steps):
         _, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
         if term or trunc:
             env.reset()
     return steps / (time.perf_counter() - t)
+
+
+def interleaved_sps(envs: dict, steps: int, rounds: int = 5, warm_resets: dict | None = None) -> dict[str, float]:
+    """Median steps/s of each env over ``rounds`` interleaved bursts of steps / rounds steps each, so that
+    the load of a shared machine drifts over all of them alike."""
+    rngs = {name: np.random.default_rng(0) for name in envs}
+    for name, env in envs.items():
+        for k in range((warm_resets or {}).get(name, 0)):   # compile the pool's scenes before timing
+            env.reset(seed=k)
+        env.reset(seed=0)
+        env.step(1)
+    out: dict[str, list[float]] = {name: [] for name in envs}
+    for _ in range(rounds):
+        for name, env in envs.items():
+            out[name].append(_sps(env, max(1, steps // rounds), rngs[name]))
+    return {name: float(np.median(v)) for name, v in out.items()}
 
 
 def reset_costs(size: int = 64, n: int = 8) -> dict[str, float]:
@@ -84,17 +95,15 @@ def frame_costs(size: int, azimuth: int, frames: int = 60) -> dict[str, float]:
     return out
 
 
-def highway_sps(steps: int) -> float | None:
+def make_highway():
+    """highway-env's highway-fast-v0, or None where it is not installed."""
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     try:
         import gymnasium as gym
         import highway_env  # noqa: F401
     except ImportError:
         return None
-    env = gym.make("highway-fast-v0")
-    sps = _sps(env, steps)
-    env.close()
-    return sps
+    return gym.make("highway-fast-v0")
 
 
 def scripted(episodes: int) -> dict[str, dict[str, float]]:
@@ -118,22 +127,25 @@ def main(argv: list[str] | None = None) -> str:
              "Mesa llvmpipe (EGL). Command: `.venv/bin/python benchmarks/bench_driving.py`. Random actions, "
              "resets (and new roads' scenes) included; both sensors, 3 frames per step.", "",
              "| env | observation | env steps/s | sim frames/s |", "|---|---|---|---|"]
-    rates = {}
-    for name, (kw, warm) in CONFIGS.items():
-        env = DrivingEnv(**kw)
-        rates[name] = _sps(env, args.steps, warm_resets=12 if warm else 0)
+    envs = {name: DrivingEnv(**kw) for name, (kw, _) in CONFIGS.items()}
+    highway = make_highway()
+    if highway is not None:
+        envs["highway-fast-v0"] = highway
+    rates = interleaved_sps(envs, args.steps, warm_resets={name: 12 for name, (_, warm) in CONFIGS.items() if warm})
+    for env in envs.values():
         env.close()
+    hw = rates.pop("highway-fast-v0", None)
+    for name in CONFIGS:
         lines.append(f"| Driving-v0, {name} | Dict(lidar 3xSxS, camera 9xSxS) | {rates[name]:.1f} | "
                      f"{3 * rates[name]:.0f} |")
         print(name, rates[name], flush=True)
-    hw = highway_sps(args.steps)
     if hw is not None:
         lines.append(f"| highway-env highway-fast-v0 | kinematics 5x5 | {hw:.1f} | {5 * hw:.0f} |")
         print("highway-fast-v0", hw, flush=True)
     lines.append("")
     if hw is not None:
         ratios = ", ".join(f"{name}: {rates[name] / hw:.2f}" for name in rates)
-        lines += [f"Driving-v0 / highway-fast-v0 steps/s: {ratios}.", ""]
+        lines += [f"Driving-v0 / highway-fast-v0 steps/s (medians of 5 interleaved bursts): {ratios}.", ""]
     else:
         lines += ["highway-env is not installed (`pip install highway-env`): no ratio.", ""]
     lines += ["Per simulation frame (ms):", "", "| size, rays | world update | semantic render | LiDAR scan + BEV |",
