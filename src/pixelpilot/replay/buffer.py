@@ -31,6 +31,7 @@ import numpy as np
 
 from pixelpilot.core import batch as B
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.io import read_json
 from pixelpilot.replay.sum_tree import SumTree
 
 
@@ -327,15 +328,49 @@ class ReplayBuffer:
                 "num_envs": self.num_envs, "keys": list(self.frames), "rng": self.rng.bit_generator.state}
         (folder / "replay.json").write_text(json.dumps(meta))
 
-    def load(self, folder: Path) -> None:
-        meta = json.loads((folder / "replay.json").read_text())
-        if meta["L"] != self.L or meta["num_envs"] != self.num_envs or meta["keys"] != list(self.frames):
-            raise PixelpilotError(f"{folder}: saved replay does not match this config's replay layout")
+    def load(self, folder: Path, n_actions: int | None = None) -> None:
+        """Read a saved replay back, checked (an untrusted folder): layout, shapes, dtypes and ranges;
+        anything else is one PixelpilotError line naming the file."""
+        fix = (f"delete {folder} to resume without it (the replay refills), or resume from an earlier "
+               "checkpoint")
+        meta = read_json(folder / "replay.json", "saved replay", fix, max_bytes=1 * 2**20)
+        if meta.get("L") != self.L or meta.get("num_envs") != self.num_envs or meta.get("keys") != list(self.frames):
+            raise PixelpilotError(f"{folder}: saved replay does not match this config's replay layout; {fix}")
+        loaded: dict[str, np.ndarray] = {}
         for name, arr in self._arrays().items():
-            src = np.load(folder / f"{name}.npy", allow_pickle=False)
+            f = folder / f"{name}.npy"
+            try:
+                src = np.load(f, allow_pickle=False)
+            except (OSError, ValueError, EOFError) as exc:
+                why = "is missing" if not f.is_file() else f"is unreadable ({str(exc).splitlines()[0][:80]})"
+                raise PixelpilotError(f"{f} {why}; {fix}") from None
             if src.shape != arr.shape or src.dtype != arr.dtype:
-                raise PixelpilotError(f"{folder}/{name}.npy has shape {src.shape}, expected {arr.shape}")
-            arr[...] = src
-        self.num_valid = int(meta["num_valid"])
-        self.max_priority = float(meta["max_priority"])
-        self.rng.bit_generator.state = meta["rng"]
+                raise PixelpilotError(f"{f} has shape {src.shape} {src.dtype}, expected {arr.shape} {arr.dtype}; {fix}")
+            loaded[name] = src
+        num_valid, max_priority = meta.get("num_valid"), meta.get("max_priority")
+        problems = [
+            (not ((loaded["pos"] >= 0) & (loaded["pos"] < self.L)).all(), "pos.npy: slots outside the stream"),
+            (not ((loaded["filled"] >= 0) & (loaded["filled"] <= self.L)).all(), "filled.npy: counts outside 0..L"),
+            (bool((loaded["actions"] < 0).any()) or (n_actions is not None and bool((loaded["actions"] >= n_actions).any())),
+             "actions.npy: actions outside the action space"),
+            (not np.isfinite(loaded["rewards"]).all(), "rewards.npy: NaN or infinite rewards"),
+            (type(num_valid) is not int or num_valid != int(loaded["valid"].sum()),
+             "replay.json: num_valid does not match valid.npy"),
+            (type(max_priority) not in (int, float) or not math.isfinite(max_priority) or max_priority < 0,
+             "replay.json: max_priority is not a number >= 0"),
+        ]
+        if "tree" in loaded:
+            problems.append((not (np.isfinite(loaded["tree"]).all() and (loaded["tree"] >= 0).all()),
+                             "tree.npy: priorities must be finite and >= 0"))
+        for bad, what in problems:
+            if bad:
+                raise PixelpilotError(f"{folder}/{what}; {fix}")
+        try:
+            self.rng.bit_generator.state = meta.get("rng")
+        except (TypeError, ValueError, KeyError) as exc:
+            raise PixelpilotError(f"{folder}/replay.json: 'rng' is not a generator state ({type(exc).__name__}); "
+                                  f"{fix}") from None
+        for name, arr in self._arrays().items():
+            arr[...] = loaded[name]
+        self.num_valid = num_valid
+        self.max_priority = float(max_priority)

@@ -11,7 +11,7 @@ undefended agent's clean return (a defense that lowers the clean return cannot h
 
 from __future__ import annotations
 
-import json
+import math
 import shutil
 import tempfile
 from contextlib import contextmanager
@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.io import read_json
 from pixelpilot.robustness.grid import run_attack_grid
 from pixelpilot.training.loop import load_counters
 
@@ -154,7 +155,7 @@ def render_comparison(c: dict) -> str:
 
 def train_seconds(run: str | Path | None) -> float | None:
     """A run's training wall-clock (its last checkpoint's counters), None where it has none."""
-    if run is None:
+    if not isinstance(run, (str, Path)):
         return None
     try:
 
@@ -184,15 +185,33 @@ class Baseline:
             self.staged = None
 
 
+def _grid_shape_ok(m: dict) -> bool:
+    """What compare_grids reads of an earlier grid: attacks and their mean returns, episodes, seeds."""
+    def mean_ok(x) -> bool:
+        return isinstance(x, dict) and type(x.get("mean_return")) in (int, float) and math.isfinite(x["mean_return"])
+
+    attacks, seeds = m.get("attacks"), m.get("seeds")
+    return (isinstance(attacks, dict) and all(isinstance(k, str) and mean_ok(v) for k, v in attacks.items())
+            and mean_ok(m.get("clean")) and type(m.get("episodes")) is int and m["episodes"] >= 1
+            and type(m.get("seed")) is int and isinstance(seeds, list) and len(seeds) >= 1
+            and all(type(x) is int for x in seeds) and isinstance(m.get("ranking"), list)
+            and all(isinstance(r, str) and r in attacks for r in m["ranking"])
+            and isinstance(m.get("task_metric"), (str, type(None))))
+
+
 def read_attack_metrics(path: Path) -> dict | None:
+    """An earlier ``pixelpilot attack`` grid in ``path`` (None if the folder holds none); a metrics.json
+    that claims to be one but is damaged is one error line."""
     f = path / "metrics.json"
     if not f.is_file():
         return None
-    try:
-        m = json.loads(f.read_text())
-    except ValueError:
+    m = read_json(f, "attack metrics", "rerun pixelpilot attack on the vanilla run, or pass the run itself")
+    if "attacks" not in m or "clean" not in m:
         return None
-    return m if isinstance(m, dict) and "attacks" in m and "clean" in m else None
+    if not _grid_shape_ok(m):
+        raise PixelpilotError(f"{f}: not the metrics of a complete attack grid (attacks, clean, episodes, seeds, "
+                              "ranking); rerun pixelpilot attack on the vanilla run, or pass the run itself")
+    return m
 
 
 @contextmanager

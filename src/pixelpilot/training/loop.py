@@ -8,9 +8,9 @@ Defenses, dreams and other plug-ins come in as :class:`~pixelpilot.training.hook
 
 from __future__ import annotations
 
-import json
 import os
 import random
+import shutil
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, field
@@ -23,12 +23,22 @@ from pixelpilot.agents.dqn import DQNLearner, resolve_device
 from pixelpilot.agents.schedules import linear_schedule
 from pixelpilot.config import SECTIONS, RunConfig, config_to_yaml
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.faults import fault
 from pixelpilot.core.io import atomic_write_text
 from pixelpilot.envs import make_vector_env
 from pixelpilot.evaluation.evaluate import run_episodes
 from pixelpilot.replay.buffer import ReplayBuffer
 from pixelpilot.reporting.logger import RunLogger
-from pixelpilot.runs.checkpoints import Checkpointer, config_digest, saved_config
+from pixelpilot.runs.checkpoints import (
+    Checkpointer,
+    config_digest,
+    config_identity,
+    digest_matches,
+    read_state,
+    saved_config,
+)
+from pixelpilot.runs.folder import check_logs
+from pixelpilot.runs.lock import RunLock
 from pixelpilot.training.collector import Collector
 from pixelpilot.training.hooks import NO_HOOKS, TrainHooks
 from pixelpilot.training.progress import TrainProgress
@@ -54,6 +64,7 @@ class Counters:
     best_eval_return: float | None = None
     resumes: int = 0
     wall_clock_s: float = 0.0
+    eval_s: float = 0.0       # of wall_clock_s, spent in periodic evaluations
 
 
 def auto_threads() -> int:
@@ -100,55 +111,80 @@ class Trainer:
     """One run's learner, replay, counters and logs; ``run()`` trains to ``total_timesteps``."""
 
     def __init__(self, cfg: RunConfig, run_dir: Path, envs, device, ckpt: Checkpointer, ckpt_path: Path | None,
-                 quiet: bool, hooks: TrainHooks):
+                 quiet: bool, hooks: TrainHooks, restart: bool = False):
         self.cfg, self.run_dir, self.envs, self.ckpt, self.quiet, self.hooks = cfg, run_dir, envs, ckpt, quiet, hooks
         self.cfg_dict = cfg.model_dump(mode="json")
         tc, ac, rc = cfg.train, cfg.agent, cfg.replay
-        self.learner = DQNLearner(envs.single_observation_space, envs.single_action_space, ac, cfg.network, device)
-        self.replay = ReplayBuffer(envs.single_observation_space, rc.capacity, envs.num_envs,
-                                   frame_stack=rc.frame_stack, n_step=ac.n_step, gamma=ac.gamma,
-                                   prioritized=ac.prioritized, alpha=rc.alpha, priority_eps=rc.priority_eps,
-                                   seed=tc.seed + 1, max_memory_fraction=rc.max_memory_fraction, verbose=not quiet)
+        self.learner = self._make_learner(device)
+        self.replay = self._make_replay(quiet)
         self.rng = np.random.default_rng(tc.seed)
         self.c = Counters()
         self.recent: deque[float] = deque(maxlen=100)
         if ckpt_path is not None:
+            check_logs(run_dir)
             self._restore(ckpt_path)
+        elif restart:
+            shutil.rmtree(ckpt.dir, ignore_errors=True)  # no step folder: only leftovers (best, temporaries)
         else:
             run_dir.mkdir(parents=True, exist_ok=True)
             atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
+        self.steps_at_start = self.c.env_steps
         self.clock = UpdateClock(ac, ac.learning_starts, self.c.target_syncs)
-        self.logger = RunLogger(run_dir, resume_step=self.c.env_steps if ckpt_path is not None else None)
-        self.save_replay = tc.save_replay == "always" or (
-            tc.save_replay == "auto" and self.replay.nbytes <= tc.save_replay_max_mib * 2**20)
+        # a restart (killed before its first checkpoint) keeps no rows: the run starts over at step 0
+        self.logger = RunLogger(run_dir, resume_step=self.c.env_steps if ckpt_path is not None or restart else None)
+        self.save_replay = isinstance(self.replay, ReplayBuffer) and (tc.save_replay == "always" or (
+            tc.save_replay == "auto" and self.replay.nbytes <= tc.save_replay_max_mib * 2**20))
+
+    def _make_learner(self, device) -> DQNLearner:
+        envs, cfg = self.envs, self.cfg
+        return DQNLearner(envs.single_observation_space, envs.single_action_space, cfg.agent, cfg.network, device)
+
+    def _make_replay(self, quiet: bool) -> ReplayBuffer:
+        envs, tc, ac, rc = self.envs, self.cfg.train, self.cfg.agent, self.cfg.replay
+        return ReplayBuffer(envs.single_observation_space, rc.capacity, envs.num_envs,
+                            frame_stack=rc.frame_stack, n_step=ac.n_step, gamma=ac.gamma,
+                            prioritized=ac.prioritized, alpha=rc.alpha, priority_eps=rc.priority_eps,
+                            seed=tc.seed + 1, max_memory_fraction=rc.max_memory_fraction, verbose=not quiet)
 
     def _restore(self, ckpt_path: Path) -> None:
         model, opt_state, state = Checkpointer.load(ckpt_path, self.learner.device)
-        self.learner.load_tensors(model)
-        self.learner.optimizer.load_state_dict(opt_state)
+        fix = "the checkpoint does not fit this run's config: resume from an earlier one or retrain"
+        try:
+            self.learner.load_tensors(model)
+        except RuntimeError as exc:
+            raise PixelpilotError(f"{ckpt_path}/model.safetensors: {str(exc).splitlines()[0][:120]}; {fix}") from None
+        try:
+            self.learner.optimizer.load_state_dict(opt_state)
+            self.rng.bit_generator.state = state["rng"]["actions"]
+            torch.set_rng_state(torch.tensor(state["rng"]["torch"], dtype=torch.uint8))
+        except (RuntimeError, ValueError, TypeError, KeyError, IndexError) as exc:
+            raise PixelpilotError(f"{ckpt_path}: optimizer or RNG state does not load ({type(exc).__name__}: "
+                                  f"{str(exc).splitlines()[0][:100] if str(exc) else ''}); {fix}") from None
         known = set(Counters.__dataclass_fields__)
         self.c = Counters(**{k: v for k, v in state["counters"].items() if k in known})
         self.c.resumes += 1
         self.learner.num_updates = self.c.updates
-        self.rng.bit_generator.state = state["rng"]["actions"]
-        torch.set_rng_state(torch.tensor(state["rng"]["torch"], dtype=torch.uint8))
         self.recent.extend(state.get("recent_returns", []))
         if self.hooks.sleep is not None:
             self.hooks.sleep.load_state_dict(state.get("sleep") or {})
         if state.get("has_replay"):
-            self.replay.load(ckpt_path / "replay")
+            self.replay.load(ckpt_path / "replay", n_actions=int(getattr(self.envs.single_action_space, "n", 0)) or None)
             self.replay.end_episodes()  # the envs restart: the interrupted episodes end here
         if not self.quiet:
-            print(f"resuming {self.run_dir} from step {self.c.env_steps:,}"
+            note = f" ({self.ckpt.note})" if self.ckpt.note else ""
+            print(f"resuming {self.run_dir} from step {self.c.env_steps:,}{note}"
                   f"{'' if state.get('has_replay') else ' (replay not saved: refilling it)'}", flush=True)
 
     # ------------------------------------------------------------------ saving and evaluating
     def checkpoint(self) -> None:
         c = self.c
         c.updates, c.target_syncs = self.learner.num_updates, self.clock.target_syncs
-        state = {"counters": asdict(c), "config_digest": config_digest(self.cfg_dict),
+        counters = asdict(c)
+        if counters["best_eval_return"] is not None and not np.isfinite(counters["best_eval_return"]):
+            counters["best_eval_return"] = None
+        state = {"counters": counters, "config_digest": config_digest(config_identity(self.cfg_dict)),
                  "rng": {"actions": self.rng.bit_generator.state, "torch": torch.get_rng_state().tolist()},
-                 "recent_returns": list(self.recent)}
+                 "recent_returns": [float(r) for r in self.recent if np.isfinite(r)]}
         if self.hooks.sleep is not None:
             state["sleep"] = self.hooks.sleep.state_dict()
         self.ckpt.save(c.env_steps, self.learner.tensors(), self.learner.optimizer, state,
@@ -159,11 +195,15 @@ class Trainer:
 
     def periodic_eval(self) -> None:
         ec, c = self.cfg.eval, self.c
+        start = time.perf_counter()
+        # training wall-clock so far, periodic evaluations excluded (time-to-solve benchmarks read it)
+        train_s = self._wall0 + start - self._t0 - c.eval_s
         m = run_episodes(self.learner, self.cfg, ec.episodes, ec.seed, self.cfg.agent.eval_epsilon)
+        c.eval_s += time.perf_counter() - start
         skip = {"returns", "action_distribution", "episodes", "seed", "epsilon", "std_return", "min_return",
                 "max_return"}
-        self.logger.log_eval({"step": c.env_steps, **{k: v for k, v in m.items() if k not in skip},
-                              **self._hook_fields()})
+        self.logger.log_eval({"step": c.env_steps, "train_s": round(train_s, 3),
+                              **{k: v for k, v in m.items() if k not in skip}, **self._hook_fields()})
         if c.best_eval_return is None or m["mean_return"] > c.best_eval_return:
             c.best_eval_return = m["mean_return"]
             self.ckpt.save_best(c.env_steps, self.learner.tensors(), m["mean_return"])
@@ -175,16 +215,21 @@ class Trainer:
                          **self._hook_fields(), **info})
 
     # ------------------------------------------------------------------ the loop
-    def _step(self, epsilon: float, window: _Window) -> None:
+    def _advance(self, epsilon: float):
+        """One vector step and the training round that is due: (StepResult, update infos)."""
         c, ac, rc, total = self.c, self.cfg.agent, self.cfg.replay, self.cfg.train.total_timesteps
         beta = rc.beta0 + (1.0 - rc.beta0) * min(1.0, c.env_steps / total)
         out = collect_and_learn(self.learner, self.collector, self.replay, self.clock, c.env_steps, c.vector_steps,
                                 epsilon, self.rng, beta, self.hooks.transform_at(c.env_steps),
                                 explore_only=c.env_steps < ac.learning_starts)
-        step = out.step
+        return out.step, out.updates
+
+    def _step(self, epsilon: float, window: _Window) -> None:
+        c = self.c
+        step, updates = self._advance(epsilon)
         c.env_steps += step.n_real
         c.vector_steps += 1
-        window.add_updates(out.updates)
+        window.add_updates(updates)
         for ret, length, ok in zip(step.finished_returns, step.finished_lengths, step.finished_success):
             self.logger.log_episode({"step": c.env_steps, "return": ret, "length": length, "success": ok})
             window.returns.append(ret)
@@ -211,6 +256,7 @@ class Trainer:
         next_eval = _next_multiple(c.env_steps, ec.interval) if ec.interval else None
         t0 = time.perf_counter()
         t_log, steps_log, wall0 = t0, c.env_steps, c.wall_clock_s
+        self._t0, self._wall0 = t0, wall0
         window = _Window()
         progress = TrainProgress(total, start=c.env_steps, disable=self.quiet)
         try:
@@ -227,6 +273,7 @@ class Trainer:
                     self._log(epsilon, window, (c.env_steps - steps_log) / max(now - t_log, 1e-9), wall0 + now - t0)
                     window = _Window()
                     t_log, steps_log, next_log = now, c.env_steps, _next_multiple(c.env_steps, tc.log_interval)
+                    fault("train.logged")
                 if next_eval is not None and c.env_steps >= next_eval:
                     self.periodic_eval()
                     next_eval = _next_multiple(c.env_steps, ec.interval)
@@ -236,53 +283,76 @@ class Trainer:
                     next_ckpt = _next_multiple(c.env_steps, tc.checkpoint_interval)
                 if c.env_steps // 64 != prev_steps // 64 or c.env_steps >= total:
                     progress.update(c.env_steps, np.mean(self.recent) if self.recent else None, epsilon)
-            c.wall_clock_s = wall0 + time.perf_counter() - t0
-            self.checkpoint()
+            if c.env_steps > self.steps_at_start:  # a resumed finished run has nothing new to save
+                c.wall_clock_s = wall0 + time.perf_counter() - t0
+                self.checkpoint()
         finally:
             progress.close()
             self.logger.close()
         return TrainResult(self.learner, self.run_dir, c.env_steps, c.wall_clock_s, list(self.recent))
 
 
-def _checkpoint_to_resume(cfg: RunConfig, run_dir: Path, ckpt: Checkpointer, resume: bool) -> Path | None:
-    if resume:
-        saved = saved_config(run_dir)
-        if saved.model_dump(mode="json") != cfg.model_dump(mode="json"):
-            raise PixelpilotError(f"resume of {run_dir} with a different config; drop --config/--set to "
-                                  "resume as saved, or start a new run with --out")
-        return ckpt.latest()
-    if (run_dir / "config.yaml").exists() or (run_dir / "checkpoints").exists():
-        raise PixelpilotError(f"{run_dir} already holds a run; resume it with --resume {run_dir} "
-                              "or choose another --out")
-    return None
+def _same_run(saved: dict, cfg: dict) -> bool:
+    return config_identity(saved) == config_identity(cfg)
+
+
+# agent.algo -> its trainer; PQN's (training/pqn.py) registers itself
+TRAINERS: dict[str, type[Trainer]] = {"dqn": Trainer}
+
+
+def _checkpoint_to_resume(cfg: RunConfig, run_dir: Path, ckpt: Checkpointer, resume: bool,
+                          quiet: bool) -> tuple[Path | None, bool]:
+    """(the checkpoint to resume, or None; whether the run restarts in place from step 0)."""
+    if not resume:
+        if (run_dir / "config.yaml").exists() or (run_dir / "checkpoints").exists():
+            raise PixelpilotError(f"{run_dir} already holds a run; resume it with --resume {run_dir} "
+                                  "or choose another --out")
+        return None, False
+    saved = saved_config(run_dir).model_dump(mode="json")
+    if not _same_run(saved, cfg.model_dump(mode="json")):
+        raise PixelpilotError(f"resume of {run_dir} with a different config; drop --config/--set to "
+                              "resume as saved, or start a new run with --out")
+    if not ckpt.has_any():
+        if not quiet:
+            print(f"{run_dir} has no checkpoint yet (it was stopped before its first one): starting it over "
+                  "from step 0", flush=True)
+        return None, True
+    path = ckpt.latest()
+    state = read_state(path)
+    if not digest_matches(state.get("config_digest"), saved):
+        raise PixelpilotError(f"{run_dir}/config.yaml was edited after {path.name} was saved (its config digest "
+                              "differs); restore the file as it was, or start a new run from it with --out")
+    return path, False
 
 
 def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False,
           hooks: TrainHooks | None = None) -> TrainResult:
-    """Train from ``cfg`` into ``run_dir`` (``resume``: continue its last checkpoint)."""
+    """Train from ``cfg`` into ``run_dir`` (``resume``: continue its last checkpoint, or start over in
+    place if it was stopped before its first one). One writer per run: ``run_dir/.lock``."""
     run_dir = Path(run_dir)
     hooks = hooks or NO_HOOKS
     for name in SECTIONS:
         if getattr(cfg, name, None) is not None and name not in hooks.sections:
             raise PixelpilotError(f"the config's {name}: section needs the hooks that carry it out; train it "
                                   "with pixelpilot train (pixelpilot.tasks.common.train_config)")
-    ckpt = Checkpointer(run_dir, keep=cfg.train.keep_checkpoints)
-    ckpt_path = _checkpoint_to_resume(cfg, run_dir, ckpt, resume)
-    torch.set_num_threads(cfg.train.torch_threads or auto_threads())
-    device = resolve_device(cfg.train.device)
-    seed_everything(cfg.train.seed)
-    envs = make_vector_env(cfg.env)
-    try:
-        if hooks.wrap_env is not None:
-            envs = hooks.wrap_env(envs)  # training envs only: evaluations build their own
-        return Trainer(cfg, run_dir, envs, device, ckpt, ckpt_path, quiet, hooks).run()
-    finally:
-        envs.close()
+    device = resolve_device(cfg.train.device)  # a run-time choice: not part of the run's identity
+    with RunLock(run_dir, "--resume" if resume else "--out"):
+        ckpt = Checkpointer(run_dir, keep=cfg.train.keep_checkpoints)
+        ckpt_path, restart = _checkpoint_to_resume(cfg, run_dir, ckpt, resume, quiet)
+        torch.set_num_threads(cfg.train.torch_threads or auto_threads())
+        seed_everything(cfg.train.seed)
+        envs = make_vector_env(cfg.env)
+        try:
+            if hooks.wrap_env is not None:
+                envs = hooks.wrap_env(envs)  # training envs only: evaluations build their own
+            return TRAINERS[cfg.agent.algo](cfg, run_dir, envs, device, ckpt, ckpt_path, quiet, hooks, restart).run()
+        finally:
+            envs.close()
 
 
 def load_state(run_dir: Path) -> dict:
     """state.json of the run's latest checkpoint (counters, RNG states, hook states)."""
-    return json.loads((Checkpointer(run_dir).latest() / "state.json").read_text())
+    return read_state(Checkpointer(run_dir).latest())
 
 
 def load_counters(run_dir: Path) -> dict:
