@@ -21,7 +21,7 @@ from pathlib import Path
 import pixelpilot.core.gl  # noqa: F401  (before any task imports mujoco: the offscreen GL backend)
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.tasks import commands
-from pixelpilot.tasks.registry import TaskOptions, cli_overrides, get_task
+from pixelpilot.tasks.registry import TaskOptions, cli_overrides
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -54,12 +54,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", choices=["latest", "best"], default="latest",
                    help="best: the weights of the best periodic evaluation (eval.interval > 0)")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
+    p.add_argument("--force", action="store_true", help="replace a metrics.json in the run that evaluate did not write")
 
     p = sub.add_parser("run", help="run a task end to end: train, evaluate, report")
     p.add_argument("task", help="task name (see `pixelpilot run --help`): cartpole, illumination, ...")
     _common(p)
     p.add_argument("--out", type=Path, help="output folder (default runs/<task>)")
     p.add_argument("--dream", action="store_true", help="(navigation) train with dream worlds too")
+    p.add_argument("--force", action="store_true", help="write into an --out folder this task did not make")
 
     p = sub.add_parser("attack", help="evaluate a trained run under attacks (paper 004); writes metrics.json, "
                        "report.md and figures into --out")
@@ -77,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compare", type=Path, metavar="DIR",
                    help="a vanilla run (or its attack --out folder): run the same grid on it too and write "
                         "OUT/comparison.md (vanilla vs this run: %% of clean kept, the 80%% goal)")
+    p.add_argument("--force", action="store_true", help="write into an --out folder that attack did not make")
 
     p = sub.add_parser("defend", help="retrain a defended copy of a run (same config and budget + a training "
                        "defense), comparable with it under pixelpilot attack")
@@ -102,16 +105,15 @@ def cmd_train(args) -> int:
 
 def cmd_evaluate(args) -> int:
     print(json.dumps(commands.evaluate_command(args.run, args.episodes, args.seed, args.epsilon, args.device,
-                                               args.checkpoint)))
+                                               args.checkpoint, force=args.force)))
     return 0
 
 
 def cmd_run(args) -> int:
-    fn = get_task(args.task)
     out = args.out or Path("runs") / args.task
     opts = TaskOptions(out=out, config=args.config, overrides=list(args.overrides), seed=args.seed,
                        device=args.device, quiet=args.quiet, extra={"dream": args.dream})
-    metrics = fn(opts)
+    metrics = commands.run_command(args.task, opts, force=args.force)
     print(f"wrote {out}/metrics.json and {out}/report.md")
     headline = {k: v for k, v in metrics.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
     print(json.dumps(dict(list(headline.items())[:12])))
@@ -120,7 +122,8 @@ def cmd_run(args) -> int:
 
 def cmd_attack(args) -> int:
     kw = {"attacks": args.attacks, "episodes": args.episodes, "seed": args.seed, "checkpoint": args.checkpoint,
-          "defense": args.defense, "per_sensor": not args.no_sensor_table, "device": args.device}
+          "defense": args.defense, "per_sensor": not args.no_sensor_table, "device": args.device,
+          "force": args.force}
     if args.compare is not None:
         summary = commands.attack_compare_command(args.run, args.compare, args.out, **kw)
         print(f"wrote {args.out}/metrics.json, {args.out}/report.md and {args.out}/comparison.md")
@@ -150,7 +153,12 @@ def main(argv: list[str] | None = None) -> int:
         return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,
                 "defend": cmd_defend, "envs": cmd_envs}[args.command](args)
     except PixelpilotError as exc:
-        print(f"pixelpilot: error: {exc}", file=sys.stderr)
+        print(f"pixelpilot: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)  # always one line
+        return 2
+    except OSError as exc:  # the file system said no: a full disk, a read-only or too long path, ...
+        where = exc.filename if exc.filename is not None else "a file"
+        print(f"pixelpilot: error: cannot write or read {where} ({exc.strerror or type(exc).__name__}); free disk "
+              "space, fix the permissions or choose a shorter or other path", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("pixelpilot: interrupted; resume with --resume (train) or the same command (run)", file=sys.stderr)

@@ -14,6 +14,7 @@ from pydantic import BaseModel, ValidationError
 
 from pixelpilot.config.schema import RunConfig
 from pixelpilot.core.errors import ConfigError
+from pixelpilot.core.io import read_text
 
 # --------------------------------------------------------------------------------------------
 # YAML loading. PyYAML follows YAML 1.1, where "1e-3" is a string; accept it as a float, as users
@@ -38,14 +39,56 @@ _Loader.add_implicit_resolver(
 )
 
 
+# A config is a few hundred nodes. Aliases can make a small file expand to millions of them on
+# traversal ("billion laughs"); the expanded size is counted on the composed graph (each shared node
+# once per reference, memoised, so counting is cheap) and refused beyond this bound.
+MAX_NODES = 100_000
+MAX_BYTES = 1 * 2**20
+
+
+def _expanded_size(node: yaml.Node, memo: dict[int, int]) -> int:
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    memo[key] = MAX_NODES + 1  # a cycle (recursive alias) counts as too big
+    if isinstance(node, yaml.SequenceNode):
+        size = 1 + sum(_expanded_size(n, memo) for n in node.value)
+    elif isinstance(node, yaml.MappingNode):
+        size = 1 + sum(_expanded_size(k, memo) + _expanded_size(v, memo) for k, v in node.value)
+    else:
+        size = 1
+    memo[key] = min(size, MAX_NODES + 1)
+    return memo[key]
+
+
 def parse_yaml(text: str, source: str = "<string>") -> Any:
+    if len(text) > MAX_BYTES:
+        raise ConfigError(f"{source}: {len(text):,} characters is too long for a config (at most {MAX_BYTES:,}); "
+                          "shorten it")
     try:
-        return yaml.load(text, Loader=_Loader)
+        loader = _Loader(text)
+        try:
+            node = loader.get_single_node()
+            if node is None:
+                return None
+            if _expanded_size(node, {}) > MAX_NODES:
+                raise ConfigError(f"{source}: expands to more than {MAX_NODES:,} values (YAML aliases); "
+                                  "write the values out instead of nesting aliases")
+            return loader.construct_document(node)
+        finally:
+            loader.dispose()
+    except RecursionError:
+        raise ConfigError(f"{source}: nested too deeply to be a config; flatten it") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ConfigError(f"{source}:{where} malformed YAML ({problem}); fix the file's syntax") from None
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def _format_error(exc: ValidationError, prefix: str, source: str) -> str:
@@ -54,7 +97,7 @@ def _format_error(exc: ValidationError, prefix: str, source: str) -> str:
     if err["type"] == "extra_forbidden":
         return f"{source}: unknown key '{loc}'; remove it or check its spelling"
     value = err.get("input")
-    shown = "" if isinstance(value, dict) else f" (got {value!r})"
+    shown = "" if isinstance(value, dict) else f" (got {_short(value)})"
     msg = err["msg"].removeprefix("Value error, ")
     where = f"'{loc}'" if loc else "config"
     return f"{source}: {where}: {msg}{shown}; fix it in the file or with --set {loc or 'KEY'}=VALUE"
@@ -81,15 +124,22 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
-def config_from_dict(data: Any, source: str = "config") -> RunConfig:
+def _top_level(data: Any, source: str) -> dict:
     if data is None:
-        data = {}
-    if not isinstance(data, dict):
+        return {}
+    if not isinstance(data, dict) or not all(isinstance(k, str) for k in data):
         raise ConfigError(f"{source}: top level must be a mapping of sections (env, agent, ...)")
+    return data
+
+
+def config_from_dict(data: Any, source: str = "config") -> RunConfig:
+    data = _top_level(data, source)
     try:
         return RunConfig.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(_format_error(exc, "", source)) from None
+    except (RecursionError, OverflowError) as exc:
+        raise ConfigError(f"{source}: a value cannot be read ({type(exc).__name__}); fix the file") from None
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
@@ -101,12 +151,10 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         path = Path(path)
         source = str(path)
         if not path.is_file():
-            raise ConfigError(f"config file {path} not found; pass an existing YAML file")
-        data = parse_yaml(path.read_text(), source=source)
-        if data is None:
-            data = {}
-        if not isinstance(data, dict):
-            raise ConfigError(f"{source}: top level must be a mapping of sections (env, agent, ...)")
+            what = "a folder, not a file" if path.is_dir() else "not found"
+            raise ConfigError(f"config file {path} {what}; pass an existing YAML file")
+        data = parse_yaml(read_text(path, "config file", "save it as UTF-8 YAML", MAX_BYTES), source=source)
+        data = _top_level(data, source)
     data = apply_overrides(data, list(overrides or []))
     return config_from_dict(data, source=source)
 

@@ -22,10 +22,12 @@ from pydantic import (
 
 PositiveInt = Annotated[int, Field(ge=1)]
 NonNegativeInt = Annotated[int, Field(ge=0)]
+MAX_SEED = 2**32 - 1  # numpy's legacy seeding and gymnasium's reset take 32-bit seeds
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True)
+    # allow_inf_nan=False: a NaN or .inf anywhere (reward_scale: .inf) is refused like any bad value
+    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True, allow_inf_nan=False)
 
 
 class EnvConfig(_Section):
@@ -44,11 +46,11 @@ class EncoderConfig(_Section):
 
     # nature | illumination | navigation | two_branch | conv | mlp, or "module:factory"
     name: str = "mlp"
-    hidden_sizes: list[PositiveInt] = Field(default_factory=lambda: [256, 256])  # mlp layers
-    filters: list[PositiveInt] | None = None  # conv filters per layer (network default if null)
+    hidden_sizes: list[PositiveInt] = Field(default_factory=lambda: [256, 256], min_length=1)  # mlp layers
+    filters: list[PositiveInt] | None = Field(None, min_length=1)  # conv filters per layer (network default if null)
     # Zero-padding per conv layer (network default if null). nature: [0, 0, 0] as in Mnih et al. 2015;
     # paper 002 Table 1's sizes (200 -> 49 -> 24 -> 22) need [0, 1, 0].
-    conv_padding: list[NonNegativeInt] | None = None
+    conv_padding: list[NonNegativeInt] | None = Field(None, min_length=1)
     # conv: one entry per layer, [filters, kernel, stride] with optional padding and max-pool size,
     # e.g. the MinAtar net: [[16, 3, 1]] with fc_size 128
     layers: list[list[int]] | None = None
@@ -88,6 +90,9 @@ class NetworkConfig(EncoderConfig):
 
 
 class AgentConfig(_Section):
+    # dqn: replay + target network (agents/dqn.py); pqn: parallel envs, Q(lambda) on short rollouts,
+    # no replay and no target network (agents/pqn.py, Gallici et al. 2024)
+    algo: Literal["dqn", "pqn"] = "dqn"
     double: bool = True
     dueling: bool = False
     prioritized: bool = False
@@ -112,6 +117,13 @@ class AgentConfig(_Section):
     exploration_final_eps: float = Field(0.05, ge=0.0, le=1.0)
     exploration_fraction: float = Field(0.1, ge=0.0, le=1.0)
     eval_epsilon: float = Field(0.0, ge=0.0, le=1.0)
+    # PQN only: rollouts of num_steps vector steps, then update_epochs passes over num_minibatches
+    # shuffled minibatches of the num_envs * num_steps transitions; Q(lambda) with q_lambda
+    num_steps: int = Field(32, ge=1)
+    num_minibatches: int = Field(4, ge=1)
+    update_epochs: int = Field(4, ge=1)
+    q_lambda: float = Field(0.65, ge=0.0, le=1.0)
+    anneal_lr: bool = False  # linearly to 0 over total_timesteps (CleanRL's pqn.py does)
 
 
 class ReplayConfig(_Section):
@@ -125,7 +137,7 @@ class ReplayConfig(_Section):
 
 class TrainConfig(_Section):
     total_timesteps: int = Field(50_000, ge=1)
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
     device: Literal["auto", "cpu", "cuda"] = "auto"
     # CPU threads for torch; 0 = auto: half the cores (at least 1). Small DQN nets gain little from
     # more threads, and oversubscribing cores shared with envs/renderers can slow training 10-30x.
@@ -141,7 +153,7 @@ class TrainConfig(_Section):
 
 class EvalConfig(_Section):
     episodes: int = Field(10, ge=1)
-    seed: int = Field(1_000_000, ge=0)  # far from training seeds: evaluation episodes are unseen
+    seed: int = Field(1_000_000, ge=0, le=MAX_SEED)  # far from training seeds: evaluation episodes are unseen
     num_envs: int = Field(1, ge=1)
     # Evaluate every ``interval`` env steps during training (0 = off): evaluations.jsonl, TensorBoard
     # eval/mean_return, and checkpoints/best/ holds the weights with the best mean return so far.
@@ -210,4 +222,8 @@ class RunConfig(_Section):
     def _check(self) -> RunConfig:
         if self.agent.exploration_final_eps > self.agent.exploration_initial_eps:
             raise ValueError("agent.exploration_final_eps must be <= agent.exploration_initial_eps")
+        if self.agent.algo == "pqn" and self.env.num_envs * self.agent.num_steps < self.agent.num_minibatches:
+            raise ValueError(f"agent.num_minibatches={self.agent.num_minibatches} is more than the "
+                             f"{self.env.num_envs * self.agent.num_steps} transitions of a PQN rollout "
+                             "(env.num_envs x agent.num_steps); use fewer minibatches or more envs/steps")
         return self

@@ -7,11 +7,13 @@ Folders given with ``--run`` may be a run or a task's ``--out`` folder (:func:`f
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import gymnasium as gym
 
-from pixelpilot.config import config_from_dict, load_config
+from pixelpilot.config import RunConfig, config_from_dict, load_config
+from pixelpilot.config.schema import MAX_SEED
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write_text
 from pixelpilot.evaluation.evaluate import evaluate_run
@@ -20,8 +22,29 @@ from pixelpilot.robustness.defenses import defended_config
 from pixelpilot.robustness.grid import run_attack_grid
 from pixelpilot.runs.checkpoints import saved_config
 from pixelpilot.runs.folder import find_run
+from pixelpilot.runs.outputs import check_evaluation_target, check_output
 from pixelpilot.tasks.common import train_config
+from pixelpilot.tasks.registry import TaskOptions, get_task
 from pixelpilot.training.loop import TrainResult
+
+
+MAX_EPISODES = 100_000
+
+
+def check_play_args(episodes: int | None, seed: int | None, epsilon: float | None = None) -> None:
+    """evaluate/attack arguments, checked before anything is loaded or played."""
+    if episodes is not None and not 1 <= episodes <= MAX_EPISODES:
+        raise PixelpilotError(f"--episodes {episodes}: need 1 to {MAX_EPISODES:,} episodes")
+    if seed is not None and not 0 <= seed <= MAX_SEED:
+        raise PixelpilotError(f"--seed {seed}: seeds are whole numbers from 0 to {MAX_SEED:,}")
+    if epsilon is not None and not (math.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
+        raise PixelpilotError(f"--epsilon {epsilon}: the exploration rate is a number in [0, 1]")
+
+
+def _no_task_section(cfg: RunConfig, source: Path | None) -> None:
+    if cfg.task:
+        raise PixelpilotError(f"{source or 'config'}: the task: section ({', '.join(map(str, cfg.task))}) is read "
+                              "by pixelpilot run TASK, not by train; remove it or run the task")
 
 
 def train_command(config: Path | None, overrides: list[str], out: Path | None, resume: Path | None,
@@ -32,23 +55,31 @@ def train_command(config: Path | None, overrides: list[str], out: Path | None, r
         run_dir = find_run(resume, "--resume")
         if config is not None:
             cfg = load_config(config, overrides)
+            _no_task_section(cfg, config)
         else:
             base = saved_config(run_dir).model_dump(mode="json")
             cfg = load_config(None, overrides, base=base) if overrides else config_from_dict(base)
         return train_config(cfg, run_dir, resume=True, quiet=quiet)
     cfg = load_config(config, overrides)
+    _no_task_section(cfg, config)
     return train_config(cfg, out or Path("runs") / cfg.name, quiet=quiet)
 
 
 def evaluate_command(run: Path, episodes: int | None, seed: int | None, epsilon: float | None, device: str,
-                     checkpoint: str) -> dict:
-    m = evaluate_run(find_run(run), episodes=episodes, seed=seed, epsilon=epsilon, device=device,
+                     checkpoint: str, force: bool = False) -> dict:
+    check_play_args(episodes, seed, epsilon)
+    run_dir = find_run(run)
+    check_evaluation_target(run_dir, force)
+    m = evaluate_run(run_dir, episodes=episodes, seed=seed, epsilon=epsilon, device=device,
                      checkpoint=checkpoint)
     return {k: m[k] for k in ("episodes", "mean_return", "return_ci95", "mean_length") if k in m}
 
 
 def attack_command(run: Path, out: Path, attacks: list[str], episodes: int | None, seed: int | None,
-                   checkpoint: str | None, defense: str | None, per_sensor: bool, device: str) -> dict:
+                   checkpoint: str | None, defense: str | None, per_sensor: bool, device: str,
+                   force: bool = False) -> dict:
+    check_play_args(episodes, seed)
+    check_output(out, "attack", force)
     m = run_attack_grid(find_run(run), attacks or None, episodes=episodes, seed=seed, out=out,
                         checkpoint=checkpoint, defense=defense, per_sensor=per_sensor, device=device)
     return {"clean": round(m["clean"]["mean_return"], 4),
@@ -57,7 +88,9 @@ def attack_command(run: Path, out: Path, attacks: list[str], episodes: int | Non
 
 def attack_compare_command(run: Path, compare: Path, out: Path, attacks: list[str], episodes: int | None,
                            seed: int | None, checkpoint: str | None, defense: str | None, per_sensor: bool,
-                           device: str) -> dict:
+                           device: str, force: bool = False) -> dict:
+    check_play_args(episodes, seed)
+    check_output(out, "attack", force)
     run = find_run(run)
     if not (Path(compare) / "metrics.json").is_file() or (Path(compare) / "config.yaml").is_file():
         compare = find_run(compare, "--compare")
@@ -83,6 +116,13 @@ def defend_command(run: Path, specs: list[str], out: Path, overrides: list[str] 
     return train_config(cfg, out, quiet=quiet)
 
 
+def run_command(task: str, options: TaskOptions, force: bool = False) -> dict:
+    """``pixelpilot run TASK``: its --out must be new, empty or this task's folder (or --force)."""
+    fn = get_task(task)
+    check_output(options.out, "run", force)
+    return fn(options)
+
+
 def list_envs() -> list[tuple[str, str, bool]]:
     """pixelpilot's registered envs: (id, entry point, has a native batch)."""
     out = []
@@ -92,5 +132,5 @@ def list_envs() -> list[tuple[str, str, bool]]:
     return out
 
 
-__all__ = ["attack_command", "attack_compare_command", "defend_command", "evaluate_command", "list_envs",
-           "train_command"]
+__all__ = ["attack_command", "attack_compare_command", "check_play_args", "defend_command", "evaluate_command",
+           "list_envs", "run_command", "train_command"]

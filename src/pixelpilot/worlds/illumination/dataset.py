@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import io
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,8 +28,11 @@ import numpy as np
 
 from pixelpilot.worlds.illumination.quality import combined_level
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.io import read_text
 
 COLUMNS = ("vehicle", "lamp1", "lamp2", "capture", "path")
+MANIFEST_MAX_BYTES = 64 * 2**20
+IMAGE_MAX_BYTES = 64 * 2**20
 
 
 @dataclass(frozen=True)
@@ -53,39 +57,54 @@ def _int(value: str, name: str, where: str, lo: int, hi: int | None) -> int:
     return v
 
 
+def _is_file(path: Path) -> bool:
+    try:
+        return path.is_file()
+    except (OSError, ValueError):  # a name too long for the file system, or with a NUL byte
+        return False
+
+
 def read_manifest(path: str | Path) -> list[ManifestRow]:
     """Parse and validate a manifest (columns, values, files present, complete grid)."""
     path = Path(path).expanduser()
     if not path.is_file():
         raise PixelpilotError(f"manifest {path} not found; render a dataset or point to your manifest.csv")
     root = path.parent
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None or tuple(h.strip() for h in header) != COLUMNS:
-            raise PixelpilotError(f"{path}: header must be {','.join(COLUMNS)} (got {header}); fix line 1")
-        rows: list[ManifestRow] = []
-        seen: dict[tuple[str, int, int, int], int] = {}
-        for line, rec in enumerate(reader, start=2):
-            if not rec or all(not x.strip() for x in rec):
-                continue
-            where = f"{path} row {line}"
-            if len(rec) != len(COLUMNS):
-                raise PixelpilotError(f"{where}: expected {len(COLUMNS)} columns, got {len(rec)}; "
-                                      f"write {','.join(COLUMNS)}")
-            vehicle, l1, l2, cap, rel = (x.strip() for x in rec)
-            if not vehicle:
-                raise PixelpilotError(f"{where}: empty vehicle name; name the vehicle")
-            row = ManifestRow(line, vehicle, _int(l1, "lamp1", where, 0, 254), _int(l2, "lamp2", where, 0, 254),
-                              _int(cap, "capture", where, 0, None), (root / rel) if rel else root)
-            if not rel or not row.path.is_file():
-                raise PixelpilotError(f"{where}: image file {row.path} not found; fix the path or add the file")
-            key = (vehicle, row.lamp1, row.lamp2, row.capture)
-            if key in seen:
-                raise PixelpilotError(f"{where}: duplicates row {seen[key]} (same vehicle, lamps and capture); "
-                                      "remove one or number the captures")
-            seen[key] = line
-            rows.append(row)
+    text = read_text(path, "manifest", "save it as UTF-8 CSV (vehicle,lamp1,lamp2,capture,path)", MANIFEST_MAX_BYTES)
+    try:
+        return _parse_manifest(path, root, text)
+    except csv.Error as exc:
+        raise PixelpilotError(f"{path}: not a readable CSV ({exc}); write one row per image, "
+                              f"{','.join(COLUMNS)}") from None
+
+
+def _parse_manifest(path: Path, root: Path, text: str) -> list[ManifestRow]:
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header = next(reader, None)
+    if header is None or tuple(h.strip() for h in header) != COLUMNS:
+        raise PixelpilotError(f"{path}: header must be {','.join(COLUMNS)} (got {str(header)[:80]}); fix line 1")
+    rows: list[ManifestRow] = []
+    seen: dict[tuple[str, int, int, int], int] = {}
+    for line, rec in enumerate(reader, start=2):
+        if not rec or all(not x.strip() for x in rec):
+            continue
+        where = f"{path} row {line}"
+        if len(rec) != len(COLUMNS):
+            raise PixelpilotError(f"{where}: expected {len(COLUMNS)} columns, got {len(rec)}; "
+                                  f"write {','.join(COLUMNS)}")
+        vehicle, l1, l2, cap, rel = (x.strip() for x in rec)
+        if not vehicle:
+            raise PixelpilotError(f"{where}: empty vehicle name; name the vehicle")
+        row = ManifestRow(line, vehicle, _int(l1, "lamp1", where, 0, 254), _int(l2, "lamp2", where, 0, 254),
+                          _int(cap, "capture", where, 0, None), (root / rel) if rel else root)
+        if not rel or not _is_file(row.path):
+            raise PixelpilotError(f"{where}: image file {row.path} not found; fix the path or add the file")
+        key = (vehicle, row.lamp1, row.lamp2, row.capture)
+        if key in seen:
+            raise PixelpilotError(f"{where}: duplicates row {seen[key]} (same vehicle, lamps and capture); "
+                                  "remove one or number the captures")
+        seen[key] = line
+        rows.append(row)
     if not rows:
         raise PixelpilotError(f"{path}: no image rows; add one row per image")
     _check_grid(path, rows)
@@ -137,7 +156,11 @@ class VehicleImages:
 
 
 def _read_image(row: ManifestRow, path: Path, size: tuple[int, int] | None) -> np.ndarray:
-    img = cv2.imread(str(row.path), cv2.IMREAD_COLOR)
+    try:
+        data = np.fromfile(row.path, dtype=np.uint8) if row.path.stat().st_size <= IMAGE_MAX_BYTES else None
+    except OSError:
+        data = None
+    img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data is not None and data.size else None
     if img is None:
         raise PixelpilotError(f"{path} row {row.line}: cannot read image {row.path}; replace it with a PNG/JPEG")
     img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
