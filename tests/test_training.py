@@ -144,10 +144,11 @@ def test_resume_errors(tmp_path, capsys):
     assert main(["evaluate", "--run", str(run)]) == 2
     err = capsys.readouterr().err
     assert "corrupt" in err and err.strip().count("\n") == 0
-    # a missing checkpoint pointer
+    # a missing checkpoint pointer: resume finds the newest step folder (here the corrupt one)
     (run / "checkpoints" / "latest.json").unlink()
     assert main(["train", "--resume", str(run), "--quiet"]) == 2
-    assert "no checkpoint" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"checkpoint {ck} is missing or corrupt (model.safetensors" in err and err.count("\n") == 1
     # not a run at all
     assert main(["evaluate", "--run", str(tmp_path)]) == 2
     assert "not a pixelpilot run" in capsys.readouterr().err
