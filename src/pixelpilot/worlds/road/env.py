@@ -34,7 +34,8 @@ Reset gives the first state by running one step's frames without controls (the e
 coasts at ``initial_speed_kmh``; traffic moves); those frames do not count towards the 500.
 
 Episodes (section II.A.e): truncated at the first step that reaches 500 frames (167 steps, 25 s),
-terminated on a collision. Added here: the route (``route_length`` m of road from the start) ends
+terminated on a collision (the crash frame ends the step's simulation: its remaining frames in the
+observation repeat the crash frame and earn nothing). Added here: the route (``route_length`` m of road from the start) ends
 the episode by truncation when the ego reaches its end (``is_success``): truncation, so a learner
 bootstraps and has no reason to dawdle; ``terminate_off_road`` (off by default, as in the paper)
 ends it when the ego leaves the carriageway.
@@ -46,8 +47,11 @@ and ``road_seed``.
 
 Roads: each reset draws a road seed from the env's generator; ``num_roads`` limits them to a pool
 of that many (seeds ``road_seed_offset`` + [0, num_roads): give evaluation another offset for roads
-never trained on), and up to 16 compiled scenes are kept; ``road_seed`` fixes one road. World and sensor details
-are in :mod:`roads`, :mod:`scene`, :mod:`traffic`, :mod:`sensors` and :mod:`vehicle`.
+never trained on), and up to 16 compiled scenes are kept; ``road_seed`` fixes one road. Traffic and
+pedestrians draw from their own generator, sensor noise from another: the same seed gives the same
+world at any sensor setting. The LiDAR defaults to 16 x 180 rays (2 degrees, about a pixel at the
+64 px BEV's edge; the paper config uses 360). World and sensor details are in :mod:`roads`,
+:mod:`scene`, :mod:`traffic`, :mod:`sensors` and :mod:`vehicle`.
 """
 
 from __future__ import annotations
