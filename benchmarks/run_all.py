@@ -37,7 +37,7 @@ def _sections(path: Path) -> dict[str, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", choices=["core", "illumination", "navigation", "dreams", "attacks"], nargs="+")
+    ap.add_argument("--only", choices=["core", "solve", "illumination", "navigation", "dreams", "attacks", "drone", "driving"], nargs="+")
     ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
     ap.add_argument("--attack-run", action="append", default=[], metavar="NAME=DIR",
                     help="attacks: measure this trained run instead of training one (illumination, navigation)")
@@ -45,7 +45,9 @@ def main() -> None:
                     help="attacks: an already defended copy of the illumination run")
     args = ap.parse_args()
     import bench_core
-    sections = [("core", "Core learner (issue 2)", bench_core.main)]
+    import bench_solve
+    sections = [("core", "Core learner (issue 2)", bench_core.main),
+                ("solve", "Time to solve: PQN, DQN, SB3 (issue 11)", bench_solve.main)]
     try:
         import bench_illumination
         sections.append(("illumination", "Illumination (issue 3)", bench_illumination.main))
@@ -56,10 +58,14 @@ def main() -> None:
     sections.append(("navigation", "Navigation (issue 4)", bench_navigation.main))
     sections.append(("dreams", "Dreams (issue 4)", bench_dreams.main))
     import bench_attacks
+    import bench_drone
+    import bench_driving
     pairs = lambda items: {k: Path(v) for k, _, v in (i.partition("=") for i in items)}  # noqa: E731
     runs, defended = pairs(args.attack_run), pairs(args.attack_defended)
     sections.append(("attacks", "Attacks (issue 5)",
                      lambda: bench_attacks.main(runs=runs or None, defended=defended or None)))
+    sections.append(("drone", "Drone world (issue 12)", lambda: bench_drone.main([])))
+    sections.append(("driving", "Driving (issue 13)", lambda: bench_driving.main([])))
     parts = ["# Benchmarks", "",
              f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "
              f"{dt.date.today().isoformat()}. Ratios are measured side by side in one run on the same "
@@ -76,6 +82,10 @@ def main() -> None:
         body = fn()
         head = [] if body.lstrip().startswith("## ") else [f"## {title}", ""]
         parts += [*head, body, "", f"_Section took {time.perf_counter() - t:.0f} s._", ""]
+    # sections this script does not measure (written by hand or by a world's own bench script) stay
+    mine = {title.split(" (")[0] for _, title, _ in sections}
+    previous = previous or _sections(args.out)
+    parts += [body + "\n" for title, body in previous.items() if title not in mine and title != "Benchmarks"]
     atomic_write_text(args.out, "\n".join(parts))
     print(f"wrote {args.out}")
 

@@ -1,0 +1,212 @@
+"""Time to solve (issue 11), side by side in one run: wall-clock until the greedy evaluation first
+reaches the task's bar, for SB3 DQN, pixelpilot DQN and pixelpilot PQN on CartPole-v1 (bar 475,
+10 greedy episodes every 5,000 env steps for all three; evaluation time is not counted), 3 seeds
+each, with the final scores. Then PQN's env steps/s and updates/s against its floor: the same
+rollout (gymnasium's batched CartPole, one forward per step), Q(lambda) and minibatch updates
+written bare, with no collector, logging or checkpoints.
+
+    .venv/bin/python benchmarks/bench_solve.py [--seeds 0 1 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from pixelpilot.agents.losses import q_lambda_returns
+from pixelpilot.config import load_config
+from pixelpilot.evaluation.evaluate import evaluate_run
+from pixelpilot.models import build_q_network
+from pixelpilot.reporting.logger import read_progress
+from pixelpilot.tasks.common import train_config
+from pixelpilot.training.loop import load_counters
+
+ROOT = Path(__file__).resolve().parents[1]
+BAR, EVAL_EVERY, EVAL_EPISODES = 475.0, 5000, 10
+SB3_THREADS = torch.get_num_threads()
+
+
+def _greedy_return(act, episodes=EVAL_EPISODES, seed=1_000_000) -> float:
+    env = gym.make("CartPole-v1")
+    rets = []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed + i)
+        done, total = False, 0.0
+        while not done:
+            obs, r, te, tr, _ = env.step(int(act(obs)))
+            total += r
+            done = te or tr
+        rets.append(total)
+    return float(np.mean(rets))
+
+
+def solve_sb3(seed: int, steps: int = 50_000) -> dict:
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    torch.set_num_threads(SB3_THREADS)
+
+    class Solve(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.eval_s, self.t0, self.solved = 0.0, time.perf_counter(), None
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps % EVAL_EVERY == 0 and self.solved is None:
+                t = time.perf_counter()
+                train_so_far = t - self.t0 - self.eval_s
+                ret = _greedy_return(lambda o: self.model.predict(o, deterministic=True)[0])
+                self.eval_s += time.perf_counter() - t
+                if ret >= BAR:
+                    self.solved = (self.num_timesteps, train_so_far)
+            return True
+
+    model = DQN("MlpPolicy", gym.make("CartPole-v1"), learning_rate=2.3e-3, batch_size=64, buffer_size=100_000,
+                learning_starts=1000, gamma=0.99, target_update_interval=10, train_freq=256, gradient_steps=128,
+                exploration_fraction=0.16, exploration_final_eps=0.04, policy_kwargs=dict(net_arch=[256, 256]),
+                seed=seed, verbose=0, device="cpu")
+    cb = Solve()
+    t = time.perf_counter()
+    model.learn(total_timesteps=steps, callback=cb)
+    wall = time.perf_counter() - t - cb.eval_s
+    final = _greedy_return(lambda o: model.predict(o, deterministic=True)[0], episodes=20)
+    return {"solved_step": cb.solved[0] if cb.solved else None, "solved_s": cb.solved[1] if cb.solved else None,
+            "train_s": wall, "final": final}
+
+
+def solve_pixelpilot(config: str, seed: int, steps: int) -> dict:
+    cfg = load_config(ROOT / "configs" / config, [f"train.seed={seed}", f"train.total_timesteps={steps}",
+                                                  f"eval.interval={EVAL_EVERY}", f"eval.episodes={EVAL_EPISODES}",
+                                                  "train.checkpoint_interval=10000000"])
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        result = train_config(cfg, tmp / "run", quiet=True)
+        evals = read_progress(tmp / "run" / "evaluations.jsonl")
+        hit = next((r for r in evals if r["mean_return"] >= BAR), None)
+        final = evaluate_run(tmp / "run", episodes=20, write=False)["mean_return"]
+        train_s = result.wall_clock_s - load_counters(tmp / "run")["eval_s"]
+        return {"solved_step": hit["step"] if hit else None, "solved_s": hit["train_s"] if hit else None,
+                "train_s": train_s, "final": final}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _fmt(r: dict) -> str:
+    s = f"{r['solved_s']:.1f} s at {r['solved_step']:,}" if r["solved_s"] is not None else "not solved"
+    return f"{s} (final {r['final']:.0f})"
+
+
+def bench_time_to_solve(seeds) -> list[str]:
+    res: dict[str, list[dict]] = {"sb3": [], "dqn": [], "pqn": []}
+    rows = []
+    for seed in seeds:
+        res["sb3"].append(solve_sb3(seed))
+        res["dqn"].append(solve_pixelpilot("cartpole.yaml", seed, 50_000))
+        res["pqn"].append(solve_pixelpilot("cartpole-pqn.yaml", seed, 100_000))
+        rows.append(f"| {seed} | " + " | ".join(_fmt(res[k][-1]) for k in ("sb3", "dqn", "pqn")) + " |")
+        print(rows[-1], flush=True)
+
+    def mean_s(k):
+        v = [r["solved_s"] for r in res[k]]
+        return float(np.mean(v)) if all(x is not None for x in v) else None
+
+    m = {k: mean_s(k) for k in res}
+    ratio = (m["sb3"] / m["pqn"]) if m["sb3"] and m["pqn"] else None
+    ratio_dqn = (m["sb3"] / m["dqn"]) if m["sb3"] and m["dqn"] else None
+    verdict = (f"**PQN solves {ratio:.2f}x sooner than SB3 DQN** (goal >= 5x: {'met' if ratio >= 5 else 'NOT met'})"
+               if ratio else "PQN or SB3 did not solve on every seed: no ratio (goal >= 5x: NOT met)")
+    return [
+        f"### (c) Time to solve CartPole-v1 (greedy {EVAL_EPISODES}-episode evaluation >= {BAR:.0f}, every "
+        f"{EVAL_EVERY:,} env steps; evaluation time not counted)", "",
+        "| seed | SB3 DQN (rl-zoo, 50k steps) | pixelpilot DQN (configs/cartpole.yaml, 50k) | "
+        "pixelpilot PQN (configs/cartpole-pqn.yaml, 100k) |", "|---|---|---|---|", *rows,
+        "| mean | " + " | ".join(f"{m[k]:.1f} s" if m[k] else "-" for k in ("sb3", "dqn", "pqn")) + " |", "",
+        verdict + (f"; pixelpilot DQN {ratio_dqn:.2f}x." if ratio_dqn else "."),
+        "Final: mean of 20 greedy episodes after the whole budget. SB3 runs with torch's default threads "
+        f"({SB3_THREADS}), pixelpilot with train.torch_threads 0 (half the cores).",
+    ]
+
+
+def pqn_floor(steps: int = 100_000) -> tuple[float, float]:
+    """Bare PQN on CartPole: the config's envs, network and update schedule, nothing else."""
+    cfg = load_config(ROOT / "configs" / "cartpole-pqn.yaml")
+    ac, n = cfg.agent, cfg.env.num_envs
+    envs = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+    q = build_q_network(envs.single_observation_space, envs.single_action_space, cfg.network)
+    opt = torch.optim.Adam(q.parameters(), lr=ac.learning_rate)
+    rng = np.random.default_rng(0)
+    obs, _ = envs.reset(seed=0)
+    T, updates, done_steps = ac.num_steps, 0, 0
+    t0 = time.perf_counter()
+    while done_steps < steps:
+        O, A, R, NO, TE, EN = [], [], [], [], [], []
+        for _ in range(T):
+            with torch.no_grad():
+                a = q(torch.as_tensor(obs)).argmax(1).numpy()
+            a = np.where(rng.random(n) < 0.1, rng.integers(0, 2, n), a)
+            nxt, r, te, tr, _ = envs.step(a)
+            O.append(obs); A.append(a); R.append(r); NO.append(nxt); TE.append(te); EN.append(te | tr)
+            obs = nxt
+            done_steps += n
+        with torch.no_grad():
+            v = q(torch.as_tensor(np.concatenate(NO))).max(1).values.view(T, n)
+        g = q_lambda_returns(torch.as_tensor(np.stack(R), dtype=torch.float32), v, torch.as_tensor(np.stack(TE)),
+                             torch.as_tensor(np.stack(EN)), ac.gamma, ac.q_lambda).view(-1)
+        o, a_t = torch.as_tensor(np.concatenate(O)), torch.as_tensor(np.concatenate(A))
+        mb = T * n // ac.num_minibatches
+        for _ in range(ac.update_epochs):
+            perm = torch.as_tensor(rng.permutation(T * n))
+            for i in range(0, T * n, mb):
+                idx = perm[i:i + mb]
+                loss = (q(o[idx]).gather(1, a_t[idx, None]).squeeze(1) - g[idx]).pow(2).mean()
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(q.parameters(), ac.max_grad_norm)
+                opt.step()
+                updates += 1
+    wall = time.perf_counter() - t0
+    return done_steps / wall, updates / wall
+
+
+def pqn_measured(steps: int = 100_000) -> tuple[float, float]:
+    cfg = load_config(ROOT / "configs" / "cartpole-pqn.yaml", [f"train.total_timesteps={steps}", "eval.interval=0",
+                                                               "train.checkpoint_interval=10000000"])
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        t = time.perf_counter()
+        r = train_config(cfg, tmp / "run", quiet=True)
+        wall = time.perf_counter() - t
+        return r.env_steps / wall, r.learner.num_updates / wall
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def bench_pqn_floor() -> list[str]:
+    torch.set_num_threads(1)
+    fs, fu = pqn_floor()
+    ms, mu = pqn_measured()
+    return [
+        "### (d) PQN throughput against its floor (CartPole-v1, configs/cartpole-pqn.yaml, 100k env steps, "
+        "1 torch thread)", "",
+        "| | env steps/s | updates/s |", "|---|---|---|",
+        f"| bare PQN (rollout + Q(lambda) + minibatch updates) | {fs:,.0f} | {fu:,.0f} |",
+        f"| pixelpilot PQN (train_config: collector, logs, checkpoints) | {ms:,.0f} | {mu:,.0f} |",
+        f"| pixelpilot / bare | {ms / fs:.2f} | {mu / fu:.2f} |",
+    ]
+
+
+def main(seeds=(0, 1, 2)) -> str:
+    return "\n".join(bench_time_to_solve(seeds) + [""] + bench_pqn_floor())
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    print(main(ap.parse_args().seeds))
