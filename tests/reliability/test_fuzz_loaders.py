@@ -196,7 +196,8 @@ def trained(tmp_path_factory):
 
 
 json_values = st.recursive(
-    st.one_of(st.none(), st.booleans(), st.integers(-2**64, 2**64), st.floats(allow_nan=False, allow_subnormal=False), st.text(max_size=10)),
+    st.one_of(st.none(), st.booleans(), st.integers(-2**64, 2**64),
+              st.floats(allow_nan=False, allow_subnormal=False), st.text(max_size=10)),
     lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(max_size=10), c, max_size=3), max_leaves=10)
 CKPT = "checkpoints/step_000000000200"
 TARGETS = [f"{CKPT}/state.json", "checkpoints/latest.json", "checkpoints/best/best.json",

@@ -100,3 +100,15 @@ def test_real_kill_at_every_point_and_hit(point, n, tmp_path):
     resumed = _resume_cli(run, first)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert_whole(run)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("point", ["io.before_replace", "train.logged", "checkpoint.renamed"])
+def test_a_resume_killed_in_turn_resumes_again(point, tmp_path):
+    killed, run, first = _kill(tmp_path, "checkpoint.latest_written", 1)
+    assert killed.returncode == faults.EXIT_STATUS, killed.stderr[-2000:]
+    again = _train_cli(["--resume", str(run)], {faults.ENV: f"{point}:1"})  # io.before_replace: the log trim
+    assert again.returncode == faults.EXIT_STATUS, again.stderr[-2000:]
+    resumed = _resume_cli(run, first)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert_whole(run)

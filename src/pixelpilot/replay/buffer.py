@@ -351,7 +351,8 @@ class ReplayBuffer:
         problems = [
             (not ((loaded["pos"] >= 0) & (loaded["pos"] < self.L)).all(), "pos.npy: slots outside the stream"),
             (not ((loaded["filled"] >= 0) & (loaded["filled"] <= self.L)).all(), "filled.npy: counts outside 0..L"),
-            (bool((loaded["actions"] < 0).any()) or (n_actions is not None and bool((loaded["actions"] >= n_actions).any())),
+            (bool((loaded["actions"] < 0).any())
+             or (n_actions is not None and bool((loaded["actions"] >= n_actions).any())),
              "actions.npy: actions outside the action space"),
             (not np.isfinite(loaded["rewards"]).all(), "rewards.npy: NaN or infinite rewards"),
             (type(num_valid) is not int or num_valid != int(loaded["valid"].sum()),

@@ -80,8 +80,9 @@ def check_evaluation_target(run_dir: Path, force: bool) -> None:
         return
     if m is not None and "mean_return" in m and "checkpoint_step" in m and "attacks" not in m:
         return
-    raise PixelpilotError(f"{f} is not an evaluation's metrics (it holds {'attack results' if m and 'attacks' in m else 'something else'}); "
-                          "move it away, or pass --force to replace it")
+    holds = "attack results" if m and "attacks" in m else "something else"
+    raise PixelpilotError(f"{f} is not an evaluation's metrics (it holds {holds}); move it away, or pass --force "
+                          "to replace it")
 
 
 __all__ = ["check_evaluation_target", "check_output"]

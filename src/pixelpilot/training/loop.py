@@ -168,7 +168,8 @@ class Trainer:
         if self.hooks.sleep is not None:
             self.hooks.sleep.load_state_dict(state.get("sleep") or {})
         if state.get("has_replay"):
-            self.replay.load(ckpt_path / "replay", n_actions=int(getattr(self.envs.single_action_space, "n", 0)) or None)
+            n_actions = int(getattr(self.envs.single_action_space, "n", 0)) or None
+            self.replay.load(ckpt_path / "replay", n_actions=n_actions)
             self.replay.end_episodes()  # the envs restart: the interrupted episodes end here
         if not self.quiet:
             note = f" ({self.ckpt.note})" if self.ckpt.note else ""
