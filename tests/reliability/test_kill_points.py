@@ -85,8 +85,7 @@ def test_real_os_exit_between_rename_and_latest_json_resumes(tmp_path):
     assert killed.returncode == faults.EXIT_STATUS, killed.stderr[-2000:]
     assert not (run / "checkpoints" / "latest.json").exists()  # the window: a step folder nobody names yet
     assert (run / "checkpoints" / "step_000000000200" / "state.json").is_file()
-    resumed = _resume_cli(run, first)
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert train(tiny_config(), run, resume=True, quiet=True).env_steps == TOTAL  # the resume, in-process
     assert_whole(run)
 
 

@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -18,18 +19,25 @@ from pixelpilot.runs.outputs import check_output
 from pixelpilot.training.loop import train
 
 
-def test_two_train_commands_into_one_out_one_is_refused(tmp_path):
+def test_a_second_train_into_a_run_being_trained_is_refused(tmp_path, capsys):
+    """A real second process: ``pixelpilot train`` runs in a subprocess; while it holds the lock (its pid
+    is in RUN/.lock), this process's train into the same --out and --resume of it are refused."""
     cfg = write_config(tmp_path / "c.yaml", tiny_config(total=1500))
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "pixelpilot.cli", "train", "--quiet", "--config", str(cfg), "--out", str(out)]
-    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
-    results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
-    codes = sorted(rc for rc, _ in results)
-    assert codes == [0, 2], results
-    err = next(e for rc, e in results if rc == 2)
-    # the loser either meets the held lock or, if it came after the winner finished, the finished run
-    assert err.count("\n") == 1 and ("is being written by another pixelpilot process (pid " in err
-                                     or "already holds a run" in err), err
+    proc = subprocess.Popen([sys.executable, "-m", "pixelpilot.cli", "train", "--quiet", "--config", str(cfg),
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if (out / "config.yaml").is_file() and (out / ".lock").read_text().strip() == str(proc.pid):
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the first writer finished before the second one came"
+    for argv in (["train", "--quiet", "--config", str(cfg), "--out", str(out)], ["train", "--resume", str(out)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err == (f"pixelpilot: error: {out} is being written by another pixelpilot process (pid {proc.pid}); "
+                       "wait for it to finish or stop it, then retry\n")
+    assert proc.wait(timeout=300) == 0, proc.stderr.read()[-2000:]
     steps = [r["step"] for r in read_progress(out / "progress.jsonl")]
     assert steps == list(range(100, 1501, 100))  # one writer's rows, once each
 
