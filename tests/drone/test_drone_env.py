@@ -247,3 +247,27 @@ def test_outside_views_draw_the_quadrotor_and_the_drone_camera_never_does(env):
         assert not np.array_equal(env.render_overview(96, 128), side)
     finally:
         m.mat_rgba[mats] = saved
+
+
+def test_shaping_is_potential_based_and_off_by_default():
+    # the same first step forward as above (d 0.45 -> 0.36, theta 0), with phi = -10 d and gamma 0.95:
+    # F = 0.95 * (-3.6) - (-4.5) = 1.08 on top of eq. 4's 0.64; reward_task keeps eq. 4's reward
+    env = ActiveShootingEnv(size=32, shaping=10.0, shaping_angle=2.0)
+    env.reset(seed=0, options={**FACING_STREET, "offset": (0.45, 0.0, 0.0)})
+    _, r, _, _, info = env.step(FORWARD)
+    assert info["reward_shaping"] == pytest.approx(1.08, abs=1e-6)
+    assert info["reward_task"] == pytest.approx(0.64, abs=1e-9) and r == pytest.approx(1.72, abs=1e-6)
+    # a rotation changes theta only: F = 0.95 * (-10 d - 2 theta') + 10 d, theta' = 3 deg
+    _, r, _, _, info = env.step(ROT_L)
+    th = math.radians(3.0)
+    assert info["angle_error"] == pytest.approx(th, abs=1e-6)
+    assert info["reward_shaping"] == pytest.approx(0.95 * (-3.6 - 2 * th) + 3.6, abs=1e-6)
+    assert r == pytest.approx(info["reward_task"] + info["reward_shaping"])
+    env.close()
+    plain = ActiveShootingEnv(size=32)
+    plain.reset(seed=0, options={**FACING_STREET, "offset": (0.45, 0.0, 0.0)})
+    _, r, _, _, info = plain.step(FORWARD)
+    assert info["reward_shaping"] == 0.0 and r == info["reward_task"] == pytest.approx(0.64, abs=1e-9)
+    plain.close()
+    with pytest.raises(PixelpilotError, match="kwarg 'shaping'=-1.0 is invalid"):
+        ActiveShootingEnv(size=32, shaping=-1.0)

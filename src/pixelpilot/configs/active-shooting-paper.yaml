@@ -55,7 +55,7 @@ train:
 eval:
   episodes: 50
   interval: 100000
-task:
+task:                           # pixelpilot run active-shooting --config ... (tasks/active_shooting/config.py)
   eval_episodes: 500            # section 3: 500 random episodes per evaluation type
   eval_splits: [train, test]    # section 3 / Table 2: the ten training people and the four unseen ones
-  baseline: stay                # Table 2's baseline always selects "stay"
+                                # (the stay baseline of Table 2 and the scripted controller always run)

@@ -13,21 +13,30 @@ env:
     split: train                # paper Fig. 2 a-j
     max_steps: 200              # paper section 2.1: 20 s at ~10 steps per second
     # actions, eq. 4 rewards and bounds: the env's defaults are the paper's (section 2.1, 2.3)
+    shaping: 100.0              # not in the paper: each move earns 100 x (how much nearer fp it took the
+    shaping_angle: 50.0         # drone, m) + 50 x (how much it cut theta, rad); see worlds/drone/env.py.
+    shaping_gamma: 1.0          # Undiscounted: an episode's shaping sums to 100 (d0 - dT) + 50 (th0 - thT).
+                                # Without shaping 48k steps found the shot in 1 of 60 episodes and did not
+                                # learn to approach; with gamma 0.95 (Ng et al.'s invariant form) its
+                                # (1 - gamma) phi bias paid for staying far and 65k steps did no better
   eval_kwargs:
     split: train                # periodic evaluation and the best checkpoint on training people only;
                                 # the unseen (test) people are for the final report
+    shaping: 0.0                # every evaluation in eq. 4's reward alone
+    shaping_angle: 0.0
 network:
-  name: nature                  # paper Table 1 at 84x84 (84 -> 20 -> 9 -> 7)
-  fc_size: 512
+  name: nature                  # paper Table 1's layers at 84x84 (84 -> 20 -> 9 -> 7) ...
+  filters: [16, 32, 32]         # ... at half its widths (paper 32, 64, 64; FC 512): 2.6x faster updates
+  fc_size: 256                  # on one CPU thread (13 vs 34 ms per batch of 32)
 agent:
   double: true                  # not in the paper
   dueling: true                 # paper section 2.2
   prioritized: true             # paper section 2.2
-  n_step: 1
+  n_step: 3                     # paper 1 (not given); 3 carries the shot's r_s back faster
   gamma: 0.95                   # paper section 2.2
   reward_scale: 0.01            # targets in units of 100 reward: the held shot earns ~101 per step, so
                                 # Q reaches ~2000 (1 / (1 - 0.95) x 101); not in the paper
-  learning_rate: 1.0e-4         # paper 5e-5; not tuned
+  learning_rate: 2.0e-4         # paper 5e-5
   batch_size: 32                # paper section 2.2
   learning_starts: 2000
   train_freq: 1                 # one update per vector step = every 4 env steps
@@ -36,12 +45,12 @@ agent:
   loss: huber                   # paper eq. 1
   huber_delta: 1.0
   exploration_initial_eps: 1.0  # paper section 2.2
-  exploration_final_eps: 0.1    # paper section 2.2
-  exploration_fraction: 0.5     # paper 0.95 of 2M steps; not tuned
+  exploration_final_eps: 0.05   # paper 0.1
+  exploration_fraction: 0.3     # paper 0.95 of 2M steps
 replay:
-  capacity: 20000               # paper 500; 20k 84x84 RGB frames = 0.42 GiB
+  capacity: 50000               # paper 500; 50k 84x84 RGB frames = 1.05 GiB
 train:
-  total_timesteps: 300000       # not tuned: ~1500 episodes
+  total_timesteps: 200000       # paper 2M
   seed: 0
   device: cpu
   torch_threads: 1
@@ -49,9 +58,10 @@ train:
   log_interval: 2000
   checkpoint_interval: 50000
 eval:
-  episodes: 40
-  interval: 25000
-task:
-  eval_episodes: 200            # paper section 3: 500
+  episodes: 20
+  num_envs: 4
+  interval: 20000
+task:                           # pixelpilot run active-shooting (tasks/active_shooting/config.py)
+  eval_episodes: 500            # paper section 3: 500 episodes per split, for DRL, stay and scripted alike
   eval_splits: [train, test]    # paper Table 2
-  baseline: stay                # paper Table 2's baseline
+  eval_num_envs: 8              # episodes in lockstep: one forward pass for eight frames

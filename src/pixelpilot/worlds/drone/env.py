@@ -63,7 +63,19 @@ Choices where the paper is ambiguous (eq. 2-3), each tested in tests/drone/test_
 Infos (every step, and at reset with zero rewards): ``distance_error`` (d, m), ``angle_error``
 (theta, rad), ``in_zone``, ``is_success``, ``collision``, ``face_in_frame``, ``person``, and the
 reward terms ``reward_distance`` (1 - d or 0), ``reward_proximity`` (r_p or 0), ``reward_stay``
-(r_s or 0), ``reward_penalty`` (-r_n or 0), which sum to the reward.
+(r_s or 0), ``reward_penalty`` (-r_n or 0), ``reward_shaping`` (below, 0 by default), which sum to
+the reward; ``reward_task`` is eq. 4's reward without the shaping (what pixelpilot logs as returns).
+
+``shaping`` > 0 or ``shaping_angle`` > 0 (not in the paper, off by default) add potential-based
+shaping for training: F = shaping_gamma * phi(s') - phi(s), phi = -(shaping * d + shaping_angle *
+theta), so that every move says whether it brought the drone nearer the shot (eq. 4's 1 - d changes
+by only 0.09 per move beside the shot's 101 per step). After a failure phi(s') is still the pose's
+(not 0 as in Ng et al. 1999): a failure near the shot is not made cheaper than eq. 4's -r_n, at the
+price of exact policy invariance among failing episodes only. With ``shaping_gamma`` = 1 each move
+earns ``shaping`` x (how much nearer fp it took the drone) + ``shaping_angle`` x (how much it cut
+theta), an episode's shaping sums to phi(s_T) - phi(s_0), and the agent's discount makes staying far
+cost (1 - gamma) x |phi| per step: a stronger pull to the shot than eq. 4's 1 - d, no longer strictly
+policy-invariant. Evaluation envs run with ``shaping: 0``.
 
 ``ActiveShootingEnv`` is the single env; ``ActiveShootingVectorEnv`` steps ``num_envs`` episodes
 (one MjData each) of one model with one renderer, with the same frames as gymnasium's SyncVectorEnv
@@ -86,7 +98,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
+from pixelpilot.core.metrics import METRICS_KEY, TASK_REWARD_KEY, InfoMetric
 from pixelpilot.worlds.drone.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec
 from pixelpilot.worlds.drone.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml
 
@@ -100,7 +112,8 @@ METRICS = (
     InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
 )
 INFO_KEYS = ("distance_error", "angle_error", "in_zone", "is_success", "collision", "face_in_frame", "person",
-             "reward_distance", "reward_proximity", "reward_stay", "reward_penalty")
+             "reward_distance", "reward_proximity", "reward_stay", "reward_penalty", "reward_shaping",
+             "reward_task")
 
 
 @dataclass(frozen=True)
@@ -129,6 +142,9 @@ class DroneSettings:
     theta1: float = 0.1
     d2: float = 1.13
     theta2: float = 0.4
+    shaping: float = 0.0                   # potential-based shaping per metre of d (not in the paper)
+    shaping_angle: float = 0.0             # ... and per radian of theta
+    shaping_gamma: float = 0.95            # the agent's discount (paper section 2.2: 0.95)
     pool: tuple[str, ...] = field(default=(), init=False)
 
     @classmethod
@@ -194,10 +210,18 @@ class DroneSettings:
         for key in ("r_s", "r_p", "r_n"):
             if not isinstance(getattr(self, key), (int, float)):
                 raise bad(key, "use a number")
+        for key in ("shaping", "shaping_angle"):
+            if not isinstance(getattr(self, key), (int, float)) or getattr(self, key) < 0:
+                raise bad(key, "use a number >= 0 (0: eq. 4 alone)")
+        if not isinstance(self.shaping_gamma, (int, float)) or not 0.0 <= self.shaping_gamma <= 1.0:
+            raise bad("shaping_gamma", "use the agent's discount, in [0, 1]")
         splits = {"train": self.train_people, "test": self.test_people,
                   "all": self.train_people + self.test_people}
         pool = self.people if self.people is not None else splits[self.split]
         object.__setattr__(self, "pool", tuple(pool))
+
+    def potential(self, d: float, theta: float) -> float:
+        return -(self.shaping * d + self.shaping_angle * theta)
 
     @property
     def step_lengths(self) -> tuple[float, float, float]:
@@ -376,6 +400,7 @@ class DroneWorld:
 
     def step(self, slot: _Slot, action: int) -> tuple[float, bool, bool, dict]:
         s = self.s
+        before = errors(slot.pos, slot.yaw, slot.face, slot.target)
         slot.pos, slot.yaw = apply_action(slot.pos, slot.yaw, int(action), s)
         slot.t += 1
         self._set_drone(slot.data, slot.pos, slot.yaw)
@@ -391,16 +416,18 @@ class DroneWorld:
         else:
             terms = (1.0 - d, 0.0, 0.0, 0.0)
         truncated = (not failed) and slot.t >= s.max_steps
-        info = self._info(slot, d, theta, in_zone, in_zone and truncated, collision, terms, visible)
-        return float(sum(terms)), failed, truncated, info
+        shaped = bool(s.shaping or s.shaping_angle)
+        shaping = s.shaping_gamma * s.potential(d, theta) - s.potential(*before) if shaped else 0.0
+        info = self._info(slot, d, theta, in_zone, in_zone and truncated, collision, terms, visible, shaping)
+        return float(sum(terms)) + shaping, failed, truncated, info
 
     def _info(self, slot: _Slot, d: float, theta: float, in_zone: bool, success: bool, collision: bool,
-              terms: tuple[float, float, float, float], visible: bool = True) -> dict:
+              terms: tuple[float, float, float, float], visible: bool = True, shaping: float = 0.0) -> dict:
         return {"distance_error": d, "angle_error": theta, "in_zone": bool(in_zone),
                 "is_success": bool(success), "collision": bool(collision), "face_in_frame": bool(visible),
                 "person": slot.person,
                 "reward_distance": terms[0], "reward_proximity": terms[1], "reward_stay": terms[2],
-                "reward_penalty": terms[3]}
+                "reward_penalty": terms[3], "reward_shaping": shaping, "reward_task": float(sum(terms))}
 
     def ground_truth(self, slot: _Slot) -> GroundTruth:
         return GroundTruth(slot.pos.copy(), slot.yaw, slot.face.copy(), slot.normal.copy(),
@@ -444,7 +471,8 @@ def _spaces(s: DroneSettings) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
 
 
 class ActiveShootingEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS,
+                TASK_REWARD_KEY: "reward_task"}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
         self.settings = DroneSettings.from_kwargs(**kwargs)
@@ -515,7 +543,7 @@ class ActiveShootingVectorEnv(gym.vector.VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
-                         METRICS_KEY: METRICS}
+                         METRICS_KEY: METRICS, TASK_REWARD_KEY: "reward_task"}
         self.render_mode = render_mode
         self.world = DroneWorld(self.settings)
         self._renderer = self.world.open_renderer()

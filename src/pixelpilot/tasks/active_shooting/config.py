@@ -1,0 +1,88 @@
+"""The active-shooting task's settings (``task:``), its default config and the configs it derives.
+
+The training run gets the config without its ``task:`` section: the task's settings decide only the
+evaluation and the report, so a rerun with other ``task.*`` values (fewer episodes, say) resumes the
+same run and re-evaluates it instead of refusing a changed config.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from pixelpilot.config import EnvConfig, RunConfig, config_from_dict, load_config, validate_section
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.tasks.registry import TaskOptions, cli_overrides
+
+ENV_ID = "pixelpilot/ActiveShooting-v0"
+Split = Literal["train", "test"]
+
+
+class ActiveShootingTaskConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    eval_episodes: int = Field(500, ge=1)            # per split and policy; paper section 3: 500
+    eval_splits: list[Split] = Field(default_factory=lambda: ["train", "test"])  # paper Table 2
+    # Episode i of every split and policy is seeded eval_seed + i: DRL, stay and scripted fly from the
+    # same start poses. Far from the training seeds and from eval.seed (periodic evaluation).
+    eval_seed: int = Field(3_000_000, ge=0)
+    eval_num_envs: int = Field(8, ge=1, le=64)       # episodes played in lockstep (one forward pass)
+    checkpoint: Literal["best", "latest"] = "best"   # best: periodic evaluation on training people
+    # the issue's goals, on test people and the same episodes
+    stay_ratio_target: float = Field(0.3, gt=0.0)      # DRL distance error <= 0.3 x stay's
+    scripted_ratio_target: float = Field(1.5, gt=0.0)  # ... and <= 1.5 x the scripted controller's
+    # the scripted geometric controller (pixelpilot.worlds.drone.baselines.ScriptedController)
+    scripted_angle_weight: float = Field(0.5, ge=0.0)
+    scripted_margin: float = Field(0.8, gt=0.0, le=1.0)
+    trajectory_episodes: int = Field(8, ge=1, le=64)   # test episodes drawn in the top-down plot
+
+    @field_validator("eval_splits")
+    @classmethod
+    def _splits(cls, v: list[str]) -> list[str]:
+        if len(set(v)) != len(v):
+            raise ValueError("list each split once, e.g. [train, test]")
+        if "test" not in v:
+            raise ValueError("must include test (the goals are measured on the test people), e.g. "
+                             "[train, test]")
+        return v
+
+
+def default_config_path() -> Path:
+    return Path(str(importlib.resources.files("pixelpilot") / "configs" / "active-shooting.yaml"))
+
+
+def load_task_config(options: TaskOptions) -> tuple[RunConfig, ActiveShootingTaskConfig]:
+    """The config with --set applied, and its ``task:`` section validated (one-line errors)."""
+    path = options.config or default_config_path()
+    cfg = load_config(path, cli_overrides(options.overrides, options.seed, options.device))
+    task = validate_section(ActiveShootingTaskConfig, cfg.task, prefix="task", source=str(path))
+    if cfg.env.id != ENV_ID:
+        raise PixelpilotError(f"{path}: env.id must be {ENV_ID} for the active-shooting task; fix env.id")
+    # the task evaluates each split's people itself: training must see the training people only
+    for section in ("kwargs", "eval_kwargs"):
+        kw = getattr(cfg.env, section)
+        if "people" in kw or kw.get("split", "train") != "train":
+            raise PixelpilotError(f"{path}: env.{section} must use the train split (the task evaluates the "
+                                  f"test people itself); remove env.{section}.people and set split: train")
+    return cfg, task
+
+
+def training_config(cfg: RunConfig) -> RunConfig:
+    """The run's config: everything but ``task:`` (see the module docstring)."""
+    data = cfg.model_dump(mode="json")
+    data["task"] = {}
+    return config_from_dict(data, source="active-shooting training")
+
+
+def split_env(env: EnvConfig, split: str) -> EnvConfig:
+    """The evaluation env (eval_kwargs over kwargs) on one split's people, in eq. 4's reward alone
+    (whatever shaping the training env adds)."""
+    return env.model_copy(update={"eval_kwargs": {**env.eval_kwargs, "split": split, "shaping": 0.0,
+                                                  "shaping_angle": 0.0}})
+
+
+__all__ = ["ENV_ID", "ActiveShootingTaskConfig", "default_config_path", "load_task_config", "split_env",
+           "training_config"]

@@ -1,0 +1,148 @@
+"""Report of ``pixelpilot run active-shooting``: paper 002's Table 2 beside ours, the goals, the
+training curve, first/last frames per test person (the paper's figures of control sequences) and a
+top-down plot of the drone's paths."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from pixelpilot.core.io import atomic_write_text
+from pixelpilot.reporting.mpl import plt
+from pixelpilot.reporting.plots import plot_training_curve, save_figure
+from pixelpilot.tasks.active_shooting.episodes import Recorder
+
+# Paper 002 Table 2 (500 episodes each): mean reward and mean distance error (m)
+PAPER_TABLE2 = {("stay", "train"): (140, 0.604), ("drl", "train"): (10_500, 0.148),
+                ("stay", "test"): (137, 0.605), ("drl", "test"): (6_250, 0.164)}
+LABELS = {"drl": "DRL", "stay": "Baseline (stay)", "scripted": "Scripted (knows the face pose)"}
+
+
+def _cell(rec: Recorder | None, person: str, key: str, label: str) -> tuple[np.ndarray | None, str]:
+    entry = rec.frames.get(person, {}) if rec is not None else {}
+    return entry.get(key), f"{label}, d {entry.get('d0' if key == 'first' else 'd', np.nan):.2f} m"
+
+
+def plot_frames(recs: dict[str, Recorder], path: Path) -> Path | None:
+    """One row per test person: the first frame, and the last frame of DRL and of the scripted
+    controller on the same episode (the first episode of that person)."""
+    drl, scripted = recs.get("drl"), recs.get("scripted")
+    if drl is None or not drl.frames:
+        return None
+    people = sorted(drl.frames)
+    cols = [(drl, "first", "start"), (drl, "last", "DRL end"), (scripted, "last", "scripted end")]
+    fig, axes = plt.subplots(len(people), len(cols), figsize=(2.3 * len(cols), 2.4 * len(people)),
+                             squeeze=False)
+    for r, p in enumerate(people):
+        for c, (rec, key, label) in enumerate(cols):
+            img, title = _cell(rec, p, key, label)
+            ax = axes[r, c]
+            ax.set_xticks([]); ax.set_yticks([])
+            if img is not None:
+                ax.imshow(img, interpolation="nearest")
+            ax.set_title(title, fontsize=8)
+            if c == 0:
+                ax.set_ylabel(p, fontsize=8)
+    fig.suptitle("test people: first and last frames of one episode each (same start for both)", fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_paths(recs: dict[str, Recorder], path: Path, shot_distance: float, d1: float,
+               d2: float) -> Path | None:
+    """Top-down paths in each episode's person frame: the target viewpoint fp at the origin, the face
+    ``shot_distance`` below it, x across the face normal, y along it."""
+    shown = [(n, r) for n, r in recs.items() if n != "stay" and r.paths]
+    if not shown:
+        return None
+    fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 4.4), squeeze=False)
+    colors = plt.cm.tab10(np.linspace(0, 1, 10))
+    for ax, (name, rec) in zip(axes[0], shown):
+        for k, (e, pts) in enumerate(sorted(rec.paths.items())):
+            a = np.array(pts)
+            col = colors[k % 10]
+            ax.plot(a[:, 1], a[:, 0], "-", color=col, lw=1.2, alpha=0.85)
+            ax.plot(a[0, 1], a[0, 0], "o", color=col, ms=4)
+            ax.plot(a[-1, 1], a[-1, 0], "x", color=col, ms=6, mew=2)
+        t = np.linspace(0, 2 * np.pi, 200)
+        ax.plot(d1 * np.cos(t), d1 * np.sin(t), "g-", lw=1, label=f"d1 = {d1} m (shot zone)")
+        ax.plot(d2 * np.cos(t), d2 * np.sin(t), "r--", lw=0.8, label=f"d2 = {d2} m (episode ends)")
+        ax.plot([0], [-shot_distance], "s", color="saddlebrown", ms=8, label="the face (looking up)")
+        ax.plot([0], [0], "*", color="green", ms=10)
+        ax.set_aspect("equal"); ax.grid(alpha=0.3)
+        ax.set_xlim(-1.4, 1.4); ax.set_ylim(-shot_distance - 0.2, 1.4)
+        ax.set_xlabel("across the face normal (m)"); ax.set_ylabel("along the face normal from fp (m)")
+        ax.set_title(f"{LABELS[name]}: {len(rec.paths)} test episodes (o start, x end)", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _fmt(x, spec: str) -> str:
+    return "-" if x is None or (isinstance(x, float) and np.isnan(x)) else format(x, spec)
+
+
+def table2_lines(metrics: dict, splits: list[str]) -> list[str]:
+    lines = ["| method | people | mean reward | paper | mean distance error (m) | paper "
+             "| mean angle error (rad) | success rate | failure rate | mean steps |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for split in splits:
+        for name in ("stay", "drl", "scripted"):
+            m = metrics[name].get(split)
+            if m is None:
+                continue
+            paper = PAPER_TABLE2.get((name, split), (None, None))
+            lines.append(f"| {LABELS[name]} | {split} | {m['mean_reward']:,.0f} | {_fmt(paper[0], ',')} "
+                         f"| {m['mean_distance_error']:.3f} | {_fmt(paper[1], '.3f')} "
+                         f"| {m['mean_angle_error']:.3f} | {m['success_rate']:.3f} | {m['failure_rate']:.3f} "
+                         f"| {m['mean_steps']:.1f} |")
+    return lines
+
+
+def goal_lines(goals: dict) -> list[str]:
+    lines = ["| goal (test people, same episodes) | value | target | |", "|---|---|---|---|"]
+    for g in goals.values():
+        lines.append(f"| {g['what']} | {_fmt(g['value'], '.3f')} | {g['target']} | "
+                     f"{'met' if g['met'] else 'NOT met'} |")
+    return lines
+
+
+def write_report(out: Path, run_dir: Path, metrics: dict, recorders: dict, settings,
+                 notes: list[str]) -> Path:
+    plot_training_curve(run_dir / "progress.jsonl", out / "training_curve.png",
+                        title="active shooting (paper 002): training on the train people")
+    test = {name: recs["test"] for name, recs in recorders.items() if "test" in recs}
+    frames = plot_frames(test, out / "frames.png")
+    paths = plot_paths(test, out / "trajectories.png", settings.shot_distance, settings.d1, settings.d2)
+    splits = [s for s in ("train", "test") if s in metrics["drl"]]
+    t = metrics["training"]
+    lines = [
+        "# Drone active shooting (paper 002)", "",
+        f"Trained {t['env_steps']:,} env steps in {t['wall_clock_s']:.0f} s on the ten training people; "
+        f"evaluated the {metrics['checkpoint']} checkpoint (step {metrics['checkpoint_step']:,}) greedily on "
+        f"{metrics['eval_episodes']} episodes per split (seeds {metrics['eval_seed']} on), the same episodes "
+        f"for every policy. Evaluation took {metrics['eval_wall_clock_s']:.0f} s.", "",
+        "## Table 2 (ours beside the paper's)", "",
+        *table2_lines(metrics, splits), "",
+        "The paper's rewards are its own simulator's (eq. 4 summed over ~200 steps); ours use the same "
+        "eq. 4 and constants, so the rewards compare in kind, not exactly. The scripted controller is not "
+        "in the paper: it reads the face pose from the simulator and is an upper bound for an agent that "
+        "only sees pixels.", "",
+        "## Goals", "", *goal_lines(metrics["goals"]), "",
+        "## Training", "", "![training curve](training_curve.png)", "",
+    ]
+    if frames:
+        lines += ["## Test people: first and last frames", "", "![frames](frames.png)", ""]
+    if paths:
+        lines += ["## Paths seen from above", "", "![trajectories](trajectories.png)", ""]
+    per = {name: metrics[name]["test"]["per_person_distance_error"] for name in ("drl", "stay", "scripted")}
+    lines += ["## Per test person (mean distance error, m)", "",
+              "| person | DRL | stay | scripted |", "|---|---|---|---|"]
+    for p in per["drl"]:
+        lines.append(f"| {p} | {per['drl'][p]:.3f} | {per['stay'][p]:.3f} | {per['scripted'][p]:.3f} |")
+    lines += ["", "## Notes", "", *[f"- {n}" for n in notes], ""]
+    return atomic_write_text(out / "report.md", "\n".join(lines))
+
+
+__all__ = ["PAPER_TABLE2", "plot_frames", "plot_paths", "write_report"]

@@ -1,0 +1,116 @@
+"""``pixelpilot run active-shooting`` end to end on a tiny budget: every file and metric key, the
+same episodes for every policy, a rerun that re-evaluates without retraining, and one-line errors
+(exit 2, nothing written) for bad ``task:`` values."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pixelpilot.config import load_config
+from pixelpilot.config.loader import ConfigError
+from pixelpilot.envs import make_env
+from pixelpilot.tasks.active_shooting import run
+from pixelpilot.tasks.active_shooting.config import default_config_path, split_env, training_config
+from pixelpilot.tasks.registry import TaskOptions, get_task
+
+BIN = Path(sys.executable).parent
+# size 32 needs padding on the Nature CNN's 2nd and 3rd convs (32 -> 7 -> 3 -> 3)
+TINY = ["env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "env.kwargs.max_steps=20", "env.num_envs=2",
+        "train.total_timesteps=300", "train.log_interval=100", "train.checkpoint_interval=300",
+        "agent.learning_starts=100", "replay.capacity=1000", "eval.interval=150", "eval.episodes=2",
+        "task.eval_episodes=4", "task.eval_num_envs=2", "task.trajectory_episodes=2"]
+SPLIT_KEYS = {"mean_distance_error", "mean_angle_error", "mean_reward", "success_rate", "mean_steps"}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("as") / "out"
+    metrics = run(TaskOptions(out=out, overrides=list(TINY), quiet=True))
+    return out, metrics
+
+
+def test_the_task_is_registered():
+    assert get_task("active-shooting") is run
+
+
+def test_writes_every_file_and_metric(tiny_run):
+    out, metrics = tiny_run
+    for name in ("metrics.json", "report.md", "training_curve.png", "frames.png", "trajectories.png",
+                 "run/config.yaml"):
+        assert (out / name).is_file(), name
+    saved = json.loads((out / "metrics.json").read_text())
+    for policy in ("drl", "stay", "scripted"):
+        for split in ("train", "test"):
+            assert SPLIT_KEYS <= set(saved[policy][split]), (policy, split)
+            assert saved[policy][split]["episodes"] == 4
+    assert set(saved["goals"]) == {"drl_vs_stay", "drl_vs_scripted"}
+    for g in saved["goals"].values():
+        assert isinstance(g["met"], bool) and g["target"].startswith("<=")
+    d = {p: saved[p]["test"]["mean_distance_error"] for p in ("drl", "stay", "scripted")}
+    assert saved["goals"]["drl_vs_stay"]["value"] == pytest.approx(d["drl"] / d["stay"])
+    assert saved["goals"]["drl_vs_stay"]["met"] == (d["drl"] / d["stay"] <= 0.3)
+    # the run's config leaves out task:, so a rerun with other task values can resume it
+    assert "eval_episodes" not in (out / "run" / "config.yaml").read_text()
+    report = (out / "report.md").read_text()
+    assert "0.148" in report and "0.605" in report and "![frames](frames.png)" in report
+
+
+def test_policies_fly_the_same_episodes(tiny_run):
+    _, m = tiny_run
+    # stay never moves: its final error is the start error, which the scripted controller shares
+    stay, scripted = m["stay"]["test"], m["scripted"]["test"]
+    assert stay["mean_steps"] == 20 and stay["failure_rate"] == 0.0 and stay["success_rate"] == 0.0
+    assert set(stay["per_person_distance_error"]) == set(scripted["per_person_distance_error"])
+    # the geometric controller reaches the shot from every start within 20 steps of 0.09 m
+    assert scripted["mean_distance_error"] < 0.1 < stay["mean_distance_error"]
+    # eq. 4 outside the zone: stay earns 1 - d0 on each of its 20 steps
+    assert stay["mean_reward"] == pytest.approx(20 * (1 - stay["mean_distance_error"]))
+    assert all(0.0 <= v <= 1.2 for v in stay["per_person_distance_error"].values())
+
+
+def test_a_rerun_re_evaluates_without_training(tiny_run):
+    out, first = tiny_run
+    before = (out / "run" / "progress.jsonl").read_text()
+    again = run(TaskOptions(out=out, overrides=[*TINY, "task.eval_episodes=2"], quiet=True))
+    assert (out / "run" / "progress.jsonl").read_text() == before   # nothing trained
+    assert again["drl"]["test"]["episodes"] == 2
+    assert again["checkpoint_step"] == first["checkpoint_step"]
+
+
+@pytest.mark.parametrize("override, message", [
+    ("task.eval_episodes=0", "task.eval_episodes"),
+    ("task.eval_splits=[train]", "must include test"),
+    ("task.eval_split=[test]", "task.eval_split"),
+    ("task.checkpoint=final", "task.checkpoint"),
+])
+def test_bad_task_values_fail_in_one_line_before_writing(tmp_path, override, message):
+    out = tmp_path / "out"
+    with pytest.raises(ConfigError) as exc:
+        run(TaskOptions(out=out, overrides=[*TINY, override], quiet=True))
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+    assert not out.exists()
+
+
+def test_the_cli_exits_2_with_one_line(tmp_path):
+    out = tmp_path / "out"
+    p = subprocess.run([str(BIN / "pixelpilot"), "run", "active-shooting", "--out", str(out), "--set",
+                        "task.eval_episodes=-3"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "task.eval_episodes" in lines[0]
+    assert not out.exists()
+
+
+def test_evaluation_envs_are_the_split_in_eq4_reward_alone():
+    cfg = load_config(default_config_path(), ["env.kwargs.size=32", "env.eval_kwargs={split: train}"])
+    assert cfg.env.kwargs["shaping"] > 0 and training_config(cfg).task == {} and cfg.task
+    env = make_env(split_env(cfg.env, "test"), evaluation=True)
+    s = env.unwrapped.settings
+    assert s.split == "test" and s.shaping == 0.0 and s.shaping_angle == 0.0
+    train_env = make_env(cfg.env)
+    assert set(s.pool).isdisjoint(train_env.unwrapped.settings.pool)
+    env.close()
+    train_env.close()
