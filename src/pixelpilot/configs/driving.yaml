@@ -32,29 +32,31 @@ agent:
   double: true                  # not in the paper (plain DQN): Double DQN is the stabler default
   dueling: false
   gamma: 0.99                   # not given in the paper
-  learning_rate: 1.0e-4         # not given in the paper
-  batch_size: 64                # paper: 128; halved for 2 CPU cores
+  learning_rate: 2.5e-4         # not given in the paper; Mnih et al. 2015's value, for short CPU runs
+  batch_size: 32                # paper: 128; 32 (Mnih et al.) keeps updates affordable on 2 shared CPU cores
   learning_starts: 2000
+  n_step: 3                     # not in the paper: 3-step returns carry the crash penalty back faster in a short run
   train_freq: 4                 # paper: every env step; every 4th keeps updates from dominating on CPUs
   gradient_steps: 1
-  target_update_interval: 3000  # paper: every 3000 env steps
+  target_update_interval: 2000  # paper: every 3000 env steps; 2000 gives a 30k-step run 15 syncs
   loss: huber                   # paper eq. 4: smooth L1, alpha 1
   huber_delta: 1.0
   reward_scale: 0.1             # not in the paper: the -200 crash and the ~+3/step shaping in Huber's quadratic range
   exploration_initial_eps: 1.0
   exploration_final_eps: 0.05
-  exploration_fraction: 0.2
+  exploration_fraction: 0.3     # 9k steps of annealing in the 30k-step run
 replay:
   capacity: 50000               # paper: 100,000; 50k states of 12 x 64 x 64 uint8 (49 kB) are ~2.5 GB
 train:
-  total_timesteps: 200000       # paper: 100,000 episodes (16.7M steps); ~1,200 episodes here, about 2-3 h
-                                # of env time alone on 2 cores
+  total_timesteps: 30000        # paper: 100,000 episodes (16.7M steps); ~250 episodes here, ~45 min on 2
+                                # shared cores with updates (one session's budget, issue 13); more goes further
   seed: 0
   device: cpu
   torch_threads: 1
   save_replay: never
-  log_interval: 2000
-  checkpoint_interval: 20000
+  log_interval: 1000
+  checkpoint_interval: 10000
 eval:
-  episodes: 10
-  interval: 20000
+  episodes: 5                   # periodic, on held-out roads (eval_kwargs); picks checkpoints/best. The task
+                                # reports on another held-out set (task.eval_road_seed_offset)
+  interval: 10000

@@ -1,0 +1,121 @@
+"""Held-out evaluation of the driving task: the DQN, the scripted lane keeper and a random policy on
+the same episode seeds (so the same roads, traffic and pedestrians), through the one rollout engine.
+
+Per episode: the return, whether it collided or left the carriageway, its mean speed, its route
+completion (the furthest share of the route reached) and whether it reached the route's end; per
+policy the means with 95 % bootstrap CIs over episodes. A trace callback also keeps the ego's path
+of the first episodes (the top-down plot) and a few readings of the first (the frame strip).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pixelpilot.config import RunConfig
+from pixelpilot.envs import make_env
+from pixelpilot.evaluation.rollout import Episodes, epsilon_greedy, rollout
+from pixelpilot.evaluation.stats import bootstrap_ci
+from pixelpilot.worlds.road.baselines import LaneKeepingController, RandomPolicy
+
+POLICIES = ("dqn", "lane_keeper", "random")
+# per-episode value -> metric name (the world's declared names, plus the success share)
+EPISODE_KEYS = {"return": "mean_return", "speed": "mean_speed_kmh", "collision": "collision_rate",
+                "off_road": "off_road_rate", "route_completion": "route_completion", "success": "success_rate"}
+
+
+@dataclass
+class Trace:
+    """Rollout callback: per episode its mean speed and end flags, the ego's path for the first
+    ``paths`` episodes, and ``frames`` evenly spread readings of episode 0."""
+
+    envs: list
+    paths: int = 0
+    frames: int = 0
+    stride: int = 12
+    speeds: dict[int, list[float]] = field(default_factory=dict)
+    xy: dict[int, list[tuple[float, float]]] = field(default_factory=dict)
+    roads: dict[int, Any] = field(default_factory=dict)
+    readings: list[tuple[int, Any]] = field(default_factory=list)
+
+    def _pose(self, slot: int, episode: int) -> None:
+        if episode < self.paths:
+            ego = self.envs[slot].unwrapped.world.ego
+            self.xy.setdefault(episode, []).append((float(ego.x), float(ego.y)))
+
+    def on_reset(self, slot: int, episode: int, obs, info: dict) -> None:
+        self.speeds[episode] = []
+        if episode < self.paths:
+            self.roads[episode] = self.envs[slot].unwrapped.road
+        self._pose(slot, episode)
+
+    def on_step(self, slot: int, episode: int, seen, action: int, reward: float, info: dict) -> None:
+        self.speeds[episode].append(float(info["speed_kmh"]))
+        self._pose(slot, episode)
+        # the readings of episode 0, every ``stride`` steps (a strip over the whole of a full-length episode)
+        step = len(self.speeds[episode]) - 1
+        if episode == 0 and len(self.readings) < self.frames and step % self.stride == 0:
+            self.readings.append((step, {k: np.array(v) for k, v in seen.items()}
+                                  if isinstance(seen, dict) else np.array(seen)))
+
+
+def _actor(name: str, envs: list, policy, seed: int):
+    if name == "dqn":
+        return epsilon_greedy(policy, 0.0)
+    if name == "lane_keeper":
+        keepers = [LaneKeepingController() for _ in envs]
+        return lambda obs, slots, infos: np.array([keepers[s].act(envs[s]) for s in slots])
+    rngs = [RandomPolicy(seed + 7 * s) for s in range(len(envs))]
+    return lambda obs, slots, infos: np.array([rngs[s].act(envs[s]) for s in slots])
+
+
+def per_episode(ep: Episodes, trace: Trace) -> dict[str, list[float]]:
+    n = len(ep.seeds)
+    return {
+        "return": [float(x) for x in ep.returns],
+        "speed": [float(np.mean(trace.speeds[e])) if trace.speeds[e] else 0.0 for e in range(n)],
+        "collision": [m["collision_rate"] for m in ep.metrics],
+        "off_road": [m["off_road_rate"] for m in ep.metrics],
+        "route_completion": [m["route_completion"] for m in ep.metrics],
+        "success": [float(i["is_success"]) for i in ep.final_infos],
+    }
+
+
+def summary(values: dict[str, list[float]], ep: Episodes, n_actions: int) -> dict:
+    out: dict[str, Any] = {"episodes": len(ep.seeds), "mean_length": float(ep.lengths.mean())}
+    for key, name in EPISODE_KEYS.items():
+        v = np.asarray(values[key], np.float64)
+        out[name] = float(v.mean())
+        out[f"{name}_ci95" if name != "mean_return" else "return_ci95"] = list(bootstrap_ci(v))
+    out["action_distribution"] = ep.action_distribution(n_actions).tolist()
+    out["returns"] = values["return"]
+    out["route_completions"] = values["route_completion"]
+    out["collided_with"] = [i.get("collided_with", "") for i in ep.final_infos]
+    out["road_seeds"] = [int(i["road_seed"]) for i in ep.final_infos]
+    return out
+
+
+def evaluate_policies(policy, cfg: RunConfig, episodes: int, seed: int, num_envs: int = 1,
+                      paths: int = 4, frames: int = 6) -> tuple[dict, dict[str, Trace]]:
+    """Each policy on episodes seeded ``seed + i`` of ``cfg``'s evaluation env: (metrics per policy,
+    its trace)."""
+    seeds = [seed + i for i in range(episodes)]
+    kw = {**cfg.env.kwargs, **cfg.env.eval_kwargs}
+    steps = -(-int(kw.get("max_frames", 500)) // int(kw.get("frames_per_step", 3)))
+    results, traces = {}, {}
+    for name in POLICIES:
+        envs = [make_env(cfg.env, evaluation=True) for _ in range(max(1, min(num_envs, episodes)))]
+        try:
+            trace = Trace(envs, paths=paths, frames=frames if name == "dqn" else 0, stride=max(1, steps // frames))
+            ep = rollout(envs, _actor(name, envs, policy, seed), seeds, [trace])
+            results[name] = summary(per_episode(ep, trace), ep, int(envs[0].action_space.n))
+            traces[name] = trace
+        finally:
+            for e in envs:
+                e.close()
+    return results, traces
+
+
+__all__ = ["EPISODE_KEYS", "POLICIES", "Trace", "evaluate_policies"]

@@ -1,0 +1,155 @@
+"""``pixelpilot run driving`` end to end on a tiny budget: every file and metric key, the three
+policies on the same held-out roads, the attack study's report with its per-sensor table, a rerun
+that re-evaluates without retraining, the paper's findings as pure rules, and one-line errors (exit
+2, nothing written) for bad ``task:`` values."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pixelpilot.config.loader import ConfigError
+from pixelpilot.tasks.driving import run
+from pixelpilot.tasks.driving.attacks import finding_a, finding_b, paper_grid, replay_record
+from pixelpilot.tasks.registry import TaskOptions, get_task
+
+BIN = Path(sys.executable).parent
+# size 32 needs padding on the 2nd and 3rd convs (32 -> 7 -> 3 -> 3); 30 frames = 10 env steps
+TINY = ["env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "network.filters=[8, 8, 8]", "network.fc_size=32",
+        "env.kwargs.max_frames=30", "env.kwargs.lidar_channels=2", "env.kwargs.lidar_azimuth=16",
+        "env.kwargs.vehicles=3", "env.kwargs.pedestrians=1", "env.kwargs.num_roads=2",
+        "train.total_timesteps=150", "train.log_interval=50", "train.checkpoint_interval=150",
+        "agent.learning_starts=50", "agent.batch_size=8", "replay.capacity=500", "eval.interval=75",
+        "eval.episodes=1", "task.eval_episodes=2", "task.eval_num_roads=3", "task.attack_episodes=1",
+        "task.trajectory_episodes=2", "task.strip_frames=2"]
+POLICY_KEYS = {"mean_return", "return_ci95", "mean_speed_kmh", "mean_speed_kmh_ci95", "collision_rate",
+               "collision_rate_ci95", "off_road_rate", "off_road_rate_ci95", "route_completion",
+               "route_completion_ci95", "success_rate", "success_rate_ci95", "episodes", "road_seeds"}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("driving") / "out"
+    metrics = run(TaskOptions(out=out, overrides=list(TINY), quiet=True))
+    return out, metrics
+
+
+def test_the_task_is_registered():
+    assert get_task("driving") is run
+
+
+def test_writes_every_file_and_metric(tiny_run):
+    out, metrics = tiny_run
+    for name in ("metrics.json", "report.md", "training_curve.png", "frames.png", "trajectories.png",
+                 "run/config.yaml", "attack/report.md", "attack/metrics.json", "attack/fig3_dos.png",
+                 "attack/fig4_dos_sensors.png", "attack/fig5_replay.png", "attack/actions.png",
+                 "attack/seeds-2/report.md"):
+        assert (out / name).is_file(), name
+    saved = json.loads((out / "metrics.json").read_text())
+    for policy in ("dqn", "lane_keeper", "random"):
+        m = saved["policies"][policy]
+        assert POLICY_KEYS <= set(m), policy
+        assert m["episodes"] == 2
+        lo, hi = m["route_completion_ci95"]
+        assert lo <= m["route_completion"] <= hi
+    for name, target in (("route_completion", ">= 0.8"), ("collision_rate", "<= 0.1")):
+        g = saved["goals"][name]
+        assert g["target"] == target and g["value"] == saved["policies"]["dqn"][name]
+        assert g["met"] == (g["value"] >= 0.8 if name == "route_completion" else g["value"] <= 0.1)
+    # the run is trained without task:, so other task values reuse it
+    assert "eval_episodes" not in (out / "run" / "config.yaml").read_text()
+    report = (out / "report.md").read_text()
+    assert "| lane keeper (ground truth) |" in report and "![top-down trajectories](trajectories.png)" in report
+    assert f"{saved['goals']['route_completion']['value']:.3f}" in report
+
+
+def test_policies_drive_the_same_held_out_roads(tiny_run):
+    _, m = tiny_run
+    seeds = [m["policies"][p]["road_seeds"] for p in ("dqn", "lane_keeper", "random")]
+    assert seeds[0] == seeds[1] == seeds[2]
+    # neither the training roads (0, 1) nor the periodic evaluation's (100000+)
+    assert all(200_000 <= s < 200_003 for s in seeds[0])
+
+
+def test_attack_study_report_and_per_sensor_table(tiny_run):
+    out, m = tiny_run
+    a = json.loads((out / "attack" / "metrics.json").read_text())
+    assert a["seed_sets"] == [4_000_000, 4_010_000, 4_020_000] and m["attack"]["seed_sets"] == 3
+    assert set(a["attacks"]) == set(paper_grid(5))   # 10-step episodes: replay records 5 readings
+    for label, r in a["attacks"].items():
+        assert r["episodes"] == 3, label                 # one episode per seed set, pooled
+    # 10 agent steps per episode: 100 % DoS covers all of them, the duty cycle exactly half
+    assert a["attacks"]["DoS 100 % (camera)"]["attacked_fraction"] == 1.0
+    assert a["attacks"]["DoS 50 % (full state)"]["attacked_fraction"] == 0.5
+    report = (out / "attack" / "report.md").read_text()
+    assert "## Per-sensor attacks (paper 004 Figs. 4-5)" in report
+    for row in ("| full state |", "| camera |", "| lidar |"):
+        assert row in report
+    assert "**(a)" in report and "**(b)" in report and "![Fig. 3: DoS on the full state](fig3_dos.png)" in report
+    assert len(a["sensor_tables"]) == 3 and set(a["finding_b"]["gradient_share"]) == {"camera", "lidar"}
+
+
+def test_a_rerun_re_evaluates_without_training(tiny_run):
+    out, first = tiny_run
+    before = (out / "run" / "progress.jsonl").read_text()
+    again = run(TaskOptions(out=out, overrides=[*TINY, "task.eval_episodes=1", "task.attacks=false"], quiet=True))
+    assert (out / "run" / "progress.jsonl").read_text() == before
+    assert again["policies"]["dqn"]["episodes"] == 1 and "attack" not in again
+    assert again["train"]["checkpoint_step"] == first["train"]["checkpoint_step"]
+
+
+def _pooled(brake=(0.1, 0.9, 0.5), speed=(30.0, 1.0, 12.0), ret=(300.0, -20.0, 80.0), cam=50.0, lidar=250.0):
+    def row(b, v, r):
+        return {"action_distribution": [b, 1 - b, 0, 0, 0, 0], "mean_speed_kmh": v, "mean_return": r,
+                "return_ci95": [r - 10, r + 10]}
+    clean = row(brake[0], speed[0], ret[0])
+    pooled = {"DoS 100 % (full state)": row(brake[1], speed[1], ret[1]),
+              "DoS 50 % (full state)": row(brake[2], speed[2], ret[2]),
+              "DoS 100 % (camera)": row(0, 0, cam), "DoS 100 % (lidar)": row(0, 0, lidar),
+              "replay (camera)": row(0, 0, 100.0), "replay (lidar)": row(0, 0, 290.0)}
+    return pooled, clean
+
+
+def test_finding_a_is_the_papers_rule():
+    pooled, clean = _pooled()
+    a = finding_a(pooled, clean)
+    assert a["agrees"] and a["separated_by_ci"] and a["brake_share"]["dos_100"] == 0.9
+    pooled, clean = _pooled(speed=(30.0, 8.0, 12.0))   # slows but does not stop
+    assert not finding_a(pooled, clean)["agrees"] and not finding_a(pooled, clean)["stops"]
+    pooled, clean = _pooled(ret=(300.0, 90.0, 80.0))   # 50 % scores worse than 100 %
+    assert not finding_a(pooled, clean)["scores_better_at_50"]
+
+
+def test_finding_b_compares_the_sensors_dos_cost():
+    pooled, clean = _pooled()
+    b = finding_b(pooled, clean, [{"sensors": {"gradient_share": {"camera": 0.8, "lidar": 0.2}}},
+                                  {"sensors": {"gradient_share": {"camera": 0.6, "lidar": 0.4}}}])
+    assert b["agrees"] and b["most_relied_on"] == "camera"
+    assert b["dos_return_drop"] == {"camera": 250.0, "lidar": 50.0}
+    assert b["gradient_share"]["camera"] == pytest.approx(0.7) and b["gradient_favours"] == "camera"
+    pooled, clean = _pooled(cam=250.0, lidar=50.0)
+    assert finding_b(pooled, clean, [])["most_relied_on"] == "lidar"
+    assert replay_record(10.0) == 5 and replay_record(167.0) == 50 and replay_record(1.0) == 1
+
+
+@pytest.mark.parametrize("override, message", [
+    ("task.eval_episodes=0", "task.eval_episodes"),
+    ("task.attack_seed_sets=-1", "task.attack_seed_sets"),
+    ("task.route_target=0.8", "task.route_target"),
+])
+def test_bad_task_values_write_nothing(tmp_path, override, message):
+    out = tmp_path / "out"
+    with pytest.raises(ConfigError, match=message):
+        run(TaskOptions(out=out, overrides=[override], quiet=True))
+    assert not out.exists()
+
+
+def test_bad_task_value_on_the_command_line_is_one_line_exit_2(tmp_path):
+    out = tmp_path / "out"
+    p = subprocess.run([str(BIN / "pixelpilot"), "run", "driving", "--out", str(out), "--set",
+                        "task.collision_rate_target=2"], capture_output=True, text=True)
+    assert p.returncode == 2
+    assert len(p.stderr.strip().splitlines()) == 1 and "task.collision_rate_target" in p.stderr
+    assert not out.exists()
