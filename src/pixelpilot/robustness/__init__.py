@@ -6,9 +6,12 @@ perturb.py      pure numpy: DoS fills, noise, occlusion, frozen regions, pixel c
 adversarial.py  torch: FGSM, PGD (untargeted / targeted), transfer from a surrogate
 wrappers.py     gymnasium wrappers; make_attacked_env(env, spec, policy)
 detector.py     replay/freeze detector and a fallback-action policy guard
-evaluate.py     run_attack_grid: clean + each attack on the same episode seeds (lockstep)
+play.py         the rollout engine under attack (attacker, detector guard, traces)
+metrics.py      failure rule, per-attack summaries, detector rates, the per-sensor table
+grid.py         run_attack_grid: clean + each attack on the same episode seeds (lockstep)
 report.py       plots and report.md
-defenses.py     training defenses: attack augmentation, PGD adversarial training, pixelpilot defend
+defenses.py     training defenses: the defense: config section, attack augmentation (an env wrapper)
+                and PGD adversarial training (a batch transform), as training hooks
 compare.py      vanilla vs defended on the same grid: % of clean kept, the 80 % goal
 """
 

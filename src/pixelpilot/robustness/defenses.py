@@ -17,7 +17,7 @@ state (the agent would never see its sensor) and the action channel (not a readi
 PGD adversarial training (``defense.adversarial: {eps, steps, alpha, fraction, start_step}``).
 From ``start_step`` env steps on, the first ``fraction`` of every sampled batch (replay batches are
 i.i.d., so that is a random share) has its observations replaced by untargeted PGD examples against
-the current online Q-network (pushed away from its greedy action; ``attacks.adversarial.perturb``,
+the current online Q-network (pushed away from its greedy action; ``robustness.adversarial.perturb``,
 random start, the same eps units as the attack specs). The TD target stays computed on the *clean*
 next observations: the target says what the clean state is worth, and training
 ``Q(s + delta, a) -> r + gamma * max Q'(s')`` teaches the network that a perturbation inside the
