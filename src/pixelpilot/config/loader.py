@@ -151,7 +151,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         path = Path(path)
         source = str(path)
         if not path.is_file():
-            what = "a folder, not a file" if path.is_dir() else "not found"
+            what = "is a folder, not a file" if path.is_dir() else "not found"
             raise ConfigError(f"config file {path} {what}; pass an existing YAML file")
         data = parse_yaml(read_text(path, "config file", "save it as UTF-8 YAML", MAX_BYTES), source=source)
         data = _top_level(data, source)

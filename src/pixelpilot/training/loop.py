@@ -313,6 +313,9 @@ def _checkpoint_to_resume(cfg: RunConfig, run_dir: Path, ckpt: Checkpointer, res
     if not _same_run(saved, cfg.model_dump(mode="json")):
         raise PixelpilotError(f"resume of {run_dir} with a different config; drop --config/--set to "
                               "resume as saved, or start a new run with --out")
+    if ckpt.dir.exists() and not ckpt.dir.is_dir():
+        raise PixelpilotError(f"{ckpt.dir} is a file, not the run's checkpoint folder; move it away and resume "
+                              "again (the run then starts over), or retrain with --out")
     if not ckpt.has_any():
         if not quiet:
             print(f"{run_dir} has no checkpoint yet (it was stopped before its first one): starting it over "
