@@ -90,6 +90,17 @@ def budgets(tmp: Path) -> dict[tuple[str, str | None], list[str]]:
                                   "[8, 16], norm_num_groups: 4, batch_size: 8, sample_steps: 3}}", **tiny_train)
     return {
         ("run", "cartpole"): sets(eval__interval=300, **tiny_train),
+        ("run", "active-shooting"): sets(env__kwargs__size=32, network__conv_padding=[0, 1, 1],
+                                         env__kwargs__max_steps=20, env__num_envs=2, eval__interval=300,
+                                         task__eval_episodes=4, task__eval_num_envs=2, **tiny_train),
+        ("run", "driving"): sets(env__kwargs__size=32, network__conv_padding=[0, 1, 1], network__filters=[8, 8, 8],
+                                 network__fc_size=32, env__kwargs__max_frames=30, env__kwargs__lidar_channels=2,
+                                 env__kwargs__lidar_azimuth=16, env__kwargs__vehicles=3, env__kwargs__pedestrians=1,
+                                 env__kwargs__num_roads=2, train__total_timesteps=150, train__log_interval=50,
+                                 train__checkpoint_interval=150, agent__learning_starts=50, agent__batch_size=8,
+                                 replay__capacity=500, eval__interval=75, eval__episodes=1, task__eval_episodes=2,
+                                 task__eval_num_roads=3, task__attack_episodes=1, task__trajectory_episodes=2,
+                                 task__strip_frames=2),
         ("run", "illumination"): illumination,
         ("make", "demo"): ["ARGS=" + shlex.join(illumination)],
         ("run", "navigation"): navigation,

@@ -40,7 +40,9 @@ TaskFn = Callable[[TaskOptions], dict]
 
 # name -> "module:function"; modules are imported only when the task runs.
 TASKS: dict[str, str] = {
+    "active-shooting": "pixelpilot.tasks.active_shooting:run",
     "cartpole": "pixelpilot.tasks.generic:run_cartpole",
+    "driving": "pixelpilot.tasks.driving:run",
     "illumination": "pixelpilot.tasks.illumination:run",
     "navigation": "pixelpilot.tasks.navigation:run",
     "navigation-compare": "pixelpilot.tasks.navigation:run_compare",
