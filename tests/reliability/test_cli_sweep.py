@@ -103,3 +103,17 @@ def test_hostile_command_line(base, tmp_path, capsys, name, mutate, argv, words)
     err = capsys.readouterr().err
     assert err.startswith("pixelpilot: error: ") and err.count("\n") == 1 and words in err, err
     assert snapshot(d) == before
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task,setting,words", [
+    ("illumination", "task.bogus=1", "unknown key 'task.bogus'"),
+    ("navigation", "task.bogus=1", "unknown key 'task.bogus'"),
+    ("cartpole", "train.seed=-1", "'train.seed': Input should be greater than or equal to 0 (got -1)"),
+])
+def test_run_with_a_bad_setting_writes_no_out_folder(task, setting, words, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", task, "--quiet", "--out", str(out), "--set", setting]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err, err
+    assert not out.exists()
