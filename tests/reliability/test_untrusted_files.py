@@ -21,6 +21,7 @@ from pixelpilot.core.io import atomic_write_text
 from pixelpilot.runs import checkpoints
 from pixelpilot.runs.checkpoints import Checkpointer
 from pixelpilot.runs.lock import RunLock
+from pixelpilot.training.hooks import TrainHooks
 from pixelpilot.training.loop import train
 from pixelpilot.worlds.illumination.dataset import read_manifest
 
@@ -237,3 +238,35 @@ def test_manifest_that_is_not_utf8(tmp_path):
     m.write_bytes(b"vehicle,lamp1,lamp2,capture,path\ncar\xff,0,0,0,a.png\n")
     with pytest.raises(PixelpilotError, match=r"manifest .*manifest.csv is not UTF-8 text \(byte 36\)"):
         read_manifest(m)
+
+
+class _Sleep:
+    """A sleep hook that never runs; its saved state is {"phases": N}, read back with int()."""
+
+    def __init__(self):
+        self.phases = 0
+
+    def due(self, env_steps):
+        return False
+
+    def fields(self):
+        return {}
+
+    def state_dict(self):
+        return {"phases": self.phases}
+
+    def load_state_dict(self, state):
+        self.phases = int(state.get("phases", 0))
+
+
+def test_a_hook_state_that_does_not_load(tmp_path):
+    run = tmp_path / "run"
+    train(tiny_config(total=200), run, quiet=True, hooks=TrainHooks(sleep=_Sleep()))
+    f = ckpt(run).parent / "step_000000000200" / "state.json"
+    state = json.loads(f.read_text())
+    assert state["sleep"] == {"phases": 0}
+    state["sleep"] = {"phases": "many"}
+    f.write_text(json.dumps(state))
+    with pytest.raises(PixelpilotError, match=r"state.json: 'sleep' \(the dream phase's state\) does not load "
+                                              r"\(ValueError\)"):
+        train(tiny_config(total=200), run, resume=True, quiet=True, hooks=TrainHooks(sleep=_Sleep()))

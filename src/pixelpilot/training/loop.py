@@ -166,7 +166,11 @@ class Trainer:
         self.learner.num_updates = self.c.updates
         self.recent.extend(state.get("recent_returns", []))
         if self.hooks.sleep is not None:
-            self.hooks.sleep.load_state_dict(state.get("sleep") or {})
+            try:
+                self.hooks.sleep.load_state_dict(state.get("sleep") or {})
+            except (ValueError, TypeError, KeyError, AttributeError) as exc:
+                raise PixelpilotError(f"{ckpt_path}/state.json: 'sleep' (the dream phase's state) does not load "
+                                      f"({type(exc).__name__}); {fix}") from None
         if state.get("has_replay"):
             n_actions = int(getattr(self.envs.single_action_space, "n", 0)) or None
             self.replay.load(ckpt_path / "replay", n_actions=n_actions)
