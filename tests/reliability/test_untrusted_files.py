@@ -23,7 +23,7 @@ from pixelpilot.runs.checkpoints import Checkpointer
 from pixelpilot.runs.lock import RunLock
 from pixelpilot.training.hooks import TrainHooks
 from pixelpilot.training.loop import train
-from pixelpilot.worlds.illumination.dataset import read_manifest
+from pixelpilot.worlds.illumination.dataset import load_vehicles, read_manifest
 
 
 @pytest.fixture(scope="module")
@@ -270,3 +270,14 @@ def test_a_hook_state_that_does_not_load(tmp_path):
     with pytest.raises(PixelpilotError, match=r"state.json: 'sleep' \(the dream phase's state\) does not load "
                                               r"\(ValueError\)"):
         train(tiny_config(total=200), run, resume=True, quiet=True, hooks=TrainHooks(sleep=_Sleep()))
+
+
+def test_png_decompression_bomb_is_refused_before_decoding(tmp_path):
+    import zlib
+    ihdr = b"IHDR" + (100_000).to_bytes(4, "big") * 2 + bytes([8, 2, 0, 0, 0])
+    png = (b"\x89PNG\r\n\x1a\n" + len(ihdr[4:]).to_bytes(4, "big") + ihdr + zlib.crc32(ihdr).to_bytes(4, "big"))
+    (tmp_path / "bomb.png").write_bytes(png)
+    m = tmp_path / "manifest.csv"
+    m.write_text("vehicle,lamp1,lamp2,capture,path\ncar,0,0,0,bomb.png\n")
+    with pytest.raises(PixelpilotError, match=r"row 2: image .*bomb.png is 100000x100000 pixels, more than 67,108,864"):
+        load_vehicles([m])

@@ -19,6 +19,7 @@ import csv
 import functools
 import io
 import os
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -33,6 +34,7 @@ from pixelpilot.core.io import read_text
 COLUMNS = ("vehicle", "lamp1", "lamp2", "capture", "path")
 MANIFEST_MAX_BYTES = 64 * 2**20
 IMAGE_MAX_BYTES = 64 * 2**20
+IMAGE_MAX_PIXELS = 8192 * 8192
 
 
 @dataclass(frozen=True)
@@ -160,6 +162,12 @@ def _read_image(row: ManifestRow, path: Path, size: tuple[int, int] | None) -> n
         data = np.fromfile(row.path, dtype=np.uint8) if row.path.stat().st_size <= IMAGE_MAX_BYTES else None
     except OSError:
         data = None
+    head = data[:24].tobytes() if data is not None else b""
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and len(head) == 24:  # refuse a decompression bomb before decoding
+        w, h = struct.unpack(">II", head[16:24])
+        if w * h > IMAGE_MAX_PIXELS:
+            raise PixelpilotError(f"{path} row {row.line}: image {row.path} is {w}x{h} pixels, more than "
+                                  f"{IMAGE_MAX_PIXELS:,}; use captures of a camera's size")
     img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data is not None and data.size else None
     if img is None:
         raise PixelpilotError(f"{path} row {row.line}: cannot read image {row.path}; replace it with a PNG/JPEG")
