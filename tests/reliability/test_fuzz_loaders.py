@@ -6,6 +6,8 @@ The fast tier runs a few dozen cases per loader; ``-m slow`` runs the long fuzz.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import shutil
@@ -20,6 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from helpers import snapshot, tiny_config
+from pixelpilot.cli import main
 from pixelpilot.config import apply_overrides, load_config
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.evaluation.policy import load_policy
@@ -53,12 +56,12 @@ def one_line(fn, *args):
         return exc
 
 
-def _tiers(prop, *strategies, **named):
+def _tiers(prop, *strategies, slow_examples=SLOW, **named):
     """The same property at FAST examples (fast tier) and SLOW examples (slow tier)."""
     common = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
                   database=None)
     fast = settings(max_examples=FAST, **common)(given(*strategies, **named)(prop))
-    slow = pytest.mark.slow(settings(max_examples=SLOW, **common)(given(*strategies, **named)(prop)))
+    slow = pytest.mark.slow(settings(max_examples=slow_examples, **common)(given(*strategies, **named)(prop)))
     return fast, slow
 
 
@@ -253,4 +256,25 @@ def _checkpoint_property(trained, case):
         assert snapshot(run) == before
 
 
+def _checkpoint_cli_property(trained, case):
+    """The CLI on a damaged run: exit 2 with one line and nothing written, or 0 writing metrics.json only."""
+    counted("evaluate CLI on a damaged run")
+    with tempfile.TemporaryDirectory() as d:
+        run = Path(d) / "run"
+        shutil.copytree(trained, run)
+        _apply(run, *case)
+        before = snapshot(run)
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(["evaluate", "--run", str(run), "--episodes", "1"])
+        after = snapshot(run)
+        if rc == 2:
+            assert err.getvalue().startswith("pixelpilot: error: ") and err.getvalue().count("\n") == 1
+            assert after == before
+        else:
+            assert rc == 0 and {k: v for k, v in after.items() if k != "metrics.json"} == before
+
+
 test_fuzz_checkpoint_loader, test_fuzz_checkpoint_loader_long = _tiers(_checkpoint_property, case=damage())
+# each case plays an evaluation episode: a shorter run of cases, slow tier only
+_, test_fuzz_evaluate_cli_on_damaged_runs_long = _tiers(_checkpoint_cli_property, case=damage(), slow_examples=150)
