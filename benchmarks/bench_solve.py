@@ -20,7 +20,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from pixelpilot.agents.acting import make_adam
 from pixelpilot.agents.losses import q_lambda_returns
+from pixelpilot.agents.schedules import linear_schedule
 from pixelpilot.config import load_config
 from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.models import build_q_network
@@ -140,17 +142,22 @@ def pqn_floor(steps: int = 100_000) -> tuple[float, float]:
     ac, n = cfg.agent, cfg.env.num_envs
     envs = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
     q = build_q_network(envs.single_observation_space, envs.single_action_space, cfg.network)
-    opt = torch.optim.Adam(q.parameters(), lr=ac.learning_rate)
+    torch.set_flush_denormal(True)  # as the learner does on CPU
+    opt = make_adam(q.parameters(), ac.learning_rate, ac.adam_eps)  # the learner's (fused) Adam
     rng = np.random.default_rng(0)
     obs, _ = envs.reset(seed=0)
     T, updates, done_steps = ac.num_steps, 0, 0
     t0 = time.perf_counter()
+    explore_steps = int(ac.exploration_fraction * steps)
     while done_steps < steps:
         O, A, R, NO, TE, EN = [], [], [], [], [], []
         for _ in range(T):
-            with torch.no_grad():
-                a = q(torch.as_tensor(obs)).argmax(1).numpy()
-            a = np.where(rng.random(n) < 0.1, rng.integers(0, 2, n), a)
+            eps = linear_schedule(ac.exploration_initial_eps, ac.exploration_final_eps, explore_steps, done_steps)
+            explore = rng.random(n) < eps
+            a = rng.integers(0, 2, n)
+            if not explore.all():  # as the learner: no forward pass when every env explores
+                with torch.no_grad():
+                    a = np.where(explore, a, q(torch.as_tensor(obs)).argmax(1).numpy())
             nxt, r, te, tr, _ = envs.step(a)
             O.append(obs); A.append(a); R.append(r); NO.append(nxt); TE.append(te); EN.append(te | tr)
             obs = nxt
@@ -195,6 +202,7 @@ def bench_pqn_floor() -> list[str]:
     return [
         "### (d) PQN throughput against its floor (CartPole-v1, configs/cartpole-pqn.yaml, 100k env steps, "
         "1 torch thread)", "",
+        "Both run the config's epsilon schedule and skip the forward pass while every env explores.", "",
         "| | env steps/s | updates/s |", "|---|---|---|",
         f"| bare PQN (rollout + Q(lambda) + minibatch updates) | {fs:,.0f} | {fu:,.0f} |",
         f"| pixelpilot PQN (train_config: collector, logs, checkpoints) | {ms:,.0f} | {mu:,.0f} |",
