@@ -1,0 +1,82 @@
+# Status (2026-12-16, one seed, 200k steps on a loaded 2-core machine): validation success 0.78 at
+# 200k steps (340 s), against configs/navigation.yaml's DQN 0.8 at ~40k steps; not yet the issue's
+# 0.9 / 0.95. A starting point to tune, not a tuned config.
+# Navigation (paper 001) with PQN (agent.algo: pqn; Gallici et al. 2024, CleanRL's pqn_atari_envpool.py
+# for the values it cites): the world and its shaping are configs/navigation.yaml's. A DQN moves the blue agent to the green goal past red obstacles, on
+# layouts it has never seen (layout seeds split three ways: train / val for the periodic evaluation
+# and best checkpoint / test for the report). Trains on 2 CPU cores in minutes; the 84x84 world of
+# the env's defaults is configs/navigation-84.yaml. Departures from the paper, and values it does not
+# give, are noted.
+name: navigation-pqn
+env:
+  id: pixelpilot/Navigation-v0
+  num_envs: 64                  # PQN learns from many parallel envs (CleanRL Atari: 128)
+  vectorization: native         # numpy batch, frames identical to the OpenCV env
+  kwargs:
+    size: 16                    # env default 84 (12x12 grid, 7 px cells); 16x16 with an 8x8 grid keeps 2 px per
+    grid: 8                     # cell and trains ~20x faster per update on 2 CPU cores (BENCHMARKS.md)
+    actions: 4
+    obstacles: [2, 4]           # rectangles per layout
+    obstacle_cells: [1, 2]      # their width and height in cells
+    min_goal_distance: 3
+    max_steps: 32
+    move_reward: -1.0           # paper Table 1
+    collision_reward: -300.0    # paper Table 1
+    goal_reward: 25.0           # paper Table 1
+    layout_split: train
+    shaping: 10.0               # not in the paper: potential-based shaping (policy-invariant, Ng et al. 1999);
+    shaping_gamma: 0.9          # = agent.gamma. Returns in logs and every evaluation use Table 1 rewards only
+  eval_kwargs:
+    shaping: 0.0
+    layout_split: val           # periodic evaluation on held-out layouts (the report uses the test split)
+network:
+  name: navigation              # paper 2.2: 2 x [Conv -> ReLU -> MaxPool -> Dropout] + FC
+  filters: [16, 32]             # not given in the paper
+  fc_size: 256
+  dropout: 0.1                  # not given in the paper
+  layer_norm: true              # PQN: LayerNorm after every hidden layer instead of a target network
+agent:
+  algo: pqn
+  dueling: true
+  gamma: 0.9                    # as configs/navigation.yaml (paths <= ~14 moves)
+  reward_scale: 0.1             # as configs/navigation.yaml
+  q_lambda: 0.65                # CleanRL
+  num_steps: 16                 # CleanRL Atari: 32 steps x 128 envs; 16 x 64 here
+  num_minibatches: 16           # CleanRL Atari: 32 minibatches of 128; 16 of 64 here (4 of 256 did not learn)
+  update_epochs: 4              # CleanRL Atari: 2; 4 here (with 16 minibatches: 64 updates per rollout)
+  learning_rate: 5.0e-4         # CleanRL Atari: 2.5e-4 (RAdam); Adam here
+  anneal_lr: true               # CleanRL
+  loss: huber                   # CleanRL: mse; with the -300 crash (x0.1) mse did not learn here (measured)
+  max_grad_norm: 10.0           # CleanRL
+  exploration_initial_eps: 1.0
+  exploration_final_eps: 0.02
+  exploration_fraction: 0.3
+replay:
+  capacity: 100000
+train:
+  total_timesteps: 400000      # PQN trades sample efficiency for speed: more steps, far less time each
+  seed: 0
+  device: cpu
+  torch_threads: 1
+  save_replay: never
+  log_interval: 2000
+  checkpoint_interval: 20000
+eval:
+  episodes: 100
+  interval: 20000
+task:
+  eval_episodes: 300            # final evaluation on test layouts
+  table2_block: 100             # paper Table 2: mean reward per 100 episodes
+  dream:                        # used with --dream (pixelpilot.dreams.schedule.DreamConfig)
+    start_steps: 5000           # first sleep after 5k real steps
+    wake_steps: 5000            # then one sleep phase per 5k real steps
+    sleep_ratio: 1.0            # dream steps per real step
+    refresh_every: 2            # refit the dream model every 2nd sleep phase on the real frames so far
+    fit_steps: 300
+    refresh_steps: 100
+    frames: 2000
+    pool_size: 128
+    num_envs: 4
+    learning_starts: 1000
+    diffusion:
+      image_size: 16            # the world's own resolution (other settings: DiffusionConfig defaults)
