@@ -11,6 +11,7 @@ import pytest
 
 from pixelpilot.config import load_config
 from pixelpilot.config.loader import ConfigError
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.envs import make_env
 from pixelpilot.tasks.active_shooting import run
 from pixelpilot.tasks.active_shooting.config import default_config_path, split_env, training_config
@@ -78,6 +79,19 @@ def test_a_rerun_re_evaluates_without_training(tiny_run):
     assert (out / "run" / "progress.jsonl").read_text() == before   # nothing trained
     assert again["drl"]["test"]["episodes"] == 2
     assert again["checkpoint_step"] == first["checkpoint_step"]
+
+
+def test_train_false_evaluates_a_stopped_run_as_it_stands(tiny_run, tmp_path):
+    out, first = tiny_run
+    before = (out / "run" / "progress.jsonl").read_text()
+    # a longer budget would resume training; task.train=false evaluates the 300-step run instead
+    again = run(TaskOptions(out=out, overrides=[*TINY, "train.total_timesteps=900", "task.train=false"],
+                            quiet=True))
+    assert (out / "run" / "progress.jsonl").read_text() == before
+    assert again["train_env_steps"] == first["train_env_steps"] and again["training"]["total_timesteps"] == 900
+    assert "stopped at" in (out / "report.md").read_text()
+    with pytest.raises(PixelpilotError, match="no checkpoint"):
+        run(TaskOptions(out=tmp_path / "empty", overrides=[*TINY, "task.train=false"], quiet=True))
 
 
 @pytest.mark.parametrize("override, message", [

@@ -1,8 +1,12 @@
 # Active shooting (paper 002): a DQN flies a drone to a frontal close-up of a person in a city block,
 # from the camera's pixels, and is evaluated on the four people it never saw (split by person).
-# The CPU default: 84x84 frames (render ~3 ms/frame, benchmarks/bench_drone.py), a larger replay
-# pool and scaled rewards; the paper's values are in active-shooting-paper.yaml. Values not tuned
-# yet are marked.
+# The CPU default (pixelpilot run active-shooting): 84x84 frames (render ~2-3 ms/frame,
+# benchmarks/bench_drone.py), a half-width Nature CNN, a larger replay pool, scaled and shaped
+# rewards and 10x fewer steps than the paper, so that training plus the 3 x 2 x 500-episode
+# evaluation fit an hour on 2 idle CPU cores (~50 min, estimated); the paper's values are in
+# active-shooting-paper.yaml.
+# Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". The goals of issue 12
+# (DRL test error <= 0.3x stay's) are NOT reached with this budget.
 name: active-shooting
 env:
   id: pixelpilot/ActiveShooting-v0
@@ -35,13 +39,13 @@ agent:
   n_step: 3                     # paper 1 (not given); 3 carries the shot's r_s back faster
   gamma: 0.95                   # paper section 2.2
   reward_scale: 0.01            # targets in units of 100 reward: the held shot earns ~101 per step, so
-                                # Q reaches ~2000 (1 / (1 - 0.95) x 101); not in the paper
+                                # Q reaches ~2000 (1 / (1 - 0.95) x 101) unscaled; not in the paper
   learning_rate: 2.0e-4         # paper 5e-5
   batch_size: 32                # paper section 2.2
   learning_starts: 2000
   train_freq: 1                 # one update per vector step = every 4 env steps
   gradient_steps: 1
-  target_update_interval: 2000  # paper 500 (with a 500-frame pool); not tuned
+  target_update_interval: 2000  # paper 500 (with a 500-frame pool)
   loss: huber                   # paper eq. 1
   huber_delta: 1.0
   exploration_initial_eps: 1.0  # paper section 2.2
@@ -50,7 +54,7 @@ agent:
 replay:
   capacity: 50000               # paper 500; 50k 84x84 RGB frames = 1.05 GiB
 train:
-  total_timesteps: 200000       # paper 2M
+  total_timesteps: 200000       # paper 2M (~10 h here at ~55 steps/s): 200k is ~30 min of CPU time
   seed: 0
   device: cpu
   torch_threads: 1

@@ -18,6 +18,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import torch
+
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write_json
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.evaluate import load_policy
@@ -32,7 +35,7 @@ from pixelpilot.tasks.active_shooting.episodes import POLICIES, evaluate_policie
 from pixelpilot.tasks.active_shooting.report import PAPER_TABLE2, write_report
 from pixelpilot.tasks.common import check_envs, resumable, say_fn, task_run_dir, train_config
 from pixelpilot.tasks.registry import TaskOptions
-from pixelpilot.training.loop import load_counters
+from pixelpilot.training.loop import auto_threads, load_counters
 
 
 def goals(metrics: dict, task: ActiveShootingTaskConfig) -> dict:
@@ -84,8 +87,13 @@ def run(options: TaskOptions) -> dict:
         make_env(split_env(cfg.env, split), evaluation=True).close()
     say = say_fn(options.quiet)
     run_dir = task_run_dir(out)
-    result = train_config(train_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
+    if task.train:
+        train_config(train_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
+    elif not (run_dir / "checkpoints" / "latest.json").is_file():
+        raise PixelpilotError(f"task.train=false evaluates the run in {run_dir}, but it has no checkpoint; "
+                              "train it first (drop task.train=false)")
     counters = load_counters(run_dir)
+    torch.set_num_threads(cfg.train.torch_threads or auto_threads())  # as in training (also task.train=false)
     say(f"trained {counters['env_steps']:,} env steps in {counters['wall_clock_s']:.0f} s")
     best = task.checkpoint == "best" and (run_dir / "checkpoints" / "best").is_dir()
     policy = load_policy(run_dir, checkpoint="best" if best else "latest")
@@ -101,7 +109,7 @@ def run(options: TaskOptions) -> dict:
         "stay_test_distance_error": metrics["stay"]["test"]["mean_distance_error"],
         "scripted_test_distance_error": metrics["scripted"]["test"]["mean_distance_error"],
         "drl_vs_stay": g["drl_vs_stay"]["value"], "drl_vs_scripted": g["drl_vs_scripted"]["value"],
-        "train_env_steps": int(result.env_steps),
+        "train_env_steps": int(counters["env_steps"]),
     }
     full = {
         **summary, **metrics, "goals": g,
@@ -110,12 +118,17 @@ def run(options: TaskOptions) -> dict:
         "checkpoint": "best" if best else "latest", "checkpoint_step": policy.step,
         "eval_episodes": task.eval_episodes, "eval_seed": task.eval_seed,
         "eval_splits": list(task.eval_splits),
-        "training": {"env_steps": int(counters["env_steps"]), "wall_clock_s": float(counters["wall_clock_s"]),
+        "training": {"env_steps": int(counters["env_steps"]), "total_timesteps": cfg.train.total_timesteps,
+                     "wall_clock_s": float(counters["wall_clock_s"]),
                      "updates": int(counters.get("updates", 0))},
         "eval_wall_clock_s": round(eval_s, 1),
         "wall_clock_s": round(time.perf_counter() - t_start, 1),  # this invocation (a resume: its part only)
     }
-    write_report(out, run_dir, full, recorders, settings, notes(settings, dict(cfg.env.kwargs)))
+    extra = []
+    if counters["env_steps"] < cfg.train.total_timesteps:
+        extra.append(f"the run stopped at {counters['env_steps']:,} of train.total_timesteps "
+                     f"{cfg.train.total_timesteps:,} env steps (evaluated with task.train=false)")
+    write_report(out, run_dir, full, recorders, settings, extra + notes(settings, dict(cfg.env.kwargs)))
     full["wall_clock_s"] = round(time.perf_counter() - t_start, 1)
     atomic_write_json(out / "metrics.json", full)
     errs = ", ".join(f"{p} {summary[f'{p}_test_distance_error']:.3f} m" for p in POLICIES)

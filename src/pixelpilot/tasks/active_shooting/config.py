@@ -38,6 +38,8 @@ class ActiveShootingTaskConfig(BaseModel):
     scripted_angle_weight: float = Field(0.5, ge=0.0)
     scripted_margin: float = Field(0.8, gt=0.0, le=1.0)
     trajectory_episodes: int = Field(8, ge=1, le=64)   # test episodes drawn in the top-down plot
+    # false: evaluate the run already in OUT/run as it stands (e.g. stopped early), without training on
+    train: bool = True
 
     @field_validator("eval_splits")
     @classmethod
