@@ -43,19 +43,23 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, torch {torch.__version__}"
 
 
-def eval_sb3(model, episodes=20, seed=1_000_000) -> float:
+def greedy_return(act, episodes=20, seed=1_000_000) -> float:
+    """Mean return of ``act(obs) -> action`` on CartPole-v1 episodes seeded seed, seed+1, ..."""
     env = gym.make("CartPole-v1")
     rets = []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
         done, total = False, 0.0
         while not done:
-            a, _ = model.predict(obs, deterministic=True)
-            obs, r, te, tr, _ = env.step(int(a))
+            obs, r, te, tr, _ = env.step(int(act(obs)))
             total += r
             done = te or tr
         rets.append(total)
     return float(np.mean(rets))
+
+
+def eval_sb3(model, episodes=20, seed=1_000_000) -> float:
+    return greedy_return(lambda o: model.predict(o, deterministic=True)[0], episodes, seed)
 
 
 def run_sb3(seed: int, steps: int) -> tuple[float, float]:

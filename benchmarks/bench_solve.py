@@ -19,6 +19,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
+from bench_core import greedy_return
 
 from pixelpilot.agents.acting import make_adam
 from pixelpilot.agents.losses import q_lambda_returns
@@ -35,18 +36,8 @@ BAR, EVAL_EVERY, EVAL_EPISODES = 475.0, 5000, 10
 SB3_THREADS = torch.get_num_threads()
 
 
-def _greedy_return(act, episodes=EVAL_EPISODES, seed=1_000_000) -> float:
-    env = gym.make("CartPole-v1")
-    rets = []
-    for i in range(episodes):
-        obs, _ = env.reset(seed=seed + i)
-        done, total = False, 0.0
-        while not done:
-            obs, r, te, tr, _ = env.step(int(act(obs)))
-            total += r
-            done = te or tr
-        rets.append(total)
-    return float(np.mean(rets))
+def _greedy_return(act, episodes=EVAL_EPISODES) -> float:
+    return greedy_return(act, episodes)
 
 
 def solve_sb3(seed: int, steps: int = 50_000) -> dict:

@@ -1,9 +1,6 @@
 """PQN: the Q(lambda) targets by hand, learning a probe task, resume, bad settings, attacks on a PQN run."""
 
 import json
-import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -12,6 +9,8 @@ import torch
 import yaml
 from safetensors.torch import load_file
 
+from kill_runs import kill_after_checkpoint, spawn_train
+
 from pixelpilot.agents.losses import q_lambda_returns
 from pixelpilot.cli import main
 from pixelpilot.config import config_from_dict
@@ -19,9 +18,6 @@ from pixelpilot.core.errors import ConfigError
 from pixelpilot.evaluation.evaluate import evaluate_run, load_policy
 from pixelpilot.reporting.logger import read_progress
 from pixelpilot.training.loop import train
-
-PIXELPILOT = [sys.executable, "-m", "pixelpilot.cli"]
-
 
 def test_q_lambda_returns_match_a_hand_computed_rollout():
     # one env, 5 steps: a truncation after step 1 (bootstraps from its final obs), a termination at step 3
@@ -79,17 +75,8 @@ def test_pqn_resume_after_sigkill_continues_its_step_counter(tmp_path):
     path = tmp_path / "c.yaml"
     path.write_text(yaml.safe_dump(cfg))
     run = tmp_path / "run"
-    proc = subprocess.Popen([*PIXELPILOT, "train", "--config", str(path), "--out", str(run), "--quiet"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    latest, killed, deadline = run / "checkpoints" / "latest.json", None, time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if latest.is_file() and json.loads(latest.read_text())["step"] >= 1000:
-            proc.send_signal(signal.SIGKILL)
-            killed = json.loads(latest.read_text())["step"]
-            break
-        time.sleep(0.05)
-    proc.wait()
-    assert killed is not None and proc.returncode == -signal.SIGKILL, "run finished before it was killed"
+    latest = run / "checkpoints" / "latest.json"
+    assert kill_after_checkpoint(spawn_train(path, run), run, 1000) is not None, "run finished before it was killed"
     assert main(["train", "--resume", str(run), "--quiet"]) == 0
     state = json.loads((run / "checkpoints" / json.loads(latest.read_text())["path"] / "state.json").read_text())
     assert state["counters"]["env_steps"] >= 3000 and state["counters"]["resumes"] == 1

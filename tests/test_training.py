@@ -1,11 +1,7 @@
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
+from kill_runs import kill_after_checkpoint, spawn_train
 
 from pixelpilot.cli import main
 from pixelpilot.config import config_from_dict
@@ -89,10 +85,7 @@ def test_dict_observation_agent_uses_the_cue_sensor(tmp_path):
     assert evaluate_run(tmp_path / "d", episodes=5)["mean_return"] >= 18
 
 
-def _spawn_train(cfg_path, out, resume=False):
-    args = [sys.executable, "-m", "pixelpilot.cli", "train", "--quiet"]
-    args += ["--resume", str(out)] if resume else ["--config", str(cfg_path), "--out", str(out)]
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ})
+_spawn_train = spawn_train
 
 
 def test_resume_after_sigkill_continues_with_same_config_and_counter(tmp_path):
@@ -104,18 +97,8 @@ def test_resume_after_sigkill_continues_with_same_config_and_counter(tmp_path):
     run = tmp_path / "run"
     proc = _spawn_train(cfg_path, run)
     latest = run / "checkpoints" / "latest.json"
-    deadline = time.time() + 120
-    killed_at = None
-    while time.time() < deadline and proc.poll() is None:
-        if latest.is_file():
-            step = json.loads(latest.read_text())["step"]
-            if step >= 2000:
-                proc.send_signal(signal.SIGKILL)
-                killed_at = step
-                break
-        time.sleep(0.05)
-    proc.wait()
-    assert killed_at is not None and proc.returncode == -signal.SIGKILL, "run finished before it was killed"
+    killed_at = kill_after_checkpoint(proc, run, 2000)
+    assert killed_at is not None, "run finished before it was killed"
     resumed = _spawn_train(None, run, resume=True)
     _, err = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, err.decode()[-2000:]
