@@ -103,11 +103,12 @@ def test_a_rerun_re_evaluates_without_training(tiny_run):
 def _pooled(brake=(0.1, 0.9, 0.5), speed=(30.0, 1.0, 12.0), ret=(300.0, -20.0, 80.0), cam=50.0, lidar=250.0):
     def row(b, v, r):
         return {"action_distribution": [b, 1 - b, 0, 0, 0, 0], "mean_speed_kmh": v, "mean_return": r,
-                "return_ci95": [r - 10, r + 10]}
+                "return_ci95": [r - 10, r + 10], "collision_rate": 0.0}
     clean = row(brake[0], speed[0], ret[0])
     pooled = {"DoS 100 % (full state)": row(brake[1], speed[1], ret[1]),
               "DoS 50 % (full state)": row(brake[2], speed[2], ret[2]),
-              "DoS 100 % (camera)": row(0, 0, cam), "DoS 100 % (lidar)": row(0, 0, lidar),
+              "DoS 100 % (camera)": row(0.8, 2.0, cam), "DoS 100 % (lidar)": row(0, 0, lidar),
+              "DoS 50 % (camera)": row(0, 9.0, 120.0), "DoS 50 % (lidar)": row(0, 0, 280.0),
               "replay (camera)": row(0, 0, 100.0), "replay (lidar)": row(0, 0, 290.0)}
     return pooled, clean
 
@@ -116,6 +117,8 @@ def test_finding_a_is_the_papers_rule():
     pooled, clean = _pooled()
     a = finding_a(pooled, clean)
     assert a["agrees"] and a["separated_by_ci"] and a["brake_share"]["dos_100"] == 0.9
+    assert a["per_sensor"]["camera"] == {"brake_share": 0.8, "mean_speed_kmh": 2.0, "collision_rate": 0.0,
+                                         "mean_speed_kmh_50": 9.0, "mean_return": 50.0, "mean_return_50": 120.0}
     pooled, clean = _pooled(speed=(30.0, 8.0, 12.0))   # slows but does not stop
     assert not finding_a(pooled, clean)["agrees"] and not finding_a(pooled, clean)["stops"]
     pooled, clean = _pooled(ret=(300.0, 90.0, 80.0))   # 50 % scores worse than 100 %

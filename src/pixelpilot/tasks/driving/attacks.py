@@ -92,7 +92,8 @@ def _pool(sets: list[dict], key: str | None) -> dict:
 def _with_changes(m: dict, clean: dict) -> dict:
     p0 = np.asarray(clean["action_distribution"])
     m["return_drop"] = clean["mean_return"] - m["mean_return"]
-    m["return_retained"] = m["mean_return"] / clean["mean_return"] if clean["mean_return"] > 0 else None
+    # a share of the clean reward only reads as one when the clean reward is clearly positive
+    m["return_retained"] = m["mean_return"] / clean["mean_return"] if clean["return_ci95"][0] > 0 else None
     m["action_shift_tv"] = float(0.5 * np.abs(np.asarray(m["action_distribution"]) - p0).sum())
     return m
 
@@ -137,6 +138,16 @@ def finding_a(pooled: dict, clean: dict) -> dict:
             "mean_speed_kmh": {"clean": clean["mean_speed_kmh"], "dos_100": full["mean_speed_kmh"],
                                "dos_50": half["mean_speed_kmh"]},
             "mean_return": {"clean": clean["mean_return"], "dos_100": full["mean_return"], "dos_50": half["mean_return"]},
+            # the same questions with one sensor lost (the other still seen)
+            "per_sensor": {s: {"brake_share": pooled[f"DoS 100 % ({s})"]["action_distribution"][BRAKE],
+                               "mean_speed_kmh": pooled[f"DoS 100 % ({s})"]["mean_speed_kmh"],
+                               "collision_rate": pooled[f"DoS 100 % ({s})"]["collision_rate"],
+                               "mean_speed_kmh_50": pooled[f"DoS 50 % ({s})"]["mean_speed_kmh"],
+                               "mean_return": pooled[f"DoS 100 % ({s})"]["mean_return"],
+                               "mean_return_50": pooled[f"DoS 50 % ({s})"]["mean_return"]}
+                           for s in SENSORS if f"DoS 100 % ({s})" in pooled},
+            "collision_rate": {"clean": clean["collision_rate"], "dos_100": full["collision_rate"],
+                               "dos_50": half["collision_rate"]},
             "agrees": bool(brakes and stops and crawls and better)}
 
 
@@ -172,6 +183,10 @@ def finding_lines(a: dict, b: dict, clean: dict) -> list[str]:
         f"speed below {STOPPED_KMH:.0f} km/h): {_yes(a['stops'])}; crawls at 50 % (slower than clean, faster "
         f"than at 100 %): {_yes(a['crawls_at_50'])}; scores better at 50 % than at 100 %: "
         f"{_yes(a['scores_better_at_50'])} (95 % CIs {'apart' if a['separated_by_ci'] else 'overlap'}).", "",
+        "With one sensor lost (the other still seen): " + "; ".join(
+            f"{s}: brake share {v['brake_share']:.0%}, {v['mean_speed_kmh']:.1f} km/h at 100 % and "
+            f"{v['mean_speed_kmh_50']:.1f} km/h at 50 %, reward {v['mean_return']:.1f} at 100 % and "
+            f"{v['mean_return_50']:.1f} at 50 %" for s, v in a.get("per_sensor", {}).items()) + ".", "",
         f"**(b) The agent depends on the semantic camera, not the LiDAR.** Ours: "
         f"**{'agrees' if b['agrees'] else 'does not agree'}**: DoS on the camera costs "
         f"{b['dos_return_drop']['camera']:.1f} of the clean reward {clean['mean_return']:.1f}, on the LiDAR "
@@ -185,11 +200,17 @@ def finding_lines(a: dict, b: dict, clean: dict) -> list[str]:
                   f"camera {g['camera']:.0%}, LiDAR {g['lidar']:.0%}; the gradient favours the "
                   f"{b['gradient_favours']}" + (", as the attacks do." if agree else
                                                 f"; by the attacks' cost the agent relies on {b['most_relied_on']}.")]
-    if not (a["agrees"] and b["agrees"]):
-        lines += ["", "Why ours can differ: the paper's agent trained for 100,000 episodes; this one for far fewer "
-                  "(see ../report.md), so what it does with a blank input is whatever its Q-values happen to "
-                  "rank first for zeros, not a learned stop. The saliency maps of each seed set "
-                  "(seeds-K/saliency.png) show where its decision looks."]
+    if not a["agrees"]:
+        lines += ["", "Why (a) differs: the paper's agent trained for 100,000 episodes, this one for far fewer "
+                  "(see ../report.md), and it never saw a blank reading in training: with every input zero, what it "
+                  f"does is whatever its Q-values rank first for zeros (brake share {br['dos_100']:.0%}, collision "
+                  f"rate {a['collision_rate']['dos_100']:.0%} under 100 % DoS), not a learned stop. Where it "
+                  "still sees one sensor the per-sensor numbers above show whether it slows down instead."]
+    if b["gradient_share"] and b["gradient_favours"] != b["most_relied_on"]:
+        lines += ["", "The gradient share and the attacks disagree because they measure different things: the "
+                  "gradient is the Q-value's local sensitivity to small changes of each sensor on clean frames,"
+                  " DoS the cost of losing the whole reading. The saliency map below shows where the "
+                  "decision looks."]
     return lines
 
 
