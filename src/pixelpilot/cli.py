@@ -92,6 +92,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="e.g. --set 'defense.augment=[\"noise:std=16\"]' (only defense.* keys)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    p = sub.add_parser("export", help="write a run's greedy Q-network for the field (ONNX, with its observation "
+                       "spec and action names as metadata)")
+    p.add_argument("--run", type=Path, required=True, metavar="DIR")
+    p.add_argument("--format", default="onnx", choices=["onnx"])
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.onnx")
+    p.add_argument("--checkpoint", choices=["latest", "best"], help="default: best if the run has one")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
+
+    p = sub.add_parser("serve", help="drive an exported model from a camera or a video file (onnxruntime); "
+                       "prints one action per frame")
+    p.add_argument("--model", type=Path, required=True, metavar="FILE.onnx")
+    p.add_argument("--source", default="0", help="camera index (0) or a video file")
+    p.add_argument("--max-frames", type=int, help="stop after N frames (default: until the source ends)")
+
     sub.add_parser("envs", help="list pixelpilot's registered environments")
     return parser
 
@@ -141,6 +155,16 @@ def cmd_defend(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    print(json.dumps(commands.export_command(args.run, args.format, args.out, args.checkpoint, args.force)))
+    return 0
+
+
+def cmd_serve(args) -> int:
+    commands.serve_command(args.model, args.source, args.max_frames)
+    return 0
+
+
 def cmd_envs(args) -> int:
     for env_id, entry, vec in commands.list_envs():
         print(f"{env_id:32s} {entry}{'  (native batch)' if vec else ''}")
@@ -151,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,
-                "defend": cmd_defend, "envs": cmd_envs}[args.command](args)
+                "defend": cmd_defend, "export": cmd_export, "serve": cmd_serve, "envs": cmd_envs}[args.command](args)
     except PixelpilotError as exc:
         print(f"pixelpilot: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)  # always one line
         return 2

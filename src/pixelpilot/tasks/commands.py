@@ -16,6 +16,8 @@ from pixelpilot.config import RunConfig, config_from_dict, load_config
 from pixelpilot.config.schema import MAX_SEED
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write_text
+from pixelpilot.deploy.onnx import export_onnx
+from pixelpilot.deploy.serve import serve
 from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.robustness.compare import compare_grids, render_comparison, staged_baseline, train_seconds
 from pixelpilot.robustness.defenses import defended_config
@@ -121,6 +123,24 @@ def run_command(task: str, options: TaskOptions, force: bool = False) -> dict:
     fn = get_task(task)
     check_output(options.out, "run", force)
     return fn(options)
+
+
+def export_command(run: Path, fmt: str, out: Path, checkpoint: str | None, force: bool = False) -> dict:
+    if fmt != "onnx":
+        raise PixelpilotError(f"--format {fmt}: pixelpilot exports onnx; use --format onnx")
+    if Path(out).exists() and not force:
+        raise PixelpilotError(f"--out {out} already exists; choose a new file name or pass --force")
+    run_dir = find_run(run)
+    best = (run_dir / "checkpoints" / "best" / "best.json").is_file()
+    meta = export_onnx(run_dir, out, checkpoint or ("best" if best else "latest"))
+    return {"model": str(out), "inputs": [s["name"] for s in meta["observation"]], "actions": meta["action_names"],
+            "checkpoint_step": meta["checkpoint_step"]}
+
+
+def serve_command(model: Path, source: str, max_frames: int | None) -> int:
+    if max_frames is not None and max_frames < 1:
+        raise PixelpilotError(f"--max-frames {max_frames}: give at least 1")
+    return serve(model, source, max_frames)
 
 
 def list_envs() -> list[tuple[str, str, bool]]:

@@ -1,0 +1,98 @@
+"""A minimal field loop: frames from a camera or a video file -> the exported Q-network -> actions.
+
+``OnnxPolicy`` runs a model written by ``pixelpilot export`` in onnxruntime (one thread by default:
+the controller's board is small). ``serve`` reads frames with OpenCV's ``VideoCapture`` (a device
+index such as ``0``, or a video file), converts BGR to RGB, resizes to the model's input and
+reorders to CHW uint8, and prints one line per frame: the frame index, the action's index and name,
+and the decision latency. Single-image models only (a dict of sensors needs its own reader).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+import onnxruntime as ort
+
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.deploy.onnx import read_metadata
+
+
+class OnnxPolicy:
+    def __init__(self, path: str | Path, threads: int = 1):
+        path = Path(path)
+        if not path.is_file():
+            raise PixelpilotError(f"--model {path}: no such file; pass a model written by pixelpilot export")
+        try:
+            self.meta = read_metadata(path)
+            opts = ort.SessionOptions()
+            opts.intra_op_num_threads = opts.inter_op_num_threads = threads
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnx/onnxruntime raise their own types for a damaged file
+            raise PixelpilotError(f"--model {path}: not a loadable ONNX model ({type(exc).__name__}); "
+                                  "export it again with pixelpilot export") from None
+        if "observation" not in self.meta:
+            raise PixelpilotError(f"--model {path}: no pixelpilot metadata; export it with pixelpilot export")
+        self.inputs = [s["name"] for s in self.meta["observation"]]
+        self.action_names = self.meta.get("action_names", [])
+
+    def q_values(self, obs) -> np.ndarray:
+        feeds = obs if isinstance(obs, dict) else {self.inputs[0]: obs}
+        return self.session.run(["q"], {k: np.ascontiguousarray(feeds[k]) for k in self.inputs})[0]
+
+    def act(self, obs) -> np.ndarray:
+        return self.q_values(obs).argmax(axis=1)
+
+
+def frame_to_obs(frame_bgr: np.ndarray, shape: list[int]) -> np.ndarray:
+    """An OpenCV BGR frame -> the model's uint8 [1, C, H, W] input (RGB, resized; C=1: grey)."""
+    c, h, w = shape
+    img = cv2.resize(frame_bgr, (w, h), interpolation=cv2.INTER_AREA)
+    if c == 1:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)[:, :, None]
+    elif c == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    else:
+        raise PixelpilotError(f"the model takes {c} channels; serve reads one camera image (1 or 3 channels)")
+    return np.ascontiguousarray(img.transpose(2, 0, 1))[None]
+
+
+def _open(source: str) -> cv2.VideoCapture:
+    cap = cv2.VideoCapture(int(source)) if source.isdigit() else cv2.VideoCapture(source)
+    if not cap.isOpened():
+        raise PixelpilotError(f"--source {source}: cannot open it as a camera index or a video file")
+    return cap
+
+
+def serve(model: str | Path, source: str, max_frames: int | None = None, say: Callable[[str], None] = print) -> int:
+    """Run the loop until the source ends (or ``max_frames``); returns the frames decided."""
+    policy = OnnxPolicy(model)
+    spec = policy.meta["observation"]
+    if len(spec) != 1 or len(spec[0]["shape"]) != 3 or spec[0]["dtype"] != "uint8":
+        raise PixelpilotError(f"--model {model}: serve drives single-camera models (uint8 CHW); this one takes "
+                              f"{[s['name'] for s in spec]}")
+    cap = _open(source)
+    n = 0
+    try:
+        while max_frames is None or n < max_frames:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            t = time.perf_counter()
+            a = int(policy.act(frame_to_obs(frame, spec[0]["shape"]))[0])
+            ms = (time.perf_counter() - t) * 1e3
+            name = policy.action_names[a] if a < len(policy.action_names) else str(a)
+            say(json.dumps({"frame": n, "action": a, "name": name, "ms": round(ms, 3)}))
+            n += 1
+    finally:
+        cap.release()
+    if n == 0:
+        raise PixelpilotError(f"--source {source}: no frame could be read")
+    return n
+
+
+__all__ = ["OnnxPolicy", "frame_to_obs", "serve"]
