@@ -42,7 +42,7 @@ def test_sleep_phase_plays_dream_layouts_and_trains_the_learner(tmp_path):
     import numpy as np
     from pixelpilot.agents.dqn import DQNLearner
     from pixelpilot.config import config_from_dict
-    from pixelpilot.dreams.diffusion import DiffusionConfig, DreamModel
+    from pixelpilot.dreams.diffusion import DiffusionConfig
     from pixelpilot.dreams.parse import parse_frames
     from pixelpilot.dreams.schedule import DreamConfig, DreamSchedule
     from pixelpilot.worlds.navigation.env import NavigationVectorEnv

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 from helpers import snapshot, tiny_config
 from pixelpilot.cli import main
-from pixelpilot.config import apply_overrides, load_config
+from pixelpilot.config import load_config
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.evaluation.policy import load_policy
 from pixelpilot.robustness.spec import PARAMS, parse_attack

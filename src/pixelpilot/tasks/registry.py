@@ -12,6 +12,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import importlib.resources
+from typing import Any
+
+from pixelpilot.config import RunConfig, load_config, validate_section
 from pixelpilot.core.errors import PixelpilotError
 
 
@@ -34,6 +38,23 @@ def cli_overrides(overrides: list[str], seed: int | None = None, device: str | N
     if device is not None:
         out.append(f"train.device={device}")
     return out
+
+
+def packaged_config(name: str) -> Path:
+    """A config shipped with pixelpilot (src/pixelpilot/configs/NAME)."""
+    return Path(str(importlib.resources.files("pixelpilot") / "configs" / name))
+
+
+def load_task_config(options: TaskOptions, default: str, model: type, env_id: str, task: str,
+                     extra: list[str] | None = None) -> tuple[RunConfig, Any]:
+    """A task's config (``--config`` or its packaged ``default``) with --set/--seed/--device applied,
+    its ``task:`` section validated by ``model`` and its env checked to be ``env_id`` (one-line errors)."""
+    path = options.config or packaged_config(default)
+    cfg = load_config(path, cli_overrides(options.overrides, options.seed, options.device) + list(extra or []))
+    section = validate_section(model, cfg.task, prefix="task", source=str(path))
+    if cfg.env.id != env_id:
+        raise PixelpilotError(f"{path}: env.id must be {env_id} for the {task} task; fix env.id")
+    return cfg, section
 
 
 TaskFn = Callable[[TaskOptions], dict]

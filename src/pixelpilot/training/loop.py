@@ -114,7 +114,7 @@ class Trainer:
                  quiet: bool, hooks: TrainHooks, restart: bool = False):
         self.cfg, self.run_dir, self.envs, self.ckpt, self.quiet, self.hooks = cfg, run_dir, envs, ckpt, quiet, hooks
         self.cfg_dict = cfg.model_dump(mode="json")
-        tc, ac, rc = cfg.train, cfg.agent, cfg.replay
+        tc, ac = cfg.train, cfg.agent
         self.learner = self._make_learner(device)
         self.replay = self._make_replay(quiet)
         self.rng = np.random.default_rng(tc.seed)

@@ -7,15 +7,15 @@ same run and re-evaluates it instead of refusing a changed config.
 
 from __future__ import annotations
 
-import importlib.resources
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from pixelpilot.config import EnvConfig, RunConfig, config_from_dict, load_config, validate_section
+from pixelpilot.config import EnvConfig, RunConfig, config_from_dict
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.tasks.registry import TaskOptions, cli_overrides
+from pixelpilot.tasks.registry import TaskOptions, packaged_config
+from pixelpilot.tasks.registry import load_task_config as _load
 
 ENV_ID = "pixelpilot/ActiveShooting-v0"
 Split = Literal["train", "test"]
@@ -53,16 +53,13 @@ class ActiveShootingTaskConfig(BaseModel):
 
 
 def default_config_path() -> Path:
-    return Path(str(importlib.resources.files("pixelpilot") / "configs" / "active-shooting.yaml"))
+    return packaged_config("active-shooting.yaml")
 
 
 def load_task_config(options: TaskOptions) -> tuple[RunConfig, ActiveShootingTaskConfig]:
     """The config with --set applied, and its ``task:`` section validated (one-line errors)."""
     path = options.config or default_config_path()
-    cfg = load_config(path, cli_overrides(options.overrides, options.seed, options.device))
-    task = validate_section(ActiveShootingTaskConfig, cfg.task, prefix="task", source=str(path))
-    if cfg.env.id != ENV_ID:
-        raise PixelpilotError(f"{path}: env.id must be {ENV_ID} for the active-shooting task; fix env.id")
+    cfg, task = _load(options, "active-shooting.yaml", ActiveShootingTaskConfig, ENV_ID, "active-shooting")
     # the task evaluates each split's people itself: training must see the training people only
     for section in ("kwargs", "eval_kwargs"):
         kw = getattr(cfg.env, section)

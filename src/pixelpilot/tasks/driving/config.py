@@ -7,14 +7,14 @@ look like a different one (the run's config digest covers every section it was t
 
 from __future__ import annotations
 
-import importlib.resources
 from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from pixelpilot.config import RunConfig, config_from_dict, load_config, validate_section
+from pixelpilot.config import RunConfig, config_from_dict
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.tasks.registry import TaskOptions, cli_overrides
+from pixelpilot.tasks.registry import TaskOptions, packaged_config
+from pixelpilot.tasks.registry import load_task_config as _load
 
 ENV_ID = "pixelpilot/Driving-v0"
 MAX_SEED = 2**31 - 1
@@ -46,15 +46,11 @@ class DrivingTaskConfig(BaseModel):
 
 
 def default_config_path() -> Path:
-    return Path(str(importlib.resources.files("pixelpilot") / "configs" / "driving.yaml"))
+    return packaged_config("driving.yaml")
 
 
 def load_task_config(options: TaskOptions) -> tuple[RunConfig, DrivingTaskConfig]:
-    path = options.config or default_config_path()
-    cfg = load_config(path, cli_overrides(options.overrides, options.seed, options.device))
-    task = validate_section(DrivingTaskConfig, cfg.task, prefix="task", source=str(path))
-    if cfg.env.id != ENV_ID:
-        raise PixelpilotError(f"{path}: env.id must be {ENV_ID} for the driving task; fix env.id")
+    cfg, task = _load(options, "driving.yaml", DrivingTaskConfig, ENV_ID, "driving")
     if task.eval_seed + task.eval_episodes > MAX_SEED:
         raise PixelpilotError(f"task.eval_seed={task.eval_seed}: the episode seeds run past {MAX_SEED}; "
                               "pass a smaller seed")
