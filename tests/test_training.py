@@ -1,13 +1,17 @@
+import dataclasses
 import json
 
 import numpy as np
+import pytest
 from kill_runs import kill_after_checkpoint, spawn_train
 
 from pixelpilot.cli import main
 from pixelpilot.config import config_from_dict
 from pixelpilot.reporting.logger import read_progress
 from pixelpilot.evaluation.evaluate import evaluate_run, load_policy
-from pixelpilot.training.loop import train
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.runs.checkpoints import _Counters, read_state
+from pixelpilot.training.loop import Counters, train
 
 TIMING = {"steps_per_s", "time_s"}
 
@@ -152,3 +156,16 @@ def test_async_vector_env_trains_and_stores_real_transitions(tmp_path):
     assert res.env_steps >= 400
     rows = read_progress(tmp_path / "a" / "progress.jsonl")
     assert rows[-1]["step"] == res.env_steps and rows[-1]["episodes"] >= 18  # 20-step episodes
+
+
+
+def test_the_checkpoint_loader_checks_every_counter_training_saves(tmp_path):
+    assert {f.name for f in dataclasses.fields(Counters)} == set(_Counters.model_fields)
+    run = tmp_path / "r"
+    train(cartpole(total=300), run, quiet=True)
+    ckpt = run / "checkpoints" / json.loads((run / "checkpoints" / "latest.json").read_text())["path"]
+    state = json.loads((ckpt / "state.json").read_text())
+    state["counters"]["eval_s"] = "soon"
+    (ckpt / "state.json").write_text(json.dumps(state))
+    with pytest.raises(PixelpilotError, match="eval_s"):
+        read_state(ckpt)

@@ -79,6 +79,8 @@ class _Strict(BaseModel):
 
 
 class _Counters(_Strict):
+    """The checked form of training.loop.Counters (runs sits below training; a test keeps them in step)."""
+
     model_config = ConfigDict(strict=True, extra="ignore")
     env_steps: NonNeg
     vector_steps: NonNeg = 0
@@ -88,6 +90,7 @@ class _Counters(_Strict):
     best_eval_return: Finite | None = None
     resumes: NonNeg = 0
     wall_clock_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    eval_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
 
 
 class _Rng(_Strict):
