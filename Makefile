@@ -23,7 +23,7 @@ $(APT_STAMP):
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -c constraints.txt -e '.[test,bench]'
+	$(BIN)/pip install -q -c constraints.txt -e '.[test,bench,ray]'
 	@touch $@
 
 demo: $(APT_STAMP) $(STAMP)
