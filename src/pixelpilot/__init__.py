@@ -1,5 +1,8 @@
 """pixelpilot: train, evaluate and stress-test deep Q-learning agents that act from camera pixels."""
 
+# The offscreen GL backend, and triton's LLVM loaded before Mesa's (pixelpilot.core.gl), before anything renders.
+import pixelpilot.core.gl  # noqa: F401
+
 # Registers the pixelpilot/* gymnasium ids (string entry points: nothing heavy is imported).
 import pixelpilot.worlds  # noqa: F401
 
