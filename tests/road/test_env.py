@@ -148,3 +148,24 @@ def test_reaching_the_route_end_truncates_with_success():
     # the 6 m are done after the third step, not before
     assert done[-1] == (False, True, True) and info["route_completion"] == 1.0 and len(done) == 3
     env.close()
+
+
+def test_progress_off_the_road_does_not_count_toward_the_route():
+    env = DrivingEnv(size=16, lidar_channels=1, lidar_azimuth=8, vehicles=0, pedestrians=0, curves=False,
+                     junctions=False, parked_cars=False, route_length=200.0, initial_speed_kmh=30.0)
+    env.reset(seed=0)
+    seen_off, frozen, moved_off = False, None, 0.0
+    for k in range(60):
+        action = 5 if k < 4 else 2 if k < 7 else 1   # swerve right, turn back a little, drive on beside the road
+        _, _, term, trunc, info = env.step(action)
+        if term or trunc:
+            break
+        if info["off_road"]:
+            if not seen_off:
+                seen_off, frozen, s0 = True, info["route_completion"], env.world.ego_frenet[0]
+            else:
+                assert info["route_completion"] == frozen     # no credit while off the carriageway
+                moved_off = env.world.ego_frenet[0] - s0
+                assert not info["is_success"]
+    assert seen_off and moved_off > 3.0                      # it did drive on along the road, off it
+    env.close()

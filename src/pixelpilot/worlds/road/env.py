@@ -42,7 +42,8 @@ ends it when the ego leaves the carriageway.
 
 Info keys on every step: ``collision``, ``collided_with`` (a CARLA tag or ""), ``off_road`` (the
 ego's centre beyond a kerb or off the road's ends), ``speed_kmh``, ``route_completion`` (the
-furthest share of the route reached, in [0, 1]), ``is_success``, the six reward terms, ``radar_m``
+furthest share of the route reached on the carriageway, in [0, 1]: progress off the road does not
+count), ``is_success`` (the route's end reached on the road), the six reward terms, ``radar_m``
 and ``road_seed``.
 
 Roads: each reset draws a road seed from the env's generator; ``num_roads`` limits them to a pool
@@ -279,10 +280,13 @@ class DrivingEnv(gym.Env):
         info = self._info(False, "", np.inf, dict.fromkeys(REWARD_TERMS, 0.0), False)
         return self._obs(), info
 
-    def _route_completion(self) -> float:
-        s = self.world.ego_frenet[0]
-        done = (s - self.road.start_s) / self.road.spec.route_length
-        self._progress = max(self._progress, float(np.clip(done, 0.0, 1.0)))
+    def _route_completion(self, off_road: bool) -> float:
+        """The furthest share of the route reached on the carriageway: progress made off the road (on a
+        pavement or the grass beside it) does not count until the ego is back on the road at that point."""
+        if not off_road:
+            s = self.world.ego_frenet[0]
+            done = (s - self.road.start_s) / self.road.spec.route_length
+            self._progress = max(self._progress, float(np.clip(done, 0.0, 1.0)))
         return self._progress
 
     def _off_road(self) -> bool:
@@ -291,8 +295,9 @@ class DrivingEnv(gym.Env):
         return bool(d < sp.edge_right or d > sp.edge_left or s <= 0.0 or s >= self.road.length)
 
     def _info(self, collision: bool, collided_with: str, radar: float, terms: dict, success: bool) -> dict:
-        info = {"collision": bool(collision), "collided_with": collided_with, "off_road": self._off_road(),
-                "speed_kmh": float(self.world.ego.v * 3.6), "route_completion": self._route_completion(),
+        off_road = self._off_road()
+        info = {"collision": bool(collision), "collided_with": collided_with, "off_road": off_road,
+                "speed_kmh": float(self.world.ego.v * 3.6), "route_completion": self._route_completion(off_road),
                 "is_success": bool(success), "radar_m": float(radar), "road_seed": self._road_seed}
         info.update({k: float(v) for k, v in terms.items()})
         return info
@@ -325,7 +330,7 @@ class DrivingEnv(gym.Env):
                 self._lidar[j] = self._lidar[j - 1]
                 self._camera[3 * j: 3 * j + 3] = self._camera[3 * j - 3: 3 * j]
         reward = -c.collision_weight * terms["r_col"] + sum(terms[k] for k in REWARD_TERMS[1:])
-        success = self.world.ego_frenet[0] >= self.road.route_end_s
+        success = self.world.ego_frenet[0] >= self.road.route_end_s and not self._off_road()
         info = self._info(collision, collided_with, radar, terms, success)
         terminated = collision or (c.terminate_off_road and info["off_road"])
         truncated = not terminated and (success or self._frames >= c.max_frames)
