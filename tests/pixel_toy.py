@@ -11,7 +11,9 @@ class PixelToyEnv(gym.Env):
     """A 1x8x8 image with one lit column; action 0 or 1 says whether it is in the left half. +1 when
     right, episodes of 8 steps."""
 
-    metadata = {"render_modes": []}
+    # a scripted policy for training guides (pixelpilot.training.guide): it knows the lit column
+    metadata = {"render_modes": [], "pixelpilot.guides": {"oracle": "pixel_toy:oracle_guide",
+                                                          "broken": "pixel_toy:no_such_factory"}}
 
     def __init__(self):
         self.observation_space = gym.spaces.Box(0, 255, (1, 8, 8), np.uint8)
@@ -32,6 +34,12 @@ class PixelToyEnv(gym.Env):
         reward = float(int(action) == int(self.col < 4))
         self.col, self.t = int(self.np_random.integers(8)), self.t + 1
         return self._obs(), reward, False, self.t >= 8, {}
+
+
+def oracle_guide(envs):
+    """Guide factory: the right answer for every sub-env of a SyncVectorEnv of PixelToy envs."""
+    subs = [e.unwrapped for e in envs.unwrapped.envs]
+    return lambda: np.array([int(e.col < 4) for e in subs], dtype=np.int64)
 
 
 if "PixelToy-v0" not in gym.registry:

@@ -14,6 +14,7 @@ from pixelpilot.config.schema import (
     EncoderConfig,
     EnvConfig,
     EvalConfig,
+    GuideConfig,
     NetworkConfig,
     ReplayConfig,
     RunConfig,
@@ -22,7 +23,7 @@ from pixelpilot.config.schema import (
 )
 
 __all__ = [
-    "SECTIONS", "AgentConfig", "EncoderConfig", "EnvConfig", "EvalConfig", "NetworkConfig", "ReplayConfig",
+    "SECTIONS", "AgentConfig", "EncoderConfig", "EnvConfig", "EvalConfig", "GuideConfig", "NetworkConfig", "ReplayConfig",
     "RunConfig", "TrainConfig", "apply_overrides", "config_from_dict", "config_to_yaml", "load_config",
     "parse_yaml", "register_section", "validate_section",
 ]

@@ -178,6 +178,20 @@ def _nested_error(exc: ValidationError) -> str:
     return f"{loc}: {msg}" if loc else msg
 
 
+class GuideConfig(_Section):
+    """Exploration guided by a world's scripted policy, as demonstrations in the replay (DQfD's idea,
+    Hester et al. 2018, without its margin loss): each env step takes the guide's action with
+    probability ``fraction``, annealed linearly from ``initial_fraction`` to ``final_fraction`` over
+    ``fraction_steps`` env steps, and the agent's epsilon-greedy action otherwise (random ones before
+    learning_starts). The DQN learns off-policy from both. Not in any of the papers: a run with a guide
+    says so in its config, and the learner that is evaluated acts alone."""
+
+    policy: str = "scripted"      # a name in the env's metadata["pixelpilot.guides"]
+    initial_fraction: float = Field(0.5, ge=0.0, le=1.0)
+    final_fraction: float = Field(0.0, ge=0.0, le=1.0)
+    fraction_steps: int = Field(100_000, ge=1)
+
+
 class RunConfig(_Section):
     name: str = "run"
     env: EnvConfig = Field(default_factory=EnvConfig)
@@ -188,6 +202,9 @@ class RunConfig(_Section):
     eval: EvalConfig = Field(default_factory=EvalConfig)
     # Task-specific settings, validated by the task itself (see validate_section).
     task: dict[str, Any] = Field(default_factory=dict)
+    # Exploration guided by a scripted policy of the world (null: none; see GuideConfig). Left out of
+    # the saved config when null.
+    guide: GuideConfig | None = None
     # Training defenses (null: none; the schema is registered by pixelpilot.robustness.defenses).
     # Left out of the saved config when null, so runs without one keep byte-identical config.yaml.
     defense: Any = None
@@ -211,7 +228,7 @@ class RunConfig(_Section):
     def _omit_unset_sections(self, handler):
         data = handler(self)
         if isinstance(data, dict):
-            for name in ("defense",):
+            for name in ("guide", "defense"):
                 if data.get(name, 0) is None:
                     del data[name]
                 elif isinstance(getattr(self, name), BaseModel):
@@ -226,4 +243,7 @@ class RunConfig(_Section):
             raise ValueError(f"agent.num_minibatches={self.agent.num_minibatches} is more than the "
                              f"{self.env.num_envs * self.agent.num_steps} transitions of a PQN rollout "
                              "(env.num_envs x agent.num_steps); use fewer minibatches or more envs/steps")
+        if self.guide is not None and self.agent.algo != "dqn":
+            raise ValueError("guide: needs agent.algo dqn (an off-policy learner with a replay buffer); "
+                             "remove the guide section for pqn")
         return self

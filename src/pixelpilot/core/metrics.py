@@ -26,6 +26,9 @@ import numpy as np
 
 METRICS_KEY = "pixelpilot.metrics"
 TASK_REWARD_KEY = "pixelpilot.task_reward"
+# env metadata: {name: "module:factory"} of scripted policies a training run may be guided by
+# (pixelpilot.training.guide); factory(vector_env) -> (() -> actions of every sub-env)
+GUIDES_KEY = "pixelpilot.guides"
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,7 @@ from pixelpilot.runs.checkpoints import (
 from pixelpilot.runs.folder import check_logs
 from pixelpilot.runs.lock import RunLock
 from pixelpilot.training.collector import Collector
+from pixelpilot.training.guide import Guide
 from pixelpilot.training.hooks import NO_HOOKS, TrainHooks
 from pixelpilot.training.progress import TrainProgress
 from pixelpilot.training.step import UpdateClock, collect_and_learn, training_round
@@ -117,6 +118,8 @@ class Trainer:
         tc, ac = cfg.train, cfg.agent
         self.learner = self._make_learner(device)
         self.replay = self._make_replay(quiet)
+        # before any output: a guide the env does not offer is a one-line error
+        self.guide = Guide(cfg.guide, envs, cfg.env.id) if cfg.guide is not None else None
         self.rng = np.random.default_rng(tc.seed)
         self.c = Counters()
         self.recent: deque[float] = deque(maxlen=100)
@@ -226,7 +229,7 @@ class Trainer:
         beta = rc.beta0 + (1.0 - rc.beta0) * min(1.0, c.env_steps / total)
         out = collect_and_learn(self.learner, self.collector, self.replay, self.clock, c.env_steps, c.vector_steps,
                                 epsilon, self.rng, beta, self.hooks.transform_at(c.env_steps),
-                                explore_only=c.env_steps < ac.learning_starts)
+                                explore_only=c.env_steps < ac.learning_starts, guide=self.guide)
         return out.step, out.updates
 
     def _step(self, epsilon: float, window: _Window) -> None:
@@ -247,6 +250,7 @@ class Trainer:
         self.logger.log({"step": c.env_steps, "episodes": c.episodes, "updates": self.learner.num_updates,
                          **window.row(), "return_recent_100": float(np.mean(self.recent)) if self.recent else None,
                          "epsilon": float(epsilon), "steps_per_s": float(sps), "time_s": float(time_s),
+                         **({"guide_fraction": self.guide.fraction(c.env_steps)} if self.guide else {}),
                          **self._hook_fields()})
 
     def run(self) -> TrainResult:

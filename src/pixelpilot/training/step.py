@@ -17,6 +17,7 @@ from pixelpilot.agents.dqn import DQNLearner, ObsTransform, UpdateInfo
 from pixelpilot.config import AgentConfig
 from pixelpilot.replay.buffer import ReplayBuffer
 from pixelpilot.training.collector import Collector, StepResult
+from pixelpilot.training.guide import Guide
 
 ROUND_BYTES = 64 * 2**20  # observations sampled at once for one training round
 
@@ -69,19 +70,24 @@ class UpdateClock:
 class StepOutcome:
     step: StepResult
     updates: list[UpdateInfo] = field(default_factory=list)
+    guided: int = 0          # sub-envs that took the guide's action this step
 
 
 def collect_and_learn(learner: DQNLearner, collector: Collector, replay: ReplayBuffer, clock: UpdateClock,
                       env_steps: int, vector_steps: int, epsilon: float, rng: np.random.Generator,
                       beta: float = 1.0, transform: ObsTransform | None = None,
-                      explore_only: bool = False) -> StepOutcome:
-    """Act on ``collector.obs`` (uniformly at random while ``explore_only``), step, store, then sync
-    the target and train as ``clock`` says. ``env_steps``/``vector_steps`` count before this step."""
+                      explore_only: bool = False, guide: Guide | None = None) -> StepOutcome:
+    """Act on ``collector.obs`` (uniformly at random while ``explore_only``; each sub-env takes the
+    ``guide``'s action instead with its scheduled probability), step, store, then sync the target and
+    train as ``clock`` says. ``env_steps``/``vector_steps`` count before this step."""
     if explore_only:
         actions = rng.integers(0, learner.n_actions, size=collector.envs.num_envs)
     else:
         actions = learner.act(collector.obs, epsilon, rng)
-    out = StepOutcome(collector.step(actions))
+    guided = 0
+    if guide is not None:
+        actions, guided = guide.apply(actions, env_steps, rng)
+    out = StepOutcome(collector.step(actions), guided=guided)
     env_steps += out.step.n_real
     vector_steps += 1
     if clock.sync_due(env_steps):

@@ -6,6 +6,8 @@
   lowest ``d + angle_weight * theta`` (eq. 2-3), choosing "stay" once inside d1 and theta1 so that it
   collects r_s as the paper's trained agent does. Moves that would end the episode are never taken.
 * :func:`run_episode` plays one episode of a policy ``f(ground_truth) -> action`` on a single env.
+* :func:`scripted_guide`: the scripted controller as a training guide (env metadata
+  ``pixelpilot.guides``, the config's ``guide: {policy: scripted}``), for every sub-env of a vector env.
 * :class:`GroundTruthPolicy` wraps such a policy as ``obs -> actions`` for rollout code that only
   passes observations: it reads the ground truth from the env it was given (a single env, the
   native batch, or gymnasium's SyncVectorEnv of single envs).
@@ -17,6 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.worlds.drone.env import STAY, DroneSettings, GroundTruth, apply_action, errors, face_in_frame
 
 
@@ -77,6 +80,21 @@ class GroundTruthPolicy:
         return np.asarray(actions, dtype=np.int64) if self.batched else actions[0]
 
 
+def scripted_guide(envs) -> Callable[[], np.ndarray]:
+    """Guide factory (pixelpilot.training.guide): the scripted controller's action for every sub-env of
+    ``envs`` (the native batch or a SyncVectorEnv of single envs), read from their ground truth."""
+    base = getattr(envs, "unwrapped", envs)
+    if hasattr(base, "settings"):
+        settings = base.settings
+    elif hasattr(base, "envs"):
+        settings = base.envs[0].unwrapped.settings
+    else:
+        raise PixelpilotError("the scripted guide reads each sub-env's ground truth; use env.vectorization "
+                              "native or sync")
+    policy = GroundTruthPolicy(base, ScriptedController(settings))
+    return lambda: np.asarray(policy(), dtype=np.int64).reshape(-1)
+
+
 def run_episode(env, policy: Callable[[GroundTruth], int], seed: int | None = None,
                 options: dict | None = None) -> dict:
     """One episode of ``policy`` on a single ``ActiveShootingEnv``; returns its return, length and
@@ -96,4 +114,4 @@ def run_episode(env, policy: Callable[[GroundTruth], int], seed: int | None = No
             "is_success": bool(info["is_success"]), "collision": any_collision, "person": info["person"]}
 
 
-__all__ = ["GroundTruthPolicy", "ScriptedController", "ground_truths", "run_episode", "stay_policy"]
+__all__ = ["GroundTruthPolicy", "ScriptedController", "ground_truths", "run_episode", "scripted_guide", "stay_policy"]

@@ -98,7 +98,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.metrics import METRICS_KEY, TASK_REWARD_KEY, InfoMetric
+from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
 from pixelpilot.worlds.drone.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec
 from pixelpilot.worlds.drone.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml
 
@@ -111,6 +111,8 @@ METRICS = (
     InfoMetric("is_success", "success_rate", "any", role="success"),
     InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
 )
+# scripted policies a training run may be guided by (the config's guide: section)
+GUIDES = {"scripted": "pixelpilot.worlds.drone.baselines:scripted_guide"}
 INFO_KEYS = ("distance_error", "angle_error", "in_zone", "is_success", "collision", "face_in_frame", "person",
              "reward_distance", "reward_proximity", "reward_stay", "reward_penalty", "reward_shaping",
              "reward_task")
@@ -472,7 +474,7 @@ def _spaces(s: DroneSettings) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
 
 class ActiveShootingEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS,
-                TASK_REWARD_KEY: "reward_task"}
+                TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
         self.settings = DroneSettings.from_kwargs(**kwargs)
@@ -543,7 +545,7 @@ class ActiveShootingVectorEnv(gym.vector.VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
-                         METRICS_KEY: METRICS, TASK_REWARD_KEY: "reward_task"}
+                         METRICS_KEY: METRICS, TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES}
         self.render_mode = render_mode
         self.world = DroneWorld(self.settings)
         self._renderer = self.world.open_renderer()

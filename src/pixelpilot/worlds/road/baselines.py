@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.worlds.road.traffic import IDMParams, idm_acceleration
 from pixelpilot.worlds.road.vehicle import ACTIONS, EGO_DIMENSIONS
 
@@ -90,6 +91,17 @@ class LaneKeepingController:
         return STEER_ACTION[steer]
 
 
+def lane_keeper_guide(envs):
+    """Guide factory (pixelpilot.training.guide): the lane keeper's action for every sub-env of a
+    SyncVectorEnv of Driving-v0 envs (it reads each one's world)."""
+    base = getattr(envs, "unwrapped", envs)
+    if not hasattr(base, "envs"):
+        raise PixelpilotError("the lane_keeper guide reads each sub-env's world; use env.vectorization sync")
+    subs = [e.unwrapped for e in base.envs]
+    controller = LaneKeepingController()
+    return lambda: np.array([controller.act(e) for e in subs], dtype=np.int64)
+
+
 def run_episode(env, policy, seed: int | None = None) -> dict:
     """One episode; returns the declared metrics' per-episode values, the return and the length."""
     env.reset(seed=seed)
@@ -108,4 +120,4 @@ def run_episode(env, policy, seed: int | None = None) -> dict:
             "is_success": float(info["is_success"]), "collided_with": info["collided_with"]}
 
 
-__all__ = ["LaneKeepingController", "RandomPolicy", "run_episode"]
+__all__ = ["LaneKeepingController", "RandomPolicy", "lane_keeper_guide", "run_episode"]

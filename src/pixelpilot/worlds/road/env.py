@@ -65,7 +65,7 @@ import gymnasium as gym
 import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
+from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, InfoMetric
 from pixelpilot.worlds.road.roads import Road, RoadSpec, generate_road
 from pixelpilot.worlds.road.scene import SceneSpec
 from pixelpilot.worlds.road.sensors import line_pixels, lines_blocked
@@ -78,6 +78,8 @@ METRICS = (
     InfoMetric("speed_kmh", "mean_speed_kmh", "mean"),
     InfoMetric("route_completion", "route_completion", "final"),
 )
+# scripted policies a training run may be guided by (the config's guide: section)
+GUIDES = {"lane_keeper": "pixelpilot.worlds.road.baselines:lane_keeper_guide"}
 REWARD_TERMS = ("r_col", "r_radar", "r_speed", "r_cont", "r_steer", "r_proxi")
 PROXI_ANGLES_DEG = (-40.0, -20.0, 0.0, 20.0, 40.0)   # one line per Table I steer value, left to right
 STEER_LINE = {-0.5: 0, -0.25: 1, 0.0: 2, 0.25: 3, 0.5: 4}
@@ -204,7 +206,7 @@ class DrivingConfig:
 
 
 class DrivingEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 20, METRICS_KEY: METRICS}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20, METRICS_KEY: METRICS, GUIDES_KEY: GUIDES}
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         if render_mode not in (None, "rgb_array"):

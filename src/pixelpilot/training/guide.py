@@ -1,0 +1,66 @@
+"""Exploration guided by a world's scripted policy (the config's ``guide:`` section).
+
+A world names the scripted policies it offers in its env metadata, ``metadata["pixelpilot.guides"] =
+{name: "module:factory"}`` (string entry points, as gymnasium's registry: nothing is imported until a
+run asks for one); ``factory(vector_env)`` returns a function that gives the guide's action for every
+sub-env of that vector env in its current state (it may read the world's ground truth: the guide is
+a teacher at training time, never part of the agent that is evaluated or exported).
+
+Each env step, every sub-env follows the guide with probability :meth:`Guide.fraction`, a linear
+anneal; the transitions go into the replay like any other, so an off-policy learner learns from the
+guide's choices and from its own.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+
+import numpy as np
+
+from pixelpilot.agents.schedules import linear_schedule
+from pixelpilot.config import GuideConfig
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.metrics import GUIDES_KEY
+
+
+def _load(entry: str) -> Callable:
+    module, _, attr = entry.partition(":")
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise PixelpilotError(f"guide entry point {entry!r} does not load ({exc}); fix the env's "
+                              f"metadata[{GUIDES_KEY!r}]") from None
+
+
+class Guide:
+    def __init__(self, cfg: GuideConfig, envs, env_id: str = "the env"):
+        self.cfg = cfg
+        offered = dict((getattr(envs, "metadata", None) or {}).get(GUIDES_KEY) or {})
+        if cfg.policy not in offered:
+            names = ", ".join(sorted(offered)) or "none"
+            raise PixelpilotError(f"guide.policy={cfg.policy!r}: {env_id} offers no such scripted policy "
+                                  f"(it offers: {names}); pick one of those or remove the guide section")
+        self.actions_fn = _load(offered[cfg.policy])(envs)
+        self.num_envs = int(envs.num_envs)
+
+    def fraction(self, env_steps: int) -> float:
+        c = self.cfg
+        return float(linear_schedule(c.initial_fraction, c.final_fraction, c.fraction_steps, env_steps))
+
+    def apply(self, actions: np.ndarray, env_steps: int, rng: np.random.Generator) -> tuple[np.ndarray, int]:
+        """``actions`` with each sub-env's replaced by the guide's with probability fraction(env_steps);
+        returns (actions, how many were replaced). The guide is only asked when one is drawn."""
+        p = self.fraction(env_steps)
+        if p <= 0.0:
+            return actions, 0
+        take = rng.random(self.num_envs) < p
+        if not take.any():
+            return actions, 0
+        guided = np.asarray(self.actions_fn(), dtype=np.asarray(actions).dtype).reshape(self.num_envs)
+        out = np.array(actions, copy=True)
+        out[take] = guided[take]
+        return out, int(take.sum())
+
+
+__all__ = ["Guide"]

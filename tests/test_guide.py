@@ -1,0 +1,107 @@
+"""Training guided by a world's scripted policy (the config's guide: section, training/guide.py)."""
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import pixel_toy  # noqa: F401  (registers PixelToy-v0 and its oracle guide)
+from pixelpilot.config import GuideConfig, config_from_dict
+from pixelpilot.config.loader import ConfigError
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.training.guide import Guide
+from pixelpilot.training.loop import train
+
+
+def toy(guide=None, total=96, learning_starts=10_000):
+    return config_from_dict({
+        "name": "toy", "env": {"id": "pixel_toy:PixelToy-v0", "num_envs": 2},
+        "network": {"name": "conv", "layers": [[4, 3, 1]], "fc_size": 16},
+        "agent": {"learning_starts": learning_starts, "batch_size": 8, "exploration_fraction": 0.5},
+        "replay": {"capacity": 500},
+        "train": {"total_timesteps": total, "log_interval": 32, "checkpoint_interval": total, "torch_threads": 1},
+        "eval": {"episodes": 1, "interval": 0},
+        **({"guide": guide} if guide is not None else {}),
+    })
+
+
+def episode_returns(run: Path) -> list[float]:
+    return [json.loads(line)["return"] for line in (run / "episodes.jsonl").read_text().splitlines()]
+
+
+def test_a_full_guide_plays_the_scripted_policy_and_an_empty_one_does_not(tmp_path):
+    # no learning (learning_starts beyond the run): the actions are the guide's or uniform random
+    train(toy({"policy": "oracle", "initial_fraction": 1.0, "final_fraction": 1.0}), tmp_path / "g", quiet=True)
+    assert episode_returns(tmp_path / "g") == [8.0] * 12            # 96 steps / 2 envs / 8 per episode
+    train(toy({"policy": "oracle", "initial_fraction": 0.0, "final_fraction": 0.0}), tmp_path / "z", quiet=True)
+    assert np.mean(episode_returns(tmp_path / "z")) < 6.5             # chance is 4 of 8
+    rows = [json.loads(x) for x in (tmp_path / "g" / "progress.jsonl").read_text().splitlines()]
+    assert all(r["guide_fraction"] == 1.0 for r in rows if "guide_fraction" in r) and rows
+
+
+def test_the_fraction_anneals_linearly_and_draws_per_sub_env():
+    envs = gym.make_vec("pixel_toy:PixelToy-v0", num_envs=4, vectorization_mode="sync")
+    envs.reset(seed=0)
+    g = Guide(GuideConfig(policy="oracle", initial_fraction=0.8, final_fraction=0.0, fraction_steps=1000), envs)
+    assert g.fraction(0) == pytest.approx(0.8) and g.fraction(500) == pytest.approx(0.4) and g.fraction(5000) == 0.0
+    rng = np.random.default_rng(0)
+    taken = sum(g.apply(np.full(4, 7), 500, rng)[1] for _ in range(500))
+    assert 0.35 < taken / 2000 < 0.45
+    out, n = g.apply(np.full(4, 7), 0, np.random.default_rng(1))
+    right = np.array([int(e.unwrapped.col < 4) for e in envs.envs])
+    guided = out != 7                                                  # the oracle answers 0 or 1
+    assert n == int(guided.sum()) and np.array_equal(out[guided], right[guided])
+    envs.close()
+
+
+def test_without_a_guide_the_saved_config_has_no_guide_key(tmp_path):
+    train(toy(), tmp_path / "r", quiet=True)
+    assert "guide" not in (tmp_path / "r" / "config.yaml").read_text()
+
+
+def test_a_guide_the_env_does_not_offer_is_one_line():
+    envs = gym.make_vec("pixel_toy:PixelToy-v0", num_envs=2, vectorization_mode="sync")
+    with pytest.raises(PixelpilotError, match="offers no such scripted policy \\(it offers: broken, oracle\\)"):
+        Guide(GuideConfig(policy="teacher"), envs, "pixel_toy:PixelToy-v0")
+    with pytest.raises(PixelpilotError, match="does not load"):
+        Guide(GuideConfig(policy="broken"), envs)
+    envs.close()
+
+
+def test_a_guide_needs_the_off_policy_learner():
+    with pytest.raises(ConfigError, match="guide: needs agent.algo dqn"):
+        config_from_dict({"agent": {"algo": "pqn"}, "guide": {"policy": "oracle"}})
+    with pytest.raises(ConfigError, match="initial_fraction"):
+        config_from_dict({"guide": {"initial_fraction": 1.5}})
+
+
+def test_bad_guide_on_the_cli_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):
+    import yaml
+
+    from pixelpilot.cli import main
+
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(toy().model_dump(mode="json")))
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(path), "--out", str(out), "--quiet", "--set", "guide.policy=teacher"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "guide.policy='teacher'" in err
+    assert not out.exists()
+
+
+def test_the_drone_and_road_worlds_offer_their_scripted_policies():
+    from pixelpilot.worlds.drone.baselines import ScriptedController, ground_truths
+
+    envs = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="vector_entry_point", size=32)
+    envs.reset(seed=3)
+    g = Guide(GuideConfig(policy="scripted"), envs)
+    ctrl = ScriptedController(envs.unwrapped.settings)
+    assert list(g.actions_fn()) == [ctrl(t) for t in ground_truths(envs)]
+    envs.close()
+    road = gym.make_vec("pixelpilot/Driving-v0", num_envs=1, vectorization_mode="sync", size=16, lidar_channels=1,
+                        lidar_azimuth=8, vehicles=0, pedestrians=0)
+    road.reset(seed=0)
+    assert Guide(GuideConfig(policy="lane_keeper"), road).actions_fn().tolist() == [1]   # straight ahead at rest
+    road.close()
