@@ -22,7 +22,8 @@ BIN = Path(sys.executable).parent
 TINY = ["env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "env.kwargs.max_steps=20", "env.num_envs=2",
         "train.total_timesteps=300", "train.log_interval=100", "train.checkpoint_interval=300",
         "agent.learning_starts=100", "replay.capacity=1000", "eval.interval=150", "eval.episodes=2",
-        "task.eval_episodes=4", "task.eval_num_envs=2", "task.trajectory_episodes=2"]
+        "task.eval_episodes=4", "task.eval_num_envs=2", "task.trajectory_episodes=2",
+        "guide.policy=scripted", "guide.initial_fraction=0.5", "guide.fraction_steps=200"]
 SPLIT_KEYS = {"mean_distance_error", "mean_angle_error", "mean_reward", "success_rate", "mean_steps"}
 
 
@@ -48,6 +49,10 @@ def test_writes_every_file_and_metric(tiny_run):
             assert SPLIT_KEYS <= set(saved[policy][split]), (policy, split)
             assert saved[policy][split]["episodes"] == 4
     assert set(saved["goals"]) == {"drl_vs_stay", "drl_vs_scripted"}
+    # the tiny run is guided by the scripted controller: metrics and report say so
+    assert saved["training"]["guide"] == {"policy": "scripted", "initial_fraction": 0.5, "final_fraction": 0.0,
+                                          "fraction_steps": 200}
+    assert "Training was guided by the world's `scripted` policy" in (out / "report.md").read_text()
     for g in saved["goals"].values():
         assert isinstance(g["met"], bool) and g["target"].startswith("<=")
     d = {p: saved[p]["test"]["mean_distance_error"] for p in ("drl", "stay", "scripted")}

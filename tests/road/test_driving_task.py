@@ -23,7 +23,7 @@ TINY = ["env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "network.filters
         "train.total_timesteps=150", "train.log_interval=50", "train.checkpoint_interval=150",
         "agent.learning_starts=50", "agent.batch_size=8", "replay.capacity=500", "eval.interval=75",
         "eval.episodes=1", "task.eval_episodes=2", "task.eval_num_roads=3", "task.attack_episodes=1",
-        "task.trajectory_episodes=2", "task.strip_frames=2"]
+        "task.trajectory_episodes=2", "task.strip_frames=2", "guide.policy=lane_keeper", "guide.fraction_steps=100"]
 POLICY_KEYS = {"mean_return", "return_ci95", "mean_speed_kmh", "mean_speed_kmh_ci95", "collision_rate",
                "collision_rate_ci95", "off_road_rate", "off_road_rate_ci95", "route_completion",
                "route_completion_ci95", "success_rate", "success_rate_ci95", "episodes", "road_seeds"}
@@ -41,6 +41,10 @@ def test_the_task_is_registered():
 
 
 def test_writes_every_file_and_metric(tiny_run):
+    # the tiny run is guided by the lane keeper: metrics and report say so
+    out, metrics = tiny_run
+    assert metrics["train"]["guide"]["policy"] == "lane_keeper"
+    assert "Training was guided by the world's `lane_keeper` policy" in (out / "report.md").read_text()
     out, metrics = tiny_run
     for name in ("metrics.json", "report.md", "training_curve.png", "frames.png", "trajectories.png",
                  "run/config.yaml", "attack/report.md", "attack/metrics.json", "attack/fig3_dos.png",

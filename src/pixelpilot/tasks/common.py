@@ -26,6 +26,22 @@ def train_config(cfg: RunConfig, run_dir: Path, resume: bool = False, quiet: boo
     return train(cfg, run_dir, resume=resume, quiet=quiet, hooks=hooks_for(cfg, sleep))
 
 
+def guide_summary(cfg: RunConfig) -> dict | None:
+    """The config's guide: section as metrics.json records it (None: the learner explored alone)."""
+    return None if cfg.guide is None else cfg.guide.model_dump(mode="json")
+
+
+def guide_note(cfg: RunConfig) -> list[str]:
+    """A report line saying that training was guided (none when it was not)."""
+    g = cfg.guide
+    if g is None:
+        return []
+    return [f"Training was guided by the world's `{g.policy}` policy (config `guide:`, not in the paper): each "
+            f"env step took its action with probability {g.initial_fraction:g}, annealed to {g.final_fraction:g} "
+            f"over {g.fraction_steps:,} env steps, and the DQN learned from those steps as from its own. Every "
+            "evaluation here runs the learner alone."]
+
+
 def task_run_dir(out: Path) -> Path:
     return Path(out) / RUN_SUBDIR
 
@@ -45,4 +61,4 @@ def say_fn(quiet: bool):
     return (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
 
 
-__all__ = ["check_envs", "find_run", "hooks_for", "resumable", "say_fn", "task_run_dir", "train_config"]
+__all__ = ["check_envs", "find_run", "guide_note", "guide_summary", "hooks_for", "resumable", "say_fn", "task_run_dir", "train_config"]

@@ -33,7 +33,8 @@ from pixelpilot.tasks.active_shooting.config import (
 )
 from pixelpilot.tasks.active_shooting.episodes import POLICIES, evaluate_policies
 from pixelpilot.tasks.active_shooting.report import PAPER_TABLE2, write_report
-from pixelpilot.tasks.common import check_envs, resumable, say_fn, task_run_dir, train_config
+from pixelpilot.tasks.common import (check_envs, guide_note, guide_summary, resumable, say_fn, task_run_dir,
+                                     train_config)
 from pixelpilot.tasks.registry import TaskOptions
 from pixelpilot.training.loop import auto_threads, load_counters
 
@@ -120,7 +121,7 @@ def run(options: TaskOptions) -> dict:
         "eval_splits": list(task.eval_splits),
         "training": {"env_steps": int(counters["env_steps"]), "total_timesteps": cfg.train.total_timesteps,
                      "wall_clock_s": float(counters["wall_clock_s"]),
-                     "updates": int(counters.get("updates", 0))},
+                     "updates": int(counters.get("updates", 0)), "guide": guide_summary(cfg)},
         "eval_wall_clock_s": round(eval_s, 1),
         "wall_clock_s": round(time.perf_counter() - t_start, 1),  # this invocation (a resume: its part only)
     }
@@ -128,7 +129,8 @@ def run(options: TaskOptions) -> dict:
     if counters["env_steps"] < cfg.train.total_timesteps:
         extra.append(f"the run stopped at {counters['env_steps']:,} of train.total_timesteps "
                      f"{cfg.train.total_timesteps:,} env steps (evaluated with task.train=false)")
-    write_report(out, run_dir, full, recorders, settings, extra + notes(settings, dict(cfg.env.kwargs)))
+    write_report(out, run_dir, full, recorders, settings,
+                 extra + guide_note(cfg) + notes(settings, dict(cfg.env.kwargs)))
     full["wall_clock_s"] = round(time.perf_counter() - t_start, 1)
     atomic_write_json(out / "metrics.json", full)
     errs = ", ".join(f"{p} {summary[f'{p}_test_distance_error']:.3f} m" for p in POLICIES)

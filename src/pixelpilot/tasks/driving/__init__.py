@@ -27,7 +27,8 @@ from pathlib import Path
 from pixelpilot.core.io import atomic_write_json
 from pixelpilot.evaluation.policy import load_policy
 from pixelpilot.reporting.logger import read_progress
-from pixelpilot.tasks.common import check_envs, resumable, say_fn, task_run_dir, train_config
+from pixelpilot.tasks.common import (check_envs, guide_note, guide_summary, resumable, say_fn, task_run_dir,
+                                     train_config)
 from pixelpilot.tasks.driving.attacks import run_attack_study
 from pixelpilot.tasks.driving.config import (
     DrivingTaskConfig,
@@ -85,7 +86,8 @@ def run(options: TaskOptions) -> dict:
                  "road_seed_offset": task.eval_road_seed_offset, "num_roads": task.eval_num_roads},
         "train": {"env_steps": int(counters["env_steps"]), "episodes": len(episodes),
                   "wall_clock_s": float(counters["wall_clock_s"]), "checkpoint": checkpoint,
-                  "checkpoint_step": int(policy.step)},
+                  "checkpoint_step": int(policy.step), "guide": guide_summary(cfg)},
+        "notes": guide_note(cfg),
     }
     for name in POLICIES:
         say(f"{name}: route completion {results[name]['route_completion']:.3f}, collisions "

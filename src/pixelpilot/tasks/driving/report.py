@@ -127,6 +127,8 @@ def write_report(out: Path, run_dir: Path, metrics: dict, traces: dict[str, Trac
         lines += ["![semantic camera and LiDAR frames](frames.png)", ""]
     if paths:
         lines += ["![top-down trajectories](trajectories.png)", ""]
+    if metrics.get("notes"):
+        lines += ["## Notes", "", *[f"- {n}" for n in metrics["notes"]], ""]
     if metrics.get("attack"):
         a = metrics["attack"]
         lines += ["## Under attack", "", f"Paper 004's grid on this agent: [attack/report.md](attack/report.md) "
