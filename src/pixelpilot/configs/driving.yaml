@@ -45,6 +45,11 @@ agent:
   exploration_initial_eps: 1.0
   exploration_final_eps: 0.05
   exploration_fraction: 0.3     # 9k steps of annealing in the 30k-step run
+guide:                          # not in the paper: exploration guided by the world's lane keeper (README,
+  policy: lane_keeper           # "Guided exploration"): half the steps at first, none from 15k on. Measured
+  initial_fraction: 0.5         # (30k steps, one seed, 20 held-out episodes): route completion 0.52 -> 0.91,
+  final_fraction: 0.0           # collisions 0.25 -> 0.15 (BENCHMARKS.md). Remove the section for the
+  fraction_steps: 15000         # paper's unguided learner (configs/driving-paper.yaml has none)
 replay:
   capacity: 50000               # paper: 100,000; 50k states of 12 x 64 x 64 uint8 (49 kB) are ~2.5 GB
 train:
