@@ -3,6 +3,7 @@
 # studio, the reward and the task are configs/illumination.yaml's; the learner is PQN: many natively
 # batched envs, Q(lambda) returns over short rollouts, epochs of minibatches, LayerNorm in the network,
 # no replay buffer and no target network. Values not from the paper or CleanRL are measured here.
+# Measured (one seed, BENCHMARKS.md): test in-zone 0.9695 (the oracle's), unseen 0.976, recovery ratio 1.0.
 name: illumination-pqn
 env:
   id: pixelpilot/Illumination-v0
