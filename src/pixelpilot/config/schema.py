@@ -36,8 +36,33 @@ class EnvConfig(_Section):
     # Evaluation env arguments, merged over ``kwargs`` (e.g. held-out layouts or test images).
     eval_kwargs: dict[str, Any] = Field(default_factory=dict)
     num_envs: int = Field(1, ge=1, le=4096)
-    # sync/async: gymnasium's SyncVectorEnv/AsyncVectorEnv; native: the env's own batched version.
-    vectorization: Literal["sync", "async", "native"] = "sync"
+    # sync/async: gymnasium's SyncVectorEnv/AsyncVectorEnv; native: the env's own batched version;
+    # ray: the envs split over Ray actors (pixelpilot.envs.ray_vector), same frames as sync.
+    vectorization: Literal["sync", "async", "native", "ray"] = "sync"
+    # vectorization=ray only; left out of a saved config when unset, so older runs' configs (and their
+    # checkpoints' digests) are unchanged. ray_actors: processes (None: one per CPU Ray has, at most
+    # num_envs); ray_batch: what each actor steps its envs with (None: sync; native: the world's batch).
+    ray_actors: int | None = Field(None, ge=1, le=4096)
+    ray_batch: Literal["sync", "native"] | None = None
+
+    @model_validator(mode="after")
+    def _check_ray(self) -> "EnvConfig":
+        if self.vectorization != "ray" and (self.ray_actors is not None or self.ray_batch is not None):
+            raise ValueError("env.ray_actors and env.ray_batch are read with env.vectorization: ray only; "
+                             "set env.vectorization=ray or remove them")
+        if self.ray_actors is not None and self.ray_actors > self.num_envs:
+            raise ValueError(f"env.ray_actors={self.ray_actors} is more than env.num_envs={self.num_envs}: each "
+                             "actor holds at least one env; lower env.ray_actors or raise env.num_envs")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _omit_unset_ray(self, handler):
+        data = handler(self)
+        if isinstance(data, dict):
+            for key in ("ray_actors", "ray_batch"):
+                if key in data and data[key] is None:
+                    del data[key]
+        return data
 
 
 class EncoderConfig(_Section):

@@ -1,4 +1,5 @@
-"""Build vector envs from the config: gymnasium's Sync/Async vector envs or an env's native batch."""
+"""Build vector envs from the config: gymnasium's Sync/Async vector envs, an env's native batch, or
+sub-envs in Ray actors (:mod:`pixelpilot.envs.ray_vector`)."""
 
 from __future__ import annotations
 
@@ -6,8 +7,9 @@ import gymnasium as gym
 
 from pixelpilot.config import EnvConfig
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.envs.ray_vector import RayVectorEnv
 
-_MODES = {"sync": "sync", "async": "async", "native": "vector_entry_point"}
+_MODES = {"sync": "sync", "async": "async", "native": "vector_entry_point", "ray": "ray"}
 
 
 def env_kwargs(cfg: EnvConfig, evaluation: bool = False) -> dict:
@@ -33,6 +35,10 @@ def make_vector_env(cfg: EnvConfig, num_envs: int | None = None, evaluation: boo
     mode = _MODES[cfg.vectorization]
     kwargs = env_kwargs(cfg, evaluation)
     try:
+        if mode == "ray":
+            if cfg.id not in gym.registry and ":" not in cfg.id:
+                raise gym.error.NameNotFound(f"Environment {cfg.id} doesn't exist.")
+            return RayVectorEnv(cfg.id, n, cfg.ray_actors, kwargs, batch=cfg.ray_batch or "sync")
         if mode == "async":
             return gym.make_vec(cfg.id, num_envs=n, vectorization_mode="async",
                                 vector_kwargs={"context": "spawn"}, **kwargs)

@@ -53,10 +53,13 @@ def saved_config(run_dir: str | Path) -> RunConfig:
 
 
 def config_identity(cfg_dict: dict) -> dict:
-    """What makes two configs the same run: everything but run-time choices (``train.device``)."""
+    """What makes two configs the same run: everything but run-time choices (``train.device``, and
+    ``env.ray_actors``: how many processes step the same envs)."""
     ident = json.loads(json.dumps(cfg_dict))
     if isinstance(ident.get("train"), dict):
         ident["train"].pop("device", None)
+    if isinstance(ident.get("env"), dict):
+        ident["env"].pop("ray_actors", None)
     return ident
 
 
