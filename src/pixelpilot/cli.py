@@ -6,6 +6,10 @@
     pixelpilot attack   --run DIR --out DIR [--attack SPEC ...] [--episodes N] [--defense detector]
                         [--compare VANILLA_RUN_OR_ATTACK_OUT]
     pixelpilot defend   --run DIR --defense SPEC [--defense SPEC] --out DIR [--set defense.KEY=VALUE]
+    pixelpilot export   --run DIR --out FILE.onnx
+    pixelpilot serve    --model FILE.onnx [--source 0] [--send udp://HOST:PORT]
+    pixelpilot sweep    (--config FILE | --task NAME) --grid KEY=[V1,V2] [--seeds 0-4] --out DIR
+                        [--scheduler none|asha|median] [--address HOST:PORT]
     pixelpilot envs
 
 Errors the user can fix print one line and exit with status 2.
@@ -20,6 +24,7 @@ from pathlib import Path
 
 import pixelpilot.core.gl  # noqa: F401  (before any task imports mujoco: the offscreen GL backend)
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.sweeps import run_sweep
 from pixelpilot.tasks import commands
 from pixelpilot.tasks.registry import TaskOptions, cli_overrides
 
@@ -105,6 +110,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", type=Path, required=True, metavar="FILE.onnx")
     p.add_argument("--source", default="0", help="camera index (0) or a video file")
     p.add_argument("--max-frames", type=int, help="stop after N frames (default: until the source ends)")
+    p.add_argument("--send", metavar="udp://HOST:PORT", help="also send each decision's JSON line to a rig "
+                   "(udp://HOST:PORT: one datagram each; tcp://HOST:PORT: one line each on a stream)")
+
+    p = sub.add_parser("sweep", help="a grid of settings x seeds on Ray Tune; every trial a run folder, a table and "
+                       "plot of the final metric per setting with 95%% CIs over seeds")
+    p.add_argument("--config", type=Path, help="a run config (trained as pixelpilot train does); with --task, "
+                   "replaces the task's config")
+    p.add_argument("--task", help="sweep what a task trains (cartpole, illumination): its data and env, not its report")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=[V1,V2,...]",
+                   help="values of a config key (repeatable: the settings are the product); or the config's sweep: grid")
+    p.add_argument("--seeds", help="0-4, 0,3,7 or 2 (default: the sweep: section's, else 0)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="the sweep's folder; rerun to resume")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value for every trial (repeatable)")
+    p.add_argument("--scheduler", choices=["none", "asha", "median"], help="stop weak trials early (default none)")
+    p.add_argument("--address", help="a Ray cluster (HOST:PORT, ray://HOST:10001 or auto); default: Ray on this machine")
+    p.add_argument("--cpus-per-trial", type=float, help="CPUs Ray reserves per trial (default 1)")
+    p.add_argument("--quiet", action="store_true", help="no Tune progress tables")
 
     sub.add_parser("envs", help="list pixelpilot's registered environments")
     return parser
@@ -161,7 +184,15 @@ def cmd_export(args) -> int:
 
 
 def cmd_serve(args) -> int:
-    commands.serve_command(args.model, args.source, args.max_frames)
+    commands.serve_command(args.model, args.source, args.max_frames, args.send)
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    summary = run_sweep(args.config, args.task, args.grid, args.seeds, args.out, args.overrides, args.scheduler,
+                        args.address, args.cpus_per_trial, args.quiet)
+    print(f"wrote {args.out}/results.md, results.csv, results.json and final_metric.png")
+    print(json.dumps(summary))
     return 0
 
 
@@ -175,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,
-                "defend": cmd_defend, "export": cmd_export, "serve": cmd_serve, "envs": cmd_envs}[args.command](args)
+                "defend": cmd_defend, "export": cmd_export, "serve": cmd_serve, "sweep": cmd_sweep,
+                "envs": cmd_envs}[args.command](args)
     except PixelpilotError as exc:
         print(f"pixelpilot: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)  # always one line
         return 2

@@ -16,14 +16,15 @@ from pixelpilot.training.hooks import TrainHooks
 from pixelpilot.training.loop import TrainResult, train
 
 
-def hooks_for(cfg: RunConfig, sleep=None) -> TrainHooks:
-    """The training hooks a config asks for: its ``defense:`` section, plus an optional sleep phase."""
-    return defense_hooks(cfg, TrainHooks(sleep=sleep))
+def hooks_for(cfg: RunConfig, sleep=None, on_row=None) -> TrainHooks:
+    """The training hooks a config asks for: its ``defense:`` section, plus an optional sleep phase and
+    an optional listener of logged rows (a sweep's reporter)."""
+    return defense_hooks(cfg, TrainHooks(sleep=sleep, on_row=on_row))
 
 
 def train_config(cfg: RunConfig, run_dir: Path, resume: bool = False, quiet: bool = False,
-                 sleep=None) -> TrainResult:
-    return train(cfg, run_dir, resume=resume, quiet=quiet, hooks=hooks_for(cfg, sleep))
+                 sleep=None, on_row=None) -> TrainResult:
+    return train(cfg, run_dir, resume=resume, quiet=quiet, hooks=hooks_for(cfg, sleep, on_row))
 
 
 def task_run_dir(out: Path) -> Path:

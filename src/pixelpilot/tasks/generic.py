@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pixelpilot.config import load_config
+from pixelpilot.config import RunConfig, load_config
 from pixelpilot.core.io import atomic_write_json, atomic_write_text
 from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.reporting.plots import plot_training_curve
@@ -45,6 +45,11 @@ def run_config(options: TaskOptions, default_config: Path) -> dict:
         "",
     ]))
     return metrics
+
+
+def cartpole_training_config(options: TaskOptions) -> RunConfig:
+    """What ``pixelpilot run cartpole`` trains (a sweep's trials train it)."""
+    return load_config(options.config or CONFIG_DIR / "cartpole.yaml", task_overrides(options))
 
 
 def run_cartpole(options: TaskOptions) -> dict:

@@ -70,6 +70,23 @@ TASKS: dict[str, str] = {
 }
 
 
+# name -> "module:function(options) -> RunConfig": the config a task trains (its data prepared, its env
+# kwargs filled in), without its evaluation and report; what `pixelpilot sweep --task NAME` trains.
+TRAINING: dict[str, str] = {
+    "cartpole": "pixelpilot.tasks.generic:cartpole_training_config",
+    "illumination": "pixelpilot.tasks.illumination:training_config",
+}
+
+
+def get_training(name: str) -> Callable[[TaskOptions], RunConfig]:
+    if name not in TRAINING:
+        known = f"; the tasks a sweep trains: {', '.join(sorted(TRAINING))}" if name in TASKS else ""
+        raise PixelpilotError(f"--task {name}: no task of that name trains in a sweep{known}; pass one of "
+                              f"{', '.join(sorted(TRAINING))}, or sweep a config without a task: section")
+    module, fn = TRAINING[name].split(":")
+    return getattr(importlib.import_module(module), fn)
+
+
 def get_task(name: str) -> TaskFn:
     if name not in TASKS:
         raise PixelpilotError(f"unknown task {name!r}; choose one of: {', '.join(sorted(TASKS))}")

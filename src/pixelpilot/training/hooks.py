@@ -10,6 +10,8 @@ Training knows no attack, defense, dream or world by name; what those layers add
   ``run(learner, replay, env_steps, epsilon) -> dict`` (a progress row), ``fields() -> dict``
   (added to progress and evaluation rows), ``state_dict()`` and ``load_state_dict(d)`` (saved with
   every checkpoint).
+- ``on_row(kind, row)``: called with every progress row (``kind`` "progress") and periodic
+  evaluation row ("eval") as it is logged, e.g. to report it to a sweep's scheduler (Ray Tune).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ class TrainHooks:
     batch_transform: ObsTransform | None = None
     batch_transform_start: int = 0
     sleep: SleepHook | None = None
+    on_row: Callable[[str, dict], None] | None = None
     # the registered config sections (pixelpilot.config.SECTIONS) these hooks carry out, e.g. "defense"
     sections: frozenset[str] = frozenset()
 

@@ -207,8 +207,11 @@ class Trainer:
         c.eval_s += time.perf_counter() - start
         skip = {"returns", "action_distribution", "episodes", "seed", "epsilon", "std_return", "min_return",
                 "max_return"}
-        self.logger.log_eval({"step": c.env_steps, "train_s": round(train_s, 3),
-                              **{k: v for k, v in m.items() if k not in skip}, **self._hook_fields()})
+        row = {"step": c.env_steps, "train_s": round(train_s, 3),
+               **{k: v for k, v in m.items() if k not in skip}, **self._hook_fields()}
+        self.logger.log_eval(row)
+        if self.hooks.on_row is not None:
+            self.hooks.on_row("eval", row)
         if c.best_eval_return is None or m["mean_return"] > c.best_eval_return:
             c.best_eval_return = m["mean_return"]
             self.ckpt.save_best(c.env_steps, self.learner.tensors(), m["mean_return"])
@@ -244,10 +247,12 @@ class Trainer:
 
     def _log(self, epsilon: float, window: _Window, sps: float, time_s: float) -> None:
         c = self.c
-        self.logger.log({"step": c.env_steps, "episodes": c.episodes, "updates": self.learner.num_updates,
-                         **window.row(), "return_recent_100": float(np.mean(self.recent)) if self.recent else None,
-                         "epsilon": float(epsilon), "steps_per_s": float(sps), "time_s": float(time_s),
-                         **self._hook_fields()})
+        row = {"step": c.env_steps, "episodes": c.episodes, "updates": self.learner.num_updates,
+               **window.row(), "return_recent_100": float(np.mean(self.recent)) if self.recent else None,
+               "epsilon": float(epsilon), "steps_per_s": float(sps), "time_s": float(time_s), **self._hook_fields()}
+        self.logger.log(row)
+        if self.hooks.on_row is not None:
+            self.hooks.on_row("progress", row)
 
     def run(self) -> TrainResult:
         c, tc, ac, ec = self.c, self.cfg.train, self.cfg.agent, self.cfg.eval

@@ -244,6 +244,13 @@ def _notes(task, quality, feedback: dict, unseen: dict) -> list[str]:
             "reversals: an increase right after a decrease or vice versa, chosen on an in-zone image"]
 
 
+def training_config(options: TaskOptions) -> RunConfig:
+    """What ``pixelpilot run illumination`` trains: its data rendered (or cached) and c calibrated into
+    the env kwargs. A sweep's trials train this config; the task's protocol evaluation is not run."""
+    cfg, task = load_task_config(options)
+    return prepare_run(cfg, task, say_fn(options.quiet), options.quiet)[0]
+
+
 def run(options: TaskOptions) -> dict:
     out = Path(options.out)
     cfg, task = load_task_config(options)
