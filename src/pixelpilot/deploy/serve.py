@@ -4,7 +4,9 @@
 the controller's board is small). ``serve`` reads frames with OpenCV's ``VideoCapture`` (a device
 index such as ``0``, or a video file), converts BGR to RGB, resizes to the model's input and
 reorders to CHW uint8, and prints one line per frame: the frame index, the action's index and name,
-and the decision latency. Single-image models only (a dict of sensors needs its own reader).
+and the decision latency. ``send`` (``udp://HOST:PORT`` or ``tcp://HOST:PORT``) also delivers each
+line to a rig (:mod:`pixelpilot.deploy.send`). Single-image models only (a dict of sensors needs its
+own reader).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import onnxruntime as ort
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.deploy.onnx import read_metadata
+from pixelpilot.deploy.send import ActionSender, parse_target
 
 
 class OnnxPolicy:
@@ -68,16 +71,22 @@ def _open(source: str) -> cv2.VideoCapture:
     return cap
 
 
-def serve(model: str | Path, source: str, max_frames: int | None = None, say: Callable[[str], None] = print) -> int:
-    """Run the loop until the source ends (or ``max_frames``); returns the frames decided."""
+def serve(model: str | Path, source: str, max_frames: int | None = None, say: Callable[[str], None] = print,
+          send: str | None = None) -> int:
+    """Run the loop until the source ends (or ``max_frames``); returns the frames decided. ``send``: also
+    deliver each decision's JSON line to ``udp://`` or ``tcp://`` HOST:PORT."""
+    if send is not None:
+        parse_target(send)  # a malformed target is refused before the model or the camera is opened
     policy = OnnxPolicy(model)
     spec = policy.meta["observation"]
     if len(spec) != 1 or len(spec[0]["shape"]) != 3 or spec[0]["dtype"] != "uint8":
         raise PixelpilotError(f"--model {model}: serve drives single-camera models (uint8 CHW); this one takes "
                               f"{[s['name'] for s in spec]}")
     cap = _open(source)
+    sender = None
     n = 0
     try:
+        sender = ActionSender(send) if send is not None else None
         while max_frames is None or n < max_frames:
             ok, frame = cap.read()
             if not ok:
@@ -86,10 +95,15 @@ def serve(model: str | Path, source: str, max_frames: int | None = None, say: Ca
             a = int(policy.act(frame_to_obs(frame, spec[0]["shape"]))[0])
             ms = (time.perf_counter() - t) * 1e3
             name = policy.action_names[a] if a < len(policy.action_names) else str(a)
-            say(json.dumps({"frame": n, "action": a, "name": name, "ms": round(ms, 3)}))
+            line = json.dumps({"frame": n, "action": a, "name": name, "ms": round(ms, 3)})
+            if sender is not None:
+                sender.send(line)
+            say(line)
             n += 1
     finally:
         cap.release()
+        if sender is not None:
+            sender.close()
     if n == 0:
         raise PixelpilotError(f"--source {source}: no frame could be read")
     return n

@@ -137,10 +137,10 @@ def export_command(run: Path, fmt: str, out: Path, checkpoint: str | None, force
             "checkpoint_step": meta["checkpoint_step"]}
 
 
-def serve_command(model: Path, source: str, max_frames: int | None) -> int:
+def serve_command(model: Path, source: str, max_frames: int | None, send: str | None = None) -> int:
     if max_frames is not None and max_frames < 1:
         raise PixelpilotError(f"--max-frames {max_frames}: give at least 1")
-    return serve(model, source, max_frames)
+    return serve(model, source, max_frames, send=send)
 
 
 def list_envs() -> list[tuple[str, str, bool]]:
