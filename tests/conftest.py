@@ -51,3 +51,14 @@ import torch
 # One intra-op thread: the tests' networks are small, and oversubscribed OpenMP threads on a busy
 # 2-core machine slow them down by an order of magnitude.
 torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="session")
+def ray_local():
+    """One in-process local Ray for the whole session (starting one costs ~5-10 s on 2 cores); the sweep
+    and the Ray vector env use it as they would a user's running Ray, and leave it running."""
+    ray = pytest.importorskip("ray")
+    if not ray.is_initialized():
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    yield ray
+    ray.shutdown()

@@ -1,6 +1,8 @@
 """Export for the field: ONNX with its metadata gives torch's actions; serve drives it from a video."""
 
 import json
+import socket
+import threading
 
 import cv2
 import numpy as np
@@ -101,3 +103,68 @@ def test_bad_export_and_serve_input_is_one_line(runs, tmp_path, capsys, argv, ma
     # an existing export is not replaced without --force
     assert main(["export", "--run", str(runs / "one"), "--out", str(tmp_path / "ok.onnx")]) == 2
     assert "already exists" in capsys.readouterr().err
+
+
+def _video(path, frames=8):
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 64))
+    rng = np.random.default_rng(1)
+    for _ in range(frames):
+        writer.write(rng.integers(0, 255, (64, 64, 3), dtype=np.uint8))
+    writer.release()
+    return path
+
+
+def test_serve_sends_each_decision_over_udp_and_tcp(runs, tmp_path, capsys):
+    model, video = tmp_path / "probe.onnx", _video(tmp_path / "clip.avi")
+    assert main(["export", "--run", str(runs / "one"), "--out", str(model)]) == 0
+    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    udp.bind(("127.0.0.1", 0))
+    udp.settimeout(10)
+    capsys.readouterr()
+    assert main(["serve", "--model", str(model), "--source", str(video), "--max-frames", "5",
+                 "--send", f"udp://127.0.0.1:{udp.getsockname()[1]}"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    got = [udp.recv(4096).decode() for _ in range(5)]
+    udp.close()
+    assert got == [p + "\n" for p in printed] and [json.loads(g)["frame"] for g in got] == list(range(5))
+
+    server = socket.create_server(("127.0.0.1", 0))
+    received = []
+
+    def accept():
+        conn, _ = server.accept()
+        with conn, conn.makefile("r") as f:
+            received.extend(f.read().splitlines())
+
+    t = threading.Thread(target=accept)
+    t.start()
+    assert main(["serve", "--model", str(model), "--source", str(video), "--max-frames", "4",
+                 "--send", f"tcp://127.0.0.1:{server.getsockname()[1]}"]) == 0
+    t.join(10)
+    server.close()
+    assert received == capsys.readouterr().out.splitlines() and len(received) == 4
+
+
+@pytest.mark.parametrize("send, match", [("udp://no-port", "write udp://HOST:PORT"),
+                                         ("http://127.0.0.1:80", "write udp://HOST:PORT"),
+                                         ("tcp://127.0.0.1:PORT", "cannot reach it")])
+def test_a_bad_send_target_is_one_line(runs, tmp_path, capsys, send, match):
+    model, video = tmp_path / "probe.onnx", _video(tmp_path / "clip.avi", 2)
+    assert main(["export", "--run", str(runs / "one"), "--out", str(model)]) == 0
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))  # bound, never listening: a connect is refused
+    capsys.readouterr()
+    argv = ["serve", "--model", str(model), "--source", str(video), "--send", send.replace("PORT", str(s.getsockname()[1]))]
+    assert main(argv) == 2
+    s.close()
+    captured = capsys.readouterr()
+    assert match in captured.err and captured.err.strip().count("\n") == 0 and captured.out == ""
+
+
+def test_a_camera_index_that_does_not_open_is_one_line(runs, tmp_path, capsys):
+    model = tmp_path / "probe.onnx"
+    assert main(["export", "--run", str(runs / "one"), "--out", str(model)]) == 0
+    capsys.readouterr()
+    assert main(["serve", "--model", str(model), "--source", "57"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--source 57: cannot open it" in err and err.count("\n") == 0
