@@ -37,7 +37,7 @@ def _sections(path: Path) -> dict[str, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", choices=["core", "solve", "illumination", "navigation", "dreams", "attacks", "drone", "driving", "deploy"], nargs="+")
+    ap.add_argument("--only", choices=["core", "solve", "illumination", "navigation", "dreams", "attacks", "drone", "driving", "deploy", "ray"], nargs="+")
     ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
     ap.add_argument("--attack-run", action="append", default=[], metavar="NAME=DIR",
                     help="attacks: measure this trained run instead of training one (illumination, navigation)")
@@ -68,6 +68,8 @@ def main() -> None:
     sections.append(("drone", "Drone world (issue 12)", lambda: bench_drone.main([])))
     sections.append(("driving", "Driving (issue 13)", lambda: bench_driving.main([])))
     sections.append(("deploy", "Field export: ONNX latency (issue 15)", bench_deploy.main))
+    import bench_ray
+    sections.append(("ray", "Render-bound sampling on Ray actors (issue 15)", lambda: bench_ray.main([])))
     parts = ["# Benchmarks", "",
              f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "
              f"{dt.date.today().isoformat()}. Ratios are measured side by side in one run on the same "

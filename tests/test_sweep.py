@@ -95,11 +95,11 @@ def test_a_sweep_writes_run_folders_a_table_and_rays_results_and_resumes(ray_loc
     res = json.loads((out / "results.json").read_text())["settings"]
     for i, row in enumerate(res):
         vals = [finals[(i, s)] for s in (0, 1)]
-        assert row["mean_return"] == pytest.approx(np.mean(vals))
+        assert row["mean"] == pytest.approx(np.mean(vals)) and row["metric"] == "mean_return"
         assert (row["ci95_low"], row["ci95_high"]) == pytest.approx(t_ci95(vals))
         assert row["agent.learning_rate"] == [1e-4, 1e-3][i] and row["seeds_finished"] == 2
     rows = list(csv.DictReader((out / "results.csv").open()))
-    assert [float(r["mean_return"]) for r in rows] == pytest.approx([r["mean_return"] for r in res])
+    assert [float(r["mean"]) for r in rows] == pytest.approx([r["mean"] for r in res])
     assert "| `00_agent.learning_rate=0.0001` |" in (out / "results.md").read_text()
     assert (out / "final_metric.png").stat().st_size > 1000
     # Ray's own results: the experiment restores, every trial's final report carries the final metric

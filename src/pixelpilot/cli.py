@@ -127,6 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", choices=["none", "asha", "median"], help="stop weak trials early (default none)")
     p.add_argument("--address", help="a Ray cluster (HOST:PORT, ray://HOST:10001 or auto); default: Ray on this machine")
     p.add_argument("--cpus-per-trial", type=float, help="CPUs Ray reserves per trial (default 1)")
+    p.add_argument("--metric", help="the table's number from each trial's metrics.json (default mean_return; "
+                   "e.g. in_zone_fraction)")
     p.add_argument("--quiet", action="store_true", help="no Tune progress tables")
 
     sub.add_parser("envs", help="list pixelpilot's registered environments")
@@ -190,7 +192,7 @@ def cmd_serve(args) -> int:
 
 def cmd_sweep(args) -> int:
     summary = run_sweep(args.config, args.task, args.grid, args.seeds, args.out, args.overrides, args.scheduler,
-                        args.address, args.cpus_per_trial, args.quiet)
+                        args.address, args.cpus_per_trial, args.quiet, args.metric)
     print(f"wrote {args.out}/results.md, results.csv, results.json and final_metric.png")
     print(json.dumps(summary))
     return 0

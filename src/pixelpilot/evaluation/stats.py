@@ -35,4 +35,4 @@ def t_ci95(values) -> tuple[float, float]:
         return m, m
     df = values.size - 1
     half = (_T975[df - 1] if df <= len(_T975) else 1.96) * float(values.std(ddof=1)) / np.sqrt(values.size)
-    return m - half, m + half
+    return float(m - half), float(m + half)

@@ -61,7 +61,7 @@ def _scheduler(name: str, max_steps: int):
 
 def run_sweep(config: Path | None, task: str | None, grid_items: list[str], seeds: str | None, out: Path,
               overrides: list[str], scheduler: str | None = None, address: str | None = None,
-              cpus_per_trial: float | None = None, quiet: bool = False) -> dict:
+              cpus_per_trial: float | None = None, quiet: bool = False, metric: str | None = None) -> dict:
     section = read_sweep_section(config)
     grid = parse_grid(grid_items) if grid_items else section.grid
     for key, values in grid.items():
@@ -75,6 +75,9 @@ def run_sweep(config: Path | None, task: str | None, grid_items: list[str], seed
     if not cpus > 0:
         raise PixelpilotError(f"--cpus-per-trial {cpus}: give a positive number of CPUs")
     address = address or section.address
+    metric = metric or section.metric or "mean_return"
+    if not metric.replace("_", "").isalnum():
+        raise PixelpilotError(f"--metric {metric!r}: name a number in a run's metrics.json, e.g. mean_return")
     check_address(address)  # seconds, before the configs (a task may render its data first)
     out = Path(out)
     saved = _check_out(out)
@@ -110,12 +113,12 @@ def run_sweep(config: Path | None, task: str | None, grid_items: list[str], seed
         errors = [str(e).strip().splitlines()[-1][:200] for e in grid_result.errors]
         del ray
     wall = time.perf_counter() - t0
-    rows = write_results(out, sweep, scheduler, wall)
-    best = max((r for r in rows if r["mean_return"] is not None), key=lambda r: r["mean_return"], default=None)
+    rows = write_results(out, sweep, scheduler, wall, metric)
+    best = max((r for r in rows if r["mean"] is not None), key=lambda r: r["mean"], default=None)
     return {"out": str(out), "trials": len(plan.trials),
             "finished": sum(r["seeds_finished"] for r in rows), "errored": len(errors),
-            "first_error": errors[0] if errors else None, "best_setting": best["setting"] if best else None,
-            "best_mean_return": round(best["mean_return"], 4) if best else None, "wall_clock_s": round(wall, 1)}
+            "first_error": errors[0] if errors else None, "metric": metric, "best_setting": best["setting"] if best else None,
+            "best_mean": round(best["mean"], 4) if best else None, "wall_clock_s": round(wall, 1)}
 
 
 __all__ = ["run_sweep"]

@@ -9,6 +9,7 @@ the same fields (command-line values win)::
       seeds: 0-2
       scheduler: asha          # none | asha | median
       cpus_per_trial: 1
+      metric: mean_return      # or another number of metrics.json, e.g. in_zone_fraction
 
 Every trial's config is resolved here (the task's training config with the setting's and the seed's
 overrides), so a grid key the schema does not know, or a value it refuses, stops the sweep with one
@@ -45,6 +46,7 @@ class SweepSection(BaseModel):
     scheduler: Literal["none", "asha", "median"] | None = None
     cpus_per_trial: float | None = Field(None, gt=0)
     address: str | None = None
+    metric: str | None = None      # the table's number from each run's metrics.json (default mean_return)
 
 
 def parse_seeds(text: str | int | list, flag: str = "--seeds") -> list[int]:
