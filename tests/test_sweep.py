@@ -18,7 +18,7 @@ from pixelpilot.cli import main
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.evaluation.stats import t_ci95
 from pixelpilot.runs.folder import is_run
-from pixelpilot.sweeps.spec import parse_grid, parse_seeds
+from pixelpilot.sweeps.spec import parse_grid, parse_seeds, plan_sweep, read_sweep_section
 
 tune = pytest.importorskip("ray.tune")
 
@@ -132,7 +132,7 @@ def test_a_sweep_killed_halfway_resumes_its_unfinished_trials(tmp_path):
     assert killed and not list(out.glob("trials/*/seed_*/metrics.json"))
     subprocess.run(argv, env=env, check=True, timeout=600, capture_output=True)
     for run in killed:  # resumed from its checkpoint, not started over: each step logged once
-        state = json.loads(next((run / "checkpoints").glob("step_4000/state.json")).read_text())
+        state = json.loads(next((run / "checkpoints").glob("step_*4000/state.json")).read_text())
         assert state["counters"]["resumes"] >= 1
         steps = [json.loads(x)["step"] for x in (run / "progress.jsonl").read_text().splitlines()]
         assert steps == sorted(set(steps))
@@ -151,3 +151,29 @@ def test_asha_stops_trials_early_and_the_table_says_so(ray_local, tmp_path, caps
     assert res["scheduler"] == "asha"
     assert sum(r["seeds_finished"] for r in res["settings"]) < 8  # some trials stopped before the end
     assert any(r["unfinished_at_step"] for r in res["settings"])
+
+
+def test_a_sweep_section_in_the_config_gives_the_grid_and_seeds(tmp_path):
+    cfg = tmp_path / "cp.yaml"
+    cfg.write_text((ROOT / "configs" / "cartpole.yaml").read_text()
+                   + "\nsweep:\n  grid: {agent.gamma: [0.9, 0.99]}\n  seeds: 3-4\n  scheduler: median\n")
+    section = read_sweep_section(cfg)
+    assert section.grid == {"agent.gamma": [0.9, 0.99]} and section.scheduler == "median"
+    for task in (None, "cartpole"):  # as pixelpilot train reads it, and as the task trains it
+        plan = plan_sweep(cfg, task, section.grid, parse_seeds(section.seeds), ["train.total_timesteps=500"])
+        got = [(t.config["agent"]["gamma"], t.config["train"]["seed"], t.config["train"]["total_timesteps"])
+               for t in plan.trials]
+        assert got == [(0.9, 3, 500), (0.9, 4, 500), (0.99, 3, 500), (0.99, 4, 500)]
+        assert all("sweep" not in t.config for t in plan.trials)
+        assert [t.folder for t in plan.trials][:2] == ["trials/00_agent.gamma=0.9/seed_3", "trials/00_agent.gamma=0.9/seed_4"]
+    cfg.write_text("sweep: {grid: {agent.gamma: 0.9}}\n")
+    with pytest.raises(PixelpilotError, match="sweep"):
+        read_sweep_section(cfg)
+
+
+def test_importing_pixelpilot_does_not_import_ray():
+    # the env layer (the Ray vector env's module included) and the sweep's cluster code: no torch, so this
+    # stays cheap; the CLI imports nothing of Ray at module level either (ray is imported in functions)
+    code = "import sys, pixelpilot.envs, pixelpilot.sweeps.cluster; assert 'ray' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "PYTHONPATH": str(ROOT / "src")},
+                   timeout=120)

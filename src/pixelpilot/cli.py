@@ -195,6 +195,10 @@ def cmd_sweep(args) -> int:
                         args.address, args.cpus_per_trial, args.quiet, args.metric)
     print(f"wrote {args.out}/results.md, results.csv, results.json and final_metric.png")
     print(json.dumps(summary))
+    if summary["errored"]:
+        print(f"pixelpilot: {summary['errored']} trial(s) failed (first: {summary['first_error']}); fix it and rerun "
+              "the same command to run them again", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -106,7 +106,7 @@ def run_sweep(config: Path | None, task: str | None, grid_items: list[str], seed
                 param_space={"setting": tune.grid_search(list(range(len(plan.settings)))),
                              "seed": tune.grid_search(seed_list)},
                 tune_config=tune.TuneConfig(scheduler=sched, metric="score" if sched else None,
-                                            mode="max" if sched else None, reuse_actors=False),
+                                            mode="max" if sched else None, reuse_actors=True),
                 run_config=tune.RunConfig(name="tune", storage_path=str(storage), verbose=0 if quiet else 1,
                                           failure_config=tune.FailureConfig(max_failures=0)))
         grid_result = tuner.fit()

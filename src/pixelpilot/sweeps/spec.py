@@ -31,6 +31,7 @@ from pixelpilot.config import RunConfig, config_from_dict, load_config, validate
 from pixelpilot.config.loader import parse_yaml
 from pixelpilot.config.schema import MAX_SEED
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.io import read_text
 from pixelpilot.tasks.registry import TaskOptions, get_training
 
 MAX_TRIALS = 10_000
@@ -137,16 +138,20 @@ def read_sweep_section(config: Path | None) -> SweepSection:
     """The ``sweep:`` section of a config file (empty if none)."""
     if config is None or not Path(config).is_file():
         return SweepSection()
-    try:
-        data = parse_yaml(Path(config).read_bytes().decode("utf-8"), source=str(config))
-    except UnicodeDecodeError:
-        return SweepSection()  # load_config names this problem below
+    data = _read_yaml(config)
     section = data.get("sweep") if isinstance(data, dict) else None
     return validate_section(SweepSection, section or {}, prefix="sweep", source=str(config))
 
 
+def _read_yaml(config: Path) -> Any:
+    """The config file's YAML, read as load_config reads it (UTF-8, size-checked, one-line errors)."""
+    if not Path(config).is_file():
+        load_config(config)  # raises its one-line "not found" / "is a folder"
+    return parse_yaml(read_text(config, "config file", "save it as UTF-8 YAML"), source=str(config))
+
+
 def _base_without_sweep(config: Path) -> dict:
-    data = parse_yaml(Path(config).read_bytes().decode("utf-8"), source=str(config))
+    data = _read_yaml(config)
     return {k: v for k, v in data.items() if k != "sweep"} if isinstance(data, dict) else data
 
 
@@ -171,7 +176,7 @@ def _strip_sweep(config: Path | None) -> Path | None:
     """Tasks load their config by path: a file with a sweep: section is handed over without it."""
     if config is None:
         return None
-    data = parse_yaml(Path(config).read_bytes().decode("utf-8"), source=str(config))
+    data = _read_yaml(config)
     if not (isinstance(data, dict) and "sweep" in data):
         return Path(config)
     import tempfile  # the copy lives for the process; tasks read it once, here
@@ -186,6 +191,8 @@ def _strip_sweep(config: Path | None) -> Path | None:
 
 def plan_sweep(config: Path | None, task: str | None, grid: dict[str, list[Any]], seeds: list[int],
                overrides: list[str], quiet: bool = True) -> SweepPlan:
+    if config is not None:
+        _read_yaml(config)  # a missing or unreadable file is named once, before any setting
     keys = list(grid)
     settings = [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
     if len(settings) * len(seeds) > MAX_TRIALS:
