@@ -79,6 +79,7 @@ def test_the_mujoco_drone_world_renders_the_same_frames_in_actors(ray_local):
     lockstep("pixelpilot/ActiveShooting-v0", 2, 12, {"size": 32}, actors=2)
 
 
+@pytest.mark.slow  # two short trainings (~5 s): the frame tests above carry the fast tier
 def test_training_on_ray_actors_is_the_same_run_as_sync(ray_local, tmp_path):
     results = {}
     for mode in ("sync", "ray"):
@@ -112,3 +113,9 @@ def test_bad_ray_settings_are_one_line(ray_local):
         RayVectorEnv("pixelpilot/PixelProbe-v0", 3, 3)
     with pytest.raises(PixelpilotError, match="cannot make"):
         make_vector_env(load_config(None, ["env.id=pixelpilot/Nope-v0", "env.vectorization=ray"]).env)
+    env = RayVectorEnv("pixelpilot/PixelProbe-v0", 2, 2, {"size": 16})
+    env.reset(seed=0)
+    ray_local.kill(env.actors[1])  # an actor that dies mid-run: one line, not Ray's traceback
+    with pytest.raises(PixelpilotError, match="an env actor died"):
+        env.step(np.zeros(2, dtype=np.int64))
+    env.close()

@@ -162,6 +162,9 @@ class RayVectorEnv(gym.vector.VectorEnv):
             return self._ray.get(refs)
         except self._ray.exceptions.RayTaskError as exc:  # the env raised in its actor: raise it here
             raise exc.as_instanceof_cause() from None
+        except self._ray.exceptions.RayActorError:  # the process died (killed, out of memory, node lost)
+            raise PixelpilotError("env.vectorization=ray: an env actor died (killed, out of memory or its node "
+                                  "lost); resume the run with pixelpilot train --resume") from None
 
     def _concat_obs(self, parts: list) -> Any:
         return _concat(self.single_observation_space, parts)
