@@ -29,6 +29,7 @@ import numpy as np  # noqa: E402
 import pixelpilot.core.gl  # noqa: E402,F401  (before mujoco)
 from pixelpilot.config import load_config  # noqa: E402
 from pixelpilot.envs import make_vector_env  # noqa: E402
+from pixelpilot.envs.ray_vector import SYSTEM_CONFIG  # noqa: E402
 
 GOAL = 1.7  # ray with 2 actors over sync (issue 15)
 
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> str:
     # Logical CPUs (Ray's bookkeeping, not cores): enough for all actor sets to be alive at once, so the
     # modes are interleaved; idle actors sleep in ray.get and cost no CPU.
     ray.init(num_cpus=max(cores, sum(args.actors)), include_dashboard=False, log_to_driver=False,
-             configure_logging=False)
+             configure_logging=False, _system_config=SYSTEM_CONFIG)  # actors at the driver's niceness
     start_s = time.perf_counter() - t0
     try:
         load = os.getloadavg()[0]

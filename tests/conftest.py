@@ -59,6 +59,7 @@ def ray_local():
     and the Ray vector env use it as they would a user's running Ray, and leave it running."""
     ray = pytest.importorskip("ray")
     if not ray.is_initialized():
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False,
+                 _system_config={"worker_niceness": 0})  # Ray's workers default to nice 15
     yield ray
     ray.shutdown()

@@ -30,6 +30,10 @@ from gymnasium.vector.utils import batch_space, create_empty_array
 
 from pixelpilot.core.errors import PixelpilotError
 
+# Ray starts its workers at niceness 15; on a shared machine they then render (or train) at a fraction
+# of the driver's priority, which made 2 actors slower than sync in our first measurements. 0: the
+# same priority as the process that starts Ray.
+SYSTEM_CONFIG = {"worker_niceness": 0}
 START_TIMEOUT_S = 300  # actors that cannot be placed (CPUs taken) fail with one line instead of hanging
 
 
@@ -119,7 +123,8 @@ class RayVectorEnv(gym.vector.VectorEnv):
         ray = self._ray = _ray()
         self._owns_ray = not ray.is_initialized()
         if self._owns_ray:
-            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
+            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False,
+                     _system_config=SYSTEM_CONFIG)
         if actors is None:  # one per CPU of the cluster (this machine's, locally), at most one per env
             actors = max(1, min(num_envs, int(ray.cluster_resources().get("CPU", 1) // max(actor_cpus, 1e-9))))
         self._closed_actors = False
@@ -230,4 +235,4 @@ class RayVectorEnv(gym.vector.VectorEnv):
             ray.shutdown()
 
 
-__all__ = ["EnvShard", "RayVectorEnv", "merge_infos", "shard_sizes"]
+__all__ = ["SYSTEM_CONFIG", "EnvShard", "RayVectorEnv", "merge_infos", "shard_sizes"]

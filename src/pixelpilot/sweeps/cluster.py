@@ -11,6 +11,7 @@ import socket
 from contextlib import contextmanager
 
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.envs.ray_vector import SYSTEM_CONFIG
 
 CONNECT_TIMEOUT_S = 5.0
 _FIX = "start one there with `ray start --head`, fix the address, or drop --address to run on this machine"
@@ -52,8 +53,8 @@ def ray_session(address: str | None, quiet: bool = True):
         return
     check_address(address)
     try:
-        if address is None or address == "local":
-            ray.init(log_to_driver=not quiet)
+        if address is None or address == "local":  # trials at the driver's priority (Ray's default is nice 15)
+            ray.init(log_to_driver=not quiet, _system_config=SYSTEM_CONFIG)
         else:
             ray.init(address=address, log_to_driver=not quiet)
     except (ConnectionError, RuntimeError, ValueError) as exc:
