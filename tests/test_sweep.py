@@ -1,6 +1,7 @@
 """pixelpilot sweep: grid x seeds on Ray Tune, each trial a run folder, the table's numbers from them,
 a rerun resumes, and bad input is one line with nothing written."""
 
+import ast
 import csv
 import json
 import os
@@ -172,8 +173,17 @@ def test_a_sweep_section_in_the_config_gives_the_grid_and_seeds(tmp_path):
 
 
 def test_importing_pixelpilot_does_not_import_ray():
-    # the env layer (the Ray vector env's module included) and the sweep's cluster code: no torch, so this
-    # stays cheap; the CLI imports nothing of Ray at module level either (ray is imported in functions)
-    code = "import sys, pixelpilot.envs, pixelpilot.sweeps.cluster; assert 'ray' not in sys.modules"
-    subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "PYTHONPATH": str(ROOT / "src")},
-                   timeout=120)
+    """No module imports ray at import time (it is imported inside the functions that use it): checked on the
+    source, since this test process has Ray loaded already."""
+    top_level = []
+    for f in sorted((ROOT / "src" / "pixelpilot").rglob("*.py")):
+        tree = ast.parse(f.read_text())
+        body = list(tree.body)
+        for node in body:
+            if isinstance(node, (ast.If, ast.Try)):  # module-level if/try blocks import at import time too
+                body.extend(n for n in ast.walk(node) if isinstance(n, (ast.Import, ast.ImportFrom)))
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n.split(".")[0] == "ray" for n in names):
+                top_level.append(f"{f.relative_to(ROOT)}:{node.lineno}")
+    assert top_level == []
