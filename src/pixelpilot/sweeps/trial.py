@@ -5,8 +5,9 @@ The trial trains its resolved config into ``OUT/trials/<setting>/seed_<n>/`` wit
 the folder when it already holds the run (a killed sweep's trial continues from its last checkpoint,
 a finished one is only evaluated again), then evaluates its final weights as ``pixelpilot evaluate``
 does (``metrics.json`` in the run). Every logged row that carries the score is sent to Tune with
-``tune.report``: ``score`` is the periodic greedy evaluation's mean return when ``eval.interval`` > 0,
-else the mean of the last 100 training episodes; the last report carries ``final_mean_return``.
+``tune.report``: ``score`` is the periodic greedy evaluation's mean return when the run evaluates
+before its end (0 < ``eval.interval`` < ``total_timesteps``), else the mean of the last 100 training
+episodes; the last report carries ``final_mean_return``.
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.tasks.common import resumable, train_config
 
 
-def score_of(kind: str, row: dict, eval_interval: int) -> float | None:
-    """The scheduler's number in a logged row, or None if this row does not carry it."""
-    if eval_interval > 0:
+def score_of(kind: str, row: dict, eval_interval: int, total_timesteps: int) -> float | None:
+    """The scheduler's number in a logged row, or None if this row does not carry it: the periodic
+    evaluation's return where the run evaluates before its end, else the training return."""
+    if 0 < eval_interval < total_timesteps:
         return row.get("mean_return") if kind == "eval" else None
     return row.get("return_recent_100") if kind == "progress" else None
 
@@ -35,7 +37,7 @@ def run_trial(params: dict, sweep: dict) -> None:
     interval = cfg.eval.interval
 
     def on_row(kind: str, row: dict) -> None:
-        score = score_of(kind, row, interval)
+        score = score_of(kind, row, interval, cfg.train.total_timesteps)
         if score is not None:
             tune.report({"score": float(score), "env_steps": int(row["step"]), "kind": kind,
                          "setting": sweep["names"][trial["setting"]], "seed": trial["seed"]})
