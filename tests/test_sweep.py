@@ -150,7 +150,7 @@ def test_asha_stops_trials_early_and_the_table_says_so(ray_local, tmp_path, caps
     assert main(argv) == 0
     res = json.loads((out / "results.json").read_text())
     assert res["scheduler"] == "asha"
-    assert sum(r["seeds_finished"] for r in res["settings"]) < 8  # some trials stopped before the end
+    assert 0 < sum(r["seeds_finished"] for r in res["settings"]) < 8  # some trials stopped before the end
     assert any(r["unfinished_at_step"] for r in res["settings"])
 
 

@@ -52,7 +52,9 @@ def _scheduler(name: str, max_steps: int):
 
     grace = max(1, max_steps // 4)
     if name == "asha":  # successive halving on the score at env-step milestones, half kept each rung
-        return schedulers.ASHAScheduler(time_attr="env_steps", max_t=max_steps, grace_period=grace,
+        # max_t one past the budget: ASHA stops any trial that reaches max_t, which would stop every
+        # survivor at its last progress row, before its final evaluation
+        return schedulers.ASHAScheduler(time_attr="env_steps", max_t=max_steps + 1, grace_period=grace,
                                         reduction_factor=2)
     if name == "median":  # stop a trial whose score falls below the median of the others at that step
         return schedulers.MedianStoppingRule(time_attr="env_steps", grace_period=grace, min_samples_required=2)
