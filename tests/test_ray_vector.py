@@ -2,6 +2,7 @@
 by step with the same seeds (autoreset included), a gymnasium VectorEnv, and the same training run."""
 
 import json
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -117,5 +118,7 @@ def test_bad_ray_settings_are_one_line(ray_local):
     env.reset(seed=0)
     ray_local.kill(env.actors[1])  # an actor that dies mid-run: one line, not Ray's traceback
     with pytest.raises(PixelpilotError, match="an env actor died"):
-        env.step(np.zeros(2, dtype=np.int64))
+        for _ in range(100):  # ray.kill is asynchronous: a step sent at once may still be served
+            env.step(np.zeros(2, dtype=np.int64))
+            time.sleep(0.05)
     env.close()
