@@ -199,6 +199,10 @@ def cmd_sweep(args) -> int:
         print(f"pixelpilot: {summary['errored']} trial(s) failed (first: {summary['first_error']}); fix it and rerun "
               "the same command to run them again", file=sys.stderr)
         return 1
+    if summary["scheduler"] == "none" and summary["finished"] < summary["trials"]:  # e.g. Ctrl-C: Tune stops
+        print(f"pixelpilot: {summary['trials'] - summary['finished']} of {summary['trials']} trials did not finish "
+              "(interrupted); rerun the same command to resume them", file=sys.stderr)
+        return 130
     return 0
 
 

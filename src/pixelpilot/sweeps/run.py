@@ -117,7 +117,7 @@ def run_sweep(config: Path | None, task: str | None, grid_items: list[str], seed
     wall = time.perf_counter() - t0
     rows = write_results(out, sweep, scheduler, wall, metric)
     best = max((r for r in rows if r["mean"] is not None), key=lambda r: r["mean"], default=None)
-    return {"out": str(out), "trials": len(plan.trials),
+    return {"out": str(out), "trials": len(plan.trials), "scheduler": scheduler,
             "finished": sum(r["seeds_finished"] for r in rows), "errored": len(errors),
             "first_error": errors[0] if errors else None, "metric": metric, "best_setting": best["setting"] if best else None,
             "best_mean": round(best["mean"], 4) if best else None, "wall_clock_s": round(wall, 1)}
