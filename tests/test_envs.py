@@ -25,6 +25,8 @@ KWARGS = {
     "pixelpilot/Navigation-v0": lambda f: {"size": 36, "max_steps": 15},
     "pixelpilot/ActiveShooting-v0": lambda f: {"size": 32, "max_steps": 20},
     "pixelpilot/Driving-v0": lambda f: {"size": 32, "max_frames": 60},
+    "pixelpilot/RobotDrive-v0": lambda f: {"cameras": 2, "camera_width": 64, "camera_height": 32, "obs_width": 32,
+                                           "obs_height": 16, "max_frames": 60},
 }
 
 

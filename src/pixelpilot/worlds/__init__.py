@@ -28,6 +28,7 @@ ENVS: dict[str, tuple[str, str | None]] = {
         "pixelpilot.worlds.drone.env:ActiveShootingVectorEnv",
     ),
     "pixelpilot/Driving-v0": ("pixelpilot.worlds.road.env:DrivingEnv", None),
+    "pixelpilot/RobotDrive-v0": ("pixelpilot.worlds.robot.env:RobotDriveEnv", None),
 }
 
 

@@ -42,6 +42,9 @@ class SceneSpec:
     fov_deg: float = 90.0
     camera_pitch_deg: float = 8.0       # downward
     lidar_height: float = 1.9
+    rig_yaws_deg: tuple[float, ...] = ()  # extra ego cameras "rig0", "rig1", ... turned by these yaws (left +)
+    rig_fovy_deg: float = 60.0
+    offscreen: tuple[int, int] = (0, 0)   # (width, height) of the offscreen buffer at least (rig cameras)
 
 
 def _fmt(a: np.ndarray) -> str:
@@ -237,6 +240,17 @@ def _side_cameras(x: float, pitch: float, fov: float) -> str:
     return "".join(out)
 
 
+def _rig_cameras(x: float, pitch: float, spec: SceneSpec) -> str:
+    """A ring of cameras ``rig0``, ``rig1``, ... at ``rig_yaws_deg`` (worlds with many vision sensors)."""
+    out = []
+    for i, yaw in enumerate(np.deg2rad(np.asarray(spec.rig_yaws_deg, dtype=np.float64))):
+        c, s = np.cos(yaw), np.sin(yaw)
+        out.append(f'<camera name="rig{i}" pos="{x:.3f} 0 1.6" xyaxes="{s:.4f} {-c:.4f} 0 '
+                   f'{np.sin(pitch) * c:.4f} {np.sin(pitch) * s:.4f} {np.cos(pitch):.4f}" '
+                   f'fovy="{spec.rig_fovy_deg}"/>')
+    return "".join(out)
+
+
 def ego_body(spec: SceneSpec) -> str:
     length, width, _ = EGO_DIMENSIONS
     cam_x = 0.2 * length
@@ -254,6 +268,7 @@ def ego_body(spec: SceneSpec) -> str:
             f'fovy="{spec.fov_deg}"/>'
             '<camera name="chase" pos="-9 0 4.5" xyaxes="0 -1 0 0.35 0 0.94" fovy="70"/>'
             + _side_cameras(cam_x, p, spec.fov_deg)
+            + _rig_cameras(cam_x, p, spec)
             + f'<site name="lidar" pos="0 0 {spec.lidar_height}"/>'
             f'<site name="radar" pos="{length / 2 + 0.05:.3f} 0 0.6"/>'
             '</body>')
@@ -262,6 +277,7 @@ def ego_body(spec: SceneSpec) -> str:
 def scene_xml(road: Road, spec: SceneSpec) -> str:
     assets, geoms = road_geoms(road)
     size = max(int(spec.camera_size), 256)  # the chase camera renders 256 px
+    width, height = max(size, int(spec.offscreen[0])), max(size, int(spec.offscreen[1]))
     cx, cy = road.xy.mean(0)
     ground = float(np.abs(road.xy - (cx, cy)).max()) + 150.0
     return f"""<mujoco model="road_world">
@@ -269,7 +285,7 @@ def scene_xml(road: Road, spec: SceneSpec) -> str:
   <statistic extent="100" center="0 0 0"/>
   <option timestep="0.05"/>
   <visual>
-    <global offwidth="{size}" offheight="{size}"/>
+    <global offwidth="{width}" offheight="{height}"/>
     <quality shadowsize="0" offsamples="0" numslices="8" numstacks="4" numquads="1"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.4 0.4 0.4" specular="0 0 0"/>
     <map znear="0.001" zfar="1.2"/>

@@ -1,0 +1,87 @@
+"""The robot's five actions and speed rules (paper 003 section 2.4), as pure functions.
+
+Actions (``ACTION_NAMES``): 0 forward (set speed +5 km/h), 1 left (one lane left), 2 right (one lane
+right), 3 stop (brake at the robot's limit ``a_max`` until standing), 4 decelerate (set speed
+-5 km/h). The set speed stays in [30, 80] km/h ("the range of the actor's acceleration is between 30
+and 80 kph"). The robot's speed follows the set speed within ``accel`` / ``decel`` and, behind a robot
+ahead in its lane, the Intelligent Driver Model's gap keeping ("the actor automatically modifies the
+acceleration ... in a certain separation"), bounded by the braking limit. While stopped (after
+``stop``) the robot stands until the agent chooses forward or decelerate, which release it at the
+set speed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pixelpilot.worlds.road.traffic import IDMParams, idm_acceleration
+
+ACTION_NAMES = ("forward", "left", "right", "stop", "decelerate")
+FORWARD, LEFT, RIGHT, STOP, DECELERATE = range(5)
+
+
+@dataclass(frozen=True)
+class MotionParams:
+    min_kmh: float = 30.0           # paper 003: 30-80 kph
+    max_kmh: float = 80.0
+    step_kmh: float = 5.0           # paper 003: 5 kph per forward / decelerate
+    accel: float = 2.0              # m/s^2 towards a higher set speed (not in the paper)
+    decel: float = 3.0              # m/s^2 towards a lower set speed (not in the paper)
+    a_max: float = 6.0              # m/s^2, the hardest braking (stop); 6.5 m from 30 km/h is 5.3 m/s^2
+    lateral_speed: float = 1.5      # m/s sideways during a lane change
+    idm: IDMParams = IDMParams(a_max=2.0, b_comf=3.0, time_gap=1.2, s0=3.0, b_max=6.0)
+
+
+@dataclass
+class MotionState:
+    v: float                # m/s
+    v_set: float            # m/s, in [min_kmh, max_kmh]
+    lane: int               # target lane (index into the road's lane_d)
+    stopping: bool = False
+
+
+def apply_action(st: MotionState, action: int, lanes: int, p: MotionParams) -> MotionState:
+    """The state after the agent's action (before the speed update); lanes: forward lanes 0..lanes-1."""
+    step, lo, hi = p.step_kmh / 3.6, p.min_kmh / 3.6, p.max_kmh / 3.6
+    v_set, lane, stopping = st.v_set, st.lane, st.stopping
+    standing = st.v <= 0.0
+    if action == FORWARD:
+        v_set, stopping = v_set + step, stopping and not standing
+    elif action == DECELERATE:
+        v_set, stopping = v_set - step, stopping and not standing
+    elif action == LEFT:
+        lane = min(lane + 1, lanes - 1)
+    elif action == RIGHT:
+        lane = max(lane - 1, 0)
+    elif action == STOP:
+        stopping = True
+    return MotionState(v=st.v, v_set=float(np.clip(v_set, lo, hi)), lane=lane, stopping=stopping)
+
+
+def longitudinal_accel(st: MotionState, gap: float, v_lead: float, p: MotionParams) -> float:
+    """The robot's acceleration: full braking while stopping, else the set-speed tracker capped by
+    IDM gap keeping behind the robot ahead (``gap`` bumper to bumper, inf if none)."""
+    if st.stopping:
+        return -p.a_max if st.v > 0 else 0.0
+    track = float(np.clip((st.v_set - st.v) / 0.5, -p.decel, p.accel))   # reach the set speed in ~0.5 s
+    if np.isfinite(gap):
+        keep = float(idm_acceleration(np.array([st.v]), np.array([st.v_set]), np.array([max(gap, 0.01)]),
+                                      np.array([v_lead]), p.idm)[0])
+        track = min(track, keep)
+    return float(max(track, -p.a_max))
+
+
+def speed_step(st: MotionState, accel: float, dt: float) -> float:
+    return max(0.0, st.v + accel * dt)
+
+
+def min_stopping_distance(v: float | np.ndarray, a_max: float) -> np.ndarray:
+    """The physical minimum braking distance v^2 / (2 a_max) (m) from speed v (m/s)."""
+    v = np.asarray(v, dtype=np.float64)
+    return v * v / (2.0 * a_max)
+
+
+__all__ = ["ACTION_NAMES", "DECELERATE", "FORWARD", "LEFT", "MotionParams", "MotionState", "RIGHT", "STOP",
+           "apply_action", "longitudinal_accel", "min_stopping_distance", "speed_step"]
