@@ -67,6 +67,7 @@ TASKS: dict[str, str] = {
     "illumination": "pixelpilot.tasks.illumination:run",
     "navigation": "pixelpilot.tasks.navigation:run",
     "navigation-compare": "pixelpilot.tasks.navigation:run_compare",
+    "robot": "pixelpilot.tasks.robot:run",
 }
 
 

@@ -1,0 +1,97 @@
+"""Detection metrics at IoU 0.5: PASCAL VOC average precision (all-point interpolation) per class and
+its mean (mAP@0.5), and recall / precision at one operating score threshold.
+
+Matching (VOC): per image and class, detections in descending score order each take the unmatched
+ground-truth box of the same class with the highest IoU if that IoU >= 0.5 (a true positive), else
+they are false positives. IoU comes from ``torchvision.ops.box_iou``. Neither torchmetrics nor
+pycocotools is installed here; the AP below is the VOC 2010+ definition, checked by hand-computed
+cases in tests/robot/test_box_metrics.py.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, M) IoU of [x0, y0, x1, y1] boxes (torchvision.ops.box_iou)."""
+    import torch  # deferred: torch is heavy and only the detector needs it
+    from torchvision.ops import box_iou as tv_box_iou  # deferred: torchvision is slow to import
+
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros((len(a), len(b)))
+    return tv_box_iou(torch.as_tensor(a, dtype=torch.float32), torch.as_tensor(b, dtype=torch.float32)).numpy()
+
+
+@dataclass
+class Detections:
+    """Per image: boxes (N, 4), scores (N,), labels (N,)."""
+
+    boxes: list[np.ndarray]
+    scores: list[np.ndarray]
+    labels: list[np.ndarray]
+
+
+def match(pred_boxes, pred_scores, pred_labels, gt_boxes, gt_labels, iou: float = 0.5) -> np.ndarray:
+    """(N,) True where a detection of one image is a true positive (VOC greedy matching by score)."""
+    tp = np.zeros(len(pred_boxes), dtype=bool)
+    if len(pred_boxes) == 0 or len(gt_boxes) == 0:
+        return tp
+    ious = box_iou(pred_boxes, gt_boxes)
+    taken = np.zeros(len(gt_boxes), dtype=bool)
+    for i in np.argsort(-np.asarray(pred_scores), kind="stable"):
+        cand = np.where((gt_labels == pred_labels[i]) & ~taken, ious[i], -1.0)
+        j = int(np.argmax(cand))
+        if cand[j] >= iou:
+            tp[i], taken[j] = True, True
+    return tp
+
+
+def average_precision(scores: np.ndarray, tp: np.ndarray, n_gt: int) -> float:
+    """VOC all-point interpolated AP of one class from all its detections (scores, TP flags)."""
+    if n_gt == 0:
+        return float("nan")
+    order = np.argsort(-np.asarray(scores), kind="stable")
+    hits = np.asarray(tp, dtype=np.float64)[order]
+    ctp, cfp = np.cumsum(hits), np.cumsum(1.0 - hits)
+    recall = ctp / n_gt
+    precision = ctp / np.maximum(ctp + cfp, 1e-12)
+    r = np.concatenate([[0.0], recall, [1.0]])
+    p = np.concatenate([[0.0], precision, [0.0]])
+    p = np.maximum.accumulate(p[::-1])[::-1]          # precision envelope
+    steps = np.flatnonzero(r[1:] != r[:-1])
+    return float(np.sum((r[steps + 1] - r[steps]) * p[steps + 1]))
+
+
+def detection_metrics(pred: Detections, gt_boxes: list[np.ndarray], gt_labels: list[np.ndarray],
+                      classes: tuple[int, ...], threshold: float = 0.5, iou: float = 0.5) -> dict:
+    """mAP@0.5 over the classes with ground truth, per-class AP, and recall@0.5 / precision of the
+    detections scoring >= ``threshold`` (the operating point), pooled over classes."""
+    per_class: dict[int, tuple[list, list]] = {c: ([], []) for c in classes}
+    n_gt = {c: 0 for c in classes}
+    tp_op = fp_op = 0
+    for pb, ps, pl, gb, gl in zip(pred.boxes, pred.scores, pred.labels, gt_boxes, gt_labels, strict=True):
+        tp = match(pb, ps, pl, gb, gl, iou)
+        for c in classes:
+            k = pl == c
+            per_class[c][0].append(ps[k])
+            per_class[c][1].append(tp[k])
+            n_gt[c] += int(np.sum(gl == c))
+        keep = ps >= threshold
+        tp_k = match(pb[keep], ps[keep], pl[keep], gb, gl, iou)
+        tp_op += int(tp_k.sum())
+        fp_op += int((~tp_k).sum())
+    aps = {c: average_precision(np.concatenate(s) if s else np.zeros(0), np.concatenate(t) if t else np.zeros(0),
+                                n_gt[c]) for c, (s, t) in per_class.items()}
+    valid = [v for v in aps.values() if np.isfinite(v)]
+    total_gt = sum(n_gt.values())
+    return {"map50": float(np.mean(valid)) if valid else float("nan"),
+            "ap50": {int(c): v for c, v in aps.items()},
+            "recall50": tp_op / total_gt if total_gt else float("nan"),
+            "precision50": tp_op / (tp_op + fp_op) if tp_op + fp_op else float("nan"),
+            "threshold": float(threshold), "gt_boxes": int(total_gt), "detections": int(tp_op + fp_op)}
+
+
+__all__ = ["Detections", "average_precision", "box_iou", "detection_metrics", "match"]

@@ -1,0 +1,230 @@
+"""The robot's object detector: torchvision's Faster R-CNN, trained from scratch (no downloaded
+weights) on frames the road world renders, boxes from its segmentation render.
+
+Architectures (``arch``):
+
+* ``mobilenet_v3_large_320_fpn``: ``torchvision.models.detection.fasterrcnn_mobilenet_v3_large_320_fpn``
+  (weights=None, weights_backbone=None), the low-resolution Faster R-CNN of torchvision;
+* ``mobilenet_v3_small_fpn``: torchvision's ``FasterRCNN`` on a MobileNetV3-small FPN backbone
+  (``backbone_utils.mobilenet_backbone``) with anchors 16-128 px: the lighter one for CPUs;
+* ``tiny``: torchvision's ``FasterRCNN`` on a three-layer conv backbone (stride 8, 32 channels) with
+  a 128-wide box head: for the tests (it overfits 8 frames in seconds) and smoke runs, not for use.
+
+``min_size`` / ``max_size`` are torchvision's resize bounds: frames are resized so that their short
+side is ``min_size`` (the default 160 keeps a 160 x 320 paper frame at its size; torchvision's 320
+default would upsample it 2x and cost ~1.4x the time). Fewer RPN proposals than torchvision's
+defaults (``proposals``) keep CPU inference near 0.1 s a frame.
+
+Training: SGD with momentum, a linear warm-up, random horizontal flips; checkpoints in
+safetensors (weights) + JSON (step, config), written atomically, so a killed run resumes from the
+last one. ``predict`` returns numpy boxes, scores and labels per image.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.io import atomic_write, atomic_write_json, read_json
+
+ARCHS = ("mobilenet_v3_large_320_fpn", "mobilenet_v3_small_fpn", "tiny")
+WEIGHTS, META = "detector.safetensors", "detector.json"
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    arch: str = "mobilenet_v3_large_320_fpn"
+    num_classes: int = 4              # background + person, robot, obstacle
+    min_size: int = 160
+    max_size: int = 320
+    proposals: int = 150              # RPN proposals kept per image at test time (torchvision: 1000)
+    iterations: int = 300
+    batch_size: int = 4
+    lr: float = 0.02
+    momentum: float = 0.9
+    weight_decay: float = 1e-4
+    warmup: int = 50
+    checkpoint_every: int = 100
+    threshold: float = 0.5            # the operating score threshold
+    threads: int = 1
+    seed: int = 0
+
+    def validate(self) -> None:
+        if self.arch not in ARCHS:
+            raise PixelpilotError(f"detector arch={self.arch!r} is invalid; pass one of: {', '.join(ARCHS)}")
+        for name in ("num_classes", "min_size", "max_size", "proposals", "iterations", "batch_size",
+                     "checkpoint_every", "threads"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < (0 if name == "iterations" else 1):
+                raise PixelpilotError(f"detector {name}={v!r} is invalid; pass a positive integer")
+        if not 0.0 < self.threshold < 1.0:
+            raise PixelpilotError(f"detector threshold={self.threshold!r} is invalid; pass a number in (0, 1)")
+
+
+def build_detector(cfg: DetectorConfig):
+    """An untrained torchvision Faster R-CNN (no weights are downloaded)."""
+    cfg.validate()
+    from torchvision.models.detection import FasterRCNN, fasterrcnn_mobilenet_v3_large_320_fpn  # noqa: I001  # deferred: torchvision is slow to import
+    from torchvision.models.detection.anchor_utils import AnchorGenerator
+    from torchvision.models.detection.backbone_utils import mobilenet_backbone
+
+    kw = dict(min_size=cfg.min_size, max_size=cfg.max_size, rpn_pre_nms_top_n_test=cfg.proposals,
+              rpn_post_nms_top_n_test=cfg.proposals, rpn_pre_nms_top_n_train=2 * cfg.proposals,
+              rpn_post_nms_top_n_train=cfg.proposals, box_batch_size_per_image=128, rpn_batch_size_per_image=128,
+              box_detections_per_img=50)
+    if cfg.arch == "mobilenet_v3_large_320_fpn":
+        return fasterrcnn_mobilenet_v3_large_320_fpn(weights=None, weights_backbone=None,
+                                                     num_classes=cfg.num_classes, **kw)
+    if cfg.arch == "tiny":
+        return _tiny(cfg, kw)
+    backbone = mobilenet_backbone(backbone_name="mobilenet_v3_small", weights=None, fpn=True, trainable_layers=6)
+    anchors = AnchorGenerator(((16, 32, 64, 128),) * 3, ((0.5, 1.0, 2.0),) * 3)
+    return FasterRCNN(backbone, num_classes=cfg.num_classes, rpn_anchor_generator=anchors, **kw)
+
+
+def _tiny(cfg: DetectorConfig, kw: dict):
+    from torch import nn  # deferred: heavy
+    from torchvision.models.detection import FasterRCNN  # deferred: torchvision is slow to import
+    from torchvision.models.detection.anchor_utils import AnchorGenerator
+    from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHead
+    from torchvision.ops import MultiScaleRoIAlign
+
+    def block(i, o):
+        return [nn.Conv2d(i, o, 3, stride=2, padding=1), nn.GroupNorm(4, o), nn.ReLU(inplace=True)]
+
+    backbone = nn.Sequential(*block(3, 16), *block(16, 32), *block(32, 32))
+    backbone.out_channels = 32
+    anchors = AnchorGenerator(((8, 16, 32, 64),), ((0.5, 1.0, 2.0),))
+    pool = MultiScaleRoIAlign(["0"], 7, 2)
+    return FasterRCNN(backbone, rpn_anchor_generator=anchors, box_roi_pool=pool,
+                      box_head=TwoMLPHead(32 * 7 * 7, 128), box_predictor=FastRCNNPredictor(128, cfg.num_classes),
+                      **kw)
+
+
+def _tensor(images: np.ndarray):
+    import torch  # deferred: heavy
+
+    return torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+def save_detector(model, cfg: DetectorConfig, folder: Path, step: int, extra: dict | None = None) -> None:
+    from safetensors.torch import save_file  # deferred: with torch
+
+    folder = Path(folder)
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    atomic_write(folder / WEIGHTS, lambda p: save_file(state, str(p)))
+    atomic_write_json(folder / META, {"config": asdict(cfg), "step": int(step), **(extra or {})})
+
+
+def load_detector(folder: Path):
+    """(model in eval mode, config, meta) from a folder written by :func:`save_detector`."""
+    from safetensors.torch import load_file  # deferred: with torch
+
+    folder = Path(folder)
+    meta = read_json(folder / META, "detector checkpoint", "train one with `pixelpilot detect train`")
+    if not (folder / WEIGHTS).is_file():
+        raise PixelpilotError(f"{folder / WEIGHTS}: missing; train the detector with `pixelpilot detect train`")
+    cfg = DetectorConfig(**meta["config"])
+    model = build_detector(cfg)
+    model.load_state_dict(load_file(str(folder / WEIGHTS)))
+    return model.eval(), cfg, meta
+
+
+def train_detector(images: np.ndarray, boxes: list[np.ndarray], labels: list[np.ndarray], cfg: DetectorConfig,
+                   folder: Path | None = None, quiet: bool = True) -> tuple[object, list[float]]:
+    """Train from scratch (or resume from ``folder``'s checkpoint); returns the model and the loss per
+    iteration. Images (N, H, W, 3) uint8, boxes / labels per image."""
+    import torch  # deferred: heavy
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    cfg.validate()
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    model, start, losses = build_detector(cfg), 0, []
+    if folder is not None and (Path(folder) / META).is_file():
+        old, old_cfg, meta = load_detector(folder)
+        if old_cfg == cfg:
+            model, start, losses = old, int(meta["step"]), list(meta.get("losses", []))
+    model.train()
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+    rng = np.random.default_rng([cfg.seed, start])
+    has_box = np.array([len(b) > 0 for b in boxes])
+    pool = np.flatnonzero(has_box) if has_box.any() else np.arange(len(images))
+    W = images.shape[2]
+    bar = Progress(TextColumn("[bold]detector"), BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]}"),
+                   TimeRemainingColumn(), disable=quiet)
+    with bar:
+        task = bar.add_task("train", total=cfg.iterations, completed=start, loss="-")
+        for it in range(start, cfg.iterations):
+            idx = rng.choice(pool, size=min(cfg.batch_size, len(pool)), replace=len(pool) < cfg.batch_size)
+            flip = rng.random(len(idx)) < 0.5
+            batch, targets = [], []
+            for i, f in zip(idx, flip, strict=True):
+                img, b = images[i], boxes[i].copy()
+                if f:
+                    img = img[:, ::-1]
+                    b[:, [0, 2]] = W - b[:, [2, 0]]
+                batch.append(img)
+                targets.append({"boxes": torch.as_tensor(b, dtype=torch.float32).reshape(-1, 4),
+                                "labels": torch.as_tensor(labels[i], dtype=torch.int64)})
+            warm = min(1.0, (it + 1) / max(cfg.warmup, 1))
+            for g in opt.param_groups:
+                g["lr"] = cfg.lr * warm
+            loss_dict = model(list(_tensor(np.stack(batch))), targets)
+            loss = sum(loss_dict.values())
+            if not torch.isfinite(loss):
+                raise PixelpilotError(f"detector loss is not finite at iteration {it}; lower detector lr")
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, 10.0)
+            opt.step()
+            losses.append(float(loss.detach()))
+            bar.update(task, completed=it + 1, loss=f"{np.mean(losses[-20:]):.3f}")
+            if folder is not None and ((it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations):
+                save_detector(model, cfg, folder, it + 1, {"losses": losses})
+    return model.eval(), losses
+
+
+def predict(model, images: np.ndarray, batch_size: int = 8) -> tuple[list, list, list]:
+    """Boxes, scores, labels (numpy) per image of (N, H, W, 3) uint8 frames."""
+    import torch  # deferred: heavy
+
+    model.eval()
+    out_b, out_s, out_l = [], [], []
+    with torch.inference_mode():
+        for i in range(0, len(images), batch_size):
+            for o in model(list(_tensor(images[i: i + batch_size]))):
+                out_b.append(o["boxes"].numpy())
+                out_s.append(o["scores"].numpy())
+                out_l.append(o["labels"].numpy())
+    return out_b, out_s, out_l
+
+
+def measure_fps(model, image: np.ndarray, threads: int, repeats: int = 5) -> float:
+    """Frames per second of one-image inference on ``threads`` CPU threads (after one warm-up)."""
+    import torch  # deferred: heavy
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        predict(model, image[None])
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            predict(model, image[None])
+        return repeats / (time.perf_counter() - t0)
+    finally:
+        torch.set_num_threads(old)
+
+
+def describe(cfg: DetectorConfig) -> str:
+    return json.dumps(asdict(cfg))
+
+
+__all__ = ["ARCHS", "DetectorConfig", "build_detector", "load_detector", "measure_fps", "predict", "save_detector",
+           "train_detector"]

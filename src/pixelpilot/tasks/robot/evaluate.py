@@ -1,0 +1,59 @@
+"""Closed-loop evaluation of the robot: the DQN drives held-out scenario seeds with a detector's heat
+map in its observation; per episode the collision, mean speed, the stopping measurements and the
+time spent per perception + decision step."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pixelpilot.evaluation.policy import Policy
+from pixelpilot.perception.observation import DetectorHeatmapObservation
+from pixelpilot.worlds.robot.env import RobotDriveEnv
+from pixelpilot.worlds.robot.motion import min_stopping_distance
+from pixelpilot.worlds.robot.world import scenario_for_seed
+
+
+def hazard_first(seeds, kinds: tuple[str, ...], lanes: int, road_pool, n: int) -> list[int]:
+    """Up to ``n`` seeds of a fold: cut-in and hard-braking scenarios first, then the others."""
+    seeds = [int(s) for s in seeds]
+    hazard = [s for s in seeds if scenario_for_seed(s, kinds, lanes, road_pool).kind != "free"]
+    rest = [s for s in seeds if s not in hazard]
+    return (hazard + rest)[:n]
+
+
+def closed_loop(policy: Policy, env_kwargs: dict, seeds, model=None, threshold: float = 0.5) -> list[dict]:
+    base = RobotDriveEnv(**env_kwargs)
+    env = DetectorHeatmapObservation(base, model, threshold) if model is not None else base
+    a_max = base.cfg.a_max
+    out = []
+    try:
+        for seed in seeds:
+            obs, info = env.reset(seed=int(seed), options={"scenario_seed": int(seed)})
+            speeds, rec, steps, t0 = [], {}, 0, time.perf_counter()
+            det0 = getattr(env, "detect_s", 0.0)
+            done = False
+            while not done:
+                action = int(policy.act(obs[None])[0])
+                obs, _, term, trunc, info = env.step(action)
+                steps += 1
+                speeds.append(info["speed_kmh"])
+                if "braking_distance_m" in info:
+                    rec = {k: info[k] for k in ("braking_distance_m", "total_stopping_distance_m", "hazard_speed_kmh",
+                                                "brake_speed_kmh")}
+                done = term or trunc
+            wall = time.perf_counter() - t0
+            r = {"seed": int(seed), "scenario": info["scenario"], "collision": bool(info["collision"]),
+                 "mean_speed_kmh": float(np.mean(speeds)), "steps": steps, "loop_s": wall,
+                 "detector_s": getattr(env, "detect_s", 0.0) - det0, "stopped": bool(rec), **rec}
+            if rec:
+                r["braking_ratio"] = rec["braking_distance_m"] / max(
+                    float(min_stopping_distance(rec["brake_speed_kmh"] / 3.6, a_max)), 1e-6)
+            out.append(r)
+    finally:
+        env.close()
+    return out
+
+
+__all__ = ["closed_loop", "hazard_first"]
