@@ -37,7 +37,7 @@ def _sections(path: Path) -> dict[str, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", choices=["core", "solve", "illumination", "navigation", "dreams", "attacks", "drone", "driving", "deploy"], nargs="+")
+    ap.add_argument("--only", choices=["core", "solve", "illumination", "navigation", "dreams", "attacks", "drone", "driving", "robot", "deploy"], nargs="+")
     ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
     ap.add_argument("--attack-run", action="append", default=[], metavar="NAME=DIR",
                     help="attacks: measure this trained run instead of training one (illumination, navigation)")
@@ -61,12 +61,14 @@ def main() -> None:
     import bench_deploy
     import bench_drone
     import bench_driving
+    import bench_robot
     pairs = lambda items: {k: Path(v) for k, _, v in (i.partition("=") for i in items)}  # noqa: E731
     runs, defended = pairs(args.attack_run), pairs(args.attack_defended)
     sections.append(("attacks", "Attacks (issue 5)",
                      lambda: bench_attacks.main(runs=runs or None, defended=defended or None)))
     sections.append(("drone", "Drone world (issue 12)", lambda: bench_drone.main([])))
     sections.append(("driving", "Driving (issue 13)", lambda: bench_driving.main([])))
+    sections.append(("robot", "Robot (issue 14)", lambda: bench_robot.main([])))
     sections.append(("deploy", "Field export: ONNX latency (issue 15)", bench_deploy.main))
     parts = ["# Benchmarks", "",
              f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "

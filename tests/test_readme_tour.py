@@ -88,6 +88,8 @@ def budgets(tmp: Path) -> dict[tuple[str, str | None], list[str]]:
                       task__dream="{wake_steps: 300, start_steps: 300, fit_steps: 4, refresh_steps: 2, frames: 64, "
                                   "pool_size: 8, min_layouts: 1, diffusion: {image_size: 16, block_out_channels: "
                                   "[8, 16], norm_num_groups: 4, batch_size: 8, sample_steps: 3}}", **tiny_train)
+    robot = dict(task__scenario_seeds=5, task__steps_per_seed=4, task__every=2, task__detector__iterations=2,
+                 task__detector__arch="tiny", env__kwargs__cameras=2)
     return {
         ("run", "cartpole"): sets(eval__interval=300, **tiny_train),
         ("run", "active-shooting"): sets(env__kwargs__size=32, network__conv_padding=[0, 1, 1],
@@ -102,6 +104,10 @@ def budgets(tmp: Path) -> dict[tuple[str, str | None], list[str]]:
                                  task__eval_num_roads=3, task__attack_episodes=1, task__trajectory_episodes=2,
                                  task__strip_frames=2),
         ("run", "illumination"): illumination,
+        ("run", "robot"): sets(**robot, train__total_timesteps=64, train__log_interval=32, train__checkpoint_interval=64,
+                               agent__learning_starts=32, agent__batch_size=8, replay__capacity=200,
+                               task__eval_episodes_per_fold=1, env__kwargs__max_frames=20),
+        ("detect", None): sets(**robot),
         ("make", "demo"): ["ARGS=" + shlex.join(illumination)],
         ("run", "navigation"): navigation,
         ("run", "navigation-compare"): navigation,

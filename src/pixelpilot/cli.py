@@ -6,6 +6,7 @@
     pixelpilot attack   --run DIR --out DIR [--attack SPEC ...] [--episodes N] [--defense detector]
                         [--compare VANILLA_RUN_OR_ATTACK_OUT]
     pixelpilot defend   --run DIR --defense SPEC [--defense SPEC] --out DIR [--set defense.KEY=VALUE]
+    pixelpilot detect   train|eval --out DIR [--fold K] [--config FILE] [--set task.detector.KEY=VALUE ...]
     pixelpilot envs
 
 Errors the user can fix print one line and exit with status 2.
@@ -106,6 +107,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--source", default="0", help="camera index (0) or a video file")
     p.add_argument("--max-frames", type=int, help="stop after N frames (default: until the source ends)")
 
+    p = sub.add_parser("detect", help="train or evaluate the robot's detector (paper 003) on one fold of the robot "
+                       "task's rendered data; writes metrics.json (mAP@0.5, recall@0.5, precision, FPS)")
+    p.add_argument("action", choices=["train", "eval"])
+    p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    p.add_argument("--fold", type=int, default=0, help="the held-out fold (default 0)")
+    p.add_argument("--config", type=Path, help="YAML config file (default: the robot task's)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set task.detector.iterations=200 (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
     sub.add_parser("envs", help="list pixelpilot's registered environments")
     return parser
 
@@ -165,6 +176,14 @@ def cmd_serve(args) -> int:
     return 0
 
 
+def cmd_detect(args) -> int:
+    opts = TaskOptions(out=args.out, config=args.config, overrides=list(args.overrides), quiet=args.quiet)
+    metrics = commands.detect_command(args.action, opts, args.fold)
+    print(f"wrote {args.out}/metrics.json")
+    print(json.dumps({k: metrics[k] for k in ("map50", "recall50", "precision50", "fps_1_thread", "fps_2_threads")}))
+    return 0
+
+
 def cmd_envs(args) -> int:
     for env_id, entry, vec in commands.list_envs():
         print(f"{env_id:32s} {entry}{'  (native batch)' if vec else ''}")
@@ -175,7 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,
-                "defend": cmd_defend, "export": cmd_export, "serve": cmd_serve, "envs": cmd_envs}[args.command](args)
+                "defend": cmd_defend, "export": cmd_export, "serve": cmd_serve, "detect": cmd_detect,
+                "envs": cmd_envs}[args.command](args)
     except PixelpilotError as exc:
         print(f"pixelpilot: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)  # always one line
         return 2

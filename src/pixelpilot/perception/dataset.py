@@ -92,7 +92,7 @@ def save_frames(fs: FrameSet, path: Path) -> None:
 def load_frames(path: Path) -> FrameSet:
     path = Path(path)
     if not path.is_file():
-        raise PixelpilotError(f"{path}: no data set; render one with `pixelpilot detect render --out DIR`")
+        raise PixelpilotError(f"{path}: no data set; `pixelpilot detect train --out DIR` renders one")
     try:
         z = np.load(path)
         counts = z["counts"]

@@ -152,5 +152,14 @@ def list_envs() -> list[tuple[str, str, bool]]:
     return out
 
 
-__all__ = ["attack_command", "attack_compare_command", "check_play_args", "defend_command", "evaluate_command",
+__all__ = ["attack_command", "attack_compare_command", "check_play_args", "defend_command", "detect_command",
+           "evaluate_command",
            "list_envs", "run_command", "train_command"]
+
+
+def detect_command(action: str, options: TaskOptions, fold: int = 0) -> dict:
+    """``pixelpilot detect train|eval``: the robot's detector on one fold (pixelpilot.tasks.robot.detect)."""
+    # deferred: the robot world and the detector pull in mujoco and OpenCV, which other commands do not need
+    from pixelpilot.tasks.robot.detect import detect_eval, detect_train
+
+    return (detect_train if action == "train" else detect_eval)(options, fold)

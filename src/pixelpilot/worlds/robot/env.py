@@ -13,8 +13,8 @@ apart around the front, frames converted to YUV with OpenCV as in the paper. The
 side, as ``uint8[C, obs_height, len(front) * obs_width]``: Y, U, V and, with ``detection_channel``,
 one more channel: a detection heat map (each box filled with its score). The env fills that channel
 with the ground-truth boxes from the segmentation render (a perfect detector); the perception
-wrapper (``pixelpilot/RobotDriveDetector-v0``, :mod:`pixelpilot.perception.observation`) writes the
-trained detector's boxes there instead. A heat map rather than per-camera box lists: it keeps where
+wrapper (``DetectorHeatmapObservation`` in ``pixelpilot.perception.observation``) writes the trained
+detector's boxes there instead. A heat map rather than per-camera box lists: it keeps where
 the objects are in the picture, so the DQN's convolutions see hazards and free lanes in the same
 layout as the pixels, and it has a fixed size whatever the number of boxes.
 

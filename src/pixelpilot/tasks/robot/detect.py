@@ -1,0 +1,82 @@
+"""``pixelpilot detect train|eval``: the robot's detector alone, on one fold of the robot task's data.
+
+``train`` renders the data set into ``OUT/data/frames.npz`` (unless it is there), trains the Faster
+R-CNN from scratch on every fold but ``--fold`` (``OUT/detector/``, resumable: a killed run goes on
+from its last checkpoint) and evaluates it; ``eval`` evaluates a trained one again. Both write
+``OUT/metrics.json``: mAP@0.5, recall@0.5 and precision at the operating threshold on the held-out
+fold, and the detector's FPS on one CPU thread and on two. Settings come from the robot task's
+config (``task.detector``, ``task.scenario_seeds``, ...; ``--set`` changes them).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.io import atomic_write_json
+from pixelpilot.perception.box_metrics import Detections, detection_metrics
+from pixelpilot.perception.dataset import folds, load_frames, render_frames, save_frames
+from pixelpilot.perception.detector import load_detector, measure_fps, predict, train_detector
+from pixelpilot.tasks.registry import TaskOptions
+from pixelpilot.tasks.robot.config import load_task_config, world_kwargs
+from pixelpilot.worlds.robot.env import RobotDriveConfig
+from pixelpilot.worlds.robot.rig import DETECT_CLASSES
+
+
+def _setup(options: TaskOptions, fold: int):
+    cfg, task = load_task_config(options)
+    kw = world_kwargs(cfg)
+    RobotDriveConfig.from_kwargs(kw)
+    if not 0 <= fold < task.folds:
+        raise PixelpilotError(f"--fold {fold}: pass a fold in 0..{task.folds - 1}")
+    return cfg, task, kw
+
+
+def _evaluate(out: Path, model, data, held, task, fold: int, extra: dict) -> dict:
+    ev = data.subset(np.isin(data.seeds, held))
+    b, s, lab = predict(model, ev.images)
+    m = detection_metrics(Detections(b, s, lab), ev.boxes, ev.labels, tuple(range(1, len(DETECT_CLASSES))),
+                          task.detector.threshold)
+    metrics = {"map50": m["map50"], "recall50": m["recall50"], "precision50": m["precision50"],
+               "fps_1_thread": measure_fps(model, data.images[0], 1),
+               "fps_2_threads": measure_fps(model, data.images[0], 2),
+               "threshold": m["threshold"], "ap50": {DETECT_CLASSES[c]: v for c, v in m["ap50"].items()},
+               "fold": fold, "test_seeds": [int(x) for x in held], "test_images": len(ev), "gt_boxes": m["gt_boxes"],
+               "arch": task.detector.arch, **extra}
+    metrics = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in metrics.items()}
+    metrics["ap50"] = {k: (None if not np.isfinite(v) else v) for k, v in metrics["ap50"].items()}
+    atomic_write_json(out / "metrics.json", metrics)
+    return metrics
+
+
+def detect_train(options: TaskOptions, fold: int = 0) -> dict:
+    out = Path(options.out)
+    _, task, kw = _setup(options, fold)
+    data_file = out / "data" / "frames.npz"
+    if not data_file.is_file():
+        save_frames(render_frames(kw, range(task.scenario_seeds), task.steps_per_seed, task.every), data_file)
+    data = load_frames(data_file)
+    held = folds(range(task.scenario_seeds), task.folds)[fold]
+    train = data.subset(~np.isin(data.seeds, held))
+    t0 = time.perf_counter()
+    model, losses = train_detector(train.images, train.boxes, train.labels, task.detector.detector_config(seed=fold),
+                                   out / "detector", quiet=options.quiet)
+    extra = {"train_images": len(train), "train_s": round(time.perf_counter() - t0, 1),
+             "loss_first": float(np.mean(losses[:10])) if losses else None,
+             "loss_last": float(np.mean(losses[-10:])) if losses else None}
+    return _evaluate(out, model, data, held, task, fold, extra)
+
+
+def detect_eval(options: TaskOptions, fold: int = 0) -> dict:
+    out = Path(options.out)
+    _, task, _ = _setup(options, fold)
+    data = load_frames(out / "data" / "frames.npz")
+    model, _, meta = load_detector(out / "detector")
+    held = folds(range(task.scenario_seeds), task.folds)[fold]
+    return _evaluate(out, model, data, held, task, fold, {"checkpoint_step": int(meta["step"])})
+
+
+__all__ = ["detect_eval", "detect_train"]
