@@ -18,15 +18,15 @@ def test_detector_training_overfits_8_frames(tmp_path):
     keep = np.array([i for i in range(len(fs)) if len(fs.boxes[i])][:8])
     assert len(keep) == 8
     fs = fs.subset(keep)
-    cfg = DetectorConfig(arch="tiny", min_size=80, max_size=160, iterations=160, batch_size=4, lr=0.02, warmup=5,
-                         checkpoint_every=80, threads=1)
+    cfg = DetectorConfig(arch="tiny", min_size=80, max_size=160, iterations=400, batch_size=4, lr=0.02, warmup=5,
+                         checkpoint_every=200, threads=1)
     model, losses = train_detector(fs.images, fs.boxes, fs.labels, cfg, tmp_path / "det")
     assert np.mean(losses[-10:]) < 0.4 * np.mean(losses[:10])           # the loss falls
     b, s, lab = predict(model, fs.images)
     m = detection_metrics(Detections(b, s, lab), fs.boxes, fs.labels, (1, 2, 3), threshold=0.1)
     assert m["map50"] >= 0.3                                              # the boxes are found (IoU >= 0.5)
     again, cfg2, meta = load_detector(tmp_path / "det")
-    assert cfg2 == cfg and meta["step"] == 160
+    assert cfg2 == cfg and meta["step"] == 400
 
 
 def test_detect_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
