@@ -57,7 +57,6 @@ world at any sensor setting. The LiDAR defaults to 16 x 180 rays (2 degrees, abo
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -70,7 +69,7 @@ from pixelpilot.worlds.road.roads import Road, RoadSpec, generate_road
 from pixelpilot.worlds.road.scene import SceneSpec
 from pixelpilot.worlds.road.sensors import line_pixels, lines_blocked
 from pixelpilot.worlds.road.vehicle import ACTION_NAMES, ACTIONS, BicycleParams
-from pixelpilot.worlds.road.world import RoadWorld, SensorSpec, WorldSpec
+from pixelpilot.worlds.road.world import RoadWorld, SensorSpec, WorldCache, WorldSpec
 
 METRICS = (
     InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
@@ -223,7 +222,7 @@ class DrivingEnv(gym.Env):
                 "camera": gym.spaces.Box(0, 255, (3 * k, s, s), np.uint8)})
         self.action_space = gym.spaces.Discrete(len(ACTIONS))
         self._road_spec, self._world_spec = self.cfg.road_spec(), self.cfg.world_spec()
-        self._worlds: OrderedDict[int, RoadWorld] = OrderedDict()
+        self._worlds = WorldCache(MAX_CACHED_WORLDS)
         self.world: RoadWorld | None = None
         self._lines = line_pixels(s, PROXI_ANGLES_DEG, 0.5)
         self._lidar = np.zeros((k, s, s), np.uint8)
@@ -237,15 +236,7 @@ class DrivingEnv(gym.Env):
         return self.world.road
 
     def _world_for(self, seed: int) -> RoadWorld:
-        if seed in self._worlds:
-            self._worlds.move_to_end(seed)
-            return self._worlds[seed]
-        world = RoadWorld(generate_road(seed, self._road_spec), self._world_spec)
-        self._worlds[seed] = world
-        while len(self._worlds) > MAX_CACHED_WORLDS:
-            _, old = self._worlds.popitem(last=False)
-            old.close()
-        return world
+        return self._worlds.get(seed, lambda s: RoadWorld(generate_road(s, self._road_spec), self._world_spec))
 
     def _sense_into(self, j: int) -> np.ndarray:
         classes, frame, bev = self.world.sense(self._noise_rng)
@@ -349,9 +340,7 @@ class DrivingEnv(gym.Env):
         return self.world.chase_frame()
 
     def close(self):
-        for w in self._worlds.values():
-            w.close()
-        self._worlds.clear()
+        self._worlds.close()
         self.world = None
 
 

@@ -103,10 +103,12 @@ class Camera:
 
     ``hide_groups`` are geom groups left out of the picture (the ego's own body)."""
 
-    def __init__(self, model: mujoco.MjModel, size: int, camera: str, hide_groups=(4, 5)):
+    def __init__(self, model: mujoco.MjModel, size: int, camera: str, hide_groups=(4, 5), height: int | None = None):
+        # size x size pixels, or size (width) x height
         self.model, self.size = model, int(size)
-        if self.size > min(model.vis.global_.offwidth, model.vis.global_.offheight):
-            raise ValueError(f"camera size {size} exceeds the model's offscreen buffer")
+        self.width, self.height = self.size, int(height) if height is not None else self.size
+        if self.width > model.vis.global_.offwidth or self.height > model.vis.global_.offheight:
+            raise ValueError(f"camera {self.width}x{self.height} exceeds the model's offscreen buffer")
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self.camera.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
@@ -120,8 +122,8 @@ class Camera:
         _shared_gl_context()
         self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
         self.scene = mujoco.MjvScene(model, maxgeom=max(1000, 2 * model.ngeom))
-        self.rect = mujoco.MjrRect(0, 0, self.size, self.size)
-        self._rgb = np.empty((self.size, self.size, 3), dtype=np.uint8)
+        self.rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
 
     def _render(self, data: mujoco.MjData, segment: bool) -> np.ndarray:
         _shared_gl_context()
@@ -134,10 +136,15 @@ class Camera:
         mujoco.mjr_readPixels(self._rgb, None, self.rect, self.context)
         return self._rgb[::-1]                      # OpenGL rows run bottom-up
 
+    def segment_ids(self, data: mujoco.MjData) -> np.ndarray:
+        """(H, W) int64 per pixel from MuJoCo's segmentation render: 0 background, else scene geom + 1
+        (``self.scene.geoms`` says which object each is)."""
+        img = self._render(data, segment=True).astype(np.int64)
+        return img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)
+
     def classes(self, data: mujoco.MjData) -> np.ndarray:
         """(S, S) uint8 semantic tag per pixel, from MuJoCo's segmentation render."""
-        img = self._render(data, segment=True).astype(np.int64)
-        segid = img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)   # 0: background, else scene geom + 1
+        segid = self.segment_ids(data)
         n = self.scene.ngeom
         # scene geom -> semantic tag (geoms that are not model geoms, e.g. decor, show as 'other')
         tags = np.full(n + 2, CLASS_ID["sky"], dtype=np.uint8)

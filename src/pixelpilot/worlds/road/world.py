@@ -7,7 +7,10 @@ exposes the ground truth that baselines and tests read (``ego``, ``ego_frenet``,
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL backend)
 
@@ -209,4 +212,31 @@ class RoadWorld:
             self._chase.close()
 
 
-__all__ = ["FrameEvents", "RoadWorld", "SensorSpec", "WorldSpec"]
+class WorldCache:
+    """Compiled worlds by road seed, the least recently used closed beyond ``limit`` (a new road's scene
+    costs ~60 ms to build; its renderer contexts are freed when it is dropped)."""
+
+    def __init__(self, limit: int):
+        self.limit = int(limit)
+        self._worlds: OrderedDict[int, Any] = OrderedDict()
+
+    def get(self, seed: int, build: Callable[[int], Any]) -> Any:
+        if seed in self._worlds:
+            self._worlds.move_to_end(seed)
+            return self._worlds[seed]
+        world = self._worlds[seed] = build(seed)
+        while len(self._worlds) > self.limit:
+            _, old = self._worlds.popitem(last=False)
+            old.close()
+        return world
+
+    def __len__(self) -> int:
+        return len(self._worlds)
+
+    def close(self) -> None:
+        for w in self._worlds.values():
+            w.close()
+        self._worlds.clear()
+
+
+__all__ = ["FrameEvents", "RoadWorld", "SensorSpec", "WorldCache", "WorldSpec"]

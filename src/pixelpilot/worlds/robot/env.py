@@ -32,7 +32,6 @@ the step the robot stops for the hazard, ``braking_distance_m``, ``total_stoppin
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -44,7 +43,7 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
 from pixelpilot.worlds.road.roads import RoadSpec, generate_road
 from pixelpilot.worlds.road.scene import SceneSpec
-from pixelpilot.worlds.road.world import WorldSpec
+from pixelpilot.worlds.road.world import WorldCache, WorldSpec
 from pixelpilot.worlds.robot.motion import ACTION_NAMES, LEFT, RIGHT, MotionParams
 from pixelpilot.worlds.robot.rig import box_heatmap, rgb_to_yuv
 from pixelpilot.worlds.robot.world import (SCENARIO_KINDS, RigSpec, RobotWorld, RobotWorldSpec, StopRule,
@@ -190,7 +189,7 @@ class RobotDriveEnv(gym.Env):
                                                 np.uint8)
         self.action_space = gym.spaces.Discrete(len(ACTION_NAMES))
         self._spec, self._road_spec = c.spec(), c.road_spec()
-        self._worlds: OrderedDict[int, RobotWorld] = OrderedDict()
+        self._worlds = WorldCache(MAX_CACHED_WORLDS)
         self.world: RobotWorld | None = None
         self.front_rgb: list[np.ndarray] = []
         self._ended = True
@@ -200,15 +199,7 @@ class RobotDriveEnv(gym.Env):
         return self._spec.rig.front
 
     def _world_for(self, road_seed: int) -> RobotWorld:
-        if road_seed in self._worlds:
-            self._worlds.move_to_end(road_seed)
-            return self._worlds[road_seed]
-        world = RobotWorld(generate_road(road_seed, self._road_spec), self._spec)
-        self._worlds[road_seed] = world
-        while len(self._worlds) > MAX_CACHED_WORLDS:
-            _, old = self._worlds.popitem(last=False)
-            old.close()
-        return world
+        return self._worlds.get(road_seed, lambda s: RobotWorld(generate_road(s, self._road_spec), self._spec))
 
     def _pick_seed(self, options: dict | None) -> int:
         c = self.cfg
@@ -299,9 +290,7 @@ class RobotDriveEnv(gym.Env):
         return self.world.chase_frame()
 
     def close(self):
-        for w in self._worlds.values():
-            w.close()
-        self._worlds.clear()
+        self._worlds.close()
         self.world = None
 
 

@@ -23,7 +23,7 @@ import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pixelpilot.worlds.road.sensors import _shared_gl_context  # noqa: E402
+from pixelpilot.worlds.road.sensors import Camera  # noqa: E402
 
 DETECT_CLASSES: tuple[str, ...] = ("background", "person", "robot", "obstacle")
 _PREFIX = {"ped": (1, 1), "car": (2, 1000), "parked": (3, 2000)}   # geom prefix -> (class, instance base)
@@ -68,47 +68,17 @@ def yuv_to_rgb(yuv: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(np.ascontiguousarray(yuv), cv2.COLOR_YUV2RGB)
 
 
-class RigCamera:
-    """Colour frames and object labels of one named camera, ``width`` x ``height`` pixels."""
+class RigCamera(Camera):
+    """Colour frames and object labels of one named camera, ``width`` x ``height`` pixels (the road
+    world's camera, with detector labels instead of CARLA tags)."""
 
     def __init__(self, model: mujoco.MjModel, camera: str, width: int, height: int, hide_groups=(4, 5)):
-        self.model, self.width, self.height = model, int(width), int(height)
-        if self.width > model.vis.global_.offwidth or self.height > model.vis.global_.offheight:
-            raise ValueError(f"camera {width}x{height} exceeds the model's offscreen buffer")
-        self.camera = mujoco.MjvCamera()
-        self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
-        self.camera.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-        if self.camera.fixedcamid < 0:
-            raise ValueError(f"the model has no camera {camera!r}")
-        self.option = mujoco.MjvOption()
-        self.option.geomgroup[:] = 1
-        for g in hide_groups:
-            self.option.geomgroup[g] = 0
+        super().__init__(model, width, camera, hide_groups, height=height)
         self.cls_lut, self.inst_lut = geom_instances(model)
-        _shared_gl_context()
-        self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
-        self.scene = mujoco.MjvScene(model, maxgeom=max(1000, 2 * model.ngeom))
-        self.rect = mujoco.MjrRect(0, 0, self.width, self.height)
-        self._buf = np.empty((self.height, self.width, 3), dtype=np.uint8)
-
-    def _render(self, data: mujoco.MjData, segment: bool) -> np.ndarray:
-        _shared_gl_context()
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
-        mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera, mujoco.mjtCatBit.mjCAT_ALL.value,
-                               self.scene)
-        self.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
-        self.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segment
-        mujoco.mjr_render(self.rect, self.scene, self.context)
-        mujoco.mjr_readPixels(self._buf, None, self.rect, self.context)
-        return self._buf[::-1]                          # OpenGL rows run bottom-up
-
-    def rgb(self, data: mujoco.MjData) -> np.ndarray:
-        return self._render(data, segment=False).copy()
 
     def labels(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """(H, W) detector class and (H, W) instance id per pixel, from the segmentation render."""
-        img = self._render(data, segment=True).astype(np.int64)
-        segid = img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)   # 0: background, else scene geom + 1
+        segid = self.segment_ids(data)
         n = self.scene.ngeom
         geom = np.zeros(n + 2, dtype=np.int64)                           # scene geom + 1 -> model geom + 1
         for i in range(n):
@@ -121,14 +91,6 @@ class RigCamera:
     def boxes(self, data: mujoco.MjData, min_pixels: int = 20, min_side: int = 3) -> tuple[np.ndarray, np.ndarray]:
         cls, inst = self.labels(data)
         return boxes_from_instances(inst, cls, min_pixels, min_side)
-
-    def close(self) -> None:
-        if self.context is not None:
-            _shared_gl_context()
-            self.context.free()
-            self.context = None
-
-
 
 
 def box_heatmap(boxes: np.ndarray, scores: np.ndarray, src_hw: tuple[int, int], out_hw: tuple[int, int]) -> np.ndarray:
