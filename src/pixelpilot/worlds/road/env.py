@@ -57,13 +57,14 @@ world at any sensor setting. The LiDAR defaults to 16 x 180 rays (2 degrees, abo
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.kwargs import check_ints, check_names, invalid
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, InfoMetric
 from pixelpilot.worlds.road.roads import Road, RoadSpec, generate_road
 from pixelpilot.worlds.road.scene import SceneSpec
@@ -137,25 +138,18 @@ class DrivingConfig:
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> DrivingConfig:
-        names = {f.name for f in fields(cls)}
-        for k in kwargs:
-            if k not in names:
-                raise PixelpilotError(f"Driving-v0 has no argument {k!r}; remove it or use one of: "
-                                      f"{', '.join(sorted(names))}")
+        check_names("Driving-v0", cls, kwargs)
         cfg = cls(**kwargs)
         cfg.validate()
         return cfg
 
     def validate(self) -> None:
         def bad(name: str, fix: str) -> PixelpilotError:
-            return PixelpilotError(f"Driving-v0 argument {name}={getattr(self, name)!r} is invalid; {fix}")
+            return invalid("Driving-v0", self, name, fix)
 
         ints = {"size": 16, "frames_per_step": 1, "max_frames": 1, "lanes_forward": 1, "lidar_channels": 1,
                 "lidar_azimuth": 4, "vehicles": 0, "pedestrians": 0, "lanes_backward": 0, "road_seed_offset": 0}
-        for name, lo in ints.items():
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
-                raise bad(name, f"pass an integer >= {lo}")
+        check_ints("Driving-v0", self, ints)
         if self.size > 512:
             raise bad("size", "pass at most 512 (paper: 150)")
         if self.camera not in ("semantic", "rgb"):

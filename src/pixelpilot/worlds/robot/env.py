@@ -32,7 +32,7 @@ the step the robot stops for the hazard, ``braking_distance_m``, ``total_stoppin
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -40,6 +40,7 @@ import gymnasium as gym
 import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.kwargs import check_ints, check_names, invalid
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
 from pixelpilot.worlds.road.roads import RoadSpec, generate_road
 from pixelpilot.worlds.road.scene import SceneSpec
@@ -98,11 +99,7 @@ class RobotDriveConfig:
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> RobotDriveConfig:
-        names = {f.name for f in fields(cls)}
-        for k in kwargs:
-            if k not in names:
-                raise PixelpilotError(f"RobotDrive-v0 has no argument {k!r}; remove it or use one of: "
-                                      f"{', '.join(sorted(names))}")
+        check_names("RobotDrive-v0", cls, kwargs)
         kw = dict(kwargs)
         for k in ("scenarios", "scenario_seeds"):
             if isinstance(kw.get(k), list):
@@ -113,15 +110,12 @@ class RobotDriveConfig:
 
     def validate(self) -> None:
         def bad(name: str, fix: str) -> PixelpilotError:
-            return PixelpilotError(f"RobotDrive-v0 argument {name}={getattr(self, name)!r} is invalid; {fix}")
+            return invalid("RobotDrive-v0", self, name, fix)
 
         ints = {"cameras": 1, "camera_width": 16, "camera_height": 16, "front_cameras": 1, "obs_width": 8,
                 "obs_height": 8, "frames_per_step": 1, "max_frames": 1, "vehicles": 1, "pedestrians": 0,
                 "lanes_forward": 2, "lanes_backward": 0}
-        for name, lo in ints.items():
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
-                raise bad(name, f"pass an integer >= {lo}")
+        check_ints("RobotDrive-v0", self, ints)
         if self.camera_width > 640 or self.camera_height > 480:
             raise bad("camera_width" if self.camera_width > 640 else "camera_height",
                       "pass at most 640 x 480 (paper: 320 x 160)")
