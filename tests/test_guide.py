@@ -47,12 +47,12 @@ def test_the_fraction_anneals_linearly_and_draws_per_sub_env():
     g = Guide(GuideConfig(policy="oracle", initial_fraction=0.8, final_fraction=0.0, fraction_steps=1000), envs)
     assert g.fraction(0) == pytest.approx(0.8) and g.fraction(500) == pytest.approx(0.4) and g.fraction(5000) == 0.0
     rng = np.random.default_rng(0)
-    taken = sum(g.apply(np.full(4, 7), 500, rng)[1] for _ in range(500))
+    taken = sum(int(g.apply(np.full(4, 7), 500, rng)[1].sum()) for _ in range(500))
     assert 0.35 < taken / 2000 < 0.45
-    out, n = g.apply(np.full(4, 7), 0, np.random.default_rng(1))
+    out, mask = g.apply(np.full(4, 7), 0, np.random.default_rng(1))
     right = np.array([int(e.unwrapped.col < 4) for e in envs.envs])
     guided = out != 7                                                  # the oracle answers 0 or 1
-    assert n == int(guided.sum()) and np.array_equal(out[guided], right[guided])
+    assert np.array_equal(mask, guided) and np.array_equal(out[guided], right[guided])
     envs.close()
 
 
@@ -105,3 +105,30 @@ def test_the_drone_and_road_worlds_offer_their_scripted_policies():
     road.reset(seed=0)
     assert Guide(GuideConfig(policy="lane_keeper"), road).actions_fn().tolist() == [1]   # straight ahead at rest
     road.close()
+
+
+def test_a_margin_loss_without_a_guide_is_one_config_line():
+    with pytest.raises(ConfigError) as exc:
+        config_from_dict({**toy().model_dump(mode="json"), "agent": {"demo_loss_weight": 1.0}})
+    assert "demo_loss_weight" in str(exc.value) and "guide" in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_guided_transitions_reach_the_replay_flagged(tmp_path):
+    from pixelpilot.replay.buffer import ReplayBuffer
+    from pixelpilot.training.collector import Collector
+
+    envs = gym.make_vec("pixel_toy:PixelToy-v0", num_envs=4, vectorization_mode="sync")
+    replay = ReplayBuffer(envs.single_observation_space, 200, num_envs=4, verbose=False)
+    col = Collector(envs, replay)
+    col.reset(seed=0)
+    g = Guide(GuideConfig(policy="oracle", initial_fraction=0.5, final_fraction=0.5), envs)
+    rng = np.random.default_rng(0)
+    taken = []
+    for _ in range(20):
+        actions, mask = g.apply(np.full(4, 7), 0, rng)
+        col.step(actions, mask)
+        taken.append(mask)
+    b = replay.batch_at(replay.valid_indices())
+    assert b.demo.sum() == replay.demo.sum() and 0 < b.demo.mean() < 1
+    assert np.all(b.actions[~b.demo] == 7) and np.all(b.actions[b.demo] != 7)   # flags follow the guide's actions
+    envs.close()

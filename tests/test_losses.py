@@ -43,3 +43,41 @@ def test_n_step_return_and_linear_schedule():
     assert linear_schedule(1.0, 0.1, 100, 0) == 1.0
     assert linear_schedule(1.0, 0.1, 100, 50) == pytest.approx(0.55)
     assert linear_schedule(1.0, 0.1, 100, 1000) == pytest.approx(0.1)
+
+
+def test_margin_loss_by_hand():
+    from pixelpilot.agents.losses import margin_loss
+
+    q = torch.tensor([[1.0, 2.0, 0.5], [0.0, 3.0, 1.0], [4.0, 0.0, 0.0]])
+    a = torch.tensor([0, 1, 0])
+    demo = torch.tensor([True, True, False])
+    # row 0: max(1 + 0, 2 + 0.8, 0.5 + 0.8) - 1 = 1.8; row 1: max(0.8, 3, 1.8) - 3 = 0; row 2 is no demonstration
+    assert float(margin_loss(q, a, demo, 0.8)) == pytest.approx((1.8 + 0.0 + 0.0) / 3)
+    assert float(margin_loss(q, a, torch.zeros(3, dtype=torch.bool), 0.8)) == 0.0
+
+
+def test_the_margin_loss_makes_the_guides_actions_greedy():
+    import gymnasium as gym
+    import numpy as np
+
+    from pixelpilot.agents.dqn import DQNLearner
+    from pixelpilot.config import AgentConfig, NetworkConfig
+    from pixelpilot.replay.buffer import Batch
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    space = gym.spaces.Box(-1, 1, (6,), np.float32)
+    obs = rng.uniform(-1, 1, (64, 6)).astype(np.float32)
+    acts = rng.integers(0, 4, 64)
+    z = np.zeros(64, np.float32)
+    batch = Batch(obs, acts, z, z, obs, np.ones(64, np.float32), np.arange(64), np.ones(64, bool))
+    matches = {}
+    for weight in (0.0, 1.0):
+        learner = DQNLearner(space, gym.spaces.Discrete(4), AgentConfig(demo_loss_weight=weight, learning_rate=3e-3),
+                             NetworkConfig(name="mlp", hidden_sizes=[64]), "cpu")
+        for _ in range(300):
+            learner.update(batch)
+        with torch.no_grad():
+            greedy = learner.q(torch.from_numpy(obs)).argmax(1).numpy()
+        matches[weight] = float(np.mean(greedy == acts))
+    assert matches[1.0] >= 0.95 and matches[0.0] < 0.6                 # rewards are all 0: only J_E picks actions

@@ -215,3 +215,22 @@ def test_end_episodes_closes_running_episodes_at_their_newest_frame():
     buf.end_episodes()
     buf.end_episodes()  # idempotent
     assert len(transitions(buf)) == 9
+
+
+def test_guide_flags_are_stored_batched_saved_and_default_to_false(tmp_path):
+    buf = ReplayBuffer(vec_space(), capacity=100, verbose=False)
+    for i, demo in enumerate([True, False, True]):
+        buf.add(np.array([[i]], np.float32), np.array([0]), np.array([0.0]), np.array([[i + 1]], np.float32),
+                np.array([False]), np.array([False]), demo=np.array([demo]))
+    add(buf, 3, 0, 0.0, 4)                                             # no flags given: not a demonstration
+    b = buf.batch_at(buf.valid_indices())
+    assert {float(o[0]): bool(d) for o, d in zip(b.obs, b.demo)} == {0.0: True, 1.0: False, 2.0: True, 3.0: False}
+    assert list(b.slice(slice(1, 3)).demo) == list(b.demo[1:3])
+    buf.save(tmp_path / "r")
+    again = ReplayBuffer(vec_space(), capacity=100, verbose=False)
+    again.load(tmp_path / "r")
+    assert list(again.batch_at(again.valid_indices()).demo) == list(b.demo)
+    (tmp_path / "r" / "demo.npy").unlink()                             # a replay saved before the flags existed
+    old = ReplayBuffer(vec_space(), capacity=100, verbose=False)
+    old.load(tmp_path / "r")
+    assert not old.batch_at(old.valid_indices()).demo.any() and len(old) == 4

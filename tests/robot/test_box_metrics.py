@@ -48,3 +48,22 @@ def test_folds_are_disjoint_and_cover_the_seeds():
     seen = np.concatenate(fs)
     assert len(fs) == 5 and sorted(seen.tolist()) == list(range(23)) and len(set(seen.tolist())) == 23
     assert all(len(set(a) & set(b)) == 0 for i, a in enumerate(fs) for b in fs[i + 1:])
+
+
+def test_objects_below_min_height_are_dont_care_both_ways():
+    gt_b = [np.array([[0, 0, 10, 20], [40, 0, 44, 5]], float)]       # a 20 px tall object and a 5 px one
+    gt_l = [np.array([1, 2])]
+    pred = Detections(boxes=[np.array([[0, 0, 10, 20],                  # finds the tall one
+                                       [40, 0, 44, 5],                  # finds the small one: neither way
+                                       [60, 0, 63, 4],                  # a small false alarm: neither way
+                                       [80, 0, 90, 20]], float)],       # a tall false alarm: a false positive
+                      scores=[np.array([0.9, 0.8, 0.7, 0.6])], labels=[np.array([1, 2, 3, 1])])
+    every = detection_metrics(pred, gt_b, gt_l, (1, 2, 3), threshold=0.5)
+    assert every["recall50"] == pytest.approx(1.0) and every["precision50"] == pytest.approx(2 / 4)
+    tall = detection_metrics(pred, gt_b, gt_l, (1, 2, 3), threshold=0.5, min_height=8)
+    assert tall["gt_boxes"] == 1 and tall["recall50"] == pytest.approx(1.0)
+    assert tall["precision50"] == pytest.approx(1 / 2) and tall["detections"] == 2
+    assert tall["ap50"][1] == pytest.approx(1.0) and np.isnan(tall["ap50"][2])   # class 2 has no object scored
+    missed = detection_metrics(Detections([np.zeros((0, 4))], [np.zeros(0)], [np.zeros(0, int)]), gt_b, gt_l,
+                               (1, 2, 3), min_height=8)
+    assert missed["recall50"] == 0.0 and missed["gt_boxes"] == 1        # the small one is not a miss

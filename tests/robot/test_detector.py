@@ -43,3 +43,46 @@ def test_detect_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "camras" in err
     assert not (tmp_path / "r" / "metrics.json").exists()
+
+
+def test_learning_rate_warms_up_then_decays_by_cosine_to_zero():
+    from pixelpilot.perception.detector import learning_rate
+
+    cfg = DetectorConfig(arch="tiny", iterations=100, lr=0.02, warmup=10)
+    lrs = np.array([learning_rate(cfg, i) for i in range(100)])
+    assert lrs[0] == pytest.approx(0.02 * 0.1 * 0.5 * (1 + np.cos(0.0)))          # 1/10 of the warm-up
+    assert np.argmax(lrs) == 9                                                      # the warm-up ends at 10
+    assert np.all(np.diff(lrs[9:]) < 0) and lrs[-1] < 0.001 * 0.02 * 100            # then falls towards zero
+    assert lrs[50] == pytest.approx(0.02 * 0.5)                                     # half way: half the rate
+    flat = DetectorConfig(arch="tiny", iterations=100, lr=0.02, warmup=10, schedule="constant")
+    assert [learning_rate(flat, i) for i in (9, 50, 99)] == [0.02, 0.02, 0.02]
+    with pytest.raises(Exception, match="schedule='step'"):
+        DetectorConfig(arch="tiny", schedule="step").validate()
+
+
+def test_detector_heatmap_in_a_sync_vector_env_matches_the_single_env_wrapper():
+    import gymnasium as gym
+
+    from pixelpilot.core.errors import PixelpilotError
+    from pixelpilot.perception.detector import build_detector
+    from pixelpilot.perception.observation import DetectorHeatmapObservation, DetectorHeatmapVector
+
+    kw = dict(SMALL, camera_width=64, camera_height=32, obs_width=32, obs_height=16, max_frames=40)
+    model = build_detector(DetectorConfig(arch="tiny", min_size=32, max_size=64)).eval()   # untrained: some boxes
+    vec = DetectorHeatmapVector(gym.vector.SyncVectorEnv([lambda: gym.make("pixelpilot/RobotDrive-v0", **kw)] * 2),
+                                model, threshold=0.01)
+    single = [DetectorHeatmapObservation(gym.make("pixelpilot/RobotDrive-v0", **kw), model, 0.01) for _ in range(2)]
+    raw, _ = vec.env.reset(seed=[3, 4])
+    obs, _ = vec.reset(seed=[3, 4])
+    one = [e.reset(seed=s)[0] for e, s in zip(single, (3, 4), strict=True)]
+    for _ in range(3):
+        obs, *_ = vec.step(np.array([0, 1]))
+        one = [e.step(a)[0] for e, a in zip(single, (0, 1), strict=True)]
+    assert obs.shape == raw.shape and obs.dtype == np.uint8
+    np.testing.assert_array_equal(obs, np.stack(one))                  # one batch == one env at a time
+    assert obs[:, 3].max() > 0                                         # the detector's boxes are in the channel
+    vec.close()
+    for e in single:
+        e.close()
+    with pytest.raises(PixelpilotError, match="RobotDrive-v0 with detection_channel=true"):
+        DetectorHeatmapVector(gym.vector.SyncVectorEnv([lambda: gym.make("CartPole-v1")]), model)

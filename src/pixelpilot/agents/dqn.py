@@ -21,7 +21,7 @@ from pixelpilot.agents.acting import (
     resolve_device,
     to_tensor,
 )
-from pixelpilot.agents.losses import td_loss, td_targets
+from pixelpilot.agents.losses import margin_loss, td_loss, td_targets
 from pixelpilot.config import AgentConfig, NetworkConfig
 from pixelpilot.replay.buffer import Batch
 
@@ -65,6 +65,9 @@ class DQNLearner(QActor):
         q_taken = q_all.gather(1, actions.unsqueeze(1)).squeeze(1)
         weights = torch.from_numpy(batch.weights).to(dev) if cfg.prioritized else None
         loss, td = td_loss(q_taken, targets, weights, kind=cfg.loss, delta=cfg.huber_delta)
+        if cfg.demo_loss_weight > 0 and batch.demo is not None and batch.demo.any():
+            is_demo = torch.from_numpy(batch.demo).to(dev)
+            loss = loss + cfg.demo_loss_weight * margin_loss(q_all, actions, is_demo, cfg.demo_margin)
         self._step(loss)
         return UpdateInfo(loss.detach(), q_taken.detach().mean(),
                           td.cpu().numpy() if cfg.prioritized else np.empty(0, np.float32))

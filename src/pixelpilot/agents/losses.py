@@ -35,6 +35,18 @@ def td_loss(q_taken: torch.Tensor, targets: torch.Tensor, weights: torch.Tensor 
     return per.mean(), td.detach()
 
 
+def margin_loss(q_all: torch.Tensor, demo_actions: torch.Tensor, is_demo: torch.Tensor,
+                margin: float) -> torch.Tensor:
+    """DQfD's supervised large-margin loss J_E (Hester et al. 2018, eq. 2), averaged over the whole
+    batch (non-demonstration rows count 0): max_a [Q(s,a) + l(a_E, a)] - Q(s, a_E) with
+    l = ``margin`` for a != a_E and 0 for a_E, on the rows where ``is_demo``."""
+    penalty = torch.full_like(q_all, float(margin))
+    penalty.scatter_(1, demo_actions.unsqueeze(1), 0.0)
+    q_e = q_all.gather(1, demo_actions.unsqueeze(1)).squeeze(1)
+    per = (q_all + penalty).max(dim=1).values - q_e
+    return (per * is_demo.to(per.dtype)).mean()
+
+
 def n_step_return(rewards: list[float], gamma: float) -> float:
     """Discounted sum of a reward sequence (reference helper for tests and docs)."""
     total = 0.0

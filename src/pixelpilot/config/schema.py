@@ -137,6 +137,12 @@ class AgentConfig(_Section):
     tau: float = Field(1.0, gt=0.0, le=1.0)
     loss: Literal["huber", "mse"] = "huber"
     huber_delta: float = Field(1.0, gt=0.0)
+    # DQfD's large-margin loss (Hester et al. 2018, J_E) on the transitions whose action came from the
+    # guide: lambda * mean over the batch of [max_a (Q(s,a) + margin * [a != a_guide]) - Q(s,a_guide)],
+    # so the guide's action stays margin above the others. 0 = off; DQfD: lambda 1.0, margin 0.8.
+    # Needs a guide: section.
+    demo_loss_weight: float = Field(0.0, ge=0.0)
+    demo_margin: float = Field(0.8, ge=0.0)
     max_grad_norm: float | None = Field(10.0, gt=0.0)
     exploration_initial_eps: float = Field(1.0, ge=0.0, le=1.0)
     exploration_final_eps: float = Field(0.05, ge=0.0, le=1.0)
@@ -205,7 +211,7 @@ def _nested_error(exc: ValidationError) -> str:
 
 class GuideConfig(_Section):
     """Exploration guided by a world's scripted policy, as demonstrations in the replay (DQfD's idea,
-    Hester et al. 2018, without its margin loss): each env step takes the guide's action with
+    Hester et al. 2018; its margin loss is agent.demo_loss_weight): each env step takes the guide's action with
     probability ``fraction``, annealed linearly from ``initial_fraction`` to ``final_fraction`` over
     ``fraction_steps`` env steps, and the agent's epsilon-greedy action otherwise (random ones before
     learning_starts). The DQN learns off-policy from both. Not in any of the papers: a run with a guide
@@ -271,4 +277,7 @@ class RunConfig(_Section):
         if self.guide is not None and self.agent.algo != "dqn":
             raise ValueError("guide: needs agent.algo dqn (an off-policy learner with a replay buffer); "
                              "remove the guide section for pqn")
+        if self.agent.demo_loss_weight > 0 and self.guide is None:
+            raise ValueError("agent.demo_loss_weight > 0 needs a guide: section (the margin loss applies to the "
+                             "guide's transitions); add one or set agent.demo_loss_weight: 0")
         return self

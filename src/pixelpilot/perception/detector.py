@@ -23,6 +23,7 @@ last one. ``predict`` returns numpy boxes, scores and labels per image.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -32,7 +33,8 @@ import numpy as np
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write, atomic_write_json, read_json
 
-ARCHS = ("mobilenet_v3_large_320_fpn", "mobilenet_v3_small_fpn", "tiny")
+ARCHS = ("small", "mobilenet_v3_large_320_fpn", "mobilenet_v3_small_fpn", "tiny")
+SCHEDULES = ("cosine", "constant")
 WEIGHTS, META = "detector.safetensors", "detector.json"
 
 
@@ -49,6 +51,7 @@ class DetectorConfig:
     momentum: float = 0.9
     weight_decay: float = 1e-4
     warmup: int = 50
+    schedule: str = "cosine"          # learning rate after the warm-up: cosine (decays to 0) or constant
     checkpoint_every: int = 100
     threshold: float = 0.5            # the operating score threshold
     threads: int = 1
@@ -62,6 +65,8 @@ class DetectorConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < (0 if name == "iterations" else 1):
                 raise PixelpilotError(f"detector {name}={v!r} is invalid; pass a positive integer")
+        if self.schedule not in SCHEDULES:
+            raise PixelpilotError(f"detector schedule={self.schedule!r} is invalid; pass one of: {', '.join(SCHEDULES)}")
         if not 0.0 < self.threshold < 1.0:
             raise PixelpilotError(f"detector threshold={self.threshold!r} is invalid; pass a number in (0, 1)")
 
@@ -82,6 +87,8 @@ def build_detector(cfg: DetectorConfig):
                                                      num_classes=cfg.num_classes, **kw)
     if cfg.arch == "tiny":
         return _tiny(cfg, kw)
+    if cfg.arch == "small":
+        return _small(cfg, kw)
     backbone = mobilenet_backbone(backbone_name="mobilenet_v3_small", weights=None, fpn=True, trainable_layers=6)
     anchors = AnchorGenerator(((16, 32, 64, 128),) * 3, ((0.5, 1.0, 2.0),) * 3)
     return FasterRCNN(backbone, num_classes=cfg.num_classes, rpn_anchor_generator=anchors, **kw)
@@ -103,6 +110,44 @@ def _tiny(cfg: DetectorConfig, kw: dict):
     pool = MultiScaleRoIAlign(["0"], 7, 2)
     return FasterRCNN(backbone, rpn_anchor_generator=anchors, box_roi_pool=pool,
                       box_head=TwoMLPHead(32 * 7 * 7, 128), box_predictor=FastRCNNPredictor(128, cfg.num_classes),
+                      **kw)
+
+
+def _small(cfg: DetectorConfig, kw: dict):
+    from torch import nn  # deferred: heavy
+    from torchvision.models.detection import FasterRCNN  # deferred: torchvision is slow to import
+    from torchvision.models.detection.anchor_utils import AnchorGenerator
+    from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHead
+    from torchvision.ops import MultiScaleRoIAlign
+
+    def conv(i, o, stride=1):
+        return nn.Sequential(nn.Conv2d(i, o, 3, stride=stride, padding=1, bias=False), nn.BatchNorm2d(o),
+                             nn.ReLU(inplace=True))
+
+    class Backbone(nn.Module):
+        """Stride-4 features (64 channels) for objects of 4-60 px: a stride-8 stage with a wider
+        receptive field is upsampled and added to the stride-4 one (a two-level FPN top-down path)."""
+
+        out_channels = 64
+
+        def __init__(self):
+            super().__init__()
+            self.s4 = nn.Sequential(conv(3, 32, 2), conv(32, 32), conv(32, 64, 2), conv(64, 64))
+            self.s8 = nn.Sequential(conv(64, 128, 2), conv(128, 128), conv(128, 128))
+            self.lateral = nn.Conv2d(128, 64, 1)
+            self.smooth = conv(64, 64)
+
+        def forward(self, x):
+            c4 = self.s4(x)
+            c8 = self.s8(c4)
+            up = nn.functional.interpolate(self.lateral(c8), size=c4.shape[-2:], mode="nearest")
+            return self.smooth(c4 + up)
+
+    # sizes 6-48 px at stride 4; aspect h/w 0.33 (obstacles, robots side on) to 3 (people)
+    anchors = AnchorGenerator(((6, 12, 24, 48),), ((0.33, 1.0, 3.0),))
+    pool = MultiScaleRoIAlign(["0"], 7, 2)
+    return FasterRCNN(Backbone(), rpn_anchor_generator=anchors, box_roi_pool=pool,
+                      box_head=TwoMLPHead(64 * 7 * 7, 256), box_predictor=FastRCNNPredictor(256, cfg.num_classes),
                       **kw)
 
 
@@ -173,9 +218,8 @@ def train_detector(images: np.ndarray, boxes: list[np.ndarray], labels: list[np.
                 batch.append(img)
                 targets.append({"boxes": torch.as_tensor(b, dtype=torch.float32).reshape(-1, 4),
                                 "labels": torch.as_tensor(labels[i], dtype=torch.int64)})
-            warm = min(1.0, (it + 1) / max(cfg.warmup, 1))
             for g in opt.param_groups:
-                g["lr"] = cfg.lr * warm
+                g["lr"] = learning_rate(cfg, it)
             loss_dict = model(list(_tensor(np.stack(batch))), targets)
             loss = sum(loss_dict.values())
             if not torch.isfinite(loss):
@@ -189,6 +233,15 @@ def train_detector(images: np.ndarray, boxes: list[np.ndarray], labels: list[np.
             if folder is not None and ((it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations):
                 save_detector(model, cfg, folder, it + 1, {"losses": losses})
     return model.eval(), losses
+
+
+def learning_rate(cfg: DetectorConfig, it: int) -> float:
+    """The learning rate of iteration ``it``: a linear warm-up over ``warmup`` iterations, then
+    constant or a cosine decay to zero at ``iterations``."""
+    warm = min(1.0, (it + 1) / max(cfg.warmup, 1))
+    if cfg.schedule == "constant":
+        return cfg.lr * warm
+    return cfg.lr * warm * 0.5 * (1.0 + math.cos(math.pi * it / max(cfg.iterations, 1)))
 
 
 def predict(model, images: np.ndarray, batch_size: int = 8) -> tuple[list, list, list]:

@@ -46,10 +46,12 @@ class Batch(NamedTuple):
     next_obs: Any
     weights: np.ndarray    # [B] float32 importance weights (ones without prioritization)
     indices: np.ndarray    # [B] int64 flat slot indices, for update_priorities
+    demo: np.ndarray | None = None  # [B] bool: the action came from a guide (a demonstration)
 
     def slice(self, sl: slice) -> Batch:
         return Batch(_take(self.obs, sl), self.actions[sl], self.rewards[sl], self.discounts[sl],
-                     _take(self.next_obs, sl), self.weights[sl], self.indices[sl])
+                     _take(self.next_obs, sl), self.weights[sl], self.indices[sl],
+                     None if self.demo is None else self.demo[sl])
 
     @property
     def nbytes(self) -> int:
@@ -113,7 +115,7 @@ class ReplayBuffer:
 
         slots = self.num_envs * self.L
         frame_bytes = sum(int(np.prod(s)) * self.dtypes[k].itemsize for k, s in self.frame_shapes.items())
-        per_slot = frame_bytes + 4 + 4 + 3
+        per_slot = frame_bytes + 4 + 4 + 4
         total = slots * per_slot + (2 * SumTree(slots).leaves * 8 if self.prioritized else 0)
         avail = available_memory_bytes()
         self.nbytes = total
@@ -136,6 +138,7 @@ class ReplayBuffer:
         self.terminated = np.zeros((E, L), dtype=bool)
         self.ended = np.zeros((E, L), dtype=bool)
         self.valid = np.zeros((E, L), dtype=bool)
+        self.demo = np.zeros((E, L), dtype=bool)         # the action came from a guide
         self.pos = np.zeros(E, dtype=np.int64)           # slot of the current frame of each stream
         self.has_current = np.zeros(E, dtype=bool)       # current frame already written at pos
         self.filled = np.zeros(E, dtype=np.int64)        # slots ever written (capped at L)
@@ -169,10 +172,12 @@ class ReplayBuffer:
         self.filled[envs] = np.minimum(np.maximum(self.filled[envs], slots + 1), self.L)
 
     def add(self, obs: Any, actions: np.ndarray, rewards: np.ndarray, next_obs: Any,
-            terminated: np.ndarray, truncated: np.ndarray, mask: np.ndarray | None = None) -> None:
+            terminated: np.ndarray, truncated: np.ndarray, mask: np.ndarray | None = None,
+            demo: np.ndarray | None = None) -> None:
         """Store one vector step. ``next_obs`` must be the true next observation (the final one for
         envs whose episode ended); ``mask`` leaves out envs whose step was not a real transition
-        (the reset step of gymnasium's next-step autoreset)."""
+        (the reset step of gymnasium's next-step autoreset); ``demo`` flags the envs whose action
+        came from a guide."""
         envs = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         if envs.size == 0:
             return
@@ -196,6 +201,7 @@ class ReplayBuffer:
         p = self.pos[envs]
         self.actions[envs, p] = np.asarray(actions)[sel].reshape(-1)
         self.rewards[envs, p] = np.asarray(rewards, dtype=np.float32)[sel].reshape(-1)
+        self.demo[envs, p] = False if demo is None else np.asarray(demo, dtype=bool)[sel].reshape(-1)
         term = np.asarray(terminated, dtype=bool)[sel].reshape(-1)
         end = term | np.asarray(truncated, dtype=bool)[sel].reshape(-1)
         self.terminated[envs, p] = term
@@ -271,7 +277,8 @@ class ReplayBuffer:
         next_obs = self._gather(e, (s + m) % self.L)
         if weights is None:
             weights = np.ones(flat.size, dtype=np.float32)
-        return Batch(obs, self.actions[e, s].astype(np.int64), returns, discounts, next_obs, weights, flat)
+        return Batch(obs, self.actions[e, s].astype(np.int64), returns, discounts, next_obs, weights, flat,
+                     self.demo[e, s])
 
     def _n_step(self, e: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         B = e.size
@@ -313,7 +320,7 @@ class ReplayBuffer:
     def _arrays(self) -> dict[str, np.ndarray]:
         arrays = {f"frames_{i}": a for i, a in enumerate(self.frames.values())}
         arrays.update(actions=self.actions, rewards=self.rewards, terminated=self.terminated,
-                      ended=self.ended, valid=self.valid, pos=self.pos, has_current=self.has_current,
+                      ended=self.ended, valid=self.valid, demo=self.demo, pos=self.pos, has_current=self.has_current,
                       filled=self.filled)
         if self.tree is not None:
             arrays["tree"] = self.tree.tree
@@ -339,6 +346,9 @@ class ReplayBuffer:
         loaded: dict[str, np.ndarray] = {}
         for name, arr in self._arrays().items():
             f = folder / f"{name}.npy"
+            if name == "demo" and not f.is_file():     # saved before guide flags existed: none were guided
+                loaded[name] = np.zeros_like(arr)
+                continue
             try:
                 src = np.load(f, allow_pickle=False)
             except (OSError, ValueError, EOFError) as exc:

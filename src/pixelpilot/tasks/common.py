@@ -16,15 +16,20 @@ from pixelpilot.training.hooks import TrainHooks
 from pixelpilot.training.loop import TrainResult, train
 
 
-def hooks_for(cfg: RunConfig, sleep=None, on_row=None) -> TrainHooks:
-    """The training hooks a config asks for: its ``defense:`` section, plus an optional sleep phase and
-    an optional listener of logged rows (a sweep's reporter)."""
-    return defense_hooks(cfg, TrainHooks(sleep=sleep, on_row=on_row))
+def hooks_for(cfg: RunConfig, sleep=None, on_row=None, wrap_env=None) -> TrainHooks:
+    """The training hooks a config asks for: its ``defense:`` section, plus an optional sleep phase,
+    an optional listener of logged rows (a sweep's reporter) and an optional training-env wrapper (a
+    task's sensor front end; a defense's augmentation wraps outside it)."""
+    hooks = defense_hooks(cfg, TrainHooks(sleep=sleep, on_row=on_row))
+    if wrap_env is not None:
+        outer = hooks.wrap_env
+        hooks.wrap_env = wrap_env if outer is None else (lambda envs: outer(wrap_env(envs)))
+    return hooks
 
 
 def train_config(cfg: RunConfig, run_dir: Path, resume: bool = False, quiet: bool = False,
-                 sleep=None, on_row=None) -> TrainResult:
-    return train(cfg, run_dir, resume=resume, quiet=quiet, hooks=hooks_for(cfg, sleep, on_row))
+                 sleep=None, on_row=None, wrap_env=None) -> TrainResult:
+    return train(cfg, run_dir, resume=resume, quiet=quiet, hooks=hooks_for(cfg, sleep, on_row, wrap_env))
 
 
 def guide_summary(cfg: RunConfig) -> dict | None:

@@ -61,19 +61,21 @@ class Collector:
         self.ep_length[:] = 0
         return self.obs
 
-    def step(self, actions: np.ndarray) -> StepResult:
+    def step(self, actions: np.ndarray, demo: np.ndarray | None = None) -> StepResult:
+        """Step with ``actions`` and store the transitions (``demo``: the envs whose action came from
+        a guide)."""
         next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
         done = np.logical_or(terminated, truncated)
         if self.mode == "next_step":
             real = ~self.prev_done  # the step after an episode end only resets that env
             self.replay.add(self.obs, actions, rewards, next_obs, terminated, truncated,
-                            mask=None if real.all() else real)
+                            mask=None if real.all() else real, demo=demo)
             done = done & real
             self.prev_done = done
         else:
             real = np.ones(len(done), dtype=bool)
             stored = with_final_obs(next_obs, infos, done) if done.any() else next_obs
-            self.replay.add(self.obs, actions, rewards, stored, terminated, truncated)
+            self.replay.add(self.obs, actions, rewards, stored, terminated, truncated, demo=demo)
         self.obs = next_obs
         # Episode returns in the task's own reward (the world declares the info key that carries it
         # when it shapes its training reward); replay keeps the reward the agent learns from.

@@ -48,19 +48,20 @@ class Guide:
         c = self.cfg
         return float(linear_schedule(c.initial_fraction, c.final_fraction, c.fraction_steps, env_steps))
 
-    def apply(self, actions: np.ndarray, env_steps: int, rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    def apply(self, actions: np.ndarray, env_steps: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """``actions`` with each sub-env's replaced by the guide's with probability fraction(env_steps);
-        returns (actions, how many were replaced). The guide is only asked when one is drawn."""
+        returns (actions, a bool mask of the replaced ones). The guide is only asked when one is drawn."""
         p = self.fraction(env_steps)
+        take = np.zeros(self.num_envs, dtype=bool)
         if p <= 0.0:
-            return actions, 0
+            return actions, take
         take = rng.random(self.num_envs) < p
         if not take.any():
-            return actions, 0
+            return actions, take
         guided = np.asarray(self.actions_fn(), dtype=np.asarray(actions).dtype).reshape(self.num_envs)
         out = np.array(actions, copy=True)
         out[take] = guided[take]
-        return out, int(take.sum())
+        return out, take
 
 
 __all__ = ["Guide"]

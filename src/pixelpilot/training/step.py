@@ -84,10 +84,10 @@ def collect_and_learn(learner: DQNLearner, collector: Collector, replay: ReplayB
         actions = rng.integers(0, learner.n_actions, size=collector.envs.num_envs)
     else:
         actions = learner.act(collector.obs, epsilon, rng)
-    guided = 0
+    demo = None
     if guide is not None:
-        actions, guided = guide.apply(actions, env_steps, rng)
-    out = StepOutcome(collector.step(actions), guided=guided)
+        actions, demo = guide.apply(actions, env_steps, rng)
+    out = StepOutcome(collector.step(actions, demo), guided=0 if demo is None else int(demo.sum()))
     env_steps += out.step.n_real
     vector_steps += 1
     if clock.sync_due(env_steps):

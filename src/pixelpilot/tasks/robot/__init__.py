@@ -7,8 +7,10 @@
    mAP@0.5, recall@0.5 and precision at the operating threshold (``task.detector.threshold``).
    Detection accuracy in Table 1 is that recall (the share of objects found), precision beside it.
 3. Train the Double DQN once on scenario seeds ``task.train_seed_offset``.. (none in any fold),
-   with the env's heat map from the segmentation render (boxes of a perfect detector: the detector
-   in the training loop would cost ~0.1-0.2 s a step on 2 cores), into ``OUT/run/``.
+   into ``OUT/run/``, with the heat map of ``task.train_heatmap``: ``faster_rcnn`` (default) puts
+   fold 0's detector in the training loop (the DQN learns from the boxes it will get, misses and
+   false alarms included; the ``small`` detector costs ~10 ms a frame), ``segmentation`` trains on
+   the env's boxes from the segmentation render (a perfect detector).
 4. Per fold k: the DQN drives ``task.eval_episodes_per_fold`` of fold k's scenarios (cut-in and
    hard-braking ones first) with fold k's detector in the loop (``task.loop_detector``): collision
    rate, mean speed, braking distance (brake onset to stop) and total stopping distance (hazard
@@ -26,13 +28,14 @@ import numpy as np
 
 from pixelpilot.core.io import atomic_write_json
 from pixelpilot.evaluation.policy import load_policy
-from pixelpilot.perception.box_metrics import Detections, detection_metrics
 from pixelpilot.perception.dataset import folds, load_frames, render_frames, save_frames
-from pixelpilot.perception.detector import load_detector, measure_fps, predict, train_detector
+from pixelpilot.perception.detector import load_detector, measure_fps, train_detector
+from pixelpilot.perception.observation import DetectorHeatmapVector
 from pixelpilot.runs.checkpoints import Checkpointer
 from pixelpilot.tasks.common import resumable, say_fn, task_run_dir, train_config
 from pixelpilot.tasks.registry import TaskOptions
 from pixelpilot.tasks.robot.config import RobotTaskConfig, load_task_config, training_config, world_kwargs
+from pixelpilot.tasks.robot.detect import fold_scores
 from pixelpilot.tasks.robot.evaluate import closed_loop, hazard_first
 from pixelpilot.tasks.robot.report import write_report
 from pixelpilot.worlds.robot.env import RobotDriveConfig
@@ -43,7 +46,6 @@ PAPER = {"detection_accuracy": 93.1, "range": (91.9, 94.0), "braking_m": 6.5, "t
 
 def fold_detectors(out: Path, data, seed_folds, task: RobotTaskConfig, say) -> list[dict]:
     rows = []
-    classes = tuple(range(1, len(DETECT_CLASSES)))
     for k, held in enumerate(seed_folds):
         test = np.isin(data.seeds, held)
         train, ev = data.subset(~test), data.subset(test)
@@ -52,12 +54,12 @@ def fold_detectors(out: Path, data, seed_folds, task: RobotTaskConfig, say) -> l
         t0 = time.perf_counter()
         model, losses = train_detector(train.images, train.boxes, train.labels, dcfg, folder, quiet=True)
         train_s = time.perf_counter() - t0
-        b, s, lab = predict(model, ev.images)
-        m = detection_metrics(Detections(b, s, lab), ev.boxes, ev.labels, classes, dcfg.threshold)
+        m = fold_scores(model, ev, task)
         rows.append({"fold": k, "seeds": [int(x) for x in held], "train_images": len(train), "test_images": len(ev),
                      "loss_first": float(np.mean(losses[:10])) if losses else None,
                      "loss_last": float(np.mean(losses[-10:])) if losses else None, "train_s": round(train_s, 1),
-                     **m, "ap50": {DETECT_CLASSES[c]: v for c, v in m["ap50"].items()}})
+                     **m, "ap50": {DETECT_CLASSES[c]: v for c, v in m["ap50"].items()},
+                     "ap50_all": {DETECT_CLASSES[c]: v for c, v in m["ap50_all"].items()}})
         say(f"fold {k}: detector mAP@0.5 {m['map50']:.3f}, recall@0.5 {m['recall50']:.3f}, "
             f"precision {m['precision50']:.3f} ({len(ev)} held-out frames)")
     return rows
@@ -80,7 +82,7 @@ def summarise(values) -> dict:
     v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
     if len(v) == 0:
         return {"mean": None, "min": None, "max": None, "n": 0}
-    return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()), "n": int(len(v))}
+    return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()), "n": len(v)}
 
 
 def run(options: TaskOptions) -> dict:
@@ -102,7 +104,11 @@ def run(options: TaskOptions) -> dict:
     det_rows = fold_detectors(out, data, seed_folds, task, say)
 
     run_dir = task_run_dir(out)
-    train_config(train_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
+    wrap = None
+    if task.train_heatmap == "faster_rcnn":
+        front_end = load_detector(out / "detector" / "fold0")[0]
+        wrap = lambda envs: DetectorHeatmapVector(envs, front_end, task.detector.threshold)
+    train_config(train_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet, wrap_env=wrap)
     policy = load_policy(run_dir, checkpoint="latest")
     counters = Checkpointer.load(Checkpointer(run_dir).latest(), "cpu")[2]["counters"]
     say(f"DQN: {counters['env_steps']:,} env steps in {counters['wall_clock_s']:.0f} s")
@@ -153,7 +159,7 @@ def run(options: TaskOptions) -> dict:
         "loop_fps": loop_fps, **fps,
         "detection_recall50_range": [recall["min"], recall["max"]],
         "folds": fold_rows, "detector_folds": det_rows, "episodes": episodes,
-        "loop_detector": task.loop_detector, "dqn_observation_heatmap_in_training": "segmentation",
+        "loop_detector": task.loop_detector, "dqn_observation_heatmap_in_training": task.train_heatmap,
         "paper": PAPER,
         "goals": {
             "recall_precision": {"value": [recall["mean"], precision["mean"]],

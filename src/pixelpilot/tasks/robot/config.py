@@ -25,6 +25,7 @@ class DetectorSection(BaseModel):
     batch_size: int = Field(4, ge=1, le=256)
     lr: float = Field(0.02, gt=0.0, le=1.0)
     warmup: int = Field(50, ge=0)
+    schedule: str = "cosine"
     checkpoint_every: int = Field(100, ge=1)
     threshold: float = Field(0.5, gt=0.0, lt=1.0)
     threads: int = Field(1, ge=1, le=64)
@@ -46,7 +47,11 @@ class RobotTaskConfig(BaseModel):
     every: int = Field(8, ge=1, le=10_000)
     eval_episodes_per_fold: int = Field(4, ge=1, le=10_000)
     loop_detector: str = "faster_rcnn"
+    train_heatmap: str = "faster_rcnn"
     detector: DetectorSection = Field(default_factory=DetectorSection)
+    # objects shorter than this (px, in the camera frame) are don't-care in the detection scores
+    # (KITTI's convention; box_metrics); 0 scores every object. The scores of every size are beside.
+    min_object_height: int = Field(0, ge=0, le=10_000)
     # issue 14's goals
     recall_target: float = Field(0.9, gt=0.0, le=1.0)
     precision_target: float = Field(0.9, gt=0.0, le=1.0)
@@ -56,8 +61,9 @@ class RobotTaskConfig(BaseModel):
 
 def load_task_config(options: TaskOptions) -> tuple[RunConfig, RobotTaskConfig]:
     cfg, task = _load(options, "robot.yaml", RobotTaskConfig, ENV_ID, "robot")
-    if task.loop_detector not in ("faster_rcnn", "segmentation"):
-        raise PixelpilotError(f"task.loop_detector={task.loop_detector!r} is invalid; pass faster_rcnn or segmentation")
+    for name in ("loop_detector", "train_heatmap"):
+        if getattr(task, name) not in ("faster_rcnn", "segmentation"):
+            raise PixelpilotError(f"task.{name}={getattr(task, name)!r} is invalid; pass faster_rcnn or segmentation")
     if task.scenario_seeds < task.folds:
         raise PixelpilotError(f"task.scenario_seeds={task.scenario_seeds} cannot make {task.folds} folds; "
                               "pass at least task.folds seeds")

@@ -35,19 +35,35 @@ def _setup(options: TaskOptions, fold: int):
     return cfg, task, kw
 
 
+def fold_scores(model, ev, task) -> dict:
+    """The detector's scores on held-out frames: mAP@0.5, recall@0.5 and precision at the operating
+    threshold on the objects at least ``task.min_object_height`` px tall, and the same on every object
+    (``*_all``)."""
+    pred = Detections(*predict(model, ev.images))
+    classes = tuple(range(1, len(DETECT_CLASSES)))
+    m = detection_metrics(pred, ev.boxes, ev.labels, classes, task.detector.threshold,
+                          min_height=task.min_object_height)
+    every = detection_metrics(pred, ev.boxes, ev.labels, classes, task.detector.threshold)
+    m.update({f"{k}_all": every[k] for k in ("map50", "recall50", "precision50", "gt_boxes")})
+    m["ap50_all"] = every["ap50"]
+    m["min_object_height"] = task.min_object_height
+    return m
+
+
 def _evaluate(out: Path, model, data, held, task, fold: int, extra: dict) -> dict:
     ev = data.subset(np.isin(data.seeds, held))
-    b, s, lab = predict(model, ev.images)
-    m = detection_metrics(Detections(b, s, lab), ev.boxes, ev.labels, tuple(range(1, len(DETECT_CLASSES))),
-                          task.detector.threshold)
+    m = fold_scores(model, ev, task)
     metrics = {"map50": m["map50"], "recall50": m["recall50"], "precision50": m["precision50"],
+               "min_object_height": m["min_object_height"], "map50_all": m["map50_all"],
+               "recall50_all": m["recall50_all"], "precision50_all": m["precision50_all"],
                "fps_1_thread": measure_fps(model, data.images[0], 1),
                "fps_2_threads": measure_fps(model, data.images[0], 2),
                "threshold": m["threshold"], "ap50": {DETECT_CLASSES[c]: v for c, v in m["ap50"].items()},
                "fold": fold, "test_seeds": [int(x) for x in held], "test_images": len(ev), "gt_boxes": m["gt_boxes"],
-               "arch": task.detector.arch, **extra}
+               "gt_boxes_all": m["gt_boxes_all"], "arch": task.detector.arch, **extra}
     metrics = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in metrics.items()}
     metrics["ap50"] = {k: (None if not np.isfinite(v) else v) for k, v in metrics["ap50"].items()}
+    metrics["ap50_all"] = {DETECT_CLASSES[c]: (None if not np.isfinite(v) else v) for c, v in m["ap50_all"].items()}
     atomic_write_json(out / "metrics.json", metrics)
     return metrics
 
@@ -79,4 +95,4 @@ def detect_eval(options: TaskOptions, fold: int = 0) -> dict:
     return _evaluate(out, model, data, held, task, fold, {"checkpoint_step": int(meta["step"])})
 
 
-__all__ = ["detect_eval", "detect_train"]
+__all__ = ["detect_eval", "detect_train", "fold_scores"]

@@ -67,6 +67,12 @@ def plot_distances(out: Path, episodes: list[dict], a_max: float) -> Path:
     return save_figure(fig, out / "stopping_distance.png")
 
 
+def _heat(kind: str) -> str:
+    if kind == "faster_rcnn":
+        return "heat map of fold 1's detector in the loop"
+    return "segmentation heat map (a perfect detector)"
+
+
 def write_report(out: Path, m: dict, data, seed_folds, model, a_max: float, threshold: float) -> Path:
     out = Path(out)
     draw_detections(out, data, seed_folds[0], model, threshold)
@@ -76,7 +82,8 @@ def write_report(out: Path, m: dict, data, seed_folds, model, a_max: float, thre
              f"Machine: 2 shared CPU cores. Data: {m['data']['images']} frames ({m['data']['boxes']} boxes) from "
              f"{m['data']['cameras']} cameras at {m['data']['camera'][0]}x{m['data']['camera'][1]}. "
              f"DQN: {m['train']['env_steps']:,} env steps in {m['train']['wall_clock_s']:.0f} s, trained with the "
-             f"segmentation heat map; evaluated with the `{m['loop_detector']}` heat map of each fold's detector.", "",
+             f"{_heat(m['dqn_observation_heatmap_in_training'])}; evaluated with the `{m['loop_detector']}` heat map "
+             "of each fold's detector.", "",
              "Detection accuracy = recall@0.5 at the operating threshold "
              f"{threshold} (precision beside it). Braking distance: brake onset to stop; total stopping distance: "
              "hazard onset to stop; ratio: braking distance / (v^2 / 2 a_max) at the speed at brake onset.", "",
