@@ -90,3 +90,63 @@ def test_semantic_camera_sees_road_and_a_car_ahead(world):
     world.traffic.s[:] = world.road.start_s + 6.0        # ... but a car 6 m ahead blocks it
     world._write_poses()
     assert lines_blocked(world.camera.classes(world.data), lines)[0]
+
+
+PLANE_XML = """<mujoco><worldbody>
+  <geom name="ground" type="plane" size="40 30 1" pos="5 -3 0" group="{group}"/>
+  <geom name="box_target" type="box" size="0.5 0.5 0.5" pos="10 0 1"/>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("group", [0, 3])
+def test_culled_lidar_ground_hits_agree_with_mj_multiray(group):
+    """Rays that can only meet the ground are intersected with the plane in numpy: the same ranges as
+    MuJoCo's (within 1e-9 m), the plane's finite size respected, and no hit where the plane's group is off."""
+    m = mujoco.MjModel.from_xml_string(PLANE_XML.format(group=group))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    dirs = ray_directions(12, 90, -60.0, 5.0)
+    full = Lidar(m, dirs, 100.0, geomgroup=(1, 1, 1, 0, 0, 0))
+    culled = Lidar(m, dirs, 100.0, geomgroup=(1, 1, 1, 0, 0, 0), cull=True)
+    origin = np.array([1.0, 2.0, 1.9])
+    for yaw in (0.0, 0.7, -2.5):
+        a, ga = full.scan(d, origin, yaw)
+        b, gb = culled.scan(d, origin, yaw)
+        np.testing.assert_array_equal(ga, gb)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+        assert culled.cast_share < 0.1                    # only the rays towards the box are cast
+    ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+    if group == 0:
+        assert (ga == ground).sum() > 100 and (a[ga == ground] > 0).all()
+        assert ((ga == -1) & (dirs[:, 2] < -0.5)).sum() == 0   # steep rays all land inside the plane
+    else:
+        assert (ga != ground).all()
+
+
+def test_culled_lidar_matches_mj_multiray_in_traffic():
+    """The road world's culled LiDAR returns what casting every ray with mj_multiRay returns (geoms and
+    ranges) along random drives, also with the sensor turned to random yaws, and the same noise draws."""
+    road = generate_road(5, RoadSpec())
+    w = RoadWorld(road, WorldSpec(scene=SceneSpec(camera_size=16)))
+    rng = np.random.default_rng(1)
+    try:
+        full = Lidar(w.model, w.lidar.dirs, w.lidar.max_range, geomgroup=(1, 1, 1, 0, 0, 0),
+                     exclude_body=w.ego_body, noise_std=0.02)
+        assert w.lidar.cull and not full.cull
+        shares, solid_hits = [], 0
+        for episode in range(2):
+            w.reset(rng, initial_speed=8.0)
+            for k in range(40):
+                w.frame(0.6, 0.0, float(rng.uniform(-0.3, 0.3)), rng)
+                origin = w.data.site_xpos[w.lidar_site]
+                for yaw in (w.ego.yaw, float(rng.uniform(-np.pi, np.pi))):
+                    a, ga = full.scan(w.data, origin, yaw, np.random.default_rng(k))
+                    b, gb = w.lidar.scan(w.data, origin, yaw, np.random.default_rng(k))
+                    np.testing.assert_array_equal(ga, gb)
+                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+                    shares.append(w.lidar.cast_share)
+                    solid_hits += int((ga > 0).sum())     # geom 0 is the ground
+        assert solid_hits > 1000                          # the drives did pass obstacles
+        assert np.mean(shares) < 0.8
+    finally:
+        w.close()

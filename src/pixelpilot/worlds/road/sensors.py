@@ -8,7 +8,8 @@ Pixels that show no geom are sky.
 
 LiDAR: ``channels`` x ``azimuth`` rays from the roof, cast with ``mujoco.mj_multiRay`` against the
 ground plane, static obstacles and traffic (not the road's paint and kerb meshes, which lie flat on
-the ground), with Gaussian range noise. The hits are drawn into an ego-centred bird's-eye image
+the ground), with Gaussian range noise; rays that can only meet the ground are intersected with it in
+numpy instead (the same ranges, faster: :class:`Lidar`). The hits are drawn into an ego-centred bird's-eye image
 (forward is up, ``bev_range`` metres to each side), brightness rising with the hit's height so that
 ground returns are dim rings and obstacles bright: paper 004 Fig. 1's "2D LiDAR point cloud image".
 """
@@ -181,13 +182,25 @@ def ray_directions(channels: int, azimuth: int, lower_deg: float, upper_deg: flo
     return np.ascontiguousarray(d.reshape(-1, 3))
 
 
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Angles into [-pi, pi)."""
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
 class Lidar:
     """Rays cast from a point with a yaw; returns ranges (-1 where nothing within ``max_range``).
 
-    ``geomgroup``: the geom groups the rays can hit; ``exclude_body``: the sensor's own body."""
+    ``geomgroup``: the geom groups the rays can hit; ``exclude_body``: the sensor's own body.
+
+    ``cull=True`` gives the same ranges and geoms as casting every ray with ``mj_multiRay``, faster
+    when most rays can only meet the ground: each scan first bounds, in azimuth and elevation from the
+    sensor, every solid geom within range (from the corners of its bounding box), casts with MuJoCo only
+    the rays inside some geom's bounds, and intersects the others with the scene's planes (the ground)
+    in numpy, as MuJoCo's ``ray_plane`` does. A ray outside every solid's bounds cannot hit a solid, so
+    MuJoCo would have found the same plane hit (or none); tests/road/test_sensors.py checks it."""
 
     def __init__(self, model: mujoco.MjModel, directions: np.ndarray, max_range: float,
-                 geomgroup=(1, 1, 1, 0, 0, 0), exclude_body: int = -1, noise_std: float = 0.0):
+                 geomgroup=(1, 1, 1, 0, 0, 0), exclude_body: int = -1, noise_std: float = 0.0, cull: bool = False):
         self.model = model
         self.dirs = np.ascontiguousarray(directions, dtype=np.float64)
         self.n = len(self.dirs)
@@ -198,6 +211,88 @@ class Lidar:
         self._vec = np.zeros((self.n, 3))
         self._geom = np.zeros(self.n, dtype=np.int32)
         self._dist = np.zeros(self.n)
+        self.cull = bool(cull) and self._prepare_cull()
+        self.cast_share = 1.0            # share of the last scan's rays cast with mj_multiRay
+
+    def _prepare_cull(self) -> bool:
+        """Geoms the rays can hit (MuJoCo's ray_eliminate with flg_static=1; the installed MuJoCo, 4.0, leaves
+        planes of unselected groups out too) split into planes and solids; the rays' elevations and azimuths factored
+        into unique values. False where a heightfield can be hit."""
+        m = self.model
+        g = np.arange(m.ngeom)
+        matid = m.geom_matid
+        alpha = m.geom_rgba[:, 3].copy()
+        alpha[matid >= 0] = m.mat_rgba[matid[matid >= 0], 3]
+        group = np.clip(m.geom_group, 0, len(self.geomgroup) - 1)
+        flat = (m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE) | (m.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD)
+        ok = (m.geom_bodyid != self.exclude_body) & (alpha != 0) & (self.geomgroup[group] != 0)
+        if (ok & (m.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD)).any():
+            return False
+        self._planes = g[ok & flat]
+        self._solids = g[ok & ~flat]
+        aabb = m.geom_aabb[self._solids]
+        signs = np.array([[(k >> i) & 1 for i in range(3)] for k in range(8)], dtype=np.float64) * 2 - 1
+        self._corners = aabb[:, None, :3] + signs[None] * aabb[:, None, 3:]        # (G, 8, 3) geom frame
+        self._box_centre, self._box_half = aabb[:, :3], aabb[:, 3:]
+        self._box_radius = np.linalg.norm(aabb[:, 3:], axis=1)
+        d = self.dirs
+        el = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+        az = np.arctan2(d[:, 1], d[:, 0])
+        self._el, self._el_idx = np.unique(el, return_inverse=True)
+        self._az, self._az_idx = np.unique(az, return_inverse=True)
+        return True
+
+    def _candidates(self, data: mujoco.MjData, origin: np.ndarray, yaw: float) -> np.ndarray:
+        """(n,) True for the rays whose direction lies inside the angular bounds of a solid within range."""
+        ids = self._solids
+        pos, mat = data.geom_xpos[ids], data.geom_xmat[ids].reshape(-1, 3, 3)
+        centre = pos + np.einsum("gij,gj->gi", mat, self._box_centre) - origin
+        near = np.linalg.norm(centre, axis=1) - self._box_radius <= self.max_range
+        if not near.any():
+            return np.zeros(self.n, dtype=bool)
+        pos, mat, centre = pos[near], mat[near], centre[near]
+        rel = np.einsum("gij,gkj->gki", mat, self._corners[near]) + (pos - origin)[:, None]   # (G, 8, 3)
+        z_lo, z_hi = rel[..., 2].min(1), rel[..., 2].max(1)
+        rho_hi = np.hypot(rel[..., 0], rel[..., 1]).max(1)
+        # nearest horizontal distance to the box: exact for upright geoms (their box is a rectangle seen
+        # from above), else from the bounding sphere
+        local = np.einsum("gji,gj->gi", mat, origin - pos) - self._box_centre[near]           # sensor in box frame
+        gap = np.maximum(np.abs(local[:, :2]) - self._box_half[near][:, :2], 0.0)
+        upright = np.abs(mat[:, 2, 2]) > 1 - 1e-12
+        rho_lo = np.where(upright, np.hypot(gap[:, 0], gap[:, 1]),
+                          np.maximum(np.hypot(centre[:, 0], centre[:, 1]) - self._box_radius[near], 0.0))
+        el_hi = np.where(z_hi >= 0, np.arctan2(z_hi, rho_lo), np.arctan2(z_hi, rho_hi))
+        el_lo = np.where(z_lo >= 0, np.arctan2(z_lo, rho_hi), np.arctan2(z_lo, rho_lo))
+        # azimuths: the box's corners seen from above, relative to its centre's direction (the sensor is
+        # outside the box's shadow, so they span less than pi); every azimuth where it is above the sensor
+        phi = np.arctan2(centre[:, 1], centre[:, 0])
+        dev = _wrap(np.arctan2(rel[..., 1], rel[..., 0]) - phi[:, None])
+        dev_lo, dev_hi = dev.min(1), dev.max(1)
+        around = rho_lo <= 0
+        eps = 1e-9
+        el_in = (self._el[None] >= el_lo[:, None] - eps) & (self._el[None] <= el_hi[:, None] + eps)   # (G, E)
+        az_dev = _wrap(self._az[None] + yaw - phi[:, None])
+        az_in = around[:, None] | ((az_dev >= dev_lo[:, None] - eps) & (az_dev <= dev_hi[:, None] + eps))  # (G, A)
+        hit = el_in.T.astype(np.float32) @ az_in.astype(np.float32) > 0                                 # (E, A)
+        return hit[self._el_idx, self._az_idx]
+
+    def _planes_hit(self, data: mujoco.MjData, origin: np.ndarray, v: np.ndarray, dist: np.ndarray,
+                    geom: np.ndarray) -> None:
+        """Nearest hits of rays ``v`` on the planes, in place (MuJoCo's ray_plane, geoms in id order)."""
+        for p in self._planes:
+            mat = data.geom_xmat[p].reshape(3, 3)
+            lpnt = mat.T @ (origin - data.geom_xpos[p])
+            lvec = v @ mat                                           # mat' * vec for each ray
+            size = self.model.geom_size[p]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x = -lpnt[2] / lvec[:, 2]
+                ok = (lvec[:, 2] <= -mujoco.mjMINVAL) & (x >= 0)
+                if size[0] > 0:
+                    ok &= np.abs(lpnt[0] + x * lvec[:, 0]) <= size[0]
+                if size[1] > 0:
+                    ok &= np.abs(lpnt[1] + x * lvec[:, 1]) <= size[1]
+            better = ok & ((x < dist) | (dist < 0))
+            dist[better], geom[better] = x[better], p
 
     def scan(self, data: mujoco.MjData, origin: np.ndarray, yaw: float,
              rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -208,14 +303,27 @@ class Lidar:
         v[:, 0] = c * d[:, 0] - s * d[:, 1]
         v[:, 1] = s * d[:, 0] + c * d[:, 1]
         v[:, 2] = d[:, 2]
-        mujoco.mj_multiRay(self.model, data, np.asarray(origin, dtype=np.float64), v.reshape(-1), self.geomgroup,
-                           1, self.exclude_body, self._geom, self._dist, None, self.n, self.max_range)
-        dist = self._dist.copy()
+        origin = np.asarray(origin, dtype=np.float64)
+        if self.cull:
+            dist, geom = np.full(self.n, -1.0), np.full(self.n, -1, dtype=np.int32)
+            self._planes_hit(data, origin, v, dist, geom)
+            cast = np.flatnonzero(self._candidates(data, origin, yaw))
+            self.cast_share = len(cast) / max(self.n, 1)
+            if len(cast):
+                k = len(cast)
+                mujoco.mj_multiRay(self.model, data, origin, np.ascontiguousarray(v[cast]).reshape(-1),
+                                   self.geomgroup, 1, self.exclude_body, self._geom[:k], self._dist[:k], None, k,
+                                   self.max_range)
+                dist[cast], geom[cast] = self._dist[:k], self._geom[:k]
+        else:
+            mujoco.mj_multiRay(self.model, data, origin, v.reshape(-1), self.geomgroup,
+                               1, self.exclude_body, self._geom, self._dist, None, self.n, self.max_range)
+            dist, geom = self._dist.copy(), self._geom.copy()
         miss = (dist < 0) | (dist > self.max_range)
         if self.noise_std > 0 and rng is not None:
             dist = dist + rng.normal(0.0, self.noise_std, self.n)
         dist[miss] = -1.0
-        return dist, self._geom.copy()
+        return dist, geom
 
 
 def bev_image(points: np.ndarray, heights: np.ndarray, size: int, half_extent: float,

@@ -89,7 +89,7 @@ class RoadWorld:
         self.lidar = Lidar(m, ray_directions(se.lidar_channels, se.lidar_azimuth, se.lidar_lower_deg,
                                              se.lidar_upper_deg),
                            se.lidar_range, geomgroup=(1, 1, 1, 0, 0, 0), exclude_body=self.ego_body,
-                           noise_std=se.lidar_noise)
+                           noise_std=se.lidar_noise, cull=True)
         half = np.deg2rad(se.radar_cone_deg) / 2
         az = np.linspace(-half, half, 7)
         radar_dirs = np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], -1)
