@@ -9,7 +9,8 @@ import pytest
 from pixelpilot.worlds.road.roads import RoadSpec, generate_road
 from pixelpilot.worlds.road.scene import SceneSpec
 from pixelpilot.worlds.road.sensors import (CLASS_ID, CLASS_NAMES, PALETTE, PREFIX_CLASS, Lidar, bev_image,
-                                            geom_classes, line_pixels, lines_blocked, ray_directions)
+                                            geom_classes, line_pixels, lines_blocked, ray_directions, semantic_chw,
+                                            semantic_rgb)
 from pixelpilot.worlds.road.world import RoadWorld, WorldSpec
 
 BOX_XML = """<mujoco><worldbody>
@@ -150,3 +151,30 @@ def test_culled_lidar_matches_mj_multiray_in_traffic():
         assert np.mean(shares) < 0.8
     finally:
         w.close()
+
+
+def test_bev_keeps_the_highest_hit_of_a_pixel_whatever_the_order():
+    pts = np.array([[9.5, 0.0], [9.6, -0.3], [9.4, -0.6]])         # one pixel at 1 px per metre
+    for order in ([0, 1, 2], [2, 1, 0], [1, 0, 2]):
+        img = bev_image(pts[order], np.array([0.5, 2.0, 1.0])[order], size=50, half_extent=25.0)
+        assert img[15, 25] == int(60 + 195 * 2.0 / 2.5) and (img > 0).sum() == 1
+
+
+def test_cached_scene_tags_and_channels_first_frames_match_the_per_geom_lookup(world):
+    """classes() reads the tag table built once per camera: after the world moves it still equals the
+    table rebuilt from the scene's geoms, and semantic_chw is semantic_rgb channels first."""
+    rng = np.random.default_rng(2)
+    world.reset(rng, initial_speed=5.0, lane=0)
+    for _ in range(15):
+        world.frame(0.6, 0.0, 0.1, rng)
+    classes = world.camera.classes(world.data)
+    cached = world.camera.scene_tags().copy()
+    world.camera._tags = None                             # rebuild from the scene's geoms
+    np.testing.assert_array_equal(world.camera.scene_tags(), cached)
+    img = world.camera._render(world.data, segment=True).astype(np.int64)
+    segid = img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)
+    np.testing.assert_array_equal(classes, cached[np.minimum(segid, len(cached) - 1)])
+    assert len(np.unique(classes)) >= 3
+    out = np.zeros((3,) + classes.shape, np.uint8)
+    np.testing.assert_array_equal(semantic_chw(classes, out=out), semantic_rgb(classes).transpose(2, 0, 1))
+    assert out.any()

@@ -233,9 +233,8 @@ class DrivingEnv(gym.Env):
         return self._worlds.get(seed, lambda s: RoadWorld(generate_road(s, self._road_spec), self._world_spec))
 
     def _sense_into(self, j: int) -> np.ndarray:
-        classes, frame, bev = self.world.sense(self._noise_rng)
+        classes, _, bev = self.world.sense(self._noise_rng, frame_out=self._camera[3 * j: 3 * j + 3])
         self._lidar[j] = bev
-        self._camera[3 * j: 3 * j + 3] = frame.transpose(2, 0, 1)
         return classes
 
     def _obs(self):

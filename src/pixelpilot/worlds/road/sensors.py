@@ -63,6 +63,7 @@ PREFIX_CLASS: dict[str, str] = {
     "ego": "vehicle", "ped": "pedestrian", "box": "static",
 }
 ROAD_CLASSES = (CLASS_ID["road"], CLASS_ID["road_line"])
+_IS_ROAD = np.isin(np.arange(256), ROAD_CLASSES)     # tag -> road or road line
 
 
 def geom_classes(model: mujoco.MjModel) -> np.ndarray:
@@ -125,6 +126,7 @@ class Camera:
         self.scene = mujoco.MjvScene(model, maxgeom=max(1000, 2 * model.ngeom))
         self.rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._tags: np.ndarray | None = None
 
     def _render(self, data: mujoco.MjData, segment: bool) -> np.ndarray:
         _shared_gl_context()
@@ -143,19 +145,32 @@ class Camera:
         img = self._render(data, segment=True).astype(np.int64)
         return img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)
 
+    def scene_tags(self) -> np.ndarray:
+        """(ngeom + 2,) semantic tag of each segmentation value of the last render (0: sky; scene geom i:
+        i + 1; the last entry, sky, for out-of-range values). The scene holds the same geoms in the same
+        order at every render of one camera (its model, option and categories are fixed), so the table is
+        built once per scene size (geoms that are not model geoms, e.g. decor, show as 'other')."""
+        n = self.scene.ngeom
+        if self._tags is None or len(self._tags) != n + 2:
+            tags = np.full(n + 2, CLASS_ID["sky"], dtype=np.uint8)
+            geoms = self.scene.geoms
+            for i in range(n):
+                g = geoms[i]
+                if g.segid >= 0:
+                    tags[g.segid + 1] = (self.lut[g.objid + 1] if g.objtype == int(mujoco.mjtObj.mjOBJ_GEOM)
+                                         else CLASS_ID["other"])
+            self._tags = tags
+        return self._tags
+
     def classes(self, data: mujoco.MjData) -> np.ndarray:
         """(S, S) uint8 semantic tag per pixel, from MuJoCo's segmentation render."""
-        segid = self.segment_ids(data)
+        img = self._render(data, segment=True)
+        tags = self.scene_tags()
         n = self.scene.ngeom
-        # scene geom -> semantic tag (geoms that are not model geoms, e.g. decor, show as 'other')
-        tags = np.full(n + 2, CLASS_ID["sky"], dtype=np.uint8)
-        geoms = self.scene.geoms
-        for i in range(n):
-            g = geoms[i]
-            if g.segid >= 0:
-                tags[g.segid + 1] = (self.lut[g.objid + 1] if g.objtype == int(mujoco.mjtObj.mjOBJ_GEOM)
-                                     else CLASS_ID["other"])
-        return tags[np.minimum(segid, n + 1)]
+        if n + 1 < 256:             # ids fit the red channel (green and blue are 0): no int64 image
+            return tags[img[..., 0]]
+        segid = img.astype(np.int64)
+        return tags[np.minimum(segid[..., 0] + (segid[..., 1] << 8) + (segid[..., 2] << 16), n + 1)]
 
     def rgb(self, data: mujoco.MjData) -> np.ndarray:
         """(S, S, 3) uint8 colour frame."""
@@ -173,6 +188,15 @@ def semantic_rgb(classes: np.ndarray) -> np.ndarray:
     return PALETTE[classes]
 
 
+_PALETTE_CHW = np.ascontiguousarray(PALETTE.T)   # (3, 23)
+
+
+def semantic_chw(classes: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """(3, H, W) CARLA palette colours of an (H, W) tag image, channels first (``semantic_rgb`` transposed),
+    written into ``out`` where given."""
+    return np.take(_PALETTE_CHW, classes, axis=1, out=out, mode="clip")   # "clip": no buffered copy
+
+
 def ray_directions(channels: int, azimuth: int, lower_deg: float, upper_deg: float) -> np.ndarray:
     """(channels * azimuth, 3) unit rays in the sensor frame (x forward, y left, z up), channel-major."""
     elev = np.deg2rad(np.linspace(lower_deg, upper_deg, channels)) if channels > 1 else np.zeros(1)
@@ -183,8 +207,8 @@ def ray_directions(channels: int, azimuth: int, lower_deg: float, upper_deg: flo
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles into [-pi, pi)."""
-    return (a + np.pi) % (2 * np.pi) - np.pi
+    """Angles into [-pi, pi] (a few turns at most; cheaper than a floating-point remainder)."""
+    return a - (2 * np.pi) * np.rint(a / (2 * np.pi))
 
 
 class Lidar:
@@ -330,17 +354,16 @@ def bev_image(points: np.ndarray, heights: np.ndarray, size: int, half_extent: f
               max_height: float = 2.5) -> np.ndarray:
     """(size, size) uint8 bird's-eye image of sensor-frame points (x forward, y left): ego at the centre,
     forward up; brightness 60 at ground height rising to 255 at ``max_height`` (higher hits win)."""
-    img = np.zeros((size, size), dtype=np.uint8)
+    img = np.zeros(size * size, dtype=np.uint8)
     if len(points) == 0:
-        return img
+        return img.reshape(size, size)
     scale = size / (2.0 * half_extent)
     row = np.floor((half_extent - points[:, 0]) * scale).astype(np.int64)
     col = np.floor((half_extent - points[:, 1]) * scale).astype(np.int64)
     ok = (row >= 0) & (row < size) & (col >= 0) & (col < size)
     val = np.clip(60.0 + 195.0 * heights[ok] / max_height, 60.0, 255.0).astype(np.uint8)
-    order = np.argsort(val, kind="stable")          # brighter (higher) points written last win
-    img[row[ok][order], col[ok][order]] = val[order]
-    return img
+    np.maximum.at(img, row[ok] * size + col[ok], val)    # brighter (higher) points win
+    return img.reshape(size, size)
 
 
 def line_pixels(size: int, angles_deg, length: float) -> list[np.ndarray]:
@@ -359,9 +382,9 @@ def line_pixels(size: int, angles_deg, length: float) -> list[np.ndarray]:
 def lines_blocked(classes: np.ndarray, lines: list[np.ndarray], min_pixels: int = 1) -> np.ndarray:
     """(L,) True where a proximity line crosses at least ``min_pixels`` non-road pixels."""
     flat = classes.reshape(-1)
-    road = np.isin(flat, ROAD_CLASSES)
-    return np.array([(~road[ln]).sum() >= min_pixels for ln in lines])
+    return np.array([np.count_nonzero(~_IS_ROAD[flat[ln]]) >= min_pixels for ln in lines])
 
 
 __all__ = ["CARLA_CLASSES", "CLASS_ID", "CLASS_NAMES", "PALETTE", "PREFIX_CLASS", "Camera", "Lidar",
-           "bev_image", "geom_classes", "line_pixels", "lines_blocked", "ray_directions", "semantic_rgb"]
+           "bev_image", "geom_classes", "line_pixels", "lines_blocked", "ray_directions", "semantic_chw",
+           "semantic_rgb"]

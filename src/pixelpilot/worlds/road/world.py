@@ -21,7 +21,7 @@ from pixelpilot.core.errors import PixelpilotError  # noqa: E402
 from pixelpilot.worlds.road.roads import Road  # noqa: E402
 from pixelpilot.worlds.road.scene import CAR_LENGTH, CAR_WIDTH, HIDDEN_Z, PED_RADIUS, SceneSpec, scene_xml  # noqa: E402
 from pixelpilot.worlds.road.sensors import (CLASS_NAMES, Camera, Lidar, bev_image, ray_directions,  # noqa: E402
-                                           semantic_rgb)
+                                           semantic_chw, semantic_rgb)
 from pixelpilot.worlds.road.traffic import IDMParams, MOBILParams, Others, Pedestrians, Traffic  # noqa: E402
 from pixelpilot.worlds.road.vehicle import EGO_DIMENSIONS, BicycleParams, EgoState, bicycle_step  # noqa: E402
 
@@ -187,10 +187,18 @@ class RoadWorld:
         return float(hit.min()) if len(hit) else float("inf")
 
     # ---------------------------------------------------------------------------------------
-    def sense(self, rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(camera classes (S, S), camera frame (S, S, 3), LiDAR BEV (S, S)) of the current frame."""
+    def sense(self, rng: np.random.Generator | None = None,
+              frame_out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(camera classes (S, S), camera frame (S, S, 3), LiDAR BEV (S, S)) of the current frame; with
+        ``frame_out`` (uint8 (3, S, S)) the frame is written there channels first and returned so."""
         classes = self.camera.classes(self.data)
-        frame = self.camera.rgb(self.data) if self.spec.sensors.camera == "rgb" else semantic_rgb(classes)
+        if self.spec.sensors.camera == "rgb":
+            frame = self.camera.rgb(self.data)
+            if frame_out is not None:
+                frame_out[...] = frame.transpose(2, 0, 1)
+                frame = frame_out
+        else:
+            frame = semantic_rgb(classes) if frame_out is None else semantic_chw(classes, out=frame_out)
         return classes, frame, self.lidar_bev(rng)
 
     def lidar_bev(self, rng: np.random.Generator | None = None) -> np.ndarray:
