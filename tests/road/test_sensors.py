@@ -93,16 +93,20 @@ def test_semantic_camera_sees_road_and_a_car_ahead(world):
     assert lines_blocked(world.camera.classes(world.data), lines)[0]
 
 
-PLANE_XML = """<mujoco><worldbody>
+PLANE_XML = """<mujoco>
+  <asset><mesh name="wedge" vertex="0 0 0  2 0 0  0 3 0  0 0 2.5  2 3 2.5"/></asset>
+  <worldbody>
   <geom name="ground" type="plane" size="40 30 1" pos="5 -3 0" group="{group}"/>
   <geom name="box_target" type="box" size="0.5 0.5 0.5" pos="10 0 1"/>
+  <geom name="wedge_target" type="mesh" mesh="wedge" pos="-6 -8 0" euler="10 0 30"/>
 </worldbody></mujoco>"""
 
 
 @pytest.mark.parametrize("group", [0, 3])
 def test_culled_lidar_ground_hits_agree_with_mj_multiray(group):
     """Rays that can only meet the ground are intersected with the plane in numpy: the same ranges as
-    MuJoCo's (within 1e-9 m), the plane's finite size respected, and no hit where the plane's group is off."""
+    MuJoCo's (within 1e-9 m), the plane's finite size respected, and no hit where the plane's group is off;
+    rays towards a box and a tilted mesh are cast and hit them."""
     m = mujoco.MjModel.from_xml_string(PLANE_XML.format(group=group))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
@@ -115,13 +119,16 @@ def test_culled_lidar_ground_hits_agree_with_mj_multiray(group):
         b, gb = culled.scan(d, origin, yaw)
         np.testing.assert_array_equal(ga, gb)
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
-        assert culled.cast_share < 0.1                    # only the rays towards the box are cast
+        assert culled.cast_share < 0.15                   # only the rays towards the box and the wedge are cast
+        assert culled._box_offset                         # the mesh's bounding box is off its frame's origin
     ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ground")
     if group == 0:
         assert (ga == ground).sum() > 100 and (a[ga == ground] > 0).all()
         assert ((ga == -1) & (dirs[:, 2] < -0.5)).sum() == 0   # steep rays all land inside the plane
     else:
         assert (ga != ground).all()
+    for name in ("box_target", "wedge_target"):
+        assert (ga == mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)).any()
 
 
 def test_culled_lidar_matches_mj_multiray_in_traffic():

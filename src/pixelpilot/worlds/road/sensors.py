@@ -259,6 +259,8 @@ class Lidar:
         self._corners = aabb[:, None, :3] + signs[None] * aabb[:, None, 3:]        # (G, 8, 3) geom frame
         self._box_centre, self._box_half = aabb[:, :3], aabb[:, 3:]
         self._box_radius = np.linalg.norm(aabb[:, 3:], axis=1)
+        self._box_offset = bool(np.any(aabb[:, :3]))
+        self._reach_sq = (self.max_range + self._box_radius) ** 2   # a box nearer than this can be hit
         d = self.dirs
         el = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
         az = np.arctan2(d[:, 1], d[:, 0])
@@ -269,35 +271,38 @@ class Lidar:
     def _candidates(self, data: mujoco.MjData, origin: np.ndarray, yaw: float) -> np.ndarray:
         """(n,) True for the rays whose direction lies inside the angular bounds of a solid within range."""
         ids = self._solids
-        pos, mat = data.geom_xpos[ids], data.geom_xmat[ids].reshape(-1, 3, 3)
-        centre = pos + np.einsum("gij,gj->gi", mat, self._box_centre) - origin
-        near = np.linalg.norm(centre, axis=1) - self._box_radius <= self.max_range
+        mat = data.geom_xmat[ids].reshape(-1, 3, 3)
+        offset = data.geom_xpos[ids] - origin                # geom frames from the sensor
+        centre = offset + np.einsum("gij,gj->gi", mat, self._box_centre) if self._box_offset else offset
+        near = (centre * centre).sum(1) <= self._reach_sq
         if not near.any():
             return np.zeros(self.n, dtype=bool)
-        pos, mat, centre = pos[near], mat[near], centre[near]
-        rel = np.einsum("gij,gkj->gki", mat, self._corners[near]) + (pos - origin)[:, None]   # (G, 8, 3)
+        mat, offset, centre = mat[near], offset[near], centre[near]
+        rel = self._corners[near] @ mat.transpose(0, 2, 1) + offset[:, None]                   # (G, 8, 3) corners
         z_lo, z_hi = rel[..., 2].min(1), rel[..., 2].max(1)
         rho_hi = np.hypot(rel[..., 0], rel[..., 1]).max(1)
         # nearest horizontal distance to the box: exact for upright geoms (their box is a rectangle seen
         # from above), else from the bounding sphere
-        local = np.einsum("gji,gj->gi", mat, origin - pos) - self._box_centre[near]           # sensor in box frame
+        local = (-offset[:, None] @ mat)[:, 0] - self._box_centre[near]                         # sensor in box frame
         gap = np.maximum(np.abs(local[:, :2]) - self._box_half[near][:, :2], 0.0)
         upright = np.abs(mat[:, 2, 2]) > 1 - 1e-12
         rho_lo = np.where(upright, np.hypot(gap[:, 0], gap[:, 1]),
                           np.maximum(np.hypot(centre[:, 0], centre[:, 1]) - self._box_radius[near], 0.0))
-        el_hi = np.where(z_hi >= 0, np.arctan2(z_hi, rho_lo), np.arctan2(z_hi, rho_hi))
-        el_lo = np.where(z_lo >= 0, np.arctan2(z_lo, rho_hi), np.arctan2(z_lo, rho_lo))
+        # elevation rises with height and, above the sensor, falls with distance (below it, rises)
+        el_hi = np.arctan2(z_hi, np.where(z_hi >= 0, rho_lo, rho_hi))
+        el_lo = np.arctan2(z_lo, np.where(z_lo >= 0, rho_hi, rho_lo))
         # azimuths: the box's corners seen from above, relative to its centre's direction (the sensor is
         # outside the box's shadow, so they span less than pi); every azimuth where it is above the sensor
         phi = np.arctan2(centre[:, 1], centre[:, 0])
         dev = _wrap(np.arctan2(rel[..., 1], rel[..., 0]) - phi[:, None])
-        dev_lo, dev_hi = dev.min(1), dev.max(1)
-        around = rho_lo <= 0
         eps = 1e-9
+        start = phi + dev.min(1) - eps - yaw                  # sensor-frame azimuth where the bounds begin
+        width = np.where(rho_lo <= 0, 7.0, dev.max(1) - dev.min(1) + 2 * eps)   # 7 > 2 pi: all around
         el_in = (self._el[None] >= el_lo[:, None] - eps) & (self._el[None] <= el_hi[:, None] + eps)   # (G, E)
-        az_dev = _wrap(self._az[None] + yaw - phi[:, None])
-        az_in = around[:, None] | ((az_dev >= dev_lo[:, None] - eps) & (az_dev <= dev_hi[:, None] + eps))  # (G, A)
-        hit = el_in.T.astype(np.float32) @ az_in.astype(np.float32) > 0                                 # (E, A)
+        turn = self._az[None] - start[:, None]
+        turn -= (2 * np.pi) * np.floor(turn / (2 * np.pi))    # into [0, 2 pi)
+        az_in = turn <= width[:, None]                                                            # (G, A)
+        hit = el_in.T.astype(np.float32) @ az_in.astype(np.float32) > 0                           # (E, A)
         return hit[self._el_idx, self._az_idx]
 
     def _planes_hit(self, data: mujoco.MjData, origin: np.ndarray, v: np.ndarray, dist: np.ndarray,
