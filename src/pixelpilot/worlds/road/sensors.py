@@ -9,9 +9,10 @@ Pixels that show no geom are sky.
 LiDAR: ``channels`` x ``azimuth`` rays from the roof, cast with ``mujoco.mj_multiRay`` against the
 ground plane, static obstacles and traffic (not the road's paint and kerb meshes, which lie flat on
 the ground), with Gaussian range noise; rays that can only meet the ground are intersected with it in
-numpy instead (the same ranges, faster: :class:`Lidar`). The hits are drawn into an ego-centred bird's-eye image
-(forward is up, ``bev_range`` metres to each side), brightness rising with the hit's height so that
-ground returns are dim rings and obstacles bright: paper 004 Fig. 1's "2D LiDAR point cloud image".
+numpy instead (the same ranges, faster: :class:`Lidar`). The hits are drawn into an ego-centred
+bird's-eye image (forward is up, ``bev_range`` metres to each side), brightness rising with the hit's
+height so that ground returns are dim rings and obstacles bright: paper 004 Fig. 1's "2D LiDAR point
+cloud image".
 """
 
 from __future__ import annotations
@@ -239,9 +240,9 @@ class Lidar:
         self.cast_share = 1.0            # share of the last scan's rays cast with mj_multiRay
 
     def _prepare_cull(self) -> bool:
-        """Geoms the rays can hit (MuJoCo's ray_eliminate with flg_static=1; the installed MuJoCo, 4.0, leaves
-        planes of unselected groups out too) split into planes and solids; the rays' elevations and azimuths factored
-        into unique values. False where a heightfield can be hit."""
+        """Geoms the rays can hit (MuJoCo's ray_eliminate with flg_static=1; the installed MuJoCo, 4.0,
+        leaves planes of unselected groups out too) split into planes and solids; the rays' elevations and
+        azimuths factored into unique values. False where a heightfield can be hit."""
         m = self.model
         g = np.arange(m.ngeom)
         matid = m.geom_matid
@@ -285,7 +286,7 @@ class Lidar:
         # from above), else from the bounding sphere
         local = (-offset[:, None] @ mat)[:, 0] - self._box_centre[near]                         # sensor in box frame
         gap = np.maximum(np.abs(local[:, :2]) - self._box_half[near][:, :2], 0.0)
-        upright = np.abs(mat[:, 2, 2]) > 1 - 1e-12
+        upright = np.abs(mat[:, 2, 2]) == 1.0               # turned about z only (exactly, as from a yaw)
         rho_lo = np.where(upright, np.hypot(gap[:, 0], gap[:, 1]),
                           np.maximum(np.hypot(centre[:, 0], centre[:, 1]) - self._box_radius[near], 0.0))
         # elevation rises with height and, above the sensor, falls with distance (below it, rises)
