@@ -9,7 +9,8 @@ import pytest
 from pixelpilot.worlds.road.roads import RoadSpec, generate_road
 from pixelpilot.worlds.road.scene import SceneSpec
 from pixelpilot.worlds.road.sensors import (CLASS_ID, CLASS_NAMES, PALETTE, PREFIX_CLASS, Lidar, bev_image,
-                                            geom_classes, line_pixels, lines_blocked, ray_directions)
+                                            geom_classes, line_pixels, lines_blocked, ray_directions, semantic_chw,
+                                            semantic_rgb)
 from pixelpilot.worlds.road.world import RoadWorld, WorldSpec
 
 BOX_XML = """<mujoco><worldbody>
@@ -90,3 +91,97 @@ def test_semantic_camera_sees_road_and_a_car_ahead(world):
     world.traffic.s[:] = world.road.start_s + 6.0        # ... but a car 6 m ahead blocks it
     world._write_poses()
     assert lines_blocked(world.camera.classes(world.data), lines)[0]
+
+
+PLANE_XML = """<mujoco>
+  <asset><mesh name="wedge" vertex="0 0 0  2 0 0  0 3 0  0 0 2.5  2 3 2.5"/></asset>
+  <worldbody>
+  <geom name="ground" type="plane" size="40 30 1" pos="5 -3 0" group="{group}"/>
+  <geom name="box_target" type="box" size="0.5 0.5 0.5" pos="10 0 1"/>
+  <geom name="wedge_target" type="mesh" mesh="wedge" pos="-6 -8 0" euler="10 0 30"/>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("group", [0, 3])
+def test_culled_lidar_ground_hits_agree_with_mj_multiray(group):
+    """Rays that can only meet the ground are intersected with the plane in numpy: the same ranges as
+    MuJoCo's (within 1e-9 m), the plane's finite size respected, and no hit where the plane's group is off;
+    rays towards a box and a tilted mesh are cast and hit them."""
+    m = mujoco.MjModel.from_xml_string(PLANE_XML.format(group=group))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    dirs = ray_directions(12, 90, -60.0, 5.0)
+    full = Lidar(m, dirs, 100.0, geomgroup=(1, 1, 1, 0, 0, 0))
+    culled = Lidar(m, dirs, 100.0, geomgroup=(1, 1, 1, 0, 0, 0), cull=True)
+    origin = np.array([1.0, 2.0, 1.9])
+    for yaw in (0.0, 0.7, -2.5):
+        a, ga = full.scan(d, origin, yaw)
+        b, gb = culled.scan(d, origin, yaw)
+        np.testing.assert_array_equal(ga, gb)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+        assert culled.cast_share < 0.15                   # only the rays towards the box and the wedge are cast
+        assert culled._box_offset                         # the mesh's bounding box is off its frame's origin
+    ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+    if group == 0:
+        assert (ga == ground).sum() > 100 and (a[ga == ground] > 0).all()
+        assert ((ga == -1) & (dirs[:, 2] < -0.5)).sum() == 0   # steep rays all land inside the plane
+    else:
+        assert (ga != ground).all()
+    for name in ("box_target", "wedge_target"):
+        assert (ga == mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)).any()
+
+
+def test_culled_lidar_matches_mj_multiray_in_traffic():
+    """The road world's culled LiDAR returns what casting every ray with mj_multiRay returns (geoms and
+    ranges) along random drives, also with the sensor turned to random yaws, and the same noise draws."""
+    road = generate_road(5, RoadSpec())
+    w = RoadWorld(road, WorldSpec(scene=SceneSpec(camera_size=16)))
+    rng = np.random.default_rng(1)
+    try:
+        full = Lidar(w.model, w.lidar.dirs, w.lidar.max_range, geomgroup=(1, 1, 1, 0, 0, 0),
+                     exclude_body=w.ego_body, noise_std=0.02)
+        assert w.lidar.cull and not full.cull
+        shares, solid_hits = [], 0
+        for episode in range(2):
+            w.reset(rng, initial_speed=8.0)
+            for k in range(40):
+                w.frame(0.6, 0.0, float(rng.uniform(-0.3, 0.3)), rng)
+                origin = w.data.site_xpos[w.lidar_site]
+                for yaw in (w.ego.yaw, float(rng.uniform(-np.pi, np.pi))):
+                    a, ga = full.scan(w.data, origin, yaw, np.random.default_rng(k))
+                    b, gb = w.lidar.scan(w.data, origin, yaw, np.random.default_rng(k))
+                    np.testing.assert_array_equal(ga, gb)
+                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+                    shares.append(w.lidar.cast_share)
+                    solid_hits += int((ga > 0).sum())     # geom 0 is the ground
+        assert solid_hits > 1000                          # the drives did pass obstacles
+        assert np.mean(shares) < 0.8
+    finally:
+        w.close()
+
+
+def test_bev_keeps_the_highest_hit_of_a_pixel_whatever_the_order():
+    pts = np.array([[9.5, 0.0], [9.6, -0.3], [9.4, -0.6]])         # one pixel at 1 px per metre
+    for order in ([0, 1, 2], [2, 1, 0], [1, 0, 2]):
+        img = bev_image(pts[order], np.array([0.5, 2.0, 1.0])[order], size=50, half_extent=25.0)
+        assert img[15, 25] == int(60 + 195 * 2.0 / 2.5) and (img > 0).sum() == 1
+
+
+def test_cached_scene_tags_and_channels_first_frames_match_the_per_geom_lookup(world):
+    """classes() reads the tag table built once per camera: after the world moves it still equals the
+    table rebuilt from the scene's geoms, and semantic_chw is semantic_rgb channels first."""
+    rng = np.random.default_rng(2)
+    world.reset(rng, initial_speed=5.0, lane=0)
+    for _ in range(15):
+        world.frame(0.6, 0.0, 0.1, rng)
+    classes = world.camera.classes(world.data)
+    cached = world.camera.scene_tags().copy()
+    world.camera._tags = None                             # rebuild from the scene's geoms
+    np.testing.assert_array_equal(world.camera.scene_tags(), cached)
+    img = world.camera._render(world.data, segment=True).astype(np.int64)
+    segid = img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)
+    np.testing.assert_array_equal(classes, cached[np.minimum(segid, len(cached) - 1)])
+    assert len(np.unique(classes)) >= 3
+    out = np.zeros((3,) + classes.shape, np.uint8)
+    np.testing.assert_array_equal(semantic_chw(classes, out=out), semantic_rgb(classes).transpose(2, 0, 1))
+    assert out.any()
