@@ -68,12 +68,16 @@ task:
   every: 8                      # ... all 8 cameras every 8th step
   eval_episodes_per_fold: 20     # closed-loop episodes per fold (cut-in / hard-braking seeds first)
   loop_detector: faster_rcnn    # the heat map the DQN plays with in evaluation: faster_rcnn or segmentation
+  train_heatmap: faster_rcnn    # ... and trains with (fold 1's detector in the training loop)
+  min_object_height: 12         # px: KITTI's 25 of 375 px scaled to the 160 px frame; every object scored beside
   detector:
-    arch: mobilenet_v3_large_320_fpn
+    arch: small                 # paper: Faster R-CNN, backbone not given. The rig's objects are 8-120 px here;
+                                # mobilenet_v3_large_320_fpn (anchors from 32 px) is the other torchvision choice
     min_size: 160               # the camera's height: torchvision does not upsample the frames
     max_size: 320
     iterations: 20000           # not given in the paper
-    batch_size: 4
+    batch_size: 8
     lr: 0.02
+    schedule: cosine
     threshold: 0.5
     threads: 1                  # 2 OpenMP threads on 2 cores shared with other jobs ran 4-6x slower

@@ -62,7 +62,7 @@ eval:
   episodes: 1                   # periodic evaluation is off (interval 0); the task evaluates by CV
   interval: 0
 task:
-  scenario_seeds: 50            # CV pool: scenario seeds 0..49 split into 5 disjoint folds
+  scenario_seeds: 100           # CV pool: scenario seeds 0..99 split into 5 disjoint folds (~4,000 frames)
   folds: 5
   train_seed_offset: 100000     # the DQN trains on scenario seeds 100000.. (none in any fold)
   train_seeds: 200
@@ -70,12 +70,18 @@ task:
   every: 8                      # ... all 8 cameras every 8th step
   eval_episodes_per_fold: 3     # closed-loop episodes per fold (cut-in / hard-braking seeds first)
   loop_detector: faster_rcnn    # the heat map the DQN plays with in evaluation: faster_rcnn or segmentation
+  train_heatmap: faster_rcnn    # ... and trains with: fold 1's detector in the training loop (or segmentation)
+  min_object_height: 6          # px: smaller objects are don't-care in the scores (KITTI's 25 of 375 px,
+                                # scaled to the 80 px frame); the scores of every object are reported beside
   detector:
-    arch: mobilenet_v3_large_320_fpn
+    arch: small                 # torchvision FasterRCNN on a stride-4 backbone with anchors of 6-48 px: the
+                                # rig's objects are 4-60 px (half under 8 px tall); mobilenet_v3_large_320_fpn's
+                                # 32 px smallest anchor found none of them (recall 0 after 80 iterations)
     min_size: 80                # the camera's height: torchvision does not upsample the frames
     max_size: 160
-    iterations: 80              # ~1.5 s each on a loaded core: a CPU budget, far short of convergence
-    batch_size: 4
+    iterations: 800             # ~0.5 s each on a loaded core (batch 8): ~7 min per fold
+    batch_size: 8
     lr: 0.02
+    schedule: cosine
     threshold: 0.5
     threads: 1                  # 2 OpenMP threads on 2 cores shared with other jobs ran 4-6x slower

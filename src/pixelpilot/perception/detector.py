@@ -3,6 +3,12 @@ weights) on frames the road world renders, boxes from its segmentation render.
 
 Architectures (``arch``):
 
+* ``small`` (the default): torchvision's ``FasterRCNN`` (its RPN, RoIAlign, box head, losses and
+  NMS) on a small conv backbone with stride-4 features fed by an FPN top-down path from stride 8,
+  and anchors of 6-48 px. The rig's objects are 4-60 px at 160 x 80 (half of them under
+  8 px tall), below the 32 px smallest anchor and the stride-16 features of the MobileNet models,
+  which found none of them after 80 iterations from scratch. About 10 ms a frame on one CPU thread;
+  mAP@0.5 0.69 on a held-out fold after 1,000 iterations (BENCHMARKS.md, "Robot");
 * ``mobilenet_v3_large_320_fpn``: ``torchvision.models.detection.fasterrcnn_mobilenet_v3_large_320_fpn``
   (weights=None, weights_backbone=None), the low-resolution Faster R-CNN of torchvision;
 * ``mobilenet_v3_small_fpn``: torchvision's ``FasterRCNN`` on a MobileNetV3-small FPN backbone
@@ -15,7 +21,8 @@ side is ``min_size`` (the default 160 keeps a 160 x 320 paper frame at its size;
 default would upsample it 2x and cost ~1.4x the time). Fewer RPN proposals than torchvision's
 defaults (``proposals``) keep CPU inference near 0.1 s a frame.
 
-Training: SGD with momentum, a linear warm-up, random horizontal flips; checkpoints in
+Training: SGD with momentum, a linear warm-up then a cosine decay (``schedule``), random horizontal
+flips; checkpoints in
 safetensors (weights) + JSON (step, config), written atomically, so a killed run resumes from the
 last one. ``predict`` returns numpy boxes, scores and labels per image.
 """
@@ -40,7 +47,7 @@ WEIGHTS, META = "detector.safetensors", "detector.json"
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    arch: str = "mobilenet_v3_large_320_fpn"
+    arch: str = "small"
     num_classes: int = 4              # background + person, robot, obstacle
     min_size: int = 160
     max_size: int = 320
@@ -126,7 +133,8 @@ def _small(cfg: DetectorConfig, kw: dict):
 
     class Backbone(nn.Module):
         """Stride-4 features (64 channels) for objects of 4-60 px: a stride-8 stage with a wider
-        receptive field is upsampled and added to the stride-4 one (a two-level FPN top-down path)."""
+        receptive field is upsampled and added to the stride-4 one (a two-level FPN top-down path).
+        A third level (stride 16, anchors to 96 px) scored no better on a held-out fold (BENCHMARKS.md)."""
 
         out_channels = 64
 

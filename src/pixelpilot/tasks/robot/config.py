@@ -17,7 +17,7 @@ MAX_SEED = 2**31 - 1
 class DetectorSection(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    arch: str = "mobilenet_v3_large_320_fpn"
+    arch: str = "small"
     min_size: int = Field(80, ge=16, le=2048)
     max_size: int = Field(160, ge=16, le=4096)
     proposals: int = Field(150, ge=1, le=2000)

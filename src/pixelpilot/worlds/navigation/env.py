@@ -36,7 +36,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from pixelpilot.core.seeding import rngs_for
-from pixelpilot.core.metrics import METRICS_KEY, TASK_REWARD_KEY, InfoMetric
+from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
 from pixelpilot.worlds.navigation.layout import (AGENT_RGB, GOAL_RGB, OBSTACLE_RGB, Layout, WorldSpec,
                                                background_chw, generate_layout, goal_distances)
 
@@ -150,7 +150,9 @@ METRICS = (
     InfoMetric("is_success", "success_rate", "any", role="success"),
     InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
 )
-DECLARED = {METRICS_KEY: METRICS, TASK_REWARD_KEY: "unshaped_reward"}
+# scripted policies a training run may be guided by (the config's guide: section)
+GUIDES = {"shortest_path": "pixelpilot.worlds.navigation.baselines:shortest_path_guide"}
+DECLARED = {METRICS_KEY: METRICS, TASK_REWARD_KEY: "unshaped_reward", GUIDES_KEY: GUIDES}
 
 
 class NavigationEnv(gym.Env):
