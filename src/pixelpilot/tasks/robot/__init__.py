@@ -128,7 +128,8 @@ def run(options: TaskOptions) -> dict:
         det = det_rows[k]
         fold_rows.append({
             "fold": k, "detection_recall50": det["recall50"], "detection_precision50": det["precision50"],
-            "map50": det["map50"], "episodes": len(eps), "hazard_episodes": len(hazard),
+            "map50": det["map50"], "recall50_all": det["recall50_all"], "precision50_all": det["precision50_all"],
+            "episodes": len(eps), "hazard_episodes": len(hazard),
             "collision_rate": float(np.mean([e["collision"] for e in eps])),
             "hazard_collision_rate": float(np.mean([e["collision"] for e in hazard])) if hazard else None,
             "mean_speed_kmh": float(np.mean([e["mean_speed_kmh"] for e in eps])),
@@ -145,12 +146,15 @@ def run(options: TaskOptions) -> dict:
     fps = {"detector_fps_1_thread": measure_fps(model0, frame, 1), "detector_fps_2_threads": measure_fps(model0, frame, 2)}
     hazard_eps = [e for e in episodes if e["scenario"] != "free"]
     recall = summarise([r["recall50"] for r in det_rows])
+    every = {k: summarise([r[f"{k}_all"] for r in det_rows])["mean"] for k in ("recall50", "precision50", "map50")}
     precision = summarise([r["precision50"] for r in det_rows])
     col = float(np.mean([e["collision"] for e in hazard_eps])) if hazard_eps else None
     loop_fps = summarise([r["loop_fps"] for r in fold_rows])["mean"]
     metrics = {
         "detection_recall50": recall["mean"], "detection_precision50": precision["mean"],
         "map50": summarise([r["map50"] for r in det_rows])["mean"],
+        "min_object_height": task.min_object_height, "detection_recall50_all": every["recall50"],
+        "detection_precision50_all": every["precision50"], "map50_all": every["map50"],
         "hazard_collision_rate": col, "collision_rate": float(np.mean([e["collision"] for e in episodes])),
         "braking_distance_m": summarise([e.get("braking_distance_m") for e in episodes]),
         "total_stopping_distance_m": summarise([e.get("total_stopping_distance_m") for e in episodes]),

@@ -67,6 +67,10 @@ def plot_distances(out: Path, episodes: list[dict], a_max: float) -> Path:
     return save_figure(fig, out / "stopping_distance.png")
 
 
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f}"
+
+
 def _heat(kind: str) -> str:
     if kind == "faster_rcnn":
         return "heat map of fold 1's detector in the loop"
@@ -85,16 +89,19 @@ def write_report(out: Path, m: dict, data, seed_folds, model, a_max: float, thre
              f"{_heat(m['dqn_observation_heatmap_in_training'])}; evaluated with the `{m['loop_detector']}` heat map "
              "of each fold's detector.", "",
              "Detection accuracy = recall@0.5 at the operating threshold "
-             f"{threshold} (precision beside it). Braking distance: brake onset to stop; total stopping distance: "
+             f"{threshold} (precision beside it), on the objects at least {m.get('min_object_height', 0)} px tall "
+             "(smaller ones are don't-care); the same over every object beside it. Braking distance: brake onset to stop; total stopping distance: "
              "hazard onset to stop; ratio: braking distance / (v^2 / 2 a_max) at the speed at brake onset.", "",
              "## Table 1", "",
-             "| fold | recall@0.5 (%) | precision (%) | mAP@0.5 | braking (m) | total stopping (m) | speed at hazard "
-             "(km/h) | ratio to minimum | collisions (hazard eps) | mean speed (km/h) | loop FPS |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| fold | recall@0.5 (%) | precision (%) | mAP@0.5 | every object: recall / precision (%) | braking (m) "
+             "| total stopping (m) | speed at hazard (km/h) | ratio to minimum | collisions (hazard eps) "
+             "| mean speed (km/h) | loop FPS |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in m["folds"]:
         lines.append(f"| {r['fold'] + 1} | {_f(100 * r['detection_recall50'] if r['detection_recall50'] is not None else None, '{:.1f}')} "
                      f"| {_f(100 * r['detection_precision50'] if r['detection_precision50'] is not None else None, '{:.1f}')} "
-                     f"| {_f(r['map50'], '{:.3f}')} | {_f(r['braking_distance_m'])} | {_f(r['total_stopping_distance_m'])} "
+                     f"| {_f(r['map50'], '{:.3f}')} | {_pct(r.get('recall50_all'))} / {_pct(r.get('precision50_all'))} "
+                     f"| {_f(r['braking_distance_m'])} | {_f(r['total_stopping_distance_m'])} "
                      f"| {_f(r['hazard_speed_kmh'], '{:.0f}')} | {_f(r['braking_ratio'])} "
                      f"| {_f(r['hazard_collision_rate'])} ({r['hazard_episodes']}) | {_f(r['mean_speed_kmh'], '{:.1f}')} "
                      f"| {_f(r['loop_fps'], '{:.1f}')} |")
@@ -102,10 +109,11 @@ def write_report(out: Path, m: dict, data, seed_folds, model, a_max: float, thre
     lines += [f"| **mean** | **{_f(100 * m['detection_recall50'] if m['detection_recall50'] is not None else None, '{:.1f}')}** "
               f"({_f(100 * rc[0] if rc[0] is not None else None, '{:.1f}')}-{_f(100 * rc[1] if rc[1] is not None else None, '{:.1f}')}) "
               f"| {_f(100 * m['detection_precision50'] if m['detection_precision50'] is not None else None, '{:.1f}')} "
-              f"| {_f(m['map50'], '{:.3f}')} | {_f(m['braking_distance_m']['mean'])} "
+              f"| {_f(m['map50'], '{:.3f}')} | {_pct(m.get('detection_recall50_all'))} / "
+              f"{_pct(m.get('detection_precision50_all'))} | {_f(m['braking_distance_m']['mean'])} "
               f"| {_f(m['total_stopping_distance_m']['mean'])} | | {_f(m['braking_ratio_to_minimum']['mean'])} "
               f"| {_f(m['hazard_collision_rate'])} | {_f(m['mean_speed_kmh'], '{:.1f}')} | {_f(m['loop_fps'], '{:.1f}')} |",
-              f"| paper | {p['detection_accuracy']} ({p['range'][0]}-{p['range'][1]}) | - | - | {p['braking_m']} "
+              f"| paper | {p['detection_accuracy']} ({p['range'][0]}-{p['range'][1]}) | - | - | - | {p['braking_m']} "
               f"| {p['total_m']} | not given | - | - | - | {p['fps']} (Colab GPU) |", "",
               f"Faster R-CNN on CPU, one frame: {m['detector_fps_1_thread']:.1f} FPS on 1 thread, "
               f"{m['detector_fps_2_threads']:.1f} FPS on 2 threads.", "",
