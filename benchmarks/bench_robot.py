@@ -86,14 +86,19 @@ def main(argv: list[str] | None = None) -> str:
         model = load_detector(args.detector)[0]
         label = f"trained detector {args.detector}"
     else:
-        model = build_detector(DetectorConfig()).eval()
-        label = "fasterrcnn_mobilenet_v3_large_320_fpn (untrained)"
-    paper = build_detector(DetectorConfig(min_size=160, max_size=320)).eval()
+        model = build_detector(DetectorConfig(min_size=80, max_size=160)).eval()
+        label = f"`{DetectorConfig().arch}` (untrained)"
+    others = {f"`{a}` (untrained)": build_detector(DetectorConfig(arch=a, min_size=80, max_size=160)).eval()
+              for a in ("mobilenet_v3_large_320_fpn",)}
+    paper = {a: build_detector(DetectorConfig(arch=a, min_size=160, max_size=320)).eval()
+             for a in ("small", "mobilenet_v3_large_320_fpn")}
     for threads in (1, 2):
-        lines.append(f"| Faster R-CNN frames, {label}, 160x80, min_size 80, {threads} thread(s) | "
-                     f"{measure_fps(model, frames['160x80'], threads):.2f} |")
-        lines.append(f"| Faster R-CNN frames, mobilenet_v3_large_320_fpn, 320x160 (paper), min_size 160, "
-                     f"{threads} thread(s) | {measure_fps(paper, frames['320x160'], threads):.2f} |")
+        for name, m in {label: model, **others}.items():
+            lines.append(f"| Faster R-CNN frames, {name}, 160x80, min_size 80, {threads} thread(s) | "
+                         f"{measure_fps(m, frames['160x80'], threads):.2f} |")
+        for a, m in paper.items():
+            lines.append(f"| Faster R-CNN frames, `{a}`, 320x160 (paper), min_size 160, {threads} thread(s) | "
+                         f"{measure_fps(m, frames['320x160'], threads):.2f} |")
     for threads in (1, 2):
         fps, share = loop_fps(model, args.steps // 2, threads)
         lines.append(f"| perception + decision loop (2 front cameras detected, Q-network, env step), {threads} "

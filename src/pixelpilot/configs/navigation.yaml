@@ -47,6 +47,13 @@ agent:
   exploration_initial_eps: 1.0
   exploration_final_eps: 0.02
   exploration_fraction: 0.3
+  demo_loss_weight: 1.0         # not in the paper: DQfD's large-margin loss (Hester et al. 2018; lambda 1, margin
+  demo_margin: 0.8              # 0.8) on the guide's transitions, so its moves stay greedy where it acted
+guide:                          # not in the paper: exploration guided by the world's shortest-path move (BFS on
+  policy: shortest_path         # the layout; README "Guided exploration"): half the steps at first, none from 40k
+  initial_fraction: 0.5         # on; every evaluation runs the DQN alone. Measured (80k steps, 300 test episodes,
+  final_fraction: 0.0           # seeds 0-2): test success 0.82 -> 0.90 (0.87-0.93), validation 0.9 first reached at
+  fraction_steps: 40000         # 40-55k steps (BENCHMARKS.md). Remove both for the paper's unguided learner
 replay:
   capacity: 100000
 train:

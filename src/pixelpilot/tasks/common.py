@@ -44,8 +44,10 @@ def guide_note(cfg: RunConfig) -> list[str]:
         return []
     return [f"Training was guided by the world's `{g.policy}` policy (config `guide:`, not in the paper): each "
             f"env step took its action with probability {g.initial_fraction:g}, annealed to {g.final_fraction:g} "
-            f"over {g.fraction_steps:,} env steps, and the DQN learned from those steps as from its own. Every "
-            "evaluation here runs the learner alone."]
+            f"over {g.fraction_steps:,} env steps, and the DQN learned from those steps as from its own"
+            + (f", plus DQfD's large-margin loss on them (weight {cfg.agent.demo_loss_weight:g}, margin "
+               f"{cfg.agent.demo_margin:g})" if cfg.agent.demo_loss_weight > 0 else "")
+            + ". Every evaluation here runs the learner alone."]
 
 
 def task_run_dir(out: Path) -> Path:

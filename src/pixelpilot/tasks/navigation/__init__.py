@@ -25,7 +25,7 @@ from pixelpilot.dreams.schedule import DreamSchedule
 from pixelpilot.evaluation.evaluate import bootstrap_ci, load_policy, run_episodes
 from pixelpilot.reporting.logger import read_progress
 from pixelpilot.runs.folder import RUN_SUBDIR
-from pixelpilot.tasks.common import check_envs, resumable, say_fn, train_config
+from pixelpilot.tasks.common import check_envs, guide_note, guide_summary, resumable, say_fn, train_config
 from pixelpilot.tasks.navigation.config import (
     NavigationTaskConfig,
     default_config_path,
@@ -103,6 +103,7 @@ def run(options: TaskOptions) -> dict:
         + f" in {counters['wall_clock_s']:.1f} s")
     m = evaluate_test(run_dir, task)
     metrics = summarize(run_dir, task, m, counters, sleep)
+    metrics["guide"], metrics["notes"] = guide_summary(cfg), guide_note(cfg)
     metrics["wall_clock_s"] = round(time.perf_counter() - t0, 2)
     atomic_write_json(out / "metrics.json", metrics)
     write_report(out, run_dir, metrics, task)
@@ -164,6 +165,7 @@ def run_compare(options: TaskOptions) -> dict:
             m = evaluate_test(run_dir, task)
             counters = counters_of(run_dir)
             row = summarize(run_dir, task, m, counters, sleep, dream=name == "dream")
+            row["guide"] = guide_summary(cfg)
             row.update(seed=seed, wall_clock_s=round(time.perf_counter() - t0, 2),
                        evals=[{k: r.get(k) for k in ("step", "success_rate", "mean_return", "dream_env_steps")}
                               for r in read_progress(run_dir / "evaluations.jsonl")])

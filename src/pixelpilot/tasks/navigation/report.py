@@ -129,7 +129,7 @@ def write_report(out: Path, run_dir: Path, metrics: dict, task) -> Path:
         + (f" and {metrics['dream_env_steps']:,} dream steps in {metrics['sleep_phases']} sleep phases" if dream else "")
         + f" in {metrics['train_wall_clock_s']:.0f} s; evaluated the {metrics['checkpoint']} checkpoint "
           f"(step {metrics['checkpoint_step']:,}) on {metrics['eval_episodes']} episodes of test layouts never "
-          "seen in training.", "",
+          "seen in training.", "", *[n + "\n" for n in metrics.get("notes", [])],
         "| metric | value |", "|---|---|",
         f"| success rate | {metrics['success_rate']:.3f} (goal {metrics['goals']['success_rate']['target']}: "
         f"{'met' if metrics['goals']['success_rate']['met'] else 'NOT met'}) |",
