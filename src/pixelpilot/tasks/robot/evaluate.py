@@ -45,6 +45,8 @@ def closed_loop(policy: Policy, env_kwargs: dict, seeds, model=None, threshold: 
                 done = term or trunc
             wall = time.perf_counter() - t0
             r = {"seed": int(seed), "scenario": info["scenario"], "collision": bool(info["collision"]),
+                 "collided_with": info.get("collided_with", ""), "lane_at_end": int(info["lane"]),
+                 "speed_at_end_kmh": float(info["speed_kmh"]),
                  "mean_speed_kmh": float(np.mean(speeds)), "steps": steps, "loop_s": wall,
                  "detector_s": getattr(env, "detect_s", 0.0) - det0, "stopped": bool(rec), **rec}
             if rec:

@@ -24,7 +24,8 @@ Reward (the paper gives none), per env step, each term in ``info``:
         - w_collision * collision - w_hard_brake * [braking harder than hard_decel] - w_lane * lane change
 
 Episodes end by termination on a collision, by truncation at ``max_frames`` or at the route's end.
-Info keys: ``collision``, ``speed_kmh``, ``set_speed_kmh``, ``lane``, ``stopping``, ``scenario``
+Info keys: ``collision``, ``collided_with`` (the road world's class of what the robot hit, "" when
+nothing), ``speed_kmh``, ``set_speed_kmh``, ``lane``, ``stopping``, ``scenario``
 (kind), ``scenario_seed``, ``hazard`` (the scripted hazard has begun), ``stopped_for_hazard`` and, on
 the step the robot stops for the hazard, ``braking_distance_m``, ``total_stopping_distance_m``,
 ``hazard_speed_kmh`` and ``brake_speed_kmh`` (the speeds at hazard onset and at brake onset).
@@ -231,10 +232,10 @@ class RobotDriveEnv(gym.Env):
             parts.append(np.concatenate(chans))
         return np.concatenate(parts, axis=2)
 
-    def _info(self, collision: bool, terms: dict) -> dict:
+    def _info(self, collision: bool, terms: dict, collided_with: str = "") -> dict:
         w = self.world
         m, r = w.motion, w.record
-        info = {"collision": bool(collision), "speed_kmh": float(m.v * 3.6), "set_speed_kmh": float(m.v_set * 3.6),
+        info = {"collision": bool(collision), "collided_with": collided_with, "speed_kmh": float(m.v * 3.6), "set_speed_kmh": float(m.v_set * 3.6),
                 "lane": int(m.lane), "stopping": bool(m.stopping), "scenario": self.scenario.kind,
                 "scenario_seed": self.scenario.seed, "hazard": bool(r.hazard_frame >= 0),
                 "stopped_for_hazard": bool(r.done)}
@@ -257,12 +258,12 @@ class RobotDriveEnv(gym.Env):
         w.act(a)
         terms = dict.fromkeys(REWARD_TERMS, 0.0)
         s0 = w.ego_frenet[0]
-        collision, hard = False, False
+        collision, hard, hit = False, False, ""
         for _ in range(c.frames_per_step):
             ev = w.frame(rng=self._sim_rng)
             hard = hard or w.last_accel < -c.hard_decel
             if ev.collision:
-                collision = True
+                collision, hit = True, ev.collided_with
                 break
         v_max = w.rspec.motion.max_kmh / 3.6
         terms["r_progress"] = c.progress_reward * (w.ego_frenet[0] - s0) / (v_max * c.frames_per_step / c.fps)
@@ -272,7 +273,7 @@ class RobotDriveEnv(gym.Env):
         terms["r_hard_brake"] = -c.hard_brake_penalty * float(hard)
         terms["r_lane"] = -c.lane_change_penalty * float(a in (LEFT, RIGHT) and w.motion.lane != lane_before)
         reward = float(sum(terms.values()))
-        info = self._info(collision, terms)
+        info = self._info(collision, terms, hit)
         terminated = collision
         truncated = not terminated and (w.frames >= c.max_frames or w.ego_frenet[0] >= w.road.route_end_s)
         self._ended = terminated or truncated
