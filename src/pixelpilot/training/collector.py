@@ -66,16 +66,17 @@ class Collector:
         a guide)."""
         next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
         done = np.logical_or(terminated, truncated)
+        flags = {} if demo is None else {"demo": demo}   # a PQN rollout stores no guide flags
         if self.mode == "next_step":
             real = ~self.prev_done  # the step after an episode end only resets that env
             self.replay.add(self.obs, actions, rewards, next_obs, terminated, truncated,
-                            mask=None if real.all() else real, demo=demo)
+                            mask=None if real.all() else real, **flags)
             done = done & real
             self.prev_done = done
         else:
             real = np.ones(len(done), dtype=bool)
             stored = with_final_obs(next_obs, infos, done) if done.any() else next_obs
-            self.replay.add(self.obs, actions, rewards, stored, terminated, truncated, demo=demo)
+            self.replay.add(self.obs, actions, rewards, stored, terminated, truncated, **flags)
         self.obs = next_obs
         # Episode returns in the task's own reward (the world declares the info key that carries it
         # when it shapes its training reward); replay keeps the reward the agent learns from.
