@@ -11,7 +11,8 @@ import pixelpilot  # noqa: F401  (registers the envs)
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.worlds.robot.env import RobotDriveEnv
 from pixelpilot.worlds.robot.motion import (DECELERATE, FORWARD, LEFT, RIGHT, STOP, MotionParams, MotionState,
-                                            apply_action, longitudinal_accel, min_stopping_distance, speed_step)
+                                            apply_action, lateral_step, longitudinal_accel, min_stopping_distance,
+                                            speed_step)
 from pixelpilot.worlds.robot.rig import box_heatmap, boxes_from_instances
 from pixelpilot.worlds.robot.world import scenario_for_seed
 
@@ -65,6 +66,29 @@ def test_gap_keeping_behind_a_slower_robot_holds_a_safe_gap():
     assert min(gaps) > p.idm.s0                          # never closer than the jam distance
     assert st.v == pytest.approx(v_lead, abs=0.3)        # follows the leader's speed
     assert gaps[-1] == pytest.approx(p.idm.s0 + v_lead * p.idm.time_gap, abs=2.0)   # IDM's gap s0 + v T
+
+
+def test_lane_changes_need_speed_a_standing_robot_does_not_slide_sideways():
+    p, dt = MotionParams(), 0.05
+    assert lateral_step(0.0, 3.5, 0.0, dt, p) == 0.0                                   # standing: no move
+    assert lateral_step(0.0, 3.5, 30 / 3.6, dt, p) == pytest.approx(p.lateral_speed * dt)   # 30 km/h: full rate
+    slow = lateral_step(0.0, -3.5, 1.0, dt, p)                                      # 1 m/s: the heading limit
+    assert slow == pytest.approx(-np.tan(np.radians(p.max_heading_deg)) * dt)
+    assert lateral_step(3.49, 3.5, 20.0, dt, p) == pytest.approx(0.01)               # never past the lane
+    # in the world: stopped, then asked to change lanes, the robot stays in its lane until it moves
+    env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3)
+    env.reset(seed=0, options={"scenario_seed": 3})
+    for _ in range(40):
+        env.step(STOP)
+    w = env.world
+    assert w.motion.v == 0.0
+    d0, lane0 = w.ego_frenet[1], w.motion.lane
+    env.step(LEFT if lane0 < 2 else RIGHT)
+    for _ in range(5):
+        env.step(STOP)
+    assert w.motion.lane != lane0                          # the change is asked for ...
+    assert w.ego_frenet[1] == pytest.approx(d0, abs=1e-9)  # ... and waits: no sideways slide at 0 km/h
+    env.close()
 
 
 def test_env_speed_follows_the_set_speed_within_30_80():

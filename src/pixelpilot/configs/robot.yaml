@@ -68,7 +68,8 @@ task:
   train_seeds: 200
   steps_per_seed: 40            # data set: env steps rendered per scenario seed ...
   every: 8                      # ... all 8 cameras every 8th step
-  eval_episodes_per_fold: 3     # closed-loop episodes per fold (cut-in / hard-braking seeds first)
+  eval_episodes_per_fold: 10    # closed-loop episodes per fold (cut-in / hard-braking seeds first): 50 hazard
+                                # episodes, so one collision is 2 % of the <= 5 % goal
   loop_detector: faster_rcnn    # the heat map the DQN plays with in evaluation: faster_rcnn or segmentation
   train_heatmap: faster_rcnn    # ... and trains with: fold 1's detector in the training loop (or segmentation)
   min_object_height: 6          # px: smaller objects are don't-care in the scores (KITTI's 25 of 375 px,
@@ -79,7 +80,8 @@ task:
                                 # 32 px smallest anchor found none of them (recall 0 after 80 iterations)
     min_size: 80                # the camera's height: torchvision does not upsample the frames
     max_size: 160
-    iterations: 800             # ~0.5 s each on a loaded core (batch 8): ~7 min per fold
+    iterations: 1000            # ~0.5 s each on a loaded core (batch 8): ~8 min per fold (800 -> 1000 on 100
+                                # seeds: held-out mAP 0.641 -> 0.689, BENCHMARKS.md "Robot detector")
     batch_size: 8
     lr: 0.02
     schedule: cosine

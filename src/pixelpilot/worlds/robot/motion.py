@@ -7,7 +7,8 @@ and 80 kph"). The robot's speed follows the set speed within ``accel`` / ``decel
 ahead in its lane, the Intelligent Driver Model's gap keeping ("the actor automatically modifies the
 acceleration ... in a certain separation"), bounded by the braking limit. While stopped (after
 ``stop``) the robot stands until the agent chooses forward or decelerate, which release it at the
-set speed.
+set speed. Lane changes move the robot sideways at ``lateral_speed``, no steeper than
+``max_heading_deg`` to the lane (:func:`lateral_step`): a standing robot does not slide sideways.
 """
 
 from __future__ import annotations
@@ -31,6 +32,9 @@ class MotionParams:
     decel: float = 3.0              # m/s^2 towards a lower set speed (not in the paper)
     a_max: float = 6.0              # m/s^2, the hardest braking (stop); 6.5 m from 30 km/h is 5.3 m/s^2
     lateral_speed: float = 1.5      # m/s sideways during a lane change
+    max_heading_deg: float = 15.0   # the steepest angle to the lane while changing (not in the paper): a
+                                    # wheeled robot cannot slide sideways, so a standing one waits and a slow
+                                    # one changes lanes slower (lateral speed <= v tan(max_heading))
     idm: IDMParams = IDMParams(a_max=2.0, b_comf=3.0, time_gap=1.2, s0=3.0, b_max=6.0)
 
 
@@ -77,6 +81,13 @@ def speed_step(st: MotionState, accel: float, dt: float) -> float:
     return max(0.0, st.v + accel * dt)
 
 
+def lateral_step(d: float, target: float, v: float, dt: float, p: MotionParams) -> float:
+    """The sideways move of one frame towards the target lane's offset: at most ``lateral_speed`` and at
+    most what the heading limit allows at speed ``v`` (none while standing)."""
+    rate = min(p.lateral_speed, max(v, 0.0) * float(np.tan(np.radians(p.max_heading_deg))))
+    return float(np.clip(target - d, -rate * dt, rate * dt))
+
+
 def min_stopping_distance(v: float | np.ndarray, a_max: float) -> np.ndarray:
     """The physical minimum braking distance v^2 / (2 a_max) (m) from speed v (m/s)."""
     v = np.asarray(v, dtype=np.float64)
@@ -84,4 +95,4 @@ def min_stopping_distance(v: float | np.ndarray, a_max: float) -> np.ndarray:
 
 
 __all__ = ["ACTION_NAMES", "DECELERATE", "FORWARD", "LEFT", "MotionParams", "MotionState", "RIGHT", "STOP",
-           "apply_action", "longitudinal_accel", "min_stopping_distance", "speed_step"]
+           "apply_action", "lateral_step", "longitudinal_accel", "min_stopping_distance", "speed_step"]

@@ -36,7 +36,7 @@ from pixelpilot.worlds.road.roads import Road  # noqa: E402
 from pixelpilot.worlds.road.scene import CAR_LENGTH, CAR_WIDTH  # noqa: E402
 from pixelpilot.worlds.road.world import FrameEvents, RoadWorld, WorldSpec  # noqa: E402
 from pixelpilot.worlds.robot.motion import (MotionParams, MotionState, apply_action,  # noqa: E402
-                                            longitudinal_accel, speed_step)
+                                            lateral_step, longitudinal_accel, speed_step)
 from pixelpilot.worlds.robot.rig import RigCamera  # noqa: E402
 
 SCENARIO_KINDS = ("hard_brake", "cut_in", "free")
@@ -239,7 +239,7 @@ class RobotWorld(RoadWorld):
         s, d, _ = self.ego_frenet
         self._s_prev = s
         target = float(self.road.spec.lane_d[m.lane])
-        dd = float(np.clip(target - d, -p.lateral_speed * self.dt, p.lateral_speed * self.dt))
+        dd = lateral_step(d, target, v, self.dt, p)
         s, d = s + v * self.dt, d + dd
         x, y, h = self.road.frenet_to_world(s, d)
         yaw = float(h) + float(np.arctan2(dd / self.dt, max(v, 0.1)))
