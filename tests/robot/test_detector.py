@@ -86,3 +86,20 @@ def test_detector_heatmap_in_a_sync_vector_env_matches_the_single_env_wrapper():
         e.close()
     with pytest.raises(PixelpilotError, match="RobotDrive-v0 with detection_channel=true"):
         DetectorHeatmapVector(gym.vector.SyncVectorEnv([lambda: gym.make("CartPole-v1")]), model)
+
+
+def test_repeat_factors_by_hand():
+    from pixelpilot.perception import detector as det
+
+    # 10 images: class 3 in all, class 2 in 5, class 1 (people) in 1, one image without boxes
+    labels = [np.array([3, 3])] * 4 + [np.array([3, 2])] * 4 + [np.array([2, 3]), np.array([1, 3]), np.array([])]
+    labels = [np.asarray(lb, dtype=np.int64) for lb in labels]
+    n = len(labels)                     # 11 images: f_3 = 10/11, f_2 = 5/11, f_1 = 1/11
+    r = det.repeat_factors(labels, 0.5)
+    assert r[:4] == pytest.approx([1.0] * 4)                               # sqrt(0.5 / (10/11)) < 1 -> 1
+    assert r[4:9] == pytest.approx([np.sqrt(0.5 * n / 5)] * 5)             # 1.049
+    assert r[9] == pytest.approx(np.sqrt(0.5 * n / 1))                     # 2.345: the rare class wins
+    assert r[10] == 1.0                                                     # no boxes
+    assert np.all(det.repeat_factors(labels, 0.01) == 1.0)                  # a low threshold repeats nothing
+    with pytest.raises(Exception, match="repeat_threshold=2"):
+        DetectorConfig(arch="tiny", repeat_threshold=2).validate()

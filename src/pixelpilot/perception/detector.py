@@ -22,7 +22,8 @@ default would upsample it 2x and cost ~1.4x the time). Fewer RPN proposals than 
 defaults (``proposals``) keep CPU inference near 0.1 s a frame.
 
 Training: SGD with momentum, a linear warm-up then a cosine decay (``schedule``), random horizontal
-flips; checkpoints in
+flips, and optionally repeat-factor sampling (``repeat_threshold``: images with rare classes, here the
+people, drawn more often; :func:`repeat_factors`); checkpoints in
 safetensors (weights) + JSON (step, config), written atomically, so a killed run resumes from the
 last one. ``predict`` returns numpy boxes, scores and labels per image.
 """
@@ -63,6 +64,8 @@ class DetectorConfig:
     threshold: float = 0.5            # the operating score threshold
     threads: int = 1
     seed: int = 0
+    repeat_threshold: float = 0.0     # repeat-factor sampling of training images (LVIS, Gupta et al. 2019):
+                                      # images with rare classes drawn more often; 0: uniform
 
     def validate(self) -> None:
         if self.arch not in ARCHS:
@@ -76,6 +79,9 @@ class DetectorConfig:
             raise PixelpilotError(f"detector schedule={self.schedule!r} is invalid; pass one of: {', '.join(SCHEDULES)}")
         if not 0.0 < self.threshold < 1.0:
             raise PixelpilotError(f"detector threshold={self.threshold!r} is invalid; pass a number in (0, 1)")
+        if not 0.0 <= self.repeat_threshold <= 1.0:
+            raise PixelpilotError(f"detector repeat_threshold={self.repeat_threshold!r} is invalid; pass a number "
+                                  "in [0, 1] (0: uniform sampling)")
 
 
 def build_detector(cfg: DetectorConfig):
@@ -209,13 +215,20 @@ def train_detector(images: np.ndarray, boxes: list[np.ndarray], labels: list[np.
     rng = np.random.default_rng([cfg.seed, start])
     has_box = np.array([len(b) > 0 for b in boxes])
     pool = np.flatnonzero(has_box) if has_box.any() else np.arange(len(images))
+    weights = None
+    if cfg.repeat_threshold > 0:
+        r = repeat_factors(labels, cfg.repeat_threshold)[pool]
+        weights = r / r.sum()
     W = images.shape[2]
     bar = Progress(TextColumn("[bold]detector"), BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]}"),
                    TimeRemainingColumn(), disable=quiet)
     with bar:
         task = bar.add_task("train", total=cfg.iterations, completed=start, loss="-")
         for it in range(start, cfg.iterations):
-            idx = rng.choice(pool, size=min(cfg.batch_size, len(pool)), replace=len(pool) < cfg.batch_size)
+            if weights is None:
+                idx = rng.choice(pool, size=min(cfg.batch_size, len(pool)), replace=len(pool) < cfg.batch_size)
+            else:
+                idx = rng.choice(pool, size=cfg.batch_size, p=weights)
             flip = rng.random(len(idx)) < 0.5
             batch, targets = [], []
             for i, f in zip(idx, flip, strict=True):
@@ -241,6 +254,18 @@ def train_detector(images: np.ndarray, boxes: list[np.ndarray], labels: list[np.
             if folder is not None and ((it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations):
                 save_detector(model, cfg, folder, it + 1, {"losses": losses})
     return model.eval(), losses
+
+
+def repeat_factors(labels: list[np.ndarray], threshold: float) -> np.ndarray:
+    """LVIS's repeat factor per image (Gupta et al. 2019, detectron2's RepeatFactorTrainingSampler): with
+    f_c the share of images that contain class c, r_c = max(1, sqrt(threshold / f_c)) and an image's
+    factor is the largest r_c of its classes (1 for an image without boxes). Pure."""
+    n = len(labels)
+    classes = [np.unique(np.asarray(lb, dtype=np.int64)) for lb in labels]
+    present = np.concatenate(classes) if n else np.zeros(0, dtype=np.int64)
+    ids, counts = np.unique(present, return_counts=True)
+    r_c = {int(c): max(1.0, math.sqrt(threshold / (k / n))) for c, k in zip(ids, counts, strict=True)}
+    return np.array([max((r_c[int(c)] for c in cs), default=1.0) for cs in classes])
 
 
 def learning_rate(cfg: DetectorConfig, it: int) -> float:
@@ -287,5 +312,5 @@ def describe(cfg: DetectorConfig) -> str:
     return json.dumps(asdict(cfg))
 
 
-__all__ = ["ARCHS", "DetectorConfig", "build_detector", "load_detector", "measure_fps", "predict", "save_detector",
-           "train_detector"]
+__all__ = ["ARCHS", "DetectorConfig", "build_detector", "load_detector", "measure_fps", "predict", "repeat_factors",
+           "save_detector", "train_detector"]

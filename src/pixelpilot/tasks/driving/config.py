@@ -26,10 +26,12 @@ class DrivingTaskConfig(BaseModel):
     # final evaluation: DQN, lane keeper and random policy on the same episode seeds, on roads that
     # neither training (road seeds from 0) nor the periodic evaluation that picks checkpoints/best
     # (env.eval_kwargs.road_seed_offset) ever drove
-    eval_episodes: int = Field(20, ge=1, le=10_000)
+    # 100 episodes on 100 roads: a 95 % CI of about +-0.08 on a collision rate near 0.2. With 20 (the old
+    # default) one seed's DQN measured 0.10 and, on 100, 0.27: 20 cannot tell a 10 % goal from 25 %
+    eval_episodes: int = Field(100, ge=1, le=10_000)
     eval_seed: int = Field(3_000_000, ge=0, le=MAX_SEED)
     eval_road_seed_offset: int = Field(200_000, ge=0, le=MAX_SEED)
-    eval_num_roads: int = Field(20, ge=1, le=100_000)    # size of the held-out road pool
+    eval_num_roads: int = Field(100, ge=1, le=100_000)   # size of the held-out road pool
     eval_num_envs: int = Field(1, ge=1, le=64)           # envs stepped in lockstep (results do not depend on it)
     # issue 13's goals on held-out roads
     route_completion_target: float = Field(0.8, gt=0.0, le=1.0)

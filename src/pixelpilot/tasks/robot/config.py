@@ -29,6 +29,7 @@ class DetectorSection(BaseModel):
     checkpoint_every: int = Field(100, ge=1)
     threshold: float = Field(0.5, gt=0.0, lt=1.0)
     threads: int = Field(1, ge=1, le=64)
+    repeat_threshold: float = Field(0.0, ge=0.0, le=1.0)
 
     def detector_config(self, seed: int = 0) -> DetectorConfig:
         cfg = DetectorConfig(**self.model_dump(), seed=seed)
