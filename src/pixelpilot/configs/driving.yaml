@@ -46,8 +46,8 @@ agent:
   exploration_final_eps: 0.05
   exploration_fraction: 0.3     # 9k steps of annealing in the 30k-step run
   demo_loss_weight: 1.0         # not in the paper: DQfD's large-margin loss (Hester et al. 2018; lambda 1, margin
-  demo_margin: 0.8              # 0.8) on the lane keeper's transitions. Measured (30k steps, 20 held-out episodes):
-                                # collisions 0.15 / 0.25 (seeds 0 / 1) -> 0.10 / 0.10 / 0.15 (seeds 0-2), route 0.97 / 0.88 / 0.88
+  demo_margin: 0.8              # 0.8) on the lane keeper's transitions. Measured (30k steps, 100 held-out
+                                # episodes, seeds 0-2): collisions 0.27 / 0.07 / 0.16, route 0.93 / 0.87 / 0.88
 guide:                          # not in the paper: exploration guided by the world's lane keeper (README,
   policy: lane_keeper           # "Guided exploration"): half the steps at first, none from 15k on. Measured
   initial_fraction: 0.5         # (30k steps, one seed, 20 held-out episodes): route completion 0.52 -> 0.91,

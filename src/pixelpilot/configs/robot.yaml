@@ -80,10 +80,12 @@ task:
                                 # 32 px smallest anchor found none of them (recall 0 after 80 iterations)
     min_size: 80                # the camera's height: torchvision does not upsample the frames
     max_size: 160
-    iterations: 1000            # ~0.5 s each on a loaded core (batch 8): ~8 min per fold (800 -> 1000 on 100
-                                # seeds: held-out mAP 0.641 -> 0.689, BENCHMARKS.md "Robot detector")
+    iterations: 1000            # ~0.5 s each on a loaded core (batch 8): ~8 min per fold (held-out fold, 100
+                                # seeds: mAP 0.689 after 1,000; 0.641 after 800 on 50; BENCHMARKS.md "Robot detector")
     batch_size: 8
     lr: 0.02
     schedule: cosine
     threshold: 0.5
+    repeat_threshold: 1.0       # repeat-factor sampling (LVIS): frames with people (8 % of them) drawn 3.5x as
+                                # often; held-out fold: recall 0.737 -> 0.790, people found 0 % -> 53 % (BENCHMARKS.md)
     threads: 1                  # 2 OpenMP threads on 2 cores shared with other jobs ran 4-6x slower
