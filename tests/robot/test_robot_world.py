@@ -184,3 +184,25 @@ def test_check_env_and_bad_kwargs():
         RobotDriveEnv(camras=8)
     with pytest.raises(PixelpilotError, match="stop_rule"):
         RobotDriveEnv(stop_rule="sometimes")
+
+
+def test_a_crash_reports_where_the_other_robot_was():
+    # a robot alongside in the next lane, and the ego changes lanes into it
+    env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, stop_rule="agent",
+                        parked_cars=False)
+    env.reset(seed=0, options={"scenario_seed": 3})
+    w, t = env.world, env.world.traffic
+    lane = w.motion.lane
+    other = lane + 1 if lane < 2 else lane - 1
+    t.lane[0], t.d[0], t.s[0], t.cooldown[0] = other, t.lane_d[other], w.ego_frenet[0] + 0.5, 1e9
+    t.v[0] = t.v0[0] = w.motion.v
+    info = {}
+    for i in range(60):
+        _, _, term, trunc, info = env.step((LEFT if other > lane else RIGHT) if i == 0 else FORWARD)
+        if term or trunc:
+            break
+    env.close()
+    assert info["collision"] and info["collided_with"] == "vehicle"
+    assert abs(info["other_ahead_m"]) < 2.0                                   # alongside, not ahead or behind
+    assert np.sign(info["other_lateral_m"]) == (1 if other > lane else -1)    # on the side it moved to
+    assert 1.0 < abs(info["other_lateral_m"]) < 3.5 and info["other_speed_kmh"] > 10

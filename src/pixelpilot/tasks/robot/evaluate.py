@@ -32,6 +32,7 @@ def closed_loop(policy: Policy, env_kwargs: dict, seeds, model=None, threshold: 
         for seed in seeds:
             obs, info = env.reset(seed=int(seed), options={"scenario_seed": int(seed)})
             speeds, rec, steps, t0 = [], {}, 0, time.perf_counter()
+            lanes = [int(info["lane"])]
             det0 = getattr(env, "detect_s", 0.0)
             done = False
             while not done:
@@ -39,6 +40,7 @@ def closed_loop(policy: Policy, env_kwargs: dict, seeds, model=None, threshold: 
                 obs, _, term, trunc, info = env.step(action)
                 steps += 1
                 speeds.append(info["speed_kmh"])
+                lanes.append(int(info["lane"]))
                 if "braking_distance_m" in info:
                     rec = {k: info[k] for k in ("braking_distance_m", "total_stopping_distance_m", "hazard_speed_kmh",
                                                 "brake_speed_kmh")}
@@ -46,7 +48,9 @@ def closed_loop(policy: Policy, env_kwargs: dict, seeds, model=None, threshold: 
             wall = time.perf_counter() - t0
             r = {"seed": int(seed), "scenario": info["scenario"], "collision": bool(info["collision"]),
                  "collided_with": info.get("collided_with", ""), "lane_at_end": int(info["lane"]),
-                 "speed_at_end_kmh": float(info["speed_kmh"]),
+                 "speed_at_end_kmh": float(info["speed_kmh"]), "lane_at_start": lanes[0],
+                 "lane_changes": int(np.count_nonzero(np.diff(lanes))),
+                 **{k: float(info[k]) for k in ("other_ahead_m", "other_lateral_m", "other_speed_kmh") if k in info},
                  "mean_speed_kmh": float(np.mean(speeds)), "steps": steps, "loop_s": wall,
                  "detector_s": getattr(env, "detect_s", 0.0) - det0, "stopped": bool(rec), **rec}
             if rec:

@@ -26,7 +26,9 @@ Reward (the paper gives none), per env step, each term in ``info``:
 Episodes end by termination on a collision, by truncation at ``max_frames`` or at the route's end.
 Info keys: ``collision``, ``collided_with`` (the road world's class of what the robot hit, "" when
 nothing), ``speed_kmh``, ``set_speed_kmh``, ``lane``, ``stopping``, ``scenario``
-(kind), ``scenario_seed``, ``hazard`` (the scripted hazard has begun), ``stopped_for_hazard`` and, on
+(kind), ``scenario_seed``, ``hazard`` (the scripted hazard has begun), ``stopped_for_hazard``; on a
+collision ``other_ahead_m``, ``other_lateral_m`` and ``other_speed_kmh`` (the nearest other robot: along
+the road, + ahead, and sideways, + left, centre to centre); and, on
 the step the robot stops for the hazard, ``braking_distance_m``, ``total_stopping_distance_m``,
 ``hazard_speed_kmh`` and ``brake_speed_kmh`` (the speeds at hazard onset and at brake onset).
 """
@@ -239,6 +241,9 @@ class RobotDriveEnv(gym.Env):
                 "lane": int(m.lane), "stopping": bool(m.stopping), "scenario": self.scenario.kind,
                 "scenario_seed": self.scenario.seed, "hazard": bool(r.hazard_frame >= 0),
                 "stopped_for_hazard": bool(r.done)}
+        if collision:                                   # where the nearest other robot was at the crash
+            ahead, lateral, v_other = w.nearest_robot()
+            info.update(other_ahead_m=ahead, other_lateral_m=lateral, other_speed_kmh=v_other * 3.6)
         if r.done and not self._stop_reported:
             self._stop_reported = True
             info.update(braking_distance_m=float(r.stop_s - r.brake_s),

@@ -205,6 +205,18 @@ class RobotWorld(RoadWorld):
         order = np.argsort(gap[idx])
         return idx[order], gap[idx][order]
 
+    def nearest_robot(self) -> tuple[float, float, float]:
+        """(along-road offset, + ahead; lateral offset, + left; speed in m/s) of the traffic robot whose
+        centre is nearest the ego's (inf, inf, 0 without traffic)."""
+        t = self.traffic
+        if t.n == 0:
+            return np.inf, np.inf, 0.0
+        s, d, _ = self.ego_frenet
+        ds = np.mod(t.s - s + t.ring / 2, t.ring) - t.ring / 2
+        dd = t.d - d
+        j = int(np.argmin(np.hypot(ds, dd)))
+        return float(ds[j]), float(dd[j]), float(t.v[j])
+
     def _stop_rule(self, idx: np.ndarray, gap: np.ndarray) -> None:
         rule = self.rspec.stop
         if rule.mode != "auto" or self.motion.stopping:
