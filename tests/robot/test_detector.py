@@ -103,3 +103,34 @@ def test_repeat_factors_by_hand():
     assert np.all(det.repeat_factors(labels, 0.01) == 1.0)                  # a low threshold repeats nothing
     with pytest.raises(Exception, match="repeat_threshold=2"):
         DetectorConfig(arch="tiny", repeat_threshold=2).validate()
+
+
+@pytest.mark.slow
+def test_fold_detectors_trained_in_parallel_processes_equal_the_ones_trained_in_turn(tmp_path):
+    from safetensors.numpy import load_file
+
+    from pixelpilot.perception.dataset import folds, save_frames
+    from pixelpilot.perception.detector import detector_finished
+    from pixelpilot.tasks.robot import train_folds_in_parallel
+    from pixelpilot.tasks.robot.config import RobotTaskConfig
+
+    fs = render_frames({**SMALL, "camera_width": 64, "camera_height": 32}, range(4), steps_per_seed=4, every=2)
+    save_frames(fs, tmp_path / "frames.npz")
+    task = RobotTaskConfig(folds=2, detector_workers=2,
+                           detector={"arch": "tiny", "min_size": 32, "max_size": 64, "iterations": 3, "batch_size": 2,
+                                     "warmup": 1})
+    seed_folds = folds(range(4), 2)
+    said = []
+    train_folds_in_parallel(tmp_path, tmp_path / "frames.npz", seed_folds, task, said.append)
+    assert said[0].startswith("training 2 fold detectors, 2 at a time")
+    for k, held in enumerate(seed_folds):
+        cfg = task.detector.detector_config(seed=k)
+        assert detector_finished(tmp_path / "detector" / f"fold{k}", cfg)
+        train = fs.subset(~np.isin(fs.seeds, held))
+        train_detector(train.images, train.boxes, train.labels, cfg, tmp_path / "again" / f"fold{k}")
+        a = load_file(str(tmp_path / "detector" / f"fold{k}" / "detector.safetensors"))
+        b = load_file(str(tmp_path / "again" / f"fold{k}" / "detector.safetensors"))
+        assert a.keys() == b.keys() and all(np.array_equal(a[n], b[n]) for n in a)
+    said.clear()
+    train_folds_in_parallel(tmp_path, tmp_path / "frames.npz", seed_folds, task, said.append)
+    assert said == []                                          # finished folds are not trained again

@@ -10,9 +10,10 @@ from gymnasium.utils.env_checker import check_env
 import pixelpilot  # noqa: F401  (registers the envs)
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.worlds.robot.env import RobotDriveEnv
+from pixelpilot.worlds.road.traffic import IDMParams
 from pixelpilot.worlds.robot.motion import (DECELERATE, FORWARD, LEFT, RIGHT, STOP, MotionParams, MotionState,
-                                            apply_action, lateral_step, longitudinal_accel, min_stopping_distance,
-                                            speed_step)
+                                            apply_action, lane_change_safe, lateral_step, longitudinal_accel,
+                                            min_stopping_distance, speed_step)
 from pixelpilot.worlds.robot.rig import box_heatmap, boxes_from_instances
 from pixelpilot.worlds.robot.world import scenario_for_seed
 
@@ -76,7 +77,7 @@ def test_lane_changes_need_speed_a_standing_robot_does_not_slide_sideways():
     assert slow == pytest.approx(-np.tan(np.radians(p.max_heading_deg)) * dt)
     assert lateral_step(3.49, 3.5, 20.0, dt, p) == pytest.approx(0.01)               # never past the lane
     # in the world: stopped, then asked to change lanes, the robot stays in its lane until it moves
-    env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3)
+    env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, lane_change_check=False)
     env.reset(seed=0, options={"scenario_seed": 3})
     for _ in range(40):
         env.step(STOP)
@@ -189,7 +190,7 @@ def test_check_env_and_bad_kwargs():
 def test_a_crash_reports_where_the_other_robot_was():
     # a robot alongside in the next lane, and the ego changes lanes into it
     env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, stop_rule="agent",
-                        parked_cars=False)
+                        parked_cars=False, lane_change_check=False)
     env.reset(seed=0, options={"scenario_seed": 3})
     w, t = env.world, env.world.traffic
     lane = w.motion.lane
@@ -206,3 +207,46 @@ def test_a_crash_reports_where_the_other_robot_was():
     assert abs(info["other_ahead_m"]) < 2.0                                   # alongside, not ahead or behind
     assert np.sign(info["other_lateral_m"]) == (1 if other > lane else -1)    # on the side it moved to
     assert 1.0 < abs(info["other_lateral_m"]) < 3.5 and info["other_speed_kmh"] > 10
+
+
+def test_lane_change_safety_mobil_criterion_by_hand():
+    p, idm, L = MotionParams(), IDMParams(), 4.5
+    v = 10 / 3.6
+    assert lane_change_safe([], [], [], v, v, L, p, idm)                              # empty lane
+    assert not lane_change_safe([1.0], [v], [v], v, v, L, p, idm)                     # alongside: no room
+    assert not lane_change_safe([-(L + 1.5)], [v], [v], v, v, L, p, idm)              # 1.5 m bumper gap < 2 m
+    # a robot 20 m behind at 50 km/h, the robot at 10 km/h: IDM makes the follower brake at
+    # a = 1.5 (1 - (v_f/v0)^4 - (s*/15.5)^2), s* = 2 + 13.9 * 1.5 + 13.9 * 11.1 / (2 sqrt 3) = 67.4 m: -28, clipped to -8
+    vf = 50 / 3.6
+    s_star = 2.0 + vf * 1.5 + vf * (vf - v) / (2 * np.sqrt(1.5 * 2.0))
+    assert idm.a_max * (1 - 1 - (s_star / (20 - L)) ** 2) < -idm.b_max
+    assert not lane_change_safe([-20.0], [vf], [vf], v, v, L, p, idm)
+    assert lane_change_safe([-80.0], [vf], [vf], v, v, L, p, idm)                      # far enough behind
+    assert lane_change_safe([-20.0], [v], [v], v, v, L, p, idm)                        # same speed, 15.5 m gap
+    # the robot itself: 12 m behind a standing robot at 50 km/h would need more than b_safe
+    assert not lane_change_safe([12.0], [0.0], [v], vf, vf, L, p, idm)
+    assert lane_change_safe([12.0], [0.0], [v], vf, vf, L, MotionParams(b_safe=10.0), idm)
+
+
+def test_a_lane_change_into_a_robot_alongside_is_called_off():
+    # the staged side crash above with the check on (the default): the robot stays in its lane
+    for check in (True, False):
+        env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, stop_rule="agent",
+                            parked_cars=False, lane_change_check=check)
+        env.reset(seed=0, options={"scenario_seed": 3})
+        w, t = env.world, env.world.traffic
+        lane, d0 = w.motion.lane, w.ego_frenet[1]
+        other = lane + 1 if lane < 2 else lane - 1
+        t.lane[0], t.d[0], t.s[0], t.cooldown[0] = other, t.lane_d[other], w.ego_frenet[0] + 0.5, 1e9
+        t.v[0] = t.v0[0] = w.motion.v
+        collided = False
+        for i in range(30):
+            _, _, term, trunc, info = env.step((LEFT if other > lane else RIGHT) if i == 0 else FORWARD)
+            collided = collided or info["collision"]
+            if term or trunc:
+                break
+        if check:
+            assert not collided and w.motion.lane == lane and w.ego_frenet[1] == pytest.approx(d0, abs=0.05)
+        else:
+            assert collided
+        env.close()

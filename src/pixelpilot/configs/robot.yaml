@@ -20,6 +20,9 @@ env:
     frames_per_step: 2          # a decision every 0.1 s (not in the paper)
     max_frames: 240             # 12 s episodes
     stop_rule: auto             # paper: "stop" occurs when the robot ahead brakes hard or one cuts in
+    lane_change_check: true     # not in the paper: left/right is made only where MOBIL's safety criterion holds
+                                # (no robot alongside; the new follower and the robot brake <= 3 m/s^2); without
+                                # it 7 of 8 crashes were changes into a robot passing alongside (BENCHMARKS.md)
     scenario_seeds: null        # the task gives the training pool (task.train_seed_offset)
     # reward (the paper gives none): progress + speed band - collision - hard braking - lane changes
     progress_reward: 1.0        # per step at 80 km/h (distance / the distance at 80 km/h)
@@ -72,6 +75,7 @@ task:
                                 # episodes, so one collision is 2 % of the <= 5 % goal
   loop_detector: faster_rcnn    # the heat map the DQN plays with in evaluation: faster_rcnn or segmentation
   train_heatmap: faster_rcnn    # ... and trains with: fold 1's detector in the training loop (or segmentation)
+  detector_workers: 2           # fold detectors trained two at a time, one process and one thread each (2 cores)
   min_object_height: 6          # px: smaller objects are don't-care in the scores (KITTI's 25 of 375 px,
                                 # scaled to the 80 px frame); the scores of every object are reported beside
   detector:

@@ -194,6 +194,18 @@ def load_detector(folder: Path):
     return model.eval(), cfg, meta
 
 
+def detector_finished(folder: Path, cfg: DetectorConfig) -> bool:
+    """Whether ``folder`` holds a detector trained with ``cfg`` to its last iteration."""
+    folder = Path(folder)
+    if not (folder / META).is_file() or not (folder / WEIGHTS).is_file():
+        return False
+    try:
+        meta = read_json(folder / META, "detector checkpoint", "delete the folder to train it again")
+        return DetectorConfig(**meta["config"]) == cfg and int(meta.get("step", -1)) >= cfg.iterations
+    except (PixelpilotError, TypeError, KeyError, ValueError):
+        return False
+
+
 def train_detector(images: np.ndarray, boxes: list[np.ndarray], labels: list[np.ndarray], cfg: DetectorConfig,
                    folder: Path | None = None, quiet: bool = True) -> tuple[object, list[float]]:
     """Train from scratch (or resume from ``folder``'s checkpoint); returns the model and the loss per
@@ -312,5 +324,5 @@ def describe(cfg: DetectorConfig) -> str:
     return json.dumps(asdict(cfg))
 
 
-__all__ = ["ARCHS", "DetectorConfig", "build_detector", "load_detector", "measure_fps", "predict", "repeat_factors",
+__all__ = ["ARCHS", "DetectorConfig", "build_detector", "detector_finished", "load_detector", "measure_fps", "predict", "repeat_factors",
            "save_detector", "train_detector"]

@@ -29,7 +29,7 @@ import numpy as np
 from pixelpilot.core.io import atomic_write_json
 from pixelpilot.evaluation.policy import load_policy
 from pixelpilot.perception.dataset import folds, load_frames, render_frames, save_frames
-from pixelpilot.perception.detector import load_detector, measure_fps, train_detector
+from pixelpilot.perception.detector import detector_finished, load_detector, measure_fps, train_detector
 from pixelpilot.perception.observation import DetectorHeatmapVector
 from pixelpilot.runs.checkpoints import Checkpointer
 from pixelpilot.tasks.common import resumable, say_fn, task_run_dir, train_config
@@ -42,6 +42,34 @@ from pixelpilot.worlds.robot.env import RobotDriveConfig
 from pixelpilot.worlds.robot.rig import DETECT_CLASSES
 
 PAPER = {"detection_accuracy": 93.1, "range": (91.9, 94.0), "braking_m": 6.5, "total_m": 8.7, "fps": "5-10"}
+
+
+def _train_fold(data_file: str, held: list[int], dcfg, folder: str) -> str:
+    """One fold's detector in a worker process (it reads the frames itself: nothing large is pickled)."""
+    data = load_frames(Path(data_file))
+    train = data.subset(~np.isin(data.seeds, held))
+    train_detector(train.images, train.boxes, train.labels, dcfg, Path(folder), quiet=True)
+    return folder
+
+
+def train_folds_in_parallel(out: Path, data_file: Path, seed_folds, task: RobotTaskConfig, say) -> None:
+    """Train the folds' detectors ``task.detector_workers`` at a time, each in its own process on
+    ``detector.threads`` threads; each writes its checkpoints to its fold folder, which
+    :func:`fold_detectors` then resumes (already finished: no iteration left) and scores."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    todo = [k for k in range(len(seed_folds))
+            if not detector_finished(out / "detector" / f"fold{k}", task.detector.detector_config(seed=k))]
+    if len(todo) < 2 or task.detector_workers < 2:
+        return
+    say(f"training {len(todo)} fold detectors, {min(task.detector_workers, len(todo))} at a time ...")
+    with ProcessPoolExecutor(min(task.detector_workers, len(todo)), mp_context=mp.get_context("spawn")) as pool:
+        jobs = {pool.submit(_train_fold, str(data_file), [int(x) for x in seed_folds[k]],
+                            task.detector.detector_config(seed=k), str(out / "detector" / f"fold{k}")): k for k in todo}
+        for job in as_completed(jobs):
+            job.result()
+            say(f"fold {jobs[job]}: detector trained")
 
 
 def fold_detectors(out: Path, data, seed_folds, task: RobotTaskConfig, say) -> list[dict]:
@@ -101,6 +129,7 @@ def run(options: TaskOptions) -> dict:
         save_frames(render_frames(kw, range(task.scenario_seeds), task.steps_per_seed, task.every), data_file)
     data = load_frames(data_file)
     seed_folds = folds(range(task.scenario_seeds), task.folds)
+    train_folds_in_parallel(out, data_file, seed_folds, task, say)
     det_rows = fold_detectors(out, data, seed_folds, task, say)
 
     run_dir = task_run_dir(out)

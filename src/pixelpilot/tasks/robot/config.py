@@ -50,6 +50,8 @@ class RobotTaskConfig(BaseModel):
     loop_detector: str = "faster_rcnn"
     train_heatmap: str = "faster_rcnn"
     detector: DetectorSection = Field(default_factory=DetectorSection)
+    # fold detectors trained at once, one process each on detector.threads threads (1: one after another)
+    detector_workers: int = Field(1, ge=1, le=64)
     # objects shorter than this (px, in the camera frame) are don't-care in the detection scores
     # (KITTI's convention; box_metrics); 0 scores every object. The scores of every size are beside.
     min_object_height: int = Field(0, ge=0, le=10_000)

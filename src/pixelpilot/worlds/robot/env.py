@@ -94,6 +94,7 @@ class RobotDriveConfig:
     reaction_s: float = 0.25
     hard_decel: float = 4.0
     a_max: float = 6.0                # m/s^2 braking limit
+    lane_change_check: bool = True    # lane changes only where MOBIL's safety criterion holds (not in the paper)
     progress_reward: float = 1.0
     band_reward: float = 0.1
     collision_penalty: float = 10.0
@@ -145,7 +146,7 @@ class RobotDriveConfig:
                 not self.scenario_seeds or any(not isinstance(v, (int, np.integer)) or v < 0
                                                for v in self.scenario_seeds)):
             raise bad("scenario_seeds", "pass a non-empty list of non-negative integers or None")
-        for name in ("detection_channel", "curves", "parked_cars"):
+        for name in ("detection_channel", "curves", "parked_cars", "lane_change_check"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "pass true or false")
 
@@ -162,7 +163,8 @@ class RobotDriveConfig:
                           rig_yaws_deg=rig.yaws_deg, rig_fovy_deg=float(self.camera_fovy_deg),
                           offscreen=(self.camera_width, self.camera_height))
         world = WorldSpec(scene=scene, fps=float(self.fps), ego_desired_kmh=55.0, traffic_speed_kmh=(30.0, 70.0))
-        return RobotWorldSpec(world=world, rig=rig, motion=MotionParams(a_max=float(self.a_max)),
+        return RobotWorldSpec(world=world, rig=rig, motion=MotionParams(a_max=float(self.a_max),
+                                                                           lane_change_check=self.lane_change_check),
                               stop=StopRule(mode=self.stop_rule, reaction_s=float(self.reaction_s),
                                             hard_decel=float(self.hard_decel)))
 

@@ -9,6 +9,10 @@ acceleration ... in a certain separation"), bounded by the braking limit. While 
 ``stop``) the robot stands until the agent chooses forward or decelerate, which release it at the
 set speed. Lane changes move the robot sideways at ``lateral_speed``, no steeper than
 ``max_heading_deg`` to the lane (:func:`lateral_step`): a standing robot does not slide sideways.
+A lane change is made only where it is safe (:func:`lane_change_safe`, MOBIL's safety criterion, on by
+default with ``lane_change_check``): the paper is silent on lane changes, and a robot that keeps its
+gap and stops by itself is taken to check its blind spot too; a change asked for into a robot passing
+alongside, or one that turns unsafe before the robot's centre is in the new lane, is called off.
 """
 
 from __future__ import annotations
@@ -36,6 +40,9 @@ class MotionParams:
                                     # wheeled robot cannot slide sideways, so a standing one waits and a slow
                                     # one changes lanes slower (lateral speed <= v tan(max_heading))
     idm: IDMParams = IDMParams(a_max=2.0, b_comf=3.0, time_gap=1.2, s0=3.0, b_max=6.0)
+    lane_change_check: bool = True  # change lanes only where MOBIL's safety criterion holds (not in the paper)
+    b_safe: float = 3.0             # m/s^2: the most the new follower (and the robot itself) may have to brake
+    min_gap: float = 2.0            # m bumper to bumper to the new leader and follower
 
 
 @dataclass
@@ -88,6 +95,29 @@ def lateral_step(d: float, target: float, v: float, dt: float, p: MotionParams) 
     return float(np.clip(target - d, -rate * dt, rate * dt))
 
 
+def lane_change_safe(ds, v_other, v0_other, v: float, v_set: float, length: float, p: MotionParams,
+                     other_idm: IDMParams) -> bool:
+    """MOBIL's safety criterion (Kesting et al. 2007) for the robot entering a lane whose robots are at
+    along-road offsets ``ds`` (centre to centre, + ahead; all same-direction robots in that lane) with
+    speeds ``v_other`` and desired speeds ``v0_other``: bumper gaps to the new leader and follower of
+    at least ``min_gap``, and neither the new follower (its IDM behind the robot at ``v``) nor the
+    robot (its IDM behind the new leader) has to brake harder than ``b_safe``."""
+    ds, v_other, v0_other = (np.asarray(x, dtype=np.float64).reshape(-1) for x in (ds, v_other, v0_other))
+    gap = np.abs(ds) - length
+    if np.any(gap < p.min_gap):
+        return False
+    ahead, behind = np.flatnonzero(ds > 0), np.flatnonzero(ds <= 0)
+    if len(behind):
+        f = behind[np.argmax(ds[behind])]
+        if idm_acceleration(v_other[f], v0_other[f], gap[f], v, other_idm) < -p.b_safe:
+            return False
+    if len(ahead):
+        lead = ahead[np.argmin(ds[ahead])]
+        if idm_acceleration(v, max(v_set, 0.1), gap[lead], v_other[lead], p.idm) < -p.b_safe:
+            return False
+    return True
+
+
 def min_stopping_distance(v: float | np.ndarray, a_max: float) -> np.ndarray:
     """The physical minimum braking distance v^2 / (2 a_max) (m) from speed v (m/s)."""
     v = np.asarray(v, dtype=np.float64)
@@ -95,4 +125,4 @@ def min_stopping_distance(v: float | np.ndarray, a_max: float) -> np.ndarray:
 
 
 __all__ = ["ACTION_NAMES", "DECELERATE", "FORWARD", "LEFT", "MotionParams", "MotionState", "RIGHT", "STOP",
-           "apply_action", "lateral_step", "longitudinal_accel", "min_stopping_distance", "speed_step"]
+           "apply_action", "lane_change_safe", "lateral_step", "longitudinal_accel", "min_stopping_distance", "speed_step"]

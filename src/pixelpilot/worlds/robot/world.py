@@ -35,8 +35,9 @@ import numpy as np  # noqa: E402
 from pixelpilot.worlds.road.roads import Road  # noqa: E402
 from pixelpilot.worlds.road.scene import CAR_LENGTH, CAR_WIDTH  # noqa: E402
 from pixelpilot.worlds.road.world import FrameEvents, RoadWorld, WorldSpec  # noqa: E402
+from pixelpilot.worlds.road.traffic import lane_occupancy  # noqa: E402
 from pixelpilot.worlds.robot.motion import (MotionParams, MotionState, apply_action,  # noqa: E402
-                                            lateral_step, longitudinal_accel, speed_step)
+                                            lane_change_safe, lateral_step, longitudinal_accel, speed_step)
 from pixelpilot.worlds.robot.rig import RigCamera  # noqa: E402
 
 SCENARIO_KINDS = ("hard_brake", "cut_in", "free")
@@ -235,10 +236,26 @@ class RobotWorld(RoadWorld):
     def act(self, action: int) -> None:
         self.motion = apply_action(self.motion, int(action), self.road.spec.lanes_forward, self.rspec.motion)
 
+    def _check_lane_change(self) -> None:
+        """Call off a lane change that is not safe (:func:`motion.lane_change_safe`) while the robot's
+        centre is not yet in the target lane: the target goes back to the lane the robot is in."""
+        p, m, t = self.rspec.motion, self.motion, self.traffic
+        lane_d = np.asarray(self.road.spec.lane_d, dtype=np.float64)
+        s, d, _ = self.ego_frenet
+        here = int(np.argmin(np.abs(lane_d[:self.road.spec.lanes_forward] - d)))
+        if not p.lane_change_check or m.lane == here or t.n == 0:
+            return
+        occ = lane_occupancy(t.d, np.full(t.n, CAR_WIDTH / 2), lane_d, self.road.spec.lane_width)[:, m.lane]
+        idx = np.flatnonzero(occ & (t.direction == 1))
+        ds = np.mod(t.s[idx] - s + t.ring / 2, t.ring) - t.ring / 2
+        if not lane_change_safe(ds, t.v[idx], t.v0[idx], m.v, m.v_set, CAR_LENGTH, p, t.idm):
+            m.lane = here
+
     def frame(self, throttle: float = 0.0, brake: float = 0.0, steer: float = 0.0,
               rng: np.random.Generator | None = None) -> FrameEvents:
         """Advance one frame: the ego's speed rules, then traffic (with the scripted robot) and pedestrians."""
         p, m = self.rspec.motion, self.motion
+        self._check_lane_change()
         idx, gap = self._in_lane_ahead()
         self._stop_rule(idx, gap)
         lead_gap = float(gap[0]) if len(gap) and gap[0] > -CAR_LENGTH / 2 else np.inf
