@@ -250,3 +250,29 @@ def test_a_lane_change_into_a_robot_alongside_is_called_off():
         else:
             assert collided
         env.close()
+
+
+def test_the_other_robots_look_like_robots_one_object_each_with_the_cars_contact_box():
+    from pixelpilot.worlds.robot.rig import geom_instances
+
+    looks = {}
+    for look in ("robot", "car"):
+        env = RobotDriveEnv(**{**SMALL, "vehicles": 2}, traffic_look=look)
+        env.reset(seed=0)
+        m = env.world.model
+        cls, inst = geom_instances(m)
+        parts = {}
+        for g in range(m.ngeom):
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+            if name.startswith("car_") and name.endswith("0"):
+                parts[name] = (int(cls[g + 1]), int(inst[g + 1]), int(m.geom_conaffinity[g]),
+                               tuple(np.round(m.geom_rgba[g, :3], 2)))
+        looks[look] = parts
+        env.close()
+    robot = looks["robot"]
+    assert {"car_body0", "car_mast0", "car_head0", "car_wheelfl0"} <= robot.keys() and "car_cabin0" not in robot
+    assert {(c, i) for c, i, _, _ in robot.values()} == {(2, 1000)}          # every part: robot 0
+    assert [n for n, p in robot.items() if p[2]] == ["car_body0"]            # only the deck collides
+    assert robot["car_body0"][3] != looks["car"]["car_body0"][3]             # not a car's colour
+    with pytest.raises(PixelpilotError, match="traffic_look"):
+        RobotDriveEnv(traffic_look="truck")

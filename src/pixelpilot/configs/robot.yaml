@@ -20,6 +20,8 @@ env:
     frames_per_step: 2          # a decision every 0.1 s (not in the paper)
     max_frames: 240             # 12 s episodes
     stop_rule: auto             # paper: "stop" occurs when the robot ahead brakes hard or one cuts in
+    traffic_look: robot         # the other robots drawn as mobile robots (deck, wheels, mast, sensor head, their own
+                                # hues); "car": the road world's cars, which look like the parked cars (obstacles)
     lane_change_check: true     # not in the paper: left/right is made only where MOBIL's safety criterion holds
                                 # (no robot alongside; the new follower and the robot brake <= 3 m/s^2); without
                                 # it 7 of 8 crashes were changes into a robot passing alongside (BENCHMARKS.md)

@@ -31,6 +31,10 @@ CAR_LENGTH, CAR_WIDTH = 4.5, 1.9
 PED_RADIUS = 0.28
 CAR_COLOURS = ((0.75, 0.1, 0.1), (0.1, 0.2, 0.6), (0.85, 0.85, 0.85), (0.1, 0.1, 0.1), (0.5, 0.5, 0.55),
                (0.9, 0.7, 0.1), (0.15, 0.45, 0.2))
+# traffic drawn as mobile robots (the robot world, paper 003): hues no car has, so a robot and a parked car
+# differ in colour as well as in shape
+ROBOT_COLOURS = ((1.0, 0.45, 0.0), (0.3, 0.8, 0.9), (0.6, 0.85, 0.2), (0.8, 0.25, 0.65))
+VEHICLE_LOOKS = ("car", "robot")
 HIDDEN_Z = -50.0  # where inactive actors wait (below the ground)
 
 
@@ -45,6 +49,7 @@ class SceneSpec:
     rig_yaws_deg: tuple[float, ...] = ()  # extra ego cameras "rig0", "rig1", ... turned by these yaws (left +)
     rig_fovy_deg: float = 60.0
     offscreen: tuple[int, int] = (0, 0)   # (width, height) of the offscreen buffer at least (rig cameras)
+    vehicle_look: str = "car"             # traffic drawn as cars or as mobile robots (same footprint and contacts)
 
 
 def _fmt(a: np.ndarray) -> str:
@@ -211,9 +216,28 @@ def road_geoms(road: Road) -> tuple[list[str], list[str]]:
     return assets, g
 
 
-def actor_bodies(n_vehicles: int, n_peds: int) -> list[str]:
+def _robot_body(i: int) -> str:
+    """A mobile robot on the car's footprint (its contact box is the same): a low deck on four wheels,
+    a mast with a sensor head, in one of ``ROBOT_COLOURS``; every geom is named ``car_<part><i>``, so
+    the detector's labels see one object. Only the deck collides."""
+    rgb = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
+    visual = 'group="2" contype="0" conaffinity="0"'
+    parts = [f'<geom name="car_body{i}" type="box" pos="0 0 0.6" size="{CAR_LENGTH / 2} {CAR_WIDTH / 2} 0.3" '
+             f'rgba="{_fmt(rgb)} 1" group="2" contype="0" conaffinity="2"/>',
+             f'<geom name="car_mast{i}" type="cylinder" pos="0.9 0 1.25" size="0.07 0.35" rgba="0.8 0.8 0.8 1" {visual}/>',
+             f'<geom name="car_head{i}" type="cylinder" pos="0.9 0 1.68" size="0.32 0.1" rgba="0.08 0.08 0.1 1" {visual}/>']
+    for name, x, y in (("wheelfl", 1.4, 1), ("wheelfr", 1.4, -1), ("wheelrl", -1.4, 1), ("wheelrr", -1.4, -1)):
+        parts.append(f'<geom name="car_{name}{i}" type="cylinder" pos="{x} {y * (CAR_WIDTH / 2 + 0.05):.3f} 0.3" '
+                     f'zaxis="0 1 0" size="0.3 0.1" rgba="0.1 0.1 0.1 1" {visual}/>')
+    return f'<body name="car{i}" mocap="true" pos="0 0 {HIDDEN_Z}">' + "".join(parts) + "</body>"
+
+
+def actor_bodies(n_vehicles: int, n_peds: int, look: str = "car") -> list[str]:
     out = []
     for i in range(n_vehicles):
+        if look == "robot":
+            out.append(_robot_body(i))
+            continue
         rgb = CAR_COLOURS[i % len(CAR_COLOURS)]
         out.append(f'<body name="car{i}" mocap="true" pos="0 0 {HIDDEN_Z}">'
                    f'<geom name="car_body{i}" type="box" pos="0 0 0.65" size="{CAR_LENGTH / 2} {CAR_WIDTH / 2} 0.4" '
@@ -306,12 +330,12 @@ def scene_xml(road: Road, spec: SceneSpec) -> str:
     <geom name="ground" type="plane" size="{ground:.1f} {ground:.1f} {ground:.1f}" pos="{cx:.2f} {cy:.2f} 0" material="grass"
           group="0" contype="0" conaffinity="0"/>
     {''.join(geoms)}
-    {''.join(actor_bodies(spec.vehicles, spec.pedestrians))}
+    {''.join(actor_bodies(spec.vehicles, spec.pedestrians, spec.vehicle_look))}
     {ego_body(spec)}
   </worldbody>
 </mujoco>
 """
 
 
-__all__ = ["CAR_LENGTH", "CAR_WIDTH", "HIDDEN_Z", "PED_RADIUS", "SceneSpec", "actor_bodies", "prism_mesh",
+__all__ = ["CAR_LENGTH", "CAR_WIDTH", "HIDDEN_Z", "PED_RADIUS", "ROBOT_COLOURS", "SceneSpec", "VEHICLE_LOOKS", "actor_bodies", "prism_mesh",
            "quads_mesh", "road_geoms", "scene_xml"]

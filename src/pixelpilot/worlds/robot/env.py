@@ -46,7 +46,7 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, check_names, invalid
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
 from pixelpilot.worlds.road.roads import RoadSpec, generate_road
-from pixelpilot.worlds.road.scene import SceneSpec
+from pixelpilot.worlds.road.scene import VEHICLE_LOOKS, SceneSpec
 from pixelpilot.worlds.road.world import WorldCache, WorldSpec
 from pixelpilot.worlds.robot.motion import ACTION_NAMES, LEFT, RIGHT, MotionParams
 from pixelpilot.worlds.robot.rig import box_heatmap, rgb_to_yuv
@@ -95,6 +95,8 @@ class RobotDriveConfig:
     hard_decel: float = 4.0
     a_max: float = 6.0                # m/s^2 braking limit
     lane_change_check: bool = True    # lane changes only where MOBIL's safety criterion holds (not in the paper)
+    traffic_look: str = "robot"       # the other robots drawn as mobile robots (deck, wheels, mast, sensor head) or
+                                      # as the road world's cars ("car": then they look like the parked cars)
     progress_reward: float = 1.0
     band_reward: float = 0.1
     collision_penalty: float = 10.0
@@ -134,6 +136,8 @@ class RobotDriveConfig:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
                 raise bad(name, "pass a number >= 0")
+        if self.traffic_look not in VEHICLE_LOOKS:
+            raise bad("traffic_look", f"pass one of: {', '.join(VEHICLE_LOOKS)}")
         if self.stop_rule not in ("auto", "agent"):
             raise bad("stop_rule", "pass 'auto' (paper 003's rule) or 'agent'")
         if not self.scenarios or any(k not in SCENARIO_KINDS for k in self.scenarios):
@@ -161,7 +165,7 @@ class RobotDriveConfig:
         rig = self.rig_spec()
         scene = SceneSpec(vehicles=self.vehicles, pedestrians=self.pedestrians, camera_size=16,
                           rig_yaws_deg=rig.yaws_deg, rig_fovy_deg=float(self.camera_fovy_deg),
-                          offscreen=(self.camera_width, self.camera_height))
+                          offscreen=(self.camera_width, self.camera_height), vehicle_look=self.traffic_look)
         world = WorldSpec(scene=scene, fps=float(self.fps), ego_desired_kmh=55.0, traffic_speed_kmh=(30.0, 70.0))
         return RobotWorldSpec(world=world, rig=rig, motion=MotionParams(a_max=float(self.a_max),
                                                                            lane_change_check=self.lane_change_check),
