@@ -41,6 +41,10 @@ def test_detection_metrics_recall_precision_at_the_threshold():
     assert m["ap50"][3] == pytest.approx(1.0)             # class 3: its only gt found (at score 0.3)
     assert np.isnan(m["ap50"][2])
     assert m["map50"] == pytest.approx(0.75)              # mean over classes with ground truth
+    # per class at the threshold: class 1 found 1 of 2 (one false positive), class 3's box scored 0.3
+    assert m["recall50_class"][1] == pytest.approx(1 / 2) and m["precision50_class"][1] == pytest.approx(1 / 2)
+    assert m["recall50_class"][3] == 0.0 and np.isnan(m["precision50_class"][3])
+    assert np.isnan(m["recall50_class"][2]) and m["gt_boxes_class"] == {1: 2, 2: 0, 3: 1}
 
 
 def test_folds_are_disjoint_and_cover_the_seeds():

@@ -91,11 +91,14 @@ def detection_metrics(pred: Detections, gt_boxes: list[np.ndarray], gt_labels: l
                       classes: tuple[int, ...], threshold: float = 0.5, iou: float = 0.5,
                       min_height: float = 0.0) -> dict:
     """mAP@0.5 over the classes with ground truth, per-class AP, and recall@0.5 / precision of the
-    detections scoring >= ``threshold`` (the operating point), pooled over classes; objects shorter
+    detections scoring >= ``threshold`` (the operating point), pooled over classes and per class
+    (``recall50_class``, ``precision50_class``; matches are by class); objects shorter
     than ``min_height`` px are don't-care (module docstring)."""
     per_class: dict[int, tuple[list, list]] = {c: ([], []) for c in classes}
     n_gt = {c: 0 for c in classes}
     tp_op = fp_op = 0
+    tp_c = {c: 0 for c in classes}
+    fp_c = {c: 0 for c in classes}
     for pb, ps, pl, gb, gl in zip(pred.boxes, pred.scores, pred.labels, gt_boxes, gt_labels, strict=True):
         tp, counted, _ = score_detections(pb, ps, pl, gb, gl, iou, min_height)
         tall = (np.asarray(gb).reshape(-1, 4)[:, 3] - np.asarray(gb).reshape(-1, 4)[:, 1]) >= min_height
@@ -108,6 +111,10 @@ def detection_metrics(pred: Detections, gt_boxes: list[np.ndarray], gt_labels: l
         tp_k, counted_k, _ = score_detections(pb[keep], ps[keep], pl[keep], gb, gl, iou, min_height)
         tp_op += int(tp_k.sum())
         fp_op += int((~tp_k & counted_k).sum())
+        for c in classes:
+            is_c = pl[keep] == c
+            tp_c[c] += int((tp_k & is_c).sum())
+            fp_c[c] += int((~tp_k & counted_k & is_c).sum())
     aps = {c: average_precision(np.concatenate(s) if s else np.zeros(0), np.concatenate(t) if t else np.zeros(0),
                                 n_gt[c]) for c, (s, t) in per_class.items()}
     valid = [v for v in aps.values() if np.isfinite(v)]
@@ -116,6 +123,10 @@ def detection_metrics(pred: Detections, gt_boxes: list[np.ndarray], gt_labels: l
             "ap50": {int(c): v for c, v in aps.items()},
             "recall50": tp_op / total_gt if total_gt else float("nan"),
             "precision50": tp_op / (tp_op + fp_op) if tp_op + fp_op else float("nan"),
+            "recall50_class": {int(c): tp_c[c] / n_gt[c] if n_gt[c] else float("nan") for c in classes},
+            "precision50_class": {int(c): tp_c[c] / (tp_c[c] + fp_c[c]) if tp_c[c] + fp_c[c] else float("nan")
+                                  for c in classes},
+            "gt_boxes_class": {int(c): int(n_gt[c]) for c in classes},
             "threshold": float(threshold), "gt_boxes": int(total_gt), "detections": int(tp_op + fp_op)}
 
 

@@ -87,6 +87,8 @@ def fold_detectors(out: Path, data, seed_folds, task: RobotTaskConfig, say) -> l
                      "loss_first": float(np.mean(losses[:10])) if losses else None,
                      "loss_last": float(np.mean(losses[-10:])) if losses else None, "train_s": round(train_s, 1),
                      **m, "ap50": {DETECT_CLASSES[c]: v for c, v in m["ap50"].items()},
+                     **{k: {DETECT_CLASSES[c]: v for c, v in m[k].items()}
+                        for k in ("recall50_class", "precision50_class", "gt_boxes_class")},
                      "ap50_all": {DETECT_CLASSES[c]: v for c, v in m["ap50_all"].items()}})
         say(f"fold {k}: detector mAP@0.5 {m['map50']:.3f}, recall@0.5 {m['recall50']:.3f}, "
             f"precision {m['precision50']:.3f} ({len(ev)} held-out frames)")
@@ -191,6 +193,10 @@ def run(options: TaskOptions) -> dict:
         "mean_speed_kmh": float(np.mean([e["mean_speed_kmh"] for e in episodes])),
         "loop_fps": loop_fps, **fps,
         "detection_recall50_range": [recall["min"], recall["max"]],
+        "by_class": {name: {k: summarise([r[k][name] for r in det_rows])["mean"]
+                            for k in ("ap50", "recall50_class", "precision50_class")}
+                     | {"gt_boxes": int(sum(r["gt_boxes_class"][name] for r in det_rows))}
+                     for name in DETECT_CLASSES[1:]},
         "folds": fold_rows, "detector_folds": det_rows, "episodes": episodes,
         "loop_detector": task.loop_detector, "dqn_observation_heatmap_in_training": task.train_heatmap,
         "paper": PAPER,

@@ -64,6 +64,8 @@ def _evaluate(out: Path, model, data, held, task, fold: int, extra: dict) -> dic
     metrics = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in metrics.items()}
     metrics["ap50"] = {k: (None if not np.isfinite(v) else v) for k, v in metrics["ap50"].items()}
     metrics["ap50_all"] = {DETECT_CLASSES[c]: (None if not np.isfinite(v) else v) for c, v in m["ap50_all"].items()}
+    for k in ("recall50_class", "precision50_class"):
+        metrics[k] = {DETECT_CLASSES[c]: (None if not np.isfinite(v) else v) for c, v in m[k].items()}
     atomic_write_json(out / "metrics.json", metrics)
     return metrics
 

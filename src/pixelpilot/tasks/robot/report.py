@@ -117,7 +117,12 @@ def write_report(out: Path, m: dict, data, seed_folds, model, a_max: float, thre
               f"| {p['total_m']} | not given | - | - | - | {p['fps']} (Colab GPU) |", "",
               f"Faster R-CNN on CPU, one frame: {m['detector_fps_1_thread']:.1f} FPS on 1 thread, "
               f"{m['detector_fps_2_threads']:.1f} FPS on 2 threads.", "",
-              "## Goals", "", "| goal | value | target | met |", "|---|---|---|---|"]
+              "## By class (mean over folds, objects at least the minimum height)", "",
+              "| class | ground-truth boxes | AP@0.5 | recall@0.5 (%) | precision (%) |", "|---|---|---|---|---|"]
+    for name, c in m.get("by_class", {}).items():
+        lines.append(f"| {name} | {c['gt_boxes']} | {_f(c['ap50'], '{:.3f}')} | {_pct(c['recall50_class'])} "
+                     f"| {_pct(c['precision50_class'])} |")
+    lines += ["", "## Goals", "", "| goal | value | target | met |", "|---|---|---|---|"]
     for name, g in m["goals"].items():
         lines.append(f"| {name} | {g['value']} | {g['target']} | {'yes' if g['met'] else 'no'} |")
     lines += ["", "## Detections on held-out frames (fold 1)", "",
