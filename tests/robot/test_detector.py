@@ -121,8 +121,8 @@ def test_fold_detectors_trained_in_parallel_processes_equal_the_ones_trained_in_
                                      "warmup": 1})
     seed_folds = folds(range(4), 2)
     said = []
-    train_folds_in_parallel(tmp_path, tmp_path / "frames.npz", seed_folds, task, said.append)
-    assert said[0].startswith("training 2 fold detectors, 2 at a time")
+    seconds = train_folds_in_parallel(tmp_path, tmp_path / "frames.npz", seed_folds, task, said.append)
+    assert said[0].startswith("training 2 fold detectors, 2 at a time") and sorted(seconds) == [0, 1]
     for k, held in enumerate(seed_folds):
         cfg = task.detector.detector_config(seed=k)
         assert detector_finished(tmp_path / "detector" / f"fold{k}", cfg)
@@ -132,5 +132,5 @@ def test_fold_detectors_trained_in_parallel_processes_equal_the_ones_trained_in_
         b = load_file(str(tmp_path / "again" / f"fold{k}" / "detector.safetensors"))
         assert a.keys() == b.keys() and all(np.array_equal(a[n], b[n]) for n in a)
     said.clear()
-    train_folds_in_parallel(tmp_path, tmp_path / "frames.npz", seed_folds, task, said.append)
+    assert train_folds_in_parallel(tmp_path, tmp_path / "frames.npz", seed_folds, task, said.append) == {}
     assert said == []                                          # finished folds are not trained again

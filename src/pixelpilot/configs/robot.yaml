@@ -86,8 +86,9 @@ task:
                                 # 32 px smallest anchor found none of them (recall 0 after 80 iterations)
     min_size: 80                # the camera's height: torchvision does not upsample the frames
     max_size: 160
-    iterations: 1000            # ~0.5 s each on a loaded core (batch 8): ~8 min per fold (held-out fold, 100
-                                # seeds: mAP 0.689 after 1,000; 0.641 after 800 on 50; BENCHMARKS.md "Robot detector")
+    iterations: 2000            # ~0.3 s each on a quiet core (batch 8): ~10 min per fold, two folds at a time
+                                # (held-out fold 1: recall 0.852 -> 0.933, person AP 0.43 -> 0.87 from 1,000 to
+                                # 2,000; BENCHMARKS.md "Robot detector")
     batch_size: 8
     lr: 0.02
     schedule: cosine

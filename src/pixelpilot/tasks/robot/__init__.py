@@ -44,35 +44,43 @@ from pixelpilot.worlds.robot.rig import DETECT_CLASSES
 PAPER = {"detection_accuracy": 93.1, "range": (91.9, 94.0), "braking_m": 6.5, "total_m": 8.7, "fps": "5-10"}
 
 
-def _train_fold(data_file: str, held: list[int], dcfg, folder: str) -> str:
-    """One fold's detector in a worker process (it reads the frames itself: nothing large is pickled)."""
+def _train_fold(data_file: str, held: list[int], dcfg, folder: str) -> float:
+    """One fold's detector in a worker process (it reads the frames itself: nothing large is pickled);
+    returns the seconds its training took."""
     data = load_frames(Path(data_file))
     train = data.subset(~np.isin(data.seeds, held))
+    t0 = time.perf_counter()
     train_detector(train.images, train.boxes, train.labels, dcfg, Path(folder), quiet=True)
-    return folder
+    return time.perf_counter() - t0
 
 
-def train_folds_in_parallel(out: Path, data_file: Path, seed_folds, task: RobotTaskConfig, say) -> None:
+def train_folds_in_parallel(out: Path, data_file: Path, seed_folds, task: RobotTaskConfig, say) -> dict[int, float]:
     """Train the folds' detectors ``task.detector_workers`` at a time, each in its own process on
     ``detector.threads`` threads; each writes its checkpoints to its fold folder, which
-    :func:`fold_detectors` then resumes (already finished: no iteration left) and scores."""
+    :func:`fold_detectors` then resumes (already finished: no iteration left) and scores. Returns the
+    training seconds of each fold trained here."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     todo = [k for k in range(len(seed_folds))
             if not detector_finished(out / "detector" / f"fold{k}", task.detector.detector_config(seed=k))]
     if len(todo) < 2 or task.detector_workers < 2:
-        return
+        return {}
+    seconds = {}
     say(f"training {len(todo)} fold detectors, {min(task.detector_workers, len(todo))} at a time ...")
     with ProcessPoolExecutor(min(task.detector_workers, len(todo)), mp_context=mp.get_context("spawn")) as pool:
         jobs = {pool.submit(_train_fold, str(data_file), [int(x) for x in seed_folds[k]],
                             task.detector.detector_config(seed=k), str(out / "detector" / f"fold{k}")): k for k in todo}
         for job in as_completed(jobs):
-            job.result()
-            say(f"fold {jobs[job]}: detector trained")
+            seconds[jobs[job]] = job.result()
+            say(f"fold {jobs[job]}: detector trained ({seconds[jobs[job]]:.0f} s)")
+    return seconds
 
 
-def fold_detectors(out: Path, data, seed_folds, task: RobotTaskConfig, say) -> list[dict]:
+def fold_detectors(out: Path, data, seed_folds, task: RobotTaskConfig, say,
+                   trained_s: dict[int, float] | None = None) -> list[dict]:
+    """Train (or resume) and score each fold's detector; ``trained_s``: the seconds of folds trained
+    elsewhere (:func:`train_folds_in_parallel`), reported as their training time."""
     rows = []
     for k, held in enumerate(seed_folds):
         test = np.isin(data.seeds, held)
@@ -81,7 +89,7 @@ def fold_detectors(out: Path, data, seed_folds, task: RobotTaskConfig, say) -> l
         dcfg = task.detector.detector_config(seed=k)
         t0 = time.perf_counter()
         model, losses = train_detector(train.images, train.boxes, train.labels, dcfg, folder, quiet=True)
-        train_s = time.perf_counter() - t0
+        train_s = (trained_s or {}).get(k, 0.0) + time.perf_counter() - t0
         m = fold_scores(model, ev, task)
         rows.append({"fold": k, "seeds": [int(x) for x in held], "train_images": len(train), "test_images": len(ev),
                      "loss_first": float(np.mean(losses[:10])) if losses else None,
@@ -131,8 +139,8 @@ def run(options: TaskOptions) -> dict:
         save_frames(render_frames(kw, range(task.scenario_seeds), task.steps_per_seed, task.every), data_file)
     data = load_frames(data_file)
     seed_folds = folds(range(task.scenario_seeds), task.folds)
-    train_folds_in_parallel(out, data_file, seed_folds, task, say)
-    det_rows = fold_detectors(out, data, seed_folds, task, say)
+    trained_s = train_folds_in_parallel(out, data_file, seed_folds, task, say)
+    det_rows = fold_detectors(out, data, seed_folds, task, say, trained_s)
 
     run_dir = task_run_dir(out)
     wrap = None
