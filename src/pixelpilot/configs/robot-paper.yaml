@@ -74,6 +74,7 @@ task:
   eval_episodes_per_fold: 20     # closed-loop episodes per fold (cut-in / hard-braking seeds first)
   loop_detector: faster_rcnn    # the heat map the DQN plays with in evaluation: faster_rcnn or segmentation
   train_heatmap: faster_rcnn    # ... and trains with (fold 1's detector in the training loop)
+  detector_workers: 2           # fold detectors two at a time, one process each (a GPU machine: 1, threads as it has)
   min_object_height: 12         # px: KITTI's 25 of 375 px scaled to the 160 px frame; every object scored beside
   detector:
     arch: small                 # paper: Faster R-CNN, backbone not given. The rig's objects are 8-120 px here;
@@ -85,4 +86,5 @@ task:
     lr: 0.02
     schedule: cosine
     threshold: 0.5
+    repeat_threshold: 1.0       # repeat-factor sampling (LVIS), not in the paper: people are in few frames
     threads: 1                  # 2 OpenMP threads on 2 cores shared with other jobs ran 4-6x slower
