@@ -143,6 +143,10 @@ class AgentConfig(_Section):
     # Needs a guide: section.
     demo_loss_weight: float = Field(0.0, ge=0.0)
     demo_margin: float = Field(0.8, ge=0.0)
+    # Train on each sampled transition turned or mirrored by one of the picture's eight symmetries,
+    # drawn per sample, its action turned with it (training/augment.py). Only for worlds that declare
+    # their actions' moves (the navigation world does); DQN only.
+    symmetry_augment: bool = False
     max_grad_norm: float | None = Field(10.0, gt=0.0)
     exploration_initial_eps: float = Field(1.0, ge=0.0, le=1.0)
     exploration_final_eps: float = Field(0.05, ge=0.0, le=1.0)
@@ -277,6 +281,9 @@ class RunConfig(_Section):
         if self.guide is not None and self.agent.algo != "dqn":
             raise ValueError("guide: needs agent.algo dqn (an off-policy learner with a replay buffer); "
                              "remove the guide section for pqn")
+        if self.agent.symmetry_augment and self.agent.algo != "dqn":
+            raise ValueError("agent.symmetry_augment needs agent.algo dqn (it turns replay samples); set it "
+                             "to false for pqn")
         if self.agent.demo_loss_weight > 0 and self.guide is None:
             raise ValueError("agent.demo_loss_weight > 0 needs a guide: section (the margin loss applies to the "
                              "guide's transitions); add one or set agent.demo_loss_weight: 0")

@@ -63,6 +63,7 @@ import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pixelpilot.core.io import atomic_write_json
+from pixelpilot.core.symmetry import dihedral  # one per frame of a batch (core/symmetry.py)
 
 
 class DiffusionConfig(BaseModel):
@@ -130,19 +131,6 @@ def to_unit(frames_uint8: np.ndarray) -> torch.Tensor:
 def to_uint8(x: torch.Tensor) -> np.ndarray:
     """float [-1, 1] -> uint8 [0, 255], clipped and rounded."""
     return ((x.detach().clamp(-1, 1) + 1.0) * 127.5).round().to(torch.uint8).cpu().numpy()
-
-
-def dihedral(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
-    """Apply dihedral transform ``k[i]`` in 0..7 (rotation by 90*(k%4) degrees, then a horizontal flip
-    if k >= 4) to image ``x[i]`` of a square [N, C, S, S] batch."""
-    out = x.clone()
-    for j in range(8):
-        sel = k == j
-        if j == 0 or not bool(sel.any()):
-            continue
-        y = torch.rot90(x[sel], j % 4, dims=(2, 3))
-        out[sel] = torch.flip(y, dims=(3,)) if j >= 4 else y
-    return out
 
 
 def marker_pixels(x0: torch.Tensor, margin: float = 0.4) -> torch.Tensor:

@@ -33,6 +33,7 @@ from pixelpilot.dreams.parse import count_reasons, parse_frames
 from pixelpilot.worlds.navigation.env import NavigationVectorEnv, make_spec
 from pixelpilot.core.io import atomic_write, atomic_write_json
 from pixelpilot.replay.buffer import ReplayBuffer
+from pixelpilot.training.augment import symmetry_augment
 from pixelpilot.training.collector import Collector
 from pixelpilot.training.step import UpdateClock, collect_and_learn
 
@@ -77,6 +78,7 @@ class DreamSchedule:
         self.fits: list[dict] = []
         self.layouts: list = []
         self.envs: NavigationVectorEnv | None = None
+        self.augment = None
         self.replay: ReplayBuffer | None = None
         self.collector: Collector | None = None
         self.dream_steps = 0
@@ -142,6 +144,8 @@ class DreamSchedule:
                                        self.cfg.num_envs, n_step=ac.n_step, gamma=ac.gamma, seed=int(self.rng.integers(2**31)),
                                        verbose=False)
             self.collector = Collector(self.envs, self.replay)
+            # the learner turns dream samples as it turns real ones (agent.symmetry_augment)
+            self.augment = symmetry_augment(self.envs, self.rng, "the dream env") if ac.symmetry_augment else None
         else:
             self.envs.s.layouts = list(self.layouts)
         self.collector.reset(seed=int(self.rng.integers(2**31)))
@@ -163,7 +167,7 @@ class DreamSchedule:
         returns, successes = [], []
         while steps < n_target:
             out = collect_and_learn(learner, self.collector, self.replay, clock, self.dream_steps + steps,
-                                    vector_steps, eps, self.rng)
+                                    vector_steps, eps, self.rng, augment=self.augment)
             steps += out.step.n_real
             vector_steps += 1
             returns += out.step.finished_returns

@@ -40,6 +40,7 @@ from pixelpilot.runs.checkpoints import (
 from pixelpilot.runs.folder import check_logs
 from pixelpilot.runs.lock import RunLock
 from pixelpilot.training.collector import Collector
+from pixelpilot.training.augment import symmetry_augment
 from pixelpilot.training.guide import Guide
 from pixelpilot.training.hooks import NO_HOOKS, TrainHooks
 from pixelpilot.training.progress import TrainProgress
@@ -121,6 +122,7 @@ class Trainer:
         # before any output: a guide the env does not offer is a one-line error
         self.guide = Guide(cfg.guide, envs, cfg.env.id) if cfg.guide is not None else None
         self.rng = np.random.default_rng(tc.seed)
+        self.augment = symmetry_augment(envs, self.rng, cfg.env.id) if ac.symmetry_augment else None
         self.c = Counters()
         self.recent: deque[float] = deque(maxlen=100)
         if ckpt_path is not None:
@@ -232,7 +234,8 @@ class Trainer:
         beta = rc.beta0 + (1.0 - rc.beta0) * min(1.0, c.env_steps / total)
         out = collect_and_learn(self.learner, self.collector, self.replay, self.clock, c.env_steps, c.vector_steps,
                                 epsilon, self.rng, beta, self.hooks.transform_at(c.env_steps),
-                                explore_only=c.env_steps < ac.learning_starts, guide=self.guide)
+                                explore_only=c.env_steps < ac.learning_starts, guide=self.guide,
+                                augment=self.augment)
         return out.step, out.updates
 
     def _step(self, epsilon: float, window: _Window) -> None:

@@ -15,7 +15,8 @@ import numpy as np
 
 from pixelpilot.agents.dqn import DQNLearner, ObsTransform, UpdateInfo
 from pixelpilot.config import AgentConfig
-from pixelpilot.replay.buffer import ReplayBuffer
+from pixelpilot.replay.buffer import Batch, ReplayBuffer
+from pixelpilot.training.augment import Augment
 from pixelpilot.training.collector import Collector, StepResult
 from pixelpilot.training.guide import Guide
 
@@ -23,13 +24,19 @@ ROUND_BYTES = 64 * 2**20  # observations sampled at once for one training round
 
 
 def training_round(learner: DQNLearner, replay: ReplayBuffer, gradient_steps: int, batch_size: int,
-                   beta: float, transform: ObsTransform | None = None) -> Iterator[UpdateInfo]:
+                   beta: float, transform: ObsTransform | None = None,
+                   augment: Augment | None = None) -> Iterator[UpdateInfo]:
     """``gradient_steps`` updates. With uniform replay the round's batches are drawn at once (i.i.d.
     draws either way) and the fixed target net is evaluated on all of them in one forward pass;
-    prioritized replay samples each batch after the previous priorities were updated."""
+    prioritized replay samples each batch after the previous priorities were updated. ``augment``
+    (optional) replaces each sampled batch before the update (training/augment.py)."""
+    def draw(n: int) -> Batch:
+        batch = replay.sample(n, beta=beta)
+        return batch if augment is None else augment(batch)
+
     if learner.cfg.prioritized or gradient_steps == 1:
         for _ in range(gradient_steps):
-            batch = replay.sample(batch_size, beta=beta)
+            batch = draw(batch_size)
             info = learner.update(batch, transform=transform)
             replay.update_priorities(batch.indices, info.td_errors)
             yield info
@@ -40,7 +47,7 @@ def training_round(learner: DQNLearner, replay: ReplayBuffer, gradient_steps: in
     done = 0
     while done < gradient_steps:
         n = min(chunk, gradient_steps - done)
-        big = replay.sample(batch_size * n)
+        big = draw(batch_size * n)
         next_q = learner.target_values(big.next_obs)
         for i in range(n):
             sl = slice(i * batch_size, (i + 1) * batch_size)
@@ -76,7 +83,8 @@ class StepOutcome:
 def collect_and_learn(learner: DQNLearner, collector: Collector, replay: ReplayBuffer, clock: UpdateClock,
                       env_steps: int, vector_steps: int, epsilon: float, rng: np.random.Generator,
                       beta: float = 1.0, transform: ObsTransform | None = None,
-                      explore_only: bool = False, guide: Guide | None = None) -> StepOutcome:
+                      explore_only: bool = False, guide: Guide | None = None,
+                      augment: Augment | None = None) -> StepOutcome:
     """Act on ``collector.obs`` (uniformly at random while ``explore_only``; each sub-env takes the
     ``guide``'s action instead with its scheduled probability), step, store, then sync the target and
     train as ``clock`` says. ``env_steps``/``vector_steps`` count before this step."""
@@ -94,7 +102,8 @@ def collect_and_learn(learner: DQNLearner, collector: Collector, replay: ReplayB
         learner.update_target()
     if clock.train_due(env_steps, vector_steps, len(replay)):
         ac = learner.cfg
-        out.updates = list(training_round(learner, replay, ac.gradient_steps, ac.batch_size, beta, transform))
+        out.updates = list(training_round(learner, replay, ac.gradient_steps, ac.batch_size, beta, transform,
+                                          augment))
     return out
 
 

@@ -37,6 +37,7 @@ from gymnasium.utils import seeding
 
 from pixelpilot.core.seeding import rngs_for
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
+from pixelpilot.core.symmetry import MOVES_KEY
 from pixelpilot.worlds.navigation.layout import (AGENT_RGB, GOAL_RGB, OBSTACLE_RGB, Layout, WorldSpec,
                                                background_chw, generate_layout, goal_distances)
 
@@ -140,6 +141,11 @@ class _Settings:
         s = self.spec.size
         return gym.spaces.Box(0, 255, (3, s, s), np.uint8), gym.spaces.Discrete(len(self.moves))
 
+    def declared_moves(self) -> tuple[tuple[int, int], ...]:
+        """metadata[MOVES_KEY]: each action's (rows, columns) step, the same in pixels' directions.
+        The grid, its walls, rewards and shaping look the same turned or mirrored (core/symmetry.py)."""
+        return tuple((int(dy), int(dx)) for dy, dx in self.moves)
+
 
 def _rgb_to_bgr(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
     return rgb[2], rgb[1], rgb[0]
@@ -162,6 +168,7 @@ class NavigationEnv(gym.Env):
         self.s = _Settings(**kwargs)
         self.spec_world = self.s.spec
         self.observation_space, self.action_space = self.s.spaces()
+        self.metadata = {**NavigationEnv.metadata, MOVES_KEY: self.s.declared_moves()}
         self.render_mode = render_mode
         self.layout: Layout | None = None
         self.pos = (0, 0)
@@ -248,7 +255,7 @@ class NavigationVectorEnv(gym.vector.VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
-                         **DECLARED}
+                         **DECLARED, MOVES_KEY: self.s.declared_moves()}
         self.render_mode = render_mode
         self.copy = copy
         n, g, hw = self.num_envs, spec.grid, spec.size * spec.size

@@ -1,0 +1,84 @@
+"""The eight symmetries of a square picture (the dihedral group D4) and what they do to grid moves.
+
+Transform ``k`` in 0..7 turns an image by ``90 * (k % 4)`` degrees (``rot90``: from the rows' axis
+towards the columns'), then mirrors it left to right if ``k >= 4``. :func:`dihedral` applies one per
+image of a batch (numpy or torch, [..., S, S]); :func:`turn_move` says where a move (dy, dx) in image
+coordinates (rows down, columns right) goes under the same transform, and
+:func:`action_permutations` turns a world's list of moves into the table ``perm[k, a]``: the action
+that does in the transformed picture what action ``a`` does in the original.
+
+A world whose dynamics and rewards look the same in every turned or mirrored picture (the navigation
+world's grid with walls all round does) declares its moves in ``metadata[MOVES_KEY]``: one (dy, dx)
+per action, (0, 0) for an action that moves nothing. A DQN may then train on transitions turned and
+mirrored (``agent.symmetry_augment``): each transition it stored stands for eight.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+# env metadata: ((dy, dx), ...) per action, the move it makes on the picture's grid (symmetry above)
+MOVES_KEY = "pixelpilot.action_moves"
+NUM_TRANSFORMS = 8
+
+
+def _one(x: Any, k: int) -> Any:
+    if isinstance(x, np.ndarray):
+        y = np.rot90(x, k % 4, axes=(-2, -1))
+        return np.flip(y, axis=-1) if k >= 4 else y
+    import torch
+
+    y = torch.rot90(x, k % 4, dims=(-2, -1))
+    return torch.flip(y, dims=(-1,)) if k >= 4 else y
+
+
+def dihedral(x: Any, k: Any) -> Any:
+    """Image ``x[i]`` of a square batch [N, ..., S, S] under transform ``k[i]`` (numpy array or torch
+    tensor, the same kind as ``x``); a new array, ``x`` is left as it was."""
+    if x.shape[-1] != x.shape[-2]:
+        raise ValueError(f"dihedral transforms need square images, got {tuple(x.shape[-2:])}")
+    if isinstance(x, np.ndarray):
+        out, ks, mask = x.copy(), np.asarray(k).reshape(-1), lambda sel: sel
+    else:
+        import torch
+
+        out, ks = x.clone(), np.asarray(k.cpu().numpy() if hasattr(k, "cpu") else k).reshape(-1)
+        mask = lambda sel: torch.from_numpy(sel).to(x.device)  # noqa: E731
+    for j in np.unique(ks):
+        if j != 0:
+            sel = mask(ks == j)
+            out[sel] = _one(x[sel], int(j))
+    return out
+
+
+def turn_move(move: Sequence[int], k: int) -> tuple[int, int]:
+    """Where the move (dy, dx) points in the picture turned by transform ``k``."""
+    dy, dx = int(move[0]), int(move[1])
+    for _ in range(k % 4):  # rot90: the pixel at (y, x) goes to (S - 1 - x, y)
+        dy, dx = -dx, dy
+    return (dy, -dx) if k >= 4 else (dy, dx)
+
+
+def action_permutations(moves: Sequence[Sequence[int]]) -> np.ndarray:
+    """[8, n_actions] int64: ``perm[k, a]`` is the action whose move is action ``a``'s move turned by
+    transform ``k``. Raises ValueError when the moves are not closed under the eight transforms (a
+    world with moves up and right but not down and left has no such table) or two actions share a move."""
+    moves = [(int(m[0]), int(m[1])) for m in moves]
+    index = {m: a for a, m in enumerate(moves)}
+    if len(index) != len(moves):
+        raise ValueError(f"two actions make the same move in {moves}: the turned action is ambiguous")
+    perm = np.empty((NUM_TRANSFORMS, len(moves)), dtype=np.int64)
+    for k in range(NUM_TRANSFORMS):
+        for a, m in enumerate(moves):
+            turned = turn_move(m, k)
+            if turned not in index:
+                raise ValueError(f"the moves {moves} are not closed under rotation and mirroring "
+                                 f"({m} turns into {turned}, which no action makes)")
+            perm[k, a] = index[turned]
+    return perm
+
+
+__all__ = ["MOVES_KEY", "NUM_TRANSFORMS", "action_permutations", "dihedral", "turn_move"]

@@ -1,0 +1,118 @@
+"""The picture's eight symmetries, the actions they turn, and training on turned transitions."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+import yaml
+
+import pixel_toy  # noqa: F401  (registers PixelToy-v0)
+from pixelpilot.config import config_from_dict
+from pixelpilot.config.loader import ConfigError
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.symmetry import MOVES_KEY, action_permutations, dihedral, turn_move
+from pixelpilot.replay.buffer import Batch
+from pixelpilot.training.augment import augment_batch, symmetry_augment
+from pixelpilot.worlds.navigation.env import MOVES4, MOVES8, NavigationEnv, NavigationVectorEnv
+
+
+def test_the_permutations_by_hand():
+    perm = action_permutations(MOVES4)                       # up, down, left, right
+    assert perm[0].tolist() == [0, 1, 2, 3]
+    assert perm[1].tolist() == [2, 3, 1, 0]                  # turned a quarter left: up -> left, left -> down
+    assert perm[2].tolist() == [1, 0, 3, 2]                  # half a turn: every move reversed
+    assert perm[4].tolist() == [0, 1, 3, 2]                  # mirrored left to right: left <-> right
+    assert turn_move((-1, 1), 1) == (-1, -1)                 # up-right turned a quarter left: up-left
+    p8 = action_permutations(MOVES8)
+    assert all(sorted(row) == list(range(8)) for row in p8) and len({tuple(r) for r in p8}) == 8
+    with pytest.raises(ValueError, match="not closed"):
+        action_permutations([(-1, 0), (0, 1)])
+    with pytest.raises(ValueError, match="same move"):
+        action_permutations([(0, 0), (0, 0)])
+
+
+def test_dihedral_numpy_and_torch_agree_and_reject_non_square():
+    x = np.arange(2 * 3 * 5 * 5, dtype=np.uint8).reshape(2, 3, 5, 5).repeat(4, axis=0)
+    k = np.arange(8)
+    y = dihedral(x, k)
+    assert len({t.tobytes() for t in y}) == 8 and np.array_equal(y[0], x[0])
+    assert np.array_equal(y[1], np.rot90(x[1], 1, axes=(1, 2))) and np.array_equal(y[4], x[4][..., ::-1])
+    assert np.array_equal(dihedral(torch.from_numpy(x), torch.from_numpy(k)).numpy(), y)
+    with pytest.raises(ValueError, match="square"):
+        dihedral(np.zeros((1, 3, 4, 5)), [1])
+
+
+def _agent_cell(frame: np.ndarray, cell: int) -> tuple[int, int]:
+    ys, xs = np.nonzero((frame[2] == 255) & (frame[0] == 0))   # the blue marker
+    return int(ys.min()) // cell, int(xs.min()) // cell
+
+
+@pytest.mark.parametrize("actions,size,grid", [(4, 16, 8), (8, 84, 12)])
+def test_a_turned_move_is_the_turned_action_in_the_world(actions, size, grid):
+    """Step the world, turn both frames: the marker moved as the permuted action moves it."""
+    env = NavigationEnv(size=size, grid=grid, actions=actions, obstacles=(0, 0), min_goal_distance=1)
+    moves = env.metadata[MOVES_KEY]
+    perm = action_permutations(moves)
+    cell = size // grid
+    for a in range(actions):
+        s, _ = env.reset(seed=a)
+        env.pos = (grid // 2, grid // 2)                     # inside: no wall in any direction
+        s = env._draw()
+        s2, *_ = env.step(a)                                  # the marker is drawn over the goal too
+        for k in range(8):
+            (y0, x0), (y1, x1) = _agent_cell(dihedral(s[None], [k])[0], cell), _agent_cell(dihedral(s2[None], [k])[0], cell)
+            assert (y1 - y0, x1 - x0) == moves[perm[k, a]], (a, k)
+    assert NavigationVectorEnv(num_envs=2, size=16, grid=8).metadata[MOVES_KEY] == tuple(map(tuple, MOVES4.tolist()))
+
+
+def test_augment_batch_turns_each_sample_and_keeps_the_rest():
+    rng = np.random.default_rng(0)
+    obs = rng.integers(0, 255, (64, 3, 6, 6), dtype=np.uint8)
+    nxt = rng.integers(0, 255, (64, 3, 6, 6), dtype=np.uint8)
+    acts = rng.integers(0, 4, 64)
+    b = Batch(obs, acts, rng.random(64).astype(np.float32), np.ones(64, np.float32), nxt,
+              np.ones(64, np.float32), np.arange(64), np.zeros(64, bool))
+    perm = action_permutations(MOVES4)
+    out = augment_batch(b, perm, np.random.default_rng(1))
+    k = np.random.default_rng(1).integers(0, 8, 64)          # the draws augment_batch made
+    assert len(set(k.tolist())) == 8
+    for i in range(64):
+        assert np.array_equal(out.obs[i], dihedral(obs[i:i + 1], [k[i]])[0])
+        assert np.array_equal(out.next_obs[i], dihedral(nxt[i:i + 1], [k[i]])[0])
+        assert out.actions[i] == perm[k[i], acts[i]]
+    assert out.rewards is b.rewards and out.demo is b.demo and np.array_equal(b.obs, obs)
+
+
+def test_an_env_without_moves_or_pqn_is_a_one_line_error(tmp_path, capsys):
+    envs = gym.make_vec("pixel_toy:PixelToy-v0", num_envs=2, vectorization_mode="sync")
+    with pytest.raises(PixelpilotError, match="does not declare the moves"):
+        symmetry_augment(envs, np.random.default_rng(0), "PixelToy-v0")
+    envs.close()
+    with pytest.raises(ConfigError, match="symmetry_augment needs agent.algo dqn"):
+        config_from_dict({"agent": {"algo": "pqn", "symmetry_augment": True}})
+    from pixelpilot.cli import main
+
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump({"env": {"id": "pixel_toy:PixelToy-v0", "num_envs": 2},
+                                    "network": {"name": "conv", "layers": [[4, 3, 1]], "fc_size": 16},
+                                    "train": {"total_timesteps": 64}, "eval": {"interval": 0}}))
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(path), "--out", str(out), "--quiet", "--set", "agent.symmetry_augment=true"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "does not declare the moves" in err and not out.exists()
+
+
+def test_a_navigation_run_trains_on_turned_samples(tmp_path):
+    from pixelpilot.training.loop import train
+
+    cfg = config_from_dict({
+        "env": {"id": "pixelpilot/Navigation-v0", "num_envs": 4, "vectorization": "native",
+                "kwargs": {"size": 16, "grid": 8, "max_steps": 16}},
+        "network": {"name": "conv", "layers": [[8, 3, 1]], "fc_size": 16},
+        "agent": {"symmetry_augment": True, "learning_starts": 64, "batch_size": 16},
+        "replay": {"capacity": 1000},
+        "train": {"total_timesteps": 400, "torch_threads": 1, "checkpoint_interval": 400},
+        "eval": {"episodes": 1, "interval": 0},
+    })
+    result = train(cfg, tmp_path / "run", quiet=True)
+    assert result.env_steps >= 400 and (tmp_path / "run" / "config.yaml").read_text().count("symmetry_augment: true") == 1
