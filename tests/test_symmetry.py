@@ -102,17 +102,41 @@ def test_an_env_without_moves_or_pqn_is_a_one_line_error(tmp_path, capsys):
     assert err.count("\n") == 0 and "does not declare the moves" in err and not out.exists()
 
 
-def test_a_navigation_run_trains_on_turned_samples(tmp_path):
+def test_the_group_average_is_exactly_equivariant():
+    from pixelpilot.models import GroupAveraged
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Flatten(), torch.nn.Linear(3 * 6 * 6, 4))   # no symmetry of its own
+    perm = action_permutations(MOVES4)
+    avg = GroupAveraged(net, perm)
+    x = torch.rand(5, 3, 6, 6)
+    q = avg(x)
+    assert not torch.allclose(net(x), q)
+    for j in range(8):
+        turned = avg(dihedral(x, torch.full((5,), j)))
+        assert torch.allclose(turned[:, torch.from_numpy(perm[j])], q, atol=1e-6), j
+    assert list(avg.state_dict()) == [f"q.{k}" for k in net.state_dict()]              # no weights of its own
+
+
+def test_a_run_that_averages_acts_and_is_evaluated_on_the_average(tmp_path):
+    from pixelpilot.evaluation.policy import load_policy
+    from pixelpilot.models import GroupAveraged
     from pixelpilot.training.loop import train
 
     cfg = config_from_dict({
         "env": {"id": "pixelpilot/Navigation-v0", "num_envs": 4, "vectorization": "native",
                 "kwargs": {"size": 16, "grid": 8, "max_steps": 16}},
         "network": {"name": "conv", "layers": [[8, 3, 1]], "fc_size": 16},
-        "agent": {"symmetry_augment": True, "learning_starts": 64, "batch_size": 16},
+        "agent": {"symmetry_augment": True, "symmetry_average": True, "learning_starts": 64, "batch_size": 16},
         "replay": {"capacity": 1000},
         "train": {"total_timesteps": 400, "torch_threads": 1, "checkpoint_interval": 400},
         "eval": {"episodes": 1, "interval": 0},
     })
     result = train(cfg, tmp_path / "run", quiet=True)
-    assert result.env_steps >= 400 and (tmp_path / "run" / "config.yaml").read_text().count("symmetry_augment: true") == 1
+    assert isinstance(result.learner.acting_q, GroupAveraged)
+    policy = load_policy(tmp_path / "run")
+    assert isinstance(policy.network, GroupAveraged)
+    obs = np.random.default_rng(0).integers(0, 255, (3, 3, 16, 16), dtype=np.uint8)
+    q = policy.q_values(obs)
+    plain = policy.learner.q(torch.from_numpy(obs)).detach().numpy()
+    assert q.shape == (3, 4) and not np.allclose(q, plain)

@@ -16,7 +16,7 @@ from torch import nn
 from pixelpilot.config import AgentConfig, NetworkConfig
 from pixelpilot.core.batch import batch_size, map_obs
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.models import build_q_network
+from pixelpilot.models import GroupAveraged, build_q_network
 
 # (online Q-network, observation batch, observation space) -> observation batch of the same shape:
 # e.g. adversarial examples for robust training (pixelpilot.robustness.defenses).
@@ -76,14 +76,21 @@ class QActor:
                                    for m in self.q.modules())
         self._params = list(self.q.parameters())
         self.num_updates = 0
+        self.acting_q: nn.Module = self.q  # the network the actions come from (see average_over_symmetries)
+
+    def average_over_symmetries(self, perm: np.ndarray) -> None:
+        """Act on Q-values averaged over the picture's eight turns and mirrors (``agent.symmetry_average``;
+        models/symmetric.py); ``perm`` is the world's action table (core/symmetry.py). Updates and
+        targets still use the plain network."""
+        self.acting_q = GroupAveraged(self.q, perm).to(self.device)
 
     @torch.inference_mode()
     def q_values(self, obs: Any) -> torch.Tensor:
         if not self._mode_sensitive:
-            return self.q(to_tensor(obs, self.device))
+            return self.acting_q(to_tensor(obs, self.device))
         self.q.eval()
         try:
-            return self.q(to_tensor(obs, self.device))
+            return self.acting_q(to_tensor(obs, self.device))
         finally:
             self.q.train()
 

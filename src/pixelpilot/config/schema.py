@@ -147,6 +147,11 @@ class AgentConfig(_Section):
     # drawn per sample, its action turned with it (training/augment.py). Only for worlds that declare
     # their actions' moves (the navigation world does); DQN only.
     symmetry_augment: bool = False
+    # Act (in training and in every evaluation) on the Q-values averaged over the eight turned and
+    # mirrored pictures, each action turned with its picture (models/symmetric.py): an exactly
+    # equivariant greedy policy whose copies' errors partly cancel; 8 forward passes per action.
+    # Same worlds as symmetry_augment; updates and targets use the plain network.
+    symmetry_average: bool = False
     max_grad_norm: float | None = Field(10.0, gt=0.0)
     exploration_initial_eps: float = Field(1.0, ge=0.0, le=1.0)
     exploration_final_eps: float = Field(0.05, ge=0.0, le=1.0)

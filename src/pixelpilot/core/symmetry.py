@@ -20,12 +20,15 @@ from typing import Any
 
 import numpy as np
 
+from pixelpilot.core.errors import PixelpilotError
+
 # env metadata: ((dy, dx), ...) per action, the move it makes on the picture's grid (symmetry above)
 MOVES_KEY = "pixelpilot.action_moves"
 NUM_TRANSFORMS = 8
 
 
-def _one(x: Any, k: int) -> Any:
+def turn(x: Any, k: int) -> Any:
+    """Every image of ``x`` [..., S, S] (numpy or torch) under the one transform ``k``."""
     if isinstance(x, np.ndarray):
         y = np.rot90(x, k % 4, axes=(-2, -1))
         return np.flip(y, axis=-1) if k >= 4 else y
@@ -50,7 +53,7 @@ def dihedral(x: Any, k: Any) -> Any:
     for j in np.unique(ks):
         if j != 0:
             sel = mask(ks == j)
-            out[sel] = _one(x[sel], int(j))
+            out[sel] = turn(x[sel], int(j))
     return out
 
 
@@ -81,4 +84,31 @@ def action_permutations(moves: Sequence[Sequence[int]]) -> np.ndarray:
     return perm
 
 
-__all__ = ["MOVES_KEY", "NUM_TRANSFORMS", "action_permutations", "dihedral", "turn_move"]
+def declared_action_table(env: Any, setting: str, env_id: str = "the env") -> np.ndarray:
+    """The ``perm`` table of ``env`` (single, wrapped or vector) from its declared moves, checked
+    against its spaces; a one-line PixelpilotError naming ``setting`` when it cannot have one."""
+    import gymnasium as gym
+
+    fix = f"set {setting}: false"
+    meta = getattr(env, "metadata", None) or {}
+    if MOVES_KEY not in meta and getattr(env, "unwrapped", None) is not None:
+        meta = getattr(env.unwrapped, "metadata", None) or meta
+    moves = meta.get(MOVES_KEY)
+    if moves is None:
+        raise PixelpilotError(f"{setting}: {env_id} does not declare the moves of its actions "
+                              f"(metadata[{MOVES_KEY!r}]), so a turned picture has no turned action; {fix}")
+    space = getattr(env, "single_observation_space", env.observation_space)
+    actions = getattr(env, "single_action_space", env.action_space)
+    if not isinstance(space, gym.spaces.Box) or len(space.shape) < 2 or space.shape[-1] != space.shape[-2]:
+        raise PixelpilotError(f"{setting} needs square image observations, {env_id} has {space}; {fix}")
+    try:
+        perm = action_permutations(moves)
+    except ValueError as exc:
+        raise PixelpilotError(f"{setting}: {env_id}: {exc}; {fix}") from None
+    if not isinstance(actions, gym.spaces.Discrete) or perm.shape[1] != int(actions.n):
+        raise PixelpilotError(f"{setting}: {env_id} declares {perm.shape[1]} moves for the action space "
+                              f"{actions}; fix metadata[{MOVES_KEY!r}] or {fix}")
+    return perm
+
+
+__all__ = ["MOVES_KEY", "NUM_TRANSFORMS", "action_permutations", "declared_action_table", "dihedral", "turn", "turn_move"]

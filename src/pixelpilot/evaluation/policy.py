@@ -12,6 +12,7 @@ import torch
 from pixelpilot.agents.dqn import DQNLearner, resolve_device
 from pixelpilot.config import RunConfig
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.symmetry import declared_action_table
 from pixelpilot.envs import make_env
 from pixelpilot.runs.checkpoints import Checkpointer, saved_config
 
@@ -26,7 +27,8 @@ class Policy:
 
     @property
     def network(self) -> torch.nn.Module:
-        return self.learner.q
+        """The network the actions come from (the Q-network, or its symmetry average)."""
+        return self.learner.acting_q
 
     def q_values(self, obs: Any) -> np.ndarray:
         return self.learner.q_values(obs).cpu().numpy()
@@ -52,6 +54,8 @@ def load_policy(run_dir: str | Path, device: str = "cpu", checkpoint: str = "lat
     try:
         learner = DQNLearner(env.observation_space, env.action_space, cfg.agent, cfg.network,
                              resolve_device(device))
+        if cfg.agent.symmetry_average:
+            learner.average_over_symmetries(declared_action_table(env, "agent.symmetry_average", cfg.env.id))
     finally:
         env.close()
     try:

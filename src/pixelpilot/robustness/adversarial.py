@@ -258,7 +258,7 @@ def _same_space(a: gym.Space, b: gym.Space) -> bool:
 
 
 def make_attacker(spec, policy, space: gym.Space, seed: int = 0) -> Attacker:
-    """The batch attacker of an fgsm/pgd/transfer spec: white-box on ``policy.learner.q`` or, for
+    """The batch attacker of an fgsm/pgd/transfer spec: white-box on ``policy.network`` (the network its actions come from) or, for
     transfer, on the surrogate run's network (loaded from ``surrogate=RUN_DIR``)."""
     if spec.kind == "transfer":
         surrogate = load_policy(spec["surrogate"])
@@ -272,10 +272,10 @@ def make_attacker(spec, policy, space: gym.Space, seed: int = 0) -> Attacker:
                 f"attack {spec.text!r}: the surrogate's observations {s_space} differ from the "
                 f"agent's {space}; train the surrogate on the same env"
             )
-        return Attacker(surrogate.learner.q, space, spec.params, "transfer", seed)
+        return Attacker(surrogate.network, space, spec.params, "transfer", seed)
     if policy is None or not hasattr(policy, "learner"):
         raise PixelpilotError(
             f"attack {spec.text!r} is white-box and needs the agent's Q-network; "
             "pass a Policy from pixelpilot.evaluation.evaluate.load_policy"
         )
-    return Attacker(policy.learner.q, space, spec.params, spec.kind, seed)
+    return Attacker(policy.network, space, spec.params, spec.kind, seed)

@@ -126,7 +126,7 @@ def plot_saliency(path: Path, policy, frames: list[Any], space) -> Path | None:
         if isinstance(frames[0], dict)
         else np.stack(frames)
     )
-    maps = saliency_maps(policy.learner.q, batch, space)
+    maps = saliency_maps(policy.network, batch, space)
     if not maps:
         return None
     plt = _plt()
@@ -338,7 +338,7 @@ def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space)
             figures["Saliency of the greedy Q-value"] = "saliency.png"
         if metrics.get("sensors") and isinstance(space, gym.spaces.Dict) and clean_log.frames:
             batch = {k: np.stack([f[k] for f in clean_log.frames]) for k in clean_log.frames[0]}
-            metrics["sensors"]["gradient_share"] = gradient_share(policy.learner.q, batch, space)
+            metrics["sensors"]["gradient_share"] = gradient_share(policy.network, batch, space)
         metrics["files"] = sorted([*figures.values(), "report.md", "metrics.json"])
         (tmp / "report.md").write_text(render_markdown(metrics, figures))
         out.mkdir(exist_ok=True)

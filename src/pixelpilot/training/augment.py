@@ -13,11 +13,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import gymnasium as gym
 import numpy as np
 
-from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.symmetry import MOVES_KEY, NUM_TRANSFORMS, action_permutations, dihedral
+from pixelpilot.core.symmetry import NUM_TRANSFORMS, declared_action_table, dihedral
 from pixelpilot.replay.buffer import Batch
 
 Augment = Callable[[Batch], Batch]
@@ -33,22 +31,7 @@ def augment_batch(batch: Batch, perm: np.ndarray, rng: np.random.Generator) -> B
 
 def symmetry_augment(envs, rng: np.random.Generator, env_id: str = "the env") -> Augment:
     """The augmentation for ``envs`` (a vector env), or a one-line error naming what is missing."""
-    fix = "set agent.symmetry_augment: false"
-    moves = (getattr(envs, "metadata", None) or {}).get(MOVES_KEY)
-    if moves is None:
-        raise PixelpilotError(f"agent.symmetry_augment: {env_id} does not declare the moves of its actions "
-                              f"(metadata[{MOVES_KEY!r}]), so a turned picture has no turned action; {fix}")
-    space, n = envs.single_observation_space, envs.single_action_space
-    if not isinstance(space, gym.spaces.Box) or len(space.shape) < 2 or space.shape[-1] != space.shape[-2]:
-        raise PixelpilotError(f"agent.symmetry_augment needs square image observations, {env_id} has "
-                              f"{space}; {fix}")
-    try:
-        perm = action_permutations(moves)
-    except ValueError as exc:
-        raise PixelpilotError(f"agent.symmetry_augment: {env_id}: {exc}; {fix}") from None
-    if not isinstance(n, gym.spaces.Discrete) or perm.shape[1] != int(n.n):
-        raise PixelpilotError(f"agent.symmetry_augment: {env_id} declares {perm.shape[1]} moves for the "
-                              f"action space {n}; fix metadata[{MOVES_KEY!r}] or {fix}")
+    perm = declared_action_table(envs, "agent.symmetry_augment", env_id)
     return lambda batch: augment_batch(batch, perm, rng)
 
 

@@ -25,6 +25,7 @@ from pixelpilot.config import SECTIONS, RunConfig, config_to_yaml
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.faults import fault
 from pixelpilot.core.io import atomic_write_text
+from pixelpilot.core.symmetry import declared_action_table
 from pixelpilot.envs import make_vector_env
 from pixelpilot.evaluation.evaluate import run_episodes
 from pixelpilot.replay.buffer import ReplayBuffer
@@ -123,6 +124,8 @@ class Trainer:
         self.guide = Guide(cfg.guide, envs, cfg.env.id) if cfg.guide is not None else None
         self.rng = np.random.default_rng(tc.seed)
         self.augment = symmetry_augment(envs, self.rng, cfg.env.id) if ac.symmetry_augment else None
+        if ac.symmetry_average:
+            self.learner.average_over_symmetries(declared_action_table(envs, "agent.symmetry_average", cfg.env.id))
         self.c = Counters()
         self.recent: deque[float] = deque(maxlen=100)
         if ckpt_path is not None:
