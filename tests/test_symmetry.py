@@ -140,3 +140,8 @@ def test_a_run_that_averages_acts_and_is_evaluated_on_the_average(tmp_path):
     q = policy.q_values(obs)
     plain = policy.learner.q(torch.from_numpy(obs)).detach().numpy()
     assert q.shape == (3, 4) and not np.allclose(q, plain)
+    from pixelpilot.deploy.onnx import export_onnx
+    from pixelpilot.deploy.serve import OnnxPolicy
+
+    export_onnx(tmp_path / "run", tmp_path / "nav.onnx")                              # the field runs the average too
+    np.testing.assert_allclose(OnnxPolicy(tmp_path / "nav.onnx").q_values(obs), q, rtol=1e-4, atol=1e-5)

@@ -34,7 +34,17 @@ def turn(x: Any, k: int) -> Any:
         return np.flip(y, axis=-1) if k >= 4 else y
     import torch
 
-    y = torch.rot90(x, k % 4, dims=(-2, -1))
+    # rot90 from flips and a transpose (torch.rot90 has no ONNX export): one quarter = flip the
+    # columns, then transpose; three = transpose, then flip the columns
+    r = k % 4
+    if r == 1:
+        y = torch.flip(x, dims=(-1,)).transpose(-2, -1)
+    elif r == 2:
+        y = torch.flip(x, dims=(-2, -1))
+    elif r == 3:
+        y = torch.flip(x.transpose(-2, -1), dims=(-1,))
+    else:
+        y = x
     return torch.flip(y, dims=(-1,)) if k >= 4 else y
 
 
