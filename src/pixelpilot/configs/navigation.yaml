@@ -25,11 +25,10 @@ env:
   eval_kwargs:
     shaping: 0.0
     layout_split: val           # periodic evaluation on held-out layouts (the report uses the test split)
-network:
-  name: navigation              # paper 2.2: 2 x [Conv -> ReLU -> MaxPool -> Dropout] + FC
-  filters: [16, 32]             # not given in the paper
-  fc_size: 256
-  dropout: 0.1                  # not given in the paper
+network:                        # not the paper's 2 x [Conv -> ReLU -> MaxPool -> Dropout] + FC (name: navigation,
+  name: conv                    # filters [16, 32], dropout 0.1: test success 0.90-0.94 with the symmetries below):
+  layers: [[32, 3, 1, 1], [64, 3, 2, 1], [64, 3, 1, 1]]   # no max-pool, so a 2 px cell keeps its place; ~3x the
+  fc_size: 256                  # update time. Measured with the symmetries, 3 seeds: BENCHMARKS.md "Navigation: symmetries"
 agent:
   double: true
   dueling: true
@@ -49,6 +48,8 @@ agent:
   exploration_fraction: 0.3
   demo_loss_weight: 1.0         # not in the paper: DQfD's large-margin loss (Hester et al. 2018; lambda 1, margin
   demo_margin: 0.8              # 0.8) on the guide's transitions, so its moves stay greedy where it acted
+  symmetry_augment: true        # not in the paper: train on samples turned / mirrored (the grid looks the same
+  symmetry_average: true        # every way round) and act on Q averaged over the 8 turned pictures (README "Symmetries")
 guide:                          # not in the paper: exploration guided by the world's shortest-path move (BFS on
   policy: shortest_path         # the layout; README "Guided exploration"): half the steps at first, none from 40k
   initial_fraction: 0.5         # on; every evaluation runs the DQN alone. Measured (80k steps, 300 test episodes,
