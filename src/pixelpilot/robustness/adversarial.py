@@ -278,4 +278,5 @@ def make_attacker(spec, policy, space: gym.Space, seed: int = 0) -> Attacker:
             f"attack {spec.text!r} is white-box and needs the agent's Q-network; "
             "pass a Policy from pixelpilot.evaluation.evaluate.load_policy"
         )
-    return Attacker(policy.network, space, spec.params, spec.kind, seed)
+    learner = policy.learner  # the network its actions come from: the symmetry average where it acts on one
+    return Attacker(getattr(learner, "acting_q", learner.q), space, spec.params, spec.kind, seed)
