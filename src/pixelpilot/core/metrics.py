@@ -40,9 +40,10 @@ class InfoMetric:
     higher_is_better: bool = True
 
 
-def _metadata(env: Any) -> dict:
+def env_metadata(env: Any, key: str = METRICS_KEY) -> dict:
+    """The env's metadata, or its unwrapped env's where the wrapper's lacks ``key``."""
     meta = getattr(env, "metadata", None)
-    if not meta or METRICS_KEY not in meta:
+    if not meta or key not in meta:
         unwrapped = getattr(env, "unwrapped", None)
         meta = getattr(unwrapped, "metadata", meta) if unwrapped is not None else meta
     return meta or {}
@@ -50,12 +51,12 @@ def _metadata(env: Any) -> dict:
 
 def declared_metrics(env: Any) -> tuple[InfoMetric, ...]:
     """The metrics an env (single, wrapped or vector) declares; () for foreign envs."""
-    found = _metadata(env).get(METRICS_KEY, ())
+    found = env_metadata(env).get(METRICS_KEY, ())
     return tuple(m for m in found if isinstance(m, InfoMetric))
 
 
 def task_reward_key(env: Any) -> str | None:
-    key = _metadata(env).get(TASK_REWARD_KEY)
+    key = env_metadata(env).get(TASK_REWARD_KEY)
     return key if isinstance(key, str) else None
 
 

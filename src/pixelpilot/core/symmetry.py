@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.metrics import env_metadata
 
 # env metadata: ((dy, dx), ...) per action, the move it makes on the picture's grid (symmetry above)
 MOVES_KEY = "pixelpilot.action_moves"
@@ -100,10 +101,7 @@ def declared_action_table(env: Any, setting: str, env_id: str = "the env") -> np
     import gymnasium as gym
 
     fix = f"set {setting}: false"
-    meta = getattr(env, "metadata", None) or {}
-    if MOVES_KEY not in meta and getattr(env, "unwrapped", None) is not None:
-        meta = getattr(env.unwrapped, "metadata", None) or meta
-    moves = meta.get(MOVES_KEY)
+    moves = env_metadata(env, MOVES_KEY).get(MOVES_KEY)
     if moves is None:
         raise PixelpilotError(f"{setting}: {env_id} does not declare the moves of its actions "
                               f"(metadata[{MOVES_KEY!r}]), so a turned picture has no turned action; {fix}")
