@@ -264,23 +264,24 @@ def look_direction(yaw: float) -> np.ndarray:
 
 def errors(pos: np.ndarray, yaw: float, face: np.ndarray, target: np.ndarray) -> tuple[float, float]:
     """Paper eq. 2 (distance of the camera to the target viewpoint fp) and eq. 3 (angle between the
-    camera's look direction and the direction from the camera to the face)."""
-    d = float(np.linalg.norm(target - pos))
-    td = face - pos
-    cos = float(td @ look_direction(yaw)) / max(float(np.linalg.norm(td)), 1e-12)
+    camera's look direction and the direction from the camera to the face). Scalar math: this runs
+    twice per env step and ten times per scripted decision, where numpy's per-call cost dominates."""
+    px, py, pz = float(pos[0]), float(pos[1]), float(pos[2])
+    d = math.sqrt((float(target[0]) - px) ** 2 + (float(target[1]) - py) ** 2 + (float(target[2]) - pz) ** 2)
+    tx, ty, tz = float(face[0]) - px, float(face[1]) - py, float(face[2]) - pz
+    cos = (tx * math.cos(yaw) + ty * math.sin(yaw)) / max(math.sqrt(tx * tx + ty * ty + tz * tz), 1e-12)
     return d, math.acos(max(-1.0, min(1.0, cos)))
 
 
 def face_in_frame(pos: np.ndarray, yaw: float, face: np.ndarray, fovy_deg: float) -> bool:
     """Whether the face centre projects inside the (square) frame of a level camera."""
-    v = face - pos
-    f = look_direction(yaw)
-    left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-    z = float(v @ f)
+    vx, vy, vz = float(face[0]) - float(pos[0]), float(face[1]) - float(pos[1]), float(face[2]) - float(pos[2])
+    c, sn = math.cos(yaw), math.sin(yaw)
+    z = vx * c + vy * sn
     if z <= 1e-6:
         return False
     t = math.tan(math.radians(fovy_deg) / 2)
-    return abs(float(v @ left)) / z < t and abs(float(v[2])) / z < t
+    return abs(-vx * sn + vy * c) / z < t and abs(vz) / z < t
 
 
 @dataclass
@@ -308,6 +309,7 @@ class _Slot:
     normal: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     target: np.ndarray = field(default_factory=lambda: np.zeros(3))
     t: int = 0
+    errors: tuple[float, float] = (0.0, 0.0)   # (d, theta) of the current pose
 
 
 class DroneWorld:
@@ -345,8 +347,9 @@ class DroneWorld:
     def min_distance(self, data: mujoco.MjData, pos: np.ndarray, limit: float = 1.0) -> float:
         """Distance from the drone's collision sphere (placed at ``pos``) to the nearest geom, up to
         ``limit``; < 0 means overlap. Requires the drone body already at ``pos`` (mj_forward)."""
-        centre = data.geom_xpos[self.obstacles]
-        near = np.linalg.norm(centre - pos, axis=1) - self.rbound < self.s.drone_radius + limit
+        diff = data.geom_xpos[self.obstacles] - pos
+        reach = self.rbound + (self.s.drone_radius + limit)
+        near = np.einsum("ij,ij->i", diff, diff) < reach * reach
         best = limit
         for g in self.obstacles[near]:
             best = min(best, mujoco.mj_geomDistance(self.model, data, self.probe, int(g), limit, None))
@@ -397,16 +400,16 @@ class DroneWorld:
         slot.person, slot.face, slot.normal, slot.target = name, face, normal, target
         slot.pos, slot.yaw, slot.t = pos, math.atan2(math.sin(yaw), math.cos(yaw)), 0
         self._set_drone(data, slot.pos, slot.yaw)
-        d, theta = errors(slot.pos, slot.yaw, face, target)
+        d, theta = slot.errors = errors(slot.pos, slot.yaw, face, target)
         return self._info(slot, d, theta, False, False, False, (0.0, 0.0, 0.0, 0.0))
 
     def step(self, slot: _Slot, action: int) -> tuple[float, bool, bool, dict]:
         s = self.s
-        before = errors(slot.pos, slot.yaw, slot.face, slot.target)
+        before = slot.errors
         slot.pos, slot.yaw = apply_action(slot.pos, slot.yaw, int(action), s)
         slot.t += 1
         self._set_drone(slot.data, slot.pos, slot.yaw)
-        d, theta = errors(slot.pos, slot.yaw, slot.face, slot.target)
+        d, theta = slot.errors = errors(slot.pos, slot.yaw, slot.face, slot.target)
         collision = self.min_distance(slot.data, slot.pos, 0.05) < 0.0
         visible = face_in_frame(slot.pos, slot.yaw, slot.face, s.fovy)
         failed = collision or not visible or d > s.d2 or theta > s.theta2
