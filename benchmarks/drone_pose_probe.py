@@ -5,7 +5,7 @@ information it needs is in its pixels at all, for the network the config trains:
 of ``ActiveShooting-v0`` along the scripted controller's paths (each step a random action with
 probability ``--random``, episodes cut at ``--max-steps`` so that approaches dominate), labels each
 frame with the ground truth, and trains the config's encoder with a linear head by supervised
-regression (smooth L1 on standardised targets, Adam) on the training people; then it reports, on the
+regression (smooth L1 on standardised targets, Adam, cosine decay) on the training people; then it reports, on the
 four test people:
 
 * RMSE and R^2 per quantity: the target viewpoint fp in the camera's frame (forward, lateral, up, m),
@@ -71,6 +71,8 @@ def collect(n: int, size: int, split: str, seed: int, p_random: float, max_steps
 
 def fit(net: nn.Module, x: np.ndarray, y: np.ndarray, loss_fn, epochs: int, seed: int, label: str) -> None:
     opt, rng, batch = torch.optim.Adam(net.parameters(), lr=3e-4), np.random.default_rng(seed), 64
+    # cosine decay to 0: the last weights are a settled fit, not one noisy minibatch step's
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs * (len(x) // batch))
     t0 = time.perf_counter()
     for epoch in range(epochs):
         order = rng.permutation(len(x))
@@ -80,6 +82,7 @@ def fit(net: nn.Module, x: np.ndarray, y: np.ndarray, loss_fn, epochs: int, seed
             opt.zero_grad()
             loss.backward()
             opt.step()
+            sched.step()
         print(f"  {label} epoch {epoch + 1}/{epochs}: loss {loss.item():.3f} ({time.perf_counter() - t0:.0f} s)",
               flush=True)
 

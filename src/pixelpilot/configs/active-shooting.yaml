@@ -6,7 +6,8 @@
 # evaluation fit an hour on 2 idle CPU cores (~50 min, estimated); the paper's values are in
 # active-shooting-paper.yaml.
 # Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". The goals of issue 12
-# (DRL test error <= 0.3x stay's) are NOT reached with this budget.
+# (DRL test error <= 0.3x stay's) are NOT reached with this budget; benchmarks/drone_pose_probe.py shows
+# why: this CNN reads the face's turn to ~8 degrees only (BENCHMARKS.md, "Can the pixels tell the pose?").
 name: active-shooting
 env:
   id: pixelpilot/ActiveShooting-v0
