@@ -271,3 +271,22 @@ def test_shaping_is_potential_based_and_off_by_default():
     plain.close()
     with pytest.raises(PixelpilotError, match="kwarg 'shaping'=-1.0 is invalid"):
         ActiveShootingEnv(size=32, shaping=-1.0)
+
+
+def test_the_camera_off_plays_the_same_episode_and_still_renders_on_demand():
+    """camera_on=False (for ground-truth policies) skips the frames, not the world: same rewards,
+    ends and infos, a blank observation, and render() draws the pose the camera-on env showed."""
+    on, off = ActiveShootingEnv(size=32), ActiveShootingEnv(size=32)
+    off.camera_on = False
+    actions = np.random.default_rng(3).integers(0, 9, size=40)
+    (obs_on, info_on), (obs_off, info_off) = on.reset(seed=11), off.reset(seed=11)
+    assert not obs_off.any() and obs_off.shape == obs_on.shape and info_off == info_on
+    assert np.array_equal(off.render(), obs_on.transpose(1, 2, 0))
+    for a in actions:
+        r_on, r_off = on.step(int(a)), off.step(int(a))
+        assert r_on[1:] == r_off[1:] and not r_off[0].any()
+        assert np.array_equal(off.render(), r_on[0].transpose(1, 2, 0))
+        if r_on[2] or r_on[3]:
+            break
+    on.close()
+    off.close()

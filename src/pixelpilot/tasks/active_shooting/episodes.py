@@ -3,8 +3,9 @@ same seeded episodes of each split, played by the rollout engine.
 
 Episode i of a split is reset with ``eval_seed + i`` for every policy, so the three fly from the same
 start poses towards the same person (the env draws person, headings and start offset from the seed).
-The stay and scripted policies read the env's ground truth (they ignore the pixels). A
-:class:`Recorder` callback keeps what the report draws: the first and last frame of the first episode
+The stay and scripted policies read the env's ground truth (they ignore the pixels, so their episodes
+run with the camera off: ~0.1 ms a step instead of a render, same episodes; the report's frames are
+drawn on demand). A :class:`Recorder` callback keeps what the report draws: the first and last frame of the first episode
 of each person, and the drone's path (in the person's frame) of the first few episodes.
 """
 
@@ -55,7 +56,7 @@ class Recorder:
     def on_reset(self, slot: int, episode: int, obs, info: dict) -> None:
         person = info["person"]
         if person not in self.frames:
-            self.frames[person] = {"episode": episode, "first": obs.transpose(1, 2, 0).copy(),
+            self.frames[person] = {"episode": episode, "first": self.envs[slot].unwrapped.render(),
                                    "d0": float(info["distance_error"])}
         if episode < self.paths_for:
             self.paths[episode] = []
@@ -116,6 +117,8 @@ def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, sa
             }
             for name in POLICIES:
                 rec = Recorder(envs, paths_for=task.trajectory_episodes)
+                for e in envs:   # stay and scripted read the ground truth: no camera frames to render
+                    e.unwrapped.camera_on = name == "drl"
                 ep = rollout(envs, actors[name], seeds, [rec])
                 metrics[name][split] = split_metrics(ep, settings.max_steps)
                 metrics[name][split]["seconds"] = round(ep.seconds, 1)

@@ -490,6 +490,19 @@ class ActiveShootingEnv(gym.Env):
         self._overview: mujoco.Renderer | None = None
         self._slot: _Slot | None = None
         self._frame: np.ndarray | None = None
+        # False: reset and step skip the camera and return a blank frame (for policies that read the
+        # ground truth, e.g. the stay and scripted baselines: the world's state does not depend on
+        # the frames); render() still draws the current frame on demand.
+        self.camera_on = True
+        self._blank = np.zeros(self.observation_space.shape, np.uint8)
+        self._blank.flags.writeable = False
+
+    def _observe(self) -> np.ndarray:
+        if not self.camera_on:
+            self._frame = None
+            return self._blank
+        self._frame = self.world.frame(self._renderer, self._slot)
+        return self._frame
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -497,15 +510,13 @@ class ActiveShootingEnv(gym.Env):
             self._slot = _Slot(mujoco.MjData(self.world.model), self.np_random)
         self._slot.rng = self.np_random
         info = self.world.reset(self._slot, options)
-        self._frame = self.world.frame(self._renderer, self._slot)
-        return self._frame, info
+        return self._observe(), info
 
     def step(self, action):
         if self._slot is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         reward, terminated, truncated, info = self.world.step(self._slot, int(action))
-        self._frame = self.world.frame(self._renderer, self._slot)
-        return self._frame, reward, terminated, truncated, info
+        return self._observe(), reward, terminated, truncated, info
 
     def ground_truth(self) -> GroundTruth:
         if self._slot is None:
@@ -513,6 +524,8 @@ class ActiveShootingEnv(gym.Env):
         return self.world.ground_truth(self._slot)
 
     def render(self):
+        if self._frame is None and self._slot is not None:   # camera off: draw the current pose now
+            return self.world.frame(self._renderer, self._slot).transpose(1, 2, 0).copy()
         return None if self._frame is None else self._frame.transpose(1, 2, 0).copy()
 
     def render_overview(self, height: int = 240, width: int = 320, **camera: float) -> np.ndarray:
