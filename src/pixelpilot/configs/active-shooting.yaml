@@ -3,7 +3,7 @@
 # The CPU default (pixelpilot run active-shooting): 84x84 frames (render ~2-3 ms/frame,
 # benchmarks/bench_drone.py), a half-width Nature CNN, a larger replay pool, scaled and shaped
 # rewards and 10x fewer steps than the paper, so that training plus the 3 x 2 x 500-episode
-# evaluation fit an hour on 2 idle CPU cores (~50 min, estimated); the paper's values are in
+# evaluation fit an hour on 2 CPU cores (45 min measured, BENCHMARKS.md); the paper's values are in
 # active-shooting-paper.yaml.
 # Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". The goals of issue 12
 # (DRL test error <= 0.3x stay's) are NOT reached with this budget; benchmarks/drone_pose_probe.py shows
