@@ -5,8 +5,9 @@ Episode i of a split is reset with ``eval_seed + i`` for every policy, so the th
 start poses towards the same person (the env draws person, headings and start offset from the seed).
 The stay and scripted policies read the env's ground truth (they ignore the pixels, so their episodes
 run with the camera off: ~0.1 ms a step instead of a render, same episodes; the report's frames are
-drawn on demand). A :class:`Recorder` callback keeps what the report draws: the first and last frame of the first episode
-of each person, and the drone's path (in the person's frame) of the first few episodes.
+drawn on demand). A :class:`Recorder` callback keeps what the report draws: the first and last
+frame of the first episode of each person, and the drone's path (in the person's frame) of the first
+few episodes.
 """
 
 from __future__ import annotations
