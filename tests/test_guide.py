@@ -70,11 +70,50 @@ def test_a_guide_the_env_does_not_offer_is_one_line():
     envs.close()
 
 
-def test_a_guide_needs_the_off_policy_learner():
-    with pytest.raises(ConfigError, match="guide: needs agent.algo dqn"):
-        config_from_dict({"agent": {"algo": "pqn"}, "guide": {"policy": "oracle"}})
+def test_a_bad_fraction_is_a_config_error():
     with pytest.raises(ConfigError, match="initial_fraction"):
         config_from_dict({"guide": {"initial_fraction": 1.5}})
+
+
+def pqn_toy(guide, demo_loss_weight=0.0):
+    d = toy(guide).model_dump(mode="json")
+    d["agent"] = {"algo": "pqn", "num_steps": 8, "num_minibatches": 2, "update_epochs": 1,
+                  "demo_loss_weight": demo_loss_weight}
+    return config_from_dict(d)
+
+
+def test_pqn_plays_the_guide_and_flags_its_actions_for_the_margin_loss(tmp_path, monkeypatch):
+    import torch
+
+    from pixelpilot.agents.pqn import PQNLearner
+
+    seen = []
+    update = PQNLearner.update
+
+    def recording(self, obs, actions, returns, transform=None, demo=None):
+        seen.append(demo)
+        return update(self, obs, actions, returns, transform, demo=demo)
+
+    monkeypatch.setattr(PQNLearner, "update", recording)
+    # a full guide: every action is the oracle's (PQN learns while it acts, so only the guide decides)
+    train(pqn_toy({"policy": "oracle", "initial_fraction": 1.0, "final_fraction": 1.0}, 1.0), tmp_path / "g", quiet=True)
+    assert episode_returns(tmp_path / "g") == [8.0] * 12
+    assert seen and all(d is not None and bool(d.all()) for d in seen)
+    seen.clear()
+    train(pqn_toy(None), tmp_path / "n", quiet=True)
+    assert seen and all(d is None for d in seen)
+    # the margin loss adds to the update where the guide's action is not the greedy one
+    cfg = pqn_toy({"policy": "oracle"}, 1.0)
+    envs = gym.make_vec("pixel_toy:PixelToy-v0", num_envs=2, vectorization_mode="sync")
+    learner = PQNLearner(envs.single_observation_space, envs.single_action_space, cfg.agent, cfg.network)
+    obs = np.zeros((4, *envs.single_observation_space.shape), np.uint8)
+    q = learner.q(torch.as_tensor(obs)).detach()
+    worst = q.argmin(dim=1)
+    target = q.gather(1, worst.view(-1, 1)).squeeze(1)              # TD error 0: only the margin term is left
+    assert float(learner.update(obs, worst, target).loss) < 1e-6       # no flags: the TD loss alone (0; no step)
+    with_demo = learner.update(obs, worst, target, demo=torch.ones(4, dtype=torch.bool)).loss
+    assert float(with_demo) >= 0.8 - 1e-5                               # max_a Q + margin - Q(worst) >= margin
+    envs.close()
 
 
 def test_bad_guide_on_the_cli_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):

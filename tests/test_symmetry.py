@@ -8,11 +8,10 @@ import yaml
 
 import pixel_toy  # noqa: F401  (registers PixelToy-v0)
 from pixelpilot.config import config_from_dict
-from pixelpilot.config.loader import ConfigError
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.symmetry import MOVES_KEY, action_permutations, dihedral, turn_move
 from pixelpilot.replay.buffer import Batch
-from pixelpilot.training.augment import augment_batch, symmetry_augment
+from pixelpilot.training.augment import augment_batch, symmetry_augment, turn_samples
 from pixelpilot.worlds.navigation.env import MOVES4, MOVES8, NavigationEnv, NavigationVectorEnv
 
 
@@ -83,13 +82,24 @@ def test_augment_batch_turns_each_sample_and_keeps_the_rest():
     assert out.rewards is b.rewards and out.demo is b.demo and np.array_equal(b.obs, obs)
 
 
-def test_an_env_without_moves_or_pqn_is_a_one_line_error(tmp_path, capsys):
+def test_turn_samples_turns_pqn_minibatches_as_replay_batches_are_turned():
+    rng = np.random.default_rng(0)
+    obs = torch.as_tensor(rng.integers(0, 255, (32, 3, 6, 6), dtype=np.uint8))
+    acts = torch.as_tensor(rng.integers(0, 4, 32))
+    perm = action_permutations(MOVES4)
+    out_obs, out_acts = turn_samples(obs, acts, perm, np.random.default_rng(1))
+    k = np.random.default_rng(1).integers(0, 8, 32)
+    assert out_acts.dtype == acts.dtype and isinstance(out_obs, torch.Tensor)
+    assert torch.equal(out_obs, dihedral(obs, k)) and torch.equal(out_acts, torch.as_tensor(perm[k, acts.numpy()]))
+    np_obs, np_acts = turn_samples(obs.numpy(), acts.numpy(), perm, np.random.default_rng(1))
+    assert np.array_equal(np_obs, out_obs.numpy()) and np.array_equal(np_acts, out_acts.numpy())
+
+
+def test_an_env_without_moves_is_a_one_line_error(tmp_path, capsys):
     envs = gym.make_vec("pixel_toy:PixelToy-v0", num_envs=2, vectorization_mode="sync")
     with pytest.raises(PixelpilotError, match="does not declare the moves"):
         symmetry_augment(envs, np.random.default_rng(0), "PixelToy-v0")
     envs.close()
-    with pytest.raises(ConfigError, match="symmetry_augment needs agent.algo dqn"):
-        config_from_dict({"agent": {"algo": "pqn", "symmetry_augment": True}})
     from pixelpilot.cli import main
 
     path = tmp_path / "c.yaml"
@@ -145,3 +155,30 @@ def test_a_run_that_averages_acts_and_is_evaluated_on_the_average(tmp_path):
 
     export_onnx(tmp_path / "run", tmp_path / "nav.onnx")                              # the field runs the average too
     np.testing.assert_allclose(OnnxPolicy(tmp_path / "nav.onnx").q_values(obs), q, rtol=1e-4, atol=1e-5)
+
+
+def test_pqn_turns_its_minibatches_and_acts_on_the_average(tmp_path, monkeypatch):
+    import pixelpilot.training.augment as augment
+    from pixelpilot.models import GroupAveraged
+    from pixelpilot.training.loop import train
+
+    calls = []
+
+    def counting(obs, actions, perm, rng):
+        calls.append(len(actions))
+        return turn_samples(obs, actions, perm, rng)
+
+    monkeypatch.setattr(augment, "turn_samples", counting)
+    cfg = config_from_dict({
+        "env": {"id": "pixelpilot/Navigation-v0", "num_envs": 8, "vectorization": "native",
+                "kwargs": {"size": 16, "grid": 8, "max_steps": 16}},
+        "network": {"name": "conv", "layers": [[8, 3, 1]], "fc_size": 16, "layer_norm": True},
+        "agent": {"algo": "pqn", "symmetry_augment": True, "symmetry_average": True, "num_steps": 8,
+                  "num_minibatches": 4, "update_epochs": 2},
+        "train": {"total_timesteps": 256, "torch_threads": 1, "checkpoint_interval": 256},
+        "eval": {"episodes": 1, "interval": 0},
+    })
+    result = train(cfg, tmp_path / "run", quiet=True)
+    assert isinstance(result.learner.acting_q, GroupAveraged)
+    assert len(calls) == result.learner.num_updates >= 4 * 2 * 4          # >= 4 rollouts x 2 epochs x 4 minibatches
+    assert sum(calls) >= 256 * 2                                          # every real transition, once per epoch

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from pixelpilot.agents.acting import ObsTransform, QActor, UpdateInfo, to_tensor
-from pixelpilot.agents.losses import q_lambda_returns, td_loss
+from pixelpilot.agents.losses import margin_loss, q_lambda_returns, td_loss
 
 
 class PQNLearner(QActor):
@@ -29,13 +29,19 @@ class PQNLearner(QActor):
         return q_lambda_returns(rewards * c.reward_scale, next_values, terminated, episode_end, c.gamma, c.q_lambda)
 
     def update(self, obs, actions: torch.Tensor, returns: torch.Tensor,
-               transform: ObsTransform | None = None) -> UpdateInfo:
+               transform: ObsTransform | None = None, demo: torch.Tensor | None = None) -> UpdateInfo:
         """One gradient step on a minibatch of (s, a, G). ``transform`` may replace the observations
-        (e.g. adversarial examples); the targets stay as computed on the clean rollout."""
+        (e.g. adversarial examples); the targets stay as computed on the clean rollout. ``demo`` flags
+        the rows whose action came from a guide: DQfD's margin loss applies to them
+        (``agent.demo_loss_weight``), as in the DQN update."""
         if transform is not None:
             obs = transform(self.q, obs, self.observation_space)
-        q_taken = self.q(to_tensor(obs, self.device)).gather(1, actions.view(-1, 1)).squeeze(1)
+        q_all = self.q(to_tensor(obs, self.device))
+        q_taken = q_all.gather(1, actions.view(-1, 1)).squeeze(1)
         loss, _ = td_loss(q_taken, returns, None, kind=self.cfg.loss, delta=self.cfg.huber_delta)
+        c = self.cfg
+        if c.demo_loss_weight > 0 and demo is not None and bool(demo.any()):
+            loss = loss + c.demo_loss_weight * margin_loss(q_all, actions, demo, c.demo_margin)
         self._step(loss)
         return UpdateInfo(loss.detach(), q_taken.detach().mean(), np.empty(0, np.float32))
 

@@ -145,7 +145,7 @@ class AgentConfig(_Section):
     demo_margin: float = Field(0.8, ge=0.0)
     # Train on each sampled transition turned or mirrored by one of the picture's eight symmetries,
     # drawn per sample, its action turned with it (training/augment.py). Only for worlds that declare
-    # their actions' moves (the navigation world does); DQN only.
+    # their actions' moves (the navigation world does); DQN's replay samples, PQN's minibatches.
     symmetry_augment: bool = False
     # Act (in training and in every evaluation) on the Q-values averaged over the eight turned and
     # mirrored pictures, each action turned with its picture (models/symmetric.py): an exactly
@@ -283,12 +283,6 @@ class RunConfig(_Section):
             raise ValueError(f"agent.num_minibatches={self.agent.num_minibatches} is more than the "
                              f"{self.env.num_envs * self.agent.num_steps} transitions of a PQN rollout "
                              "(env.num_envs x agent.num_steps); use fewer minibatches or more envs/steps")
-        if self.guide is not None and self.agent.algo != "dqn":
-            raise ValueError("guide: needs agent.algo dqn (an off-policy learner with a replay buffer); "
-                             "remove the guide section for pqn")
-        if self.agent.symmetry_augment and self.agent.algo != "dqn":
-            raise ValueError("agent.symmetry_augment needs agent.algo dqn (it turns replay samples); set it "
-                             "to false for pqn")
         if self.agent.demo_loss_weight > 0 and self.guide is None:
             raise ValueError("agent.demo_loss_weight > 0 needs a guide: section (the margin loss applies to the "
                              "guide's transitions); add one or set agent.demo_loss_weight: 0")

@@ -3,7 +3,8 @@ checkpoints, resume) with rollouts instead of a replay buffer.
 
 Each vector step's transitions go into a :class:`Rollout` (the collector hands them over as it would
 to a replay, with the true final observations and gymnasium's next-step reset steps masked out);
-every ``agent.num_steps`` vector steps the rollout becomes Q(lambda) targets and ``update_epochs``
+a ``guide:`` replaces some actions by a scripted policy's, as for DQN, and flags them for DQfD's
+margin loss (``agent.demo_loss_weight``); every ``agent.num_steps`` vector steps the rollout becomes Q(lambda) targets and ``update_epochs``
 passes of ``num_minibatches`` minibatches (:class:`~pixelpilot.agents.pqn.PQNLearner`), then is
 dropped. A checkpoint holds the network, the optimizer and the counters; a run killed mid-rollout
 resumes with a fresh rollout (environments cannot be checkpointed).
@@ -36,8 +37,9 @@ class Rollout:
         self.terminated: list[np.ndarray] = []
         self.truncated: list[np.ndarray] = []
         self.valid: list[np.ndarray] = []
+        self.demo: list[np.ndarray] = []   # the envs whose action came from the guide: (none without one)
 
-    def add(self, obs, actions, rewards, next_obs, terminated, truncated, mask=None) -> None:
+    def add(self, obs, actions, rewards, next_obs, terminated, truncated, mask=None, demo=None) -> None:
         n = len(actions)
         self.obs.append(B.copy(obs))
         self.next_obs.append(B.copy(next_obs))
@@ -46,6 +48,8 @@ class Rollout:
         self.terminated.append(np.asarray(terminated, bool).copy())
         self.truncated.append(np.asarray(truncated, bool).copy())
         self.valid.append(np.ones(n, bool) if mask is None else np.asarray(mask, bool).copy())
+        if demo is not None:
+            self.demo.append(np.asarray(demo, bool).copy())
 
     def __len__(self) -> int:
         return len(self.rewards)
@@ -69,8 +73,13 @@ class PQNTrainer(Trainer):
         return Rollout()
 
     def _advance(self, epsilon: float) -> tuple[StepResult, list]:
-        """One vector step into the rollout; the updates once it is full (or the budget is spent)."""
-        step = self.collector.step(self.learner.act(self.collector.obs, epsilon, self.rng))
+        """One vector step into the rollout (the guide's actions where one is configured); the updates
+        once it is full (or the budget is spent)."""
+        actions = self.learner.act(self.collector.obs, epsilon, self.rng)
+        demo = None
+        if self.guide is not None:
+            actions, demo = self.guide.apply(actions, self.c.env_steps, self.rng)
+        step = self.collector.step(actions, demo)
         done = self.c.env_steps + step.n_real >= self.cfg.train.total_timesteps
         full = len(self.replay) >= self.cfg.agent.num_steps
         return step, self._learn() if full or (done and len(self.replay)) else []
@@ -90,6 +99,7 @@ class PQNTrainer(Trainer):
         returns = lr.targets(torch.as_tensor(np.stack(ro.rewards), device=dev), values, term, end).view(-1)
         obs, actions = B.concat(ro.obs), torch.as_tensor(np.concatenate(ro.actions), device=dev)
         rows = np.flatnonzero(np.concatenate(ro.valid))
+        demo = torch.as_tensor(np.concatenate(ro.demo), device=dev) if ro.demo else None
         size = max(1, -(-rows.size // ac.num_minibatches))
         transform = self.hooks.transform_at(self.c.env_steps)
         infos = []
@@ -98,7 +108,11 @@ class PQNTrainer(Trainer):
             for i in range(0, perm.size, size):
                 mb = perm[i:i + size]
                 t = torch.as_tensor(mb, device=dev)
-                infos.append(lr.update(B.take(obs, mb), actions[t], returns[t], transform))
+                mb_obs, mb_actions = B.take(obs, mb), actions[t]
+                if self.augment is not None:  # agent.symmetry_augment: each sample turned, its target kept
+                    mb_obs, mb_actions = self.augment.samples(mb_obs, mb_actions)
+                infos.append(lr.update(mb_obs, mb_actions, returns[t], transform,
+                                       demo=None if demo is None else demo[t]))
         ro.clear()
         return infos
 
