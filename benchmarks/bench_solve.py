@@ -6,6 +6,9 @@ rollout (gymnasium's batched CartPole, one forward per step), Q(lambda) and mini
 written bare, with no collector, logging or checkpoints.
 
     .venv/bin/python benchmarks/bench_solve.py [--seeds 0 1 2]
+
+And (``--navigation``; ``make bench``'s ``--only solve-navigation``) the navigation world's time to
+validation success 0.9 for the DQN config and PQN's, 3 seeds each.
 """
 
 from __future__ import annotations
@@ -74,16 +77,21 @@ def solve_sb3(seed: int, steps: int = 50_000) -> dict:
             "train_s": wall, "final": final}
 
 
-def solve_pixelpilot(config: str, seed: int, steps: int) -> dict:
+def solve_pixelpilot(config: str, seed: int, steps: int, metric: str = "mean_return", bar: float = BAR,
+                     eval_every: int = EVAL_EVERY, episodes: int = EVAL_EPISODES, final_episodes: int | None = 20) -> dict:
+    """Train ``config`` for ``steps``; the periodic greedy evaluation's first ``metric >= bar`` (its
+    training seconds, evaluations excluded) and the final score: ``metric`` of ``final_episodes``
+    fresh greedy episodes after the budget (None: the last periodic evaluation's)."""
     cfg = load_config(ROOT / "configs" / config, [f"train.seed={seed}", f"train.total_timesteps={steps}",
-                                                  f"eval.interval={EVAL_EVERY}", f"eval.episodes={EVAL_EPISODES}",
+                                                  f"eval.interval={eval_every}", f"eval.episodes={episodes}",
                                                   "train.checkpoint_interval=10000000"])
     tmp = Path(tempfile.mkdtemp())
     try:
         result = train_config(cfg, tmp / "run", quiet=True)
         evals = read_progress(tmp / "run" / "evaluations.jsonl")
-        hit = next((r for r in evals if r["mean_return"] >= BAR), None)
-        final = evaluate_run(tmp / "run", episodes=20, write=False)["mean_return"]
+        hit = next((r for r in evals if r[metric] >= bar), None)
+        final = (evaluate_run(tmp / "run", episodes=final_episodes, write=False)[metric] if final_episodes
+                 else evals[-1][metric])
         train_s = result.wall_clock_s - load_counters(tmp / "run")["eval_s"]
         return {"solved_step": hit["step"] if hit else None, "solved_s": hit["train_s"] if hit else None,
                 "train_s": train_s, "final": final}
@@ -91,9 +99,14 @@ def solve_pixelpilot(config: str, seed: int, steps: int) -> dict:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _fmt(r: dict) -> str:
+def _fmt(r: dict, final: str = ".0f") -> str:
     s = f"{r['solved_s']:.1f} s at {r['solved_step']:,}" if r["solved_s"] is not None else "not solved"
-    return f"{s} (final {r['final']:.0f})"
+    return f"{s} (final {r['final']:{final}})"
+
+
+def _mean_solved_s(runs: list[dict]) -> float | None:
+    v = [r["solved_s"] for r in runs]
+    return float(np.mean(v)) if v and all(x is not None for x in v) else None
 
 
 def bench_time_to_solve(seeds) -> list[str]:
@@ -106,11 +119,7 @@ def bench_time_to_solve(seeds) -> list[str]:
         rows.append(f"| {seed} | " + " | ".join(_fmt(res[k][-1]) for k in ("sb3", "dqn", "pqn")) + " |")
         print(rows[-1], flush=True)
 
-    def mean_s(k):
-        v = [r["solved_s"] for r in res[k]]
-        return float(np.mean(v)) if all(x is not None for x in v) else None
-
-    m = {k: mean_s(k) for k in res}
+    m = {k: _mean_solved_s(res[k]) for k in res}
     ratio = (m["sb3"] / m["pqn"]) if m["sb3"] and m["pqn"] else None
     ratio_dqn = (m["sb3"] / m["dqn"]) if m["sb3"] and m["dqn"] else None
     verdict = (f"**PQN solves {ratio:.2f}x sooner than SB3 DQN** (goal >= 5x: {'met' if ratio >= 5 else 'NOT met'})"
@@ -201,11 +210,49 @@ def bench_pqn_floor() -> list[str]:
     ]
 
 
+# Navigation (configs/navigation.yaml's world): validation success >= 0.9 on held-out layouts, as the
+# issue's bar; 100 validation episodes per evaluation, every NAV_EVERY[algo] env steps.
+NAV_BAR, NAV_EPISODES = 0.9, 100
+NAV_RUNS = {"dqn": ("navigation.yaml", 20_000, 1_000), "pqn": ("navigation-pqn.yaml", 60_000, 2_000)}
+
+
+def bench_time_to_solve_navigation(seeds) -> list[str]:
+    """DQN (the committed config, which reaches 0.95 test success) and PQN to validation success 0.9."""
+    torch.set_num_threads(1)
+    res: dict[str, list[dict]] = {k: [] for k in NAV_RUNS}
+    rows = []
+    for seed in seeds:
+        for k, (config, steps, every) in NAV_RUNS.items():
+            res[k].append(solve_pixelpilot(config, seed, steps, "success_rate", NAV_BAR, every, NAV_EPISODES, None))
+        rows.append(f"| {seed} | " + " | ".join(_fmt(res[k][-1], ".2f") for k in NAV_RUNS) + " |")
+        print(rows[-1], flush=True)
+    m = {k: _mean_solved_s(res[k]) for k in res}
+    ratio = m["dqn"] / m["pqn"] if m["dqn"] and m["pqn"] else None
+    verdict = (f"**PQN reaches validation success {NAV_BAR} {ratio:.2f}x sooner than the DQN config** (goal >= 5x: "
+               f"{'met' if ratio >= 5 else 'NOT met'})" if ratio else
+               f"DQN or PQN did not reach {NAV_BAR} on every seed: no ratio (goal >= 5x: NOT met)")
+    (dc, ds, de), (pc, ps, pe) = NAV_RUNS["dqn"], NAV_RUNS["pqn"]
+    return [
+        f"### (e) Time to validation success {NAV_BAR} on navigation (held-out layouts, {NAV_EPISODES} greedy "
+        "episodes per evaluation; evaluation time not counted; 1 torch thread)", "",
+        f"| seed | pixelpilot DQN (configs/{dc}, {ds // 1000}k, evaluated every {de:,}) | "
+        f"pixelpilot PQN (configs/{pc}, {ps // 1000}k, evaluated every {pe:,}) |", "|---|---|---|", *rows,
+        "| mean | " + " | ".join(f"{m[k]:.1f} s" if m[k] else "-" for k in NAV_RUNS) + " |", "",
+        verdict + ". Final: validation success of the last periodic evaluation (the budget's end).",
+    ]
+
+
 def main(seeds=(0, 1, 2)) -> str:
     return "\n".join(bench_time_to_solve(seeds) + [""] + bench_pqn_floor())
+
+
+def main_navigation(seeds=(0, 1, 2)) -> str:
+    return "\n".join(bench_time_to_solve_navigation(seeds))
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    print(main(ap.parse_args().seeds))
+    ap.add_argument("--navigation", action="store_true", help="section (e) only: navigation DQN vs PQN")
+    args = ap.parse_args()
+    print(main_navigation(args.seeds) if args.navigation else main(args.seeds))

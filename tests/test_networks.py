@@ -141,3 +141,10 @@ def test_act_is_epsilon_greedy_over_the_batch():
     a = learner.act(obs, 0.5, rng)
     agree = (a == greedy).mean()
     assert 0.65 < agree < 0.85  # 0.5 greedy + 0.5 * 1/2 random agreement = 0.75
+    # the network sees only the envs that do not explore; those get exactly the greedy action
+    draw = np.random.default_rng(7)
+    explore = draw.random(500) < 0.5
+    random_actions = draw.integers(0, learner.n_actions, size=500)
+    a = learner.act(obs, 0.5, np.random.default_rng(7))
+    np.testing.assert_array_equal(a[~explore], greedy[~explore])
+    np.testing.assert_array_equal(a[explore], random_actions[explore])

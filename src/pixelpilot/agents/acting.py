@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from pixelpilot.config import AgentConfig, NetworkConfig
-from pixelpilot.core.batch import batch_size, map_obs
+from pixelpilot.core.batch import batch_size, map_obs, take
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.models import GroupAveraged, build_q_network
 
@@ -86,11 +86,16 @@ class QActor:
 
     @torch.inference_mode()
     def q_values(self, obs: Any) -> torch.Tensor:
+        """Q-values of the network the actions come from, in evaluation mode."""
+        return self.eval_forward(self.acting_q, obs)
+
+    def eval_forward(self, net: nn.Module, obs: Any) -> torch.Tensor:
+        """``net`` (the Q-network or a wrapper of it) on a batch, dropout and batch-norm in evaluation mode."""
         if not self._mode_sensitive:
-            return self.acting_q(to_tensor(obs, self.device))
+            return net(to_tensor(obs, self.device))
         self.q.eval()
         try:
-            return self.acting_q(to_tensor(obs, self.device))
+            return net(to_tensor(obs, self.device))
         finally:
             self.q.train()
 
@@ -104,7 +109,11 @@ class QActor:
         random_actions = rng.integers(0, self.n_actions, size=n)
         if explore.all():
             return random_actions  # no forward pass needed
-        return np.where(explore, random_actions, self.greedy(obs))
+        if not explore.any():
+            return self.greedy(obs)
+        greedy = np.flatnonzero(~explore)  # the network only sees the envs that do not explore
+        random_actions[greedy] = self.greedy(take(obs, greedy))
+        return random_actions
 
     def _step(self, loss: torch.Tensor) -> None:
         self.optimizer.zero_grad(set_to_none=True)

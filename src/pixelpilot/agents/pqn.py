@@ -17,10 +17,11 @@ from pixelpilot.agents.losses import margin_loss, q_lambda_returns, td_loss
 
 
 class PQNLearner(QActor):
-    @torch.no_grad()
+    @torch.inference_mode()
     def max_q(self, obs) -> torch.Tensor:
-        """max_a Q(s, a) for a batch, in evaluation mode (the bootstrap values of a rollout)."""
-        return self.q_values(obs).max(dim=1).values.float()
+        """max_a Q(s, a) for a batch, in evaluation mode (the bootstrap values of a rollout): of the
+        plain network, as DQN's targets, also where actions come from the symmetry average."""
+        return self.eval_forward(self.q, obs).max(dim=1).values.float()
 
     def targets(self, rewards: torch.Tensor, next_values: torch.Tensor, terminated: torch.Tensor,
                 episode_end: torch.Tensor) -> torch.Tensor:

@@ -1,6 +1,8 @@
-# Status (2026-12-16, one seed, 200k steps on a loaded 2-core machine): validation success 0.78 at
-# 200k steps (340 s), against configs/navigation.yaml's DQN 0.8 at ~40k steps; not yet the issue's
-# 0.9 / 0.95. A starting point to tune, not a tuned config.
+# Status (2026-12-22): validation success 0.9 at ~25k env steps, 0.97 by 45k (one seed, tuning runs
+# on a loaded 2-core machine); time to 0.9 against configs/navigation.yaml's DQN in BENCHMARKS.md
+# "Time to solve navigation" (make bench --only solve-navigation). The values below that differ from
+# CleanRL's were picked by those runs: a guide with the margin loss (as the DQN config), the symmetries
+# (as the DQN config), 8 epochs, epsilon kept at 0.1 (the crash is rare: PQN keeps no replay of it).
 # Navigation (paper 001) with PQN (agent.algo: pqn; Gallici et al. 2024, CleanRL's pqn_atari_envpool.py
 # for the values it cites): the world and its shaping are configs/navigation.yaml's. A DQN moves the blue agent to the green goal past red obstacles, on
 # layouts it has never seen (layout seeds split three ways: train / val for the periodic evaluation
@@ -10,7 +12,7 @@
 name: navigation-pqn
 env:
   id: pixelpilot/Navigation-v0
-  num_envs: 64                  # PQN learns from many parallel envs (CleanRL Atari: 128)
+  num_envs: 128                 # PQN learns from many parallel envs (CleanRL Atari: 128)
   vectorization: native         # numpy batch, frames identical to the OpenCV env
   kwargs:
     size: 16                    # env default 84 (12x12 grid, 7 px cells); 16x16 with an 8x8 grid keeps 2 px per
@@ -30,10 +32,9 @@ env:
     shaping: 0.0
     layout_split: val           # periodic evaluation on held-out layouts (the report uses the test split)
 network:
-  name: navigation              # paper 2.2: 2 x [Conv -> ReLU -> MaxPool -> Dropout] + FC
-  filters: [16, 32]             # not given in the paper
-  fc_size: 256
-  dropout: 0.1                  # not given in the paper
+  name: conv                    # not the paper's net: no max-pool (keeps each 2 px cell's place), as the DQN
+  layers: [[16, 3, 1, 1], [32, 3, 2, 1]]  # config's but half as wide (a third of its cost per sample: PQN makes
+  fc_size: 128                  # many more steps); a 2x2 stride-2 "one feature per cell" net plateaued at 0.8
   layer_norm: true              # PQN: LayerNorm after every hidden layer instead of a target network
 agent:
   algo: pqn
@@ -42,19 +43,28 @@ agent:
   reward_scale: 0.1             # as configs/navigation.yaml
   q_lambda: 0.65                # CleanRL
   num_steps: 16                 # CleanRL Atari: 32 steps x 128 envs; 16 x 64 here
-  num_minibatches: 16           # CleanRL Atari: 32 minibatches of 128; 16 of 64 here (4 of 256 did not learn)
-  update_epochs: 4              # CleanRL Atari: 2; 4 here (with 16 minibatches: 64 updates per rollout)
+  num_minibatches: 16           # CleanRL Atari: 32 minibatches of 128; 16 of 128 here (4 of 256 did not learn)
+  update_epochs: 8              # CleanRL Atari: 2; 8 here (128 updates per rollout; 4 took ~2x the steps to 0.9)
   learning_rate: 5.0e-4         # CleanRL Atari: 2.5e-4 (RAdam); Adam here
   anneal_lr: true               # CleanRL
   loss: huber                   # CleanRL: mse; with the -300 crash (x0.1) mse did not learn here (measured)
   max_grad_norm: 10.0           # CleanRL
   exploration_initial_eps: 1.0
-  exploration_final_eps: 0.02
-  exploration_fraction: 0.3
+  exploration_final_eps: 0.1    # CleanRL: 0.01-0.05; at 0.02 the crash's value was forgotten (collisions 0.15)
+  exploration_fraction: 0.15    # CleanRL Atari: 0.1
+  demo_loss_weight: 1.0         # DQfD's margin loss on the guide's transitions (as configs/navigation.yaml)
+  demo_margin: 0.8
+  symmetry_augment: true        # each minibatch sample turned by one of the picture's 8 symmetries
+  symmetry_average: true        # act on the Q-values averaged over the 8 turned pictures (README "Symmetries")
+guide:                          # not in the PQN paper: the world's BFS shortest path takes half the actions at
+  policy: shortest_path         # first, annealed to none by 60k env steps (as configs/navigation.yaml's guide)
+  initial_fraction: 0.5
+  final_fraction: 0.0
+  fraction_steps: 60000
 replay:
   capacity: 100000
 train:
-  total_timesteps: 400000      # PQN trades sample efficiency for speed: more steps, far less time each
+  total_timesteps: 100000      # PQN trades sample efficiency for speed: more steps, far less time each
   seed: 0
   device: cpu
   torch_threads: 1
@@ -63,7 +73,7 @@ train:
   checkpoint_interval: 20000
 eval:
   episodes: 100
-  interval: 20000
+  interval: 5000
 task:
   eval_episodes: 300            # final evaluation on test layouts
   table2_block: 100             # paper Table 2: mean reward per 100 episodes
