@@ -8,7 +8,8 @@ written bare, with no collector, logging or checkpoints.
     .venv/bin/python benchmarks/bench_solve.py [--seeds 0 1 2]
 
 And (``--navigation``; ``make bench``'s ``--only solve-navigation``) the navigation world's time to
-validation success 0.9 for the DQN config and PQN's, 3 seeds each.
+validation success 0.9 for the DQN config and PQN's, 3 seeds each; (``--illumination``; ``--only
+solve-illumination``) the illumination task's time to in-zone 0.95, DQN and PQN.
 """
 
 from __future__ import annotations
@@ -82,9 +83,16 @@ def solve_pixelpilot(config: str, seed: int, steps: int, metric: str = "mean_ret
     """Train ``config`` for ``steps``; the periodic greedy evaluation's first ``metric >= bar`` (its
     training seconds, evaluations excluded) and the final score: ``metric`` of ``final_episodes``
     fresh greedy episodes after the budget (None: the last periodic evaluation's)."""
-    cfg = load_config(ROOT / "configs" / config, [f"train.seed={seed}", f"train.total_timesteps={steps}",
-                                                  f"eval.interval={eval_every}", f"eval.episodes={episodes}",
-                                                  "train.checkpoint_interval=10000000"])
+    over = [f"train.seed={seed}", f"train.total_timesteps={steps}", f"eval.interval={eval_every}",
+            f"eval.episodes={episodes}", "train.checkpoint_interval=10000000"]
+    if config.startswith("illumination"):  # the task renders (or finds cached) its data and calibrates c
+        from pixelpilot.tasks.illumination import training_config
+        from pixelpilot.tasks.registry import TaskOptions
+
+        cfg = training_config(TaskOptions(out=Path(tempfile.gettempdir()), config=ROOT / "configs" / config,
+                                          overrides=over, quiet=True))
+    else:
+        cfg = load_config(ROOT / "configs" / config, over)
     tmp = Path(tempfile.mkdtemp())
     try:
         result = train_config(cfg, tmp / "run", quiet=True)
@@ -242,6 +250,37 @@ def bench_time_to_solve_navigation(seeds) -> list[str]:
     ]
 
 
+# Illumination (the task's rendered data): in-zone fraction >= 0.95 in the periodic greedy evaluation
+# (the config's eval episodes on the test images), every ILL_EVERY env steps.
+ILL_BAR, ILL_EVERY = 0.95, 5_000
+ILL_RUNS = {"dqn": ("illumination.yaml", 80_000), "pqn": ("illumination-pqn.yaml", 200_000)}
+
+
+def bench_time_to_solve_illumination(seeds) -> list[str]:
+    torch.set_num_threads(1)
+    res: dict[str, list[dict]] = {k: [] for k in ILL_RUNS}
+    rows = []
+    for seed in seeds:
+        for k, (config, steps) in ILL_RUNS.items():
+            episodes = load_config(ROOT / "configs" / config).eval.episodes
+            res[k].append(solve_pixelpilot(config, seed, steps, "in_zone_fraction", ILL_BAR, ILL_EVERY, episodes, None))
+        rows.append(f"| {seed} | " + " | ".join(_fmt(res[k][-1], ".3f") for k in ILL_RUNS) + " |")
+        print(rows[-1], flush=True)
+    m = {k: _mean_solved_s(res[k]) for k in res}
+    ratio = m["dqn"] / m["pqn"] if m["dqn"] and m["pqn"] else None
+    (dc, ds), (pc, ps) = ILL_RUNS["dqn"], ILL_RUNS["pqn"]
+    return [
+        f"### (f) Time to in-zone {ILL_BAR} on illumination (periodic greedy evaluation on the test images, "
+        f"every {ILL_EVERY:,} env steps; evaluation time not counted; 1 torch thread)", "",
+        f"| seed | pixelpilot DQN (configs/{dc}, {ds // 1000}k) | pixelpilot PQN (configs/{pc}, {ps // 1000}k) |",
+        "|---|---|---|", *rows,
+        "| mean | " + " | ".join(f"{m[k]:.1f} s" if m[k] else "-" for k in ILL_RUNS) + " |", "",
+        (f"PQN / DQN time to {ILL_BAR}: PQN {ratio:.2f}x sooner." if ratio else
+         f"DQN or PQN did not reach {ILL_BAR} on every seed: no ratio.")
+        + " Final: in-zone of the last periodic evaluation.",
+    ]
+
+
 def main(seeds=(0, 1, 2)) -> str:
     return "\n".join(bench_time_to_solve(seeds) + [""] + bench_pqn_floor())
 
@@ -250,9 +289,15 @@ def main_navigation(seeds=(0, 1, 2)) -> str:
     return "\n".join(bench_time_to_solve_navigation(seeds))
 
 
+def main_illumination(seeds=(0, 1, 2)) -> str:
+    return "\n".join(bench_time_to_solve_illumination(seeds))
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--navigation", action="store_true", help="section (e) only: navigation DQN vs PQN")
+    ap.add_argument("--illumination", action="store_true", help="section (f) only: illumination DQN vs PQN")
     args = ap.parse_args()
-    print(main_navigation(args.seeds) if args.navigation else main(args.seeds))
+    fn = main_navigation if args.navigation else main_illumination if args.illumination else main
+    print(fn(args.seeds))

@@ -223,7 +223,8 @@ class GuideConfig(_Section):
     Hester et al. 2018; its margin loss is agent.demo_loss_weight): each env step takes the guide's action with
     probability ``fraction``, annealed linearly from ``initial_fraction`` to ``final_fraction`` over
     ``fraction_steps`` env steps, and the agent's epsilon-greedy action otherwise (random ones before
-    learning_starts). The DQN learns off-policy from both. Not in any of the papers: a run with a guide
+    learning_starts). The DQN learns off-policy from both; PQN's rollout takes them as it takes its
+    epsilon-greedy steps (Peng's Q(lambda) does not correct for either). Not in any of the papers: a run with a guide
     says so in its config, and the learner that is evaluated acts alone."""
 
     policy: str = "scripted"      # a name in the env's metadata["pixelpilot.guides"]

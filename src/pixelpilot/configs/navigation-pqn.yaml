@@ -2,7 +2,7 @@
 # on a loaded 2-core machine); time to 0.9 against configs/navigation.yaml's DQN in BENCHMARKS.md
 # "Time to solve navigation" (make bench --only solve-navigation). The values below that differ from
 # CleanRL's were picked by those runs: a guide with the margin loss (as the DQN config), the symmetries
-# (as the DQN config), 8 epochs, epsilon kept at 0.1 (the crash is rare: PQN keeps no replay of it).
+# (as the DQN config), 8 epochs, epsilon kept at 0.1 (PQN keeps no replay of the rare crash).
 # Navigation (paper 001) with PQN (agent.algo: pqn; Gallici et al. 2024, CleanRL's pqn_atari_envpool.py
 # for the values it cites): the world and its shaping are configs/navigation.yaml's. A DQN moves the blue agent to the green goal past red obstacles, on
 # layouts it has never seen (layout seeds split three ways: train / val for the periodic evaluation
@@ -50,7 +50,7 @@ agent:
   loss: huber                   # CleanRL: mse; with the -300 crash (x0.1) mse did not learn here (measured)
   max_grad_norm: 10.0           # CleanRL
   exploration_initial_eps: 1.0
-  exploration_final_eps: 0.1    # CleanRL: 0.01-0.05; at 0.02 the crash's value was forgotten (collisions 0.15)
+  exploration_final_eps: 0.1    # CleanRL: 0.01-0.05; 0.02 reached 0.9 ~5k steps later (one run each: noise)
   exploration_fraction: 0.15    # CleanRL Atari: 0.1
   demo_loss_weight: 1.0         # DQfD's margin loss on the guide's transitions (as configs/navigation.yaml)
   demo_margin: 0.8
