@@ -79,12 +79,13 @@ def solve_sb3(seed: int, steps: int = 50_000) -> dict:
 
 
 def solve_pixelpilot(config: str, seed: int, steps: int, metric: str = "mean_return", bar: float = BAR,
-                     eval_every: int = EVAL_EVERY, episodes: int = EVAL_EPISODES, final_episodes: int | None = 20) -> dict:
+                     eval_every: int = EVAL_EVERY, episodes: int = EVAL_EPISODES, final_episodes: int | None = 20,
+                     extra: tuple[str, ...] = ()) -> dict:
     """Train ``config`` for ``steps``; the periodic greedy evaluation's first ``metric >= bar`` (its
     training seconds, evaluations excluded) and the final score: ``metric`` of ``final_episodes``
     fresh greedy episodes after the budget (None: the last periodic evaluation's)."""
     over = [f"train.seed={seed}", f"train.total_timesteps={steps}", f"eval.interval={eval_every}",
-            f"eval.episodes={episodes}", "train.checkpoint_interval=10000000"]
+            f"eval.episodes={episodes}", "train.checkpoint_interval=10000000", *extra]
     if config.startswith("illumination"):  # the task renders (or finds cached) its data and calibrates c
         from pixelpilot.tasks.illumination import training_config
         from pixelpilot.tasks.registry import TaskOptions
@@ -251,8 +252,11 @@ def bench_time_to_solve_navigation(seeds) -> list[str]:
 
 
 # Illumination (the task's rendered data): in-zone fraction >= 0.95 in the periodic greedy evaluation
-# (the config's eval episodes on the test images), every ILL_EVERY env steps.
+# (the config's eval episodes on the test images), every ILL_EVERY env steps. Its episodes change the
+# scene abruptly every 250 steps, as the task's protocol does (training's every 100 would cap in-zone
+# at ~0.93 for any policy: the steps of each recovery are out of the zone).
 ILL_BAR, ILL_EVERY = 0.95, 5_000
+ILL_EVAL = ("env.eval_kwargs.abrupt_interval=250",)
 ILL_RUNS = {"dqn": ("illumination.yaml", 80_000), "pqn": ("illumination-pqn.yaml", 200_000)}
 
 
@@ -263,7 +267,8 @@ def bench_time_to_solve_illumination(seeds) -> list[str]:
     for seed in seeds:
         for k, (config, steps) in ILL_RUNS.items():
             episodes = load_config(ROOT / "configs" / config).eval.episodes
-            res[k].append(solve_pixelpilot(config, seed, steps, "in_zone_fraction", ILL_BAR, ILL_EVERY, episodes, None))
+            res[k].append(solve_pixelpilot(config, seed, steps, "in_zone_fraction", ILL_BAR, ILL_EVERY, episodes, None,
+                                           ILL_EVAL))
         rows.append(f"| {seed} | " + " | ".join(_fmt(res[k][-1], ".3f") for k in ILL_RUNS) + " |")
         print(rows[-1], flush=True)
     m = {k: _mean_solved_s(res[k]) for k in res}
@@ -271,7 +276,8 @@ def bench_time_to_solve_illumination(seeds) -> list[str]:
     (dc, ds), (pc, ps) = ILL_RUNS["dqn"], ILL_RUNS["pqn"]
     return [
         f"### (f) Time to in-zone {ILL_BAR} on illumination (periodic greedy evaluation on the test images, "
-        f"every {ILL_EVERY:,} env steps; evaluation time not counted; 1 torch thread)", "",
+        f"every {ILL_EVERY:,} env steps, an abrupt change every 250 steps as in the task's protocol; evaluation "
+        "time not counted; 1 torch thread)", "",
         f"| seed | pixelpilot DQN (configs/{dc}, {ds // 1000}k) | pixelpilot PQN (configs/{pc}, {ps // 1000}k) |",
         "|---|---|---|", *rows,
         "| mean | " + " | ".join(f"{m[k]:.1f} s" if m[k] else "-" for k in ILL_RUNS) + " |", "",
