@@ -42,7 +42,7 @@ agent:
   gamma: 0.9                    # as configs/navigation.yaml (paths <= ~14 moves)
   reward_scale: 0.1             # as configs/navigation.yaml
   q_lambda: 0.65                # CleanRL
-  num_steps: 16                 # CleanRL Atari: 32 steps x 128 envs; 16 x 64 here
+  num_steps: 16                 # CleanRL Atari: 32 steps x 128 envs; 16 x 128 here
   num_minibatches: 16           # CleanRL Atari: 32 minibatches of 128; 16 of 128 here (4 of 256 did not learn)
   update_epochs: 8              # CleanRL Atari: 2; 8 here (128 updates per rollout; 4 took ~2x the steps to 0.9)
   learning_rate: 5.0e-4         # CleanRL Atari: 2.5e-4 (RAdam); Adam here

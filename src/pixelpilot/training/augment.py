@@ -20,6 +20,7 @@ import numpy as np
 from pixelpilot.core.symmetry import NUM_TRANSFORMS, declared_action_table, dihedral
 from pixelpilot.replay.buffer import Batch
 
+
 def augment_batch(batch: Batch, perm: np.ndarray, rng: np.random.Generator) -> Batch:
     """``batch`` with sample i turned by a random transform k[i]: observations and next observations
     by :func:`dihedral`, actions by ``perm[k[i], a]``."""
