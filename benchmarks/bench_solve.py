@@ -220,7 +220,7 @@ def bench_pqn_floor() -> list[str]:
 
 
 # Navigation (configs/navigation.yaml's world): validation success >= 0.9 on held-out layouts, as the
-# issue's bar; 100 validation episodes per evaluation, every NAV_EVERY[algo] env steps.
+# issue's bar; 100 validation episodes per evaluation; per algo: (config, env steps, evaluate every).
 NAV_BAR, NAV_EPISODES = 0.9, 100
 NAV_RUNS = {"dqn": ("navigation.yaml", 20_000, 1_000), "pqn": ("navigation-pqn.yaml", 60_000, 2_000)}
 
