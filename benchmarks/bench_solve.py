@@ -7,7 +7,7 @@ written bare, with no collector, logging or checkpoints.
 
     .venv/bin/python benchmarks/bench_solve.py [--seeds 0 1 2]
 
-And (``--navigation``; ``make bench``'s ``--only solve-navigation``) the navigation world's time to
+And (``--navigation``; ``run_all.py --only solve-navigation``) the navigation world's time to
 validation success 0.9 for the DQN config and PQN's, 3 seeds each; (``--illumination``; ``--only
 solve-illumination``) the illumination task's time to in-zone 0.95, DQN and PQN.
 """

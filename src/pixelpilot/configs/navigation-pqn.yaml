@@ -1,6 +1,6 @@
 # Status (2026-12-22): validation success 0.9 at ~25k env steps, 0.97 by 45k (one seed, tuning runs
 # on a loaded 2-core machine); time to 0.9 against configs/navigation.yaml's DQN in BENCHMARKS.md
-# "Time to solve navigation" (make bench --only solve-navigation). The values below that differ from
+# "Time to solve navigation" (benchmarks/run_all.py --only solve-navigation). The values below that differ from
 # CleanRL's were picked by those runs: a guide with the margin loss (as the DQN config), the symmetries
 # (as the DQN config), 8 epochs, epsilon kept at 0.1 (PQN keeps no replay of the rare crash).
 # Navigation (paper 001) with PQN (agent.algo: pqn; Gallici et al. 2024, CleanRL's pqn_atari_envpool.py
