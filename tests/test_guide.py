@@ -96,11 +96,15 @@ def test_pqn_plays_the_guide_and_flags_its_actions_for_the_margin_loss(tmp_path,
 
     monkeypatch.setattr(PQNLearner, "update", recording)
     # a full guide: every action is the oracle's (PQN learns while it acts, so only the guide decides)
-    train(pqn_toy({"policy": "oracle", "initial_fraction": 1.0, "final_fraction": 1.0}, 1.0), tmp_path / "g", quiet=True)
+    full = {"policy": "oracle", "initial_fraction": 1.0, "final_fraction": 1.0}
+    train(pqn_toy(full, 1.0), tmp_path / "g", quiet=True)
     assert episode_returns(tmp_path / "g") == [8.0] * 12
     assert seen and all(d is not None and bool(d.all()) for d in seen)
     seen.clear()
     train(pqn_toy(None), tmp_path / "n", quiet=True)
+    assert seen and all(d is None for d in seen)
+    seen.clear()                                                      # guided, no margin loss: no flags to read
+    train(pqn_toy(full), tmp_path / "w", quiet=True)
     assert seen and all(d is None for d in seen)
     # the margin loss adds to the update where the guide's action is not the greedy one
     cfg = pqn_toy({"policy": "oracle"}, 1.0)

@@ -4,9 +4,9 @@ checkpoints, resume) with rollouts instead of a replay buffer.
 Each vector step's transitions go into a :class:`Rollout` (the collector hands them over as it would
 to a replay, with the true final observations and gymnasium's next-step reset steps masked out);
 a ``guide:`` replaces some actions by a scripted policy's, as for DQN, and flags them for DQfD's
-margin loss (``agent.demo_loss_weight``); every ``agent.num_steps`` vector steps the rollout becomes Q(lambda) targets and ``update_epochs``
-passes of ``num_minibatches`` minibatches (:class:`~pixelpilot.agents.pqn.PQNLearner`), then is
-dropped. A checkpoint holds the network, the optimizer and the counters; a run killed mid-rollout
+margin loss (``agent.demo_loss_weight``); every ``agent.num_steps`` vector steps the rollout becomes
+Q(lambda) targets and ``update_epochs`` passes of ``num_minibatches`` minibatches
+(:class:`~pixelpilot.agents.pqn.PQNLearner`), then is dropped. A checkpoint holds the network, the optimizer and the counters; a run killed mid-rollout
 resumes with a fresh rollout (environments cannot be checkpointed).
 """
 
@@ -99,7 +99,9 @@ class PQNTrainer(Trainer):
         returns = lr.targets(torch.as_tensor(np.stack(ro.rewards), device=dev), values, term, end).view(-1)
         obs, actions = B.concat(ro.obs), torch.as_tensor(np.concatenate(ro.actions), device=dev)
         rows = np.flatnonzero(np.concatenate(ro.valid))
-        demo = torch.as_tensor(np.concatenate(ro.demo), device=dev) if ro.demo else None
+        # the guide's flags, where the margin loss reads them
+        flagged = ro.demo and ac.demo_loss_weight > 0
+        demo = torch.as_tensor(np.concatenate(ro.demo), device=dev) if flagged else None
         size = max(1, -(-rows.size // ac.num_minibatches))
         transform = self.hooks.transform_at(self.c.env_steps)
         infos = []
