@@ -90,7 +90,8 @@ class QActor:
         return self.eval_forward(self.acting_q, obs)
 
     def eval_forward(self, net: nn.Module, obs: Any) -> torch.Tensor:
-        """``net`` (the Q-network or a wrapper of it) on a batch, dropout and batch-norm in evaluation mode."""
+        """``net`` (the Q-network or a wrapper of it) on a batch, with dropout and batch-norm in
+        evaluation mode."""
         if not self._mode_sensitive:
             return net(to_tensor(obs, self.device))
         self.q.eval()

@@ -224,8 +224,8 @@ class GuideConfig(_Section):
     probability ``fraction``, annealed linearly from ``initial_fraction`` to ``final_fraction`` over
     ``fraction_steps`` env steps, and the agent's epsilon-greedy action otherwise (random ones before
     learning_starts). The DQN learns off-policy from both; PQN's rollout takes them as it takes its
-    epsilon-greedy steps (Peng's Q(lambda) does not correct for either). Not in any of the papers: a run with a guide
-    says so in its config, and the learner that is evaluated acts alone."""
+    epsilon-greedy steps (Peng's Q(lambda) does not correct for either). Not in any of the papers: a
+    run with a guide says so in its config, and the learner that is evaluated acts alone."""
 
     policy: str = "scripted"      # a name in the env's metadata["pixelpilot.guides"]
     initial_fraction: float = Field(0.5, ge=0.0, le=1.0)

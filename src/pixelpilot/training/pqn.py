@@ -6,8 +6,9 @@ to a replay, with the true final observations and gymnasium's next-step reset st
 a ``guide:`` replaces some actions by a scripted policy's, as for DQN, and flags them for DQfD's
 margin loss (``agent.demo_loss_weight``); every ``agent.num_steps`` vector steps the rollout becomes
 Q(lambda) targets and ``update_epochs`` passes of ``num_minibatches`` minibatches
-(:class:`~pixelpilot.agents.pqn.PQNLearner`), then is dropped. A checkpoint holds the network, the optimizer and the counters; a run killed mid-rollout
-resumes with a fresh rollout (environments cannot be checkpointed).
+(:class:`~pixelpilot.agents.pqn.PQNLearner`), then is dropped. A checkpoint holds the network, the
+optimizer and the counters; a run killed mid-rollout resumes with a fresh rollout (environments
+cannot be checkpointed).
 """
 
 from __future__ import annotations
