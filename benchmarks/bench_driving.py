@@ -27,6 +27,8 @@ from pixelpilot.worlds.road.env import DrivingEnv
 # name -> (kwargs, road pool warmed up before timing)
 CONFIGS = {
     "paper (12x150x150, 16x360 rays), 4 cached roads": (dict(size=150, lidar_azimuth=360, num_roads=4), True),
+    "paper, 4 cached roads, all on one thread (lidar_thread=False)":
+        (dict(size=150, lidar_azimuth=360, num_roads=4, lidar_thread=False), True),
     "CPU default (12x64x64, 16x180 rays), 4 cached roads": (dict(size=64, num_roads=4), True),
     "CPU default (12x64x64, 16x180 rays), a new road every reset": (dict(size=64), False),
 }
@@ -78,14 +80,15 @@ def reset_costs(size: int = 64, n: int = 8) -> dict[str, float]:
 
 def frame_costs(size: int, azimuth: int, frames: int = 60) -> dict[str, float]:
     """Milliseconds per simulation frame: world update (ego, traffic, contacts, radar), semantic render,
-    LiDAR scan + BEV."""
+    LiDAR scan + BEV, each alone, and both sensors as the env runs them (the scan on the worker thread)."""
     env = DrivingEnv(size=size, lidar_azimuth=azimuth)
     env.reset(seed=0)
     w, rng = env.world, np.random.default_rng(0)
     out = {}
     for name, fn in (("world update", lambda: w.frame(0.6, 0.0, 0.0, rng)),
                      ("semantic render", lambda: w.camera.classes(w.data)),
-                     ("LiDAR scan + BEV", lambda: w.lidar_bev(rng))):
+                     ("LiDAR scan + BEV", lambda: w.lidar_bev(rng)),
+                     ("both sensors", lambda: w.sense(rng))):
         fn()
         t = time.perf_counter()
         for _ in range(frames):
@@ -127,6 +130,7 @@ def main(argv: list[str] | None = None) -> str:
              "Mesa llvmpipe (EGL). Command: `.venv/bin/python benchmarks/bench_driving.py`. Random actions, "
              "resets (and new roads' scenes) included; both sensors, 3 frames per step.", "",
              "| env | observation | env steps/s | sim frames/s |", "|---|---|---|---|"]
+    load_before = os.getloadavg()[0]
     envs = {name: DrivingEnv(**kw) for name, (kw, _) in CONFIGS.items()}
     highway = make_highway()
     if highway is not None:
@@ -145,14 +149,25 @@ def main(argv: list[str] | None = None) -> str:
     lines.append("")
     if hw is not None:
         ratios = ", ".join(f"{name}: {rates[name] / hw:.2f}" for name in rates)
-        lines += [f"Driving-v0 / highway-fast-v0 steps/s (medians of 5 interleaved bursts): {ratios}.", ""]
+        lines += [f"Driving-v0 / highway-fast-v0 steps/s (medians of 5 interleaved bursts): {ratios}. 1-min load "
+                  f"average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after the bursts.", ""]
     else:
         lines += ["highway-env is not installed (`pip install highway-env`): no ratio.", ""]
-    lines += ["Per simulation frame (ms):", "", "| size, rays | world update | semantic render | LiDAR scan + BEV |",
-              "|---|---|---|---|"]
+    lines += ["How: the LiDAR scans on a worker thread while the camera renders (mj_multiRay and the render let go "
+              "of the GIL), on a copy of the MjData, so the world simulates its next frame while the scan finishes "
+              "(`lidar_thread`, default on: the same observations, tested; Driving-v0 then keeps about 1.5 of the 2 "
+              "cores busy, highway-env one); the semantic camera draws the ~100 static props as 4 meshes, one per "
+              "class (`merged_props`; llvmpipe's cost is mostly per geom, ~6 us each), and the road's strips with a "
+              "row per 2 degrees of turn instead of per metre (7,600 -> 2,100 triangles); MOBIL decides every 0.5 s "
+              "(highway-env: every 1 s), IDM runs every frame. The one-thread row above is the same env with the "
+              "scan in turn.", "",
+              "Per simulation frame (ms), each part alone; 'both sensors' is the camera with the scan beside it:", "",
+              "| size, rays | world update | semantic render | LiDAR scan + BEV | both sensors |",
+              "|---|---|---|---|---|"]
     for size, azimuth in ((150, 360), (64, 180)):
         c = frame_costs(size, azimuth)
-        lines.append(f"| {size}, 16x{azimuth} | {c['world update']:.2f} | {c['semantic render']:.2f} | {c['LiDAR scan + BEV']:.2f} |")
+        lines.append(f"| {size}, 16x{azimuth} | {c['world update']:.2f} | {c['semantic render']:.2f} | "
+                     f"{c['LiDAR scan + BEV']:.2f} | {c['both sensors']:.2f} |")
     r = reset_costs()
     lines += ["", f"Reset at 64 px: {r['new road']:.0f} ms with a new road (generate, compile, upload to the shared GL "
               f"context), {r['cached road']:.0f} ms on a cached one (both include the first state's 3 frames)."]

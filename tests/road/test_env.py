@@ -93,6 +93,24 @@ def test_same_seed_same_observations_other_seed_other_road():
     b.close()
 
 
+@pytest.mark.parametrize("camera", ["semantic", "rgb"])
+def test_lidar_on_a_worker_thread_gives_the_same_observations(camera):
+    """The scan runs beside the render by default; in turn (``lidar_thread=False``) every frame is the same."""
+    kw = dict(SMALL, camera=camera, lidar_noise=0.1)
+    a, b = DrivingEnv(**kw), DrivingEnv(**kw, lidar_thread=False)
+    oa, _ = a.reset(seed=5)
+    ob, _ = b.reset(seed=5)
+    for action in (1, 1, 3, 1, 0, 4, 1):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+        oa, ra, *_ = a.step(action)
+        ob, rb, *_ = b.step(action)
+        assert ra == rb
+    assert oa["lidar"].any()
+    a.close()
+    b.close()
+
+
 def test_episode_truncates_at_500_frames():
     env = DrivingEnv(size=16, lidar_channels=1, lidar_azimuth=8, vehicles=0, pedestrians=0, max_frames=12)
     env.reset(seed=0)
@@ -111,6 +129,7 @@ def test_episode_truncates_at_500_frames():
     ({"lidar_range": 0}, "lidar_range"),
     ({"start_lane": 2, "lanes_forward": 2}, "start_lane"),
     ({"flat": "yes"}, "flat"),
+    ({"lidar_thread": 1}, "lidar_thread"),
 ])
 def test_bad_kwargs_are_one_line_errors(kwargs, name):
     with pytest.raises(PixelpilotError) as err:

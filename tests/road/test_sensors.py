@@ -185,3 +185,49 @@ def test_cached_scene_tags_and_channels_first_frames_match_the_per_geom_lookup(w
     out = np.zeros((3,) + classes.shape, np.uint8)
     np.testing.assert_array_equal(semantic_chw(classes, out=out), semantic_rgb(classes).transpose(2, 0, 1))
     assert out.any()
+
+
+def _geom_name(model, g) -> str:
+    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or "" if g >= 0 else ""
+
+
+def test_merged_props_show_the_same_classes_and_stay_out_of_rays_and_contacts():
+    """With ``merged_props`` the segmentation draws the props as one mesh per class (group 5) instead of
+    ~100 primitives: along a drive the classes agree with the primitives' render on all but a few edge
+    pixels (the meshes face outwards: MuJoCo culls back faces, so a wrong winding would show as holes),
+    the props are as visible as before, and the meshes are neither cast against nor touched."""
+    road = generate_road(4, RoadSpec())
+    worlds = [RoadWorld(road, WorldSpec(scene=SceneSpec(camera_size=64, merged_props=merged)))
+              for merged in (False, True)]
+    plain, merged = worlds
+    try:
+        m = merged.model
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+        extra = [g for g, n in enumerate(names) if n.endswith("_merged")]
+        assert sorted(names[g] for g in extra) == ["bld_merged", "parked_merged", "pole_merged", "tree_merged"]
+        assert (m.geom_group[extra] == 5).all() and (m.geom_contype[extra] == 0).all()
+        assert (m.geom_conaffinity[extra] == 0).all()
+        assert merged.camera.segment_option.geomgroup[1] == 0 and merged.camera.option.geomgroup[5] == 0
+        rng_a, rng_b = np.random.default_rng(3), np.random.default_rng(3)
+        plain.reset(rng_a, initial_speed=8.0, lane=0)
+        merged.reset(rng_b, initial_speed=8.0, lane=0)
+        differ, props_seen = [], 0
+        prop_tags = [CLASS_ID[c] for c in ("building", "vegetation", "pole", "vehicle")]
+        for k in range(60):
+            plain.frame(0.6, 0.0, 0.05, rng_a)
+            merged.frame(0.6, 0.0, 0.05, rng_b)
+            a, b = plain.camera.classes(plain.data), merged.camera.classes(merged.data)
+            differ.append(np.mean(a != b))
+            props_seen += int(np.isin(b, prop_tags).sum())
+            if k % 20 == 0:
+                origin = merged.data.site_xpos[merged.lidar_site]
+                ra, ga = plain.lidar.scan(plain.data, origin, plain.ego.yaw)
+                rb, gb = merged.lidar.scan(merged.data, origin, merged.ego.yaw)
+                np.testing.assert_array_equal(ra, rb)            # geom ids differ: the meshes come before the actors
+                assert [_geom_name(plain.model, g) for g in ga] == [_geom_name(merged.model, g) for g in gb]
+                assert not np.isin(gb, extra).any()
+        assert max(differ) < 0.005 and np.mean(differ) < 0.001
+        assert props_seen > 60 * 64 * 64 * 0.05            # the drive passed props on screen
+    finally:
+        for w in worlds:
+            w.close()

@@ -50,8 +50,10 @@ def _others(s=(), d=(), v=()):
                   v0=np.full(n, 10.0))
 
 
-def _two_lane_traffic(s, lanes, v, v0):
-    t = Traffic(len(s), lane_d=np.array([-5.25, -1.75]), lane_dir=np.array([1, 1]), lane_width=3.5, ring=1000.0)
+def _two_lane_traffic(s, lanes, v, v0, decision_interval=0.0):
+    # MOBIL decides every frame here (interval 0), so that no frame of a test goes unchecked
+    t = Traffic(len(s), lane_d=np.array([-5.25, -1.75]), lane_dir=np.array([1, 1]), lane_width=3.5, ring=1000.0,
+                mobil=MOBILParams(decision_interval=decision_interval))
     t.s, t.lane = np.array(s, float), np.array(lanes)
     t.d = t.lane_d[t.lane].copy()
     t.v, t.v0 = np.array(v, float), np.array(v0, float)
@@ -92,6 +94,21 @@ def test_mobil_respects_the_ego_alongside():
     for _ in range(10):
         t.step(0.05, _others(s=[0.5], d=[-1.75], v=[10.0]))
     assert t.lane[1] == 0
+
+
+def test_mobil_decides_every_decision_interval_and_on_the_first_step(monkeypatch):
+    t = _two_lane_traffic([15.0, 0.0], [0, 0], [3.0, 10.0], [3.0, 14.0], decision_interval=0.5)
+    calls, real = [], t._lane_choice
+
+    def counting(*args):
+        calls.append(step)
+        return real(*args)
+
+    monkeypatch.setattr(t, "_lane_choice", counting)
+    for step in range(25):             # 0.05 s frames: decisions at 0, 0.5 and 1.0 s
+        t.step(0.05, _others())
+    assert calls == [0, 10, 20]
+    assert t.lane[1] == 1              # the first decision already moved the fast car out
 
 
 def test_mobil_pure_functions():

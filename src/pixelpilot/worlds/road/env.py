@@ -129,6 +129,8 @@ class DrivingConfig:
     lidar_range: float = 32.0
     lidar_noise: float = 0.02
     bev_range: float = 25.0
+    lidar_thread: bool = True         # scan on a worker thread while the camera renders (same frames, faster)
+    merged_props: bool = True         # the semantic camera draws the props as 4 meshes, not ~100 geoms (faster)
     collision_weight: float = 200.0   # paper: -200 r_col
     cont_reward: float = 0.1          # not given in the paper
     radar_distance: float = 3.0       # paper: 3 m
@@ -176,7 +178,8 @@ class DrivingConfig:
             raise bad("num_roads", "pass an integer >= 1 or None")
         if self.start_lane is not None and self.start_lane >= self.lanes_forward:
             raise bad("start_lane", f"pass a forward lane index below lanes_forward={self.lanes_forward}")
-        for name in ("flat", "curves", "junctions", "parked_cars", "terminate_off_road"):
+        for name in ("flat", "curves", "junctions", "parked_cars", "terminate_off_road", "lidar_thread",
+                     "merged_props"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "pass true or false")
 
@@ -188,12 +191,12 @@ class DrivingConfig:
     def world_spec(self) -> WorldSpec:
         return WorldSpec(
             scene=SceneSpec(vehicles=self.vehicles, pedestrians=self.pedestrians, camera_size=self.size,
-                            fov_deg=float(self.fov_deg)),
+                            fov_deg=float(self.fov_deg), merged_props=self.merged_props),
             sensors=SensorSpec(camera=self.camera, lidar_channels=self.lidar_channels,
                                lidar_azimuth=self.lidar_azimuth, lidar_range=float(self.lidar_range),
                                lidar_noise=float(self.lidar_noise), bev_range=float(self.bev_range),
                                radar_distance=float(self.radar_distance),
-                               radar_cone_deg=float(self.radar_cone_deg)),
+                               radar_cone_deg=float(self.radar_cone_deg), lidar_thread=self.lidar_thread),
             bicycle=BicycleParams(max_steer_deg=float(self.max_steer_deg)),
             fps=float(self.fps))
 
@@ -221,6 +224,7 @@ class DrivingEnv(gym.Env):
         self._lines = line_pixels(s, PROXI_ANGLES_DEG, 0.5)
         self._lidar = np.zeros((k, s, s), np.uint8)
         self._camera = np.zeros((3 * k, s, s), np.uint8)
+        self._pending: dict[int, Any] = {}        # frame -> its LiDAR image or the scan still making it
         self._progress = 0.0
         self._ended = True
 
@@ -233,11 +237,19 @@ class DrivingEnv(gym.Env):
         return self._worlds.get(seed, lambda s: RoadWorld(generate_road(s, self._road_spec), self._world_spec))
 
     def _sense_into(self, j: int) -> np.ndarray:
-        classes, _, bev = self.world.sense(self._noise_rng, frame_out=self._camera[3 * j: 3 * j + 3])
-        self._lidar[j] = bev
+        """Frame j's camera now; its LiDAR image when ``_collect`` runs (the scan finishes on the world's
+        worker thread while the next frame is simulated)."""
+        classes, _, bev = self.world.sense(self._noise_rng, frame_out=self._camera[3 * j: 3 * j + 3], defer=True)
+        self._pending[j] = bev
         return classes
 
+    def _collect(self) -> None:
+        for j, bev in self._pending.items():
+            self._lidar[j] = bev.result() if hasattr(bev, "result") else bev
+        self._pending.clear()
+
     def _obs(self):
+        self._collect()
         if self.cfg.flat:
             return np.concatenate([self._lidar, self._camera])
         return {"lidar": self._lidar.copy(), "camera": self._camera.copy()}
@@ -313,6 +325,7 @@ class DrivingEnv(gym.Env):
                 terms["r_steer"] += -steer * steer
                 terms["r_proxi"] += proximity_reward(bool(lines_blocked(classes, [self._lines[line]])[0]), braking)
             else:  # the crash ends the episode: the remaining frames repeat the crash frame
+                self._collect()
                 self._lidar[j] = self._lidar[j - 1]
                 self._camera[3 * j: 3 * j + 3] = self._camera[3 * j - 3: 3 * j]
         reward = -c.collision_weight * terms["r_col"] + sum(terms[k] for k in REWARD_TERMS[1:])

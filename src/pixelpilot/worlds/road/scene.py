@@ -9,7 +9,10 @@ Geom names start with the prefix that :mod:`sensors` maps to a CARLA tag (``road
 - 2 traffic and pedestrians (mocap bodies moved by :mod:`traffic`): the same;
 - 3 road paint, kerbs and pavements (flat meshes): cameras only;
 - 4 the ego (a body on x/y slide and yaw hinge joints, so MuJoCo reports its contacts with the world
-  and with mocap bodies): hidden from its own cameras.
+  and with mocap bodies): hidden from its own cameras;
+- 5 with ``SceneSpec.merged_props``: group 1's props again, one mesh per semantic class, which the
+  segmentation render draws instead of group 1 (4 geoms instead of ~100: llvmpipe's cost is mostly
+  per geom); no contacts, no rays, not in colour frames.
 
 Contacts only happen between the ego (contype 2) and obstacles (conaffinity 2); the model is never
 stepped: poses are written, then ``mj_kinematics``, ``mj_camlight`` and ``mj_collision`` run.
@@ -50,15 +53,31 @@ class SceneSpec:
     rig_fovy_deg: float = 60.0
     offscreen: tuple[int, int] = (0, 0)   # (width, height) of the offscreen buffer at least (rig cameras)
     vehicle_look: str = "car"             # traffic drawn as cars or as mobile robots (same footprint and contacts)
+    merged_props: bool = False            # the semantic camera draws the props as one mesh per class (faster)
 
 
 def _fmt(a: np.ndarray) -> str:
     return " ".join(f"{v:.3f}" for v in np.asarray(a).reshape(-1))
 
 
+# The road's strips (surface, lines, kerbs, pavements) are drawn with fewer rows than the centreline's
+# 1 m samples: a new row where the heading has turned by MESH_TURN_DEG or every MESH_STEP_M on straights.
+# The chords then stray at most R (1 - cos(turn)) from the centreline's polyline, 2 cm at the tightest
+# radius (35 m), well under a pixel at 150 px; the strips had ~7,600 triangles per road, ~2,000 now,
+# and triangles were most of the render's cost on llvmpipe (BENCHMARKS "Driving").
+MESH_TURN_DEG = 2.0
+MESH_STEP_M = 20.0
+
+
 def _samples(road: Road, s0: float, s1: float) -> np.ndarray:
-    inner = road.s[(road.s > s0) & (road.s < s1)]
-    return np.concatenate([[s0], inner, [s1]])
+    """Arc lengths of the rows of a strip from s0 to s1: both ends and the centreline samples between
+    them where the heading's 2-degree bin or the 20 m bin changes."""
+    inner = (road.s > s0) & (road.s < s1)
+    s, h = road.s[inner], road.heading[inner]
+    turn = np.floor(np.concatenate([[np.interp(s0, road.s, road.heading)], h]) / np.deg2rad(MESH_TURN_DEG))
+    step = np.floor(np.concatenate([[s0], s]) / MESH_STEP_M)
+    keep = (np.diff(turn) != 0) | (np.diff(step) != 0)
+    return np.concatenate([[s0], s[keep], [s1]])
 
 
 def prism_mesh(road: Road, s0: float, s1: float, d0: float, d1: float, z0: float, z1: float):
@@ -125,7 +144,87 @@ def _box(name, pos, yaw, size, rgba, group, solid=True) -> str:
             f'size="{_fmt(size)}" rgba="{_fmt(rgba)} 1" group="{group}" {col}/>')
 
 
-def _markings(road: Road, assets: list, g: list) -> None:
+def _outward(verts: np.ndarray, faces: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Faces of convex pieces wound counter-clockwise seen from outside (MuJoCo culls back faces): each
+    face turned where its normal points towards ``centres`` (one centre per face: its piece's)."""
+    a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
+    inward = (np.cross(b - a, c - a) * ((a + b + c) / 3 - centres)).sum(1) < 0
+    out = faces.copy()
+    out[inward] = faces[inward][:, [0, 2, 1]]
+    return out
+
+
+def _pieces(unit_verts: np.ndarray, unit_faces: np.ndarray, centres, scales, yaws) -> tuple[np.ndarray, np.ndarray]:
+    """One mesh of many copies of a unit shape (centred at the origin), each scaled, turned about z and
+    moved: (P, 3) centres, (P, 3) scales, (P,) yaws."""
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    scales = np.asarray(scales, dtype=np.float64).reshape(-1, 3)
+    yaws = np.asarray(yaws, dtype=np.float64).reshape(-1)
+    c, sn = np.cos(yaws)[:, None], np.sin(yaws)[:, None]
+    v = unit_verts[None] * scales[:, None]                                   # (P, V, 3)
+    v = np.stack([c * v[..., 0] - sn * v[..., 1], sn * v[..., 0] + c * v[..., 1], v[..., 2]], -1) + centres[:, None]
+    nv = len(unit_verts)
+    faces = (unit_faces[None] + nv * np.arange(len(centres))[:, None, None]).reshape(-1, 3)
+    verts = v.reshape(-1, 3)
+    return verts, _outward(verts, faces, np.repeat(centres, len(unit_faces), axis=0))
+
+
+def _unit_box() -> tuple[np.ndarray, np.ndarray]:
+    v = np.array([[(k >> i) & 1 for i in range(3)] for k in range(8)], dtype=np.float64) * 2 - 1
+    f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+                  [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
+    return v, f
+
+
+def _unit_cylinder(slices: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    a = np.arange(slices) * (2 * np.pi / slices)
+    ring = np.stack([np.cos(a), np.sin(a)], -1)
+    v = np.concatenate([np.c_[ring, -np.ones(slices)], np.c_[ring, np.ones(slices)], [[0, 0, -1], [0, 0, 1]]])
+    i, j = np.arange(slices), (np.arange(slices) + 1) % slices
+    n = slices
+    f = np.concatenate([np.stack([i, j, n + j], -1), np.stack([i, n + j, n + i], -1),
+                        np.stack([np.full(n, 2 * n), j, i], -1), np.stack([np.full(n, 2 * n + 1), n + i, n + j], -1)])
+    return v, f
+
+
+def _unit_sphere(slices: int = 8, stacks: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    lat = -np.pi / 2 + np.pi * np.arange(1, stacks) / stacks                   # the rings between the poles
+    a = np.arange(slices) * (2 * np.pi / slices)
+    rings = np.stack([np.cos(lat)[:, None] * np.cos(a), np.cos(lat)[:, None] * np.sin(a),
+                      np.broadcast_to(np.sin(lat)[:, None], (stacks - 1, slices))], -1).reshape(-1, 3)
+    v = np.concatenate([rings, [[0, 0, -1], [0, 0, 1]]])
+    south, north = len(rings), len(rings) + 1
+    i, j = np.arange(slices), (np.arange(slices) + 1) % slices
+    f = [np.stack([np.full(slices, south), j, i], -1),
+         np.stack([np.full(slices, north), (stacks - 2) * slices + i, (stacks - 2) * slices + j], -1)]
+    for r in range(stacks - 2):
+        lo, hi = r * slices, (r + 1) * slices
+        f += [np.stack([lo + i, lo + j, hi + j], -1), np.stack([lo + i, hi + j, hi + i], -1)]
+    return v, np.concatenate(f)
+
+
+class _Meshes:
+    """Flat meshes gathered by geom name and emitted as one mesh geom each: the road's strips as 5 geoms
+    instead of ~30 (llvmpipe's render cost is mostly per geom), one material per geom as before."""
+
+    def __init__(self, group: int = 3):
+        self.group = group
+        self.parts: dict[tuple[str, str], list[tuple[np.ndarray, np.ndarray]]] = {}
+
+    def add(self, prefix: str, material: str, verts: np.ndarray, faces: np.ndarray, name: str | None = None) -> None:
+        """Add to geom ``name`` (default ``prefix_material``; the prefix gives its semantic tag)."""
+        if len(faces):
+            self.parts.setdefault((name or f"{prefix}_{material}", material), []).append((verts, faces))
+
+    def emit(self, assets: list, g: list) -> None:
+        for (name, material), parts in self.parts.items():
+            offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+            verts = np.concatenate([v for v, _ in parts])
+            faces = np.concatenate([f + o for (_, f), o in zip(parts, offsets)])
+            _mesh_geom(assets, g, name, verts, faces, material, group=self.group)
+
+
+def _markings(road: Road, strips: _Meshes) -> None:
     """Solid centre line (two-way roads), dashed lines between lanes of one direction, solid lines
     between the outer lanes and the parking strips, zebra crossings."""
     sp, L = road.spec, road.length
@@ -134,23 +233,23 @@ def _markings(road: Road, assets: list, g: list) -> None:
     if nb > 0 and nf > 0:
         solid += [(-0.12, 0.1), (0.12, 0.1)]
     for i, (dc, lw) in enumerate(solid):
-        _mesh_geom(assets, g, f"line_solid{i}", *prism_mesh(road, 0.0, L, dc - lw / 2, dc + lw / 2, 0.03, 0.03),
-                   "white" if abs(dc) > 0.5 else "yellow")
+        strips.add("line", "white" if abs(dc) > 0.5 else "yellow",
+                   *prism_mesh(road, 0.0, L, dc - lw / 2, dc + lw / 2, 0.03, 0.03))
     dash0 = np.arange(0.0, L - 3.0, 9.0)
     keep = ~road.in_gap(dash0 + 1.5, 2.0)
     dash_d = [-(i + 1) * w for i in range(nf - 1)] + [(j + 1) * w for j in range(nb - 1)]
     if dash_d and keep.any():
         s0 = np.tile(dash0[keep], len(dash_d))
         dd = np.repeat(dash_d, keep.sum())
-        _mesh_geom(assets, g, "line_dashes", *quads_mesh(road, s0, s0 + 3.0, dd - 0.06, dd + 0.06, 0.03), "white")
+        strips.add("line", "white", *quads_mesh(road, s0, s0 + 3.0, dd - 0.06, dd + 0.06, 0.03))
     if len(road.crosswalks):
         stripes = np.arange(sp.edge_right + 0.5, sp.edge_left - 0.5, 1.0)
         cs = np.repeat(road.crosswalks, len(stripes))
         dz = np.tile(stripes, len(road.crosswalks))
-        _mesh_geom(assets, g, "line_zebra", *quads_mesh(road, cs - 1.5, cs + 1.5, dz, dz + 0.5, 0.03), "white")
+        strips.add("line", "white", *quads_mesh(road, cs - 1.5, cs + 1.5, dz, dz + 0.5, 0.03))
 
 
-def _pavements(road: Road, assets: list, g: list) -> None:
+def _pavements(road: Road, strips: _Meshes) -> None:
     """Kerbs and pavements broken by side streets; side streets with their own pavements, 40 m long."""
     sp, L = road.spec, road.length
     half = sp.side_street_width / 2
@@ -159,20 +258,56 @@ def _pavements(road: Road, assets: list, g: list) -> None:
         c = b + sp.sidewalk_width
         for k, (s0, s1) in enumerate(_intervals(road, 0.0, L, road.junctions, half)):
             lo, hi = sorted((side * a, side * b))
-            _mesh_geom(assets, g, f"kerb_{side}_{k}", *prism_mesh(road, s0, s1, lo, hi, 0.0, sp.kerb_height), "kerb")
+            strips.add("kerb", "kerb", *prism_mesh(road, s0, s1, lo, hi, 0.0, sp.kerb_height))
             lo, hi = sorted((side * b, side * c))
-            _mesh_geom(assets, g, f"walk_{side}_{k}", *prism_mesh(road, s0, s1, lo, hi, 0.0, sp.kerb_height - 0.01),
-                       "pavement")
+            strips.add("walk", "pavement", *prism_mesh(road, s0, s1, lo, hi, 0.0, sp.kerb_height - 0.01))
     for j, sj in enumerate(road.junctions):
         for side, edge in ((-1, sp.edge_right), (1, sp.edge_left)):
             x, y, h = road.frenet_to_world(sj, side * (abs(edge) + 20.0))
-            g.append(_box(f"road_side{j}_{side}", (x, y, 0.01), h, (half, 20.0 + 0.5, 0.01), (0.2, 0.2, 0.22), 3,
-                          solid=False))
+            strips.add("road", "asphalt", *_pieces(*_unit_box(), (x, y, 0.01), (half, 20.0 + 0.5, 0.01), h))
             for off in (-1, 1):
                 x, y, _ = road.frenet_to_world(sj + off * (half + sp.sidewalk_width / 2),
                                                side * (abs(edge) + sp.kerb_width + 20.0 + sp.sidewalk_width / 2))
-                g.append(_box(f"walk_side{j}_{side}_{off}", (x, y, sp.kerb_height / 2), h,
-                              (sp.sidewalk_width / 2, 20.0, sp.kerb_height / 2), (0.6, 0.6, 0.58), 3, solid=False))
+                strips.add("walk", "pavement", *_pieces(*_unit_box(), (x, y, sp.kerb_height / 2),
+                                                         (sp.sidewalk_width / 2, 20.0, sp.kerb_height / 2), h))
+
+
+def _merged_props(road: Road, assets: list, g: list) -> None:
+    """The props once more, as one mesh per semantic class (group 5, no contacts, no rays): what the
+    semantic camera draws instead of group 1's ~100 primitives. Tessellated as MuJoCo draws the
+    primitives here (8 slices, 4 stacks); llvmpipe's cost is mostly per geom (~6 us each, measured)."""
+    pr = road.props
+    box, cyl, sph = _unit_box(), _unit_cylinder(), _unit_sphere()
+    meshes = _Meshes(group=5)
+
+    def add(prefix: str, shape, centres, scales, yaws) -> None:
+        meshes.add(prefix, "pavement", *_pieces(*shape, centres, scales, yaws), name=f"{prefix}_merged")
+
+    if len(pr.buildings):
+        s, _, d, length, depth, height, _ = pr.buildings.T
+        x, y, h = road.frenet_to_world(s, d)
+        add("bld", box, np.stack([x, y, height / 2], -1), np.stack([length / 2, depth / 2, height / 2], -1), h)
+    if len(pr.trees):
+        s, d, scale = pr.trees.T
+        x, y, _ = road.frenet_to_world(s, d)
+        add("tree", cyl, np.stack([x, y, 1.4 * scale], -1), np.stack([0.18 * scale, 0.18 * scale, 1.4 * scale], -1),
+            np.zeros_like(s))
+        add("tree", sph, np.stack([x, y, 3.8 * scale], -1), np.stack([1.6 * scale, 1.6 * scale, 1.4 * scale], -1),
+            np.zeros_like(s))
+    if len(pr.poles):
+        s, d = pr.poles.T
+        x, y, _ = road.frenet_to_world(s, d)
+        k = len(s)
+        add("pole", cyl, np.stack([x, y, np.full(k, 3.5)], -1), np.tile([0.1, 0.1, 3.5], (k, 1)), np.zeros(k))
+    if len(pr.parked):
+        s, d, _ = pr.parked.T
+        x, y, h = road.frenet_to_world(s, d)
+        k = len(s)
+        add("parked", box, np.stack([x, y, np.full(k, 0.65)], -1),
+            np.tile([CAR_LENGTH / 2, CAR_WIDTH / 2, 0.4], (k, 1)), h)
+        add("parked", box, np.stack([x - 0.3 * np.cos(h), y - 0.3 * np.sin(h), np.full(k, 1.3)], -1),
+            np.tile([1.2, CAR_WIDTH / 2 - 0.1, 0.3], (k, 1)), h)
+    meshes.emit(assets, g)
 
 
 def _prop_geoms(road: Road, g: list) -> None:
@@ -203,16 +338,20 @@ def _prop_geoms(road: Road, g: list) -> None:
                       (1.2, CAR_WIDTH / 2 - 0.1, 0.3), (0.1, 0.12, 0.15), 1))
 
 
-def road_geoms(road: Road) -> tuple[list[str], list[str]]:
-    """Assets and static geoms of the road, its markings, pavements and props."""
+def road_geoms(road: Road, merged_props: bool = False) -> tuple[list[str], list[str]]:
+    """Assets and static geoms of the road, its markings, pavements and props (with ``merged_props``, the
+    props also as one group-5 mesh per class, for the semantic camera)."""
     assets: list[str] = []
     g: list[str] = []
     sp = road.spec
-    _mesh_geom(assets, g, "road_main", *prism_mesh(road, 0.0, road.length, sp.edge_right, sp.edge_left, 0.02, 0.02),
-               "asphalt")
-    _markings(road, assets, g)
-    _pavements(road, assets, g)
+    strips = _Meshes()
+    strips.add("road", "asphalt", *prism_mesh(road, 0.0, road.length, sp.edge_right, sp.edge_left, 0.02, 0.02))
+    _markings(road, strips)
+    _pavements(road, strips)
+    strips.emit(assets, g)
     _prop_geoms(road, g)
+    if merged_props:
+        _merged_props(road, assets, g)
     return assets, g
 
 
@@ -299,7 +438,7 @@ def ego_body(spec: SceneSpec) -> str:
 
 
 def scene_xml(road: Road, spec: SceneSpec) -> str:
-    assets, geoms = road_geoms(road)
+    assets, geoms = road_geoms(road, spec.merged_props)
     size = max(int(spec.camera_size), 256)  # the chase camera renders 256 px
     width, height = max(size, int(spec.offscreen[0])), max(size, int(spec.offscreen[1]))
     cx, cy = road.xy.mean(0)

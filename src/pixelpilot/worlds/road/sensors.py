@@ -104,9 +104,11 @@ def _shared_gl_context():
 class Camera:
     """Semantic (CARLA palette) or RGB frames of one named camera of a model, for any MjData of it.
 
-    ``hide_groups`` are geom groups left out of the picture (the ego's own body)."""
+    ``hide_groups`` are geom groups left out of the picture (the ego's own body); ``segment_hide_groups``
+    those left out of the segmentation render (default: the same)."""
 
-    def __init__(self, model: mujoco.MjModel, size: int, camera: str, hide_groups=(4, 5), height: int | None = None):
+    def __init__(self, model: mujoco.MjModel, size: int, camera: str, hide_groups=(4, 5), height: int | None = None,
+                 segment_hide_groups=None):
         # size x size pixels, or size (width) x height
         self.model, self.size = model, int(size)
         self.width, self.height = self.size, int(height) if height is not None else self.size
@@ -121,6 +123,10 @@ class Camera:
         self.option.geomgroup[:] = 1
         for g in hide_groups:
             self.option.geomgroup[g] = 0
+        self.segment_option = mujoco.MjvOption()
+        self.segment_option.geomgroup[:] = 1
+        for g in hide_groups if segment_hide_groups is None else segment_hide_groups:
+            self.segment_option.geomgroup[g] = 0
         self.lut = geom_classes(model)
         _shared_gl_context()
         self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
@@ -132,8 +138,8 @@ class Camera:
     def _render(self, data: mujoco.MjData, segment: bool) -> np.ndarray:
         _shared_gl_context()
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
-        mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera, mujoco.mjtCatBit.mjCAT_ALL.value,
-                               self.scene)
+        mujoco.mjv_updateScene(self.model, data, self.segment_option if segment else self.option, None, self.camera,
+                               mujoco.mjtCatBit.mjCAT_ALL.value, self.scene)
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
         self.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segment
         mujoco.mjr_render(self.rect, self.scene, self.context)
@@ -149,7 +155,7 @@ class Camera:
     def scene_tags(self) -> np.ndarray:
         """(ngeom + 2,) semantic tag of each segmentation value of the last render (0: sky; scene geom i:
         i + 1; the last entry, sky, for out-of-range values). The scene holds the same geoms in the same
-        order at every render of one camera (its model, option and categories are fixed), so the table is
+        order at every segmentation render of one camera (its model, option and categories are fixed), so the table is
         built once per scene size (geoms that are not model geoms, e.g. decor, show as 'other')."""
         n = self.scene.ngeom
         if self._tags is None or len(self._tags) != n + 2:
@@ -265,8 +271,10 @@ class Lidar:
         d = self.dirs
         el = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
         az = np.arctan2(d[:, 1], d[:, 0])
-        self._el, self._el_idx = np.unique(el, return_inverse=True)
-        self._az, self._az_idx = np.unique(az, return_inverse=True)
+        # rounded to 1e-10 rad (under the bounds' 1e-9 margin): one value per channel and per azimuth step,
+        # not one per floating-point variant of it (37 x 503 at 16 x 360 rays unrounded)
+        self._el, self._el_idx = np.unique(np.round(el, 10), return_inverse=True)
+        self._az, self._az_idx = np.unique(np.round(az, 10), return_inverse=True)
         return True
 
     def _candidates(self, data: mujoco.MjData, origin: np.ndarray, yaw: float) -> np.ndarray:

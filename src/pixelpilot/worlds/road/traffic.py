@@ -46,6 +46,9 @@ class MOBILParams:
     b_safe: float = 3.0         # m/s^2 the new follower may be made to brake at most
     delay: float = 1.0          # s between the end of one change and the start of the next
     lateral_speed: float = 1.0  # m/s while changing
+    # s between MOBIL's decisions (all cars at once; IDM still runs every frame). highway-env's cars decide
+    # every 1 s (IDMVehicle.LANE_CHANGE_DELAY); every frame (0) cost ~0.4 ms of a 20 Hz frame's ~4 ms
+    decision_interval: float = 0.5
 
 
 def idm_acceleration(v, v0, gap, v_lead, p: IDMParams = IDMParams()) -> np.ndarray:
@@ -148,6 +151,7 @@ class Traffic:
         self.s, self.d, self.v, self.v0, self.cooldown, self.d_dot = z.copy(), z.copy(), z.copy(), z.copy(), z.copy(), z.copy()
         self.lane = np.zeros(self.n, dtype=np.int64)
         self.accel = z.copy()
+        self._since_decision = np.inf       # s since MOBIL last ran: the first step decides
 
     @property
     def direction(self) -> np.ndarray:
@@ -171,6 +175,7 @@ class Traffic:
         self.cooldown[:] = rng.uniform(0.0, self.mobil.delay, self.n)
         self.d_dot[:] = 0.0
         self.accel[:] = 0.0
+        self._since_decision = np.inf
 
     def _actors(self, others: Others) -> _Actors:
         n, direction = self.n, self.direction
@@ -243,7 +248,12 @@ class Traffic:
         occ = lane_occupancy(act.d, act.half_width, self.lane_d, self.lane_width)
         nb = lane_neighbours(act.s, act.direction, act.half_len, occ, act.is_vehicle, self.ring)
         a_all = self._follow(act, nb)
-        new_lane = self._lane_choice(act, nb, a_all)
+        self._since_decision += dt
+        if self._since_decision >= self.mobil.decision_interval - 1e-9:
+            new_lane = self._lane_choice(act, nb, a_all)
+            self._since_decision = 0.0
+        else:
+            new_lane = self.lane
         change = new_lane != self.lane
         self.lane = new_lane
         self.cooldown = np.where(change, self.mobil.delay + self.lane_width / self.mobil.lateral_speed,

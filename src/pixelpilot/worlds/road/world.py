@@ -7,8 +7,10 @@ exposes the ground truth that baselines and tests read (``ego``, ``ego_frenet``,
 
 from __future__ import annotations
 
+import os
 from collections import OrderedDict
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,6 +40,7 @@ class SensorSpec:
     bev_range: float = 25.0           # m from the ego to the BEV image's edges
     radar_distance: float = 3.0       # m, paper 004 r_radar
     radar_cone_deg: float = 30.0      # full horizontal width of the radar cone (7 rays)
+    lidar_thread: bool = True         # cast the LiDAR on a worker thread while the camera renders
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,9 @@ class RoadWorld:
         self.radar_site = name2id(mujoco.mjtObj.mjOBJ_SITE, "radar")
         self.ego_geoms = np.flatnonzero(m.geom_bodyid == self.ego_body)
         try:
-            self.camera = Camera(m, sc.camera_size, "front")
+            # with merged props the segmentation draws group 5's meshes for group 1's primitives
+            self.camera = Camera(m, sc.camera_size, "front",
+                                 segment_hide_groups=(1, 4) if sc.merged_props else (4, 5))
         except PixelpilotError:
             raise
         except Exception as exc:  # no EGL/OSMesa: say which packages give one
@@ -104,6 +109,9 @@ class RoadWorld:
         self.ego = EgoState()
         self.ego_frenet = (road.start_s, 0.0, 0.0)   # s, d, road heading at s
         self._chase: Camera | None = None
+        self._snaps: list[mujoco.MjData] = []          # copies of the MjData for scans on the worker thread
+        self._scans: list[Any] = [None, None]          # the last scan of each
+        self._snap_next = 0
         self.frames = 0
 
     # ---------------------------------------------------------------------------------------
@@ -187,22 +195,60 @@ class RoadWorld:
         return float(hit.min()) if len(hit) else float("inf")
 
     # ---------------------------------------------------------------------------------------
-    def sense(self, rng: np.random.Generator | None = None,
-              frame_out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def sense(self, rng: np.random.Generator | None = None, frame_out: np.ndarray | None = None,
+              defer: bool = False) -> tuple[np.ndarray, np.ndarray, Any]:
         """(camera classes (S, S), camera frame (S, S, 3), LiDAR BEV (S, S)) of the current frame; with
-        ``frame_out`` (uint8 (3, S, S)) the frame is written there channels first and returned so."""
-        classes = self.camera.classes(self.data)
+        ``frame_out`` (uint8 (3, S, S)) the frame is written there channels first and returned so.
+
+        With ``SensorSpec.lidar_thread`` the scan runs on a worker thread beside the render (mj_multiRay,
+        most of it, and the render both let go of the GIL), on a copy of the MjData; ``defer=True``
+        then returns the BEV as a ``Future``, so that the world can step on to its next frame while the
+        scan finishes. The scans run one at a time in order, and only they draw from ``rng``: the frames
+        are those of sensing in turn (tests/road/test_env.py)."""
+        if not self.spec.sensors.lidar_thread:
+            classes = self.camera.classes(self.data)
+            frame = self._frame(classes, frame_out)
+            return classes, frame, self.lidar_bev(rng)
+        snap = self._snapshot()
+        origin = self.data.site_xpos[self.lidar_site].copy()
+        scan = _sensor_worker().submit(self._scan_bev, snap, origin, self.ego.yaw, rng)
+        self._scans[self._snap_next ^ 1] = scan
+        try:
+            classes = self.camera.classes(self.data)
+            frame = self._frame(classes, frame_out)
+        except BaseException:
+            scan.result()
+            raise
+        return classes, frame, scan if defer else scan.result()
+
+    def _snapshot(self) -> mujoco.MjData:
+        """A spare MjData (two, used in turn), a copy of the current one (``mj_copyData``, ~12 us here; the
+        geom poses alone are not enough for mj_multiRay); the scan that last used it is waited for first."""
+        if not self._snaps:
+            self._snaps = [mujoco.MjData(self.model), mujoco.MjData(self.model)]
+        i = self._snap_next
+        if self._scans[i] is not None:
+            self._scans[i].result()
+        snap = self._snaps[i]
+        mujoco.mj_copyData(snap, self.model, self.data)
+        self._snap_next = i ^ 1
+        return snap
+
+    def _frame(self, classes: np.ndarray, frame_out: np.ndarray | None) -> np.ndarray:
         if self.spec.sensors.camera == "rgb":
             frame = self.camera.rgb(self.data)
             if frame_out is not None:
                 frame_out[...] = frame.transpose(2, 0, 1)
                 frame = frame_out
-        else:
-            frame = semantic_rgb(classes) if frame_out is None else semantic_chw(classes, out=frame_out)
-        return classes, frame, self.lidar_bev(rng)
+            return frame
+        return semantic_rgb(classes) if frame_out is None else semantic_chw(classes, out=frame_out)
 
     def lidar_bev(self, rng: np.random.Generator | None = None) -> np.ndarray:
-        dist, _ = self.lidar.scan(self.data, self.data.site_xpos[self.lidar_site], self.ego.yaw, rng)
+        return self._scan_bev(self.data, self.data.site_xpos[self.lidar_site], self.ego.yaw, rng)
+
+    def _scan_bev(self, data: mujoco.MjData, origin: np.ndarray, yaw: float,
+                  rng: np.random.Generator | None) -> np.ndarray:
+        dist, _ = self.lidar.scan(data, origin, yaw, rng)
         hit = dist >= 0
         pts = self.lidar.dirs[hit] * dist[hit, None]
         heights = self.spec.scene.lidar_height + pts[:, 2]
@@ -215,9 +261,24 @@ class RoadWorld:
         return self._chase.rgb(self.data)
 
     def close(self) -> None:
+        for scan in self._scans:
+            if scan is not None:
+                scan.exception()             # wait: a scan reads this world's model
         self.camera.close()
         if self._chase is not None:
             self._chase.close()
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _sensor_worker() -> ThreadPoolExecutor:
+    """One worker thread per process for the LiDAR scans; a forked child (whose copy of the executor has
+    no thread) makes its own."""
+    if _WORKER.get("pid") != os.getpid():
+        _WORKER["pool"] = ThreadPoolExecutor(1, thread_name_prefix="pixelpilot-lidar")
+        _WORKER["pid"] = os.getpid()
+    return _WORKER["pool"]
 
 
 class WorldCache:
