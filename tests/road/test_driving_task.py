@@ -160,3 +160,31 @@ def test_bad_task_value_on_the_command_line_is_one_line_exit_2(tmp_path):
     assert p.returncode == 2
     assert len(p.stderr.strip().splitlines()) == 1 and "task.collision_rate_target" in p.stderr
     assert not out.exists()
+
+
+def test_crash_records_say_what_was_hit_how_fast_and_whether_it_braked():
+    import numpy as np
+
+    from pixelpilot.evaluation.rollout import Episodes
+    from pixelpilot.tasks.driving.evaluate import CRASH_LOOKBACK_STEPS, Trace, crashes
+    from pixelpilot.tasks.driving.report import crash_lines
+
+    k = CRASH_LOOKBACK_STEPS
+    # episode 0 crashes into a pedestrian after 10 steps, braking in the last 2; episode 1 drives clean;
+    # episode 2 hits a vehicle on its 3rd step without braking
+    acts = [np.array([1] * 8 + [0, 0]), np.array([1] * 20), np.array([2, 1, 1])]
+    ep = Episodes(seeds=[0, 1, 2], rewards=[np.zeros(len(a)) for a in acts], actions=acts,
+                  final_infos=[{"collided_with": "pedestrian"}, {"collided_with": ""}, {"collided_with": "vehicle"}],
+                  metrics=[{"collision_rate": 1.0}, {"collision_rate": 0.0}, {"collision_rate": 1.0}])
+    trace = Trace(envs=[])
+    trace.speeds = {0: [float(v) for v in range(10, 20)], 1: [30.0] * 20, 2: [5.0, 6.0, 7.0]}
+    c = crashes(ep, trace)
+    assert [x["episode"] for x in c] == [0, 2] and [x["with"] for x in c] == ["pedestrian", "vehicle"]
+    assert c[0]["step"] == 9 and c[0]["speed_kmh"] == 19.0 and c[0]["speed_1s_before_kmh"] == 19.0 - k
+    assert c[0]["brake_share_last_1s"] == 2 / k
+    assert c[1]["speed_1s_before_kmh"] == 5.0 and c[1]["brake_share_last_1s"] == 0.0   # shorter than 1 s
+    lines = crash_lines({"dqn": {"crashes": c, "mean_speed_kmh": 21.5}})
+    table = "\n".join(lines)
+    assert "| pedestrian | 1 | 19.0 |" in table and "| vehicle | 1 | 7.0 |" in table and "| all | 2 | 13.0 |" in table
+    assert "in 1 of its 2 crashes it did not brake" in table
+    assert crash_lines({"dqn": {"crashes": [], "mean_speed_kmh": 20.0}}) == []

@@ -83,6 +83,25 @@ def per_episode(ep: Episodes, trace: Trace) -> dict[str, list[float]]:
     }
 
 
+CRASH_LOOKBACK_STEPS = 7   # ~1 s of env steps (3 frames at 20 Hz each) before a crash
+
+
+def crashes(ep: Episodes, trace: Trace) -> list[dict]:
+    """What each collision looked like: the episode, what was hit, at which step and speed, the speed ~1 s
+    before, and the share of brake actions (action 0) over that last second."""
+    out = []
+    k = CRASH_LOOKBACK_STEPS
+    for e, (m, info) in enumerate(zip(ep.metrics, ep.final_infos)):
+        if not m["collision_rate"]:
+            continue
+        speeds, actions = trace.speeds[e], list(ep.actions[e])
+        out.append({"episode": e, "with": info.get("collided_with", ""), "step": len(speeds) - 1,
+                    "speed_kmh": speeds[-1] if speeds else 0.0,
+                    "speed_1s_before_kmh": speeds[-k - 1] if len(speeds) > k else (speeds[0] if speeds else 0.0),
+                    "brake_share_last_1s": float(np.mean(np.asarray(actions[-k:]) == 0)) if actions else 0.0})
+    return out
+
+
 def summary(values: dict[str, list[float]], ep: Episodes, n_actions: int) -> dict:
     out: dict[str, Any] = {"episodes": len(ep.seeds), "mean_length": float(ep.lengths.mean())}
     for key, name in EPISODE_KEYS.items():
@@ -111,6 +130,7 @@ def evaluate_policies(policy, cfg: RunConfig, episodes: int, seed: int, num_envs
             trace = Trace(envs, paths=paths, frames=frames if name == "dqn" else 0, stride=max(1, steps // frames))
             ep = rollout(envs, _actor(name, envs, policy, seed), seeds, [trace])
             results[name] = summary(per_episode(ep, trace), ep, int(envs[0].action_space.n))
+            results[name]["crashes"] = crashes(ep, trace)
             traces[name] = trace
         finally:
             for e in envs:
@@ -118,4 +138,4 @@ def evaluate_policies(policy, cfg: RunConfig, episodes: int, seed: int, num_envs
     return results, traces
 
 
-__all__ = ["EPISODE_KEYS", "POLICIES", "Trace", "evaluate_policies"]
+__all__ = ["CRASH_LOOKBACK_STEPS", "EPISODE_KEYS", "POLICIES", "Trace", "crashes", "evaluate_policies"]

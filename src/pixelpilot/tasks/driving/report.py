@@ -97,6 +97,26 @@ def actions_line(results: dict) -> str:
     return "Action shares on the held-out episodes. " + "; ".join(parts) + "."
 
 
+def crash_lines(results: dict) -> list[str]:
+    """The DQN's collisions: what it hit, how fast, whether it was braking (``crashes`` of evaluate)."""
+    c = results["dqn"].get("crashes", [])
+    if not c:
+        return []
+    kinds = sorted({x["with"] or "?" for x in c})
+    lines = ["## How the DQN crashes", "",
+             "| hit | crashes | mean km/h at the crash | mean km/h 1 s before | braking in the last 1 s (share of steps) |",
+             "|---|---|---|---|---|"]
+    for kind in kinds + ["all"]:
+        sel = [x for x in c if kind == "all" or (x["with"] or "?") == kind]
+        lines.append(f"| {kind} | {len(sel)} | {np.mean([x['speed_kmh'] for x in sel]):.1f} | "
+                     f"{np.mean([x['speed_1s_before_kmh'] for x in sel]):.1f} | "
+                     f"{np.mean([x['brake_share_last_1s'] for x in sel]):.0%} |")
+    never = sum(x["brake_share_last_1s"] == 0 for x in c)
+    lines += ["", f"The DQN's mean speed over all episodes: {results['dqn']['mean_speed_kmh']:.1f} km/h; in {never} of "
+              f"its {len(c)} crashes it did not brake at all in the last second.", ""]
+    return lines
+
+
 def write_report(out: Path, run_dir: Path, metrics: dict, traces: dict[str, Trace]) -> Path:
     results, goals, ev, tr = metrics["policies"], metrics["goals"], metrics["eval"], metrics["train"]
     plot_training_curve(run_dir / "progress.jsonl", out / "training_curve.png", title="driving (paper 004): DQN")
@@ -121,6 +141,7 @@ def write_report(out: Path, run_dir: Path, metrics: dict, traces: dict[str, Trac
         "Route completion is the furthest share of the 150 m route reached before the episode ends (a crash, "
         "or 25 s); routes finished is the share of episodes that reached its end.", "",
         actions_line(results), "",
+        *crash_lines(results),
         "![training curve](training_curve.png)", "",
     ]
     if strip:
@@ -136,4 +157,4 @@ def write_report(out: Path, run_dir: Path, metrics: dict, traces: dict[str, Trac
     return atomic_write_text(out / "report.md", "\n".join(lines))
 
 
-__all__ = ["baselines_table", "plot_strip", "plot_trajectories", "write_report"]
+__all__ = ["baselines_table", "crash_lines", "plot_strip", "plot_trajectories", "write_report"]
