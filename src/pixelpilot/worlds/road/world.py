@@ -244,6 +244,9 @@ class RoadWorld:
         return semantic_rgb(classes) if frame_out is None else semantic_chw(classes, out=frame_out)
 
     def lidar_bev(self, rng: np.random.Generator | None = None) -> np.ndarray:
+        """The LiDAR BEV of the current frame, scanned on this thread (after any scan still running on the
+        worker: they share the Lidar's buffers)."""
+        self._wait_scans()
         return self._scan_bev(self.data, self.data.site_xpos[self.lidar_site], self.ego.yaw, rng)
 
     def _scan_bev(self, data: mujoco.MjData, origin: np.ndarray, yaw: float,
@@ -260,10 +263,13 @@ class RoadWorld:
             self._chase = Camera(self.model, size, "chase", hide_groups=(5,))
         return self._chase.rgb(self.data)
 
-    def close(self) -> None:
+    def _wait_scans(self) -> None:
         for scan in self._scans:
             if scan is not None:
-                scan.exception()             # wait: a scan reads this world's model
+                scan.exception()             # waits; an error is raised where its result is read
+
+    def close(self) -> None:
+        self._wait_scans()                   # a scan reads this world's model
         self.camera.close()
         if self._chase is not None:
             self._chase.close()
