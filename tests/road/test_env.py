@@ -111,6 +111,18 @@ def test_lidar_on_a_worker_thread_gives_the_same_observations(camera):
     b.close()
 
 
+def test_speedometer_adds_the_ego_speed_as_a_key():
+    env = DrivingEnv(**SMALL, speedometer=True)
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=2)
+    assert set(obs) == {"lidar", "camera", "speed"} and obs["speed"].dtype == np.float32
+    for _ in range(8):
+        obs, _, _, _, info = env.step(1)
+    assert info["speed_kmh"] > 5.0
+    assert obs["speed"][0] == pytest.approx(info["speed_kmh"] / 100.0, rel=1e-6)
+    env.close()
+
+
 def test_episode_truncates_at_500_frames():
     env = DrivingEnv(size=16, lidar_channels=1, lidar_azimuth=8, vehicles=0, pedestrians=0, max_frames=12)
     env.reset(seed=0)
@@ -130,6 +142,7 @@ def test_episode_truncates_at_500_frames():
     ({"start_lane": 2, "lanes_forward": 2}, "start_lane"),
     ({"flat": "yes"}, "flat"),
     ({"lidar_thread": 1}, "lidar_thread"),
+    ({"speedometer": True, "flat": True}, "speedometer"),
 ])
 def test_bad_kwargs_are_one_line_errors(kwargs, name):
     with pytest.raises(PixelpilotError) as err:

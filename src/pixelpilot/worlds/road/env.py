@@ -5,6 +5,9 @@ Observation (paper section II.A.a): three consecutive simulation frames per env 
 frames and the three semantic camera frames (RGB in CARLA's palette), oldest first. ``flat=True``
 gives the paper's single state ``uint8[12, S, S]`` (LiDAR channels first). The paper uses S = 150;
 the default here is 64, which renders and trains faster on CPUs (benchmarks/bench_driving.py).
+``speedometer=True`` (not in the paper) adds ``speed``: the ego's speed at the step's last frame,
+km/h / 100, float32 (1,): the paper's state shows it only as motion between frames 50 ms apart, and
+the DQN's crashes came at ~45 km/h against a mean of ~27 (BENCHMARKS "Driving agent").
 
 Actions: ``Discrete(6)`` in Table I's order (0 brake, 1 forward, 2/3 forward with 25 % left/right
 steer, 4/5 with 50 % left/right steer; throttle 60 %). The simulation runs at 20 Hz and every env
@@ -131,6 +134,7 @@ class DrivingConfig:
     bev_range: float = 25.0
     lidar_thread: bool = True         # scan on a worker thread while the camera renders (same frames, faster)
     merged_props: bool = True         # the semantic camera draws the props as 4 meshes, not ~100 geoms (faster)
+    speedometer: bool = False         # not in the paper: a "speed" key, the ego's km/h / 100 (float32 (1,))
     collision_weight: float = 200.0   # paper: -200 r_col
     cont_reward: float = 0.1          # not given in the paper
     radar_distance: float = 3.0       # paper: 3 m
@@ -168,6 +172,8 @@ class DrivingConfig:
                 raise bad(name, "pass a number >= 0")
         if not isinstance(self.cont_reward, (int, float)) or isinstance(self.cont_reward, bool):
             raise bad("cont_reward", "pass a number")
+        if self.speedometer and self.flat:
+            raise bad("speedometer", "pass flat=false: the speed is a key of the dict observation")
         if self.fov_deg >= 170:
             raise bad("fov_deg", "pass a field of view below 170 degrees (CARLA's default is 90)")
         for name in ("road_seed", "num_roads", "start_lane"):
@@ -179,7 +185,7 @@ class DrivingConfig:
         if self.start_lane is not None and self.start_lane >= self.lanes_forward:
             raise bad("start_lane", f"pass a forward lane index below lanes_forward={self.lanes_forward}")
         for name in ("flat", "curves", "junctions", "parked_cars", "terminate_off_road", "lidar_thread",
-                     "merged_props"):
+                     "merged_props", "speedometer"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "pass true or false")
 
@@ -214,9 +220,11 @@ class DrivingEnv(gym.Env):
         if self.cfg.flat:
             self.observation_space = gym.spaces.Box(0, 255, (4 * k, s, s), np.uint8)
         else:
-            self.observation_space = gym.spaces.Dict({
-                "lidar": gym.spaces.Box(0, 255, (k, s, s), np.uint8),
-                "camera": gym.spaces.Box(0, 255, (3 * k, s, s), np.uint8)})
+            keys = {"lidar": gym.spaces.Box(0, 255, (k, s, s), np.uint8),
+                    "camera": gym.spaces.Box(0, 255, (3 * k, s, s), np.uint8)}
+            if self.cfg.speedometer:
+                keys["speed"] = gym.spaces.Box(0.0, 2.0, (1,), np.float32)   # up to 200 km/h
+            self.observation_space = gym.spaces.Dict(keys)
         self.action_space = gym.spaces.Discrete(len(ACTIONS))
         self._road_spec, self._world_spec = self.cfg.road_spec(), self.cfg.world_spec()
         self._worlds = WorldCache(MAX_CACHED_WORLDS)
@@ -252,7 +260,10 @@ class DrivingEnv(gym.Env):
         self._collect()
         if self.cfg.flat:
             return np.concatenate([self._lidar, self._camera])
-        return {"lidar": self._lidar.copy(), "camera": self._camera.copy()}
+        obs = {"lidar": self._lidar.copy(), "camera": self._camera.copy()}
+        if self.cfg.speedometer:
+            obs["speed"] = np.array([min(self.world.ego.v * 3.6 / 100.0, 2.0)], np.float32)
+        return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
