@@ -63,8 +63,8 @@ def _fmt(a: np.ndarray) -> str:
 # The road's strips (surface, lines, kerbs, pavements) are drawn with fewer rows than the centreline's
 # 1 m samples: a new row where the heading has turned by MESH_TURN_DEG or every MESH_STEP_M on straights.
 # The chords then stray at most R (1 - cos(turn)) from the centreline's polyline, 2 cm at the tightest
-# radius (35 m), well under a pixel at 150 px; the strips had ~7,600 triangles per road, ~2,000 now,
-# and triangles were most of the render's cost on llvmpipe (BENCHMARKS "Driving").
+# radius (35 m), well under a pixel at 150 px; the strips had ~7,600 triangles per road, ~2,100 now
+# (with the geoms' count, what llvmpipe's render cost here; BENCHMARKS "Driving").
 MESH_TURN_DEG = 2.0
 MESH_STEP_M = 20.0
 
@@ -204,8 +204,9 @@ def _unit_sphere(slices: int = 8, stacks: int = 4) -> tuple[np.ndarray, np.ndarr
 
 
 class _Meshes:
-    """Flat meshes gathered by geom name and emitted as one mesh geom each: the road's strips as 5 geoms
-    instead of ~30 (llvmpipe's render cost is mostly per geom), one material per geom as before."""
+    """Meshes gathered by geom name and emitted as one mesh geom each: the road's strips as 5 geoms
+    instead of ~30 (llvmpipe's render cost is mostly per geom), one material per geom as before; the
+    merged props likewise."""
 
     def __init__(self, group: int = 3):
         self.group = group
