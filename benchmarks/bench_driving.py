@@ -155,15 +155,11 @@ def main(argv: list[str] | None = None) -> str:
         lines += ["highway-env is not installed (`pip install highway-env`): no ratio.", ""]
     lines += ["How: the LiDAR scans on a worker thread while the camera renders (mj_multiRay and the render let go "
               "of the GIL), on a copy of the MjData, so the world simulates its next frame while the scan finishes "
-              "(`lidar_thread`, default on: the same observations, tested; Driving-v0 then keeps about 1.5 of the 2 "
-              "cores busy, highway-env one); the semantic camera draws the ~100 static props as 4 meshes, one per "
-              "class (`merged_props`; llvmpipe's cost is mostly per geom, ~6 us each), and the road's strips as 5 "
-              "meshes with a row per 2 degrees of turn instead of per metre (7,600 -> 2,100 triangles); MOBIL decides "
-              "every 0.5 s "
-              "(highway-env: every 1 s), IDM runs every frame. The one-thread row above is the same env with the "
-              "scan in turn. Run to run on this shared 2-core VM the highway-fast rate varied most (16.6-30.6 "
-              "steps/s); the ratio at the paper's state read 3.4-4.4 in three runs of this code (2.8-3.5 in three "
-              "before the road's strips were merged).", "",
+              "(`lidar_thread`, default on: the same observations, tested; Driving-v0 then keeps more than one of "
+              "the cores busy, highway-env one); the semantic camera draws the static props as one mesh per class "
+              "(`merged_props`: llvmpipe's cost is mostly per geom), and the road's strips as 5 meshes with a row "
+              "per 2 degrees of turn instead of per metre; MOBIL decides every 0.5 s (highway-env: every 1 s), IDM "
+              "runs every frame. The one-thread row above is the same env with the scan in turn.", "",
               "Per simulation frame (ms), each part alone; 'both sensors' is the camera with the scan beside it:", "",
               "| size, rays | world update | semantic render | LiDAR scan + BEV | both sensors |",
               "|---|---|---|---|---|"]
