@@ -107,3 +107,66 @@ def test_attack_and_defend_work_on_a_pqn_run(tmp_path):
                  "--out", str(tmp_path / "adv"), "--quiet"]) == 0
     assert yaml.safe_load((tmp_path / "adv" / "config.yaml").read_text())["agent"]["algo"] == "pqn"
     assert np.isfinite(evaluate_run(tmp_path / "adv", episodes=2, write=False)["mean_return"])
+
+
+def test_terminal_memory_keeps_the_last_episode_ends_and_samples_only_them():
+    from pixelpilot.training.pqn import TerminalMemory
+
+    mem = TerminalMemory(3)
+    obs = np.arange(5 * 2 * 2, dtype=np.uint8).reshape(5, 1, 2, 2)
+    mem.add(obs[:2], np.array([0, 1]), np.array([-30.0, 2.5], np.float32))
+    mem.add(obs[2:], np.array([2, 3, 0]), np.array([-30.0, -30.0, 2.5], np.float32))
+    assert mem.size == 3                                                   # the ring holds the last 3 of 5
+    o, a, g = mem.sample(200, np.random.default_rng(0))
+    kept = {(int(x[0, 0, 0]), int(y), float(z)) for x, y, z in zip(o, a, g)}
+    assert kept == {(8, 2, -30.0), (12, 3, -30.0), (16, 0, 2.5)}          # rows 2-4, each with its action and target
+    d = TerminalMemory(2)                                                  # dict observations (one row per sensor)
+    d.add({"a": obs[:3], "b": obs[:3, 0, 0]}, np.array([1, 2, 3]), np.zeros(3, np.float32))
+    o, a, _ = d.sample(50, np.random.default_rng(1))
+    assert set(a.tolist()) == {2, 3} and all(int(x[0, 0, 0]) == int(y[0]) for x, y in zip(o["a"], o["b"]))
+
+
+def test_pqn_terminal_memory_holds_the_rollouts_terminations_and_joins_every_minibatch(tmp_path, monkeypatch):
+    from pixelpilot.agents.pqn import PQNLearner
+
+    seen, made = [], []
+    update = PQNLearner.update
+
+    def recording(self, obs, actions, returns, transform=None, demo=None):
+        seen.append((made[0].terminal.size, len(actions), returns.detach().clone()))
+        return update(self, obs, actions, returns, transform, demo=demo)
+
+    monkeypatch.setattr(PQNLearner, "update", recording)
+    cfg = config_from_dict({
+        "env": {"id": "pixelpilot/Navigation-v0", "num_envs": 8, "vectorization": "native",
+                "kwargs": {"size": 16, "grid": 8, "max_steps": 16, "collision_reward": -300.0, "goal_reward": 25.0}},
+        "network": {"name": "conv", "layers": [[8, 3, 1]], "fc_size": 16, "layer_norm": True},
+        "agent": {"algo": "pqn", "num_steps": 8, "num_minibatches": 4, "update_epochs": 1, "reward_scale": 0.1,
+                  "terminal_memory": 32, "terminal_samples": 5},
+        "train": {"total_timesteps": 512, "torch_threads": 1, "checkpoint_interval": 512},
+        "eval": {"episodes": 1, "interval": 0},
+    })
+    from pixelpilot.training.pqn import PQNTrainer
+
+    init = PQNTrainer._make_replay
+
+    def keep(self, quiet):
+        made.append(self)
+        return init(self, quiet)
+
+    monkeypatch.setattr(PQNTrainer, "_make_replay", keep)
+    train(cfg, tmp_path / "run", quiet=True)
+    mem = made[0].terminal
+    assert 0 < mem.size <= 32
+    # a termination's target is its scaled reward alone: a crash (-30) or the goal (+2.5, after the move's -0.1)
+    ends = {-30.0, -30.1, 2.5, 2.4}
+    assert set(np.round(mem.targets[:mem.size], 4).tolist()) <= ends
+    # <= 16 of a rollout's 64 transitions per minibatch; once the memory holds ends, 5 of them join each
+    assert all(n <= 16 for held, n, _ in seen if held == 0)
+    joined = [(n, g) for held, n, g in seen if held > 0]
+    assert joined and all(1 <= n - 5 <= 16 and set(np.round(g[-5:].numpy(), 4).tolist()) <= ends for n, g in joined)
+
+
+def test_terminal_memory_needs_both_settings(tmp_path):
+    with pytest.raises(ConfigError, match="terminal_memory and agent.terminal_samples go together"):
+        config_from_dict({"agent": {"algo": "pqn", "terminal_memory": 100}})

@@ -164,6 +164,11 @@ class AgentConfig(_Section):
     update_epochs: int = Field(4, ge=1)
     q_lambda: float = Field(0.65, ge=0.0, le=1.0)
     anneal_lr: bool = False  # linearly to 0 over total_timesteps (CleanRL's pqn.py does)
+    # PQN only, not in the PQN paper: keep the last terminal_memory transitions that ended an episode
+    # (their target is the reward alone, whatever the policy: no staleness) and add terminal_samples of
+    # them to every minibatch, so a rare crash is not forgotten once its rollout is dropped. 0: off
+    terminal_memory: int = Field(0, ge=0)
+    terminal_samples: int = Field(0, ge=0)
 
 
 class ReplayConfig(_Section):
@@ -284,6 +289,9 @@ class RunConfig(_Section):
             raise ValueError(f"agent.num_minibatches={self.agent.num_minibatches} is more than the "
                              f"{self.env.num_envs * self.agent.num_steps} transitions of a PQN rollout "
                              "(env.num_envs x agent.num_steps); use fewer minibatches or more envs/steps")
+        if self.agent.algo == "pqn" and (self.agent.terminal_memory > 0) != (self.agent.terminal_samples > 0):
+            raise ValueError("agent.terminal_memory and agent.terminal_samples go together (a memory and the samples "
+                             "each minibatch takes from it); set both > 0, or both 0 for plain PQN")
         if self.agent.demo_loss_weight > 0 and self.guide is None:
             raise ValueError("agent.demo_loss_weight > 0 needs a guide: section (the margin loss applies to the "
                              "guide's transitions); add one or set agent.demo_loss_weight: 0")

@@ -1,8 +1,9 @@
-# Status (2026-12-22): validation success 0.9 at ~25k env steps, 0.97 by 45k (one seed, tuning runs
-# on a loaded 2-core machine); time to 0.9 against configs/navigation.yaml's DQN in BENCHMARKS.md
-# "Time to solve navigation" (benchmarks/run_all.py --only solve-navigation). The values below that differ from
-# CleanRL's were picked by those runs: a guide with the margin loss (as the DQN config), the symmetries
-# (as the DQN config), 8 epochs, epsilon kept at 0.1 (PQN keeps no replay of the rare crash).
+# Status (2026-12-22): validation success 0.9 at 10-12k env steps, 4.2x sooner in wall clock than
+# configs/navigation.yaml's DQN (goal 5x: not met; BENCHMARKS.md "Time to solve navigation",
+# benchmarks/run_all.py --only solve-navigation); test success 0.927 / 0.953 / 0.910 (seeds 0-2, the task,
+# 300 test episodes; no collisions). The values below that differ from CleanRL's were picked by tuning runs
+# (BENCHMARKS "PQN on navigation"): a guide with the margin loss (as the DQN config), the symmetries (as the
+# DQN config), 8 epochs, epsilon kept at 0.1, and a memory of episode ends (PQN keeps no replay of a rare crash).
 # Navigation (paper 001) with PQN (agent.algo: pqn; Gallici et al. 2024, CleanRL's pqn_atari_envpool.py
 # for the values it cites): the world and its shaping are configs/navigation.yaml's. A DQN moves the blue agent to the green goal past red obstacles, on
 # layouts it has never seen (layout seeds split three ways: train / val for the periodic evaluation
@@ -49,6 +50,11 @@ agent:
   anneal_lr: true               # CleanRL
   loss: huber                   # CleanRL: mse; with the -300 crash (x0.1) mse did not learn here (measured)
   max_grad_norm: 10.0           # CleanRL
+  terminal_memory: 4096         # not in PQN: the last 4,096 episode ends (crashes, goals; target = reward alone,
+  terminal_samples: 64          # never stale) and 64 of them in each minibatch of 128. Tuned on seeds 10-11:
+                                # validation 0.9 at 10k steps (was 20-30k); 16 or 32 samples: 18k / 12-14k,
+                                # 128: 14-20k (BENCHMARKS "PQN on navigation"). PQN drops a rollout after its
+                                # epochs, so a rare crash was seen ~8 times; DQN replays it ~16 times
   exploration_initial_eps: 1.0
   exploration_final_eps: 0.1    # CleanRL: 0.01-0.05; 0.02 reached 0.9 ~5k steps later (one run each: noise)
   exploration_fraction: 0.15    # CleanRL Atari: 0.1

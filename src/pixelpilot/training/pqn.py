@@ -6,7 +6,8 @@ to a replay, with the true final observations and gymnasium's next-step reset st
 a ``guide:`` replaces some actions by a scripted policy's, as for DQN, and flags them for DQfD's
 margin loss (``agent.demo_loss_weight``); every ``agent.num_steps`` vector steps the rollout becomes
 Q(lambda) targets and ``update_epochs`` passes of ``num_minibatches`` minibatches
-(:class:`~pixelpilot.agents.pqn.PQNLearner`), then is dropped. A checkpoint holds the network, the
+(:class:`~pixelpilot.agents.pqn.PQNLearner`), then is dropped; ``agent.terminal_memory`` keeps its
+episode-ending transitions (:class:`TerminalMemory`) for later minibatches. A checkpoint holds the network, the
 optimizer and the counters; a run killed mid-rollout resumes with a fresh rollout (environments
 cannot be checkpointed).
 """
@@ -59,6 +60,35 @@ class Rollout:
         self.__init__()
 
 
+class TerminalMemory:
+    """The last ``capacity`` transitions that terminated an episode (``agent.terminal_memory``): an
+    observation, its action and its target, which for a termination is the (scaled) reward alone, so
+    it stays exact however the policy changes. Not checkpointed: a resumed run starts it empty."""
+
+    def __init__(self, capacity: int):
+        self.capacity, self.size, self.pos = capacity, 0, 0
+        self.obs: Any = None
+        self.actions = np.zeros(capacity, np.int64)
+        self.targets = np.zeros(capacity, np.float32)
+
+    def add(self, obs, actions: np.ndarray, targets: np.ndarray) -> None:
+        if self.obs is None:
+            self.obs = B.map_obs(lambda v: np.zeros((self.capacity, *v.shape[1:]), v.dtype), obs)
+        for i in range(len(actions)):
+            row = B.take(obs, i)
+            if isinstance(self.obs, dict):
+                for k, v in self.obs.items():
+                    v[self.pos] = row[k]
+            else:
+                self.obs[self.pos] = row
+            self.actions[self.pos], self.targets[self.pos] = actions[i], targets[i]
+            self.pos, self.size = (self.pos + 1) % self.capacity, min(self.size + 1, self.capacity)
+
+    def sample(self, k: int, rng: np.random.Generator) -> tuple[Any, np.ndarray, np.ndarray]:
+        rows = rng.integers(0, self.size, k)
+        return B.take(self.obs, rows), self.actions[rows], self.targets[rows]
+
+
 class PQNTrainer(Trainer):
     """Trainer with a PQNLearner and a rollout in place of the DQN learner and its replay."""
 
@@ -71,6 +101,8 @@ class PQNTrainer(Trainer):
                           device)
 
     def _make_replay(self, quiet: bool) -> Rollout:
+        ac = self.cfg.agent
+        self.terminal = TerminalMemory(ac.terminal_memory) if ac.terminal_memory > 0 else None
         return Rollout()
 
     def _advance(self, epsilon: float) -> tuple[StepResult, list]:
@@ -105,21 +137,34 @@ class PQNTrainer(Trainer):
         demo = torch.as_tensor(np.concatenate(ro.demo), device=dev) if flagged else None
         size = max(1, -(-rows.size // ac.num_minibatches))
         transform = self.hooks.transform_at(self.c.env_steps)
+        mem = self.terminal
+        if mem is not None:
+            ended = rows[np.concatenate(ro.terminated)[rows]]
+            if ended.size:
+                mem.add(B.take(obs, ended), actions[torch.as_tensor(ended, device=dev)].cpu().numpy(),
+                        returns[torch.as_tensor(ended, device=dev)].cpu().numpy())
         infos = []
         for _ in range(ac.update_epochs):
             perm = self.rng.permutation(rows)
             for i in range(0, perm.size, size):
                 mb = perm[i:i + size]
                 t = torch.as_tensor(mb, device=dev)
-                mb_obs, mb_actions = B.take(obs, mb), actions[t]
+                mb_obs, mb_actions, mb_returns = B.take(obs, mb), actions[t], returns[t]
+                mb_demo = None if demo is None else demo[t]
+                if mem is not None and mem.size:  # agent.terminal_memory: remembered episode ends join
+                    m_obs, m_act, m_ret = mem.sample(ac.terminal_samples, self.rng)
+                    mb_obs = B.concat([mb_obs, m_obs])
+                    mb_actions = torch.cat([mb_actions, torch.as_tensor(m_act, device=dev)])
+                    mb_returns = torch.cat([mb_returns, torch.as_tensor(m_ret, device=dev)])
+                    if mb_demo is not None:
+                        mb_demo = torch.cat([mb_demo, torch.zeros(len(m_act), dtype=torch.bool, device=dev)])
                 if self.augment is not None:  # agent.symmetry_augment: each sample turned, its target kept
                     mb_obs, mb_actions = self.augment.samples(mb_obs, mb_actions)
-                infos.append(lr.update(mb_obs, mb_actions, returns[t], transform,
-                                       demo=None if demo is None else demo[t]))
+                infos.append(lr.update(mb_obs, mb_actions, mb_returns, transform, demo=mb_demo))
         ro.clear()
         return infos
 
 
-__all__ = ["PQNTrainer", "Rollout"]
+__all__ = ["PQNTrainer", "Rollout", "TerminalMemory"]
 
 TRAINERS["pqn"] = PQNTrainer
