@@ -82,3 +82,32 @@ def test_pedestrians_wait_for_a_near_car_then_cross():
     for _ in range(300):                 # the car is gone (far past): 16 m at 1.5 m/s, about 10.7 s
         p.step(0.05, np.array([400.0]), np.array([1]), np.array([8.0]), rng)
     assert p.d[0] == pytest.approx(8.0) and not p.crossing[0]
+
+
+def test_ground_share_puts_the_ground_where_the_camera_sees_it():
+    from pixelpilot.worlds.road.env import ground_share
+
+    h, pitch, fov = 1.6, 8.0, 90.0
+    assert ground_share(h / np.tan(np.deg2rad(pitch)), h, pitch, fov) == pytest.approx(0.5)   # the optical axis
+    assert ground_share(h / np.tan(np.deg2rad(pitch + fov / 2)), h, pitch, fov) == pytest.approx(0.0, abs=1e-9)
+    assert ground_share(0.5, h, pitch, fov) == 0.0                                            # under the bonnet
+    far = [ground_share(d, h, pitch, fov) for d in (5, 11.4, 20, 40, 1e9)]
+    assert far == sorted(far) and far[-1] == pytest.approx(0.5 + 0.5 * np.tan(np.deg2rad(pitch)))  # the horizon
+
+
+def test_proximity_lookahead_sees_a_car_beyond_half_the_frame_at_speed():
+    """A standing car 17 m ahead is past the half-frame lines (~11 m at a 64 px frame); with a 1.5 s
+    lookahead at 45 km/h (19 m) the ego driving on towards it is told so (-0.5 a frame), and so
+    braking is rewarded (+0.5); without the lookahead the road looks clear (+0.25)."""
+    got = {}
+    for lookahead in (0.0, 1.5):
+        env = DrivingEnv(vehicles=1, initial_speed_kmh=45.0, proximity_lookahead_s=lookahead,
+                         **{**QUIET, "size": 64})
+        env.reset(seed=0)
+        _park_car_ahead(env, 17.0)
+        got[lookahead] = [env.step(a)[4]["r_proxi"] for a in (1, 0)]
+        env.close()
+    assert got[0.0][0] == pytest.approx(0.75)
+    assert got[1.5] == [pytest.approx(-1.5), pytest.approx(1.5)]
+    with pytest.raises(Exception, match="proximity_lookahead_s"):
+        DrivingEnv(proximity_lookahead_s=-1.0)

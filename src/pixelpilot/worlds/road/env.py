@@ -32,6 +32,9 @@ reward" of the three simulation steps), each term also in ``info`` under its own
   blocked if it crosses a pixel that is not road or road line. The action's line (the centre line for
   brake) decides: blocked and driving on: -0.5; clear and driving on: +0.25; braking with the line
   blocked: +0.5; braking with it clear: 0.
+  Half the frame reaches the ground ~11 m ahead of the camera: less than the stopping distance
+  above ~45 km/h. ``proximity_lookahead_s`` > 0 (not in the paper) lengthens the lines, for the step,
+  to the ground the ego covers in that many seconds at its speed (``ground_share``), never shorter.
 
 Reset gives the first state by running one step's frames without controls (the ego stands, or
 coasts at ``initial_speed_kmh``; traffic moves); those frames do not count towards the 500.
@@ -70,7 +73,7 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, check_names, invalid
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, InfoMetric
 from pixelpilot.worlds.road.roads import Road, RoadSpec, generate_road
-from pixelpilot.worlds.road.scene import SceneSpec
+from pixelpilot.worlds.road.scene import CAMERA_HEIGHT_M, SceneSpec
 from pixelpilot.worlds.road.sensors import line_pixels, lines_blocked
 from pixelpilot.worlds.road.vehicle import ACTION_NAMES, ACTIONS, BicycleParams
 from pixelpilot.worlds.road.world import RoadWorld, SensorSpec, WorldCache, WorldSpec
@@ -85,6 +88,7 @@ METRICS = (
 GUIDES = {"lane_keeper": "pixelpilot.worlds.road.baselines:lane_keeper_guide"}
 REWARD_TERMS = ("r_col", "r_radar", "r_speed", "r_cont", "r_steer", "r_proxi")
 PROXI_ANGLES_DEG = (-40.0, -20.0, 0.0, 20.0, 40.0)   # one line per Table I steer value, left to right
+PROXI_LENGTH = 0.5                                    # share of the frame's height (the ground ~11 m ahead)
 STEER_LINE = {-0.5: 0, -0.25: 1, 0.0: 2, 0.25: 3, 0.5: 4}
 ROAD_SEEDS = 2**31 - 1
 MAX_CACHED_WORLDS = 16   # compiled scenes kept per env (a new one costs ~60 ms)
@@ -94,6 +98,15 @@ def speed_reward(v_kmh):
     """Paper 004's r_speed for a speed in km/h."""
     v = np.asarray(v_kmh, dtype=np.float64)
     return -0.0017 * v * v + 0.1167 * v - 1.0
+
+
+def ground_share(distance_m: float, height_m: float, pitch_deg: float, fov_deg: float) -> float:
+    """Where a ground point ``distance_m`` ahead appears in a camera ``height_m`` up, pitched
+    ``pitch_deg`` down with a vertical field of view ``fov_deg``: its height above the image's bottom
+    as a share of the image's height, in [0, 1] (the horizon is the limit as the distance grows)."""
+    below = np.arctan2(height_m, max(float(distance_m), 1e-6)) - np.deg2rad(pitch_deg)  # below the optical axis
+    half = np.tan(np.deg2rad(fov_deg) / 2)
+    return float(np.clip(0.5 - 0.5 * np.tan(below) / half, 0.0, 1.0))
 
 
 def proximity_reward(blocked: bool, braking: bool) -> float:
@@ -135,6 +148,9 @@ class DrivingConfig:
     lidar_thread: bool = True         # scan on a worker thread while the camera renders (same frames, faster)
     merged_props: bool = True         # the semantic camera draws the props as 4 meshes, not ~100 geoms (faster)
     speedometer: bool = False         # not in the paper: a "speed" key, the ego's km/h / 100 (float32 (1,))
+    proximity_lookahead_s: float = 0.0  # not in the paper (it gives no line geometry): > 0 lengthens r_proxi's
+                                      # lines to reach the ground this many seconds ahead at the current speed
+                                      # (never shorter than half the frame, ~11 m); 0: half the frame always
     collision_weight: float = 200.0   # paper: -200 r_col
     cont_reward: float = 0.1          # not given in the paper
     radar_distance: float = 3.0       # paper: 3 m
@@ -166,7 +182,7 @@ class DrivingConfig:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0:
                 raise bad(name, "pass a number > 0")
-        for name in ("lidar_noise", "initial_speed_kmh", "collision_weight"):
+        for name in ("lidar_noise", "initial_speed_kmh", "collision_weight", "proximity_lookahead_s"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
                 raise bad(name, "pass a number >= 0")
@@ -229,7 +245,8 @@ class DrivingEnv(gym.Env):
         self._road_spec, self._world_spec = self.cfg.road_spec(), self.cfg.world_spec()
         self._worlds = WorldCache(MAX_CACHED_WORLDS)
         self.world: RoadWorld | None = None
-        self._lines = line_pixels(s, PROXI_ANGLES_DEG, 0.5)
+        self._lines = line_pixels(s, PROXI_ANGLES_DEG, PROXI_LENGTH)
+        self._long_lines: dict[int, list[np.ndarray]] = {}   # proximity_lookahead_s: lines by length in pixels
         self._lidar = np.zeros((k, s, s), np.uint8)
         self._camera = np.zeros((3 * k, s, s), np.uint8)
         self._pending: dict[int, Any] = {}        # frame -> its LiDAR image or the scan still making it
@@ -319,8 +336,8 @@ class DrivingEnv(gym.Env):
             raise PixelpilotError(f"Driving-v0 action {action!r} is invalid; pass an integer in 0..5")
         throttle, brake, steer = ACTIONS[a]
         braking = brake > 0
-        line = self._lines_index(steer)
         c = self.cfg
+        line = self._proximity_lines()[self._lines_index(steer)]
         terms = dict.fromkeys(REWARD_TERMS, 0.0)
         collision, collided_with, radar = False, "", np.inf
         for j in range(c.frames_per_step):
@@ -334,7 +351,7 @@ class DrivingEnv(gym.Env):
                 terms["r_speed"] += float(speed_reward(self.world.ego.v * 3.6))
                 terms["r_cont"] += c.cont_reward
                 terms["r_steer"] += -steer * steer
-                terms["r_proxi"] += proximity_reward(bool(lines_blocked(classes, [self._lines[line]])[0]), braking)
+                terms["r_proxi"] += proximity_reward(bool(lines_blocked(classes, [line])[0]), braking)
             else:  # the crash ends the episode: the remaining frames repeat the crash frame
                 self._collect()
                 self._lidar[j] = self._lidar[j - 1]
@@ -346,6 +363,20 @@ class DrivingEnv(gym.Env):
         truncated = not terminated and (success or self._frames >= c.max_frames)
         self._ended = terminated or truncated
         return self._obs(), float(reward), bool(terminated), bool(truncated), info
+
+    def _proximity_lines(self) -> list[np.ndarray]:
+        """r_proxi's lines for this step: half the frame, or (``proximity_lookahead_s``) as far as the
+        ground the ego reaches in that time at its speed at the step's start, whichever is longer."""
+        c = self.cfg
+        if c.proximity_lookahead_s <= 0:
+            return self._lines
+        scene = self._world_spec.scene
+        reach = ground_share(self.world.ego.v * c.proximity_lookahead_s, CAMERA_HEIGHT_M, scene.camera_pitch_deg,
+                             scene.fov_deg)
+        n = int(np.ceil(max(PROXI_LENGTH, reach) * c.size))
+        if n not in self._long_lines:
+            self._long_lines[n] = line_pixels(c.size, PROXI_ANGLES_DEG, n / c.size)
+        return self._long_lines[n]
 
     @staticmethod
     def _lines_index(steer: float) -> int:
@@ -361,5 +392,5 @@ class DrivingEnv(gym.Env):
         self.world = None
 
 
-__all__ = ["ACTION_NAMES", "DrivingConfig", "DrivingEnv", "METRICS", "REWARD_TERMS", "proximity_reward",
+__all__ = ["ACTION_NAMES", "DrivingConfig", "DrivingEnv", "METRICS", "REWARD_TERMS", "ground_share", "proximity_reward",
            "speed_reward"]

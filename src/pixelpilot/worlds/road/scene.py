@@ -39,6 +39,7 @@ CAR_COLOURS = ((0.75, 0.1, 0.1), (0.1, 0.2, 0.6), (0.85, 0.85, 0.85), (0.1, 0.1,
 ROBOT_COLOURS = ((1.0, 0.45, 0.0), (0.3, 0.8, 0.9), (0.6, 0.85, 0.2), (0.8, 0.25, 0.65))
 VEHICLE_LOOKS = ("car", "robot")
 HIDDEN_Z = -50.0  # where inactive actors wait (below the ground)
+CAMERA_HEIGHT_M = 1.6  # the ego's cameras (front, side, rig) above the ground
 
 
 @dataclass(frozen=True)
@@ -399,7 +400,7 @@ def _side_cameras(x: float, pitch: float, fov: float) -> str:
     for name, yaw in (("front_left", np.pi / 4), ("front_right", -np.pi / 4)):
         c, s = np.cos(yaw), np.sin(yaw)
         # x axis of the image: the camera's right = (sin yaw, -cos yaw, 0); y axis: up, tilted by the pitch
-        out.append(f'<camera name="{name}" pos="{x:.3f} 0 1.6" xyaxes="{s:.4f} {-c:.4f} 0 '
+        out.append(f'<camera name="{name}" pos="{x:.3f} 0 {CAMERA_HEIGHT_M}" xyaxes="{s:.4f} {-c:.4f} 0 '
                    f'{np.sin(pitch) * c:.4f} {np.sin(pitch) * s:.4f} {np.cos(pitch):.4f}" fovy="{fov}"/>')
     return "".join(out)
 
@@ -409,7 +410,7 @@ def _rig_cameras(x: float, pitch: float, spec: SceneSpec) -> str:
     out = []
     for i, yaw in enumerate(np.deg2rad(np.asarray(spec.rig_yaws_deg, dtype=np.float64))):
         c, s = np.cos(yaw), np.sin(yaw)
-        out.append(f'<camera name="rig{i}" pos="{x:.3f} 0 1.6" xyaxes="{s:.4f} {-c:.4f} 0 '
+        out.append(f'<camera name="rig{i}" pos="{x:.3f} 0 {CAMERA_HEIGHT_M}" xyaxes="{s:.4f} {-c:.4f} 0 '
                    f'{np.sin(pitch) * c:.4f} {np.sin(pitch) * s:.4f} {np.cos(pitch):.4f}" '
                    f'fovy="{spec.rig_fovy_deg}"/>')
     return "".join(out)
@@ -428,7 +429,7 @@ def ego_body(spec: SceneSpec) -> str:
             'rgba="0.9 0.9 0.95 1" group="4" contype="2" conaffinity="0" mass="1500"/>'
             f'<geom name="ego_cabin" type="box" pos="-0.3 0 1.35" size="1.2 {width / 2 - 0.1} 0.3" '
             'rgba="0.1 0.12 0.15 1" group="4" contype="2" conaffinity="0" mass="100"/>'
-            f'<camera name="front" pos="{cam_x:.3f} 0 1.6" xyaxes="0 -1 0 {np.sin(p):.4f} 0 {np.cos(p):.4f}" '
+            f'<camera name="front" pos="{cam_x:.3f} 0 {CAMERA_HEIGHT_M}" xyaxes="0 -1 0 {np.sin(p):.4f} 0 {np.cos(p):.4f}" '
             f'fovy="{spec.fov_deg}"/>'
             '<camera name="chase" pos="-9 0 4.5" xyaxes="0 -1 0 0.35 0 0.94" fovy="70"/>'
             + _side_cameras(cam_x, p, spec.fov_deg)
