@@ -124,6 +124,9 @@ def test_terminal_memory_keeps_the_last_episode_ends_and_samples_only_them():
     d.add({"a": obs[:3], "b": obs[:3, 0, 0]}, np.array([1, 2, 3]), np.zeros(3, np.float32))
     o, a, _ = d.sample(50, np.random.default_rng(1))
     assert set(a.tolist()) == {2, 3} and all(int(x[0, 0, 0]) == int(y[0]) for x, y in zip(o["a"], o["b"]))
+    big = TerminalMemory(2)                                                # a batch larger than the ring
+    big.add(obs, np.arange(5), np.arange(5, dtype=np.float32))
+    assert big.size == 2 and set(big.sample(50, np.random.default_rng(2))[1].tolist()) == {3, 4}
 
 
 def test_pqn_terminal_memory_holds_the_rollouts_terminations_and_joins_every_minibatch(tmp_path, monkeypatch):

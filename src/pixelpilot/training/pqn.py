@@ -74,15 +74,16 @@ class TerminalMemory:
     def add(self, obs, actions: np.ndarray, targets: np.ndarray) -> None:
         if self.obs is None:
             self.obs = B.map_obs(lambda v: np.zeros((self.capacity, *v.shape[1:]), v.dtype), obs)
-        for i in range(len(actions)):
-            row = B.take(obs, i)
-            if isinstance(self.obs, dict):
-                for k, v in self.obs.items():
-                    v[self.pos] = row[k]
-            else:
-                self.obs[self.pos] = row
-            self.actions[self.pos], self.targets[self.pos] = actions[i], targets[i]
-            self.pos, self.size = (self.pos + 1) % self.capacity, min(self.size + 1, self.capacity)
+        n = len(actions)
+        keep = np.arange(max(0, n - self.capacity), n)          # more than fit: the last ones
+        at = (self.pos + np.arange(keep.size)) % self.capacity
+        if isinstance(self.obs, dict):
+            for k, v in self.obs.items():
+                v[at] = obs[k][keep]
+        else:
+            self.obs[at] = obs[keep]
+        self.actions[at], self.targets[at] = np.asarray(actions)[keep], np.asarray(targets)[keep]
+        self.pos, self.size = (self.pos + keep.size) % self.capacity, min(self.size + keep.size, self.capacity)
 
     def sample(self, k: int, rng: np.random.Generator) -> tuple[Any, np.ndarray, np.ndarray]:
         rows = rng.integers(0, self.size, k)
@@ -141,8 +142,8 @@ class PQNTrainer(Trainer):
         if mem is not None:
             ended = rows[np.concatenate(ro.terminated)[rows]]
             if ended.size:
-                mem.add(B.take(obs, ended), actions[torch.as_tensor(ended, device=dev)].cpu().numpy(),
-                        returns[torch.as_tensor(ended, device=dev)].cpu().numpy())
+                te = torch.as_tensor(ended, device=dev)
+                mem.add(B.take(obs, ended), actions[te].cpu().numpy(), returns[te].cpu().numpy())
         infos = []
         for _ in range(ac.update_epochs):
             perm = self.rng.permutation(rows)
