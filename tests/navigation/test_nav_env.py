@@ -97,7 +97,7 @@ def test_opencv_numpy_and_torch_frames_are_equal(size, grid):
     tb = TorchNavigationBatch(n, device="cpu", **kw)
     a, _ = sync.reset(seed=5)
     b, _ = native.reset(seed=5)
-    c = tb.reset(seed=5).numpy()
+    c = tb.reset(seed=5)[0].numpy()
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a, c)
     resets = 0

@@ -34,6 +34,8 @@ def resolve_device(name: str) -> torch.device:
 def to_tensor(obs: Any, device: torch.device) -> Any:
     """numpy (or dict of numpy) -> torch on ``device``; uint8 stays uint8 (the network scales it)."""
     def one(x: Any) -> torch.Tensor:
+        if isinstance(x, torch.Tensor):  # a device batch's observations: moved only if elsewhere
+            return x if x.device == device else x.to(device, non_blocking=True)
         t = torch.as_tensor(np.ascontiguousarray(x))
         return t.to(device, non_blocking=True) if t.device != device else t
 
@@ -115,6 +117,25 @@ class QActor:
         greedy = np.flatnonzero(~explore)  # the network only sees the envs that do not explore
         random_actions[greedy] = self.greedy(take(obs, greedy))
         return random_actions
+
+    def act_tensor(self, obs: Any, epsilon: float) -> torch.Tensor:
+        """Epsilon-greedy actions [N] for a batch of tensors, on the network's device, drawn with torch's
+        generator there: no host round trip (PQN's device rollout). On an accelerator every env's
+        Q-values are computed (picking the greedy rows would wait on the device); on the CPU only the
+        rows that do not explore, as :meth:`act` does."""
+        n = batch_size(obs)
+        random_actions = torch.randint(0, self.n_actions, (n,), device=self.device)
+        if epsilon >= 1.0:
+            return random_actions
+        if epsilon <= 0.0:
+            return self.q_values(obs).argmax(dim=1)
+        explore = torch.rand(n, device=self.device) < epsilon
+        if self.device.type == "cpu":
+            rows = (~explore).nonzero().squeeze(1)
+            if rows.numel():
+                random_actions[rows] = self.q_values(take(obs, rows)).argmax(dim=1)
+            return random_actions
+        return torch.where(explore, random_actions, self.q_values(obs).argmax(dim=1))
 
     def _step(self, loss: torch.Tensor) -> None:
         self.optimizer.zero_grad(set_to_none=True)

@@ -37,8 +37,9 @@ class EnvConfig(_Section):
     eval_kwargs: dict[str, Any] = Field(default_factory=dict)
     num_envs: int = Field(1, ge=1, le=4096)
     # sync/async: gymnasium's SyncVectorEnv/AsyncVectorEnv; native: the env's own batched version;
-    # ray: the envs split over Ray actors (pixelpilot.envs.ray_vector), same frames as sync.
-    vectorization: Literal["sync", "async", "native", "ray"] = "sync"
+    # ray: the envs split over Ray actors (pixelpilot.envs.ray_vector), same frames as sync; torch: the
+    # world's batch of tensors on train.device (navigation), stepped by PQN's device rollout.
+    vectorization: Literal["sync", "async", "native", "ray", "torch"] = "sync"
     # vectorization=ray only; left out of a saved config when unset, so older runs' configs (and their
     # checkpoints' digests) are unchanged. ray_actors: processes (None: one per CPU Ray has, at most
     # num_envs); ray_batch: what each actor steps its envs with (None: sync; native: the world's batch).

@@ -14,7 +14,8 @@ name: navigation-pqn
 env:
   id: pixelpilot/Navigation-v0
   num_envs: 128                 # PQN learns from many parallel envs (CleanRL Atari: 128)
-  vectorization: native         # numpy batch, frames identical to the OpenCV env
+  vectorization: native         # numpy batch, frames identical to the OpenCV env; torch: the same batch as
+                                # tensors on train.device, rollouts kept there (README "PQN on the device")
   kwargs:
     size: 16                    # env default 84 (12x12 grid, 7 px cells); 16x16 with an 8x8 grid keeps 2 px per
     grid: 8                     # cell and trains ~20x faster per update on 2 CPU cores (BENCHMARKS.md)

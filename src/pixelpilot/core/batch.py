@@ -34,10 +34,18 @@ def stack(items: Sequence[Obs]) -> Obs:
     return np.stack(items)
 
 
+def _concatenate(arrays: Sequence[Any]) -> Any:
+    if isinstance(arrays[0], np.ndarray):
+        return np.concatenate(arrays)
+    import torch  # torch tensors (a device batch's observations)
+
+    return torch.cat(list(arrays))
+
+
 def concat(parts: Sequence[Obs]) -> Obs:
     if isinstance(parts[0], dict):
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    return np.concatenate(parts)
+        return {k: _concatenate([p[k] for p in parts]) for k in parts[0]}
+    return _concatenate(parts)
 
 
 def row(obs: Obs, i: int) -> Obs:
@@ -59,7 +67,7 @@ def put(obs: Obs, rows: Any, values: Obs) -> None:
 
 
 def copy(obs: Obs) -> Obs:
-    return map_obs(lambda v: v.copy(), obs)
+    return map_obs(lambda v: v.copy() if isinstance(v, np.ndarray) else v.clone(), obs)
 
 
 def expand(obs: Obs) -> Obs:

@@ -29,6 +29,9 @@ TASK_REWARD_KEY = "pixelpilot.task_reward"
 # env metadata: {name: "module:factory"} of scripted policies a training run may be guided by
 # (pixelpilot.training.guide); factory(vector_env) -> (() -> actions of every sub-env)
 GUIDES_KEY = "pixelpilot.guides"
+# env metadata: True on a vector env whose steps take and return torch tensors on its ``.device``
+# (a world's torch batch, ``env.vectorization: torch``); PQN steps it with its device rollout
+DEVICE_BATCH_KEY = "pixelpilot.device_batch"
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,10 @@ def declared_metrics(env: Any) -> tuple[InfoMetric, ...]:
     """The metrics an env (single, wrapped or vector) declares; () for foreign envs."""
     found = env_metadata(env).get(METRICS_KEY, ())
     return tuple(m for m in found if isinstance(m, InfoMetric))
+
+
+def is_device_batch(env: Any) -> bool:
+    return bool(env_metadata(env, DEVICE_BATCH_KEY).get(DEVICE_BATCH_KEY, False))
 
 
 def task_reward_key(env: Any) -> str | None:

@@ -1,15 +1,19 @@
-"""Build vector envs from the config: gymnasium's Sync/Async vector envs, an env's native batch, or
-sub-envs in Ray actors (:mod:`pixelpilot.envs.ray_vector`)."""
+"""Build vector envs from the config: gymnasium's Sync/Async vector envs, an env's native batch,
+sub-envs in Ray actors (:mod:`pixelpilot.envs.ray_vector`), or a world's batch of torch tensors on a
+device."""
 
 from __future__ import annotations
+
+import importlib
 
 import gymnasium as gym
 
 from pixelpilot.config import EnvConfig
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.envs.ray_vector import RayVectorEnv
+from pixelpilot.worlds import TORCH_BATCHES
 
-_MODES = {"sync": "sync", "async": "async", "native": "vector_entry_point", "ray": "ray"}
+_MODES = {"sync": "sync", "async": "async", "native": "vector_entry_point", "ray": "ray", "torch": "torch"}
 
 
 def env_kwargs(cfg: EnvConfig, evaluation: bool = False) -> dict:
@@ -30,11 +34,30 @@ def make_env(cfg: EnvConfig, evaluation: bool = False, **extra) -> gym.Env:
         raise PixelpilotError(f"env.kwargs: {cfg.id} rejects its arguments ({exc}); fix env.kwargs") from None
 
 
-def make_vector_env(cfg: EnvConfig, num_envs: int | None = None, evaluation: bool = False) -> gym.vector.VectorEnv:
+def torch_batch_entry(env_id: str) -> str:
+    """"module:class" of the world's torch batch, or one line naming the worlds that have one."""
+    if env_id not in TORCH_BATCHES:
+        offered = ", ".join(sorted(TORCH_BATCHES)) or "none"
+        raise PixelpilotError(f"env.vectorization=torch: {env_id!r} has no torch batch (worlds with one: {offered}); "
+                              "use env.vectorization=native or sync")
+    return TORCH_BATCHES[env_id]
+
+
+def make_torch_batch(env_id: str, num_envs: int, device, kwargs: dict):
+    """``env.vectorization: torch``: the world's batch of tensors on ``device`` (worlds.TORCH_BATCHES)."""
+    module, _, name = torch_batch_entry(env_id).partition(":")
+    return getattr(importlib.import_module(module), name)(num_envs, device=device, **kwargs)
+
+
+def make_vector_env(cfg: EnvConfig, num_envs: int | None = None, evaluation: bool = False,
+                    device=None) -> gym.vector.VectorEnv:
+    """``device``: where a torch batch lives (``env.vectorization: torch``; default cpu)."""
     n = num_envs or cfg.num_envs
     mode = _MODES[cfg.vectorization]
     kwargs = env_kwargs(cfg, evaluation)
     try:
+        if mode == "torch":
+            return make_torch_batch(cfg.id, n, device or "cpu", kwargs)
         if mode == "ray":
             if cfg.id not in gym.registry and ":" not in cfg.id:
                 raise gym.error.NameNotFound(f"Environment {cfg.id} doesn't exist.")

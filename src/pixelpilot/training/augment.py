@@ -38,8 +38,10 @@ def turn_samples(obs: Any, actions: Any, perm: np.ndarray, rng: np.random.Genera
         return dihedral(obs, k), perm[k, actions]
     import torch
 
-    turned = perm[k, actions.cpu().numpy()]
-    return dihedral(obs, k), torch.as_tensor(turned, dtype=actions.dtype, device=actions.device)
+    # the table looked up where the actions are (no copy of them to the host)
+    table = torch.as_tensor(perm, dtype=actions.dtype, device=actions.device)
+    turned = table[torch.as_tensor(k, device=actions.device), actions]
+    return dihedral(obs, k), turned
 
 
 class Augment:

@@ -38,6 +38,10 @@ class StepResult:
     finished_lengths: list[int] = field(default_factory=list)
     # the world's declared success flag at the end of each finished episode, where it declares one
     finished_success: list[bool | None] = field(default_factory=list)
+    vector_steps: int = 1                         # vector steps taken (a device rollout takes many at once)
+    # where several vector steps are handed over at once: the transitions of this result up to and
+    # including each finished episode's last step (None: all ended on its one step)
+    finished_real: list[int] | None = None
 
 
 class Collector:

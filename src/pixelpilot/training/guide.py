@@ -17,6 +17,7 @@ import importlib
 from collections.abc import Callable
 
 import numpy as np
+import torch
 
 from pixelpilot.agents.schedules import linear_schedule
 from pixelpilot.config import GuideConfig
@@ -52,6 +53,8 @@ class Guide:
         """``actions`` with each sub-env's replaced by the guide's with probability fraction(env_steps);
         returns (actions, a bool mask of the replaced ones). The guide is only asked when one is drawn."""
         p = self.fraction(env_steps)
+        if isinstance(actions, torch.Tensor):
+            return self._apply_tensor(actions, p)
         take = np.zeros(self.num_envs, dtype=bool)
         if p <= 0.0:
             return actions, take
@@ -62,6 +65,15 @@ class Guide:
         out = np.array(actions, copy=True)
         out[take] = guided[take]
         return out, take
+
+    def _apply_tensor(self, actions: torch.Tensor, p: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """As :meth:`apply` for a device batch: the draw with torch's generator on the actions' device,
+        the guide's actions (a tensor there) asked every step, so nothing waits on the host."""
+        if p <= 0.0:
+            return actions, torch.zeros(self.num_envs, dtype=torch.bool, device=actions.device)
+        take = torch.rand(self.num_envs, device=actions.device) < p
+        guided = torch.as_tensor(self.actions_fn(), device=actions.device).to(actions.dtype).view(self.num_envs)
+        return torch.where(take, guided, actions), take
 
 
 __all__ = ["Guide"]

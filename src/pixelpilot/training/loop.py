@@ -27,6 +27,7 @@ from pixelpilot.core.faults import fault
 from pixelpilot.core.io import atomic_write_text
 from pixelpilot.core.symmetry import declared_action_table
 from pixelpilot.envs import make_vector_env
+from pixelpilot.envs.make import torch_batch_entry
 from pixelpilot.evaluation.evaluate import run_episodes
 from pixelpilot.replay.buffer import ReplayBuffer
 from pixelpilot.reporting.logger import RunLogger
@@ -241,14 +242,24 @@ class Trainer:
                                 augment=self.augment)
         return out.step, out.updates
 
+    def epsilon_at(self, env_steps: int) -> float:
+        ac = self.cfg.agent
+        return linear_schedule(ac.exploration_initial_eps, ac.exploration_final_eps,
+                               int(ac.exploration_fraction * self.cfg.train.total_timesteps), env_steps)
+
+    def _make_collector(self):
+        return Collector(self.envs, self.replay)
+
     def _step(self, epsilon: float, window: _Window) -> None:
         c = self.c
         step, updates = self._advance(epsilon)
+        before = c.env_steps
         c.env_steps += step.n_real
-        c.vector_steps += 1
+        c.vector_steps += step.vector_steps
         window.add_updates(updates)
-        for ret, length, ok in zip(step.finished_returns, step.finished_lengths, step.finished_success):
-            self.logger.log_episode({"step": c.env_steps, "return": ret, "length": length, "success": ok})
+        ends = step.finished_real or [step.n_real] * len(step.finished_returns)
+        for ret, length, ok, upto in zip(step.finished_returns, step.finished_lengths, step.finished_success, ends):
+            self.logger.log_episode({"step": before + upto, "return": ret, "length": length, "success": ok})
             window.returns.append(ret)
             window.lengths.append(length)
             self.recent.append(ret)
@@ -265,11 +276,10 @@ class Trainer:
             self.hooks.on_row("progress", row)
 
     def run(self) -> TrainResult:
-        c, tc, ac, ec = self.c, self.cfg.train, self.cfg.agent, self.cfg.eval
+        c, tc, ec = self.c, self.cfg.train, self.cfg.eval
         total = tc.total_timesteps
-        explore_steps = int(ac.exploration_fraction * total)
         # Envs cannot be checkpointed; a resumed run starts fresh episodes from a new seed.
-        self.collector = Collector(self.envs, self.replay)
+        self.collector = self._make_collector()
         self.collector.reset(seed=tc.seed + 7919 * c.resumes)
         next_log, next_ckpt = _next_multiple(c.env_steps, tc.log_interval), _next_multiple(c.env_steps,
                                                                                            tc.checkpoint_interval)
@@ -281,8 +291,7 @@ class Trainer:
         progress = TrainProgress(total, start=c.env_steps, disable=self.quiet)
         try:
             while c.env_steps < total:
-                epsilon = linear_schedule(ac.exploration_initial_eps, ac.exploration_final_eps, explore_steps,
-                                          c.env_steps)
+                epsilon = self.epsilon_at(c.env_steps)
                 prev_steps = c.env_steps
                 self._step(epsilon, window)
                 sleep = self.hooks.sleep
@@ -348,12 +357,26 @@ def _checkpoint_to_resume(cfg: RunConfig, run_dir: Path, ckpt: Checkpointer, res
     return path, False
 
 
+def check_device_batch(cfg: RunConfig, hooks: TrainHooks) -> None:
+    """``env.vectorization: torch``: a world with a torch batch, PQN's device rollout, and no hook that
+    reads numpy batches; otherwise one line that names the fix."""
+    torch_batch_entry(cfg.env.id)
+    if cfg.agent.algo != "pqn":
+        raise PixelpilotError(f"env.vectorization=torch is stepped by PQN's device rollout; agent.algo={cfg.agent.algo} "
+                              "keeps a numpy replay: set agent.algo=pqn or env.vectorization=native")
+    if hooks.wrap_env is not None or hooks.batch_transform is not None:
+        raise PixelpilotError("env.vectorization=torch: this run's env wrapper or batch transform (an attack, a "
+                              "defense) reads numpy batches; use env.vectorization=native")
+
+
 def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool = False,
           hooks: TrainHooks | None = None) -> TrainResult:
     """Train from ``cfg`` into ``run_dir`` (``resume``: continue its last checkpoint, or start over in
     place if it was stopped before its first one). One writer per run: ``run_dir/.lock``."""
     run_dir = Path(run_dir)
     hooks = hooks or NO_HOOKS
+    if cfg.env.vectorization == "torch":  # before the run folder is touched
+        check_device_batch(cfg, hooks)
     for name in SECTIONS:
         if getattr(cfg, name, None) is not None and name not in hooks.sections:
             raise PixelpilotError(f"the config's {name}: section needs the hooks that carry it out; train it "
@@ -364,7 +387,7 @@ def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool
         ckpt_path, restart = _checkpoint_to_resume(cfg, run_dir, ckpt, resume, quiet)
         torch.set_num_threads(cfg.train.torch_threads or auto_threads())
         seed_everything(cfg.train.seed)
-        envs = make_vector_env(cfg.env)
+        envs = make_vector_env(cfg.env, device=device)
         try:
             if hooks.wrap_env is not None:
                 envs = hooks.wrap_env(envs)  # training envs only: evaluations build their own

@@ -10,6 +10,11 @@ Q(lambda) targets and ``update_epochs`` passes of ``num_minibatches`` minibatche
 episode-ending transitions (:class:`TerminalMemory`) for later minibatches. A checkpoint holds the network, the
 optimizer and the counters; a run killed mid-rollout resumes with a fresh rollout (environments
 cannot be checkpointed).
+
+On a device batch (``env.vectorization: torch``: the navigation world's tensors on ``train.device``)
+a rollout stays on the device from the actions to the updates (training/device_rollout.py): per vector
+step nothing waits on the host, and per rollout one small copy (the real rows' mask, the finished
+episodes) comes back.
 """
 
 from __future__ import annotations
@@ -22,7 +27,9 @@ import torch
 from pixelpilot.agents.pqn import PQNLearner
 from pixelpilot.core import batch as B
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.metrics import is_device_batch
 from pixelpilot.training.collector import StepResult
+from pixelpilot.training.device_rollout import DeviceRollout
 from pixelpilot.training.loop import TRAINERS, Trainer
 
 VALUE_CHUNK = 4096  # next observations valued per forward pass
@@ -63,35 +70,60 @@ class Rollout:
 class TerminalMemory:
     """The last ``capacity`` transitions that terminated an episode (``agent.terminal_memory``): an
     observation, its action and its target, which for a termination is the (scaled) reward alone, so
-    it stays exact however the policy changes. Not checkpointed: a resumed run starts it empty."""
+    it stays exact however the policy changes. Kept as the rollout keeps them (numpy arrays, or tensors
+    on the device of a device rollout). Not checkpointed: a resumed run starts it empty."""
 
     def __init__(self, capacity: int):
         self.capacity, self.size, self.pos = capacity, 0, 0
         self.obs: Any = None
-        self.actions = np.zeros(capacity, np.int64)
-        self.targets = np.zeros(capacity, np.float32)
+        self.actions: Any = None
+        self.targets: Any = None
+        self.device: torch.device | None = None   # None: numpy storage
 
-    def add(self, obs, actions: np.ndarray, targets: np.ndarray) -> None:
+    def _allocate(self, obs) -> None:
+        leaf = next(iter(obs.values())) if isinstance(obs, dict) else obs
+        cap = self.capacity
+        if isinstance(leaf, torch.Tensor):
+            dev = self.device = leaf.device
+            self.obs = B.map_obs(lambda v: torch.zeros((cap, *v.shape[1:]), dtype=v.dtype, device=dev), obs)
+            self.actions = torch.zeros(cap, dtype=torch.long, device=dev)
+            self.targets = torch.zeros(cap, dtype=torch.float32, device=dev)
+        else:
+            self.obs = B.map_obs(lambda v: np.zeros((cap, *v.shape[1:]), v.dtype), obs)
+            self.actions, self.targets = np.zeros(cap, np.int64), np.zeros(cap, np.float32)
+
+    def _rows(self, rows: np.ndarray) -> Any:
+        return rows if self.device is None else torch.as_tensor(rows, device=self.device)
+
+    def _values(self, x: Any) -> Any:
+        if self.device is None:
+            return x.cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
+        return torch.as_tensor(x, device=self.device)
+
+    def add(self, obs, actions, targets) -> None:
         if self.obs is None:
-            self.obs = B.map_obs(lambda v: np.zeros((self.capacity, *v.shape[1:]), v.dtype), obs)
+            self._allocate(obs)
         n = len(actions)
         keep = np.arange(max(0, n - self.capacity), n)          # more than fit: the last ones
-        at = (self.pos + np.arange(keep.size)) % self.capacity
+        at = self._rows((self.pos + np.arange(keep.size)) % self.capacity)
+        k = self._rows(keep)
         if isinstance(self.obs, dict):
-            for k, v in self.obs.items():
-                v[at] = obs[k][keep]
+            for name, v in self.obs.items():
+                v[at] = obs[name][k]
         else:
-            self.obs[at] = obs[keep]
-        self.actions[at], self.targets[at] = np.asarray(actions)[keep], np.asarray(targets)[keep]
+            self.obs[at] = obs[k]
+        self.actions[at], self.targets[at] = self._values(actions)[k], self._values(targets)[k]
         self.pos, self.size = (self.pos + keep.size) % self.capacity, min(self.size + keep.size, self.capacity)
 
-    def sample(self, k: int, rng: np.random.Generator) -> tuple[Any, np.ndarray, np.ndarray]:
-        rows = rng.integers(0, self.size, k)
+    def sample(self, k: int, rng: np.random.Generator) -> tuple[Any, Any, Any]:
+        rows = self._rows(rng.integers(0, self.size, k))
         return B.take(self.obs, rows), self.actions[rows], self.targets[rows]
 
 
 class PQNTrainer(Trainer):
-    """Trainer with a PQNLearner and a rollout in place of the DQN learner and its replay."""
+    """Trainer with a PQNLearner and a rollout in place of the DQN learner and its replay; on a device
+    batch (``env.vectorization: torch``) a :class:`~pixelpilot.training.device_rollout.DeviceRollout`,
+    stepped a whole rollout at a time with actions chosen on the device."""
 
     def _make_learner(self, device) -> PQNLearner:
         if self.hooks.sleep is not None:
@@ -101,14 +133,25 @@ class PQNTrainer(Trainer):
         return PQNLearner(envs.single_observation_space, envs.single_action_space, self.cfg.agent, self.cfg.network,
                           device)
 
-    def _make_replay(self, quiet: bool) -> Rollout:
+    def _make_replay(self, quiet: bool) -> Rollout | DeviceRollout:
         ac = self.cfg.agent
         self.terminal = TerminalMemory(ac.terminal_memory) if ac.terminal_memory > 0 else None
+        self.on_device = is_device_batch(self.envs)
+        if self.on_device:
+            if self.envs.device != self.learner.device:
+                raise PixelpilotError(f"the torch batch is on {self.envs.device}, the network on {self.learner.device}; "
+                                      "build both on train.device")
+            return DeviceRollout(self.envs, ac.num_steps)
         return Rollout()
+
+    def _make_collector(self):
+        return self.replay if self.on_device else super()._make_collector()
 
     def _advance(self, epsilon: float) -> tuple[StepResult, list]:
         """One vector step into the rollout (the guide's actions where one is configured); the updates
-        once it is full (or the budget is spent)."""
+        once it is full (or the budget is spent). On a device batch, a whole rollout."""
+        if self.on_device:
+            return self._advance_device(epsilon)
         actions = self.learner.act(self.collector.obs, epsilon, self.rng)
         demo = None
         if self.guide is not None:
@@ -118,15 +161,40 @@ class PQNTrainer(Trainer):
         full = len(self.replay) >= self.cfg.agent.num_steps
         return step, self._learn() if full or (done and len(self.replay)) else []
 
+    def _advance_device(self, epsilon: float) -> tuple[StepResult, list]:
+        """``agent.num_steps`` vector steps (fewer where the budget ends sooner) with actions, guide
+        draws and episode counts on the device, then the updates. Epsilon and the guide's fraction
+        follow the env steps as a host rollout's would, counting every env every step (the reset
+        steps of next-step autoreset are counted once the rollout is in)."""
+        ro, n = self.replay, self.envs.num_envs
+        remaining = self.cfg.train.total_timesteps - self.c.env_steps
+        steps = min(self.cfg.agent.num_steps, max(1, -(-remaining // n)))
+        for t in range(steps):
+            at = self.c.env_steps + t * n
+            actions = self.learner.act_tensor(ro.current, epsilon if t == 0 else self.epsilon_at(at))
+            demo = None
+            if self.guide is not None:
+                actions, demo = self.guide.apply(actions, at, self.rng)
+            ro.step(actions, demo)
+        result = ro.finished()
+        return result, self._learn_device()
+
+    def _set_learning_rate(self) -> None:
+        ac = self.cfg.agent
+        if ac.anneal_lr:
+            frac = max(0.0, 1.0 - self.c.env_steps / self.cfg.train.total_timesteps)
+            self.learner.set_learning_rate(ac.learning_rate * frac)
+
+    def _next_values(self, flat_next, count: int) -> torch.Tensor:
+        return torch.cat([self.learner.max_q(B.take(flat_next, slice(i, i + VALUE_CHUNK)))
+                          for i in range(0, count, VALUE_CHUNK)])
+
     def _learn(self) -> list:
         """Q(lambda) targets on the rollout, then the epochs of minibatch updates; drops the rollout."""
         ro, ac, lr = self.replay, self.cfg.agent, self.learner
-        if ac.anneal_lr:
-            lr.set_learning_rate(ac.learning_rate * max(0.0, 1.0 - self.c.env_steps / self.cfg.train.total_timesteps))
+        self._set_learning_rate()
         T, N = len(ro), len(ro.rewards[0])
-        flat_next = B.concat(ro.next_obs)
-        values = torch.cat([lr.max_q(B.take(flat_next, slice(i, i + VALUE_CHUNK)))
-                            for i in range(0, T * N, VALUE_CHUNK)]).view(T, N)
+        values = self._next_values(B.concat(ro.next_obs), T * N).view(T, N)
         dev = values.device
         term = torch.as_tensor(np.stack(ro.terminated), device=dev)
         end = term | torch.as_tensor(np.stack(ro.truncated), device=dev)
@@ -136,21 +204,48 @@ class PQNTrainer(Trainer):
         # the guide's flags, where the margin loss reads them
         flagged = ro.demo and ac.demo_loss_weight > 0
         demo = torch.as_tensor(np.concatenate(ro.demo), device=dev) if flagged else None
+        infos = self._epochs(obs, actions, returns, rows, np.concatenate(ro.terminated), demo)
+        ro.clear()
+        return infos
+
+    def _learn_device(self) -> list:
+        """:meth:`_learn` on a device rollout: the same targets and epochs, the observations indexed where
+        they are; only the rows' mask comes to the host (the minibatches are drawn there, as on the host)."""
+        ro, ac, lr = self.replay, self.cfg.agent, self.learner
+        self._set_learning_rate()
+        T, N = len(ro), ro.num_envs
+        obs_all = ro.obs[:T + 1]
+        values = self._next_values(obs_all[1:].reshape(T * N, *obs_all.shape[2:]), T * N).view(T, N)
+        term = ro.terminated[:T]
+        returns = lr.targets(ro.rewards[:T], values, term, term | ro.truncated[:T]).view(-1)
+        obs = obs_all[:T].reshape(T * N, *obs_all.shape[2:])
+        rows = np.flatnonzero(ro.valid[:T].reshape(-1).cpu().numpy())
+        demo = ro.demo[:T].reshape(-1) if ro.has_demo and ac.demo_loss_weight > 0 else None
+        infos = self._epochs(obs, ro.actions[:T].reshape(-1), returns, rows, term.reshape(-1).cpu().numpy(), demo)
+        ro.clear()
+        return infos
+
+    def _epochs(self, obs, actions: torch.Tensor, returns: torch.Tensor, rows: np.ndarray, terminated: np.ndarray,
+                demo: torch.Tensor | None) -> list:
+        """``update_epochs`` passes over the rollout's real rows (``rows``, flat indices) in shuffled
+        minibatches, each joined by remembered episode ends (``agent.terminal_memory``)."""
+        ac, lr, dev = self.cfg.agent, self.learner, returns.device
+        on_device = self.on_device   # the observations are tensors: indexed with device indices
         size = max(1, -(-rows.size // ac.num_minibatches))
         transform = self.hooks.transform_at(self.c.env_steps)
         mem = self.terminal
         if mem is not None:
-            ended = rows[np.concatenate(ro.terminated)[rows]]
+            ended = rows[terminated[rows]]
             if ended.size:
                 te = torch.as_tensor(ended, device=dev)
-                mem.add(B.take(obs, ended), actions[te].cpu().numpy(), returns[te].cpu().numpy())
+                mem.add(B.take(obs, te if on_device else ended), actions[te], returns[te])
         infos = []
         for _ in range(ac.update_epochs):
             perm = self.rng.permutation(rows)
             for i in range(0, perm.size, size):
                 mb = perm[i:i + size]
                 t = torch.as_tensor(mb, device=dev)
-                mb_obs, mb_actions, mb_returns = B.take(obs, mb), actions[t], returns[t]
+                mb_obs, mb_actions, mb_returns = B.take(obs, t if on_device else mb), actions[t], returns[t]
                 mb_demo = None if demo is None else demo[t]
                 if mem is not None and mem.size:  # agent.terminal_memory: remembered episode ends join
                     m_obs, m_act, m_ret = mem.sample(ac.terminal_samples, self.rng)
@@ -162,7 +257,6 @@ class PQNTrainer(Trainer):
                 if self.augment is not None:  # agent.symmetry_augment: each sample turned, its target kept
                     mb_obs, mb_actions = self.augment.samples(mb_obs, mb_actions)
                 infos.append(lr.update(mb_obs, mb_actions, mb_returns, transform, demo=mb_demo))
-        ro.clear()
         return infos
 
 

@@ -32,6 +32,12 @@ ENVS: dict[str, tuple[str, str | None]] = {
 }
 
 
+# id -> the world's batch of torch tensors on a device (``env.vectorization: torch``), where it has one
+TORCH_BATCHES: dict[str, str] = {
+    "pixelpilot/Navigation-v0": "pixelpilot.worlds.navigation.torch_env:TorchNavigationBatch",
+}
+
+
 def register_envs() -> None:
     for env_id, (entry, vector_entry) in ENVS.items():
         if env_id in gym.registry:

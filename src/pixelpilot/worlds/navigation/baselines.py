@@ -5,7 +5,7 @@ goal the most (BFS over the layout's free cells, :func:`~pixelpilot.worlds.navig
 ties go to the lowest action index): an optimal policy for paper 001's Table 1 rewards.
 :func:`shortest_path_guide` offers it as a training guide (env metadata ``pixelpilot.guides``, the
 config's ``guide: {policy: shortest_path}``) for every sub-env of the native batch or of a
-``SyncVectorEnv`` of single envs.
+``SyncVectorEnv`` of single envs, or (as a tensor on its device) of the torch batch.
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ def _distances(cache: dict, key, blocked: np.ndarray, goal, moves: np.ndarray) -
 def shortest_path_guide(envs) -> Callable[[], np.ndarray]:
     """Guide factory (pixelpilot.training.guide): the shortest-path move of every sub-env."""
     base = getattr(envs, "unwrapped", envs)
+    if callable(getattr(base, "shortest_path_actions", None)):  # the torch batch: on its device, from its
+        return base.shortest_path_actions                        # layouts' distances (torch_env.py)
     cache: dict = {}
     if hasattr(base, "_blocked"):                       # the native batch (NavigationVectorEnv)
         moves = base.s.moves
