@@ -192,16 +192,7 @@ def pqn_floor(steps: int = 100_000) -> tuple[float, float]:
 
 
 def pqn_measured(steps: int = 100_000) -> tuple[float, float]:
-    cfg = load_config(ROOT / "configs" / "cartpole-pqn.yaml", [f"train.total_timesteps={steps}", "eval.interval=0",
-                                                               "train.checkpoint_interval=10000000"])
-    tmp = Path(tempfile.mkdtemp())
-    try:
-        t = time.perf_counter()
-        r = train_config(cfg, tmp / "run", quiet=True)
-        wall = time.perf_counter() - t
-        return r.env_steps / wall, r.learner.num_updates / wall
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    return _throughput("cartpole-pqn.yaml", (), steps)
 
 
 def bench_pqn_floor() -> list[str]:
@@ -251,6 +242,60 @@ def bench_time_to_solve_navigation(seeds) -> list[str]:
     ]
 
 
+# PQN on the navigation world's torch batch (env.vectorization: torch, the rollout kept on the device)
+# against the numpy batch, same config, same run: throughput without evaluations, and time to NAV_BAR.
+DEVICE_STEPS, DEVICE_SOLVE_STEPS = 20_480, 16_000
+
+
+def _throughput(config: str, extra: tuple[str, ...], steps: int = DEVICE_STEPS) -> tuple[float, float]:
+    cfg = load_config(ROOT / "configs" / config, [f"train.total_timesteps={steps}", "eval.interval=0",
+                                                  "train.checkpoint_interval=10000000", *extra])
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        t = time.perf_counter()
+        r = train_config(cfg, tmp / "run", quiet=True)
+        wall = time.perf_counter() - t
+        return r.env_steps / wall, r.learner.num_updates / wall
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def bench_pqn_device(seeds) -> list[str]:
+    torch.set_num_threads(1)
+    variants = {"numpy batch, cpu": ("env.vectorization=native",), "torch batch, cpu": ("env.vectorization=torch",)}
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    if gpu:
+        variants |= {"numpy batch, cuda": ("env.vectorization=native", "train.device=cuda"),
+                     "torch batch, cuda": ("env.vectorization=torch", "train.device=cuda")}
+    rows = ["| batch, device | env steps/s | updates/s |", "|---|---|---|"]
+    for name, extra in variants.items():
+        fs, fu = _throughput("navigation-pqn.yaml", extra)
+        rows.append(f"| {name} | {fs:,.0f} | {fu:,.0f} |")
+        print(rows[-1], flush=True)
+    solve = {k: v for k, v in variants.items() if k.endswith("cpu")}
+    res: dict[str, list[dict]] = {k: [] for k in solve}
+    srows = []
+    for seed in seeds:
+        for k, extra in solve.items():
+            res[k].append(solve_pixelpilot("navigation-pqn.yaml", seed, DEVICE_SOLVE_STEPS, "success_rate", NAV_BAR,
+                                           2_000, NAV_EPISODES, None, extra))
+        srows.append(f"| {seed} | " + " | ".join(_fmt(res[k][-1], ".2f") for k in solve) + " |")
+        print(srows[-1], flush=True)
+    m = {k: _mean_solved_s(res[k]) for k in res}
+    return [
+        f"### (g) PQN on the navigation world's torch batch (configs/navigation-pqn.yaml, {DEVICE_STEPS:,} env "
+        "steps without evaluations, 1 torch thread)", "",
+        "`env.vectorization: torch` keeps the rollout on `train.device` (actions, guide, episode counts, "
+        "Q(lambda) targets); `native` is the numpy batch with a host rollout. "
+        + (f"GPU: {gpu}." if gpu else "No GPU on this machine: CPU only (CUDA not measured)."), "",
+        *rows, "",
+        f"Time to validation success {NAV_BAR} ({DEVICE_SOLVE_STEPS // 1000}k env steps, evaluated every 2,000, "
+        f"{NAV_EPISODES} episodes, evaluation time not counted):", "",
+        "| seed | " + " | ".join(f"PQN, {k}" for k in solve) + " |", "|---|" + "---|" * len(solve), *srows,
+        "| mean | " + " | ".join(f"{m[k]:.1f} s" if m[k] else "-" for k in solve) + " |",
+    ]
+
+
 # Illumination (the task's rendered data): in-zone fraction >= 0.95 in the periodic greedy evaluation
 # (the config's eval episodes on the test images), every ILL_EVERY env steps. Its episodes change the
 # scene abruptly every 250 steps, as the task's protocol does (training's every 100 would cap in-zone
@@ -295,6 +340,10 @@ def main_navigation(seeds=(0, 1, 2)) -> str:
     return "\n".join(bench_time_to_solve_navigation(seeds))
 
 
+def main_device(seeds=(0, 1, 2)) -> str:
+    return "\n".join(bench_pqn_device(seeds))
+
+
 def main_illumination(seeds=(0, 1, 2)) -> str:
     return "\n".join(bench_time_to_solve_illumination(seeds))
 
@@ -304,6 +353,8 @@ if __name__ == "__main__":
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--navigation", action="store_true", help="section (e) only: navigation DQN vs PQN")
     ap.add_argument("--illumination", action="store_true", help="section (f) only: illumination DQN vs PQN")
+    ap.add_argument("--device", action="store_true", help="section (g) only: PQN on the torch batch vs numpy")
     args = ap.parse_args()
-    fn = main_navigation if args.navigation else main_illumination if args.illumination else main
+    fn = (main_navigation if args.navigation else main_illumination if args.illumination else
+          main_device if args.device else main)
     print(fn(args.seeds))

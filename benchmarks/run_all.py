@@ -37,7 +37,7 @@ def _sections(path: Path) -> dict[str, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", choices=["core", "solve", "solve-navigation", "solve-illumination", "illumination", "navigation", "dreams", "attacks", "drone", "driving", "robot", "deploy", "ray"], nargs="+")
+    ap.add_argument("--only", choices=["core", "solve", "solve-navigation", "solve-illumination", "pqn-device", "illumination", "navigation", "dreams", "attacks", "drone", "driving", "robot", "deploy", "ray"], nargs="+")
     ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
     ap.add_argument("--attack-run", action="append", default=[], metavar="NAME=DIR",
                     help="attacks: measure this trained run instead of training one (illumination, navigation)")
@@ -50,7 +50,8 @@ def main() -> None:
                 ("solve", "Time to solve: PQN, DQN, SB3 (issue 11)", bench_solve.main),
                 ("solve-navigation", "Time to solve navigation: PQN, DQN (issue 11)", bench_solve.main_navigation),
                 ("solve-illumination", "Time to solve illumination: PQN, DQN (issue 11)",
-                 bench_solve.main_illumination)]
+                 bench_solve.main_illumination),
+                ("pqn-device", "PQN on the torch batch (issue 11)", bench_solve.main_device)]
     try:
         import bench_illumination
         sections.append(("illumination", "Illumination (issue 3)", bench_illumination.main))
