@@ -173,3 +173,24 @@ def test_pqn_terminal_memory_holds_the_rollouts_terminations_and_joins_every_min
 def test_terminal_memory_needs_both_settings(tmp_path):
     with pytest.raises(ConfigError, match="terminal_memory and agent.terminal_samples go together"):
         config_from_dict({"agent": {"algo": "pqn", "terminal_memory": 100}})
+
+
+def test_pqn_evaluates_when_its_weights_change_not_mid_rollout(tmp_path, monkeypatch):
+    from pixelpilot.training.pqn import PQNTrainer
+
+    seen = []
+    real = PQNTrainer.periodic_eval
+
+    def spy(self):
+        seen.append((self.c.env_steps, len(self.replay), self.learner.num_updates))
+        real(self)
+
+    monkeypatch.setattr(PQNTrainer, "periodic_eval", spy)
+    cfg = probe_pqn(total=1200).model_dump(mode="json")
+    cfg["eval"] = {"episodes": 2, "interval": 100}  # due every 100 steps, a rollout is 128
+    train(config_from_dict(cfg), tmp_path / "run", quiet=True)
+    assert len(seen) >= 8
+    assert all(size == 0 and updates > 0 for _, size, updates in seen), seen  # right after a learn
+    assert len({updates for *_, updates in seen}) == len(seen)  # never twice on the same weights
+    steps = [r["step"] for r in read_progress(tmp_path / "run" / "evaluations.jsonl")]
+    assert steps == [s for s, *_ in seen]

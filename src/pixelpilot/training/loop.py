@@ -207,6 +207,11 @@ class Trainer:
     def _hook_fields(self) -> dict:
         return self.hooks.sleep.fields() if self.hooks.sleep is not None else {}
 
+    def evaluation_ready(self) -> bool:
+        """Whether a due periodic evaluation runs after this step (DQN: always; PQN waits for the end of
+        the rollout in progress, when its weights change, so an evaluation never scores stale ones)."""
+        return True
+
     def periodic_eval(self) -> None:
         ec, c = self.cfg.eval, self.c
         start = time.perf_counter()
@@ -257,6 +262,7 @@ class Trainer:
         c.env_steps += step.n_real
         c.vector_steps += step.vector_steps
         window.add_updates(updates)
+        self.learned = bool(updates)
         ends = step.finished_real or [step.n_real] * len(step.finished_returns)
         for ret, length, ok, upto in zip(step.finished_returns, step.finished_lengths, step.finished_success, ends):
             self.logger.log_episode({"step": before + upto, "return": ret, "length": length, "success": ok})
@@ -303,7 +309,8 @@ class Trainer:
                     window = _Window()
                     t_log, steps_log, next_log = now, c.env_steps, _next_multiple(c.env_steps, tc.log_interval)
                     fault("train.logged")
-                if next_eval is not None and c.env_steps >= next_eval:
+                if next_eval is not None and c.env_steps >= next_eval and (self.evaluation_ready()
+                                                                           or c.env_steps >= total):
                     self.periodic_eval()
                     next_eval = _next_multiple(c.env_steps, ec.interval)
                 if c.env_steps >= next_ckpt and c.env_steps < total:

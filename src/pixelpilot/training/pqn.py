@@ -147,6 +147,9 @@ class PQNTrainer(Trainer):
     def _make_collector(self):
         return self.replay if self.on_device else super()._make_collector()
 
+    def evaluation_ready(self) -> bool:
+        return self.learned  # the step that ended a rollout: the weights just changed
+
     def _advance(self, epsilon: float) -> tuple[StepResult, list]:
         """One vector step into the rollout (the guide's actions where one is configured); the updates
         once it is full (or the budget is spent). On a device batch, a whole rollout."""
