@@ -1,5 +1,5 @@
-# Status (2026-12-22): validation success 0.9 at 10-12k env steps, 4.2x sooner in wall clock than
-# configs/navigation.yaml's DQN (goal 5x: not met; BENCHMARKS.md "Time to solve navigation",
+# Status (2026-12-22): validation success 0.9 at 9-11k env steps, 4.2x sooner in wall clock than
+# configs/navigation.yaml's DQN (4.7x with env.vectorization: torch; goal 5x: not met; BENCHMARKS.md "Time to solve navigation",
 # benchmarks/run_all.py --only solve-navigation); test success 0.927 / 0.953 / 0.910 (seeds 0-2, the task,
 # 300 test episodes; no collisions). The values below that differ from CleanRL's were picked by tuning runs
 # (BENCHMARKS "PQN on navigation"): a guide with the margin loss (as the DQN config), the symmetries (as the
