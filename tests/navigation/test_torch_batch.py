@@ -161,3 +161,17 @@ def test_act_tensor_is_greedy_where_it_does_not_explore():
     assert 0.5 < agree < 0.75 + 0.1  # half explore, a quarter of those pick the greedy move by chance: ~0.625
     wild = torch.stack([lr.act_tensor(obs, 1.0) for _ in range(20)])
     assert wild.min() >= 0 and wild.max() < envs.single_action_space.n and 0.1 < (wild == greedy).float().mean() < 0.4
+
+
+def test_attack_and_defend_work_on_a_torch_batch_run(tmp_path):
+    from pixelpilot.training.loop import train
+
+    train(_torch_pqn(total=2048), tmp_path / "run", quiet=True)
+    assert main(["attack", "--run", str(tmp_path / "run"), "--out", str(tmp_path / "att"), "--episodes", "2",
+                 "--attack", "dos"]) == 0
+    assert set(json.loads((tmp_path / "att" / "metrics.json").read_text())["attacks"]) == {"dos"}
+    # the defense's hooks read numpy batches: it retrains on the world's numpy batch
+    assert main(["defend", "--run", str(tmp_path / "run"), "--defense", "adversarial:steps=1",
+                 "--out", str(tmp_path / "adv"), "--quiet"]) == 0
+    cfg = yaml.safe_load((tmp_path / "adv" / "config.yaml").read_text())
+    assert cfg["env"]["vectorization"] == "native" and cfg["agent"]["algo"] == "pqn"

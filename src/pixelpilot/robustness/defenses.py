@@ -275,8 +275,9 @@ def parse_defense_specs(specs: list[str]) -> dict:
 
 
 def defended_config(cfg, specs: list[str], overrides: list[str] | None = None):
-    """The vanilla run's config plus the defense (same env, agent, budget and seed: comparable).
-    ``overrides`` may only touch ``defense.*``."""
+    """The vanilla run's config plus the defense (same env, agent, budget and seed: comparable; a
+    run trained on a torch batch retrains on the numpy batch of its world). ``overrides`` may only
+    touch ``defense.*``."""
     if cfg.defense is not None and (cfg.defense.augment or cfg.defense.adversarial is not None):
         raise PixelpilotError("--run already trained with a defense; pass the vanilla run it came from")
     for item in overrides or []:
@@ -286,6 +287,9 @@ def defended_config(cfg, specs: list[str], overrides: list[str] | None = None):
                 "may be set (train a new vanilla run to change anything else)"
             )
     data = cfg.model_dump(mode="json")
+    if data["env"].get("vectorization") == "torch":
+        # the defense's hooks read numpy batches: the same world's numpy batch (same frames and layouts)
+        data["env"]["vectorization"] = "native"
     data["defense"] = parse_defense_specs(specs)
     apply_overrides(data, list(overrides or []))
     return config_from_dict(data, source="defense")
