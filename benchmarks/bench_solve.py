@@ -260,6 +260,25 @@ def _throughput(config: str, extra: tuple[str, ...], steps: int = DEVICE_STEPS) 
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def torch_batch_matches(device: str, n: int = 64, steps: int = 300) -> bool:
+    """The torch batch on ``device`` steps as the numpy batch (frames, rewards, ends) under random
+    actions, the navigation-pqn world: the CUDA correctness check of a GPU session."""
+    from pixelpilot.worlds.navigation.env import NavigationVectorEnv
+    from pixelpilot.worlds.navigation.torch_env import TorchNavigationBatch
+
+    kw = load_config(ROOT / "configs" / "navigation-pqn.yaml").env.kwargs
+    ref, tb = NavigationVectorEnv(n, **kw), TorchNavigationBatch(n, device=device, **kw)
+    same = np.array_equal(ref.reset(seed=0)[0], tb.reset(seed=0)[0].cpu().numpy())
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        act = rng.integers(0, ref.single_action_space.n, n)
+        xa, ra, ta, ua, _ = ref.step(act)
+        xb, rb, tb_, ub, _ = tb.step(torch.as_tensor(act, device=device))
+        same &= (np.array_equal(xa, xb.cpu().numpy()) and np.allclose(ra, rb.cpu().numpy(), atol=1e-4)
+                 and np.array_equal(ta, tb_.cpu().numpy()) and np.array_equal(ua, ub.cpu().numpy()))
+    return bool(same)
+
+
 def bench_pqn_device(seeds) -> list[str]:
     torch.set_num_threads(1)
     variants = {"numpy batch, cpu": ("env.vectorization=native",), "torch batch, cpu": ("env.vectorization=torch",)}
@@ -289,6 +308,8 @@ def bench_pqn_device(seeds) -> list[str]:
         "Q(lambda) targets); `native` is the numpy batch with a host rollout. "
         + (f"GPU: {gpu}." if gpu else "No GPU on this machine: CPU only (CUDA not measured)."), "",
         *rows, "",
+        *([f"CUDA correctness: the torch batch on cuda steps as the numpy batch (frames, rewards, ends; 64 envs, "
+           f"300 random steps): {'yes' if torch_batch_matches('cuda') else '**NO**'}.", ""] if gpu else []),
         f"Time to validation success {NAV_BAR} ({DEVICE_SOLVE_STEPS // 1000}k env steps, evaluated every 2,000, "
         f"{NAV_EPISODES} episodes, evaluation time not counted):", "",
         "| seed | " + " | ".join(f"PQN, {k}" for k in solve) + " |", "|---|" + "---|" * len(solve), *srows,
