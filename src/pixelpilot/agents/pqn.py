@@ -41,7 +41,7 @@ class PQNLearner(QActor):
         q_taken = q_all.gather(1, actions.view(-1, 1)).squeeze(1)
         loss, _ = td_loss(q_taken, returns, None, kind=self.cfg.loss, delta=self.cfg.huber_delta)
         c = self.cfg
-        if c.demo_loss_weight > 0 and demo is not None and bool(demo.any()):
+        if c.demo_loss_weight > 0 and demo is not None:  # 0 on rows without demos; no demo.any(): a sync
             loss = loss + c.demo_loss_weight * margin_loss(q_all, actions, demo, c.demo_margin)
         self._step(loss)
         return UpdateInfo(loss.detach(), q_taken.detach().mean(), np.empty(0, np.float32))

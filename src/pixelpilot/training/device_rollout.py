@@ -5,7 +5,7 @@ The batch resets with gymnasium's next-step autoreset, so step ``t``'s next obse
 observation of step ``t + 1`` (an episode's true final frame; the reset frame comes one step later,
 on a step that is no transition and is masked out, as :class:`~pixelpilot.training.collector.Collector`
 masks it). Observations are stored once, ``[T + 1, N, ...]``: half of what a host rollout keeps
-(observation and next observation). :meth:`DeviceRollout.finished` synchronises once per rollout and
+(observation and next observation). :meth:`DeviceRollout.finished` copies to the host once per rollout and
 hands the finished episodes to the run loop in step order, each with the count of real transitions
 up to its end (its log row's step).
 """
@@ -51,6 +51,7 @@ class DeviceRollout:
         success = by_role(declared_metrics(envs), "success")
         self.success_key = success.key if success is not None else None
         self.current: torch.Tensor | None = None   # the observation the next step acts on
+        self.host_valid = self.host_terminated = np.zeros((0, n), bool)   # set by finished()
         self.length = 0
 
     def reset(self, seed: int | None = None) -> torch.Tensor:
@@ -104,18 +105,21 @@ class DeviceRollout:
         self.length = t + 1
 
     def finished(self) -> StepResult:
-        """The rollout's real transitions and finished episodes (one synchronisation with the device)."""
+        """The rollout's real transitions and finished episodes, from one copy to the host (which also
+        leaves the real rows' and terminations' masks in :attr:`host_valid` / :attr:`host_terminated`,
+        [T, N] numpy, for the minibatches drawn there)."""
         T = self.length
-        real_per_step = self.valid[:T].sum(dim=1).cumsum(0)        # real transitions up to each step
-        at = self.ended[:T].nonzero()                               # (t, env), in step order
-        t_idx, e_idx = at[:, 0], at[:, 1]
-        host = [x.cpu().numpy() for x in (real_per_step, self.ended_return[:T][t_idx, e_idx],
-                                          self.ended_length[:T][t_idx, e_idx],
-                                          self.ended_success[:T][t_idx, e_idx], real_per_step[t_idx])]
-        cum, returns, lengths, success, upto = host
-        flags = [bool(x) for x in success] if self.success_key is not None else [None] * len(returns)
-        return StepResult(int(cum[-1]) if T else 0, [float(x) for x in returns], [int(x) for x in lengths], flags,
-                          vector_steps=T, finished_real=[int(x) for x in upto])
+        parts = (self.ended, self.ended_return, self.ended_length, self.ended_success, self.valid, self.terminated)
+        ended, returns, lengths, success, valid, terminated = torch.stack(
+            [x[:T].to(torch.float64) for x in parts]).cpu().numpy()
+        self.host_valid, self.host_terminated = valid.astype(bool), terminated.astype(bool)
+        t_idx, e_idx = np.nonzero(ended)                         # (t, env), in step order
+        upto = np.cumsum(self.host_valid.sum(axis=1))            # real transitions up to each step
+        flags = ([bool(x) for x in success[t_idx, e_idx]] if self.success_key is not None
+                 else [None] * t_idx.size)
+        return StepResult(int(upto[-1]) if T else 0, [float(x) for x in returns[t_idx, e_idx]],
+                          [int(x) for x in lengths[t_idx, e_idx]], flags, vector_steps=T,
+                          finished_real=[int(x) for x in upto[t_idx]])
 
 
 __all__ = ["DeviceRollout"]

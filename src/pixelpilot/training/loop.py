@@ -128,6 +128,7 @@ class Trainer:
         if ac.symmetry_average:
             self.learner.average_over_symmetries(declared_action_table(envs, "agent.symmetry_average", cfg.env.id))
         self.c = Counters()
+        self.learned = False  # whether the last step updated the network (evaluation_ready)
         self.recent: deque[float] = deque(maxlen=100)
         if ckpt_path is not None:
             check_logs(run_dir)

@@ -13,8 +13,8 @@ cannot be checkpointed).
 
 On a device batch (``env.vectorization: torch``: the navigation world's tensors on ``train.device``)
 a rollout stays on the device from the actions to the updates (training/device_rollout.py): per vector
-step nothing waits on the host, and per rollout one small copy (the real rows' mask, the finished
-episodes) comes back.
+step nothing waits on the host, and per rollout one small copy (the real rows' and terminations' masks,
+the finished episodes) comes back.
 """
 
 from __future__ import annotations
@@ -213,7 +213,8 @@ class PQNTrainer(Trainer):
 
     def _learn_device(self) -> list:
         """:meth:`_learn` on a device rollout: the same targets and epochs, the observations indexed where
-        they are; only the rows' mask comes to the host (the minibatches are drawn there, as on the host)."""
+        they are; the rows' masks come from :meth:`DeviceRollout.finished`'s one copy (the minibatches are
+        drawn on the host, as for a host rollout). Call it after ``finished()``."""
         ro, ac, lr = self.replay, self.cfg.agent, self.learner
         self._set_learning_rate()
         T, N = len(ro), ro.num_envs
@@ -222,9 +223,9 @@ class PQNTrainer(Trainer):
         term = ro.terminated[:T]
         returns = lr.targets(ro.rewards[:T], values, term, term | ro.truncated[:T]).view(-1)
         obs = obs_all[:T].reshape(T * N, *obs_all.shape[2:])
-        rows = np.flatnonzero(ro.valid[:T].reshape(-1).cpu().numpy())
+        rows = np.flatnonzero(ro.host_valid.reshape(-1))   # copied by finished(), with the episodes
         demo = ro.demo[:T].reshape(-1) if ro.has_demo and ac.demo_loss_weight > 0 else None
-        infos = self._epochs(obs, ro.actions[:T].reshape(-1), returns, rows, term.reshape(-1).cpu().numpy(), demo)
+        infos = self._epochs(obs, ro.actions[:T].reshape(-1), returns, rows, ro.host_terminated.reshape(-1), demo)
         ro.clear()
         return infos
 
