@@ -5,6 +5,9 @@ BIN       := $(VENV)/bin
 STAMP     := $(VENV)/.installed
 APT_STAMP := $(VENV)/.apt
 OUT       ?= runs/demo
+# pytest workers of make test / test-slow (pytest-xdist): one per core of the 2-core machine the fast
+# tier is sized for (288 s with 2, ~525 s with one); TEST_WORKERS=0 runs in one process
+TEST_WORKERS ?= 2
 ARGS      ?=
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
@@ -30,10 +33,10 @@ demo: $(APT_STAMP) $(STAMP)
 	$(BIN)/pixelpilot run illumination --out $(OUT) $(ARGS)
 
 test: $(APT_STAMP) $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 test-slow: $(APT_STAMP) $(STAMP)
-	$(BIN)/python -m pytest -q -m slow
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m slow
 
 bench: $(APT_STAMP) $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
