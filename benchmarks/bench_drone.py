@@ -6,8 +6,14 @@ MuJoCo render ceiling of the same scene, measured side by side in one run.
 
 Rows per size:
 
-* ``ceiling``: ``Renderer.update_scene`` + ``render`` of the drone camera in a loop, nothing moving
-  (the fastest a frame of this scene can come out of MuJoCo on this machine);
+* ``ceiling``: ``Renderer.update_scene`` + ``render`` of the drone camera and nothing else, over the
+  views an env run visits (the MjData of every step of a second env with the same seed and actions,
+  copied beforehand): the fastest those frames can come out of MuJoCo on this machine. A frame's
+  cost depends on what it shows (the start pose faces a person at ~1.5 m, a random walk turns to the
+  street and the buildings), so one fixed view is not the ceiling of the env's frames: it read
+  0.85-1.16x of them by run on this host;
+* ``one view``: the same render of one view, repeated: wherever the timed env stands when a round
+  starts (the ceiling of the tables up to 2026-12-22);
 * ``frame``: what the env pays per frame: move the drone (mocap), ``mj_forward``, render, to CHW;
 * ``env step``: ``ActiveShootingEnv.step`` with random actions, resets included (collision distance,
   errors, reward, frame);
@@ -25,16 +31,18 @@ import platform
 import sys
 import time
 
+import mujoco
 import numpy as np
 
 from pixelpilot.worlds.drone.env import ActiveShootingEnv, ActiveShootingVectorEnv
 
 
-def _per_s(fns: dict, n: int, rounds: int = 5) -> dict[str, float]:
-    """Calls per second of each function, measured in interleaved rounds of ``n`` calls, the best
+def _per_s(fns: dict, n: int, rounds: int = 5) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """Calls per second of each function, measured in interleaved rounds of ``n`` calls: the best
     round of each (the CPU is shared: interleaving exposes all to the same load, and the best round
-    is the least disturbed one)."""
-    best = {k: 0.0 for k in fns}
+    is the least disturbed one), and every round's rate (for ratios of neighbouring rounds, which see
+    the same state of a host whose speed drifts)."""
+    rates: dict[str, list[float]] = {k: [] for k in fns}
     for k, fn in fns.items():
         fn(0)  # warm-up
     i = 0
@@ -43,17 +51,33 @@ def _per_s(fns: dict, n: int, rounds: int = 5) -> dict[str, float]:
             t = time.perf_counter()
             for j in range(n):
                 fn(i + j)
-            best[k] = max(best[k], n / (time.perf_counter() - t))
+            rates[k].append(n / (time.perf_counter() - t))
         i += n
-    return best
+    return {k: max(v) for k, v in rates.items()}, {k: np.array(v) for k, v in rates.items()}
 
 
-def bench_size(size: int, steps: int, num_envs: int = 4) -> dict:
+def recorded_views(size: int, acts: np.ndarray) -> list[mujoco.MjData]:
+    """The MjData of each step of an env run (seed 0, ``acts`` in turn, resets included), copied: what
+    the env's camera sees, to render alone."""
+    env = ActiveShootingEnv(size=size)
+    env.reset(seed=0)
+    model, views = env.world.model, []
+    for a in acts:
+        _, _, term, trunc, _ = env.step(int(a))
+        if term or trunc:
+            env.reset()
+        views.append(copy := mujoco.MjData(model))
+        mujoco.mj_copyData(copy, model, env._slot.data)
+    env.close()
+    return views
+
+
+def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15) -> dict:
     env = ActiveShootingEnv(size=size)
     env.reset(seed=0)
     world, slot, renderer = env.world, env._slot, env._renderer
 
-    def ceiling(i):
+    def fixed(i):
         renderer.update_scene(slot.data, camera=world.cam_id, scene_option=world.option)
         renderer.render()
 
@@ -64,6 +88,12 @@ def bench_size(size: int, steps: int, num_envs: int = 4) -> dict:
 
     rng = np.random.default_rng(0)
     acts = rng.integers(0, 9, size=steps + 1)
+    # the timed env steps acts[0] once to warm up, then acts[0], acts[1], ...: views[1 + i] is its i-th view
+    views = recorded_views(size, np.concatenate([acts[:1], acts]))
+
+    def ceiling(i):
+        renderer.update_scene(views[1 + i % (len(views) - 1)], camera=world.cam_id, scene_option=world.option)
+        renderer.render()
 
     def step(i):
         _, _, term, trunc, _ = env.step(int(acts[i % len(acts)]))
@@ -73,16 +103,22 @@ def bench_size(size: int, steps: int, num_envs: int = 4) -> dict:
     vec = ActiveShootingVectorEnv(num_envs=num_envs, size=size)
     vec.reset(seed=0)
     vacts = rng.integers(0, 9, size=(steps + 1, num_envs))
-    per_s = _per_s({"ceiling": ceiling, "frame": frame, "step": step,
-                    "vec": lambda i: vec.step(vacts[i % len(vacts)])}, max(1, steps // 5))
+    per_s, by_round = _per_s({"ceiling": ceiling, "fixed": fixed, "frame": frame, "step": step,
+                              "vec": lambda i: vec.step(vacts[i % len(vacts)])}, max(1, steps // rounds), rounds)
     ceiling_fps, frame_fps, step_sps, vec_sps = (per_s["ceiling"], per_s["frame"], per_s["step"],
                                                  num_envs * per_s["vec"])
     env.close()
     vec.close()
     return {"size": size, "people": len(env.world.people), "geoms": env.world.model.ngeom,
-            "ceiling_ms": 1e3 / ceiling_fps, "frame_ms": 1e3 / frame_fps, "env_steps_per_s": step_sps,
+            "ceiling_ms": 1e3 / ceiling_fps, "fixed_ms": 1e3 / per_s["fixed"], "frame_ms": 1e3 / frame_fps,
+            "env_steps_per_s": step_sps,
             "vec_steps_per_s": vec_sps, "num_envs": num_envs,
-            "ceiling_ratio": step_sps / ceiling_fps}
+            # the median over rounds of env steps/s over the ceiling's frames/s in the same round
+            "ceiling_ratio": float(np.median(by_round["step"] / by_round["ceiling"])),
+            "ceiling_ratio_range": tuple(float(q) for q in np.quantile(by_round["step"] / by_round["ceiling"],
+                                                                       [0.25, 0.75])),
+            "fixed_ratio": float(np.median(by_round["step"] / by_round["fixed"])),
+            "rounds": rounds}
 
 
 def markdown(rows: list[dict], command: str) -> str:
@@ -93,22 +129,29 @@ def markdown(rows: list[dict], command: str) -> str:
         (f"`{command}` on {cpu}, {os.cpu_count()} cores, MUJOCO_GL={os.environ.get('MUJOCO_GL')} "
          f"(train scene: {rows[0]['people']} people, {rows[0]['geoms']} geoms; no MSAA, no shadows)."),
         "",
-        ("| size | raw render ceiling (ms/frame) | env frame (ms) | env steps/s | env / ceiling | "
-         "native batch steps/s |"),
-        "|---:|---:|---:|---:|---:|---:|",
+        ("| size | raw render ceiling, the env's views (ms/frame) | one view (ms/frame) | env frame (ms) | "
+         "env steps/s | env / ceiling | env / one view | native batch steps/s |"),
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        lines.append(f"| {r['size']}x{r['size']} | {r['ceiling_ms']:.2f} | {r['frame_ms']:.2f} | "
-                     f"{r['env_steps_per_s']:.0f} | {r['ceiling_ratio']:.2f} | "
+        lines.append(f"| {r['size']}x{r['size']} | {r['ceiling_ms']:.2f} | {r['fixed_ms']:.2f} | {r['frame_ms']:.2f} | "
+                     f"{r['env_steps_per_s']:.0f} | {r['ceiling_ratio']:.2f} [{r['ceiling_ratio_range'][0]:.2f}, "
+                     f"{r['ceiling_ratio_range'][1]:.2f}] | {r['fixed_ratio']:.2f} | "
                      f"{r['vec_steps_per_s']:.0f} ({r['num_envs']} envs) |")
-    lines += ["", ("env / ceiling: env steps per second over raw frames per second of the same scene "
-                   "(1.0 = the env costs no more than MuJoCo's render).")]
+    lines += ["", ("env / ceiling: env steps per second over raw frames per second of the same scene, rendered "
+                   "from the views an env run with the same seed and actions visits (1.0 = the env costs no more "
+                   "than MuJoCo's render of its frames). One view: one frame's render repeated, wherever the "
+                   "env stands when a round starts (the ceiling of earlier tables). Env frame: the drone moved "
+                   f"a millimetre there, mj_forward and the render. Times: the best of {rows[0]['rounds']} "
+                   "interleaved rounds "
+                   "each; env / ceiling: the median over the rounds of the ratio within a round (interquartile "
+                   "range in brackets).")]
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> str:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=1000, help="calls per measurement, over 5 rounds")
+    p.add_argument("--steps", type=int, default=1000, help="calls per measurement, over 15 interleaved rounds")
     p.add_argument("--sizes", type=int, nargs="+", default=[84, 200])
     p.add_argument("--markdown", default=None, help="also write the markdown section to this file")
     args = p.parse_args(argv)
@@ -118,7 +161,7 @@ def main(argv: list[str] | None = None) -> str:
         rows.append(r)
         print(f"{size:>4}x{size:<4} ceiling {r['ceiling_ms']:.2f} ms/frame | "
               f"env frame {r['frame_ms']:.2f} ms | "
-              f"env {r['env_steps_per_s']:.0f} steps/s (x{r['ceiling_ratio']:.2f} of the ceiling) | "
+              f"env {r['env_steps_per_s']:.0f} steps/s (x{r['ceiling_ratio']:.2f} of the ceiling, median of rounds) | "
               f"native batch {r['vec_steps_per_s']:.0f} steps/s", flush=True)
     command = "python benchmarks/bench_drone.py " + " ".join(argv if argv is not None else sys.argv[1:])
     md = markdown(rows, command.strip())

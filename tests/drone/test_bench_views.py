@@ -1,0 +1,34 @@
+"""benchmarks/bench_drone.py's render ceiling renders the frames an env run shows (its claim in BENCHMARKS.md)."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from pixelpilot.worlds.drone.env import ActiveShootingEnv
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_drone.py"
+
+
+def _bench_drone():
+    spec = importlib.util.spec_from_file_location("bench_drone", BENCH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_ceilings_recorded_views_are_the_frames_the_env_returns():
+    acts = np.random.default_rng(0).integers(0, 9, 150)
+    views = _bench_drone().recorded_views(32, acts)
+    env = ActiveShootingEnv(size=32)
+    env.reset(seed=0)
+    world, renderer, resets = env.world, env._renderer, 0
+    for a, view in zip(acts, views):
+        obs, _, term, trunc, _ = env.step(int(a))
+        if term or trunc:
+            obs, _ = env.reset()
+            resets += 1
+        renderer.update_scene(view, camera=world.cam_id, scene_option=world.option)
+        assert np.array_equal(renderer.render().transpose(2, 0, 1), obs)
+    env.close()
+    assert resets > 0  # the run's resets are among the views
