@@ -135,11 +135,13 @@ def main(argv: list[str] | None = None) -> None:
     fit(net, x, y / scale, nn.functional.smooth_l1_loss, args.epochs, 0, "pose")
     err = predict(net, xt) * scale - yt
     rmse = np.sqrt((err ** 2).mean(0))
+    seen = slice(0, min(4000, len(x)))      # frames it was trained on: underfit (low) or does not carry (high)?
+    rmse_seen = np.sqrt(((predict(net, x[seen]) * scale - y[seen]) ** 2).mean(0))
     print(f"\nnetwork {cfg.network.name} of {args.config}, {args.size}x{args.size}, {args.frames} frames, "
-          f"{args.epochs} epochs; test people:")
-    print("| quantity | std | RMSE | R^2 |\n|---|---|---|---|")
-    for name, sd, r in zip(NAMES, yt.std(0), rmse):
-        print(f"| {name} | {sd:.3f} | {r:.3f} | {1 - (r / sd) ** 2:.2f} |")
+          f"{args.epochs} epochs; test people (and {seen.stop} of its own training frames):")
+    print("| quantity | std | RMSE | R^2 | training frames: R^2 |\n|---|---|---|---|---|")
+    for name, sd, r, sd_seen, r_seen in zip(NAMES, yt.std(0), rmse, y[seen].std(0), rmse_seen):
+        print(f"| {name} | {sd:.3f} | {r:.3f} | {1 - (r / sd) ** 2:.2f} | {1 - (r_seen / sd_seen) ** 2:.2f} |")
 
     settings = DroneSettings.from_kwargs(size=args.size)
     ctrl = ScriptedController(settings)
