@@ -15,7 +15,7 @@ four test people:
   and played greedily: mean final distance error against "stay" on the same episodes;
 * the scripted controller acting on the *predicted* pose instead of the true one, same episodes.
 
-    .venv/bin/python benchmarks/drone_pose_probe.py [--frames 60000] [--epochs 8] [--size 84] [--bc]
+    .venv/bin/python benchmarks/drone_pose_probe.py [--frames 60000] [--epochs 8] [--size 84] [--crop 0] [--bc]
 
 Measured results: BENCHMARKS.md, "Drone: can the pixels tell the pose?".
 """
@@ -116,6 +116,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--frames", type=int, default=60000)
     p.add_argument("--epochs", type=int, default=8)
     p.add_argument("--size", type=int, default=84)
+    p.add_argument("--crop", type=int, default=0,
+                   help="train and act on the central CROPxCROP pixels of each frame (a zoom: the face covers "
+                        "size / crop times more pixels); 0: the whole frame")
     p.add_argument("--random", type=float, default=0.5, help="share of random actions on the scripted paths")
     p.add_argument("--max-steps", type=int, default=40)
     p.add_argument("--episodes", type=int, default=80, help="test-people episodes per policy")
@@ -125,11 +128,20 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     cfg = load_config(args.config)
     t0 = time.perf_counter()
+    side = args.crop or args.size
+    if not 0 < side <= args.size:
+        p.error(f"--crop {args.crop} must be between 1 and --size {args.size} (or 0 for the whole frame)")
+    o = (args.size - side) // 2
+
+    def view(frames: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(frames[..., o:o + side, o:o + side])
+
     x, y, a = collect(args.frames, args.size, "train", 1, args.random, args.max_steps)
     xt, yt, _ = collect(4000, args.size, "test", 99, args.random, args.max_steps)
+    x, xt = view(x), view(xt)
     print(f"{args.frames} training frames and 4000 test-people frames in {time.perf_counter() - t0:.0f} s",
           flush=True)
-    space = gym.spaces.Box(0, 255, (3, args.size, args.size), np.uint8)
+    space = gym.spaces.Box(0, 255, (3, side, side), np.uint8)
     scale = y.std(0) + 1e-3
     net = QNetwork(space, 6, cfg.network)
     fit(net, x, y / scale, nn.functional.smooth_l1_loss, args.epochs, 0, "pose")
@@ -137,7 +149,8 @@ def main(argv: list[str] | None = None) -> None:
     rmse = np.sqrt((err ** 2).mean(0))
     seen = slice(0, min(4000, len(x)))      # frames it was trained on: underfit (low) or does not carry (high)?
     rmse_seen = np.sqrt(((predict(net, x[seen]) * scale - y[seen]) ** 2).mean(0))
-    print(f"\nnetwork {cfg.network.name} of {args.config}, {args.size}x{args.size}, {args.frames} frames, "
+    print(f"\nnetwork {cfg.network.name} of {args.config}, {args.size}x{args.size}"
+          f"{f' (central {side}x{side})' if side < args.size else ''}, {args.frames} frames, "
           f"{args.epochs} epochs; test people (and {seen.stop} of its own training frames):")
     print("| quantity | std | RMSE | R^2 | training frames: R^2 |\n|---|---|---|---|---|")
     for name, sd, r, sd_seen, r_seen in zip(NAMES, yt.std(0), rmse, y[seen].std(0), rmse_seen):
@@ -148,7 +161,7 @@ def main(argv: list[str] | None = None) -> None:
 
     def on_predicted_pose(obs, truths):
         out = []
-        for f, lat, up, _bearing, sn, cs in predict(net, obs) * scale:
+        for f, lat, up, _bearing, sn, cs in predict(net, view(obs)) * scale:
             normal = np.array([cs, sn, 0.0]) / max(math.hypot(cs, sn), 1e-6)
             target = np.array([f, lat, up])          # the camera at the origin looking along +x
             out.append(ctrl(GroundTruth(np.zeros(3), 0.0, target - settings.shot_distance * normal, normal, target, "?")))
@@ -161,7 +174,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.bc:
         bc = QNetwork(space, 9, cfg.network)
         fit(bc, x, a, nn.functional.cross_entropy, args.epochs, 1, "bc")
-        cloned = play(args.size, "test", lambda o, t: predict(bc, o).argmax(1), args.episodes, 12345)
+        cloned = play(args.size, "test", lambda o, t: predict(bc, view(o)).argmax(1), args.episodes, 12345)
         print(f"behaviour cloning: {cloned[0]:.3f} m ({cloned[0] / stay[0]:.2f}x stay, success {cloned[1]:.2f})")
 
 
