@@ -104,7 +104,8 @@ def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15) -> di
     vec.reset(seed=0)
     vacts = rng.integers(0, 9, size=(steps + 1, num_envs))
     per_s, by_round = _per_s({"ceiling": ceiling, "fixed": fixed, "frame": frame, "step": step,
-                              "vec": lambda i: vec.step(vacts[i % len(vacts)])}, max(1, steps // rounds), rounds)
+                              "vec": lambda i: vec.step(vacts[i % len(vacts)])},
+                             max(1, steps // rounds), rounds)
     ceiling_fps, frame_fps, step_sps, vec_sps = (per_s["ceiling"], per_s["frame"], per_s["step"],
                                                  num_envs * per_s["vec"])
     env.close()
@@ -134,24 +135,25 @@ def markdown(rows: list[dict], command: str) -> str:
         "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        lines.append(f"| {r['size']}x{r['size']} | {r['ceiling_ms']:.2f} | {r['fixed_ms']:.2f} | {r['frame_ms']:.2f} | "
-                     f"{r['env_steps_per_s']:.0f} | {r['ceiling_ratio']:.2f} [{r['ceiling_ratio_range'][0]:.2f}, "
+        lines.append(f"| {r['size']}x{r['size']} | {r['ceiling_ms']:.2f} | {r['fixed_ms']:.2f} | "
+                     f"{r['frame_ms']:.2f} | "
+                     f"{r['env_steps_per_s']:.0f} | {r['ceiling_ratio']:.2f} "
+                     f"[{r['ceiling_ratio_range'][0]:.2f}, "
                      f"{r['ceiling_ratio_range'][1]:.2f}] | {r['fixed_ratio']:.2f} | "
                      f"{r['vec_steps_per_s']:.0f} ({r['num_envs']} envs) |")
-    lines += ["", ("env / ceiling: env steps per second over raw frames per second of the same scene, rendered "
-                   "from the views an env run with the same seed and actions visits (1.0 = the env costs no more "
-                   "than MuJoCo's render of its frames). One view: one frame's render repeated, wherever the "
-                   "env stands when a round starts (the ceiling of earlier tables). Env frame: the drone moved "
-                   f"a millimetre there, mj_forward and the render. Times: the best of {rows[0]['rounds']} "
-                   "interleaved rounds "
-                   "each; env / ceiling: the median over the rounds of the ratio within a round (interquartile "
-                   "range in brackets).")]
+    lines += ["", ("env / ceiling: env steps per second over raw frames per second of the same scene, "
+                   "rendered from the views an env run with the same seed and actions visits (1.0 = the env "
+                   "costs no more than MuJoCo's render of its frames). One view: one frame's render "
+                   "repeated, wherever the env stands when a round starts (the ceiling of earlier tables). "
+                   "Env frame: the drone moved a millimetre there, mj_forward and the render. Times: the "
+                   f"best of {rows[0]['rounds']} interleaved rounds each; env / ceiling: the median over the "
+                   "rounds of the ratio within a round (interquartile range in brackets).")]
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> str:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=1000, help="calls per measurement, over 15 interleaved rounds")
+    p.add_argument("--steps", type=int, default=1000, help="calls per measurement, over 15 rounds")
     p.add_argument("--sizes", type=int, nargs="+", default=[84, 200])
     p.add_argument("--markdown", default=None, help="also write the markdown section to this file")
     args = p.parse_args(argv)
@@ -161,7 +163,8 @@ def main(argv: list[str] | None = None) -> str:
         rows.append(r)
         print(f"{size:>4}x{size:<4} ceiling {r['ceiling_ms']:.2f} ms/frame | "
               f"env frame {r['frame_ms']:.2f} ms | "
-              f"env {r['env_steps_per_s']:.0f} steps/s (x{r['ceiling_ratio']:.2f} of the ceiling, median of rounds) | "
+              f"env {r['env_steps_per_s']:.0f} steps/s (x{r['ceiling_ratio']:.2f} of the ceiling, "
+              "median of rounds) | "
               f"native batch {r['vec_steps_per_s']:.0f} steps/s", flush=True)
     command = "python benchmarks/bench_drone.py " + " ".join(argv if argv is not None else sys.argv[1:])
     md = markdown(rows, command.strip())

@@ -1,4 +1,4 @@
-"""benchmarks/bench_drone.py's render ceiling renders the frames an env run shows (its claim in BENCHMARKS.md)."""
+"""benchmarks/bench_drone.py's render ceiling renders the frames an env run shows (as BENCHMARKS.md says)."""
 
 import importlib.util
 from pathlib import Path
