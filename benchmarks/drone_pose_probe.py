@@ -48,12 +48,35 @@ def pose_labels(t: GroundTruth) -> list[float]:
     return [v[0] * c + v[1] * s, -v[0] * s + v[1] * c, v[2], bearing, math.sin(normal), math.cos(normal)]
 
 
+def face_pixel(t: GroundTruth, size: int, fovy_deg: float, cam_ahead: float = 0.08) -> tuple[float, float]:
+    """Where the face is in a size x size frame of the level drone camera (column, row; pinhole
+    model): the centre of ``--face-crop``, as a face detector would give it."""
+    c, s = math.cos(t.yaw), math.sin(t.yaw)
+    w = t.face - t.position
+    fwd, right = w[0] * c + w[1] * s - cam_ahead, w[0] * s - w[1] * c
+    f = (size / 2) / math.tan(math.radians(fovy_deg) / 2)
+    fwd = max(fwd, 1e-3)
+    return size / 2 + f * right / fwd, size / 2 - f * w[2] / fwd
+
+
+def crop_at(frames: np.ndarray, centres: np.ndarray, side: int) -> np.ndarray:
+    """side x side crops of [N, 3, S, S] frames around each (column, row), kept inside the frame."""
+    size = frames.shape[-1]
+    out = np.empty((len(frames), 3, side, side), np.uint8)
+    for k, (u, v) in enumerate(centres):
+        c0 = int(np.clip(round(u - side / 2), 0, size - side))
+        r0 = int(np.clip(round(v - side / 2), 0, size - side))
+        out[k] = frames[k, :, r0:r0 + side, c0:c0 + side]
+    return out
+
+
 def collect(n: int, size: int, split: str, seed: int, p_random: float, max_steps: int):
     env = ActiveShootingVectorEnv(num_envs=8, size=size, split=split, max_steps=max_steps)
     ctrl, rng = ScriptedController(env.settings), np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     frames = np.empty((n, 3, size, size), np.uint8)
     poses, actions = np.empty((n, 6), np.float32), np.empty(n, np.int64)
+    centres = np.empty((n, 2), np.float64)
     i = 0
     while i < n:
         truths = ground_truths(env)
@@ -61,12 +84,13 @@ def collect(n: int, size: int, split: str, seed: int, p_random: float, max_steps
         k = min(8, n - i)
         frames[i:i + k], actions[i:i + k] = obs[:k], acts[:k]
         poses[i:i + k] = np.array([pose_labels(t) for t in truths])[:k]
+        centres[i:i + k] = np.array([face_pixel(t, size, env.settings.fovy) for t in truths])[:k]
         i += k
         explore = rng.random(8) < p_random
         acts[explore] = rng.integers(0, 9, int(explore.sum()))
         obs, *_ = env.step(acts)
     env.close()
-    return frames, poses, actions
+    return frames, poses, actions, centres
 
 
 def fit(net: nn.Module, x: np.ndarray, y: np.ndarray, loss_fn, epochs: int, seed: int, label: str) -> None:
@@ -116,6 +140,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--frames", type=int, default=60000)
     p.add_argument("--epochs", type=int, default=8)
     p.add_argument("--size", type=int, default=84)
+    p.add_argument("--face-crop", type=int, default=0,
+                   help="train and act on FACExFACE pixels around the face's true place in the frame (what a "
+                        "perfect face detector would hand over); 0: off")
     p.add_argument("--crop", type=int, default=0,
                    help="train and act on the central CROPxCROP pixels of each frame (a zoom: the face covers "
                         "size / crop times more pixels); 0: the whole frame")
@@ -128,17 +155,24 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     cfg = load_config(args.config)
     t0 = time.perf_counter()
-    side = args.crop or args.size
+    side = args.face_crop or args.crop or args.size
     if not 0 < side <= args.size:
-        p.error(f"--crop {args.crop} must be between 1 and --size {args.size} (or 0 for the whole frame)")
+        p.error(f"--crop / --face-crop {side} must be between 1 and --size {args.size} "
+                "(or 0 for the whole frame)")
     o = (args.size - side) // 2
+    fovy = DroneSettings.from_kwargs(size=args.size).fovy
 
-    def view(frames: np.ndarray) -> np.ndarray:
+    def view(frames: np.ndarray, centres: np.ndarray) -> np.ndarray:
+        if args.face_crop:
+            return crop_at(frames, centres, side)
         return np.ascontiguousarray(frames[..., o:o + side, o:o + side])
 
-    x, y, a = collect(args.frames, args.size, "train", 1, args.random, args.max_steps)
-    xt, yt, _ = collect(4000, args.size, "test", 99, args.random, args.max_steps)
-    x, xt = view(x), view(xt)
+    def view_now(obs: np.ndarray, truths) -> np.ndarray:
+        return view(obs, np.array([face_pixel(t, args.size, fovy) for t in truths]))
+
+    x, y, a, cx = collect(args.frames, args.size, "train", 1, args.random, args.max_steps)
+    xt, yt, _, cxt = collect(4000, args.size, "test", 99, args.random, args.max_steps)
+    x, xt = view(x, cx), view(xt, cxt)
     print(f"{args.frames} training frames and 4000 test-people frames in {time.perf_counter() - t0:.0f} s",
           flush=True)
     space = gym.spaces.Box(0, 255, (3, side, side), np.uint8)
@@ -147,10 +181,11 @@ def main(argv: list[str] | None = None) -> None:
     fit(net, x, y / scale, nn.functional.smooth_l1_loss, args.epochs, 0, "pose")
     err = predict(net, xt) * scale - yt
     rmse = np.sqrt((err ** 2).mean(0))
-    seen = slice(0, min(4000, len(x)))      # frames it was trained on: underfit (low) or does not carry (high)?
+    seen = slice(0, min(4000, len(x)))  # frames it trained on: underfit (low) or does not carry (high)?
     rmse_seen = np.sqrt(((predict(net, x[seen]) * scale - y[seen]) ** 2).mean(0))
-    print(f"\nnetwork {cfg.network.name} of {args.config}, {args.size}x{args.size}"
-          f"{f' (central {side}x{side})' if side < args.size else ''}, {args.frames} frames, "
+    where = "around the face" if args.face_crop else "central"
+    part = f" ({side}x{side} {where})" if side < args.size else ""
+    print(f"\nnetwork {cfg.network.name} of {args.config}, {args.size}x{args.size}{part}, {args.frames} frames, "
           f"{args.epochs} epochs; test people (and {seen.stop} of its own training frames):")
     print("| quantity | std | RMSE | R^2 | training frames: R^2 |\n|---|---|---|---|---|")
     for name, sd, r, sd_seen, r_seen in zip(NAMES, yt.std(0), rmse, y[seen].std(0), rmse_seen):
@@ -161,7 +196,7 @@ def main(argv: list[str] | None = None) -> None:
 
     def on_predicted_pose(obs, truths):
         out = []
-        for f, lat, up, _bearing, sn, cs in predict(net, view(obs)) * scale:
+        for f, lat, up, _bearing, sn, cs in predict(net, view_now(obs, truths)) * scale:
             normal = np.array([cs, sn, 0.0]) / max(math.hypot(cs, sn), 1e-6)
             target = np.array([f, lat, up])          # the camera at the origin looking along +x
             out.append(ctrl(GroundTruth(np.zeros(3), 0.0, target - settings.shot_distance * normal, normal, target, "?")))
@@ -174,7 +209,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.bc:
         bc = QNetwork(space, 9, cfg.network)
         fit(bc, x, a, nn.functional.cross_entropy, args.epochs, 1, "bc")
-        cloned = play(args.size, "test", lambda o, t: predict(bc, view(o)).argmax(1), args.episodes, 12345)
+        cloned = play(args.size, "test", lambda o, t: predict(bc, view_now(o, t)).argmax(1), args.episodes,
+                      12345)
         print(f"behaviour cloning: {cloned[0]:.3f} m ({cloned[0] / stay[0]:.2f}x stay, success {cloned[1]:.2f})")
 
 
