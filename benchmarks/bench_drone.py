@@ -10,8 +10,8 @@ Rows per size:
   views an env run visits (the MjData of every step of a second env with the same seed and actions,
   copied beforehand): the fastest those frames can come out of MuJoCo on this machine. A frame's
   cost depends on what it shows (the start pose faces a person at ~1.5 m, a random walk turns to the
-  street and the buildings), so one fixed view is not the ceiling of the env's frames: it read
-  0.85-1.16x of them by run on this host;
+  street and the buildings), so one fixed view is not the ceiling of the env's frames (BENCHMARKS.md:
+  the best-round ratio against one view read 0.82-1.16 by run on this host);
 * ``one view``: the same render of one view, repeated: wherever the timed env stands when a round
   starts (the ceiling of the tables up to 2026-12-22);
 * ``frame``: what the env pays per frame: move the drone (mocap), ``mj_forward``, render, to CHW;
