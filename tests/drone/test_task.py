@@ -133,3 +133,28 @@ def test_evaluation_envs_are_the_split_in_eq4_reward_alone():
     assert set(s.pool).isdisjoint(train_env.unwrapped.settings.pool)
     env.close()
     train_env.close()
+
+
+def test_with_the_face_view_the_task_trains_a_face_detector_and_plays_drl_on_both_views(tmp_path):
+    """env.kwargs.face_view: the DQN trains on the true face view; the task trains the face detector,
+    scores it, plays DRL on the view it finds (the goals' figures) and on the true one, same episodes."""
+    out = tmp_path / "fv"
+    fv = ["env.kwargs.face_view=16", "env.kwargs.face_view_source=64", "task.face_detector.arch=tiny",
+          "task.face_detector.frames=32", "task.face_detector.test_frames=16", "task.face_detector.iterations=12",
+          "task.face_detector.batch_size=4", "task.eval_splits=[test]"]
+    m = run(TaskOptions(out=out, overrides=[*TINY, *fv], quiet=True))
+    saved = json.loads((out / "metrics.json").read_text())
+    assert (out / "face-detector" / "detector.safetensors").is_file()
+    fd = saved["face_detector"]
+    assert fd["iterations"] == 12 and fd["test_frames"] == 16 and 0.0 <= fd["person_face_found"] <= 1.0
+    view = saved["drl"]["test"]["face_view"]
+    assert view["observations"] >= 4 * 1 and 0.0 <= view["miss_rate"] <= 1.0
+    assert saved["drl_true_view"]["test"]["episodes"] == 4 and "face_view" not in saved["drl_true_view"]["test"]
+    assert m["drl_true_view_test_distance_error"] == saved["drl_true_view"]["test"]["mean_distance_error"]
+    assert "found by the task's face detector" in saved["face_view"]
+    report = (out / "report.md").read_text()
+    assert "## Face detector" in report and "DRL on the true face view" in report
+    # a rerun finds the detector trained and loads it
+    before = (out / "face-detector" / "detector.json").stat().st_mtime_ns
+    run(TaskOptions(out=out, overrides=[*TINY, *fv, "task.train=false"], quiet=True))
+    assert (out / "face-detector" / "detector.json").stat().st_mtime_ns == before

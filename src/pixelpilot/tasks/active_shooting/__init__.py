@@ -31,7 +31,9 @@ from pixelpilot.tasks.active_shooting.config import (
     split_env,
     training_config,
 )
-from pixelpilot.tasks.active_shooting.episodes import POLICIES, evaluate_policies
+from pixelpilot.tasks.active_shooting.episodes import POLICIES, TRUE_VIEW, evaluate_policies
+from pixelpilot.tasks.active_shooting.face import face_view_on
+from pixelpilot.tasks.active_shooting.face import prepare as prepare_face_detector
 from pixelpilot.tasks.active_shooting.report import PAPER_TABLE2, write_report
 from pixelpilot.tasks.common import (check_envs, guide_note, guide_summary, resumable, say_fn, task_run_dir,
                                      train_config)
@@ -52,6 +54,17 @@ def goals(metrics: dict, task: ActiveShootingTaskConfig) -> dict:
                             "target": f"<= {task.scripted_ratio_target}",
                             "met": vs_scripted is not None and vs_scripted <= task.scripted_ratio_target},
     }
+
+
+def face_view_note(cfg, face_summary: dict | None) -> str:
+    """What DRL saw, in words (metrics.json and the report)."""
+    fv = int(cfg.env.kwargs.get("face_view", 0) or 0)
+    if not fv:
+        return "the whole frame"
+    where = ("found by the task's face detector (its upper bound, the view cut around the face's true place, "
+             f"is the {TRUE_VIEW} row)" if face_summary else
+             "cut around the face's true place (a perfect face detector: task.face_detector.enabled is false)")
+    return f"the whole frame and a {fv} px face view of the {cfg.env.kwargs.get('face_view_source', 200)} px render, {where}"
 
 
 def notes(settings, train_kwargs: dict) -> list[str]:
@@ -98,8 +111,11 @@ def run(options: TaskOptions) -> dict:
     say(f"trained {counters['env_steps']:,} env steps in {counters['wall_clock_s']:.0f} s")
     best = task.checkpoint == "best" and (run_dir / "checkpoints" / "best").is_dir()
     policy = load_policy(run_dir, checkpoint="best" if best else "latest")
+    face_model, face_summary = None, None
+    if face_view_on(cfg) and task.face_detector.enabled:
+        face_model, face_summary = prepare_face_detector(cfg, task.face_detector, out, options.quiet, say)
     t_eval = time.perf_counter()
-    metrics, recorders = evaluate_policies(cfg, task, policy, say)
+    metrics, recorders = evaluate_policies(cfg, task, policy, say, face_model=face_model)
     eval_s = time.perf_counter() - t_eval
     env = make_env(split_env(cfg.env, "test"), evaluation=True)
     settings = env.unwrapped.settings
@@ -112,6 +128,8 @@ def run(options: TaskOptions) -> dict:
         "drl_vs_stay": g["drl_vs_stay"]["value"], "drl_vs_scripted": g["drl_vs_scripted"]["value"],
         "train_env_steps": int(counters["env_steps"]),
     }
+    if TRUE_VIEW in metrics:
+        summary[f"{TRUE_VIEW}_test_distance_error"] = metrics[TRUE_VIEW]["test"]["mean_distance_error"]
     full = {
         **summary, **metrics, "goals": g,
         "paper_table2": {f"{p}/{s}": {"mean_reward": r, "mean_distance_error": d}
@@ -123,6 +141,8 @@ def run(options: TaskOptions) -> dict:
                      "wall_clock_s": float(counters["wall_clock_s"]),
                      "updates": int(counters.get("updates", 0)), "guide": guide_summary(cfg)},
         "eval_wall_clock_s": round(eval_s, 1),
+        "face_view": face_view_note(cfg, face_summary),
+        "face_detector": face_summary,
         "wall_clock_s": round(time.perf_counter() - t_start, 1),  # this invocation (a resume: its part only)
     }
     extra = []

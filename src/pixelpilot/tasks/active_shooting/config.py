@@ -21,6 +21,24 @@ ENV_ID = "pixelpilot/ActiveShooting-v0"
 Split = Literal["train", "test"]
 
 
+class FaceDetectorSettings(BaseModel):
+    """``task.face_detector``: with ``env.kwargs.face_view`` > 0 the DQN trains on the face view cut
+    around the face's true place; the task then trains a face detector on rendered frames of the
+    training people (pixelpilot.perception.faces) and evaluates the DQN on the view the detector
+    finds (the figures the goals use), beside the true view (an upper bound)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    enabled: bool = True
+    frames: int = Field(4000, ge=16)          # training frames (train people), ~45 s to render
+    test_frames: int = Field(1000, ge=16)     # scored on the test people
+    iterations: int = Field(1000, ge=1)       # SGD iterations of batch_size frames
+    batch_size: int = Field(8, ge=1)
+    arch: str = "small"                       # pixelpilot.perception.detector.ARCHS
+    threshold: float = Field(0.5, gt=0.0, lt=1.0)   # a face is found at this score
+    seed: int = Field(0, ge=0)
+
+
 class ActiveShootingTaskConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -38,6 +56,7 @@ class ActiveShootingTaskConfig(BaseModel):
     scripted_angle_weight: float = Field(0.5, ge=0.0)
     scripted_margin: float = Field(0.8, gt=0.0, le=1.0)
     trajectory_episodes: int = Field(8, ge=1, le=64)   # test episodes drawn in the top-down plot
+    face_detector: FaceDetectorSettings = Field(default_factory=FaceDetectorSettings)
     # false: evaluate the run already in OUT/run as it stands (e.g. stopped early), without training on
     train: bool = True
 
@@ -83,5 +102,5 @@ def split_env(env: EnvConfig, split: str) -> EnvConfig:
                                                   "shaping_angle": 0.0}})
 
 
-__all__ = ["ENV_ID", "ActiveShootingTaskConfig", "default_config_path", "load_task_config", "split_env",
+__all__ = ["ENV_ID", "ActiveShootingTaskConfig", "FaceDetectorSettings", "default_config_path", "load_task_config", "split_env",
            "training_config"]

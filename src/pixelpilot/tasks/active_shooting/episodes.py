@@ -20,10 +20,14 @@ from pixelpilot.config import RunConfig
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.rollout import Episodes, rollout
 from pixelpilot.evaluation.stats import bootstrap_ci
+from pixelpilot.perception.faces import DetectedFaceView
 from pixelpilot.tasks.active_shooting.config import ActiveShootingTaskConfig, split_env
 from pixelpilot.worlds.drone.baselines import ScriptedController, stay_policy
 
 POLICIES = ("drl", "stay", "scripted")
+# with a face detector (task.face_detector, env.kwargs.face_view > 0): "drl" plays on the face view the
+# detector finds, and this one on the view cut around the face's true place (its upper bound)
+TRUE_VIEW = "drl_true_view"
 
 
 def person_frame(truth, pos: np.ndarray) -> tuple[float, float, float]:
@@ -75,6 +79,17 @@ class Recorder:
             entry["theta"] = float(info["angle_error"])
 
 
+def face_view_summary(views: list[DetectedFaceView]) -> dict:
+    """How far the detected face view's centre was from the face (source px), over every observation."""
+    err = np.concatenate([np.asarray(v.errors, dtype=np.float64) for v in views])
+    n = max(len(err), 1)
+    return {"observations": int(len(err)), "centre_error_px_median": float(np.median(err)) if len(err) else None,
+            "centre_error_px_p90": float(np.percentile(err, 90)) if len(err) else None,
+            "share_within_8px": float((err <= 8).mean()) if len(err) else None,
+            "miss_rate": sum(v.misses for v in views) / n,
+            "detector_ms_per_frame": 1e3 * sum(v.detect_s for v in views) / n}
+
+
 def split_metrics(ep: Episodes, max_steps: int) -> dict:
     """Paper Table 2's figures (and more) of one policy on one split."""
     r = ep.returns
@@ -98,30 +113,41 @@ def split_metrics(ep: Episodes, max_steps: int) -> dict:
     }
 
 
-def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, say=print) -> tuple[dict, dict]:
-    """Metrics ``{policy: {split: {...}}}`` and recorders ``{policy: {split: Recorder}}``."""
+def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, say=print,
+                      face_model=None) -> tuple[dict, dict]:
+    """Metrics ``{policy: {split: {...}}}`` and recorders ``{policy: {split: Recorder}}``. With a
+    ``face_model`` (a trained face detector) DRL plays on the detected face view, and ``TRUE_VIEW``
+    on the true one; ``metrics["drl"][split]["face_view"]`` then says how far the detected crops were
+    from the face."""
     seeds = [task.eval_seed + i for i in range(task.eval_episodes)]
-    metrics: dict = {p: {} for p in POLICIES}
-    recorders: dict = {p: {} for p in POLICIES}
+    names = POLICIES + ((TRUE_VIEW,) if face_model is not None else ())
+    metrics: dict = {p: {} for p in names}
+    recorders: dict = {p: {} for p in names}
     for split in task.eval_splits:
         env_cfg = split_env(cfg.env, split)
         envs = [make_env(env_cfg, evaluation=True) for _ in range(min(task.eval_num_envs, len(seeds)))]
+        detected = [] if face_model is None else [
+            DetectedFaceView(e, face_model, task.face_detector.threshold) for e in envs]
         try:
             settings = envs[0].unwrapped.settings
             scripted = ScriptedController(settings, task.scripted_angle_weight, task.scripted_margin)
             actors = {
                 "drl": lambda batch, slots, infos: policy.act(batch),
+                TRUE_VIEW: lambda batch, slots, infos: policy.act(batch),
                 "stay": lambda batch, slots, infos: np.array(
                     [stay_policy(envs[s].unwrapped.ground_truth()) for s in slots]),
                 "scripted": lambda batch, slots, infos: np.array(
                     [scripted(envs[s].unwrapped.ground_truth()) for s in slots]),
             }
-            for name in POLICIES:
+            for name in names:
                 rec = Recorder(envs, paths_for=task.trajectory_episodes)
                 for e in envs:   # stay and scripted read the ground truth: no camera frames to render
-                    e.unwrapped.camera_on = name == "drl"
-                ep = rollout(envs, actors[name], seeds, [rec])
+                    e.unwrapped.camera_on = name in ("drl", TRUE_VIEW)
+                played = detected if name == "drl" and detected else envs
+                ep = rollout(played, actors[name], seeds, [rec])
                 metrics[name][split] = split_metrics(ep, settings.max_steps)
+                if played is detected:
+                    metrics[name][split]["face_view"] = face_view_summary(detected)
                 metrics[name][split]["seconds"] = round(ep.seconds, 1)
                 recorders[name][split] = rec
                 m = metrics[name][split]
@@ -134,4 +160,4 @@ def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, sa
     return metrics, recorders
 
 
-__all__ = ["POLICIES", "Recorder", "evaluate_policies", "person_frame", "split_metrics"]
+__all__ = ["POLICIES", "TRUE_VIEW", "Recorder", "face_view_summary", "evaluate_policies", "person_frame", "split_metrics"]

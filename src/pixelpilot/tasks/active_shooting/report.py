@@ -11,12 +11,13 @@ import numpy as np
 from pixelpilot.core.io import atomic_write_text
 from pixelpilot.reporting.mpl import plt
 from pixelpilot.reporting.plots import plot_training_curve, save_figure
-from pixelpilot.tasks.active_shooting.episodes import Recorder
+from pixelpilot.tasks.active_shooting.episodes import TRUE_VIEW, Recorder
 
 # Paper 002 Table 2 (500 episodes each): mean reward and mean distance error (m)
 PAPER_TABLE2 = {("stay", "train"): (140, 0.604), ("drl", "train"): (10_500, 0.148),
                 ("stay", "test"): (137, 0.605), ("drl", "test"): (6_250, 0.164)}
-LABELS = {"drl": "DRL", "stay": "Baseline (stay)", "scripted": "Scripted (knows the face pose)"}
+LABELS = {"drl": "DRL", "stay": "Baseline (stay)", "scripted": "Scripted (knows the face pose)",
+          TRUE_VIEW: "DRL on the true face view (a perfect detector)"}
 
 
 def _cell(rec: Recorder | None, person: str, key: str, label: str) -> tuple[np.ndarray | None, str]:
@@ -88,8 +89,8 @@ def table2_lines(metrics: dict, splits: list[str]) -> list[str]:
              "| mean angle error (rad) | success rate | failure rate | mean steps |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for split in splits:
-        for name in ("stay", "drl", "scripted"):
-            m = metrics[name].get(split)
+        for name in ("stay", "drl", TRUE_VIEW, "scripted"):
+            m = metrics.get(name, {}).get(split)
             if m is None:
                 continue
             paper = PAPER_TABLE2.get((name, split), (None, None))
@@ -106,6 +107,29 @@ def goal_lines(goals: dict) -> list[str]:
         lines.append(f"| {g['what']} | {_fmt(g['value'], '.3f')} | {g['target']} | "
                      f"{'met' if g['met'] else 'NOT met'} |")
     return lines
+
+
+def face_lines(metrics: dict) -> list[str]:
+    """The face detector's scores and how far DRL's detected face views were from the face."""
+    fd = metrics.get("face_detector")
+    if not fd:
+        return []
+    lines = ["## Face detector", "",
+             f"torchvision Faster R-CNN (`{fd['arch']}`, from scratch), {fd['iterations']} iterations on {fd['frames']} "
+             f"frames of the training people ({fd['seconds']:.0f} s); on {fd['test_frames']} frames of the test "
+             f"people: mAP@0.5 {_fmt(fd['map50'], '.3f')}, recall {_fmt(fd['recall50'], '.3f')} and precision "
+             f"{_fmt(fd['precision50'], '.3f')} "
+             f"at score {fd['threshold']}; the episode's person's face found in {fd['person_face_found']:.1%} of the "
+             f"frames, its centre off by {_fmt(fd['person_face_centre_error_px_median'], '.1f')} px (median, "
+             f"source render); {fd['ms_per_frame']:.1f} ms a frame.", "",
+             "| split | DRL's face view: centre error median (px) | 90th percentile | within 8 px | no face found |",
+             "|---|---|---|---|---|"]
+    for split, m in metrics["drl"].items():
+        v = m.get("face_view")
+        if v:
+            lines.append(f"| {split} | {_fmt(v['centre_error_px_median'], '.1f')} | {_fmt(v['centre_error_px_p90'], '.1f')} "
+                         f"| {_fmt(v['share_within_8px'], '.1%')} | {v['miss_rate']:.1%} |")
+    return [*lines, ""]
 
 
 def write_report(out: Path, run_dir: Path, metrics: dict, recorders: dict, settings,
@@ -129,6 +153,8 @@ def write_report(out: Path, run_dir: Path, metrics: dict, recorders: dict, setti
         "eq. 4 and constants, so the rewards compare in kind, not exactly. The scripted controller is not "
         "in the paper: it reads the face pose from the simulator and is an upper bound for an agent that "
         "only sees pixels.", "",
+        f"DRL observed {metrics.get('face_view', 'the whole frame')}.", "",
+        *face_lines(metrics),
         "## Goals", "", *goal_lines(metrics["goals"]), "",
         "## Training", "", "![training curve](training_curve.png)", "",
     ]
@@ -136,11 +162,12 @@ def write_report(out: Path, run_dir: Path, metrics: dict, recorders: dict, setti
         lines += ["## Test people: first and last frames", "", "![frames](frames.png)", ""]
     if paths:
         lines += ["## Paths seen from above", "", "![trajectories](trajectories.png)", ""]
-    per = {name: metrics[name]["test"]["per_person_distance_error"] for name in ("drl", "stay", "scripted")}
+    shown = [n for n in ("drl", TRUE_VIEW, "stay", "scripted") if "test" in metrics.get(n, {})]
+    per = {name: metrics[name]["test"]["per_person_distance_error"] for name in shown}
     lines += ["## Per test person (mean distance error, m)", "",
-              "| person | DRL | stay | scripted |", "|---|---|---|---|"]
+              "| person | " + " | ".join(LABELS[n] for n in shown) + " |", "|---" * (len(shown) + 1) + "|"]
     for p in per["drl"]:
-        lines.append(f"| {p} | {per['drl'][p]:.3f} | {per['stay'][p]:.3f} | {per['scripted'][p]:.3f} |")
+        lines.append(f"| {p} | " + " | ".join(f"{per[n][p]:.3f}" for n in shown) + " |")
     lines += ["", "## Notes", "", *[f"- {n}" for n in notes], ""]
     return atomic_write_text(out / "report.md", "\n".join(lines))
 

@@ -92,6 +92,7 @@ from typing import Any
 import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL backend)
 
 # isort: split
+import cv2
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -104,6 +105,7 @@ from pixelpilot.worlds.drone.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml
 
 ACTION_NAMES = ("forward", "backward", "left", "right", "up", "down", "rotate_left", "rotate_right", "stay")
 STAY = 8
+FACE_HALF_SIDE = 0.09   # m: half the side of a face's box, at the face site (a head is ~0.18 m wide)
 
 METRICS = (
     InfoMetric("distance_error", "mean_distance_error", "final", higher_is_better=False),
@@ -147,6 +149,8 @@ class DroneSettings:
     shaping: float = 0.0                   # potential-based shaping per metre of d (not in the paper)
     shaping_angle: float = 0.0             # ... and per radian of theta
     shaping_gamma: float = 0.95            # the agent's discount (paper section 2.2: 0.95)
+    face_view: int = 0                     # > 0: observe also a face_view x face_view crop around the face
+    face_view_source: int = 200            # ... cut from a frame rendered this size (paper 2.1: 200)
     pool: tuple[str, ...] = field(default=(), init=False)
 
     @classmethod
@@ -217,10 +221,23 @@ class DroneSettings:
                 raise bad(key, "use a number >= 0 (0: eq. 4 alone)")
         if not isinstance(self.shaping_gamma, (int, float)) or not 0.0 <= self.shaping_gamma <= 1.0:
             raise bad("shaping_gamma", "use the agent's discount, in [0, 1]")
+        fv, src = self.face_view, self.face_view_source
+        for key, v in (("face_view", fv), ("face_view_source", src)):
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool):
+                raise bad(key, "use an integer number of pixels")
+        if fv and not (8 <= fv <= src <= 1024 and src >= self.size):
+            raise PixelpilotError(f"kwarg 'face_view'={fv!r} with face_view_source={src!r} is invalid; use 0 (off) "
+                                  f"or a crop of 8 px to face_view_source px, and face_view_source >= size "
+                                  f"({self.size}) and <= 1024")
         splits = {"train": self.train_people, "test": self.test_people,
                   "all": self.train_people + self.test_people}
         pool = self.people if self.people is not None else splits[self.split]
         object.__setattr__(self, "pool", tuple(pool))
+
+    @property
+    def render_size(self) -> int:
+        """Side of the frame the camera renders: ``face_view_source`` when the face view is on."""
+        return self.face_view_source if self.face_view else self.size
 
     def potential(self, d: float, theta: float) -> float:
         return -(self.shaping * d + self.shaping_angle * theta)
@@ -284,6 +301,25 @@ def face_in_frame(pos: np.ndarray, yaw: float, face: np.ndarray, fovy_deg: float
     return abs(-vx * sn + vy * c) / z < t and abs(vz) / z < t
 
 
+def crop_around(frame: np.ndarray, centre: tuple[float, float], side: int) -> np.ndarray:
+    """The ``side`` x ``side`` window of a [3, H, W] frame centred on (column, row), shifted to stay
+    inside the frame (a face at the edge is then off the crop's centre, never padded). Pure."""
+    h, w = frame.shape[-2:]
+    c0 = int(np.clip(round(centre[0] - side / 2), 0, w - side))
+    r0 = int(np.clip(round(centre[1] - side / 2), 0, h - side))
+    return np.ascontiguousarray(frame[:, r0:r0 + side, c0:c0 + side])
+
+
+def project(point: np.ndarray, cam_pos: np.ndarray, cam_mat: np.ndarray, size: int, fovy_deg: float
+            ) -> tuple[float, float]:
+    """(column, row) of a world point in a square pinhole frame of a MuJoCo camera (it looks along its
+    -z with +y up; ``cam_mat`` its 3x3 rotation, as ``data.cam_xmat``). Pure."""
+    v = np.asarray(cam_mat, dtype=np.float64).reshape(3, 3).T @ (np.asarray(point, np.float64) - cam_pos)
+    depth = max(-float(v[2]), 1e-6)
+    f = (size / 2) / math.tan(math.radians(fovy_deg) / 2)
+    return size / 2 + f * float(v[0]) / depth, size / 2 - f * float(v[1]) / depth
+
+
 @dataclass
 class GroundTruth:
     """What the scripted baselines may know: the drone pose and the face pose."""
@@ -310,6 +346,7 @@ class _Slot:
     target: np.ndarray = field(default_factory=lambda: np.zeros(3))
     t: int = 0
     errors: tuple[float, float] = (0.0, 0.0)   # (d, theta) of the current pose
+    source: np.ndarray | None = None           # the last full-size render [3, S, S] (face view on)
 
 
 class DroneWorld:
@@ -318,7 +355,7 @@ class DroneWorld:
     def __init__(self, s: DroneSettings):
         self.s = s
         self.people: tuple[PersonSpec, ...] = tuple(PEOPLE_BY_NAME[n] for n in s.pool)
-        self.model = mujoco.MjModel.from_xml_string(scene_xml(self.people, s.size, s.fovy, s.drone_radius))
+        self.model = mujoco.MjModel.from_xml_string(scene_xml(self.people, s.render_size, s.fovy, s.drone_radius))
         m = self.model
         self.cam_id = m.camera("drone_cam").id
         self.drone_mocap = int(m.body("drone").mocapid[0])
@@ -440,7 +477,7 @@ class DroneWorld:
 
     # ---- pixels ---------------------------------------------------------------------------
     def open_renderer(self, height: int | None = None, width: int | None = None) -> mujoco.Renderer:
-        h, w = height or self.s.size, width or self.s.size
+        h, w = height or self.s.render_size, width or self.s.render_size
         vis = self.model.vis.global_
         vis.offwidth, vis.offheight = max(vis.offwidth, w), max(vis.offheight, h)
         try:
@@ -454,6 +491,53 @@ class DroneWorld:
         """The drone camera's frame, uint8 [3, H, W]."""
         renderer.update_scene(slot.data, camera=self.cam_id, scene_option=self.option)
         return np.ascontiguousarray(renderer.render().transpose(2, 0, 1))
+
+    def face_pixel(self, slot: _Slot) -> tuple[float, float]:
+        """Where the face site is in the camera's render (column, row): the ground truth a face
+        detector is scored against, and the centre of the oracle face view."""
+        d = slot.data
+        return project(slot.face, d.cam_xpos[self.cam_id], d.cam_xmat[self.cam_id], self.s.render_size, self.s.fovy)
+
+    def face_boxes(self, slot: _Slot, size: int) -> tuple[np.ndarray, int]:
+        """Boxes [x0, y0, x1, y1] (n, 4, float32) in a ``size`` px frame of the drone camera around
+        every face of the pool that is turned toward the camera (the face normal within 90 degrees of
+        the direction to the camera) and whose centre is in the frame: a square of ``FACE_HALF_SIDE``
+        m half-side at the face site, projected (occlusion is not checked). The ground truth a face
+        detector learns from; and the index of the episode's person among them (-1: not there)."""
+        d = slot.data
+        cam_pos, cam_mat = d.cam_xpos[self.cam_id], d.cam_xmat[self.cam_id]
+        f = (size / 2) / math.tan(math.radians(self.s.fovy) / 2)
+        boxes, target = [], -1
+        for name, site in self.face_site.items():
+            face = d.site_xpos[site]
+            if float(d.site_xmat[site].reshape(3, 3)[:, 0] @ (cam_pos - face)) <= 0.0:
+                continue                                   # turned away: the back of the head
+            depth = float(-(cam_mat.reshape(3, 3)[:, 2] @ (face - cam_pos)))
+            if depth <= 0.05:
+                continue
+            u, v = project(face, cam_pos, cam_mat, size, self.s.fovy)
+            if not (0.0 <= u < size and 0.0 <= v < size):
+                continue
+            h = f * FACE_HALF_SIDE / depth
+            if name == slot.person:
+                target = len(boxes)
+            boxes.append((u - h, v - h, u + h, v + h))
+        out = np.array(boxes, np.float32).reshape(-1, 4)
+        return np.clip(out, 0.0, float(size)), target
+
+    def observe(self, renderer: mujoco.Renderer, slot: _Slot) -> np.ndarray | dict[str, np.ndarray]:
+        """The observation: the frame [3, size, size], or with ``face_view`` a dict of the frame (the
+        render at ``face_view_source`` resized to ``size`` by area averaging) and ``face``, the crop of
+        the full-size render around the face's true place (what a perfect face detector would hand
+        over: the upper bound of a detector-then-crop perception, as paper 003 puts its detector first)."""
+        src = self.frame(renderer, slot)
+        s = self.s
+        if not s.face_view:
+            return src
+        slot.source = src
+        small = src if s.size == s.render_size else cv2.resize(
+            src.transpose(1, 2, 0), (s.size, s.size), interpolation=cv2.INTER_AREA).transpose(2, 0, 1)
+        return {"frame": np.ascontiguousarray(small), "face": crop_around(src, self.face_pixel(slot), s.face_view)}
 
     def overview(self, renderer: mujoco.Renderer, slot: _Slot, distance: float = 4.0,
                  azimuth: float | None = None, elevation: float = -30.0) -> np.ndarray:
@@ -471,8 +555,26 @@ class DroneWorld:
         return renderer.render().copy()
 
 
-def _spaces(s: DroneSettings) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
-    return gym.spaces.Box(0, 255, (3, s.size, s.size), np.uint8), gym.spaces.Discrete(len(ACTION_NAMES))
+def _spaces(s: DroneSettings) -> tuple[gym.Space, gym.spaces.Discrete]:
+    frame = gym.spaces.Box(0, 255, (3, s.size, s.size), np.uint8)
+    if s.face_view:
+        frame = gym.spaces.Dict({"frame": frame,
+                                 "face": gym.spaces.Box(0, 255, (3, s.face_view, s.face_view), np.uint8)})
+    return frame, gym.spaces.Discrete(len(ACTION_NAMES))
+
+
+def _blank(space: gym.Space):
+    if isinstance(space, gym.spaces.Dict):
+        return {k: _blank(v) for k, v in space.spaces.items()}
+    out = np.zeros(space.shape, np.uint8)
+    out.flags.writeable = False
+    return out
+
+
+def _stack(views: list) -> np.ndarray | dict[str, np.ndarray]:
+    if isinstance(views[0], dict):
+        return {k: np.stack([v[k] for v in views]) for k in views[0]}
+    return np.stack(views)
 
 
 class ActiveShootingEnv(gym.Env):
@@ -494,15 +596,15 @@ class ActiveShootingEnv(gym.Env):
         # ground truth, e.g. the stay and scripted baselines: the world's state does not depend on
         # the frames); render() still draws the current frame on demand.
         self.camera_on = True
-        self._blank = np.zeros(self.observation_space.shape, np.uint8)
-        self._blank.flags.writeable = False
+        self._blank = _blank(self.observation_space)
 
-    def _observe(self) -> np.ndarray:
+    def _observe(self):
         if not self.camera_on:
             self._frame = None
             return self._blank
-        self._frame = self.world.frame(self._renderer, self._slot)
-        return self._frame
+        obs = self.world.observe(self._renderer, self._slot)
+        self._frame = obs["frame"] if isinstance(obs, dict) else obs
+        return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -523,9 +625,16 @@ class ActiveShootingEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before ground_truth()")
         return self.world.ground_truth(self._slot)
 
+    @property
+    def source_frame(self) -> np.ndarray | None:
+        """With ``face_view``: the full ``face_view_source`` render of the current observation, the
+        frame a face detector's box is cut from (pixelpilot.perception.faces); else None."""
+        return None if self._slot is None or not self.camera_on else self._slot.source
+
     def render(self):
         if self._frame is None and self._slot is not None:   # camera off: draw the current pose now
-            return self.world.frame(self._renderer, self._slot).transpose(1, 2, 0).copy()
+            obs = self.world.observe(self._renderer, self._slot)
+            return (obs["frame"] if isinstance(obs, dict) else obs).transpose(1, 2, 0).copy()
         return None if self._frame is None else self._frame.transpose(1, 2, 0).copy()
 
     def render_overview(self, height: int = 240, width: int = 320, **camera: float) -> np.ndarray:
@@ -585,7 +694,7 @@ class ActiveShootingVectorEnv(gym.vector.VectorEnv):
                 slot.rng = seeding.np_random(sd)[0]
         infos = [self.world.reset(slot, options) for slot in self._slots]
         self._needs_reset[:] = False
-        self._obs = np.stack([self.world.frame(self._renderer, slot) for slot in self._slots])
+        self._obs = _stack([self.world.observe(self._renderer, slot) for slot in self._slots])
         return self._obs, self._infos(infos)
 
     def step(self, actions):
@@ -601,14 +710,21 @@ class ActiveShootingVectorEnv(gym.vector.VectorEnv):
                 rewards[i], terminated[i], truncated[i], info = self.world.step(slot, int(a[i]))
                 infos.append(info)
         self._needs_reset = terminated | truncated
-        self._obs = np.stack([self.world.frame(self._renderer, slot) for slot in self._slots])
+        self._obs = _stack([self.world.observe(self._renderer, slot) for slot in self._slots])
         return self._obs, rewards, terminated, truncated, self._infos(infos)
 
     def ground_truth(self, i: int) -> GroundTruth:
         return self.world.ground_truth(self._slots[i])
 
+    def source_frame(self, i: int) -> np.ndarray | None:
+        """Env i's full ``face_view_source`` render (see ActiveShootingEnv.source_frame)."""
+        return self._slots[i].source
+
     def render(self):
-        return None if self._obs is None else self._obs.transpose(0, 2, 3, 1).copy()
+        if self._obs is None:
+            return None
+        frames = self._obs["frame"] if isinstance(self._obs, dict) else self._obs
+        return frames.transpose(0, 2, 3, 1).copy()
 
     def close_extras(self, **kwargs):
         if self._renderer is not None:
@@ -624,9 +740,12 @@ __all__ = [
     "ActiveShootingVectorEnv",
     "DroneSettings",
     "DroneWorld",
+    "FACE_HALF_SIDE",
     "GroundTruth",
     "apply_action",
+    "crop_around",
     "errors",
     "face_in_frame",
     "look_direction",
+    "project",
 ]

@@ -1,0 +1,141 @@
+"""The drone's face detector and the face view it hands the DQN (paper 002 with paper 003's order:
+a detector first, then the controller on what it found).
+
+``ActiveShooting-v0`` with ``face_view`` > 0 observes ``{"frame", "face"}``, the ``face`` crop cut
+around the face's true place (a perfect detector: what the DQN trains on). Here the place comes from
+a detector instead:
+
+* **data** (:func:`render_face_frames`): the drone camera's frames (the ``frame`` the agent sees, the
+  env's ``size``) along the scripted controller's paths with a share of random actions, labelled
+  with every face turned toward the camera (:meth:`DroneWorld.face_boxes`, one class), drawn from
+  the training people only;
+* **detector**: torchvision's Faster R-CNN of :mod:`pixelpilot.perception.detector` (``small``: its
+  stride-4 features and 6-48 px anchors fit faces of 10-30 px in an 84 px frame), trained from scratch;
+* **view** (:class:`DetectedFaceView`): each frame goes through the detector; of the faces scoring
+  ``threshold`` or more the one nearest the face followed so far (at an episode's start, the one
+  nearest the frame's centre: the drone starts pointing at its person) is the face; its box centre,
+  scaled to the ``face_view_source`` render, centres the crop. No face found: the crop stays where
+  it was. The wrapper records the crop centre's error against the true face, in source pixels.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.perception.detector import predict
+from pixelpilot.worlds.drone.baselines import ScriptedController
+from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around
+
+FACE = 1   # the detector's one class (0 is torchvision's background)
+
+
+@dataclass
+class FaceFrames:
+    images: np.ndarray             # (N, H, W, 3) uint8 RGB, the agent's frame
+    boxes: list[np.ndarray]        # per image (n, 4) float32 faces turned toward the camera
+    labels: list[np.ndarray]       # per image (n,) int64, all FACE
+    targets: np.ndarray            # (N, 2) the episode's person's face centre in the source render (col, row)
+    people: np.ndarray             # (N,) whose episode the frame is from
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+
+def render_face_frames(env_kwargs: dict, frames: int, seed: int = 0, p_random: float = 0.5,
+                       max_steps: int = 60) -> FaceFrames:
+    """``frames`` labelled frames of ``ActiveShooting-v0`` (``env_kwargs``, its face view on) along the
+    scripted controller's paths, each step a random action with probability ``p_random``, episodes
+    cut at ``max_steps`` steps (approaches, not held shots, make most of the frames)."""
+    env = ActiveShootingEnv(**{**env_kwargs, "max_steps": max_steps, "shaping": 0.0, "shaping_angle": 0.0})
+    if not env.settings.face_view:
+        env.close()
+        raise PixelpilotError("the face detector's data needs the face view; set env.kwargs.face_view (e.g. 64)")
+    ctrl, rng, s = ScriptedController(env.settings), np.random.default_rng(seed), env.settings
+    imgs, boxes, labels, targets, people = [], [], [], [], []
+    try:
+        obs, _ = env.reset(seed=seed)
+        episode = 0
+        while len(imgs) < frames:
+            slot = env._slot
+            b, _ = env.world.face_boxes(slot, s.size)
+            imgs.append(obs["frame"].transpose(1, 2, 0))
+            boxes.append(b)
+            labels.append(np.full(len(b), FACE, np.int64))
+            targets.append(env.world.face_pixel(slot))
+            people.append(slot.person)
+            a = ctrl(env.ground_truth()) if rng.random() >= p_random else int(rng.integers(9))
+            obs, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                episode += 1
+                obs, _ = env.reset(seed=seed + 1000 * episode + 1)
+    finally:
+        env.close()
+    return FaceFrames(np.stack(imgs), boxes, labels, np.array(targets, np.float64), np.array(people))
+
+
+def pick_face(centres: np.ndarray, previous: tuple[float, float] | None, middle: float
+              ) -> tuple[float, float] | None:
+    """The detected centre (k, 2) nearest ``previous`` (or the frame's middle when there is none);
+    None when nothing was detected. Pure."""
+    if len(centres) == 0:
+        return None
+    ref = np.array(previous if previous is not None else (middle, middle))
+    best = int(np.argmin(((centres - ref) ** 2).sum(axis=1)))
+    return float(centres[best, 0]), float(centres[best, 1])
+
+
+class DetectedFaceView(gym.Wrapper):
+    """The face view from a trained face detector instead of the ground truth (module docstring), on
+    one ``ActiveShooting-v0`` with ``face_view`` > 0. The observation space is unchanged, so a DQN
+    trained on the true face view plays with this one."""
+
+    def __init__(self, env: gym.Env, model, threshold: float = 0.5):
+        super().__init__(env)
+        base = env.unwrapped
+        if not isinstance(base, ActiveShootingEnv) or not base.settings.face_view:
+            raise PixelpilotError("DetectedFaceView needs pixelpilot/ActiveShooting-v0 with face_view > 0; "
+                                  "set env.kwargs.face_view (e.g. 64)")
+        self.model, self.threshold = model, float(threshold)
+        s = base.settings
+        self.scale, self.middle = s.face_view_source / s.size, s.face_view_source / 2
+        self.centre: tuple[float, float] | None = None
+        self.detect_s = 0.0
+        self.errors: list[float] = []      # crop centre to the true face, source px, per observation
+        self.misses = 0                    # observations where no face passed the threshold
+
+    def _view(self, obs: dict) -> dict:
+        base = self.env.unwrapped
+        if not base.camera_on:
+            return obs
+        t0 = time.perf_counter()
+        boxes, scores, _ = predict(self.model, obs["frame"].transpose(1, 2, 0)[None])
+        self.detect_s += time.perf_counter() - t0
+        keep = scores[0] >= self.threshold
+        b = boxes[0][keep]
+        centres = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], axis=1) * self.scale
+        found = pick_face(centres, self.centre, self.middle)
+        if found is None:
+            self.misses += 1
+            found = self.centre or (self.middle, self.middle)
+        self.centre = found
+        true = base.world.face_pixel(base._slot)
+        self.errors.append(math.hypot(found[0] - true[0], found[1] - true[1]))
+        return {**obs, "face": crop_around(base.source_frame, found, base.settings.face_view)}
+
+    def reset(self, **kwargs):
+        self.centre = None
+        obs, info = self.env.reset(**kwargs)
+        return self._view(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._view(obs), reward, terminated, truncated, info
+
+
+__all__ = ["FACE", "DetectedFaceView", "FaceFrames", "pick_face", "render_face_frames"]

@@ -1,0 +1,87 @@
+"""The face detector step of ``pixelpilot run active-shooting`` (``task.face_detector``, when the
+config's env has ``face_view`` > 0): train torchvision's Faster R-CNN on frames of the training
+people (pixelpilot.perception.faces), score it on frames of the test people, and hand it to the
+evaluation. The detector lives in ``OUT/face-detector/`` (safetensors + JSON, checkpointed): a
+killed run renders its frames again (seeded, ~45 s) and resumes the detector; a finished one is
+loaded as it is.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pixelpilot.config import RunConfig
+from pixelpilot.perception.box_metrics import Detections, detection_metrics
+from pixelpilot.perception.detector import DetectorConfig, detector_finished, load_detector, predict, train_detector
+from pixelpilot.perception.faces import FACE, FaceFrames, render_face_frames
+from pixelpilot.tasks.active_shooting.config import FaceDetectorSettings
+
+FOLDER = "face-detector"
+
+
+def face_view_on(cfg: RunConfig) -> bool:
+    return int(cfg.env.kwargs.get("face_view", 0) or 0) > 0
+
+
+def detector_config(fd: FaceDetectorSettings, size: int) -> DetectorConfig:
+    return DetectorConfig(arch=fd.arch, num_classes=2, min_size=size, max_size=size, proposals=50,
+                          iterations=fd.iterations, batch_size=fd.batch_size, threshold=fd.threshold,
+                          seed=fd.seed, checkpoint_every=max(1, fd.iterations // 10))
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None   # JSON has no NaN: a precision of nothing found is None
+
+
+def target_centre_errors(pred: Detections, frames: FaceFrames, scale: float, threshold: float) -> np.ndarray:
+    """Per frame, source px from the episode's face to the nearest detection scoring ``threshold`` or
+    more (inf where none does). Pure."""
+    out = np.full(len(frames), np.inf)
+    for i, (b, s) in enumerate(zip(pred.boxes, pred.scores, strict=True)):
+        keep = s >= threshold
+        if keep.any():
+            c = np.stack([(b[keep, 0] + b[keep, 2]) / 2, (b[keep, 1] + b[keep, 3]) / 2], axis=1) * scale
+            out[i] = float(np.sqrt(((c - frames.targets[i]) ** 2).sum(axis=1)).min())
+    return out
+
+
+def prepare(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, say=print):
+    """(the trained detector in eval mode, its summary for metrics.json)."""
+    kw = {**cfg.env.kwargs, **cfg.env.eval_kwargs}
+    size, source = int(kw.get("size", 84)), int(kw.get("face_view_source", 200))
+    dcfg = detector_config(fd, size)
+    folder = Path(out) / FOLDER
+    t0 = time.perf_counter()
+    if detector_finished(folder, dcfg):
+        model, _, meta = load_detector(folder)
+        say(f"face detector: {folder} is trained ({meta['step']} iterations)")
+    else:
+        data = render_face_frames({**kw, "split": "train"}, fd.frames, seed=fd.seed + 1)
+        say(f"face detector: {len(data)} frames of the training people rendered in {time.perf_counter() - t0:.0f} s; "
+            f"training {fd.iterations} iterations")
+        model, _ = train_detector(data.images, data.boxes, data.labels, dcfg, folder=folder, quiet=quiet)
+    train_s = time.perf_counter() - t0
+    test = render_face_frames({**kw, "split": "test"}, fd.test_frames, seed=fd.seed + 99)
+    t1 = time.perf_counter()
+    pred = Detections(*predict(model, test.images))
+    ms = 1e3 * (time.perf_counter() - t1) / len(test)
+    m = detection_metrics(pred, test.boxes, test.labels, (FACE,), threshold=fd.threshold)
+    err = target_centre_errors(pred, test, source / size, fd.threshold)
+    found = np.isfinite(err)
+    summary = {
+        "arch": fd.arch, "iterations": fd.iterations, "frames": fd.frames, "threshold": fd.threshold,
+        "test_frames": len(test), **{k: _finite(m[k]) for k in ("map50", "recall50", "precision50")},
+        "person_face_found": float(found.mean()),
+        "person_face_centre_error_px_median": float(np.median(err[found])) if found.any() else None,
+        "ms_per_frame": ms, "seconds": round(train_s, 1),
+    }
+    say(f"face detector on the test people: mAP@0.5 {m['map50']:.3f}, recall {m['recall50']:.3f}, precision "
+        f"{m['precision50']:.3f} (nan: nothing found); the person's face found in {found.mean():.1%} of frames, centre error median "
+        f"{summary['person_face_centre_error_px_median'] or float('nan'):.1f} px of {source}")
+    return model, summary
+
+
+__all__ = ["FOLDER", "detector_config", "face_view_on", "prepare", "target_centre_errors"]

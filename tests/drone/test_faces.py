@@ -1,0 +1,82 @@
+"""The drone's face detector data and the detected face view (pixelpilot.perception.faces)."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.perception.detector import DetectorConfig, train_detector
+from pixelpilot.perception.faces import FACE, DetectedFaceView, pick_face, render_face_frames
+from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around
+
+KW = {"size": 48, "face_view": 24, "face_view_source": 96}
+
+
+def test_pick_face_follows_the_previous_face_and_starts_at_the_middle():
+    centres = np.array([[10.0, 10.0], [50.0, 52.0], [90.0, 40.0]])
+    assert pick_face(centres, None, 50.0) == (50.0, 52.0)
+    assert pick_face(centres, (85.0, 45.0), 50.0) == (90.0, 40.0)
+    assert pick_face(np.zeros((0, 2)), (85.0, 45.0), 50.0) is None
+
+
+def test_face_boxes_hold_the_persons_face_and_skip_faces_turned_away():
+    env = ActiveShootingEnv(**KW)
+    env.reset(seed=0, options={"person": "ana", "person_yaw": -math.pi / 2, "offset": (0.0, 0.0, 0.0)})
+    slot = env._slot
+    boxes, target = env.world.face_boxes(slot, 48)
+    assert target >= 0
+    u, v = env.world.face_pixel(slot)                       # at the source's 96 px
+    x0, y0, x1, y1 = boxes[target] * 2
+    assert x0 < u < x1 and y0 < v < y1
+    side = x1 - x0    # at fp (1.5 m), 0.18 m: f * 0.18 / 1.5 with f = 48 / tan(22.5 deg)
+    assert side == pytest.approx(48 / math.tan(math.radians(22.5)) * 0.18 / 1.5, rel=0.1)
+    # the drone where it is, the person turned round: her face is no longer there to be found
+    env.world._turn_people(slot.data, {"ana": math.pi / 2})
+    mujoco.mj_forward(env.world.model, slot.data)
+    assert env.world.face_boxes(slot, 48)[1] == -1
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def small_data():
+    return render_face_frames({**KW, "split": "train"}, 24, seed=3, max_steps=12)
+
+
+def test_face_frames_are_labelled_frames_of_the_agent(small_data):
+    d = small_data
+    assert d.images.shape == (24, 48, 48, 3) and d.images.dtype == np.uint8
+    assert len(d.boxes) == len(d.labels) == len(d.targets) == 24
+    assert all((lab == FACE).all() and len(lab) == len(b) for b, lab in zip(d.boxes, d.labels))
+    assert sum(len(b) > 0 for b in d.boxes) >= 20         # the drone looks at its person
+    assert set(d.people) <= set(ActiveShootingEnv(**KW).settings.train_people)
+
+
+def test_the_face_view_needs_its_kwarg():
+    with pytest.raises(PixelpilotError, match="face_view"):
+        render_face_frames({"size": 48}, 4)
+    with pytest.raises(PixelpilotError, match="face_view"):
+        DetectedFaceView(ActiveShootingEnv(size=48), model=None)
+
+
+def test_the_detected_view_crops_where_the_detector_points(small_data):
+    """A real (tiny) Faster R-CNN overfit on a few frames: the wrapper crops the source render around
+    the detection it follows, keeps the observation space, and says how far the crop is from the face."""
+    cfg = DetectorConfig(arch="tiny", num_classes=2, min_size=48, max_size=48, iterations=60, batch_size=4,
+                         lr=0.01, warmup=10, proposals=20, threshold=0.3)
+    model, losses = train_detector(small_data.images, small_data.boxes, small_data.labels, cfg)
+    assert np.isfinite(losses).all()
+    env = DetectedFaceView(ActiveShootingEnv(**KW, max_steps=6), model, threshold=0.3)
+    assert env.observation_space == env.unwrapped.observation_space
+    obs, _ = env.reset(seed=1)
+    for a in (0, 3, 8):
+        assert obs["face"].shape == (3, 24, 24)
+        np.testing.assert_array_equal(obs["face"], crop_around(env.unwrapped.source_frame, env.centre, 24))
+        obs, *_ = env.step(a)
+    assert len(env.errors) == 4 and all(e >= 0 for e in env.errors)
+    # nothing passes a threshold of 1: the crop stays in the middle of the frame, each miss counted
+    blind = DetectedFaceView(ActiveShootingEnv(**KW, max_steps=6), model, threshold=1.0)
+    obs, _ = blind.reset(seed=1)
+    assert blind.centre == (48.0, 48.0) and blind.misses == 1
+    np.testing.assert_array_equal(obs["face"], crop_around(blind.unwrapped.source_frame, (48.0, 48.0), 24))
