@@ -2,7 +2,7 @@
 ``pixelpilot/ActiveShooting-v0`` at the CPU default size (84) and the paper's 200x200, against the raw
 MuJoCo render ceiling of the same scene, measured side by side in one run.
 
-    .venv/bin/python benchmarks/bench_drone.py [--steps 400] [--sizes 84 200] [--markdown out.md]
+    .venv/bin/python benchmarks/bench_drone.py [--steps 400] [--sizes 84 200] [--face-view 64] [--markdown out.md]
 
 Rows per size:
 
@@ -18,6 +18,10 @@ Rows per size:
 * ``env step``: ``ActiveShootingEnv.step`` with random actions, resets included (collision distance,
   errors, reward, frame);
 * ``native batch``: ``ActiveShootingVectorEnv`` (4 envs, one renderer) steps per second.
+
+``--face-view 64`` (the default) adds the CPU default size with the face view on (``face_view`` 64:
+the camera renders 200x200, the env resizes it to the frame and crops 64 px around the face); its
+ceiling is the raw 200x200 render of the same views.
 
 ``main()`` returns the markdown section (benchmarks/run_all.py can call it).
 """
@@ -56,10 +60,10 @@ def _per_s(fns: dict, n: int, rounds: int = 5) -> tuple[dict[str, float], dict[s
     return {k: max(v) for k, v in rates.items()}, {k: np.array(v) for k, v in rates.items()}
 
 
-def recorded_views(size: int, acts: np.ndarray) -> list[mujoco.MjData]:
+def recorded_views(size: int, acts: np.ndarray, face_view: int = 0) -> list[mujoco.MjData]:
     """The MjData of each step of an env run (seed 0, ``acts`` in turn, resets included), copied: what
     the env's camera sees, to render alone."""
-    env = ActiveShootingEnv(size=size)
+    env = ActiveShootingEnv(size=size, face_view=face_view)
     env.reset(seed=0)
     model, views = env.world.model, []
     for a in acts:
@@ -72,8 +76,8 @@ def recorded_views(size: int, acts: np.ndarray) -> list[mujoco.MjData]:
     return views
 
 
-def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15) -> dict:
-    env = ActiveShootingEnv(size=size)
+def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15, face_view: int = 0) -> dict:
+    env = ActiveShootingEnv(size=size, face_view=face_view)
     env.reset(seed=0)
     world, slot, renderer = env.world, env._slot, env._renderer
 
@@ -84,12 +88,12 @@ def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15) -> di
     def frame(i):
         pos = slot.pos + np.array([0.0, 0.0, 0.001 * math.sin(i)])
         world._set_drone(slot.data, pos, slot.yaw)
-        world.frame(renderer, slot)
+        world.observe(renderer, slot)
 
     rng = np.random.default_rng(0)
     acts = rng.integers(0, 9, size=steps + 1)
     # the timed env steps acts[0] once to warm up, then acts[0], acts[1], ...: views[1 + i] is its i-th view
-    views = recorded_views(size, np.concatenate([acts[:1], acts]))
+    views = recorded_views(size, np.concatenate([acts[:1], acts]), face_view)
 
     def ceiling(i):
         renderer.update_scene(views[1 + i % (len(views) - 1)], camera=world.cam_id, scene_option=world.option)
@@ -100,7 +104,7 @@ def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15) -> di
         if term or trunc:
             env.reset()
 
-    vec = ActiveShootingVectorEnv(num_envs=num_envs, size=size)
+    vec = ActiveShootingVectorEnv(num_envs=num_envs, size=size, face_view=face_view)
     vec.reset(seed=0)
     vacts = rng.integers(0, 9, size=(steps + 1, num_envs))
     per_s, by_round = _per_s({"ceiling": ceiling, "fixed": fixed, "frame": frame, "step": step,
@@ -110,7 +114,7 @@ def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15) -> di
                                                  num_envs * per_s["vec"])
     env.close()
     vec.close()
-    return {"size": size, "people": len(env.world.people), "geoms": env.world.model.ngeom,
+    return {"size": size, "face_view": face_view, "render_size": env.settings.render_size, "people": len(env.world.people), "geoms": env.world.model.ngeom,
             "ceiling_ms": 1e3 / ceiling_fps, "fixed_ms": 1e3 / per_s["fixed"], "frame_ms": 1e3 / frame_fps,
             "env_steps_per_s": step_sps,
             "vec_steps_per_s": vec_sps, "num_envs": num_envs,
@@ -135,7 +139,9 @@ def markdown(rows: list[dict], command: str) -> str:
         "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        lines.append(f"| {r['size']}x{r['size']} | {r['ceiling_ms']:.2f} | {r['fixed_ms']:.2f} | "
+        label = f"{r['size']}x{r['size']}" + (f" + {r['face_view']} px face view (render {r['render_size']})"
+                                             if r.get("face_view") else "")
+        lines.append(f"| {label} | {r['ceiling_ms']:.2f} | {r['fixed_ms']:.2f} | "
                      f"{r['frame_ms']:.2f} | "
                      f"{r['env_steps_per_s']:.0f} | {r['ceiling_ratio']:.2f} "
                      f"[{r['ceiling_ratio_range'][0]:.2f}, "
@@ -145,7 +151,9 @@ def markdown(rows: list[dict], command: str) -> str:
                    "rendered from the views an env run with the same seed and actions visits (1.0 = the env "
                    "costs no more than MuJoCo's render of its frames). One view: one frame's render "
                    "repeated, wherever the env stands when a round starts (the ceiling of earlier tables). "
-                   "Env frame: the drone moved a millimetre there, mj_forward and the render. Times: the "
+                   "Env frame: the drone moved a millimetre there, mj_forward and the render (with the face view: "
+                   "the render at its source size, resized to the frame, and the crop around the face; the "
+                   "ceiling then renders the source size). Times: the "
                    f"best of {rows[0]['rounds']} interleaved rounds each; env / ceiling: the median over the "
                    "rounds of the ratio within a round (interquartile range in brackets).")]
     return "\n".join(lines) + "\n"
@@ -155,13 +163,16 @@ def main(argv: list[str] | None = None) -> str:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=1000, help="calls per measurement, over 15 rounds")
     p.add_argument("--sizes", type=int, nargs="+", default=[84, 200])
+    p.add_argument("--face-view", type=int, nargs="*", default=[64],
+                   help="also measure the CPU default size with this face view (env kwarg face_view; none: skip)")
     p.add_argument("--markdown", default=None, help="also write the markdown section to this file")
     args = p.parse_args(argv)
     rows = []
-    for size in args.sizes:
-        r = bench_size(size, args.steps)
+    runs = [(size, 0) for size in args.sizes] + [(args.sizes[0], fv) for fv in args.face_view]
+    for size, fv in runs:
+        r = bench_size(size, args.steps, face_view=fv)
         rows.append(r)
-        print(f"{size:>4}x{size:<4} ceiling {r['ceiling_ms']:.2f} ms/frame | "
+        print(f"{size:>4}x{size:<4}{f' face view {fv}' if fv else ''} ceiling {r['ceiling_ms']:.2f} ms/frame | "
               f"env frame {r['frame_ms']:.2f} ms | "
               f"env {r['env_steps_per_s']:.0f} steps/s (x{r['ceiling_ratio']:.2f} of the ceiling, "
               "median of rounds) | "

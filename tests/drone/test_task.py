@@ -149,6 +149,8 @@ def test_with_the_face_view_the_task_trains_a_face_detector_and_plays_drl_on_bot
     assert fd["iterations"] == 12 and fd["test_frames"] == 16 and 0.0 <= fd["person_face_found"] <= 1.0
     view = saved["drl"]["test"]["face_view"]
     assert view["observations"] >= 4 * 1 and 0.0 <= view["miss_rate"] <= 1.0
+    assert view["first_episodes"] == 4    # true_view_episodes (100) capped at the 4 episodes
+    assert view["mean_distance_error_first"] == pytest.approx(saved["drl"]["test"]["mean_distance_error"])
     assert saved["drl_true_view"]["test"]["episodes"] == 4 and "face_view" not in saved["drl_true_view"]["test"]
     assert m["drl_true_view_test_distance_error"] == saved["drl_true_view"]["test"]["mean_distance_error"]
     assert "found by the task's face detector" in saved["face_view"]

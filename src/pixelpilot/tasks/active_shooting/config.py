@@ -57,6 +57,10 @@ class ActiveShootingTaskConfig(BaseModel):
     scripted_margin: float = Field(0.8, gt=0.0, le=1.0)
     trajectory_episodes: int = Field(8, ge=1, le=64)   # test episodes drawn in the top-down plot
     face_detector: FaceDetectorSettings = Field(default_factory=FaceDetectorSettings)
+    # with the face detector: DRL on the true face view (the detector's upper bound) plays the first this
+    # many of each split's episodes (the same starts); 0 skips it. Fewer than eval_episodes: its frames
+    # cost as much as DRL's own, and it is a diagnostic row, not a Table 2 one
+    true_view_episodes: int = Field(100, ge=0)
     # false: evaluate the run already in OUT/run as it stands (e.g. stopped early), without training on
     train: bool = True
 

@@ -120,7 +120,8 @@ def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, sa
     on the true one; ``metrics["drl"][split]["face_view"]`` then says how far the detected crops were
     from the face."""
     seeds = [task.eval_seed + i for i in range(task.eval_episodes)]
-    names = POLICIES + ((TRUE_VIEW,) if face_model is not None else ())
+    true_n = min(task.true_view_episodes, len(seeds))
+    names = POLICIES + ((TRUE_VIEW,) if face_model is not None and true_n else ())
     metrics: dict = {p: {} for p in names}
     recorders: dict = {p: {} for p in names}
     for split in task.eval_splits:
@@ -144,10 +145,14 @@ def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, sa
                 for e in envs:   # stay and scripted read the ground truth: no camera frames to render
                     e.unwrapped.camera_on = name in ("drl", TRUE_VIEW)
                 played = detected if name == "drl" and detected else envs
-                ep = rollout(played, actors[name], seeds, [rec])
+                ep = rollout(played, actors[name], seeds[:true_n] if name == TRUE_VIEW else seeds, [rec])
                 metrics[name][split] = split_metrics(ep, settings.max_steps)
                 if played is detected:
                     metrics[name][split]["face_view"] = face_view_summary(detected)
+                    if TRUE_VIEW in names:   # on the episodes the true view plays, to compare like with like
+                        first = [m.get("mean_distance_error", np.nan) for m in ep.metrics[:true_n]]
+                        metrics[name][split]["face_view"]["mean_distance_error_first"] = float(np.mean(first))
+                        metrics[name][split]["face_view"]["first_episodes"] = true_n
                 metrics[name][split]["seconds"] = round(ep.seconds, 1)
                 recorders[name][split] = rec
                 m = metrics[name][split]

@@ -124,11 +124,20 @@ def face_lines(metrics: dict) -> list[str]:
              f"source render); {fd['ms_per_frame']:.1f} ms a frame.", "",
              "| split | DRL's face view: centre error median (px) | 90th percentile | within 8 px | no face found |",
              "|---|---|---|---|---|"]
+    compare = []
     for split, m in metrics["drl"].items():
         v = m.get("face_view")
         if v:
             lines.append(f"| {split} | {_fmt(v['centre_error_px_median'], '.1f')} | {_fmt(v['centre_error_px_p90'], '.1f')} "
                          f"| {_fmt(v['share_within_8px'], '.1%')} | {v['miss_rate']:.1%} |")
+            true = metrics.get(TRUE_VIEW, {}).get(split)
+            if true and "mean_distance_error_first" in v:
+                compare.append(f"{split} people: DRL on the detected view {v['mean_distance_error_first']:.3f} m, on the "
+                               f"true view {true['mean_distance_error']:.3f} m")
+    if compare:
+        n = metrics["drl"][next(iter(metrics["drl"]))]["face_view"]["first_episodes"]
+        lines += ["", f"The true-view row plays the first {n} episodes of each split (the same starts); on those "
+                  "episodes: " + "; ".join(compare) + "."]
     return [*lines, ""]
 
 
