@@ -86,6 +86,15 @@ def test_a_rerun_re_evaluates_without_training(tiny_run):
     assert again["checkpoint_step"] == first["checkpoint_step"]
 
 
+def test_the_splits_in_two_processes_give_the_figures_of_one(tiny_run):
+    out, first = tiny_run            # evaluated with task.eval_workers 2, the default: a process per split
+    again = run(TaskOptions(out=out, overrides=[*TINY, "task.eval_workers=1"], quiet=True))
+    for policy in ("drl", "stay", "scripted"):
+        for split in ("train", "test"):
+            for key in ("mean_distance_error", "mean_reward", "mean_steps", "action_distribution"):
+                assert again[policy][split][key] == first[policy][split][key], (policy, split, key)
+
+
 def test_train_false_evaluates_a_stopped_run_as_it_stands(tiny_run, tmp_path):
     out, first = tiny_run
     before = (out / "run" / "progress.jsonl").read_text()
@@ -141,7 +150,7 @@ def test_with_the_face_view_the_task_trains_a_face_detector_and_plays_drl_on_bot
     out = tmp_path / "fv"
     fv = ["env.kwargs.face_view=16", "env.kwargs.face_view_source=64", "task.face_detector.arch=tiny",
           "task.face_detector.frames=32", "task.face_detector.test_frames=16", "task.face_detector.iterations=12",
-          "task.face_detector.batch_size=4", "task.eval_splits=[test]"]
+          "task.face_detector.batch_size=4"]
     m = run(TaskOptions(out=out, overrides=[*TINY, *fv], quiet=True))
     saved = json.loads((out / "metrics.json").read_text())
     assert (out / "face-detector" / "detector.safetensors").is_file()

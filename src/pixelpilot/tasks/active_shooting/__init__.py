@@ -32,6 +32,7 @@ from pixelpilot.tasks.active_shooting.config import (
     training_config,
 )
 from pixelpilot.tasks.active_shooting.episodes import POLICIES, TRUE_VIEW, evaluate_policies
+from pixelpilot.tasks.active_shooting.face import FOLDER as FACE_FOLDER
 from pixelpilot.tasks.active_shooting.face import face_view_on
 from pixelpilot.tasks.active_shooting.face import prepare as prepare_face_detector
 from pixelpilot.tasks.active_shooting.report import PAPER_TABLE2, write_report
@@ -115,7 +116,10 @@ def run(options: TaskOptions) -> dict:
     if face_view_on(cfg) and task.face_detector.enabled:
         face_model, face_summary = prepare_face_detector(cfg, task.face_detector, out, options.quiet, say)
     t_eval = time.perf_counter()
-    metrics, recorders = evaluate_policies(cfg, task, policy, say, face_model=face_model)
+    workers = {"run_dir": run_dir, "checkpoint": "best" if best else "latest", "quiet": options.quiet,
+               "face_dir": str(out / FACE_FOLDER) if face_model is not None else None,
+               "threads": cfg.train.torch_threads or 1}
+    metrics, recorders = evaluate_policies(cfg, task, policy, say, face_model=face_model, workers=workers)
     eval_s = time.perf_counter() - t_eval
     env = make_env(split_env(cfg.env, "test"), evaluation=True)
     settings = env.unwrapped.settings

@@ -48,6 +48,8 @@ class ActiveShootingTaskConfig(BaseModel):
     # same start poses. Far from the training seeds and from eval.seed (periodic evaluation).
     eval_seed: int = Field(3_000_000, ge=0)
     eval_num_envs: int = Field(8, ge=1, le=64)       # episodes played in lockstep (one forward pass)
+    # processes that play the splits at once (one split each; 2 cores: 2). 1: one after the other, here
+    eval_workers: int = Field(2, ge=1, le=8)
     checkpoint: Literal["best", "latest"] = "best"   # best: periodic evaluation on training people
     # the goals, on test people and the same episodes
     stay_ratio_target: float = Field(0.3, gt=0.0)      # DRL distance error <= 0.3 x stay's

@@ -13,6 +13,7 @@ few episodes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -113,56 +114,107 @@ def split_metrics(ep: Episodes, max_steps: int) -> dict:
     }
 
 
-def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, say=print,
-                      face_model=None) -> tuple[dict, dict]:
-    """Metrics ``{policy: {split: {...}}}`` and recorders ``{policy: {split: Recorder}}``. With a
-    ``face_model`` (a trained face detector) DRL plays on the detected face view, and ``TRUE_VIEW``
-    on the true one; ``metrics["drl"][split]["face_view"]`` then says how far the detected crops were
-    from the face."""
+def evaluate_split(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, split: str, say=print,
+                   face_model=None) -> tuple[dict, dict]:
+    """One split's metrics ``{policy: {...}}`` and recorders ``{policy: Recorder}`` (see
+    :func:`evaluate_policies`)."""
     seeds = [task.eval_seed + i for i in range(task.eval_episodes)]
     true_n = min(task.true_view_episodes, len(seeds))
     names = POLICIES + ((TRUE_VIEW,) if face_model is not None and true_n else ())
-    metrics: dict = {p: {} for p in names}
-    recorders: dict = {p: {} for p in names}
-    for split in task.eval_splits:
-        env_cfg = split_env(cfg.env, split)
-        envs = [make_env(env_cfg, evaluation=True) for _ in range(min(task.eval_num_envs, len(seeds)))]
-        detected = [] if face_model is None else [
-            DetectedFaceView(e, face_model, task.face_detector.threshold) for e in envs]
-        try:
-            settings = envs[0].unwrapped.settings
-            scripted = ScriptedController(settings, task.scripted_angle_weight, task.scripted_margin)
-            actors = {
-                "drl": lambda batch, slots, infos: policy.act(batch),
-                TRUE_VIEW: lambda batch, slots, infos: policy.act(batch),
-                "stay": lambda batch, slots, infos: np.array(
-                    [stay_policy(envs[s].unwrapped.ground_truth()) for s in slots]),
-                "scripted": lambda batch, slots, infos: np.array(
-                    [scripted(envs[s].unwrapped.ground_truth()) for s in slots]),
-            }
-            for name in names:
-                rec = Recorder(envs, paths_for=task.trajectory_episodes)
-                for e in envs:   # stay and scripted read the ground truth: no camera frames to render
-                    e.unwrapped.camera_on = name in ("drl", TRUE_VIEW)
-                played = detected if name == "drl" and detected else envs
-                ep = rollout(played, actors[name], seeds[:true_n] if name == TRUE_VIEW else seeds, [rec])
-                metrics[name][split] = split_metrics(ep, settings.max_steps)
-                if played is detected:
-                    metrics[name][split]["face_view"] = face_view_summary(detected)
-                    if TRUE_VIEW in names:   # on the episodes the true view plays, to compare like with like
-                        first = [m.get("mean_distance_error", np.nan) for m in ep.metrics[:true_n]]
-                        metrics[name][split]["face_view"]["mean_distance_error_first"] = float(np.mean(first))
-                        metrics[name][split]["face_view"]["first_episodes"] = true_n
-                metrics[name][split]["seconds"] = round(ep.seconds, 1)
-                recorders[name][split] = rec
-                m = metrics[name][split]
-                say(f"{split} people, {name}: distance error {m['mean_distance_error']:.3f} m, angle error "
-                    f"{m['mean_angle_error']:.3f} rad, success {m['success_rate']:.3f}, reward "
-                    f"{m['mean_reward']:.0f} ({ep.seconds:.0f} s)")
-        finally:
-            for e in envs:
-                e.close()
+    metrics: dict = {}
+    recorders: dict = {}
+    env_cfg = split_env(cfg.env, split)
+    envs = [make_env(env_cfg, evaluation=True) for _ in range(min(task.eval_num_envs, len(seeds)))]
+    detected = [] if face_model is None else [
+        DetectedFaceView(e, face_model, task.face_detector.threshold) for e in envs]
+    try:
+        settings = envs[0].unwrapped.settings
+        scripted = ScriptedController(settings, task.scripted_angle_weight, task.scripted_margin)
+        actors = {
+            "drl": lambda batch, slots, infos: policy.act(batch),
+            TRUE_VIEW: lambda batch, slots, infos: policy.act(batch),
+            "stay": lambda batch, slots, infos: np.array(
+                [stay_policy(envs[s].unwrapped.ground_truth()) for s in slots]),
+            "scripted": lambda batch, slots, infos: np.array(
+                [scripted(envs[s].unwrapped.ground_truth()) for s in slots]),
+        }
+        for name in names:
+            rec = Recorder(envs, paths_for=task.trajectory_episodes)
+            for e in envs:   # stay and scripted read the ground truth: no camera frames to render
+                e.unwrapped.camera_on = name in ("drl", TRUE_VIEW)
+            played = detected if name == "drl" and detected else envs
+            ep = rollout(played, actors[name], seeds[:true_n] if name == TRUE_VIEW else seeds, [rec])
+            m = metrics[name] = split_metrics(ep, settings.max_steps)
+            if played is detected:
+                m["face_view"] = face_view_summary(detected)
+                if TRUE_VIEW in names:   # on the episodes the true view plays, to compare like with like
+                    first = [x.get("mean_distance_error", np.nan) for x in ep.metrics[:true_n]]
+                    m["face_view"]["mean_distance_error_first"] = float(np.mean(first))
+                    m["face_view"]["first_episodes"] = true_n
+            m["seconds"] = round(ep.seconds, 1)
+            rec.envs = []            # the recorder outlives the envs (and crosses processes)
+            recorders[name] = rec
+            say(f"{split} people, {name}: distance error {m['mean_distance_error']:.3f} m, angle error "
+                f"{m['mean_angle_error']:.3f} rad, success {m['success_rate']:.3f}, reward "
+                f"{m['mean_reward']:.0f} ({ep.seconds:.0f} s)")
+    finally:
+        for e in envs:
+            e.close()
     return metrics, recorders
 
 
-__all__ = ["POLICIES", "TRUE_VIEW", "Recorder", "face_view_summary", "evaluate_policies", "person_frame", "split_metrics"]
+def _split_job(cfg_data: dict, task_data: dict, run_dir: str, checkpoint: str, face_dir: str | None, split: str,
+               quiet: bool, threads: int) -> tuple[dict, dict]:
+    """:func:`evaluate_split` in a worker process: the policy and the face detector loaded from disk."""
+    import torch  # deferred: heavy
+
+    from pixelpilot.config import config_from_dict
+    from pixelpilot.evaluation.evaluate import load_policy
+    from pixelpilot.perception.detector import load_detector
+
+    torch.set_num_threads(threads)
+    cfg = config_from_dict(cfg_data, source="active-shooting evaluation")
+    task = ActiveShootingTaskConfig(**task_data)
+    face_model = load_detector(Path(face_dir))[0] if face_dir else None
+    say = (lambda *a, **k: None) if quiet else print
+    return evaluate_split(cfg, task, load_policy(run_dir, checkpoint=checkpoint), split, say, face_model)
+
+
+def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, say=print,
+                      face_model=None, workers: dict | None = None) -> tuple[dict, dict]:
+    """Metrics ``{policy: {split: {...}}}`` and recorders ``{policy: {split: Recorder}}``. With a
+    ``face_model`` (a trained face detector) DRL plays on the detected face view, and ``TRUE_VIEW``
+    on the true one; ``metrics["drl"][split]["face_view"]`` then says how far the detected crops were
+    from the face.
+
+    ``workers`` (``run_dir``, ``checkpoint``, ``face_dir``, ``quiet``, ``threads``): with
+    ``task.eval_workers`` > 1, the splits play in that many processes at once (each loads the policy
+    and the detector from those folders); the figures are the same as in one process."""
+    splits = list(task.eval_splits)
+    results: dict[str, tuple[dict, dict]] = {}
+    n = min(task.eval_workers, len(splits))
+    if workers is not None and n > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        say(f"evaluating the {', '.join(splits)} people in {n} processes ...")
+        data = cfg.model_dump(mode="json")
+        with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
+            jobs = {split: pool.submit(_split_job, data, task.model_dump(mode="json"), str(workers["run_dir"]),
+                                       workers["checkpoint"], workers.get("face_dir"), split,
+                                       bool(workers.get("quiet")), int(workers.get("threads", 1)))
+                    for split in splits}
+            results = {split: job.result() for split, job in jobs.items()}
+    else:
+        results = {split: evaluate_split(cfg, task, policy, split, say, face_model) for split in splits}
+    metrics: dict = {}
+    recorders: dict = {}
+    for split in splits:
+        m, r = results[split]
+        for name in m:
+            metrics.setdefault(name, {})[split] = m[name]
+            recorders.setdefault(name, {})[split] = r[name]
+    return metrics, recorders
+
+
+__all__ = ["POLICIES", "TRUE_VIEW", "Recorder", "face_view_summary", "evaluate_policies", "evaluate_split", "person_frame", "split_metrics"]
