@@ -18,8 +18,8 @@ from pixelpilot.tasks.active_shooting.config import default_config_path, split_e
 from pixelpilot.tasks.registry import TaskOptions, get_task
 
 BIN = Path(sys.executable).parent
-# size 32 needs padding on the Nature CNN's 2nd and 3rd convs (32 -> 7 -> 3 -> 3)
-TINY = ["env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "env.kwargs.max_steps=20", "env.num_envs=2",
+# the whole frame (the face view is the last test's); size 32 needs padding on the Nature CNN's 2nd and 3rd convs (32 -> 7 -> 3 -> 3)
+TINY = ["env.kwargs.face_view=0", "env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "env.kwargs.max_steps=20", "env.num_envs=2",
         "train.total_timesteps=300", "train.log_interval=100", "train.checkpoint_interval=300",
         "agent.learning_starts=100", "replay.capacity=1000", "eval.interval=150", "eval.episodes=2",
         "task.eval_episodes=4", "task.eval_num_envs=2", "task.trajectory_episodes=2",

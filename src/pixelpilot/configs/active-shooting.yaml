@@ -5,9 +5,12 @@
 # rewards and 10x fewer steps than the paper, so that training plus the 3 x 2 x 500-episode
 # evaluation fit an hour on 2 CPU cores (45 min measured, BENCHMARKS.md); the paper's values are in
 # active-shooting-paper.yaml.
-# Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". The goals of issue 12
-# (DRL test error <= 0.3x stay's) are NOT reached with this budget; benchmarks/drone_pose_probe.py shows
-# why: this CNN reads the face's turn to ~8 degrees only (BENCHMARKS.md, "Can the pixels tell the pose?").
+# Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". From the whole 84 px
+# frame this CNN reads the face's turn to ~8 degrees only (BENCHMARKS.md, "Can the pixels tell the
+# pose?") and the DQN did not beat stay; so the agent also sees a 64 px face view of the 200 px render
+# (face_view below, not in the paper: paper 003's detector-first order), cut around the face's true place
+# in training and around the task's face detector's find in every evaluation the goals use. The goals of
+# issue 12 (DRL test error <= 0.3x stay's) are still NOT reached (BENCHMARKS.md).
 name: active-shooting
 env:
   id: pixelpilot/ActiveShooting-v0
@@ -24,13 +27,15 @@ env:
                                 # Without shaping 48k steps found the shot in 1 of 60 episodes and did not
                                 # learn to approach; with gamma 0.95 (Ng et al.'s invariant form) its
                                 # (1 - gamma) phi bias paid for staying far and 65k steps did no better
+    face_view: 64               # not in the paper: observe {frame: 84x84, face: 64x64 crop of the 200 px render
+    face_view_source: 200       # around the face}; 0 turns it off (the whole frame alone, 1.01x stay)
   eval_kwargs:
     split: train                # periodic evaluation and the best checkpoint on training people only;
                                 # the unseen (test) people are for the final report
     shaping: 0.0                # every evaluation in eq. 4's reward alone
     shaping_angle: 0.0
 network:
-  name: nature                  # paper Table 1's layers at 84x84 (84 -> 20 -> 9 -> 7) ...
+  name: nature                  # paper Table 1's layers, one tower per view (84 -> 20 -> 9 -> 7; 64 -> 15 -> 6 -> 4) ...
   filters: [16, 32, 32]         # ... at half its widths (paper 32, 64, 64; FC 512): 2.6x faster updates
   fc_size: 256                  # on one CPU thread (13 vs 34 ms per batch of 32)
 agent:
@@ -52,10 +57,17 @@ agent:
   exploration_initial_eps: 1.0  # paper section 2.2
   exploration_final_eps: 0.05   # paper 0.1
   exploration_fraction: 0.3     # paper 0.95 of 2M steps
+  demo_loss_weight: 1.0         # not in the paper: DQfD's large-margin loss (Hester et al. 2018; lambda 1,
+  demo_margin: 0.8              # margin 0.8) on the guide's transitions
+guide:                          # not in the paper: the world's scripted controller (it reads the face pose)
+  policy: scripted              # takes half the actions at first, annealed to a tenth by 60k env steps and
+  initial_fraction: 0.5         # kept there; the DQN learns from both and is evaluated acting alone. With
+  final_fraction: 0.1           # the face view: test error 0.45x stay's where the same run unguided got
+  fraction_steps: 60000         # 0.73x (150k steps each; BENCHMARKS.md)
 replay:
   capacity: 50000               # paper 500; 50k 84x84 RGB frames = 1.05 GiB
 train:
-  total_timesteps: 200000       # paper 2M (~10 h here at ~55 steps/s): 200k is ~30 min of CPU time
+  total_timesteps: 150000       # paper 2M (~6 h here at ~90 steps/s); the guided runs level off by 40-80k
   seed: 0
   device: cpu
   torch_threads: 1
@@ -70,3 +82,9 @@ task:                           # pixelpilot run active-shooting (tasks/active_s
   eval_episodes: 500            # paper section 3: 500 episodes per split, for DRL, stay and scripted alike
   eval_splits: [train, test]    # paper Table 2
   eval_num_envs: 8              # episodes in lockstep: one forward pass for eight frames
+  eval_workers: 2               # the two splits in two processes (2 cores)
+  true_view_episodes: 100       # DRL on the true face view (the detector's upper bound): the first 100
+  face_detector:                # torchvision Faster R-CNN from scratch on 4,000 rendered frames of the
+    frames: 4000                # training people (pixelpilot/perception/faces.py); ~5 min on one core
+    iterations: 1000
+    arch: small
