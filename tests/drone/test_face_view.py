@@ -97,11 +97,28 @@ def test_native_batch_matches_sync_with_the_face_view():
     sync.close()
 
 
+def test_jitter_moves_the_training_crop_a_few_pixels_around_the_face():
+    env = ActiveShootingEnv(size=32, face_view=24, face_view_source=64, face_view_jitter=3)
+    seen = set()
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        for a in (0, 3, 8, 8, 2):
+            full, (u, v) = env.world.frame(env._renderer, env._slot), env.world.face_pixel(env._slot)
+            shifts = [(du, dv) for du in range(-3, 4) for dv in range(-3, 4)
+                      if np.array_equal(obs["face"], crop_around(full, (u + du, v + dv), 24))]
+            assert shifts, (seed, a)            # some offset within +-3 px per axis made this crop
+            seen.add(shifts[0])
+            obs, *_ = env.step(a)
+    assert len(seen) > 3                        # not one fixed offset
+    env.close()
+
+
 @pytest.mark.parametrize("kwargs", [
     {"face_view": 300},                                  # larger than its source frame
     {"face_view": 4},                                    # too small to show a face
     {"size": 96, "face_view": 32, "face_view_source": 84},   # source smaller than the frame
     {"face_view": 1.5},
+    {"face_view": 64, "face_view_jitter": 60},           # more than a quarter of the source
 ])
 def test_bad_face_view_kwargs_are_one_line(kwargs):
     with pytest.raises(PixelpilotError) as err:

@@ -29,11 +29,14 @@ env:
                                 # (1 - gamma) phi bias paid for staying far and 65k steps did no better
     face_view: 64               # not in the paper: observe {frame: 84x84, face: 64x64 crop of the 200 px render
     face_view_source: 200       # around the face}; 0 turns it off (the whole frame alone, 1.01x stay)
+    face_view_jitter: 4         # training crops' centre moved by up to 4 px (the detector is ~1.5 px off, 90 %
+                                # within 4): trained on exact crops the DQN changed its action on 2 px shifts
   eval_kwargs:
     split: train                # periodic evaluation and the best checkpoint on training people only;
                                 # the unseen (test) people are for the final report
     shaping: 0.0                # every evaluation in eq. 4's reward alone
     shaping_angle: 0.0
+    face_view_jitter: 0         # periodic evaluation on the exact view (every final one: the detector's)
 network:
   name: nature                  # paper Table 1's layers, one tower per view (84 -> 20 -> 9 -> 7; 64 -> 15 -> 6 -> 4) ...
   filters: [16, 32, 32]         # ... at half its widths (paper 32, 64, 64; FC 512): 2.6x faster updates

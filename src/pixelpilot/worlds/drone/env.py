@@ -151,6 +151,7 @@ class DroneSettings:
     shaping_gamma: float = 0.95            # the agent's discount (paper section 2.2: 0.95)
     face_view: int = 0                     # > 0: observe also a face_view x face_view crop around the face
     face_view_source: int = 200            # ... cut from a frame rendered this size (paper 2.1: 200)
+    face_view_jitter: int = 0              # training: the crop's centre moved by up to this many source px
     pool: tuple[str, ...] = field(default=(), init=False)
 
     @classmethod
@@ -222,9 +223,11 @@ class DroneSettings:
         if not isinstance(self.shaping_gamma, (int, float)) or not 0.0 <= self.shaping_gamma <= 1.0:
             raise bad("shaping_gamma", "use the agent's discount, in [0, 1]")
         fv, src = self.face_view, self.face_view_source
-        for key, v in (("face_view", fv), ("face_view_source", src)):
+        for key, v in (("face_view", fv), ("face_view_source", src), ("face_view_jitter", self.face_view_jitter)):
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool):
                 raise bad(key, "use an integer number of pixels")
+        if not 0 <= self.face_view_jitter <= src // 4:
+            raise bad("face_view_jitter", f"use 0 (off) to {src // 4} source pixels (a quarter of face_view_source)")
         if fv and not (8 <= fv <= src <= 1024 and src >= self.size):
             raise PixelpilotError(f"kwarg 'face_view'={fv!r} with face_view_source={src!r} is invalid; use 0 (off) "
                                   f"or a crop of 8 px to face_view_source px, and face_view_source >= size "
@@ -529,7 +532,10 @@ class DroneWorld:
         """The observation: the frame [3, size, size], or with ``face_view`` a dict of the frame (the
         render at ``face_view_source`` resized to ``size`` by area averaging) and ``face``, the crop of
         the full-size render around the face's true place (what a perfect face detector would hand
-        over: the upper bound of a detector-then-crop perception, as paper 003 puts its detector first)."""
+        over: the upper bound of a detector-then-crop perception, as paper 003 puts its detector first),
+        its centre moved by a uniform integer offset of up to ``face_view_jitter`` px per axis (drawn
+        from the episode's generator): a DQN trained on exact crops changed its action on 2 px shifts
+        (BENCHMARKS.md), so training crops are jittered as a detector's would be."""
         src = self.frame(renderer, slot)
         s = self.s
         if not s.face_view:
@@ -537,7 +543,11 @@ class DroneWorld:
         slot.source = src
         small = src if s.size == s.render_size else cv2.resize(
             src.transpose(1, 2, 0), (s.size, s.size), interpolation=cv2.INTER_AREA).transpose(2, 0, 1)
-        return {"frame": np.ascontiguousarray(small), "face": crop_around(src, self.face_pixel(slot), s.face_view)}
+        u, v = self.face_pixel(slot)
+        if s.face_view_jitter:   # training only: a detector's centre is a few pixels off (perception/faces.py)
+            du, dv = slot.rng.integers(-s.face_view_jitter, s.face_view_jitter + 1, size=2)
+            u, v = u + float(du), v + float(dv)
+        return {"frame": np.ascontiguousarray(small), "face": crop_around(src, (u, v), s.face_view)}
 
     def overview(self, renderer: mujoco.Renderer, slot: _Slot, distance: float = 4.0,
                  azimuth: float | None = None, elevation: float = -30.0) -> np.ndarray:
