@@ -349,7 +349,7 @@ class _Slot:
     target: np.ndarray = field(default_factory=lambda: np.zeros(3))
     t: int = 0
     errors: tuple[float, float] = (0.0, 0.0)   # (d, theta) of the current pose
-    source: np.ndarray | None = None           # the last full-size render [3, S, S] (face view on)
+    source: np.ndarray | None = None           # the last full-size render [3, S, S] (a view of HWC; face view on)
 
 
 class DroneWorld:
@@ -536,18 +536,18 @@ class DroneWorld:
         its centre moved by a uniform integer offset of up to ``face_view_jitter`` px per axis (drawn
         from the episode's generator): a DQN trained on exact crops changed its action on 2 px shifts
         (BENCHMARKS.md), so training crops are jittered as a detector's would be."""
-        src = self.frame(renderer, slot)
         s = self.s
         if not s.face_view:
-            return src
-        slot.source = src
-        small = src if s.size == s.render_size else cv2.resize(
-            src.transpose(1, 2, 0), (s.size, s.size), interpolation=cv2.INTER_AREA).transpose(2, 0, 1)
+            return self.frame(renderer, slot)
+        renderer.update_scene(slot.data, camera=self.cam_id, scene_option=self.option)
+        hwc = renderer.render()                  # resized and cropped as HWC: only the small arrays are copied
+        slot.source = src = hwc.transpose(2, 0, 1)
+        small = hwc if s.size == s.render_size else cv2.resize(hwc, (s.size, s.size), interpolation=cv2.INTER_AREA)
         u, v = self.face_pixel(slot)
         if s.face_view_jitter:   # training only: a detector's centre is a few pixels off (perception/faces.py)
             du, dv = slot.rng.integers(-s.face_view_jitter, s.face_view_jitter + 1, size=2)
             u, v = u + float(du), v + float(dv)
-        return {"frame": np.ascontiguousarray(small), "face": crop_around(src, (u, v), s.face_view)}
+        return {"frame": np.ascontiguousarray(small.transpose(2, 0, 1)), "face": crop_around(src, (u, v), s.face_view)}
 
     def overview(self, renderer: mujoco.Renderer, slot: _Slot, distance: float = 4.0,
                  azimuth: float | None = None, elevation: float = -30.0) -> np.ndarray:
