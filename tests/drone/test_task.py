@@ -50,7 +50,7 @@ def test_writes_every_file_and_metric(tiny_run):
             assert saved[policy][split]["episodes"] == 4
     assert set(saved["goals"]) == {"drl_vs_stay", "drl_vs_scripted"}
     # the tiny run is guided by the scripted controller: metrics and report say so
-    assert saved["training"]["guide"] == {"policy": "scripted", "initial_fraction": 0.5, "final_fraction": 0.0,
+    assert saved["training"]["guide"] == {"policy": "scripted", "initial_fraction": 0.5, "final_fraction": 0.1,
                                           "fraction_steps": 200}
     assert "Training was guided by the world's `scripted` policy" in (out / "report.md").read_text()
     for g in saved["goals"].values():
