@@ -17,10 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pixelpilot.config import RunConfig
+from pixelpilot.config import RunConfig, config_from_dict
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.rollout import Episodes, rollout
+from pixelpilot.evaluation.evaluate import load_policy
 from pixelpilot.evaluation.stats import bootstrap_ci
+from pixelpilot.perception.detector import load_detector
 from pixelpilot.perception.faces import DetectedFaceView
 from pixelpilot.tasks.active_shooting.config import ActiveShootingTaskConfig, split_env
 from pixelpilot.worlds.drone.baselines import ScriptedController, stay_policy
@@ -167,10 +169,6 @@ def _split_job(cfg_data: dict, task_data: dict, run_dir: str, checkpoint: str, f
                quiet: bool, threads: int) -> tuple[dict, dict]:
     """:func:`evaluate_split` in a worker process: the policy and the face detector loaded from disk."""
     import torch  # deferred: heavy
-
-    from pixelpilot.config import config_from_dict
-    from pixelpilot.evaluation.evaluate import load_policy
-    from pixelpilot.perception.detector import load_detector
 
     torch.set_num_threads(threads)
     cfg = config_from_dict(cfg_data, source="active-shooting evaluation")
