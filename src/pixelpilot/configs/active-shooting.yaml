@@ -2,9 +2,10 @@
 # from the camera's pixels, and is evaluated on the four people it never saw (split by person).
 # The CPU default (pixelpilot run active-shooting): 84x84 frames (render ~2-3 ms/frame,
 # benchmarks/bench_drone.py), a half-width Nature CNN, a larger replay pool, scaled and shaped
-# rewards and 10x fewer steps than the paper, so that training plus the 3 x 2 x 500-episode
-# evaluation fit an hour on 2 CPU cores (45 min measured, BENCHMARKS.md); the paper's values are in
-# active-shooting-paper.yaml.
+# rewards and 13x fewer steps than the paper; the paper's values are in active-shooting-paper.yaml.
+# Time on 2 CPU cores: training 36 min, the face detector 6 min, the 500-episode evaluation with the
+# detector in the loop ~30 min: ~75 min, over the issue's hour (BENCHMARKS.md; the whole-frame config
+# took 45 min).
 # Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". From the whole 84 px
 # frame this CNN reads the face's turn to ~8 degrees only (BENCHMARKS.md, "Can the pixels tell the
 # pose?") and the DQN did not beat stay; so the agent also sees a 64 px face view of the 200 px render
