@@ -66,8 +66,8 @@ agent:
 guide:                          # not in the paper: the world's scripted controller (it reads the face pose)
   policy: scripted              # takes half the actions at first, annealed to a tenth by 60k env steps and
   initial_fraction: 0.5         # kept there; the DQN learns from both and is evaluated acting alone. With
-  final_fraction: 0.1           # the face view: test error 0.45x stay's where the same run unguided got
-  fraction_steps: 60000         # 0.73x (150k steps each; BENCHMARKS.md)
+  final_fraction: 0.1           # the true face view: test error 0.45x stay's where the same run unguided
+  fraction_steps: 60000         # got 0.73x (150k steps each, no jitter; BENCHMARKS.md "The face view")
 replay:
   capacity: 50000               # paper 500; 50k 84x84 RGB frames = 1.05 GiB
 train:
