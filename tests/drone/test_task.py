@@ -19,7 +19,7 @@ from pixelpilot.tasks.registry import TaskOptions, get_task
 
 BIN = Path(sys.executable).parent
 # the whole frame (the face view is the last test's); size 32 needs padding on the Nature CNN's 2nd and 3rd convs (32 -> 7 -> 3 -> 3)
-TINY = ["env.kwargs.face_view=0", "env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "env.kwargs.max_steps=20", "env.num_envs=2",
+TINY = ["env.kwargs.face_view=0", "task.eval_workers=1", "env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "env.kwargs.max_steps=20", "env.num_envs=2",
         "train.total_timesteps=300", "train.log_interval=100", "train.checkpoint_interval=300",
         "agent.learning_starts=100", "replay.capacity=1000", "eval.interval=150", "eval.episodes=2",
         "task.eval_episodes=4", "task.eval_num_envs=2", "task.trajectory_episodes=2",
@@ -87,8 +87,8 @@ def test_a_rerun_re_evaluates_without_training(tiny_run):
 
 
 def test_the_splits_in_two_processes_give_the_figures_of_one(tiny_run):
-    out, first = tiny_run            # evaluated with task.eval_workers 2, the default: a process per split
-    again = run(TaskOptions(out=out, overrides=[*TINY, "task.eval_workers=1"], quiet=True))
+    out, first = tiny_run            # evaluated in this process (TINY: task.eval_workers 1)
+    again = run(TaskOptions(out=out, overrides=[*TINY, "task.eval_workers=2"], quiet=True))   # a process per split
     for policy in ("drl", "stay", "scripted"):
         for split in ("train", "test"):
             for key in ("mean_distance_error", "mean_reward", "mean_steps", "action_distribution"):
@@ -150,7 +150,7 @@ def test_with_the_face_view_the_task_trains_a_face_detector_and_plays_drl_on_bot
     out = tmp_path / "fv"
     fv = ["env.kwargs.face_view=16", "env.kwargs.face_view_source=64", "task.face_detector.arch=tiny",
           "task.face_detector.frames=32", "task.face_detector.test_frames=16", "task.face_detector.iterations=12",
-          "task.face_detector.batch_size=4"]
+          "task.face_detector.batch_size=4", "task.eval_workers=2"]   # the default: the detector loaded per process
     m = run(TaskOptions(out=out, overrides=[*TINY, *fv], quiet=True))
     saved = json.loads((out / "metrics.json").read_text())
     assert (out / "face-detector" / "detector.safetensors").is_file()
