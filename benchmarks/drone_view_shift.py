@@ -21,6 +21,7 @@ import torch
 
 from pixelpilot.evaluation.evaluate import load_policy
 from pixelpilot.perception.detector import load_detector, predict
+from pixelpilot.perception.faces import box_centres
 from pixelpilot.runs.checkpoints import saved_config
 from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around
 
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> None:
                 boxes, scores, _ = predict(detector, obs["frame"].transpose(1, 2, 0)[None])
                 b = boxes[0][scores[0] >= 0.5]
                 if len(b):
-                    c = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], axis=1) * scale
+                    c = box_centres(b, scale)
                     found = c[int(np.argmin(((c - (u, v)) ** 2).sum(axis=1)))]
                     offsets.append(found - (u, v))
                     same["detector"].append(act({**obs, "face": crop_around(src, tuple(found), side)}) == a)

@@ -8,10 +8,15 @@ import pytest
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import DetectorConfig, train_detector
-from pixelpilot.perception.faces import FACE, DetectedFaceView, pick_face, render_face_frames
+from pixelpilot.perception.faces import FACE, DetectedFaceView, box_centres, pick_face, render_face_frames
 from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around
 
 KW = {"size": 48, "face_view": 24, "face_view_source": 96}
+
+
+def test_box_centres_are_the_boxes_middles_scaled():
+    np.testing.assert_allclose(box_centres(np.array([[0, 0, 4, 2], [10, 20, 12, 30]]), 2.0), [[4, 2], [22, 50]])
+    assert box_centres(np.zeros((0, 4))).shape == (0, 2)
 
 
 def test_pick_face_follows_the_previous_face_and_starts_at_the_middle():

@@ -79,6 +79,12 @@ def render_face_frames(env_kwargs: dict, frames: int, seed: int = 0, p_random: f
     return FaceFrames(np.stack(imgs), boxes, labels, np.array(targets, np.float64), np.array(people))
 
 
+def box_centres(boxes: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """(k, 2) centres (column, row) of [x0, y0, x1, y1] boxes, times ``scale``. Pure."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    return np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], axis=1) * scale
+
+
 def pick_face(centres: np.ndarray, previous: tuple[float, float] | None, middle: float
               ) -> tuple[float, float] | None:
     """The detected centre (k, 2) nearest ``previous`` (or the frame's middle when there is none);
@@ -118,8 +124,7 @@ class DetectedFaceView(gym.Wrapper):
         self.detect_s += time.perf_counter() - t0
         keep = scores[0] >= self.threshold
         b = boxes[0][keep]
-        centres = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], axis=1) * self.scale
-        found = pick_face(centres, self.centre, self.middle)
+        found = pick_face(box_centres(b, self.scale), self.centre, self.middle)
         if found is None:
             self.misses += 1
             found = self.centre or (self.middle, self.middle)
@@ -138,4 +143,4 @@ class DetectedFaceView(gym.Wrapper):
         return self._view(obs), reward, terminated, truncated, info
 
 
-__all__ = ["FACE", "DetectedFaceView", "FaceFrames", "pick_face", "render_face_frames"]
+__all__ = ["FACE", "DetectedFaceView", "box_centres", "FaceFrames", "pick_face", "render_face_frames"]

@@ -16,7 +16,7 @@ import numpy as np
 from pixelpilot.config import RunConfig
 from pixelpilot.perception.box_metrics import Detections, detection_metrics
 from pixelpilot.perception.detector import DetectorConfig, detector_finished, load_detector, predict, train_detector
-from pixelpilot.perception.faces import FACE, FaceFrames, render_face_frames
+from pixelpilot.perception.faces import FACE, FaceFrames, box_centres, render_face_frames
 from pixelpilot.tasks.active_shooting.config import FaceDetectorSettings
 
 FOLDER = "face-detector"
@@ -43,7 +43,7 @@ def target_centre_errors(pred: Detections, frames: FaceFrames, scale: float, thr
     for i, (b, s) in enumerate(zip(pred.boxes, pred.scores, strict=True)):
         keep = s >= threshold
         if keep.any():
-            c = np.stack([(b[keep, 0] + b[keep, 2]) / 2, (b[keep, 1] + b[keep, 3]) / 2], axis=1) * scale
+            c = box_centres(b[keep], scale)
             out[i] = float(np.sqrt(((c - frames.targets[i]) ** 2).sum(axis=1)).min())
     return out
 
