@@ -169,3 +169,35 @@ def test_the_checkpoint_loader_checks_every_counter_training_saves(tmp_path):
     (ckpt / "state.json").write_text(json.dumps(state))
     with pytest.raises(PixelpilotError, match="eval_s"):
         read_state(ckpt)
+
+
+def _nav(**eval_cfg):
+    return config_from_dict({
+        "env": {"id": "pixelpilot/Navigation-v0", "num_envs": 4, "vectorization": "native",
+                "kwargs": {"size": 16, "grid": 8, "max_steps": 16}},
+        "network": {"name": "conv", "layers": [[8, 3, 1]], "fc_size": 16},
+        "agent": {"learning_starts": 64, "batch_size": 16},
+        "replay": {"capacity": 1000},
+        "train": {"total_timesteps": 1200, "torch_threads": 1, "checkpoint_interval": 1200},
+        "eval": {"episodes": 6, "num_envs": 3, "interval": 200, **eval_cfg},
+    })
+
+
+def test_the_best_checkpoint_can_be_picked_by_a_declared_metric_lower_being_better(tmp_path):
+    """eval.best_metric: the world's collision_rate (lower is better): best.json names the first
+    evaluation with the lowest rate, whatever its return."""
+    train(_nav(best_metric="collision_rate"), tmp_path / "r", quiet=True)
+    rows = [json.loads(line) for line in (tmp_path / "r" / "evaluations.jsonl").read_text().splitlines()]
+    rates = [r["collision_rate"] for r in rows]
+    assert len(rows) == 6 and len(set(rates)) > 1          # the figure moved, so the pick means something
+    best = json.loads((tmp_path / "r" / "checkpoints" / "best" / "best.json").read_text())
+    first_lowest = rows[int(np.argmin(rates))]
+    assert best["step"] == first_lowest["step"] and best["picked_by"] == {"collision_rate": min(rates)}
+    assert best["mean_return"] == first_lowest["mean_return"]
+
+
+def test_an_unknown_best_metric_is_one_line_naming_the_figures(tmp_path):
+    with pytest.raises(PixelpilotError, match="eval.best_metric: 'mean_length' is not one of .*success_rate, "
+                                              "collision_rate"):
+        train(_nav(best_metric="mean_length"), tmp_path / "r", quiet=True)
+    assert not (tmp_path / "r" / "checkpoints").exists()

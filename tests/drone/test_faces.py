@@ -8,7 +8,10 @@ import pytest
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import DetectorConfig, train_detector
-from pixelpilot.perception.faces import FACE, DetectedFaceView, box_centres, pick_face, render_face_frames
+from pixelpilot.core import batch as B
+from pixelpilot.perception.detector import predict
+from pixelpilot.perception.faces import (FACE, DetectedFaceView, DetectedFaceViews, box_centres, pick_face,
+                                        render_face_frames)
 from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around
 
 KW = {"size": 48, "face_view": 24, "face_view_source": 96}
@@ -65,13 +68,19 @@ def test_the_face_view_needs_its_kwarg():
         DetectedFaceView(ActiveShootingEnv(size=48), model=None)
 
 
-def test_the_detected_view_crops_where_the_detector_points(small_data):
-    """A real (tiny) Faster R-CNN overfit on a few frames: the wrapper crops the source render around
-    the detection it follows, keeps the observation space, and says how far the crop is from the face."""
+@pytest.fixture(scope="module")
+def model(small_data):
+    """A real (tiny) Faster R-CNN overfit on a few frames."""
     cfg = DetectorConfig(arch="tiny", num_classes=2, min_size=48, max_size=48, iterations=60, batch_size=4,
                          lr=0.01, warmup=10, proposals=20, threshold=0.3)
     model, losses = train_detector(small_data.images, small_data.boxes, small_data.labels, cfg)
     assert np.isfinite(losses).all()
+    return model
+
+
+def test_the_detected_view_crops_where_the_detector_points(model):
+    """The wrapper crops the source render around the detection it follows, keeps the observation
+    space, and says how far the crop is from the face."""
     env = DetectedFaceView(ActiveShootingEnv(**KW, max_steps=6), model, threshold=0.3)
     assert env.observation_space == env.unwrapped.observation_space
     obs, _ = env.reset(seed=1)
@@ -85,3 +94,33 @@ def test_the_detected_view_crops_where_the_detector_points(small_data):
     obs, _ = blind.reset(seed=1)
     assert blind.centre == (48.0, 48.0) and blind.misses == 1
     np.testing.assert_array_equal(obs["face"], crop_around(blind.unwrapped.source_frame, (48.0, 48.0), 24))
+
+
+def test_the_batched_views_are_the_frame_by_frame_ones(model):
+    """One detector pass over several envs' frames (the rollout callback) crops each env where the
+    detector, run on that frame alone, points; the envs' own observations are left as they were;
+    an env with its camera off keeps its view."""
+    envs = [ActiveShootingEnv(**KW, max_steps=6) for _ in range(3)]
+    finder = DetectedFaceViews(envs, model, threshold=0.3)
+    obs = [e.reset(seed=10 + i)[0] for i, e in enumerate(envs)]
+    for i in range(3):
+        finder.on_reset(i, i, obs[i], {})
+    for _ in range(3):
+        batch = B.stack(obs)
+        before, previous = batch["face"].copy(), list(finder.centres)
+        seen = finder.transform([0, 1, 2], batch)
+        np.testing.assert_array_equal(batch["face"], before)
+        for j, e in enumerate(envs):
+            b, sc, _ = predict(model, obs[j]["frame"].transpose(1, 2, 0)[None])
+            alone = pick_face(box_centres(b[0][sc[0] >= 0.3], 2.0), previous[j], 48.0) or previous[j] or (48.0, 48.0)
+            np.testing.assert_allclose(finder.centres[j], alone, atol=1e-3)
+            np.testing.assert_array_equal(seen["face"][j], crop_around(e.source_frame, finder.centres[j], 24))
+        obs = [e.step(a)[0] for e, a in zip(envs, (0, 3, 8), strict=True)]
+    assert len(finder.errors) == 9
+    envs[1].camera_on = False
+    batch = B.stack(obs)
+    seen = finder.transform([0, 1, 2], batch)
+    np.testing.assert_array_equal(seen["face"][1], batch["face"][1])
+    assert len(finder.errors) == 11
+    for e in envs:
+        e.close()

@@ -156,6 +156,7 @@ def test_with_the_face_view_the_task_trains_a_face_detector_and_plays_drl_on_bot
     assert (out / "face-detector" / "detector.safetensors").is_file()
     fd = saved["face_detector"]
     assert fd["iterations"] == 12 and fd["test_frames"] == 16 and 0.0 <= fd["person_face_found"] <= 1.0
+    assert fd["trained_beside_dqn"] is True and fd["proposals"] == 20
     view = saved["drl"]["test"]["face_view"]
     assert view["observations"] >= 4 * 1 and 0.0 <= view["miss_rate"] <= 1.0
     assert view["first_episodes"] == 4    # true_view_episodes (100) capped at the 4 episodes
@@ -169,3 +170,48 @@ def test_with_the_face_view_the_task_trains_a_face_detector_and_plays_drl_on_bot
     before = (out / "face-detector" / "detector.json").stat().st_mtime_ns
     run(TaskOptions(out=out, overrides=[*TINY, *fv, "task.train=false"], quiet=True))
     assert (out / "face-detector" / "detector.json").stat().st_mtime_ns == before
+
+
+def test_the_detector_trained_beside_the_dqn_is_the_one_trained_here(tmp_path):
+    from pixelpilot.tasks.active_shooting.config import FaceDetectorSettings
+    from pixelpilot.tasks.active_shooting.face import FOLDER, BackgroundDetector, train_face_detector
+
+    cfg = load_config(default_config_path(), ["env.kwargs.size=32", "env.kwargs.face_view=16",
+                                              "env.kwargs.face_view_source=64"])
+    fd = FaceDetectorSettings(arch="tiny", frames=24, iterations=6, batch_size=4)
+    train_face_detector(cfg, fd, tmp_path / "here", quiet=True, say=lambda *a: None)
+    assert BackgroundDetector(cfg, fd, tmp_path / "beside").wait() == 0
+    weights = [(tmp_path / d / FOLDER / "detector.safetensors").read_bytes() for d in ("here", "beside")]
+    assert weights[0] == weights[1]
+
+
+def test_the_detector_beside_the_dqn_stops_when_the_task_is_killed(tmp_path):
+    import os
+    import signal
+    import time
+
+    script = f"""
+import sys, time
+from pixelpilot.config import load_config
+from pixelpilot.tasks.active_shooting.config import FaceDetectorSettings, default_config_path
+from pixelpilot.tasks.active_shooting.face import BackgroundDetector
+cfg = load_config(default_config_path(), ["env.kwargs.size=32", "env.kwargs.face_view=16", "env.kwargs.face_view_source=64"])
+b = BackgroundDetector(cfg, FaceDetectorSettings(arch="tiny", frames=24, iterations=100000, batch_size=4), {str(tmp_path)!r})
+print(b.process.pid, flush=True)
+time.sleep(120)
+"""
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    child = int(parent.stdout.readline())
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait(timeout=10)
+
+    def alive(pid):
+        try:
+            return Path(f"/proc/{pid}/status").read_text().split("State:")[1].split()[0] != "Z"
+        except (FileNotFoundError, IndexError):
+            return False
+
+    deadline = time.monotonic() + 20
+    while alive(child) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not alive(child)

@@ -202,8 +202,11 @@ class EvalConfig(_Section):
     seed: int = Field(1_000_000, ge=0, le=MAX_SEED)  # far from training seeds: evaluation episodes are unseen
     num_envs: int = Field(1, ge=1)
     # Evaluate every ``interval`` env steps during training (0 = off): evaluations.jsonl, TensorBoard
-    # eval/mean_return, and checkpoints/best/ holds the weights with the best mean return so far.
+    # eval/mean_return, and checkpoints/best/ holds the weights with the best ``best_metric`` so far.
     interval: int = Field(0, ge=0)
+    # what "best" means: mean_return, or a metric the world declares (its name in metrics.json, e.g.
+    # mean_distance_error for ActiveShooting-v0); lower is better where the world says so
+    best_metric: str = Field("mean_return", min_length=1)
 
 
 # Top-level sections that layers above ``config`` add (name -> pydantic model), e.g. ``defense``.

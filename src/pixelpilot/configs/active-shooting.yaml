@@ -30,8 +30,9 @@ env:
                                 # (1 - gamma) phi bias paid for staying far and 65k steps did no better
     face_view: 64               # not in the paper: observe {frame: 84x84, face: 64x64 crop of the 200 px render
     face_view_source: 200       # around the face}; 0 turns it off (the whole frame alone, 1.01x stay)
-    face_view_jitter: 4         # training crops' centre moved by up to 4 px (the detector is ~1.5 px off, 90 %
-                                # within 4): trained on exact crops the DQN changed its action on 2 px shifts
+    face_view_jitter: 0         # training crops' centre moved by up to N px: 4 px (the detector's typical
+                                # error) closed the view gap but learned the approach worse and was no
+                                # better on the detected view (0.81x against 0.77x stay; BENCHMARKS.md)
   eval_kwargs:
     split: train                # periodic evaluation and the best checkpoint on training people only;
                                 # the unseen (test) people are for the final report
@@ -71,7 +72,8 @@ guide:                          # not in the paper: the world's scripted control
 replay:
   capacity: 50000               # paper 500; 50k 84x84 RGB frames = 1.05 GiB
 train:
-  total_timesteps: 150000       # paper 2M (~6 h here at ~90 steps/s); the guided runs level off by 40-80k
+  total_timesteps: 100000       # paper 2M (~6 h here at ~90 steps/s); the guided face-view run's periodic
+                                # errors were flat from 40k to 150k (0.24-0.32 m)
   seed: 0
   device: cpu
   torch_threads: 1
@@ -82,6 +84,9 @@ eval:
   episodes: 20
   num_envs: 4
   interval: 20000
+  best_metric: mean_distance_error   # the best checkpoint by Table 2's figure, not by return (rare held
+                                # shots, ~100 a step, swing a 20-episode mean return: 80k was picked at
+                                # error 0.49 m over 120k at 0.37)
 task:                           # pixelpilot run active-shooting (tasks/active_shooting/config.py)
   eval_episodes: 500            # paper section 3: 500 episodes per split, for DRL, stay and scripted alike
   eval_splits: [train, test]    # paper Table 2

@@ -58,6 +58,18 @@ def declared_metrics(env: Any) -> tuple[InfoMetric, ...]:
     return tuple(m for m in found if isinstance(m, InfoMetric))
 
 
+def higher_is_better(name: str, metrics: tuple[InfoMetric, ...]) -> bool:
+    """Whether a larger value of the evaluation figure ``name`` is the better one: ``mean_return`` or a
+    declared metric (its own rule). Raises ValueError naming the figures there are for any other name."""
+    if name == "mean_return":
+        return True
+    for m in metrics:
+        if m.name == name:
+            return m.higher_is_better
+    names = ", ".join(["mean_return", *(m.name for m in metrics)])
+    raise ValueError(f"{name!r} is not one of this world's evaluation figures; pick one of: {names}")
+
+
 def is_device_batch(env: Any) -> bool:
     return bool(env_metadata(env, DEVICE_BATCH_KEY).get(DEVICE_BATCH_KEY, False))
 

@@ -194,6 +194,15 @@ def load_detector(folder: Path):
     return model.eval(), cfg, meta
 
 
+def set_test_proposals(model, n: int) -> None:
+    """Keep ``n`` RPN proposals per image after NMS at inference (the weights do not depend on it;
+    torchvision's RegionProposalNetwork keeps its per-mode counts in ``_post_nms_top_n``). Fewer
+    proposals make the RoI head's share of the time smaller."""
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise PixelpilotError(f"detector proposals={n!r} is invalid; pass a positive integer")
+    model.rpn._post_nms_top_n["testing"] = n
+
+
 def detector_finished(folder: Path, cfg: DetectorConfig) -> bool:
     """Whether ``folder`` holds a detector trained with ``cfg`` to its last iteration."""
     folder = Path(folder)
@@ -324,5 +333,5 @@ def describe(cfg: DetectorConfig) -> str:
     return json.dumps(asdict(cfg))
 
 
-__all__ = ["ARCHS", "DetectorConfig", "build_detector", "detector_finished", "load_detector", "measure_fps", "predict", "repeat_factors",
+__all__ = ["ARCHS", "DetectorConfig", "build_detector", "detector_finished", "load_detector", "measure_fps", "predict", "repeat_factors", "set_test_proposals",
            "save_detector", "train_detector"]

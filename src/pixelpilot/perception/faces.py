@@ -11,7 +11,8 @@ a detector instead:
   the training people only;
 * **detector**: torchvision's Faster R-CNN of :mod:`pixelpilot.perception.detector` (``small``: its
   stride-4 features and 6-48 px anchors fit faces of 10-30 px in an 84 px frame), trained from scratch;
-* **view** (:class:`DetectedFaceView`): each frame goes through the detector; of the faces scoring
+* **view** (:class:`DetectedFaceViews`, a rollout callback for envs in lockstep; :class:`DetectedFaceView`,
+  a wrapper of one env): each frame goes through the detector; of the faces scoring
   ``threshold`` or more the one nearest the face followed so far (at an episode's start, the one
   nearest the frame's centre: the drone starts pointing at its person) is the face; its box centre,
   scaled to the ``face_view_source`` render, centres the crop. No face found: the crop stays where
@@ -96,45 +97,83 @@ def pick_face(centres: np.ndarray, previous: tuple[float, float] | None, middle:
     return float(centres[best, 0]), float(centres[best, 1])
 
 
+class DetectedFaceViews:
+    """The face view from a trained face detector instead of the ground truth (module docstring), for
+    a list of ``ActiveShooting-v0`` envs with ``face_view`` > 0 played in lockstep: a rollout callback
+    (:func:`pixelpilot.evaluation.rollout.rollout`) whose ``transform`` runs the detector once on the
+    frames of every live env (one batched forward pass, ~1.4x less time a frame than one by one) and
+    swaps each ``face`` for the crop around what it found. The envs' own observations keep the true
+    crop; the agent acts on these. Records, over every view it made, the crop centre's distance to
+    the true face (source px), the misses and the detector's time."""
+
+    def __init__(self, envs, model, threshold: float = 0.5):
+        bases = [e.unwrapped for e in envs]
+        if not bases or not all(isinstance(b, ActiveShootingEnv) and b.settings.face_view for b in bases):
+            raise PixelpilotError("the detected face view needs pixelpilot/ActiveShooting-v0 with face_view > 0; "
+                                  "set env.kwargs.face_view (e.g. 64)")
+        self.bases, self.model, self.threshold = bases, model, float(threshold)
+        s = bases[0].settings
+        self.scale, self.middle, self.side = s.face_view_source / s.size, s.face_view_source / 2, s.face_view
+        self.centres: list[tuple[float, float] | None] = [None] * len(bases)   # per env, the face followed
+        self.detect_s = 0.0
+        self.errors: list[float] = []      # crop centre to the true face, source px, per view
+        self.misses = 0                    # views where no face passed the threshold
+
+    def on_reset(self, slot: int, episode: int, obs, info: dict) -> None:
+        self.centres[slot] = None
+
+    def views(self, slots: list[int], frames: np.ndarray) -> list[np.ndarray | None]:
+        """The face crops (C, side, side) of envs ``slots`` from their agent frames (k, 3, H, W) uint8;
+        None for an env whose camera is off."""
+        on = [j for j, s in enumerate(slots) if self.bases[s].camera_on]
+        out: list[np.ndarray | None] = [None] * len(slots)
+        if not on:
+            return out
+        t0 = time.perf_counter()
+        boxes, scores, _ = predict(self.model, np.asarray(frames)[on].transpose(0, 2, 3, 1), batch_size=len(on))
+        self.detect_s += time.perf_counter() - t0
+        for j, b, sc in zip(on, boxes, scores, strict=True):
+            slot, base = slots[j], self.bases[slots[j]]
+            found = pick_face(box_centres(b[sc >= self.threshold], self.scale), self.centres[slot], self.middle)
+            if found is None:
+                self.misses += 1
+                found = self.centres[slot] or (self.middle, self.middle)
+            self.centres[slot] = found
+            true = base.world.face_pixel(base._slot)
+            self.errors.append(math.hypot(found[0] - true[0], found[1] - true[1]))
+            out[j] = crop_around(base.source_frame, found, self.side)
+        return out
+
+    def transform(self, slots: list[int], batch: dict) -> dict:
+        crops = self.views(slots, batch["frame"])
+        if all(c is None for c in crops):
+            return batch
+        face = np.array(batch["face"], copy=True)
+        for j, c in enumerate(crops):
+            if c is not None:
+                face[j] = c
+        return {**batch, "face": face}
+
+
 class DetectedFaceView(gym.Wrapper):
-    """The face view from a trained face detector instead of the ground truth (module docstring), on
-    one ``ActiveShooting-v0`` with ``face_view`` > 0. The observation space is unchanged, so a DQN
-    trained on the true face view plays with this one."""
+    """:class:`DetectedFaceViews` on one env, as a wrapper (its observations are the detected view;
+    the observation space is unchanged, so a DQN trained on the true face view plays with it)."""
 
     def __init__(self, env: gym.Env, model, threshold: float = 0.5):
         super().__init__(env)
-        base = env.unwrapped
-        if not isinstance(base, ActiveShootingEnv) or not base.settings.face_view:
-            raise PixelpilotError("DetectedFaceView needs pixelpilot/ActiveShooting-v0 with face_view > 0; "
-                                  "set env.kwargs.face_view (e.g. 64)")
-        self.model, self.threshold = model, float(threshold)
-        s = base.settings
-        self.scale, self.middle = s.face_view_source / s.size, s.face_view_source / 2
-        self.centre: tuple[float, float] | None = None
-        self.detect_s = 0.0
-        self.errors: list[float] = []      # crop centre to the true face, source px, per observation
-        self.misses = 0                    # observations where no face passed the threshold
+        self.finder = DetectedFaceViews([env], model, threshold)
+
+    centre = property(lambda self: self.finder.centres[0])
+    errors = property(lambda self: self.finder.errors)
+    misses = property(lambda self: self.finder.misses)
+    detect_s = property(lambda self: self.finder.detect_s)
 
     def _view(self, obs: dict) -> dict:
-        base = self.env.unwrapped
-        if not base.camera_on:
-            return obs
-        t0 = time.perf_counter()
-        boxes, scores, _ = predict(self.model, obs["frame"].transpose(1, 2, 0)[None])
-        self.detect_s += time.perf_counter() - t0
-        keep = scores[0] >= self.threshold
-        b = boxes[0][keep]
-        found = pick_face(box_centres(b, self.scale), self.centre, self.middle)
-        if found is None:
-            self.misses += 1
-            found = self.centre or (self.middle, self.middle)
-        self.centre = found
-        true = base.world.face_pixel(base._slot)
-        self.errors.append(math.hypot(found[0] - true[0], found[1] - true[1]))
-        return {**obs, "face": crop_around(base.source_frame, found, base.settings.face_view)}
+        crop = self.finder.views([0], obs["frame"][None])[0]
+        return obs if crop is None else {**obs, "face": crop}
 
     def reset(self, **kwargs):
-        self.centre = None
+        self.finder.on_reset(0, 0, None, {})
         obs, info = self.env.reset(**kwargs)
         return self._view(obs), info
 
@@ -143,4 +182,4 @@ class DetectedFaceView(gym.Wrapper):
         return self._view(obs), reward, terminated, truncated, info
 
 
-__all__ = ["FACE", "DetectedFaceView", "box_centres", "FaceFrames", "pick_face", "render_face_frames"]
+__all__ = ["FACE", "DetectedFaceView", "DetectedFaceViews", "box_centres", "FaceFrames", "pick_face", "render_face_frames"]

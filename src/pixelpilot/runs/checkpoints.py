@@ -6,7 +6,7 @@ runs/<name>/checkpoints/step_000010000/
     state.json              counters, RNG states, optimizer hyperparameters, config digest
     replay/                 raw .npy arrays (optional, see train.save_replay)
 runs/<name>/checkpoints/latest.json   {"step": ..., "path": "step_000010000"}
-runs/<name>/checkpoints/best/         model-<step>.safetensors + best.json {"step", "mean_return", "file"}
+runs/<name>/checkpoints/best/         model-<step>.safetensors + best.json {"step", "mean_return", "file"[, "picked_by"]}
 
 A save never deletes before the new checkpoint is in place: the checkpoint is written into a
 temporary folder, every file and the folder are fsynced, the folder is renamed in, then latest.json
@@ -235,9 +235,11 @@ class Checkpointer:
         fault("checkpoint.pruned")
         return final
 
-    def save_best(self, step: int, model: dict[str, torch.Tensor], mean_return: float) -> Path:
-        """Weights with the best evaluation return so far: checkpoints/best/model-<step>.safetensors, named
-        by best.json (replaced atomically after the weights are in place; older weights removed last)."""
+    def save_best(self, step: int, model: dict[str, torch.Tensor], mean_return: float,
+                  picked_by: dict[str, float] | None = None) -> Path:
+        """Weights with the best evaluation so far (by return, or by ``picked_by``'s one metric):
+        checkpoints/best/model-<step>.safetensors, named by best.json (replaced atomically after the
+        weights are in place; older weights removed last)."""
         model = _cpu(model)
         check_finite(model, f"best checkpoint at step {step:,}", "the run diverged; lower agent.learning_rate")
         folder = self.dir / "best"
@@ -245,7 +247,8 @@ class Checkpointer:
         file = f"model-{step}.safetensors"
         atomic_write(folder / file, lambda p: save_file(model, str(p)))
         fault("best.files_written")
-        atomic_write_json(folder / "best.json", {"step": step, "mean_return": float(mean_return), "file": file})
+        atomic_write_json(folder / "best.json", {"step": step, "mean_return": float(mean_return), "file": file,
+                                                **({"picked_by": picked_by} if picked_by else {})})
         fault("best.pointer_written")
         for p in folder.iterdir():
             if p.name != file and p.name != "best.json":

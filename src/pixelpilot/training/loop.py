@@ -25,6 +25,7 @@ from pixelpilot.config import SECTIONS, RunConfig, config_to_yaml
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.faults import fault
 from pixelpilot.core.io import atomic_write_text
+from pixelpilot.core.metrics import declared_metrics, higher_is_better
 from pixelpilot.core.symmetry import declared_action_table
 from pixelpilot.envs import make_vector_env
 from pixelpilot.envs.make import torch_batch_entry
@@ -65,7 +66,7 @@ class Counters:
     episodes: int = 0
     updates: int = 0
     target_syncs: int = 0
-    best_eval_return: float | None = None
+    best_eval_return: float | None = None   # the best eval.best_metric so far (the name is older than the option)
     resumes: int = 0
     wall_clock_s: float = 0.0
     eval_s: float = 0.0       # of wall_clock_s, spent in periodic evaluations
@@ -123,6 +124,10 @@ class Trainer:
         self.replay = self._make_replay(quiet)
         # before any output: a guide the env does not offer is a one-line error
         self.guide = Guide(cfg.guide, envs, cfg.env.id) if cfg.guide is not None else None
+        try:
+            self.best_higher = higher_is_better(cfg.eval.best_metric, declared_metrics(envs))
+        except ValueError as exc:
+            raise PixelpilotError(f"eval.best_metric: {exc}") from None
         self.rng = np.random.default_rng(tc.seed)
         self.augment = symmetry_augment(envs, self.rng, cfg.env.id) if ac.symmetry_augment else None
         if ac.symmetry_average:
@@ -227,9 +232,12 @@ class Trainer:
         self.logger.log_eval(row)
         if self.hooks.on_row is not None:
             self.hooks.on_row("eval", row)
-        if c.best_eval_return is None or m["mean_return"] > c.best_eval_return:
-            c.best_eval_return = m["mean_return"]
-            self.ckpt.save_best(c.env_steps, self.learner.tensors(), m["mean_return"])
+        name = self.cfg.eval.best_metric
+        value = float(m.get(name, np.nan))
+        if np.isfinite(value) and (c.best_eval_return is None or (
+                value > c.best_eval_return if self.best_higher else value < c.best_eval_return)):
+            c.best_eval_return = value
+            self.ckpt.save_best(c.env_steps, self.learner.tensors(), m["mean_return"], {name: value})
 
     def _sleep(self, epsilon: float) -> None:
         sleep = self.hooks.sleep

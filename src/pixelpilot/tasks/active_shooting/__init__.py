@@ -33,7 +33,8 @@ from pixelpilot.tasks.active_shooting.config import (
 )
 from pixelpilot.tasks.active_shooting.episodes import POLICIES, TRUE_VIEW, evaluate_policies
 from pixelpilot.tasks.active_shooting.face import FOLDER as FACE_FOLDER
-from pixelpilot.tasks.active_shooting.face import face_view_on
+from pixelpilot.tasks.active_shooting.face import BackgroundDetector, face_view_on
+from pixelpilot.tasks.active_shooting.face import finished as face_detector_finished
 from pixelpilot.tasks.active_shooting.face import prepare as prepare_face_detector
 from pixelpilot.tasks.active_shooting.report import PAPER_TABLE2, write_report
 from pixelpilot.tasks.common import (check_envs, guide_note, guide_summary, resumable, say_fn, task_run_dir,
@@ -102,8 +103,18 @@ def run(options: TaskOptions) -> dict:
         make_env(split_env(cfg.env, split), evaluation=True).close()
     say = say_fn(options.quiet)
     run_dir = task_run_dir(out)
+    detector_on = face_view_on(cfg) and task.face_detector.enabled
+    beside = None
     if task.train:
-        train_config(train_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
+        if detector_on and task.face_detector.background and not face_detector_finished(cfg, task.face_detector, out):
+            say(f"face detector: training in a second process beside the DQN, into {out / FACE_FOLDER}")
+            beside = BackgroundDetector(cfg, task.face_detector, out)
+        try:
+            train_config(train_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
+        except BaseException:
+            if beside is not None:
+                beside.stop()      # its last checkpoint resumes with the run
+            raise
     elif not (run_dir / "checkpoints" / "latest.json").is_file():
         raise PixelpilotError(f"task.train=false evaluates the run in {run_dir}, but it has no checkpoint; "
                               "train it first (drop task.train=false)")
@@ -113,8 +124,13 @@ def run(options: TaskOptions) -> dict:
     best = task.checkpoint == "best" and (run_dir / "checkpoints" / "best").is_dir()
     policy = load_policy(run_dir, checkpoint="best" if best else "latest")
     face_model, face_summary = None, None
-    if face_view_on(cfg) and task.face_detector.enabled:
+    if beside is not None:
+        code = beside.wait()
+        if code:
+            say(f"face detector: its process ended with exit status {code}; training it here")
+    if detector_on:
         face_model, face_summary = prepare_face_detector(cfg, task.face_detector, out, options.quiet, say)
+        face_summary["trained_beside_dqn"] = beside is not None and beside.process.exitcode == 0
     t_eval = time.perf_counter()
     workers = {"run_dir": run_dir, "checkpoint": "best" if best else "latest", "quiet": options.quiet,
                "face_dir": str(out / FACE_FOLDER) if face_model is not None else None,

@@ -36,6 +36,11 @@ class FaceDetectorSettings(BaseModel):
     batch_size: int = Field(8, ge=1)
     arch: str = "small"                       # pixelpilot.perception.detector.ARCHS
     threshold: float = Field(0.5, gt=0.0, lt=1.0)   # a face is found at this score
+    # RPN proposals per frame at inference (50 in training): 20 scored as 50 on the test people (mAP
+    # 0.844 vs 0.845, centre error 1.50 px both) at 0.83x the time (BENCHMARKS.md "The face view")
+    proposals: int = Field(20, ge=1)
+    # train it in a second process while the DQN trains (2 cores: one each); false: after the DQN, here
+    background: bool = True
     seed: int = Field(0, ge=0)
 
 

@@ -22,9 +22,9 @@ from pixelpilot.envs import make_env
 from pixelpilot.evaluation.rollout import Episodes, rollout
 from pixelpilot.evaluation.evaluate import load_policy
 from pixelpilot.evaluation.stats import bootstrap_ci
-from pixelpilot.perception.detector import load_detector
-from pixelpilot.perception.faces import DetectedFaceView
+from pixelpilot.perception.faces import DetectedFaceViews
 from pixelpilot.tasks.active_shooting.config import ActiveShootingTaskConfig, split_env
+from pixelpilot.tasks.active_shooting.face import load_face_detector
 from pixelpilot.worlds.drone.baselines import ScriptedController, stay_policy
 
 POLICIES = ("drl", "stay", "scripted")
@@ -82,15 +82,15 @@ class Recorder:
             entry["theta"] = float(info["angle_error"])
 
 
-def face_view_summary(views: list[DetectedFaceView]) -> dict:
-    """How far the detected face view's centre was from the face (source px), over every observation."""
-    err = np.concatenate([np.asarray(v.errors, dtype=np.float64) for v in views])
+def face_view_summary(views: DetectedFaceViews) -> dict:
+    """How far the detected face view's centre was from the face (source px), over every view the
+    agent acted on."""
+    err = np.asarray(views.errors, dtype=np.float64)
     n = max(len(err), 1)
     return {"observations": int(len(err)), "centre_error_px_median": float(np.median(err)) if len(err) else None,
             "centre_error_px_p90": float(np.percentile(err, 90)) if len(err) else None,
             "share_within_8px": float((err <= 8).mean()) if len(err) else None,
-            "miss_rate": sum(v.misses for v in views) / n,
-            "detector_ms_per_frame": 1e3 * sum(v.detect_s for v in views) / n}
+            "miss_rate": views.misses / n, "detector_ms_per_frame": 1e3 * views.detect_s / n}
 
 
 def split_metrics(ep: Episodes, max_steps: int) -> dict:
@@ -127,8 +127,8 @@ def evaluate_split(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, split
     recorders: dict = {}
     env_cfg = split_env(cfg.env, split)
     envs = [make_env(env_cfg, evaluation=True) for _ in range(min(task.eval_num_envs, len(seeds)))]
-    detected = [] if face_model is None else [
-        DetectedFaceView(e, face_model, task.face_detector.threshold) for e in envs]
+    # one batched detector pass over the lockstep episodes' frames (a rollout callback)
+    detected = None if face_model is None else DetectedFaceViews(envs, face_model, task.face_detector.threshold)
     try:
         settings = envs[0].unwrapped.settings
         scripted = ScriptedController(settings, task.scripted_angle_weight, task.scripted_margin)
@@ -144,10 +144,11 @@ def evaluate_split(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, split
             rec = Recorder(envs, paths_for=task.trajectory_episodes)
             for e in envs:   # stay and scripted read the ground truth: no camera frames to render
                 e.unwrapped.camera_on = name in ("drl", TRUE_VIEW)
-            played = detected if name == "drl" and detected else envs
-            ep = rollout(played, actors[name], seeds[:true_n] if name == TRUE_VIEW else seeds, [rec])
+            on_detected = name == "drl" and detected is not None
+            ep = rollout(envs, actors[name], seeds[:true_n] if name == TRUE_VIEW else seeds,
+                         [detected, rec] if on_detected else [rec])
             m = metrics[name] = split_metrics(ep, settings.max_steps)
-            if played is detected:
+            if on_detected:
                 m["face_view"] = face_view_summary(detected)
                 if TRUE_VIEW in names:   # on the episodes the true view plays, to compare like with like
                     first = [x.get("mean_distance_error", np.nan) for x in ep.metrics[:true_n]]
@@ -173,7 +174,7 @@ def _split_job(cfg_data: dict, task_data: dict, run_dir: str, checkpoint: str, f
     torch.set_num_threads(threads)
     cfg = config_from_dict(cfg_data, source="active-shooting evaluation")
     task = ActiveShootingTaskConfig(**task_data)
-    face_model = load_detector(Path(face_dir))[0] if face_dir else None
+    face_model = load_face_detector(Path(face_dir), task.face_detector) if face_dir else None
     say = (lambda *a, **k: None) if quiet else print
     return evaluate_split(cfg, task, load_policy(run_dir, checkpoint=checkpoint), split, say, face_model)
 

@@ -8,14 +8,17 @@ loaded as it is.
 
 from __future__ import annotations
 
+import os
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
-from pixelpilot.config import RunConfig
+from pixelpilot.config import RunConfig, config_from_dict
 from pixelpilot.perception.box_metrics import Detections, detection_metrics
-from pixelpilot.perception.detector import DetectorConfig, detector_finished, load_detector, predict, train_detector
+from pixelpilot.perception.detector import (DetectorConfig, detector_finished, load_detector, predict,
+                                            set_test_proposals, train_detector)
 from pixelpilot.perception.faces import FACE, FaceFrames, box_centres, render_face_frames
 from pixelpilot.tasks.active_shooting.config import FaceDetectorSettings
 
@@ -48,22 +51,85 @@ def target_centre_errors(pred: Detections, frames: FaceFrames, scale: float, thr
     return out
 
 
-def prepare(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, say=print):
-    """(the trained detector in eval mode, its summary for metrics.json)."""
+def load_face_detector(folder: Path, fd: FaceDetectorSettings):
+    """The trained face detector in ``folder``, set up for inference as ``fd`` says."""
+    model = load_detector(Path(folder))[0]
+    set_test_proposals(model, fd.proposals)
+    return model
+
+
+def _settings(cfg: RunConfig, fd: FaceDetectorSettings) -> tuple[dict, int, int, DetectorConfig]:
     kw = {**cfg.env.kwargs, **cfg.env.eval_kwargs}
     size, source = int(kw.get("size", 84)), int(kw.get("face_view_source", 200))
-    dcfg = detector_config(fd, size)
+    return kw, size, source, detector_config(fd, size)
+
+
+def finished(cfg: RunConfig, fd: FaceDetectorSettings, out: Path) -> bool:
+    """Whether OUT/face-detector holds the detector ``fd`` asks for, trained to its last iteration."""
+    return detector_finished(Path(out) / FOLDER, _settings(cfg, fd)[3])
+
+
+def train_face_detector(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, say=print):
+    """The detector in OUT/face-detector: loaded when it is finished there, else its frames rendered
+    (seeded) and it trained, resuming the folder's checkpoint."""
+    kw, _, _, dcfg = _settings(cfg, fd)
     folder = Path(out) / FOLDER
-    t0 = time.perf_counter()
     if detector_finished(folder, dcfg):
         model, _, meta = load_detector(folder)
         say(f"face detector: {folder} is trained ({meta['step']} iterations)")
-    else:
-        data = render_face_frames({**kw, "split": "train"}, fd.frames, seed=fd.seed + 1)
-        say(f"face detector: {len(data)} frames of the training people rendered in {time.perf_counter() - t0:.0f} s; "
-            f"training {fd.iterations} iterations")
-        model, _ = train_detector(data.images, data.boxes, data.labels, dcfg, folder=folder, quiet=quiet)
+        return model
+    t0 = time.perf_counter()
+    data = render_face_frames({**kw, "split": "train"}, fd.frames, seed=fd.seed + 1)
+    say(f"face detector: {len(data)} frames of the training people rendered in {time.perf_counter() - t0:.0f} s; "
+        f"training {fd.iterations} iterations")
+    return train_detector(data.images, data.boxes, data.labels, dcfg, folder=folder, quiet=quiet)[0]
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(3)        # the task was killed: stop too (the folder's last checkpoint resumes it)
+
+
+def _background_job(cfg_data: dict, fd_data: dict, out: str, parent: int) -> None:
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    cfg = config_from_dict(cfg_data, source="active-shooting face detector")
+    train_face_detector(cfg, FaceDetectorSettings(**fd_data), Path(out), quiet=True, say=lambda *a, **k: None)
+
+
+class BackgroundDetector:
+    """The face detector trained in a second process while the DQN trains in this one
+    (``task.face_detector.background``; on 2 cores one each: the ~6 min of the detector leave the
+    end to end time). The child has this process's seeds and settings, so its detector is the one
+    :func:`train_face_detector` would train here; it checkpoints into OUT/face-detector as usual and
+    ends when this process dies (a killed task resumes both)."""
+
+    def __init__(self, cfg: RunConfig, fd: FaceDetectorSettings, out: Path):
+        import multiprocessing as mp
+
+        self.process = mp.get_context("spawn").Process(
+            target=_background_job, args=(cfg.model_dump(mode="json"), fd.model_dump(mode="json"), str(out),
+                                          os.getpid()), daemon=True, name="face-detector")
+        self.process.start()
+
+    def wait(self) -> int:
+        """Wait for the detector; its exit status (0: trained)."""
+        self.process.join()
+        return int(self.process.exitcode or 0)
+
+    def stop(self) -> None:
+        if self.process.is_alive():
+            self.process.terminate()
+        self.process.join()
+
+
+def prepare(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, say=print):
+    """(the trained detector in eval mode, its summary for metrics.json)."""
+    kw, size, source, _ = _settings(cfg, fd)
+    t0 = time.perf_counter()
+    model = train_face_detector(cfg, fd, out, quiet, say)
     train_s = time.perf_counter() - t0
+    set_test_proposals(model, fd.proposals)
     test = render_face_frames({**kw, "split": "test"}, fd.test_frames, seed=fd.seed + 99)
     t1 = time.perf_counter()
     pred = Detections(*predict(model, test.images))
@@ -76,7 +142,7 @@ def prepare(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, sa
         "test_frames": len(test), **{k: _finite(m[k]) for k in ("map50", "recall50", "precision50")},
         "person_face_found": float(found.mean()),
         "person_face_centre_error_px_median": float(np.median(err[found])) if found.any() else None,
-        "ms_per_frame": ms, "seconds": round(train_s, 1),
+        "ms_per_frame": ms, "proposals": fd.proposals, "seconds": round(train_s, 1),
     }
     say(f"face detector on the test people: mAP@0.5 {m['map50']:.3f}, recall {m['recall50']:.3f}, precision "
         f"{m['precision50']:.3f} (nan: nothing found); the person's face found in {found.mean():.1%} of frames, centre error median "
@@ -84,4 +150,5 @@ def prepare(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, sa
     return model, summary
 
 
-__all__ = ["FOLDER", "detector_config", "face_view_on", "prepare", "target_centre_errors"]
+__all__ = ["FOLDER", "BackgroundDetector", "detector_config", "face_view_on", "finished", "load_face_detector", "prepare",
+           "target_centre_errors", "train_face_detector"]
