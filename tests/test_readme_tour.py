@@ -98,6 +98,7 @@ def budgets(tmp: Path) -> dict[tuple[str, str | None], list[str]]:
                                          env__kwargs__face_view_source=64, task__face_detector__arch="tiny",
                                          task__face_detector__frames=32, task__face_detector__test_frames=16,
                                          task__face_detector__iterations=4, task__face_detector__batch_size=4,
+                                         task__face_detector__refine_frames=16, task__face_detector__refine_steps=4,
                                          task__eval_workers=1,
                                          **tiny_train),
         ("run", "driving"): sets(env__kwargs__size=32, network__conv_padding=[0, 1, 1], network__filters=[8, 8, 8],

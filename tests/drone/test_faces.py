@@ -124,3 +124,32 @@ def test_the_batched_views_are_the_frame_by_frame_ones(model):
     assert len(finder.errors) == 11
     for e in envs:
         e.close()
+
+
+def test_a_refiner_moves_each_find_to_where_it_reads_the_face(model):
+    """With a refiner the view's centre is the crop's middle plus the offset the refiner reads on the
+    crop around the detector's find; the detector's own centre is still recorded."""
+    from pixelpilot.perception.face_refiner import RefinerConfig, build_refiner, crop_offset, refine
+
+    refiner = build_refiner(RefinerConfig(side=24, max_offset=4.0)).eval()
+    envs = [ActiveShootingEnv(**KW, max_steps=6) for _ in range(2)]
+    moved = 0
+    for seed in range(20, 30, 2):
+        plain, refined = DetectedFaceViews(envs, model, 0.01), DetectedFaceViews(envs, model, 0.01, refiner)
+        obs = [e.reset(seed=seed + i)[0] for i, e in enumerate(envs)]
+        batch = B.stack(obs)
+        plain.transform([0, 1], batch)
+        seen = refined.transform([0, 1], batch)
+        assert refined.detector_errors == plain.errors and refined.misses == plain.misses
+        for j, e in enumerate(envs):
+            found = plain.centres[j]
+            (c0, r0), _ = crop_offset(found, found, 24, 96, 96)
+            off = refine(refiner, crop_around(e.source_frame, found, 24)[None])[0]
+            hit = bool((predict(model, obs[j]["frame"].transpose(1, 2, 0)[None])[1][0] >= 0.01).any())
+            expected = (c0 + 12 + off[0], r0 + 12 + off[1]) if hit else found   # a miss holds its centre
+            moved += hit
+            np.testing.assert_allclose(refined.centres[j], expected, atol=1e-6)
+            np.testing.assert_array_equal(seen["face"][j], crop_around(e.source_frame, refined.centres[j], 24))
+    assert moved >= 3
+    for e in envs:
+        e.close()

@@ -150,15 +150,18 @@ def test_with_the_face_view_the_task_trains_a_face_detector_and_plays_drl_on_bot
     out = tmp_path / "fv"
     fv = ["env.kwargs.face_view=16", "env.kwargs.face_view_source=64", "task.face_detector.arch=tiny",
           "task.face_detector.frames=32", "task.face_detector.test_frames=16", "task.face_detector.iterations=12",
-          "task.face_detector.batch_size=4", "task.eval_workers=2"]   # the default: the detector loaded per process
+          "task.face_detector.batch_size=4", "task.face_detector.refine_frames=16", "task.face_detector.refine_steps=5",
+          "task.eval_workers=2"]   # the default: the detector loaded per process
     m = run(TaskOptions(out=out, overrides=[*TINY, *fv], quiet=True))
     saved = json.loads((out / "metrics.json").read_text())
     assert (out / "face-detector" / "detector.safetensors").is_file()
     fd = saved["face_detector"]
     assert fd["iterations"] == 12 and fd["test_frames"] == 16 and 0.0 <= fd["person_face_found"] <= 1.0
     assert fd["trained_beside_dqn"] is True and fd["proposals"] == 20
+    assert fd["refiner"]["steps"] == 5 and fd["refiner"]["max_offset_px"] == 4.0 and fd["refiner"]["test_crops"] == 64
+    assert (out / "face-detector" / "refiner.safetensors").is_file()
     view = saved["drl"]["test"]["face_view"]
-    assert view["observations"] >= 4 * 1 and 0.0 <= view["miss_rate"] <= 1.0
+    assert view["observations"] >= 4 * 1 and 0.0 <= view["miss_rate"] <= 1.0 and view["refined"] is True
     assert view["first_episodes"] == 4    # true_view_episodes (100) capped at the 4 episodes
     assert view["mean_distance_error_first"] == pytest.approx(saved["drl"]["test"]["mean_distance_error"])
     assert saved["drl_true_view"]["test"]["episodes"] == 4 and "face_view" not in saved["drl_true_view"]["test"]
@@ -178,11 +181,12 @@ def test_the_detector_trained_beside_the_dqn_is_the_one_trained_here(tmp_path):
 
     cfg = load_config(default_config_path(), ["env.kwargs.size=32", "env.kwargs.face_view=16",
                                               "env.kwargs.face_view_source=64"])
-    fd = FaceDetectorSettings(arch="tiny", frames=24, iterations=6, batch_size=4)
+    fd = FaceDetectorSettings(arch="tiny", frames=24, iterations=6, batch_size=4, refine_frames=16, refine_steps=4)
     train_face_detector(cfg, fd, tmp_path / "here", quiet=True, say=lambda *a: None)
     assert BackgroundDetector(cfg, fd, tmp_path / "beside").wait() == 0
-    weights = [(tmp_path / d / FOLDER / "detector.safetensors").read_bytes() for d in ("here", "beside")]
-    assert weights[0] == weights[1]
+    for name in ("detector.safetensors", "refiner.safetensors"):
+        weights = [(tmp_path / d / FOLDER / name).read_bytes() for d in ("here", "beside")]
+        assert weights[0] == weights[1], name
 
 
 def test_the_detector_beside_the_dqn_stops_when_the_task_is_killed(tmp_path):

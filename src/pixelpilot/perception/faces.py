@@ -16,7 +16,9 @@ a detector instead:
   ``threshold`` or more the one nearest the face followed so far (at an episode's start, the one
   nearest the frame's centre: the drone starts pointing at its person) is the face; its box centre,
   scaled to the ``face_view_source`` render, centres the crop. No face found: the crop stays where
-  it was. The wrapper records the crop centre's error against the true face, in source pixels.
+  it was. With a face refiner (:mod:`pixelpilot.perception.face_refiner`) the centre of each find is
+  corrected on the source render's crop around it first. The views record the crop centre's error
+  against the true face, in source pixels.
 """
 
 from __future__ import annotations
@@ -106,17 +108,18 @@ class DetectedFaceViews:
     crop; the agent acts on these. Records, over every view it made, the crop centre's distance to
     the true face (source px), the misses and the detector's time."""
 
-    def __init__(self, envs, model, threshold: float = 0.5):
+    def __init__(self, envs, model, threshold: float = 0.5, refiner=None):
         bases = [e.unwrapped for e in envs]
         if not bases or not all(isinstance(b, ActiveShootingEnv) and b.settings.face_view for b in bases):
             raise PixelpilotError("the detected face view needs pixelpilot/ActiveShooting-v0 with face_view > 0; "
                                   "set env.kwargs.face_view (e.g. 64)")
-        self.bases, self.model, self.threshold = bases, model, float(threshold)
+        self.bases, self.model, self.threshold, self.refiner = bases, model, float(threshold), refiner
         s = bases[0].settings
         self.scale, self.middle, self.side = s.face_view_source / s.size, s.face_view_source / 2, s.face_view
         self.centres: list[tuple[float, float] | None] = [None] * len(bases)   # per env, the face followed
         self.detect_s = 0.0
         self.errors: list[float] = []      # crop centre to the true face, source px, per view
+        self.detector_errors: list[float] = []   # the same for the detector's own centre (refiner or not)
         self.misses = 0                    # views where no face passed the threshold
 
     def on_reset(self, slot: int, episode: int, obs, info: dict) -> None:
@@ -132,17 +135,44 @@ class DetectedFaceViews:
         t0 = time.perf_counter()
         boxes, scores, _ = predict(self.model, np.asarray(frames)[on].transpose(0, 2, 3, 1), batch_size=len(on))
         self.detect_s += time.perf_counter() - t0
+        found_at: dict[int, tuple[float, float]] = {}
         for j, b, sc in zip(on, boxes, scores, strict=True):
-            slot, base = slots[j], self.bases[slots[j]]
+            slot = slots[j]
             found = pick_face(box_centres(b[sc >= self.threshold], self.scale), self.centres[slot], self.middle)
             if found is None:
                 self.misses += 1
-                found = self.centres[slot] or (self.middle, self.middle)
-            self.centres[slot] = found
+                self.centres[slot] = self.centres[slot] or (self.middle, self.middle)
+            else:
+                found_at[j] = self.centres[slot] = found
+        if self.refiner is not None and found_at:   # one batched pass over the crops around the finds
+            self.centres_refined(slots, found_at)
+        for j in on:
+            slot, base = slots[j], self.bases[slots[j]]
             true = base.world.face_pixel(base._slot)
-            self.errors.append(math.hypot(found[0] - true[0], found[1] - true[1]))
-            out[j] = crop_around(base.source_frame, found, self.side)
+            c = self.centres[slot]
+            self.errors.append(math.hypot(c[0] - true[0], c[1] - true[1]))
+            d = found_at.get(j, c)
+            self.detector_errors.append(math.hypot(d[0] - true[0], d[1] - true[1]))
+            out[j] = crop_around(base.source_frame, c, self.side)
         return out
+
+    def centres_refined(self, slots: list[int], found_at: dict[int, tuple[float, float]]) -> None:
+        """The face refiner (pixelpilot.perception.face_refiner) on the crops around the detector's
+        finds: each centre becomes the crop's middle plus the offset it reads."""
+        from pixelpilot.perception.face_refiner import crop_offset, refine  # deferred: torch
+
+        js = sorted(found_at)
+        crops, middles = [], []
+        for j in js:
+            src = self.bases[slots[j]].source_frame
+            (c0, r0), _ = crop_offset(found_at[j], found_at[j], self.side, src.shape[2], src.shape[1])
+            crops.append(src[:, r0:r0 + self.side, c0:c0 + self.side])
+            middles.append((c0 + self.side / 2, r0 + self.side / 2))
+        t0 = time.perf_counter()
+        offsets = refine(self.refiner, np.stack(crops))
+        self.detect_s += time.perf_counter() - t0
+        for j, m, o in zip(js, middles, offsets, strict=True):
+            self.centres[slots[j]] = (m[0] + float(o[0]), m[1] + float(o[1]))
 
     def transform(self, slots: list[int], batch: dict) -> dict:
         crops = self.views(slots, batch["frame"])
@@ -159,9 +189,9 @@ class DetectedFaceView(gym.Wrapper):
     """:class:`DetectedFaceViews` on one env, as a wrapper (its observations are the detected view;
     the observation space is unchanged, so a DQN trained on the true face view plays with it)."""
 
-    def __init__(self, env: gym.Env, model, threshold: float = 0.5):
+    def __init__(self, env: gym.Env, model, threshold: float = 0.5, refiner=None):
         super().__init__(env)
-        self.finder = DetectedFaceViews([env], model, threshold)
+        self.finder = DetectedFaceViews([env], model, threshold, refiner)
 
     centre = property(lambda self: self.finder.centres[0])
     errors = property(lambda self: self.finder.errors)

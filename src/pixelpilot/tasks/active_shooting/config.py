@@ -41,6 +41,11 @@ class FaceDetectorSettings(BaseModel):
     proposals: int = Field(20, ge=1)
     # train it in a second process while the DQN trains (2 cores: one each); false: after the DQN, here
     background: bool = True
+    # a second stage (pixelpilot/perception/face_refiner.py): a small CNN corrects each find's centre on
+    # the source render's crop around it (test people: median 1.8 -> 0.4 px); trained after the detector
+    refine: bool = True
+    refine_frames: int = Field(3000, ge=16)   # rendered frames of the training people, 4 crops each
+    refine_steps: int = Field(3000, ge=1)     # Adam steps of 64 crops (~4 min on one core)
     seed: int = Field(0, ge=0)
 
 

@@ -90,6 +90,10 @@ def face_view_summary(views: DetectedFaceViews) -> dict:
     return {"observations": int(len(err)), "centre_error_px_median": float(np.median(err)) if len(err) else None,
             "centre_error_px_p90": float(np.percentile(err, 90)) if len(err) else None,
             "share_within_8px": float((err <= 8).mean()) if len(err) else None,
+            "share_within_2px": float((err <= 2).mean()) if len(err) else None,
+            "detector_centre_error_px_median": (float(np.median(views.detector_errors))
+                                                if views.detector_errors else None),
+            "refined": views.refiner is not None,
             "miss_rate": views.misses / n, "detector_ms_per_frame": 1e3 * views.detect_s / n}
 
 
@@ -128,7 +132,8 @@ def evaluate_split(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, split
     env_cfg = split_env(cfg.env, split)
     envs = [make_env(env_cfg, evaluation=True) for _ in range(min(task.eval_num_envs, len(seeds)))]
     # one batched detector pass over the lockstep episodes' frames (a rollout callback)
-    detected = None if face_model is None else DetectedFaceViews(envs, face_model, task.face_detector.threshold)
+    detected = None if face_model is None else DetectedFaceViews(envs, face_model.detector,
+                                                                 task.face_detector.threshold, face_model.refiner)
     try:
         settings = envs[0].unwrapped.settings
         scripted = ScriptedController(settings, task.scripted_angle_weight, task.scripted_margin)
@@ -182,7 +187,7 @@ def _split_job(cfg_data: dict, task_data: dict, run_dir: str, checkpoint: str, f
 def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, say=print,
                       face_model=None, workers: dict | None = None) -> tuple[dict, dict]:
     """Metrics ``{policy: {split: {...}}}`` and recorders ``{policy: {split: Recorder}}``. With a
-    ``face_model`` (a trained face detector) DRL plays on the detected face view, and ``TRUE_VIEW``
+    ``face_model`` (:class:`FaceModels`: a trained face detector and its refiner) DRL plays on the detected face view, and ``TRUE_VIEW``
     on the true one; ``metrics["drl"][split]["face_view"]`` then says how far the detected crops were
     from the face.
 

@@ -12,17 +12,27 @@ import os
 import threading
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from pixelpilot.config import RunConfig, config_from_dict
 from pixelpilot.perception.box_metrics import Detections, detection_metrics
+from pixelpilot.perception.face_refiner import (RefinerConfig, load_refiner, refine, refiner_finished,
+                                                render_refiner_crops, train_refiner)
 from pixelpilot.perception.detector import (DetectorConfig, detector_finished, load_detector, predict,
                                             set_test_proposals, train_detector)
 from pixelpilot.perception.faces import FACE, FaceFrames, box_centres, render_face_frames
 from pixelpilot.tasks.active_shooting.config import FaceDetectorSettings
 
-FOLDER = "face-detector"
+FOLDER = "face-detector"     # the detector's files and the refiner's (detector.*, refiner.*)
+
+
+class FaceModels(NamedTuple):
+    """What finds the face view: the detector, and its refiner (None: ``task.face_detector.refine`` off)."""
+
+    detector: object
+    refiner: object | None
 
 
 def face_view_on(cfg: RunConfig) -> bool:
@@ -51,11 +61,17 @@ def target_centre_errors(pred: Detections, frames: FaceFrames, scale: float, thr
     return out
 
 
-def load_face_detector(folder: Path, fd: FaceDetectorSettings):
-    """The trained face detector in ``folder``, set up for inference as ``fd`` says."""
+def refiner_config(fd: FaceDetectorSettings, side: int) -> RefinerConfig:
+    # crops moved by up to 10 px (the detector's centre: p90 ~5-9 px), less on a small view
+    return RefinerConfig(side=side, max_offset=min(10.0, side / 4), frames=fd.refine_frames, steps=fd.refine_steps,
+                         seed=fd.seed)
+
+
+def load_face_detector(folder: Path, fd: FaceDetectorSettings) -> FaceModels:
+    """The trained face detector (and refiner) in ``folder``, set up for inference as ``fd`` says."""
     model = load_detector(Path(folder))[0]
     set_test_proposals(model, fd.proposals)
-    return model
+    return FaceModels(model, load_refiner(Path(folder))[0] if fd.refine else None)
 
 
 def _settings(cfg: RunConfig, fd: FaceDetectorSettings) -> tuple[dict, int, int, DetectorConfig]:
@@ -65,24 +81,38 @@ def _settings(cfg: RunConfig, fd: FaceDetectorSettings) -> tuple[dict, int, int,
 
 
 def finished(cfg: RunConfig, fd: FaceDetectorSettings, out: Path) -> bool:
-    """Whether OUT/face-detector holds the detector ``fd`` asks for, trained to its last iteration."""
-    return detector_finished(Path(out) / FOLDER, _settings(cfg, fd)[3])
+    """Whether OUT/face-detector holds the detector ``fd`` asks for, trained to its last iteration
+    (and its refiner, when ``fd.refine``)."""
+    kw, _, _, dcfg = _settings(cfg, fd)
+    folder = Path(out) / FOLDER
+    return detector_finished(folder, dcfg) and (
+        not fd.refine or refiner_finished(folder, refiner_config(fd, int(kw.get("face_view", 64)))))
 
 
-def train_face_detector(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, say=print):
-    """The detector in OUT/face-detector: loaded when it is finished there, else its frames rendered
-    (seeded) and it trained, resuming the folder's checkpoint."""
+def train_face_detector(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, say=print) -> FaceModels:
+    """The detector (and refiner) in OUT/face-detector: loaded where finished there, else their frames
+    rendered (seeded) and they trained (the detector resuming the folder's checkpoint)."""
     kw, _, _, dcfg = _settings(cfg, fd)
     folder = Path(out) / FOLDER
     if detector_finished(folder, dcfg):
-        model, _, meta = load_detector(folder)
+        detector, _, meta = load_detector(folder)
         say(f"face detector: {folder} is trained ({meta['step']} iterations)")
-        return model
+    else:
+        t0 = time.perf_counter()
+        data = render_face_frames({**kw, "split": "train"}, fd.frames, seed=fd.seed + 1)
+        say(f"face detector: {len(data)} frames of the training people rendered in {time.perf_counter() - t0:.0f} s; "
+            f"training {fd.iterations} iterations")
+        detector = train_detector(data.images, data.boxes, data.labels, dcfg, folder=folder, quiet=quiet)[0]
+    if not fd.refine:
+        return FaceModels(detector, None)
+    rcfg = refiner_config(fd, int(kw.get("face_view", 64)))
+    if refiner_finished(folder, rcfg):
+        return FaceModels(detector, load_refiner(folder)[0])
     t0 = time.perf_counter()
-    data = render_face_frames({**kw, "split": "train"}, fd.frames, seed=fd.seed + 1)
-    say(f"face detector: {len(data)} frames of the training people rendered in {time.perf_counter() - t0:.0f} s; "
-        f"training {fd.iterations} iterations")
-    return train_detector(data.images, data.boxes, data.labels, dcfg, folder=folder, quiet=quiet)[0]
+    crops, offsets = render_refiner_crops({**kw, "split": "train"}, rcfg)
+    say(f"face refiner: {len(crops)} crops of the training people rendered in {time.perf_counter() - t0:.0f} s; "
+        f"training {rcfg.steps} steps")
+    return FaceModels(detector, train_refiner(crops, offsets, rcfg, folder=folder, quiet=quiet)[0])
 
 
 def _watch_parent(parent: int) -> None:
@@ -127,7 +157,8 @@ def prepare(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, sa
     """(the trained detector in eval mode, its summary for metrics.json)."""
     kw, size, source, _ = _settings(cfg, fd)
     t0 = time.perf_counter()
-    model = train_face_detector(cfg, fd, out, quiet, say)
+    models = train_face_detector(cfg, fd, out, quiet, say)
+    model = models.detector
     train_s = time.perf_counter() - t0
     set_test_proposals(model, fd.proposals)
     test = render_face_frames({**kw, "split": "test"}, fd.test_frames, seed=fd.seed + 99)
@@ -144,11 +175,23 @@ def prepare(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, sa
         "person_face_centre_error_px_median": float(np.median(err[found])) if found.any() else None,
         "ms_per_frame": ms, "proposals": fd.proposals, "seconds": round(train_s, 1),
     }
+    if models.refiner is not None:   # held out: crops of the test people moved by up to max_offset px
+        rcfg = refiner_config(fd, int(kw.get("face_view", 64)))
+        crops, offsets = render_refiner_crops({**kw, "split": "test"},
+                                              RefinerConfig(**{**rcfg.__dict__, "frames": max(16, fd.test_frames // 2),
+                                                               "seed": fd.seed + 99}))
+        before = np.hypot(*offsets.T)
+        after = np.hypot(*(offsets - refine(models.refiner, crops)).T)
+        summary["refiner"] = {"side": rcfg.side, "test_crops": len(crops), "max_offset_px": rcfg.max_offset, "steps": rcfg.steps,
+                              "offset_px_median": float(np.median(before)),
+                              "error_px_median": float(np.median(after)), "error_px_p90": float(np.percentile(after, 90))}
+        say(f"face refiner on the test people: crops moved by a median {np.median(before):.1f} px, found within "
+            f"{np.median(after):.2f} px (median; p90 {np.percentile(after, 90):.2f})")
     say(f"face detector on the test people: mAP@0.5 {m['map50']:.3f}, recall {m['recall50']:.3f}, precision "
         f"{m['precision50']:.3f} (nan: nothing found); the person's face found in {found.mean():.1%} of frames, centre error median "
         f"{summary['person_face_centre_error_px_median'] or float('nan'):.1f} px of {source}")
-    return model, summary
+    return models, summary
 
 
-__all__ = ["FOLDER", "BackgroundDetector", "detector_config", "face_view_on", "finished", "load_face_detector", "prepare",
+__all__ = ["FOLDER", "BackgroundDetector", "FaceModels", "refiner_config", "detector_config", "face_view_on", "finished", "load_face_detector", "prepare",
            "target_centre_errors", "train_face_detector"]

@@ -121,15 +121,23 @@ def face_lines(metrics: dict) -> list[str]:
              f"{_fmt(fd['precision50'], '.3f')} "
              f"at score {fd['threshold']}; the episode's person's face found in {fd['person_face_found']:.1%} of the "
              f"frames, its centre off by {_fmt(fd['person_face_centre_error_px_median'], '.1f')} px (median, "
-             f"source render); {fd['ms_per_frame']:.1f} ms a frame.", "",
-             "| split | DRL's face view: centre error median (px) | 90th percentile | within 8 px | no face found |",
-             "|---|---|---|---|---|"]
+             f"source render); {fd['ms_per_frame']:.1f} ms a frame.", ""]
+    r = fd.get("refiner")
+    if r:
+        lines += [f"The face refiner (a small CNN on the {r.get('side', '')} source crop around each find, "
+                  f"pixelpilot/perception/face_refiner.py), {r['steps']} steps: on {r['test_crops']} crops of the test "
+                  f"people moved by up to {r['max_offset_px']:g} px (median {r['offset_px_median']:.1f} px) it finds the "
+                  f"face within {r['error_px_median']:.2f} px (median; 90th percentile {r['error_px_p90']:.2f}).", ""]
+    lines += ["| split | DRL's face view: centre error median (px) | 90th percentile | within 2 px | within 8 px "
+              "| the detector's own centre, median (px) | no face found |",
+              "|---|---|---|---|---|---|---|"]
     compare = []
     for split, m in metrics["drl"].items():
         v = m.get("face_view")
         if v:
             lines.append(f"| {split} | {_fmt(v['centre_error_px_median'], '.1f')} | {_fmt(v['centre_error_px_p90'], '.1f')} "
-                         f"| {_fmt(v['share_within_8px'], '.1%')} | {v['miss_rate']:.1%} |")
+                         f"| {_fmt(v.get('share_within_2px'), '.1%')} | {_fmt(v['share_within_8px'], '.1%')} "
+                         f"| {_fmt(v.get('detector_centre_error_px_median'), '.1f')} | {v['miss_rate']:.1%} |")
             true = metrics.get(TRUE_VIEW, {}).get(split)
             if true and "mean_distance_error_first" in v:
                 compare.append(f"{split} people: DRL on the detected view {v['mean_distance_error_first']:.3f} m, on the "
