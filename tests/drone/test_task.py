@@ -169,10 +169,13 @@ def test_with_the_face_view_the_task_trains_a_face_detector_and_plays_drl_on_bot
     assert "found by the task's face detector" in saved["face_view"]
     report = (out / "report.md").read_text()
     assert "## Face detector" in report and "DRL on the true face view" in report
-    # a rerun finds the detector trained and loads it
-    before = (out / "face-detector" / "detector.json").stat().st_mtime_ns
-    run(TaskOptions(out=out, overrides=[*TINY, *fv, "task.train=false"], quiet=True))
-    assert (out / "face-detector" / "detector.json").stat().st_mtime_ns == before
+    # a rerun finds the detector and the refiner trained and loads them, at another score threshold too
+    # (the threshold acts at inference only)
+    files = [out / "face-detector" / name for name in ("detector.json", "refiner.json")]
+    before = [f.stat().st_mtime_ns for f in files]
+    again = run(TaskOptions(out=out, overrides=[*TINY, *fv, "task.train=false", "task.face_detector.threshold=0.3"],
+                            quiet=True))
+    assert [f.stat().st_mtime_ns for f in files] == before and again["face_detector"]["threshold"] == 0.3
 
 
 def test_the_detector_trained_beside_the_dqn_is_the_one_trained_here(tmp_path):

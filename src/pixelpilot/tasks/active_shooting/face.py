@@ -40,9 +40,12 @@ def face_view_on(cfg: RunConfig) -> bool:
 
 
 def detector_config(fd: FaceDetectorSettings, size: int) -> DetectorConfig:
+    """The detector's training settings. ``fd.threshold`` and ``fd.proposals`` act at inference only, so
+    they are not in it: another threshold re-evaluates with the trained detector instead of training
+    a new one."""
     return DetectorConfig(arch=fd.arch, num_classes=2, min_size=size, max_size=size, proposals=50,
-                          iterations=fd.iterations, batch_size=fd.batch_size, threshold=fd.threshold,
-                          seed=fd.seed, checkpoint_every=max(1, fd.iterations // 10))
+                          iterations=fd.iterations, batch_size=fd.batch_size, seed=fd.seed,
+                          checkpoint_every=max(1, fd.iterations // 10))
 
 
 def _finite(x: float) -> float | None:
