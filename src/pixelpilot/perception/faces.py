@@ -32,6 +32,7 @@ import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import predict
+from pixelpilot.perception.face_refiner import crop_offset, refine
 from pixelpilot.worlds.drone.baselines import ScriptedController
 from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around
 
@@ -159,8 +160,6 @@ class DetectedFaceViews:
     def centres_refined(self, slots: list[int], found_at: dict[int, tuple[float, float]]) -> None:
         """The face refiner (pixelpilot.perception.face_refiner) on the crops around the detector's
         finds: each centre becomes the crop's middle plus the offset it reads."""
-        from pixelpilot.perception.face_refiner import crop_offset, refine  # deferred: torch
-
         js = sorted(found_at)
         crops, middles = [], []
         for j in js:
