@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from pixelpilot.perception.detector import load_detector, predict, set_test_proposals
-from pixelpilot.perception.face_refiner import RefinerConfig, load_refiner, refine, render_refiner_crops
+from pixelpilot.perception.face_refiner import load_refiner, refine, render_refiner_crops
 from pixelpilot.perception.faces import render_face_frames
 from pixelpilot.runs.checkpoints import saved_config
 
@@ -58,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"| {proposals} proposals, {'one frame at a time' if batch == 1 else f'{batch} frames a pass'} | {ms:.2f} |")
     if (folder / "refiner.safetensors").is_file():
         refiner, rcfg, _ = load_refiner(folder)
-        crops, _ = render_refiner_crops(kw, RefinerConfig(**{**rcfg.__dict__, "frames": max(16, args.frames // 4)}))
+        crops, _ = render_refiner_crops(kw, replace(rcfg, frames=max(16, args.frames // 4)))
         crops = crops[:args.batch]
         ms = per_frame_ms(lambda: refine(refiner, crops), len(crops), 20 * args.repeats)
         print(f"| the refiner, {len(crops)} crops a pass | {ms:.2f} |")

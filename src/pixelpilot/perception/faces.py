@@ -118,7 +118,7 @@ class DetectedFaceViews:
         s = bases[0].settings
         self.scale, self.middle, self.side = s.face_view_source / s.size, s.face_view_source / 2, s.face_view
         self.centres: list[tuple[float, float] | None] = [None] * len(bases)   # per env, the face followed
-        self.detect_s = 0.0
+        self.detect_s = 0.0                # seconds in the detector and the refiner
         self.errors: list[float] = []      # crop centre to the true face, source px, per view
         self.detector_errors: list[float] = []   # the same for the detector's own centre (refiner or not)
         self.misses = 0                    # views where no face passed the threshold

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -181,8 +182,7 @@ def prepare(cfg: RunConfig, fd: FaceDetectorSettings, out: Path, quiet: bool, sa
     if models.refiner is not None:   # held out: crops of the test people moved by up to max_offset px
         rcfg = refiner_config(fd, int(kw.get("face_view", 64)))
         crops, offsets = render_refiner_crops({**kw, "split": "test"},
-                                              RefinerConfig(**{**rcfg.__dict__, "frames": max(16, fd.test_frames // 2),
-                                                               "seed": fd.seed + 99}))
+                                              replace(rcfg, frames=max(16, fd.test_frames // 2), seed=fd.seed + 99))
         before = np.hypot(*offsets.T)
         after = np.hypot(*(offsets - refine(models.refiner, crops)).T)
         summary["refiner"] = {"side": rcfg.side, "test_crops": len(crops), "max_offset_px": rcfg.max_offset, "steps": rcfg.steps,
