@@ -9,7 +9,8 @@ import yaml
 import pixel_toy  # noqa: F401  (registers PixelToy-v0)
 from pixelpilot.config import config_from_dict
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.symmetry import MOVES_KEY, action_permutations, dihedral, turn_move
+from pixelpilot.core.symmetry import (MOVES_KEY, SYMMETRIES_KEY, action_permutations, declared_action_table, dihedral,
+                                      turn_move)
 from pixelpilot.replay.buffer import Batch
 from pixelpilot.training.augment import augment_batch, symmetry_augment, turn_samples
 from pixelpilot.worlds.navigation.env import MOVES4, MOVES8, NavigationEnv, NavigationVectorEnv
@@ -164,9 +165,9 @@ def test_pqn_turns_its_minibatches_and_acts_on_the_average(tmp_path, monkeypatch
 
     calls = []
 
-    def counting(obs, actions, perm, rng):
+    def counting(obs, actions, perm, rng, transforms=None):
         calls.append(len(actions))
-        return turn_samples(obs, actions, perm, rng)
+        return turn_samples(obs, actions, perm, rng, transforms)
 
     monkeypatch.setattr(augment, "turn_samples", counting)
     cfg = config_from_dict({
@@ -182,3 +183,65 @@ def test_pqn_turns_its_minibatches_and_acts_on_the_average(tmp_path, monkeypatch
     assert isinstance(result.learner.acting_q, GroupAveraged)
     assert len(calls) == result.learner.num_updates >= 4 * 2 * 4          # >= 4 rollouts x 2 epochs x 4 minibatches
     assert sum(calls) >= 256 * 2                                          # every real transition, once per epoch
+
+
+class _Mirrored(gym.Env):
+    """A tiny env that declares only the mirror (transform 4): actions 0 = left, 1 = right, 2 = stay."""
+
+    def __init__(self, declared=None, space=None):
+        self.metadata = {SYMMETRIES_KEY: {4: (1, 0, 2)} if declared is None else declared}
+        self.observation_space = space or gym.spaces.Dict(
+            {"frame": gym.spaces.Box(0, 255, (3, 6, 8), np.uint8), "face": gym.spaces.Box(0, 255, (3, 4, 4), np.uint8)})
+        self.action_space = gym.spaces.Discrete(3)
+
+
+def test_a_declared_mirror_only_turns_dict_pictures_by_the_mirror():
+    from pixelpilot.models import GroupAveraged
+
+    table = declared_action_table(_Mirrored(), "agent.symmetry_augment")
+    assert table.transforms.tolist() == [0, 4] and table.perm.tolist() == [[0, 1, 2], [1, 0, 2]]
+    rng = np.random.default_rng(0)
+    obs = {"frame": rng.integers(0, 255, (32, 3, 6, 8), dtype=np.uint8),       # not square: a mirror needs none
+           "face": rng.integers(0, 255, (32, 3, 4, 4), dtype=np.uint8)}
+    nxt = {k: v[::-1].copy() for k, v in obs.items()}
+    acts = rng.integers(0, 3, 32)
+    b = Batch(obs=obs, actions=acts, rewards=np.zeros(32, np.float32), next_obs=nxt,
+              discounts=np.ones(32, np.float32), weights=np.ones(32, np.float32),
+              indices=np.arange(32))
+    out = augment_batch(b, table.perm, np.random.default_rng(1), table.transforms)
+    flipped = np.random.default_rng(1).integers(0, 2, 32).astype(bool)        # the rows augment_batch drew
+    assert 0 < flipped.sum() < 32
+    for key in obs:
+        np.testing.assert_array_equal(out.obs[key][flipped], obs[key][flipped][..., ::-1])
+        np.testing.assert_array_equal(out.obs[key][~flipped], obs[key][~flipped])
+        np.testing.assert_array_equal(out.next_obs[key][flipped], nxt[key][flipped][..., ::-1])
+    np.testing.assert_array_equal(out.actions, np.where(flipped, np.array([1, 0, 2])[acts], acts))
+
+    class TwoViews(torch.nn.Module):                                           # no symmetry of its own
+        def __init__(self):
+            super().__init__()
+            self.a, self.b = torch.nn.Linear(3 * 6 * 8, 3), torch.nn.Linear(3 * 4 * 4, 3)
+
+        def forward(self, x):
+            return self.a(x["frame"].flatten(1)) + self.b(x["face"].flatten(1))
+
+    torch.manual_seed(0)
+    net = TwoViews()
+    avg = GroupAveraged(net, table.perm, table.transforms)
+    x = {k: torch.rand(5, *v.shape[1:]) for k, v in obs.items()}
+    q = avg(x)
+    mirrored = avg({k: torch.flip(v, dims=(-1,)) for k, v in x.items()})
+    assert not torch.allclose(net(x), q)
+    assert torch.allclose(mirrored[:, [1, 0, 2]], q, atol=1e-6)               # mirror the picture, swap the actions
+
+
+@pytest.mark.parametrize("declared, space, match", [
+    ({9: (1, 0, 2)}, None, "transform 9 is not one of 1..7"),
+    ({4: (0, 0, 2)}, None, "not a permutation"),
+    ({1: (1, 0, 2)}, None, "needs square images"),                             # a quarter turn of a 6x8 frame
+    ({4: (1, 0, 2)}, gym.spaces.Box(0, 1, (5,), np.float32), "needs image observations"),
+])
+def test_bad_symmetry_declarations_are_one_line_errors(declared, space, match):
+    with pytest.raises(PixelpilotError, match=match) as err:
+        declared_action_table(_Mirrored(declared, space), "agent.symmetry_augment")
+    assert "\n" not in str(err.value)

@@ -290,3 +290,36 @@ def test_the_camera_off_plays_the_same_episode_and_still_renders_on_demand():
             break
     on.close()
     off.close()
+
+
+def test_the_declared_mirror_swaps_left_and_right_and_the_errors_agree(env):
+    from pixelpilot.core.symmetry import declared_action_table
+
+    table = declared_action_table(env, "agent.symmetry_augment")
+    assert table.transforms.tolist() == [0, 4]                           # the identity and the mirror only
+    mirror = table.perm[1]
+    assert [mirror[a] for a in (LEFT, RIGHT, ROT_L, ROT_R)] == [RIGHT, LEFT, ROT_R, ROT_L]
+    assert [mirror[a] for a in (FORWARD, BACKWARD, UP, DOWN, STAY)] == [FORWARD, BACKWARD, UP, DOWN, STAY]
+    # from a start pose and its mirror image across the face's normal plane, each action and its
+    # mirrored action leave the same errors, and the face appears mirrored in the frame
+    rng = np.random.default_rng(3)
+    size = env.unwrapped.settings.render_size
+    for trial in range(3):
+        along, across, up = rng.uniform(-0.4, 0.4, 3) * (1.0, 1.0, 0.3)
+        actions = rng.integers(0, 9, 12)
+        paths = []
+        for sign, acts in ((1.0, actions), (-1.0, mirror[actions])):
+            _, info = env.reset(seed=trial, options={**FACING_STREET, "offset": (along, sign * across, up)})
+            path = [(info["distance_error"], info["angle_error"], *env.unwrapped.world.face_pixel(env.unwrapped._slot))]
+            for a in acts:
+                _, _, term, _, info = env.step(int(a))
+                path.append((info["distance_error"], info["angle_error"],
+                             *env.unwrapped.world.face_pixel(env.unwrapped._slot)))
+                if term:
+                    break
+            paths.append(np.array(path))
+        plain, mirrored = paths
+        assert plain.shape == mirrored.shape
+        np.testing.assert_allclose(mirrored[:, :2], plain[:, :2], atol=1e-9)            # d, theta
+        np.testing.assert_allclose(mirrored[:, 2], size - plain[:, 2], atol=1e-6)         # column mirrored
+        np.testing.assert_allclose(mirrored[:, 3], plain[:, 3], atol=1e-6)                # row kept

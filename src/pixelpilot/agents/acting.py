@@ -16,6 +16,7 @@ from torch import nn
 from pixelpilot.config import AgentConfig, NetworkConfig
 from pixelpilot.core.batch import batch_size, map_obs, take
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.symmetry import ActionTable
 from pixelpilot.models import GroupAveraged, build_q_network
 
 # (online Q-network, observation batch, observation space) -> observation batch of the same shape:
@@ -80,11 +81,11 @@ class QActor:
         self.num_updates = 0
         self.acting_q: nn.Module = self.q  # the network the actions come from (see average_over_symmetries)
 
-    def average_over_symmetries(self, perm: np.ndarray) -> None:
-        """Act on Q-values averaged over the picture's eight turns and mirrors (``agent.symmetry_average``;
-        models/symmetric.py); ``perm`` is the world's action table (core/symmetry.py). Updates and
-        targets still use the plain network."""
-        self.acting_q = GroupAveraged(self.q, perm).to(self.device)
+    def average_over_symmetries(self, table: ActionTable) -> None:
+        """Act on Q-values averaged over the picture's turns and mirrors the world declares
+        (``agent.symmetry_average``; models/symmetric.py); ``table`` is the world's action table
+        (core/symmetry.py). Updates and targets still use the plain network."""
+        self.acting_q = GroupAveraged(self.q, table.perm, table.transforms).to(self.device)
 
     @torch.inference_mode()
     def q_values(self, obs: Any) -> torch.Tensor:

@@ -11,12 +11,20 @@ A world whose dynamics and rewards look the same in every turned or mirrored pic
 world's grid with walls all round does) declares its moves in ``metadata[MOVES_KEY]``: one (dy, dx)
 per action, (0, 0) for an action that moves nothing. A DQN may then train on transitions turned and
 mirrored (``agent.symmetry_augment``): each transition it stored stands for eight.
+
+A world that looks the same under some of the eight only (a street scene mirrored left to right is
+another street scene; turned a quarter, the sky is at the side) declares those instead, in
+``metadata[SYMMETRIES_KEY]``: ``{k: (the action that a becomes, for each action a), ...}`` for each
+transform ``k`` besides the identity (the drone world: ``{4: ...}``, left <-> right and rotate_left <->
+rotate_right). :func:`declared_action_table` reads either declaration into an :class:`ActionTable`:
+the transforms (identity first) and one row of the action table per transform. Dict observations are
+turned key by key (every key must be an image).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -25,7 +33,18 @@ from pixelpilot.core.metrics import env_metadata
 
 # env metadata: ((dy, dx), ...) per action, the move it makes on the picture's grid (symmetry above)
 MOVES_KEY = "pixelpilot.action_moves"
+# env metadata: {transform k: (image of action a, for each a), ...} for the transforms besides the
+# identity under which the world looks the same (for worlds without grid moves; see above)
+SYMMETRIES_KEY = "pixelpilot.action_symmetries"
 NUM_TRANSFORMS = 8
+
+
+class ActionTable(NamedTuple):
+    """The transforms a world is symmetric under and what each does to its actions: ``perm[j, a]`` is
+    the action that does in the picture turned by ``transforms[j]`` what ``a`` does in the original."""
+
+    transforms: np.ndarray   # [T] int64 in 0..7, the identity (0) first
+    perm: np.ndarray         # [T, n_actions] int64
 
 
 def turn(x: Any, k: int) -> Any:
@@ -50,10 +69,14 @@ def turn(x: Any, k: int) -> Any:
 
 
 def dihedral(x: Any, k: Any) -> Any:
-    """Image ``x[i]`` of a square batch [N, ..., S, S] under transform ``k[i]`` (numpy array or torch
-    tensor, the same kind as ``x``); a new array, ``x`` is left as it was."""
-    if x.shape[-1] != x.shape[-2]:
-        raise ValueError(f"dihedral transforms need square images, got {tuple(x.shape[-2:])}")
+    """Image ``x[i]`` of a batch [N, ..., H, W] under transform ``k[i]`` (numpy array or torch tensor,
+    the same kind as ``x``, or a dict of them, each turned so); a new array, ``x`` is left as it was.
+    Quarter turns (odd ``k % 4``) need square images."""
+    if isinstance(x, dict):
+        return {key: dihedral(v, k) for key, v in x.items()}
+    if x.shape[-1] != x.shape[-2] and any(int(j) % 2 for j in np.unique(np.asarray(
+            k.cpu().numpy() if hasattr(k, "cpu") else k))):
+        raise ValueError(f"quarter turns need square images, got {tuple(x.shape[-2:])}")
     if isinstance(x, np.ndarray):
         out, ks, mask = x.copy(), np.asarray(k).reshape(-1), lambda sel: sel
     else:
@@ -95,28 +118,60 @@ def action_permutations(moves: Sequence[Sequence[int]]) -> np.ndarray:
     return perm
 
 
-def declared_action_table(env: Any, setting: str, env_id: str = "the env") -> np.ndarray:
-    """The ``perm`` table of ``env`` (single, wrapped or vector) from its declared moves, checked
-    against its spaces; a one-line PixelpilotError naming ``setting`` when it cannot have one."""
+def declared_action_table(env: Any, setting: str, env_id: str = "the env") -> ActionTable:
+    """The :class:`ActionTable` of ``env`` (single, wrapped or vector) from its declared moves (all
+    eight transforms) or symmetries (those it names), checked against its spaces; a one-line
+    PixelpilotError naming ``setting`` when it cannot have one."""
     import gymnasium as gym
 
     fix = f"set {setting}: false"
     moves = env_metadata(env, MOVES_KEY).get(MOVES_KEY)
-    if moves is None:
+    declared = env_metadata(env, SYMMETRIES_KEY).get(SYMMETRIES_KEY)
+    if moves is None and declared is None:
         raise PixelpilotError(f"{setting}: {env_id} does not declare the moves of its actions "
-                              f"(metadata[{MOVES_KEY!r}]), so a turned picture has no turned action; {fix}")
-    space = getattr(env, "single_observation_space", env.observation_space)
+                              f"(metadata[{MOVES_KEY!r}]) or its symmetries (metadata[{SYMMETRIES_KEY!r}]), "
+                              f"so a turned picture has no turned action; {fix}")
     actions = getattr(env, "single_action_space", env.action_space)
-    if not isinstance(space, gym.spaces.Box) or len(space.shape) < 2 or space.shape[-1] != space.shape[-2]:
-        raise PixelpilotError(f"{setting} needs square image observations, {env_id} has {space}; {fix}")
-    try:
-        perm = action_permutations(moves)
-    except ValueError as exc:
-        raise PixelpilotError(f"{setting}: {env_id}: {exc}; {fix}") from None
-    if not isinstance(actions, gym.spaces.Discrete) or perm.shape[1] != int(actions.n):
-        raise PixelpilotError(f"{setting}: {env_id} declares {perm.shape[1]} moves for the action space "
+    if not isinstance(actions, gym.spaces.Discrete):
+        raise PixelpilotError(f"{setting} needs a Discrete action space, {env_id} has {actions}; {fix}")
+    n = int(actions.n)
+    if moves is not None:
+        try:
+            table = ActionTable(np.arange(NUM_TRANSFORMS), action_permutations(moves))
+        except ValueError as exc:
+            raise PixelpilotError(f"{setting}: {env_id}: {exc}; {fix}") from None
+    else:
+        table = _symmetry_table(declared, n, f"{setting}: {env_id}: metadata[{SYMMETRIES_KEY!r}]")
+    if table.perm.shape[1] != n:
+        raise PixelpilotError(f"{setting}: {env_id} declares {table.perm.shape[1]} moves for the action space "
                               f"{actions}; fix metadata[{MOVES_KEY!r}] or {fix}")
-    return perm
+    space = getattr(env, "single_observation_space", env.observation_space)
+    spaces = dict(space.spaces) if isinstance(space, gym.spaces.Dict) else {"": space}
+    quarter = bool((table.transforms % 2).any())
+    for key, sub in spaces.items():
+        what = f"{env_id}'s {key!r}" if key else env_id
+        if not isinstance(sub, gym.spaces.Box) or len(sub.shape) < 2:
+            raise PixelpilotError(f"{setting} needs image observations, {what} is {sub}; {fix}")
+        if quarter and sub.shape[-1] != sub.shape[-2]:
+            raise PixelpilotError(f"{setting} turns pictures a quarter, which needs square images; "
+                                  f"{what} is {sub.shape}; {fix}")
+    return table
 
 
-__all__ = ["MOVES_KEY", "NUM_TRANSFORMS", "action_permutations", "declared_action_table", "dihedral", "turn", "turn_move"]
+def _symmetry_table(declared: Any, n: int, where: str) -> ActionTable:
+    """The :class:`ActionTable` of a ``SYMMETRIES_KEY`` declaration (see the module's docstring)."""
+    if not isinstance(declared, dict) or not declared:
+        raise PixelpilotError(f"{where} must map transforms 1..7 to action tables, got {declared!r}")
+    transforms, rows = [0], [list(range(n))]
+    for k, row in sorted(declared.items()):
+        if not isinstance(k, (int, np.integer)) or not 1 <= int(k) < NUM_TRANSFORMS:
+            raise PixelpilotError(f"{where}: transform {k!r} is not one of 1..7")
+        if sorted(int(a) for a in row) != list(range(n)):
+            raise PixelpilotError(f"{where}: transform {k}'s table {tuple(row)} is not a permutation of the "
+                                  f"{n} actions")
+        transforms.append(int(k))
+        rows.append([int(a) for a in row])
+    return ActionTable(np.array(transforms, dtype=np.int64), np.array(rows, dtype=np.int64))
+
+
+__all__ = ["MOVES_KEY", "NUM_TRANSFORMS", "SYMMETRIES_KEY", "ActionTable", "action_permutations", "declared_action_table", "dihedral", "turn", "turn_move"]

@@ -1,11 +1,12 @@
-"""A Q-network averaged over the picture's eight symmetries (group averaging).
+"""A Q-network averaged over the picture's symmetries (group averaging).
 
-``GroupAveraged(q, perm)(x)[:, a] = mean_k q(T_k x)[:, perm[k, a]]`` with the turns and mirrors T_k
-and the action table ``perm`` of core/symmetry.py: the value of action a is what the network thinks
+``GroupAveraged(q, perm, transforms)(x)[:, a] = mean_j q(T_j x)[:, perm[j, a]]`` with the turns and
+mirrors T_j of ``transforms`` (default: all eight) and the action table ``perm`` of core/symmetry.py
+(one row per transform; dict observations turned key by key): the value of action a is what the network thinks
 of the same move in each of the eight turned pictures, averaged. The result is exactly equivariant
 (turning the picture turns the greedy action with it) whatever the weights, and the network's
 errors on a new layout, which differ between its turned copies, partly cancel. One forward pass on
-the 8N pictures; no weights of its own, so checkpoints are the network's.
+the T x N pictures; no weights of its own, so checkpoints are the network's.
 """
 
 from __future__ import annotations
@@ -18,18 +19,26 @@ from pixelpilot.core.symmetry import NUM_TRANSFORMS, turn
 
 
 class GroupAveraged(nn.Module):
-    def __init__(self, q: nn.Module, perm: np.ndarray):
+    def __init__(self, q: nn.Module, perm: np.ndarray, transforms=None):
         super().__init__()
         self.q = q
+        self.transforms = tuple(range(NUM_TRANSFORMS)) if transforms is None else tuple(int(k) for k in transforms)
         perm = torch.as_tensor(np.asarray(perm), dtype=torch.long)
-        if perm.ndim != 2 or perm.shape[0] != NUM_TRANSFORMS:
-            raise ValueError(f"perm must be [{NUM_TRANSFORMS}, n_actions], got {tuple(perm.shape)}")
+        if perm.ndim != 2 or perm.shape[0] != len(self.transforms):
+            raise ValueError(f"perm must be [{len(self.transforms)}, n_actions] (a row per transform), "
+                             f"got {tuple(perm.shape)}")
         self.register_buffer("perm", perm, persistent=False)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        n = x.shape[0]
-        q = self.q(torch.cat([turn(x, k) for k in range(NUM_TRANSFORMS)])).reshape(NUM_TRANSFORMS, n, -1)
-        index = self.perm.to(q.device)[:, None, :].expand(NUM_TRANSFORMS, n, self.perm.shape[1])
+    def forward(self, x: torch.Tensor | dict[str, torch.Tensor]) -> torch.Tensor:
+        t = len(self.transforms)
+        if isinstance(x, dict):
+            n = next(iter(x.values())).shape[0]
+            turned = {key: torch.cat([turn(v, k) for k in self.transforms]) for key, v in x.items()}
+        else:
+            n = x.shape[0]
+            turned = torch.cat([turn(x, k) for k in self.transforms])
+        q = self.q(turned).reshape(t, n, -1)
+        index = self.perm.to(q.device)[:, None, :].expand(t, n, self.perm.shape[1])
         return q.gather(2, index).mean(0)
 
 

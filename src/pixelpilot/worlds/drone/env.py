@@ -100,11 +100,17 @@ from gymnasium.utils import seeding
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
+from pixelpilot.core.symmetry import SYMMETRIES_KEY
 from pixelpilot.worlds.drone.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec
 from pixelpilot.worlds.drone.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml
 
 ACTION_NAMES = ("forward", "backward", "left", "right", "up", "down", "rotate_left", "rotate_right", "stay")
 STAY = 8
+# Mirrored left to right (transform 4 of core/symmetry.py) a frame shows the same task in the mirror
+# image of the street: left and right, and rotate_left and rotate_right, swap; d and theta are the same,
+# so are eq. 4's reward and the episode's ends. Training may use it (agent.symmetry_augment) and acting
+# may average over it (agent.symmetry_average). The people's faces are left-right symmetric.
+SYMMETRIES = {4: (0, 1, 3, 2, 4, 5, 7, 6, 8)}
 FACE_HALF_SIDE = 0.09   # m: half the side of a face's box, at the face site (a head is ~0.18 m wide)
 
 METRICS = (
@@ -589,7 +595,7 @@ def _stack(views: list) -> np.ndarray | dict[str, np.ndarray]:
 
 class ActiveShootingEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS,
-                TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES}
+                TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES, SYMMETRIES_KEY: SYMMETRIES}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
         self.settings = DroneSettings.from_kwargs(**kwargs)
@@ -680,7 +686,8 @@ class ActiveShootingVectorEnv(gym.vector.VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
-                         METRICS_KEY: METRICS, TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES}
+                         METRICS_KEY: METRICS, TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES,
+                         SYMMETRIES_KEY: SYMMETRIES}
         self.render_mode = render_mode
         self.world = DroneWorld(self.settings)
         self._renderer = self.world.open_renderer()
