@@ -63,6 +63,10 @@ agent:
   exploration_fraction: 0.3     # paper 0.95 of 2M steps
   demo_loss_weight: 1.0         # not in the paper: DQfD's large-margin loss (Hester et al. 2018; lambda 1,
   demo_margin: 0.8              # margin 0.8) on the guide's transitions
+  symmetry_augment: true        # not in the paper: train on samples mirrored left to right (the world declares
+  symmetry_average: true        # the mirror: left <-> right, rotate_left <-> rotate_right) and act on Q averaged
+                                # over the frame and its mirror (README "Symmetries"); periodic errors 0.28 /
+                                # 0.27 / 0.24 / 0.20 m at 20k-80k against 0.37 / 0.31 / 0.31 / 0.30 without
 guide:                          # not in the paper: the world's scripted controller (it reads the face pose)
   policy: scripted              # takes half the actions at first, annealed to a tenth by 60k env steps and
   initial_fraction: 0.5         # kept there; the DQN learns from both and is evaluated acting alone. With
