@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import pytest
+
 from pixelpilot.config import load_config
 from pixelpilot.reporting.logger import read_progress
 from pixelpilot.evaluation.evaluate import evaluate_run
@@ -10,6 +12,7 @@ from pixelpilot.training.loop import train
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
+@pytest.mark.slow   # ~90 s on one core: the fast tier's learning checks are the probe tasks (tests/test_training.py)
 def test_dqn_reaches_475_on_cartpole_within_50k_steps(tmp_path):
     cfg = load_config(CONFIGS / "cartpole.yaml", ["train.checkpoint_interval=100000"])
     assert cfg.train.total_timesteps == 50_000

@@ -3,14 +3,15 @@
 # The CPU default (pixelpilot run active-shooting): 84x84 frames (render ~2-3 ms/frame,
 # benchmarks/bench_drone.py), a half-width Nature CNN, a larger replay pool, scaled and shaped
 # rewards and 13x fewer steps than the paper; the paper's values are in active-shooting-paper.yaml.
-# Time on 2 CPU cores: 45 min end to end (training 25 min, the face detector and refiner beside it in a
-# second process, the 2 x 500-episode evaluation 19 min; BENCHMARKS.md "Under the hour").
+# Time on 2 CPU cores: 46 min end to end (training 24.5 min, the face detector and refiner beside it in a
+# second process, the 2 x 500-episode evaluation 21 min; BENCHMARKS.md "The mirror").
 # Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". From the whole 84 px
 # frame this CNN reads the face's turn to ~8 degrees only (BENCHMARKS.md, "Can the pixels tell the
 # pose?") and the DQN did not beat stay; so the agent also sees a 64 px face view of the 200 px render
 # (face_view below, not in the paper: paper 003's detector-first order), cut around the face's true place
 # in training and around the task's face detector's find, corrected by its refiner, in every evaluation
-# the goals use. The goals of issue 12 (DRL test error <= 0.3x stay's) are still NOT reached (BENCHMARKS.md).
+# the goals use. The goals of issue 12 (DRL test error <= 0.3x stay's) are still NOT reached: 0.43x
+# (BENCHMARKS.md "The mirror").
 name: active-shooting
 env:
   id: pixelpilot/ActiveShooting-v0
