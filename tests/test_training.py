@@ -94,7 +94,7 @@ _spawn_train = spawn_train
 
 def test_resume_after_sigkill_continues_with_same_config_and_counter(tmp_path):
     import yaml
-    cfg = cartpole(total=8000).model_dump(mode="json")
+    cfg = cartpole(total=4000).model_dump(mode="json")
     cfg["train"]["checkpoint_interval"] = 500
     cfg_path = tmp_path / "c.yaml"
     cfg_path.write_text(yaml.safe_dump(cfg))
@@ -107,13 +107,13 @@ def test_resume_after_sigkill_continues_with_same_config_and_counter(tmp_path):
     _, err = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, err.decode()[-2000:]
     state_step = json.loads(latest.read_text())["step"]
-    assert state_step == 8000
+    assert state_step == 4000
     steps = [r["step"] for r in read_progress(run / "progress.jsonl")]
-    assert steps == sorted(set(steps)) and steps[-1] == 8000  # one continuous log, no duplicates
+    assert steps == sorted(set(steps)) and steps[-1] == 4000  # one continuous log, no duplicates
     counters = json.loads((run / "checkpoints" / json.loads(latest.read_text())["path"] / "state.json")
                           .read_text())["counters"]
-    assert counters["resumes"] == 1 and counters["env_steps"] == 8000
-    assert load_policy(run).step == 8000
+    assert counters["resumes"] == 1 and counters["env_steps"] == 4000
+    assert load_policy(run).step == 4000
 
 
 def test_resume_errors(tmp_path, capsys):

@@ -173,8 +173,8 @@ def test_with_the_face_view_the_task_trains_a_face_detector_and_plays_drl_on_bot
     # (the threshold acts at inference only)
     files = [out / "face-detector" / name for name in ("detector.json", "refiner.json")]
     before = [f.stat().st_mtime_ns for f in files]
-    again = run(TaskOptions(out=out, overrides=[*TINY, *fv, "task.train=false", "task.face_detector.threshold=0.3"],
-                            quiet=True))
+    again = run(TaskOptions(out=out, overrides=[*TINY, *fv, "task.train=false", "task.face_detector.threshold=0.3",
+                                                "task.eval_workers=1"], quiet=True))
     assert [f.stat().st_mtime_ns for f in files] == before and again["face_detector"]["threshold"] == 0.3
 
 
