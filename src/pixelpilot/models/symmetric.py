@@ -3,7 +3,7 @@
 ``GroupAveraged(q, perm, transforms)(x)[:, a] = mean_j q(T_j x)[:, perm[j, a]]`` with the turns and
 mirrors T_j of ``transforms`` (default: all eight) and the action table ``perm`` of core/symmetry.py
 (one row per transform; dict observations turned key by key): the value of action a is what the network thinks
-of the same move in each of the eight turned pictures, averaged. The result is exactly equivariant
+of the same move in each of the turned pictures, averaged. The result is exactly equivariant
 (turning the picture turns the greedy action with it) whatever the weights, and the network's
 errors on a new layout, which differ between its turned copies, partly cancel. One forward pass on
 the T x N pictures; no weights of its own, so checkpoints are the network's.
