@@ -74,17 +74,18 @@ def dihedral(x: Any, k: Any) -> Any:
     Quarter turns (odd ``k % 4``) need square images."""
     if isinstance(x, dict):
         return {key: dihedral(v, k) for key, v in x.items()}
-    if x.shape[-1] != x.shape[-2] and any(int(j) % 2 for j in np.unique(np.asarray(
-            k.cpu().numpy() if hasattr(k, "cpu") else k))):
+    ks = np.asarray(k.cpu().numpy() if hasattr(k, "cpu") else k).reshape(-1)   # on the host, once
+    present = np.unique(ks)
+    if x.shape[-1] != x.shape[-2] and (present % 2).any():
         raise ValueError(f"quarter turns need square images, got {tuple(x.shape[-2:])}")
     if isinstance(x, np.ndarray):
-        out, ks, mask = x.copy(), np.asarray(k).reshape(-1), lambda sel: sel
+        out, mask = x.copy(), lambda sel: sel
     else:
         import torch
 
-        out, ks = x.clone(), np.asarray(k.cpu().numpy() if hasattr(k, "cpu") else k).reshape(-1)
+        out = x.clone()
         mask = lambda sel: torch.from_numpy(sel).to(x.device)  # noqa: E731
-    for j in np.unique(ks):
+    for j in present:
         if j != 0:
             sel = mask(ks == j)
             out[sel] = turn(x[sel], int(j))
