@@ -245,3 +245,12 @@ def test_bad_symmetry_declarations_are_one_line_errors(declared, space, match):
     with pytest.raises(PixelpilotError, match=match) as err:
         declared_action_table(_Mirrored(declared, space), "agent.symmetry_augment")
     assert "\n" not in str(err.value)
+
+
+def test_dihedral_mirrors_non_square_pictures_and_refuses_to_quarter_turn_them():
+    x = np.arange(2 * 3 * 6 * 8, dtype=np.uint8).reshape(2, 3, 6, 8)
+    np.testing.assert_array_equal(dihedral(x, np.array([4, 0])), np.stack([x[0, ..., ::-1], x[1]]))
+    t = torch.from_numpy(x)
+    assert torch.equal(dihedral(t, torch.tensor([0, 4])), torch.stack([t[0], torch.flip(t[1], dims=(-1,))]))
+    with pytest.raises(ValueError, match="quarter turns need square images"):
+        dihedral(x, np.array([1, 0]))
