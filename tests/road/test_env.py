@@ -51,6 +51,33 @@ def test_speed_polynomial_peaks_near_34_kmh():
     assert speed_reward(34.3) == pytest.approx(-0.0017 * 34.3 ** 2 + 0.1167 * 34.3 - 1)
 
 
+def test_a_speed_limit_bends_r_speed_down_above_it_and_leaves_it_below():
+    v = np.linspace(0, 80, 801)
+    paper = speed_reward(v)
+    capped = speed_reward(v, 30.0, 0.2)
+    below = v <= 30.0
+    np.testing.assert_array_equal(capped[below], paper[below])
+    at = -0.0017 * 900 + 0.1167 * 30 - 1
+    assert speed_reward(45.0, 30.0, 0.2) == pytest.approx(at - 0.2 * 15)
+    assert np.all(np.diff(capped[~below]) < 0)               # only falls above the limit
+    assert np.all(capped[~below] < paper[~below])            # and always pays less than the paper there
+    assert speed_reward(45.0) > 0.8                          # the paper's polynomial pays for speeding
+
+
+def test_the_speed_limit_reaches_the_step_reward():
+    common = dict(size=32, lidar_channels=2, lidar_azimuth=16, curves=False, junctions=False, parked_cars=False,
+                  vehicles=0, pedestrians=0, initial_speed_kmh=45.0, start_lane=0)
+    paper, limited = DrivingEnv(**common), DrivingEnv(**common, speed_limit_kmh=34.3)
+    paper.reset(seed=1)
+    limited.reset(seed=1)
+    _, _, _, _, ip = paper.step(1)
+    _, _, _, _, il = limited.step(1)
+    assert ip["speed_kmh"] == pytest.approx(il["speed_kmh"])
+    assert ip["r_speed"] > 2.0 and il["r_speed"] < -1.0      # three frames at ~45 km/h: +0.8 each vs < -1
+    for e in (paper, limited):
+        e.close()
+
+
 def test_straight_drive_earns_r_speed_as_the_polynomial_says():
     env = DrivingEnv(size=32, lidar_channels=2, lidar_azimuth=16, curves=False, junctions=False,
                      parked_cars=False, vehicles=0, pedestrians=0, initial_speed_kmh=20.0, start_lane=0)

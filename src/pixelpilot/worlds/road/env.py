@@ -24,6 +24,9 @@ reward" of the three simulation steps), each term also in ``info`` under its own
 - ``r_radar``: -1 when the nearest obstacle in a forward radar cone is closer than 3 m, else 0.
   The cone is not given: 7 rays over 30 degrees from the front bumper at 0.6 m height.
 - ``r_speed`` = -0.0017 v^2 + 0.1167 v - 1 with v in km/h (it peaks at 34.3 km/h, +1.0).
+  ``speed_limit_kmh`` > 0 (not in the paper, off by default) makes it fall ``speed_limit_slope`` per
+  km/h above that speed instead (the polynomial still pays +0.8 a frame at 45 km/h, where the DQN's
+  crashes are; BENCHMARKS "Driving agent").
 - ``r_cont``: +0.1 per frame (the paper does not give the value), ``cont_reward``.
 - ``r_steer`` = -alpha^2 with alpha the action's steer in [-1, 1].
 - ``r_proxi`` from the semantic camera: five proximity lines from the bottom centre of the frame,
@@ -94,10 +97,16 @@ ROAD_SEEDS = 2**31 - 1
 MAX_CACHED_WORLDS = 16   # compiled scenes kept per env (a new one costs ~60 ms)
 
 
-def speed_reward(v_kmh):
-    """Paper 004's r_speed for a speed in km/h."""
+def speed_reward(v_kmh, limit_kmh: float = 0.0, slope: float = 0.2):
+    """Paper 004's r_speed for a speed in km/h. ``limit_kmh`` > 0 (not in the paper) replaces the
+    polynomial above that speed by a line falling ``slope`` per km/h from the polynomial's value there
+    (the paper's stays positive up to 58.6 km/h: +0.8 a frame at 45 km/h against +1.0 at its peak)."""
     v = np.asarray(v_kmh, dtype=np.float64)
-    return -0.0017 * v * v + 0.1167 * v - 1.0
+    paper = -0.0017 * v * v + 0.1167 * v - 1.0
+    if limit_kmh <= 0:
+        return paper
+    at_limit = -0.0017 * limit_kmh * limit_kmh + 0.1167 * limit_kmh - 1.0
+    return np.where(v > limit_kmh, at_limit - slope * (v - limit_kmh), paper)
 
 
 def ground_share(distance_m: float, height_m: float, pitch_deg: float, fov_deg: float) -> float:
@@ -151,6 +160,8 @@ class DrivingConfig:
     proximity_lookahead_s: float = 0.0  # not in the paper (it gives no line geometry): > 0 lengthens r_proxi's
                                       # lines to reach the ground this many seconds ahead at the current speed
                                       # (never shorter than half the frame, ~11 m); 0: half the frame always
+    speed_limit_kmh: float = 0.0      # not in the paper: > 0: r_speed falls speed_limit_slope per km/h above it
+    speed_limit_slope: float = 0.2    # (at 0.2 and a 34.3 km/h limit: 0 at 39.3 km/h, -1.1 a frame at 45)
     collision_weight: float = 200.0   # paper: -200 r_col
     cont_reward: float = 0.1          # not given in the paper
     radar_distance: float = 3.0       # paper: 3 m
@@ -182,7 +193,8 @@ class DrivingConfig:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0:
                 raise bad(name, "pass a number > 0")
-        for name in ("lidar_noise", "initial_speed_kmh", "collision_weight", "proximity_lookahead_s"):
+        for name in ("lidar_noise", "initial_speed_kmh", "collision_weight", "proximity_lookahead_s",
+                     "speed_limit_kmh", "speed_limit_slope"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
                 raise bad(name, "pass a number >= 0")
@@ -348,7 +360,7 @@ class DrivingEnv(gym.Env):
                 classes = self._sense_into(j)
                 terms["r_col"] += float(ev.collision)
                 terms["r_radar"] += -1.0 if ev.radar < c.radar_distance else 0.0
-                terms["r_speed"] += float(speed_reward(self.world.ego.v * 3.6))
+                terms["r_speed"] += float(speed_reward(self.world.ego.v * 3.6, c.speed_limit_kmh, c.speed_limit_slope))
                 terms["r_cont"] += c.cont_reward
                 terms["r_steer"] += -steer * steer
                 terms["r_proxi"] += proximity_reward(bool(lines_blocked(classes, [line])[0]), braking)
