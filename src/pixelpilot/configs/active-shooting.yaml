@@ -3,15 +3,17 @@
 # The CPU default (pixelpilot run active-shooting): 84x84 frames (render ~2-3 ms/frame,
 # benchmarks/bench_drone.py), a half-width Nature CNN, a larger replay pool, scaled and shaped
 # rewards and 13x fewer steps than the paper; the paper's values are in active-shooting-paper.yaml.
-# Time on 2 CPU cores: 46 min end to end (training 24.5 min, the face detector and refiner beside it in a
-# second process, the 2 x 500-episode evaluation 21 min; BENCHMARKS.md "The mirror").
+# Time on 2 CPU cores: 46 min end to end with the detector's earlier budget (training 24.5 min, the face
+# detector and refiner beside it in a second process, the 2 x 500-episode evaluation 21 min; BENCHMARKS.md
+# "The mirror"); the detector's doubled budget (21 min alone) also fits beside the training, not yet
+# measured end to end.
 # Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". From the whole 84 px
 # frame this CNN reads the face's turn to ~8 degrees only (BENCHMARKS.md, "Can the pixels tell the
 # pose?") and the DQN did not beat stay; so the agent also sees a 64 px face view of the 200 px render
 # (face_view below, not in the paper: paper 003's detector-first order), cut around the face's true place
 # in training and around the task's face detector's find, corrected by its refiner, in every evaluation
-# the goals use. The goals of issue 12 (DRL test error <= 0.3x stay's) are still NOT reached: 0.43x
-# (BENCHMARKS.md "The mirror").
+# the goals use. The goals of issue 12 (DRL test error <= 0.3x stay's) are still NOT reached: 0.39x
+# (BENCHMARKS.md "A detector trained twice as long").
 name: active-shooting
 env:
   id: pixelpilot/ActiveShooting-v0
@@ -97,10 +99,13 @@ task:                           # pixelpilot run active-shooting (tasks/active_s
   eval_num_envs: 8              # episodes in lockstep: one forward pass for eight frames
   eval_workers: 2               # the two splits in two processes (2 cores)
   true_view_episodes: 100       # DRL on the true face view (the detector's upper bound): the first 100
-  face_detector:                # torchvision Faster R-CNN from scratch on 4,000 rendered frames of the
-    frames: 4000                # training people (pixelpilot/perception/faces.py); ~6 min on one core,
-    iterations: 1000            # in a second process while the DQN trains (background: true)
+  face_detector:                # torchvision Faster R-CNN from scratch on 8,000 rendered frames of the
+    frames: 8000                # training people (pixelpilot/perception/faces.py); ~13 min on one core,
+    iterations: 2000            # in a second process while the DQN trains (background: true)
     arch: small
-    refine: true                # + the face refiner (perception/face_refiner.py, ~4 min): the find's centre
-    refine_frames: 3000         # read again on the 200 px crop around it (test people: 0.517 -> 0.281 m for
-    refine_steps: 3000          # the same checkpoint; BENCHMARKS.md "Under the hour")
+    refine: true                # + the face refiner (perception/face_refiner.py, ~8 min): the find's centre
+    refine_frames: 6000         # read again on the 200 px crop around it (test people: 0.517 -> 0.281 m for
+    refine_steps: 6000          # the same checkpoint; BENCHMARKS.md "Under the hour"). Twice the frames and
+                                # steps of both (were 4,000 / 1,000 and 3,000 / 3,000) still finish inside
+                                # the DQN's training: refiner 0.32 -> 0.19 px, the same DQN 0.266 -> 0.238 m
+                                # on the test people (BENCHMARKS.md "A detector trained twice as long")
