@@ -26,7 +26,7 @@ reward" of the three simulation steps), each term also in ``info`` under its own
 - ``r_speed`` = -0.0017 v^2 + 0.1167 v - 1 with v in km/h (it peaks at 34.3 km/h, +1.0).
   ``speed_limit_kmh`` > 0 (not in the paper, off by default) makes it fall ``speed_limit_slope`` per
   km/h above that speed instead (the polynomial still pays +0.8 a frame at 45 km/h, where the DQN's
-  crashes are; BENCHMARKS "Driving agent").
+  crashes are; BENCHMARKS "A speed limit in r_speed": not adopted).
 - ``r_cont``: +0.1 per frame (the paper does not give the value), ``cont_reward``.
 - ``r_steer`` = -alpha^2 with alpha the action's steer in [-1, 1].
 - ``r_proxi`` from the semantic camera: five proximity lines from the bottom centre of the frame,
@@ -101,12 +101,13 @@ def speed_reward(v_kmh, limit_kmh: float = 0.0, slope: float = 0.2):
     """Paper 004's r_speed for a speed in km/h. ``limit_kmh`` > 0 (not in the paper) replaces the
     polynomial above that speed by a line falling ``slope`` per km/h from the polynomial's value there
     (the paper's stays positive up to 58.6 km/h: +0.8 a frame at 45 km/h against +1.0 at its peak)."""
+    def paper(v):
+        return -0.0017 * v * v + 0.1167 * v - 1.0
+
     v = np.asarray(v_kmh, dtype=np.float64)
-    paper = -0.0017 * v * v + 0.1167 * v - 1.0
     if limit_kmh <= 0:
-        return paper
-    at_limit = -0.0017 * limit_kmh * limit_kmh + 0.1167 * limit_kmh - 1.0
-    return np.where(v > limit_kmh, at_limit - slope * (v - limit_kmh), paper)
+        return paper(v)
+    return np.where(v > limit_kmh, paper(limit_kmh) - slope * (v - limit_kmh), paper(v))
 
 
 def ground_share(distance_m: float, height_m: float, pitch_deg: float, fov_deg: float) -> float:
