@@ -41,5 +41,9 @@ test-slow: $(APT_STAMP) $(STAMP)
 bench: $(APT_STAMP) $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
+# the layers contract of pyproject.toml ([tool.importlinter]; tests/test_layers.py runs it too)
+lint: $(STAMP)
+	$(BIN)/lint-imports
+
 clean:
 	rm -rf $(VENV) runs .pytest_cache
