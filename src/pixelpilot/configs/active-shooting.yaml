@@ -3,10 +3,9 @@
 # The CPU default (pixelpilot run active-shooting): 84x84 frames (render ~2-3 ms/frame,
 # benchmarks/bench_drone.py), a half-width Nature CNN, a larger replay pool, scaled and shaped
 # rewards and 13x fewer steps than the paper; the paper's values are in active-shooting-paper.yaml.
-# Time on 2 CPU cores: 46 min end to end with the detector's earlier budget (training 24.5 min, the face
-# detector and refiner beside it in a second process, the 2 x 500-episode evaluation 21 min; BENCHMARKS.md
-# "The mirror"); the detector's doubled budget (21 min alone) also fits beside the training, not yet
-# measured end to end.
+# Time on 2 CPU cores: 51 min end to end (training 28 min with the face detector and refiner beside it in
+# a second process, the 2 x 500-episode evaluation 23 min; BENCHMARKS.md "A detector trained twice as
+# long", e2e9); 46 min with the detector's earlier, halved budget.
 # Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". From the whole 84 px
 # frame this CNN reads the face's turn to ~8 degrees only (BENCHMARKS.md, "Can the pixels tell the
 # pose?") and the DQN did not beat stay; so the agent also sees a 64 px face view of the 200 px render
