@@ -15,6 +15,7 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.envs import make_env
 from pixelpilot.tasks.active_shooting import run
 from pixelpilot.tasks.active_shooting.config import default_config_path, split_env, training_config
+from pixelpilot.tasks.active_shooting.episodes import END_KINDS, end_kind, ends_summary, held_shots
 from pixelpilot.tasks.registry import TaskOptions, get_task
 
 BIN = Path(sys.executable).parent
@@ -77,6 +78,55 @@ def test_policies_fly_the_same_episodes(tiny_run):
     assert all(0.0 <= v <= 1.2 for v in stay["per_person_distance_error"].values())
 
 
+def test_every_episode_has_one_end_and_the_held_shots_are_where_stay_started(tiny_run):
+    out, m = tiny_run
+    for policy in ("drl", "stay", "scripted"):
+        for split in ("train", "test"):
+            ends = m[policy][split]["ends"]
+            assert set(ends) <= set(END_KINDS)
+            assert sum(e["episodes"] for e in ends.values()) == 4
+            assert sum(e["share_of_error"] for e in ends.values()) == pytest.approx(1.0)
+    # stay never moves: every episode runs to the step limit, held where it started, d0 from fp
+    stay = m["stay"]["test"]
+    assert set(stay["ends"]) <= {"step limit, in the zone", "step limit, outside the zone"}
+    held = stay["held_shots"]
+    assert sum(h["episodes"] for h in held.values()) == 4
+    for person, h in held.items():
+        if h["episodes"] == 1:   # one episode: the medians are its offset, whose length is its d
+            length = (h["along_median"] ** 2 + h["across_abs_median"] ** 2 + h["up_median"] ** 2) ** 0.5
+            assert length == pytest.approx(stay["per_person_distance_error"][person], abs=1e-6)
+    report = (out / "report.md").read_text()
+    assert "## How the episodes end" in report and "Where DRL holds its shot" in report
+
+
+def test_an_end_is_the_first_failure_that_holds_or_the_step_limit():
+    ok = {"collision": False, "face_in_frame": True, "angle_error": 0.05, "distance_error": 0.3, "in_zone": False}
+    kind = lambda length, **info: end_kind({**ok, **info}, length, 200, 0.4, 1.13)  # noqa: E731
+    assert kind(200) == "step limit, outside the zone"
+    assert kind(200, in_zone=True, distance_error=0.05) == "step limit, in the zone"
+    assert kind(37, collision=True, face_in_frame=False) == "collision"
+    assert kind(37, face_in_frame=False, angle_error=0.5) == "face lost"
+    assert kind(37, angle_error=0.5, distance_error=1.2) == "theta > theta2"
+    assert kind(37, distance_error=1.2) == "d > d2"
+    # at the step limit the episode was truncated, whatever the last pose
+    assert kind(200, angle_error=0.5) == "step limit, outside the zone"
+
+
+def test_ends_and_held_shots_add_up():
+    kinds = ["face lost", "step limit, outside the zone", "step limit, outside the zone", "step limit, in the zone"]
+    s = ends_summary(kinds, [0.4, 0.2, 0.3, 0.1])
+    assert list(s) == ["face lost", "step limit, in the zone", "step limit, outside the zone"]
+    assert s["step limit, outside the zone"] == pytest.approx(
+        {"episodes": 2, "share": 0.5, "mean_distance_error": 0.25, "share_of_error": 0.5})
+    assert s["face lost"]["share_of_error"] == pytest.approx(0.4)
+    offsets = [[9.0, 9.0, 9.0], [0.1, -0.05, 0.02], [0.3, 0.01, -0.02], [-0.04, 0.03, 0.0]]
+    h = held_shots(["kofi", "kofi", "kofi", "nora"], offsets, kinds)
+    # the face-lost episode is not a held shot
+    assert h["kofi"] == pytest.approx({"episodes": 2, "along_median": 0.2, "across_abs_median": 0.03,
+                                       "up_median": 0.0})
+    assert h["nora"]["episodes"] == 1 and h["nora"]["along_median"] == pytest.approx(-0.04)
+
+
 def test_a_rerun_re_evaluates_without_training(tiny_run):
     out, first = tiny_run
     before = (out / "run" / "progress.jsonl").read_text()
@@ -91,7 +141,8 @@ def test_the_splits_in_two_processes_give_the_figures_of_one(tiny_run):
     again = run(TaskOptions(out=out, overrides=[*TINY, "task.eval_workers=2"], quiet=True))   # a process per split
     for policy in ("drl", "stay", "scripted"):
         for split in ("train", "test"):
-            for key in ("mean_distance_error", "mean_reward", "mean_steps", "action_distribution"):
+            for key in ("mean_distance_error", "mean_reward", "mean_steps", "action_distribution", "ends",
+                        "held_shots"):
                 assert again[policy][split][key] == first[policy][split][key], (policy, split, key)
 
 

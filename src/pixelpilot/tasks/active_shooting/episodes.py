@@ -7,7 +7,11 @@ The stay and scripted policies read the env's ground truth (they ignore the pixe
 run with the camera off: ~0.1 ms a step instead of a render, same episodes; the report's frames are
 drawn on demand). A :class:`Recorder` callback keeps what the report draws: the first and last
 frame of the first episode of each person, and the drone's path (in the person's frame) of the first
-few episodes.
+few episodes, and where each episode ended in the person's frame (for :func:`held_shots`).
+
+How the episodes end (:func:`end_kind`, :func:`ends_summary`) and where the agent holds its shot per
+person (:func:`held_shots`) are in each split's metrics and the report, so that a run says where its
+distance error comes from (timeouts outside the zone, a lost face, ...) without a replay script.
 """
 
 from __future__ import annotations
@@ -42,6 +46,60 @@ def person_frame(truth, pos: np.ndarray) -> tuple[float, float, float]:
     return float(v @ n), float(v @ across), float(v[2])
 
 
+# How an episode ended, in the order the checks are made (several failures can hold at once: the first
+# counts). The last two are the step limit, inside or outside the shot zone (d1, theta1).
+END_KINDS = ("collision", "face lost", "theta > theta2", "d > d2", "step limit, in the zone",
+             "step limit, outside the zone")
+
+
+def end_kind(info: dict, length: int, max_steps: int, theta2: float, d2: float) -> str:
+    """Which of :data:`END_KINDS` ended an episode with final ``info`` after ``length`` steps."""
+    if length < max_steps:
+        if info.get("collision"):
+            return "collision"
+        if not info.get("face_in_frame", True):
+            return "face lost"
+        if info.get("angle_error", 0.0) > theta2:
+            return "theta > theta2"
+        if info.get("distance_error", 0.0) > d2:
+            return "d > d2"
+    return "step limit, in the zone" if info.get("in_zone") else "step limit, outside the zone"
+
+
+def ends_summary(kinds: list[str], d: np.ndarray) -> dict:
+    """Per end kind that occurred: episodes, their share, their mean final distance error and their
+    share of the summed distance error (what the mean error would lose without them)."""
+    d = np.asarray(d, dtype=np.float64)
+    kinds_a = np.asarray(kinds, dtype=object)
+    total = float(d.sum())
+    out = {}
+    for k in END_KINDS:
+        sel = kinds_a == k
+        if sel.any():
+            out[k] = {"episodes": int(sel.sum()), "share": float(sel.mean()),
+                      "mean_distance_error": float(d[sel].mean()),
+                      "share_of_error": float(d[sel].sum() / total) if total > 0 else 0.0}
+    return out
+
+
+def held_shots(people: list[str], offsets: np.ndarray, kinds: list[str]) -> dict:
+    """Per person, over the episodes that ran to the step limit (the shot the agent chose to hold):
+    the median final offset from fp along the face normal (+ = too far), the median of its size across
+    (either side) and the median up (+ = above), metres (:func:`person_frame`)."""
+    offsets = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)
+    held = np.array([k.startswith("step limit") for k in kinds], dtype=bool)
+    people_a = np.asarray(people, dtype=object)
+    out = {}
+    for p in sorted(set(people)):
+        sel = held & (people_a == p)
+        if sel.any():
+            o = offsets[sel]
+            out[str(p)] = {"episodes": int(sel.sum()), "along_median": float(np.median(o[:, 0])),
+                           "across_abs_median": float(np.median(np.abs(o[:, 1]))),
+                           "up_median": float(np.median(o[:, 2]))}
+    return out
+
+
 @dataclass
 class Recorder:
     """Rollout callback: first/last frames per person and top-down paths of the first episodes."""
@@ -50,6 +108,7 @@ class Recorder:
     paths_for: int = 8
     frames: dict[str, dict] = field(default_factory=dict)   # person -> {episode, first, last, d}
     paths: dict[int, list] = field(default_factory=dict)    # episode -> [(along, across, up, yaw rel)]
+    end_offsets: dict[int, tuple] = field(default_factory=dict)   # episode -> final (along, across, up)
     _truth: dict[int, object] = field(default_factory=dict)
 
     def _pose(self, slot: int, episode: int) -> None:
@@ -75,6 +134,8 @@ class Recorder:
             self._pose(slot, episode)
 
     def on_end(self, slot: int, episode: int, info: dict) -> None:
+        t = self.envs[slot].unwrapped.ground_truth()
+        self.end_offsets[episode] = person_frame(t, t.position)
         entry = self.frames.get(info["person"])
         if entry is not None and entry["episode"] == episode:
             entry["last"] = self.envs[slot].unwrapped.render()
@@ -97,15 +158,18 @@ def face_view_summary(views: DetectedFaceViews) -> dict:
             "miss_rate": views.misses / n, "detector_ms_per_frame": 1e3 * views.detect_s / n}
 
 
-def split_metrics(ep: Episodes, max_steps: int) -> dict:
-    """Paper Table 2's figures (and more) of one policy on one split."""
+def split_metrics(ep: Episodes, settings, end_offsets: dict | None = None) -> dict:
+    """Paper Table 2's figures (and more) of one policy on one split; ``settings``: the env's
+    (``max_steps``, ``theta2``, ``d2``); ``end_offsets``: episode -> final offset from fp
+    (:class:`Recorder`), for :func:`held_shots`."""
+    max_steps = settings.max_steps
     r = ep.returns
     lo, hi = bootstrap_ci(r)
     d = np.array([m.get("mean_distance_error", np.nan) for m in ep.metrics])
     dlo, dhi = bootstrap_ci(d)
     person = np.array([i["person"] for i in ep.final_infos])
     ended_early = ep.lengths < max_steps   # terminated: d > d2, theta > theta2, face lost or a collision
-    return {
+    out = {
         "episodes": int(r.size),
         "mean_distance_error": float(ep.summary.get("mean_distance_error", np.nan)),
         "distance_error_ci95": [dlo, dhi],
@@ -118,6 +182,13 @@ def split_metrics(ep: Episodes, max_steps: int) -> dict:
         "action_distribution": ep.action_distribution(9).tolist(),
         "per_person_distance_error": {str(p): float(d[person == p].mean()) for p in sorted(set(person))},
     }
+    kinds = [end_kind(i, int(n), max_steps, settings.theta2, settings.d2)
+             for i, n in zip(ep.final_infos, ep.lengths)]
+    out["ends"] = ends_summary(kinds, d)
+    if end_offsets is not None and len(end_offsets) == len(kinds):
+        offsets = np.array([end_offsets[e] for e in range(len(kinds))])
+        out["held_shots"] = held_shots(list(person), offsets, kinds)
+    return out
 
 
 def evaluate_split(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, split: str, say=print,
@@ -152,7 +223,7 @@ def evaluate_split(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, split
             on_detected = name == "drl" and detected is not None
             ep = rollout(envs, actors[name], seeds[:true_n] if name == TRUE_VIEW else seeds,
                          [detected, rec] if on_detected else [rec])
-            m = metrics[name] = split_metrics(ep, settings.max_steps)
+            m = metrics[name] = split_metrics(ep, settings, rec.end_offsets)
             if on_detected:
                 m["face_view"] = face_view_summary(detected)
                 if TRUE_VIEW in names:   # on the episodes the true view plays, to compare like with like
@@ -221,4 +292,5 @@ def evaluate_policies(cfg: RunConfig, task: ActiveShootingTaskConfig, policy, sa
     return metrics, recorders
 
 
-__all__ = ["POLICIES", "TRUE_VIEW", "Recorder", "face_view_summary", "evaluate_policies", "evaluate_split", "person_frame", "split_metrics"]
+__all__ = ["END_KINDS", "POLICIES", "TRUE_VIEW", "Recorder", "end_kind", "ends_summary", "evaluate_policies",
+           "evaluate_split", "face_view_summary", "held_shots", "person_frame", "split_metrics"]

@@ -11,7 +11,7 @@ import numpy as np
 from pixelpilot.core.io import atomic_write_text
 from pixelpilot.reporting.mpl import plt
 from pixelpilot.reporting.plots import plot_training_curve, save_figure
-from pixelpilot.tasks.active_shooting.episodes import TRUE_VIEW, Recorder
+from pixelpilot.tasks.active_shooting.episodes import END_KINDS, TRUE_VIEW, Recorder
 
 # Paper 002 Table 2 (500 episodes each): mean reward and mean distance error (m)
 PAPER_TABLE2 = {("stay", "train"): (140, 0.604), ("drl", "train"): (10_500, 0.148),
@@ -149,6 +149,35 @@ def face_lines(metrics: dict) -> list[str]:
     return [*lines, ""]
 
 
+def ends_lines(metrics: dict, splits: list[str]) -> list[str]:
+    """How DRL's episodes (and the true view's) end, per split, and where DRL holds its shot per
+    person: where the mean distance error comes from."""
+    cols = [(n, sp) for sp in splits for n in ("drl", TRUE_VIEW) if "ends" in metrics.get(n, {}).get(sp, {})]
+    if not cols:
+        return []
+    lines = ["## How the episodes end", "",
+             "Per end (the first that holds, in this order; the last two are the step limit): episodes, their mean "
+             "final distance error and their share of the summed error.", "",
+             "| end | " + " | ".join(f"{LABELS[n].split(' (')[0]}, {sp} people" for n, sp in cols) + " |",
+             "|---" * (len(cols) + 1) + "|"]
+    for k in END_KINDS:
+        cells = []
+        for n, sp in cols:
+            e = metrics[n][sp]["ends"].get(k)
+            cells.append("-" if e is None else f"{e['episodes']} ({e['share']:.0%}): {e['mean_distance_error']:.3f} m, "
+                                               f"{e['share_of_error']:.0%} of the error")
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    rows = [(sp, p, h) for sp in splits for p, h in metrics["drl"].get(sp, {}).get("held_shots", {}).items()]
+    if rows:
+        lines += ["", "Where DRL holds its shot (episodes that ran to the step limit; the drone's final place "
+                  "relative to the target viewpoint fp, in the person's frame, metres):", "",
+                  "| person | people | episodes | along the face normal, median (+ = too far) "
+                  "| across, median of its size | up, median |", "|---|---|---|---|---|---|"]
+        lines += [f"| {p} | {sp} | {h['episodes']} | {h['along_median']:+.3f} | {h['across_abs_median']:.3f} "
+                  f"| {h['up_median']:+.3f} |" for sp, p, h in rows]
+    return [*lines, ""]
+
+
 def write_report(out: Path, run_dir: Path, metrics: dict, recorders: dict, settings,
                  notes: list[str]) -> Path:
     plot_training_curve(run_dir / "progress.jsonl", out / "training_curve.png",
@@ -173,6 +202,7 @@ def write_report(out: Path, run_dir: Path, metrics: dict, recorders: dict, setti
         f"DRL observed {metrics.get('face_view', 'the whole frame')}.", "",
         *face_lines(metrics),
         "## Goals", "", *goal_lines(metrics["goals"]), "",
+        *ends_lines(metrics, splits),
         "## Training", "", "![training curve](training_curve.png)", "",
     ]
     if frames:
@@ -189,4 +219,4 @@ def write_report(out: Path, run_dir: Path, metrics: dict, recorders: dict, setti
     return atomic_write_text(out / "report.md", "\n".join(lines))
 
 
-__all__ = ["PAPER_TABLE2", "plot_frames", "plot_paths", "write_report"]
+__all__ = ["PAPER_TABLE2", "ends_lines", "plot_frames", "plot_paths", "write_report"]
