@@ -15,7 +15,7 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.envs import make_env
 from pixelpilot.tasks.active_shooting import run
 from pixelpilot.tasks.active_shooting.config import default_config_path, split_env, training_config
-from pixelpilot.tasks.active_shooting.episodes import END_KINDS, end_kind, ends_summary, held_shots
+from pixelpilot.tasks.active_shooting.episodes import END_KINDS, Recorder, end_kind, ends_summary, held_shots
 from pixelpilot.tasks.registry import TaskOptions, get_task
 
 BIN = Path(sys.executable).parent
@@ -78,7 +78,7 @@ def test_policies_fly_the_same_episodes(tiny_run):
     assert all(0.0 <= v <= 1.2 for v in stay["per_person_distance_error"].values())
 
 
-def test_every_episode_has_one_end_and_the_held_shots_are_where_stay_started(tiny_run):
+def test_every_episode_has_one_end_and_stay_holds_every_shot(tiny_run):
     out, m = tiny_run
     for policy in ("drl", "stay", "scripted"):
         for split in ("train", "test"):
@@ -89,14 +89,25 @@ def test_every_episode_has_one_end_and_the_held_shots_are_where_stay_started(tin
     # stay never moves: every episode runs to the step limit, held where it started, d0 from fp
     stay = m["stay"]["test"]
     assert set(stay["ends"]) <= {"step limit, in the zone", "step limit, outside the zone"}
-    held = stay["held_shots"]
-    assert sum(h["episodes"] for h in held.values()) == 4
-    for person, h in held.items():
-        if h["episodes"] == 1:   # one episode: the medians are its offset, whose length is its d
-            length = (h["along_median"] ** 2 + h["across_abs_median"] ** 2 + h["up_median"] ** 2) ** 0.5
-            assert length == pytest.approx(stay["per_person_distance_error"][person], abs=1e-6)
+    assert sum(h["episodes"] for h in stay["held_shots"].values()) == 4
     report = (out / "report.md").read_text()
     assert "## How the episodes end" in report and "Where DRL holds its shot" in report
+
+
+def test_the_recorded_end_offset_is_the_drone_from_fp_at_its_distance_error():
+    env = make_env(split_env(load_config(default_config_path(), ["env.kwargs.size=32"]).env, "test"),
+                   evaluation=True)
+    try:
+        rec = Recorder([env])
+        _, info = env.reset(seed=5)
+        for episode, action in enumerate((0, 2, 4)):   # forward, left, up: off the start pose each time
+            _, _, _, _, info = env.step(action)
+            rec.on_end(0, episode, info)
+            along, across, up = rec.end_offsets[episode]
+            assert (along ** 2 + across ** 2 + up ** 2) ** 0.5 == pytest.approx(info["distance_error"], abs=1e-6)
+        assert len(set(rec.end_offsets.values())) == 3
+    finally:
+        env.close()
 
 
 def test_an_end_is_the_first_failure_that_holds_or_the_step_limit():

@@ -185,7 +185,7 @@ def split_metrics(ep: Episodes, settings, end_offsets: dict | None = None) -> di
     kinds = [end_kind(i, int(n), max_steps, settings.theta2, settings.d2)
              for i, n in zip(ep.final_infos, ep.lengths)]
     out["ends"] = ends_summary(kinds, d)
-    if end_offsets is not None and len(end_offsets) == len(kinds):
+    if end_offsets is not None:
         offsets = np.array([end_offsets[e] for e in range(len(kinds))])
         out["held_shots"] = held_shots(list(person), offsets, kinds)
     return out
