@@ -243,8 +243,10 @@ def bench_time_to_solve_navigation(seeds) -> list[str]:
 
 
 # PQN on the navigation world's torch batch (env.vectorization: torch, the rollout kept on the device)
-# against the numpy batch, same config, same run: throughput without evaluations, and time to NAV_BAR.
-DEVICE_STEPS, DEVICE_SOLVE_STEPS = 20_480, 16_000
+# against the numpy batch, same config, same run: throughput without evaluations, and time to NAV_BAR
+# with (e)'s budget (the config's epsilon and learning-rate schedules are stretched over the budget: a
+# shorter one is another schedule, and (e)'s figures would not compare).
+DEVICE_STEPS, DEVICE_SOLVE_STEPS = 20_480, NAV_RUNS["pqn"][1]
 
 
 def _throughput(config: str, extra: tuple[str, ...], steps: int = DEVICE_STEPS) -> tuple[float, float]:

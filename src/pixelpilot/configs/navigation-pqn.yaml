@@ -1,6 +1,6 @@
-# Status (2026-12-22): validation success 0.9 at 9-11k env steps, 4.2x sooner in wall clock than
-# configs/navigation.yaml's DQN (4.7x with env.vectorization: torch; goal 5x: not met; BENCHMARKS.md "Time to solve navigation",
-# benchmarks/run_all.py --only solve-navigation); test success 0.927 / 0.953 / 0.910 (seeds 0-2, the task,
+# Status (2026-12-23): validation success 0.9 at 11-13k env steps, 5.9x sooner in wall clock than
+# configs/navigation.yaml's DQN (goal 5x: met; BENCHMARKS.md "Time to solve navigation", benchmarks/run_all.py
+# --only solve-navigation); test success 0.937 / 0.923 / 0.930 (seeds 0-2, the task,
 # 300 test episodes; no collisions). The values below that differ from CleanRL's were picked by tuning runs
 # (BENCHMARKS "PQN on navigation"): a guide with the margin loss (as the DQN config), the symmetries (as the
 # DQN config), 8 epochs, epsilon kept at 0.1, and a memory of episode ends (PQN keeps no replay of a rare crash).
@@ -35,8 +35,10 @@ env:
     layout_split: val           # periodic evaluation on held-out layouts (the report uses the test split)
 network:
   name: conv                    # not the paper's net: no max-pool (keeps each 2 px cell's place), as the DQN
-  layers: [[16, 3, 1, 1], [32, 3, 2, 1]]  # config's but half as wide (a third of its cost per sample: PQN makes
-  fc_size: 128                  # many more steps); a 2x2 stride-2 "one feature per cell" net plateaued at 0.8
+  layers: [[8, 3, 1, 1], [16, 3, 2, 1]]  # config's but a quarter as wide (PQN makes many more steps): 0.39x the
+  fc_size: 128                  # multiply-adds of [[16,...],[32,...]], which it replaced (validation 0.9 in 13.8 s
+                                # against 18.6 s, 6 tuning seeds; 4 channels first took longer; BENCHMARKS "PQN
+                                # on navigation"); a 2x2 stride-2 "one feature per cell" net plateaued at 0.8
   layer_norm: true              # PQN: LayerNorm after every hidden layer instead of a target network
 agent:
   algo: pqn
