@@ -52,27 +52,33 @@ def test_writes_every_file_and_metric(tiny_run):
                  "attack/seeds-2/report.md"):
         assert (out / name).is_file(), name
     saved = json.loads((out / "metrics.json").read_text())
-    for policy in ("dqn", "lane_keeper", "random"):
+    assert list(saved["policies"]) == ["dqn", "dqn_aeb", "lane_keeper", "random"]   # task.aeb is on by default
+    for policy in ("dqn", "dqn_aeb", "lane_keeper", "random"):
         m = saved["policies"][policy]
         assert POLICY_KEYS <= set(m), policy
         assert m["episodes"] == 2
         lo, hi = m["route_completion_ci95"]
         assert lo <= m["route_completion"] <= hi
     for name, target in (("route_completion", ">= 0.8"), ("collision_rate", "<= 0.1")):
-        g = saved["goals"][name]
-        assert g["target"] == target and g["value"] == saved["policies"]["dqn"][name]
-        assert g["met"] == (g["value"] >= 0.8 if name == "route_completion" else g["value"] <= 0.1)
+        for policy, suffix in (("dqn", ""), ("dqn_aeb", "_with_aeb")):
+            g = saved["goals"][name + suffix]
+            assert g["target"] == target and g["value"] == saved["policies"][policy][name]
+            assert g["met"] == (g["value"] >= 0.8 if name == "route_completion" else g["value"] <= 0.1)
+    assert 0.0 <= saved["policies"]["dqn_aeb"]["aeb_step_share"] <= 1.0
+    assert saved["policies"]["dqn"]["aeb_step_share"] == 0.0          # the DQN alone drives without it
+    assert saved["dqn_aeb_collision_rate"] == saved["policies"]["dqn_aeb"]["collision_rate"]
     # the run is trained without task:, so other task values reuse it
     assert "eval_episodes" not in (out / "run" / "config.yaml").read_text()
     report = (out / "report.md").read_text()
     assert "| lane keeper (ground truth) |" in report and "![top-down trajectories](trajectories.png)" in report
+    assert "| DQN + the car's AEB |" in report and "own emergency braking" in report
     assert f"{saved['goals']['route_completion']['value']:.3f}" in report
 
 
 def test_policies_drive_the_same_held_out_roads(tiny_run):
     _, m = tiny_run
-    seeds = [m["policies"][p]["road_seeds"] for p in ("dqn", "lane_keeper", "random")]
-    assert seeds[0] == seeds[1] == seeds[2]
+    seeds = [m["policies"][p]["road_seeds"] for p in ("dqn", "dqn_aeb", "lane_keeper", "random")]
+    assert seeds[0] == seeds[1] == seeds[2] == seeds[3]
     # neither the training roads (0, 1) nor the periodic evaluation's (100000+)
     assert all(200_000 <= s < 200_003 for s in seeds[0])
 
@@ -98,9 +104,11 @@ def test_attack_study_report_and_per_sensor_table(tiny_run):
 def test_a_rerun_re_evaluates_without_training(tiny_run):
     out, first = tiny_run
     before = (out / "run" / "progress.jsonl").read_text()
-    again = run(TaskOptions(out=out, overrides=[*TINY, "task.eval_episodes=1", "task.attacks=false"], quiet=True))
+    again = run(TaskOptions(out=out, overrides=[*TINY, "task.eval_episodes=1", "task.attacks=false", "task.aeb=false"],
+                            quiet=True))
     assert (out / "run" / "progress.jsonl").read_text() == before
     assert again["policies"]["dqn"]["episodes"] == 1 and "attack" not in again
+    assert "dqn_aeb" not in again["policies"] and "collision_rate_with_aeb" not in again["goals"]
     assert again["train"]["checkpoint_step"] == first["train"]["checkpoint_step"]
 
 
@@ -186,5 +194,26 @@ def test_crash_records_say_what_was_hit_how_fast_and_whether_it_braked():
     lines = crash_lines({"dqn": {"crashes": c, "mean_speed_kmh": 21.5}})
     table = "\n".join(lines)
     assert "| pedestrian | 1 | 19.0 |" in table and "| vehicle | 1 | 7.0 |" in table and "| all | 2 | 13.0 |" in table
-    assert "in 1 of its 2 crashes it did not brake" in table
+    assert "in 1 of its 2 crashes the agent did not brake" in table
     assert crash_lines({"dqn": {"crashes": [], "mean_speed_kmh": 20.0}}) == []
+
+
+def test_the_plain_dqn_and_the_baselines_drive_without_the_aeb_whatever_the_run_says(tiny_run, monkeypatch):
+    """A run evaluated with the AEB on (env.eval_kwargs.aeb, e.g. to pick its checkpoint for the car that
+    has one) still gets its "dqn" row without it: only dqn_aeb drives with it."""
+    import pixelpilot.tasks.driving.evaluate as ev
+    from pixelpilot.config.loader import load_config
+    from pixelpilot.evaluation.policy import load_policy
+
+    out, _ = tiny_run
+    cfg = load_config(out / "run" / "config.yaml", ["env.eval_kwargs.aeb=true"])
+    seen, make = [], ev.make_env
+
+    def recording(env_cfg, evaluation=False):
+        seen.append(env_cfg.eval_kwargs["aeb"])
+        return make(env_cfg, evaluation=evaluation)
+
+    monkeypatch.setattr(ev, "make_env", recording)
+    results, _ = ev.evaluate_policies(load_policy(out / "run"), cfg, 1, 7, aeb=True, paths=1, frames=1)
+    assert list(results) == ["dqn", "dqn_aeb", "lane_keeper", "random"]
+    assert seen == [False, True, False, False]

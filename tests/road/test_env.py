@@ -35,7 +35,7 @@ def test_spaces_and_infos():
     total = -200 * info["r_col"] + sum(info[k] for k in REWARD_TERMS[1:])
     assert r == pytest.approx(total)
     names = {m.name for m in declared_metrics(env)}
-    assert names == {"collision_rate", "off_road_rate", "mean_speed_kmh", "route_completion"}
+    assert names == {"collision_rate", "off_road_rate", "mean_speed_kmh", "route_completion", "aeb_step_share"}
     flat = DrivingEnv(flat=True, **SMALL)
     fobs, _ = flat.reset(seed=0)
     assert fobs.shape == (12, 32, 32)

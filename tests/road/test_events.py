@@ -5,6 +5,7 @@ import pytest
 
 from pixelpilot.worlds.road.env import DrivingEnv
 from pixelpilot.worlds.road.traffic import Others, Pedestrians, Traffic
+from pixelpilot.worlds.road.world import on_path, stopping_distance
 
 QUIET = dict(size=48, lidar_channels=2, lidar_azimuth=16, curves=False, junctions=False, parked_cars=False,
              pedestrians=0, start_lane=0)
@@ -111,3 +112,63 @@ def test_proximity_lookahead_sees_a_car_beyond_half_the_frame_at_speed():
     assert got[1.5] == [pytest.approx(-1.5), pytest.approx(1.5)]
     with pytest.raises(Exception, match="proximity_lookahead_s"):
         DrivingEnv(proximity_lookahead_s=-1.0)
+
+
+def test_on_path_keeps_the_corridor_of_the_arc_the_wheels_steer():
+    pts = np.array([[10.0, 0.0], [10.0, 1.5], [-2.0, 0.0], [10.0, 5.0], [5.0, 0.5]])
+    np.testing.assert_array_equal(on_path(pts, 0.0, 1.3), [True, False, False, False, True])
+    # turning left on a 20 m radius: 10 m ahead the arc is 2.5 m to the left
+    np.testing.assert_array_equal(on_path(pts, 1 / 20, 1.3), [False, True, False, False, True])
+
+
+def test_stopping_distance_is_reaction_roll_plus_braking_plus_margin():
+    assert stopping_distance(0.0, 6.0, 0.1, 1.5) == pytest.approx(1.5)
+    v = 45 / 3.6
+    assert stopping_distance(v, 6.0, 0.1, 1.5) == pytest.approx(1.5 + 0.1 * v + v * v / 12.0)
+
+
+def test_path_gap_reads_the_car_ahead_and_ignores_one_in_the_next_lane():
+    env = DrivingEnv(vehicles=1, aeb=True, **QUIET)
+    env.reset(seed=0)
+    _park_car_ahead(env, 12.0)
+    assert env.world.path_gap() == pytest.approx(12.0 - 0.05, abs=0.05)   # from the radar, 5 cm ahead of the bumper
+    env.world.traffic.d[:] += 3.5                                          # one lane to the left
+    env.world._write_poses()
+    assert env.world.path_gap() == np.inf
+    env.close()
+
+
+def test_emergency_braking_stops_the_car_before_a_standing_car_it_would_hit():
+    """At 45 km/h towards a car standing 30 m ahead, driving on (action 1) every step: without the AEB
+    the ego crashes; with it the car brakes by itself, stops short and the agent pays r_aeb per frame."""
+    ends = {}
+    for aeb in (False, True):
+        env = DrivingEnv(vehicles=1, initial_speed_kmh=45.0, aeb=aeb, aeb_penalty=-0.5, **QUIET)
+        env.reset(seed=0)
+        _park_car_ahead(env, 30.0)
+        braked, infos = 0, []
+        for _ in range(60):
+            _, r, term, trunc, info = env.step(1)
+            infos.append(info)
+            braked += info["aeb"]
+            if term or trunc:
+                break
+        ends[aeb] = (info["collision"], braked, env.world.path_gap(), info["speed_kmh"])
+        if aeb:
+            fired = [i for i in infos if i["aeb"]]
+            assert fired and all(i["r_aeb"] < 0 and i["r_aeb"] >= -1.5 for i in fired)
+            assert all(i["r_aeb"] == 0.0 for i in infos if not i["aeb"])
+        env.close()
+    assert ends[False][0] and ends[False][1] == 0
+    collided, braked, gap, kmh = ends[True]
+    assert not collided and braked > 0 and 0.0 < gap < 5.0 and kmh < 5.0
+
+
+def test_emergency_braking_leaves_a_clear_road_alone():
+    env = DrivingEnv(vehicles=0, initial_speed_kmh=40.0, aeb=True, **QUIET)
+    env.reset(seed=0)
+    assert not any(env.step(1)[4]["aeb"] for _ in range(20))
+    env.close()
+    for bad in ({"aeb_penalty": 1.0}, {"aeb_decel": 0.0}, {"aeb": "on"}, {"aeb_margin_m": -1.0}):
+        with pytest.raises(Exception, match=next(iter(bad))):
+            DrivingEnv(**bad)

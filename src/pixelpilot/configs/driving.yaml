@@ -22,6 +22,9 @@ env:
     radar_distance: 3.0         # paper: 3 m
     cont_reward: 0.1            # not given in the paper
     num_roads: 16               # 16 training roads (their scenes stay compiled; a new road costs ~60 ms)
+                                # aeb (the car's own emergency braking, not in the paper; Driving-v0's
+                                # docstring) stays off in training, as the paper's agent has none; the task
+                                # evaluates the same DQN again with it on (task.aeb, policy dqn_aeb)
   eval_kwargs:
     road_seed_offset: 100000    # evaluation on roads never trained on
 network:

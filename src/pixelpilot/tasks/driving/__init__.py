@@ -36,7 +36,7 @@ from pixelpilot.tasks.driving.config import (
     load_task_config,
     training_config,
 )
-from pixelpilot.tasks.driving.evaluate import POLICIES, evaluate_policies
+from pixelpilot.tasks.driving.evaluate import AEB_POLICY, evaluate_policies
 from pixelpilot.tasks.driving.report import write_report
 from pixelpilot.tasks.registry import TaskOptions
 from pixelpilot.training.loop import load_state
@@ -45,11 +45,18 @@ ATTACK_SUBDIR = "attack"
 
 
 def goals(results: dict, task: DrivingTaskConfig) -> dict:
-    rc, col = results["dqn"]["route_completion"], results["dqn"]["collision_rate"]
-    return {"route_completion": {"value": rc, "target": f">= {task.route_completion_target}",
-                                 "met": bool(rc >= task.route_completion_target)},
-            "collision_rate": {"value": col, "target": f"<= {task.collision_rate_target}",
-                               "met": bool(col <= task.collision_rate_target)}}
+    """Issue 13's goals for the DQN alone and, where evaluated, for the DQN with the car's AEB
+    (``route_completion_with_aeb``, ``collision_rate_with_aeb``)."""
+    out = {}
+    for name, suffix in (("dqn", ""), (AEB_POLICY, "_with_aeb")):
+        if name not in results:
+            continue
+        rc, col = results[name]["route_completion"], results[name]["collision_rate"]
+        out[f"route_completion{suffix}"] = {"value": rc, "target": f">= {task.route_completion_target}",
+                                            "met": bool(rc >= task.route_completion_target)}
+        out[f"collision_rate{suffix}"] = {"value": col, "target": f"<= {task.collision_rate_target}",
+                                          "met": bool(col <= task.collision_rate_target)}
+    return out
 
 
 def run(options: TaskOptions) -> dict:
@@ -70,13 +77,15 @@ def run(options: TaskOptions) -> dict:
     checkpoint = "best" if (run_dir / "checkpoints" / "best").is_dir() else "latest"
     policy = load_policy(run_dir, checkpoint=checkpoint)
     results, traces = evaluate_policies(policy, heldout, task.eval_episodes, task.eval_seed, task.eval_num_envs,
-                                        task.trajectory_episodes, task.strip_frames)
+                                        task.trajectory_episodes, task.strip_frames, aeb=task.aeb)
     episodes = read_progress(run_dir / "episodes.jsonl")
     metrics: dict = {
         # headline numbers first (the CLI prints the first scalars)
         "dqn_route_completion": results["dqn"]["route_completion"],
         "dqn_collision_rate": results["dqn"]["collision_rate"],
         "dqn_mean_return": results["dqn"]["mean_return"],
+        **({"dqn_aeb_route_completion": results[AEB_POLICY]["route_completion"],
+            "dqn_aeb_collision_rate": results[AEB_POLICY]["collision_rate"]} if AEB_POLICY in results else {}),
         "lane_keeper_route_completion": results["lane_keeper"]["route_completion"],
         "lane_keeper_collision_rate": results["lane_keeper"]["collision_rate"],
         "random_route_completion": results["random"]["route_completion"],
@@ -89,7 +98,7 @@ def run(options: TaskOptions) -> dict:
                   "checkpoint_step": int(policy.step), "guide": guide_summary(cfg)},
         "notes": guide_note(cfg),
     }
-    for name in POLICIES:
+    for name in results:
         say(f"{name}: route completion {results[name]['route_completion']:.3f}, collisions "
             f"{results[name]['collision_rate']:.3f}, return {results[name]['mean_return']:.1f}")
     if task.attacks:

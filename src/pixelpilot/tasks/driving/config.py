@@ -33,6 +33,9 @@ class DrivingTaskConfig(BaseModel):
     eval_road_seed_offset: int = Field(200_000, ge=0, le=MAX_SEED)
     eval_num_roads: int = Field(100, ge=1, le=100_000)   # size of the held-out road pool
     eval_num_envs: int = Field(1, ge=1, le=64)           # envs stepped in lockstep (results do not depend on it)
+    # the same DQN evaluated again in a car with its own emergency braking (Driving-v0 aeb=True, not in the
+    # paper): policy "dqn_aeb" beside "dqn", goals stated for both; training and the attacks stay without it
+    aeb: bool = True
     # issue 13's goals on held-out roads
     route_completion_target: float = Field(0.8, gt=0.0, le=1.0)
     collision_rate_target: float = Field(0.1, ge=0.0, le=1.0)

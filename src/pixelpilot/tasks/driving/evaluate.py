@@ -21,9 +21,13 @@ from pixelpilot.evaluation.stats import bootstrap_ci
 from pixelpilot.worlds.road.baselines import LaneKeepingController, RandomPolicy
 
 POLICIES = ("dqn", "lane_keeper", "random")
+# the same DQN in a car with its own emergency braking (Driving-v0's aeb: the car brakes when its radar
+# reads less free road on its path than it needs to stop): what a deployed driver would add
+AEB_POLICY = "dqn_aeb"
 # per-episode value -> metric name (the world's declared names, plus the success share)
 EPISODE_KEYS = {"return": "mean_return", "speed": "mean_speed_kmh", "collision": "collision_rate",
-                "off_road": "off_road_rate", "route_completion": "route_completion", "success": "success_rate"}
+                "off_road": "off_road_rate", "route_completion": "route_completion", "success": "success_rate",
+                "aeb": "aeb_step_share"}   # the share of an episode's steps the car's own AEB braked in (env aeb)
 
 
 @dataclass
@@ -36,6 +40,7 @@ class Trace:
     frames: int = 0
     stride: int = 12
     speeds: dict[int, list[float]] = field(default_factory=dict)
+    aeb: dict[int, list[bool]] = field(default_factory=dict)        # steps the car's own AEB braked in
     xy: dict[int, list[tuple[float, float]]] = field(default_factory=dict)
     roads: dict[int, Any] = field(default_factory=dict)
     readings: list[tuple[int, Any]] = field(default_factory=list)
@@ -47,12 +52,14 @@ class Trace:
 
     def on_reset(self, slot: int, episode: int, obs, info: dict) -> None:
         self.speeds[episode] = []
+        self.aeb[episode] = []
         if episode < self.paths:
             self.roads[episode] = self.envs[slot].unwrapped.road
         self._pose(slot, episode)
 
     def on_step(self, slot: int, episode: int, seen, action: int, reward: float, info: dict) -> None:
         self.speeds[episode].append(float(info["speed_kmh"]))
+        self.aeb[episode].append(bool(info.get("aeb", False)))
         self._pose(slot, episode)
         # the readings of episode 0, every ``stride`` steps (a strip over the whole of a full-length episode)
         step = len(self.speeds[episode]) - 1
@@ -62,7 +69,7 @@ class Trace:
 
 
 def _actor(name: str, envs: list, policy, seed: int):
-    if name == "dqn":
+    if name in ("dqn", AEB_POLICY):
         return epsilon_greedy(policy, 0.0)
     if name == "lane_keeper":
         keepers = [LaneKeepingController() for _ in envs]
@@ -80,6 +87,7 @@ def per_episode(ep: Episodes, trace: Trace) -> dict[str, list[float]]:
         "off_road": [m["off_road_rate"] for m in ep.metrics],
         "route_completion": [m["route_completion"] for m in ep.metrics],
         "success": [float(i["is_success"]) for i in ep.final_infos],
+        "aeb": [float(np.mean(trace.aeb[e])) if trace.aeb[e] else 0.0 for e in range(n)],
     }
 
 
@@ -117,15 +125,19 @@ def summary(values: dict[str, list[float]], ep: Episodes, n_actions: int) -> dic
 
 
 def evaluate_policies(policy, cfg: RunConfig, episodes: int, seed: int, num_envs: int = 1,
-                      paths: int = 4, frames: int = 6) -> tuple[dict, dict[str, Trace]]:
+                      paths: int = 4, frames: int = 6, aeb: bool = False) -> tuple[dict, dict[str, Trace]]:
     """Each policy on episodes seeded ``seed + i`` of ``cfg``'s evaluation env: (metrics per policy,
-    its trace)."""
+    its trace). With ``aeb`` also the DQN with the car's emergency braking on (``AEB_POLICY``)."""
     seeds = [seed + i for i in range(episodes)]
     kw = {**cfg.env.kwargs, **cfg.env.eval_kwargs}
     steps = -(-int(kw.get("max_frames", 500)) // int(kw.get("frames_per_step", 3)))
     results, traces = {}, {}
-    for name in POLICIES:
-        envs = [make_env(cfg.env, evaluation=True) for _ in range(max(1, min(num_envs, episodes)))]
+    names = ("dqn", AEB_POLICY, *POLICIES[1:]) if aeb else POLICIES
+    # "dqn" and the baselines always drive without the car's AEB (whatever the run's env kwargs say), AEB_POLICY with it
+    env_cfgs = {on: cfg.env.model_copy(update={"eval_kwargs": {**cfg.env.eval_kwargs, "aeb": on}}) for on in (False, True)}
+    for name in names:
+        env_cfg = env_cfgs[name == AEB_POLICY]
+        envs = [make_env(env_cfg, evaluation=True) for _ in range(max(1, min(num_envs, episodes)))]
         try:
             trace = Trace(envs, paths=paths, frames=frames if name == "dqn" else 0, stride=max(1, steps // frames))
             ep = rollout(envs, _actor(name, envs, policy, seed), seeds, [trace])

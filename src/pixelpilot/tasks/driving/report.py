@@ -9,11 +9,12 @@ import numpy as np
 from pixelpilot.core.io import atomic_write_text
 from pixelpilot.reporting.mpl import plt
 from pixelpilot.reporting.plots import plot_training_curve, save_figure
-from pixelpilot.tasks.driving.evaluate import POLICIES, Trace
+from pixelpilot.tasks.driving.evaluate import AEB_POLICY, Trace
 from pixelpilot.worlds.road.vehicle import ACTION_NAMES
 
-LABELS = {"dqn": "DQN", "lane_keeper": "lane keeper (ground truth)", "random": "random"}
-COLORS = {"dqn": "tab:blue", "lane_keeper": "tab:green", "random": "tab:gray"}
+LABELS = {"dqn": "DQN", AEB_POLICY: "DQN + the car's AEB", "lane_keeper": "lane keeper (ground truth)",
+          "random": "random"}
+COLORS = {"dqn": "tab:blue", AEB_POLICY: "tab:orange", "lane_keeper": "tab:green", "random": "tab:gray"}
 
 
 def plot_strip(trace: Trace, path: Path) -> Path | None:
@@ -55,7 +56,7 @@ def plot_trajectories(traces: dict[str, Trace], results: dict, path: Path) -> Pa
     fig, axes = plt.subplots(1, len(episodes), figsize=(3.6 * len(episodes), 3.6), squeeze=False)
     for ax, e in zip(axes[0], episodes):
         _road_outline(ax, traces["dqn"].roads[e])
-        for name in POLICIES:
+        for name in traces:
             xy = np.array(traces[name].xy.get(e, []))
             if xy.size:
                 rc = results[name]["route_completions"][e]
@@ -80,12 +81,12 @@ def _ci(m: dict, name: str, fmt: str = "{:.2f}") -> str:
 
 def baselines_table(results: dict) -> list[str]:
     lines = ["| policy | return [95 % CI] | route completion | routes finished | collision rate | off-road rate "
-             "| mean speed km/h |", "|---|---|---|---|---|---|---|"]
-    for name in POLICIES:
-        m = results[name]
+             "| mean speed km/h | steps the AEB braked in |", "|---|---|---|---|---|---|---|---|"]
+    for name, m in results.items():
+        aeb = _ci(m, "aeb_step_share", "{:.3f}") if name == AEB_POLICY else "-"
         lines.append(f"| {LABELS[name]} | {_ci(m, 'mean_return', '{:.1f}')} | {_ci(m, 'route_completion')} "
                      f"| {_ci(m, 'success_rate')} | {_ci(m, 'collision_rate')} | {_ci(m, 'off_road_rate')} "
-                     f"| {_ci(m, 'mean_speed_kmh', '{:.1f}')} |")
+                     f"| {_ci(m, 'mean_speed_kmh', '{:.1f}')} | {aeb} |")
     return lines
 
 
@@ -97,13 +98,13 @@ def actions_line(results: dict) -> str:
     return "Action shares on the held-out episodes. " + "; ".join(parts) + "."
 
 
-def crash_lines(results: dict) -> list[str]:
-    """The DQN's collisions: what it hit, how fast, whether it was braking (``crashes`` of evaluate)."""
-    c = results["dqn"].get("crashes", [])
+def crash_lines(results: dict, name: str = "dqn") -> list[str]:
+    """A DQN's collisions: what it hit, how fast, whether it was braking (``crashes`` of evaluate)."""
+    c = results.get(name, {}).get("crashes", [])
     if not c:
         return []
     kinds = sorted({x["with"] or "?" for x in c})
-    lines = ["## How the DQN crashes", "",
+    lines = [f"## How the {LABELS[name]} crashes", "",
              "| hit | crashes | mean km/h at the crash | mean km/h 1 s before | braking in the last 1 s (share of steps) |",
              "|---|---|---|---|---|"]
     for kind in kinds + ["all"]:
@@ -112,9 +113,21 @@ def crash_lines(results: dict) -> list[str]:
                      f"{np.mean([x['speed_1s_before_kmh'] for x in sel]):.1f} | "
                      f"{np.mean([x['brake_share_last_1s'] for x in sel]):.0%} |")
     never = sum(x["brake_share_last_1s"] == 0 for x in c)
-    lines += ["", f"The DQN's mean speed over all episodes: {results['dqn']['mean_speed_kmh']:.1f} km/h; in {never} of "
-              f"its {len(c)} crashes it did not brake at all in the last second.", ""]
+    lines += ["", f"The {LABELS[name]}'s mean speed over all episodes: {results[name]['mean_speed_kmh']:.1f} km/h; in "
+              f"{never} of its {len(c)} crashes the agent did not brake at all in the last second.", ""]
     return lines
+
+
+def aeb_goal_lines(goals: dict, results: dict) -> list[str]:
+    """The goals for the same DQN in a car with its own emergency braking, where it was evaluated."""
+    if "collision_rate_with_aeb" not in goals:
+        return []
+    met = lambda g: "met" if g["met"] else "NOT met"  # noqa: E731
+    rc, col = goals["route_completion_with_aeb"], goals["collision_rate_with_aeb"]
+    share = results[AEB_POLICY]["aeb_step_share"]
+    return [f"- The same DQN in a car with its own emergency braking (Driving-v0 `aeb`, not in the paper; the "
+            f"AEB braked in {share:.1%} of the steps): route completion {rc['value']:.3f} (**{met(rc)}**), "
+            f"collision rate {col['value']:.3f} (**{met(col)}**)"]
 
 
 def write_report(out: Path, run_dir: Path, metrics: dict, traces: dict[str, Trace]) -> Path:
@@ -130,18 +143,20 @@ def write_report(out: Path, run_dir: Path, metrics: dict, traces: dict[str, Trac
         f"evaluated the {tr['checkpoint']} checkpoint (step {tr['checkpoint_step']:,}) on {ev['episodes']} "
         f"episodes (seeds {ev['seed']}..{ev['seed'] + ev['episodes'] - 1}) of {ev['num_roads']} held-out roads "
         f"(road seeds {ev['road_seed_offset']}+), never driven in training nor used to pick the checkpoint. "
-        "All three policies play the same seeds: the same roads, traffic and pedestrians.", "",
+        "Every policy plays the same seeds: the same roads, traffic and pedestrians.", "",
         "## Goals on held-out roads", "",
         f"- DQN route completion {rc['value']:.3f} (goal {rc['target']}: **{met(rc)}**; lane keeper "
         f"{results['lane_keeper']['route_completion']:.3f})",
         f"- DQN collision rate {col['value']:.3f} (goal {col['target']}: **{met(col)}**; lane keeper "
-        f"{results['lane_keeper']['collision_rate']:.3f})", "",
+        f"{results['lane_keeper']['collision_rate']:.3f})",
+        *aeb_goal_lines(goals, results), "",
         "## Baselines (means over episodes, 95 % bootstrap CIs)", "",
         *baselines_table(results), "",
         "Route completion is the furthest share of the 150 m route reached before the episode ends (a crash, "
         "or 25 s); routes finished is the share of episodes that reached its end.", "",
         actions_line(results), "",
         *crash_lines(results),
+        *crash_lines(results, AEB_POLICY),
         "![training curve](training_curve.png)", "",
     ]
     if strip:
@@ -157,4 +172,4 @@ def write_report(out: Path, run_dir: Path, metrics: dict, traces: dict[str, Trac
     return atomic_write_text(out / "report.md", "\n".join(lines))
 
 
-__all__ = ["baselines_table", "crash_lines", "plot_strip", "plot_trajectories", "write_report"]
+__all__ = ["aeb_goal_lines", "baselines_table", "crash_lines", "plot_strip", "plot_trajectories", "write_report"]

@@ -39,6 +39,15 @@ reward" of the three simulation steps), each term also in ``info`` under its own
   above ~45 km/h. ``proximity_lookahead_s`` > 0 (not in the paper) lengthens the lines, for the step,
   to the ground the ego covers in that many seconds at its speed (``ground_share``), never shorter.
 
+Emergency braking (``aeb=True``; not in the paper, off by default): the car, not the agent, brakes in
+full on every frame where its own forward radar (:meth:`RoadWorld.path_gap`: a fan of rays from the
+bumper, hits on the path the wheels now steer) reads less free road than it needs to stop,
+:func:`stopping_distance` (``aeb_decel`` m/s^2 after ``aeb_reaction_s``, ``aeb_margin_m`` to spare), as a
+production car's AEB does. The agent's action still steers; the reward terms are the paper's on the
+agent's action, plus ``aeb_penalty`` per frame the AEB brakes (``r_aeb``, 0 by default), and
+``info["aeb"]`` says whether it braked in the step. The radar reads the world, not the observation, so
+attacks on the agent's sensors leave it working.
+
 Reset gives the first state by running one step's frames without controls (the ego stands, or
 coasts at ``initial_speed_kmh``; traffic moves); those frames do not count towards the 500.
 
@@ -79,13 +88,14 @@ from pixelpilot.worlds.road.roads import Road, RoadSpec, generate_road
 from pixelpilot.worlds.road.scene import CAMERA_HEIGHT_M, SceneSpec
 from pixelpilot.worlds.road.sensors import line_pixels, lines_blocked
 from pixelpilot.worlds.road.vehicle import ACTION_NAMES, ACTIONS, BicycleParams
-from pixelpilot.worlds.road.world import RoadWorld, SensorSpec, WorldCache, WorldSpec
+from pixelpilot.worlds.road.world import RoadWorld, SensorSpec, WorldCache, WorldSpec, stopping_distance
 
 METRICS = (
     InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
     InfoMetric("off_road", "off_road_rate", "any", higher_is_better=False),
     InfoMetric("speed_kmh", "mean_speed_kmh", "mean"),
     InfoMetric("route_completion", "route_completion", "final"),
+    InfoMetric("aeb", "aeb_step_share", "mean", higher_is_better=False),   # steps the car's AEB braked in
 )
 # scripted policies a training run may be guided by (the config's guide: section)
 GUIDES = {"lane_keeper": "pixelpilot.worlds.road.baselines:lane_keeper_guide"}
@@ -169,6 +179,12 @@ class DrivingConfig:
     radar_cone_deg: float = 30.0      # not given in the paper
     max_steer_deg: float = 35.0
     terminate_off_road: bool = False
+    aeb: bool = False                 # not in the paper: the car's own emergency braking (module docstring)
+    aeb_decel: float = 6.0            # m/s^2 it plans to stop with (full brake gives 8)
+    aeb_reaction_s: float = 0.1       # s of rolling on before the brakes bite
+    aeb_margin_m: float = 1.5         # m it keeps to spare
+    aeb_range: float = 40.0           # m its radar reaches (enough to stop from 70 km/h at 6 m/s^2)
+    aeb_penalty: float = 0.0          # reward per frame it brakes for the agent (r_aeb; <= 0)
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> DrivingConfig:
@@ -189,18 +205,21 @@ class DrivingConfig:
         if self.camera not in ("semantic", "rgb"):
             raise bad("camera", "pass 'semantic' or 'rgb'")
         positive = ("fps", "route_length", "fov_deg", "lidar_range", "bev_range", "radar_distance",
-                    "radar_cone_deg", "max_steer_deg")
+                    "radar_cone_deg", "max_steer_deg", "aeb_decel", "aeb_range")
         for name in positive:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0:
                 raise bad(name, "pass a number > 0")
         for name in ("lidar_noise", "initial_speed_kmh", "collision_weight", "proximity_lookahead_s",
-                     "speed_limit_kmh", "speed_limit_slope"):
+                     "speed_limit_kmh", "speed_limit_slope", "aeb_reaction_s", "aeb_margin_m"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
                 raise bad(name, "pass a number >= 0")
         if not isinstance(self.cont_reward, (int, float)) or isinstance(self.cont_reward, bool):
             raise bad("cont_reward", "pass a number")
+        if (not isinstance(self.aeb_penalty, (int, float)) or isinstance(self.aeb_penalty, bool)
+                or self.aeb_penalty > 0):
+            raise bad("aeb_penalty", "pass a number <= 0 (a cost per frame the AEB brakes)")
         if self.speedometer and self.flat:
             raise bad("speedometer", "pass flat=false: the speed is a key of the dict observation")
         if self.fov_deg >= 170:
@@ -214,7 +233,7 @@ class DrivingConfig:
         if self.start_lane is not None and self.start_lane >= self.lanes_forward:
             raise bad("start_lane", f"pass a forward lane index below lanes_forward={self.lanes_forward}")
         for name in ("flat", "curves", "junctions", "parked_cars", "terminate_off_road", "lidar_thread",
-                     "merged_props", "speedometer"):
+                     "merged_props", "speedometer", "aeb"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "pass true or false")
 
@@ -231,7 +250,8 @@ class DrivingConfig:
                                lidar_azimuth=self.lidar_azimuth, lidar_range=float(self.lidar_range),
                                lidar_noise=float(self.lidar_noise), bev_range=float(self.bev_range),
                                radar_distance=float(self.radar_distance),
-                               radar_cone_deg=float(self.radar_cone_deg), lidar_thread=self.lidar_thread),
+                               radar_cone_deg=float(self.radar_cone_deg), lidar_thread=self.lidar_thread,
+                               aeb_range=float(self.aeb_range)),
             bicycle=BicycleParams(max_steer_deg=float(self.max_steer_deg)),
             fps=float(self.fps))
 
@@ -317,6 +337,7 @@ class DrivingEnv(gym.Env):
             self.world.frame(0.0, 0.0, 0.0, self._sim_rng)
             self._sense_into(j)
         info = self._info(False, "", np.inf, dict.fromkeys(REWARD_TERMS, 0.0), False)
+        info.update(aeb=False, r_aeb=0.0)
         return self._obs(), info
 
     def _route_completion(self, off_road: bool) -> float:
@@ -353,9 +374,15 @@ class DrivingEnv(gym.Env):
         line = self._proximity_lines()[self._lines_index(steer)]
         terms = dict.fromkeys(REWARD_TERMS, 0.0)
         collision, collided_with, radar = False, "", np.inf
+        aeb_frames = 0
         for j in range(c.frames_per_step):
             if not collision:
-                ev = self.world.frame(throttle, brake, steer, self._sim_rng)
+                thr, brk = throttle, brake
+                if c.aeb and not braking and self.world.path_gap() < stopping_distance(
+                        self.world.ego.v, c.aeb_decel, c.aeb_reaction_s, c.aeb_margin_m):
+                    thr, brk = 0.0, 1.0
+                    aeb_frames += 1
+                ev = self.world.frame(thr, brk, steer, self._sim_rng)
                 self._frames += 1
                 collision, collided_with, radar = ev.collision, ev.collided_with, ev.radar
                 classes = self._sense_into(j)
@@ -369,9 +396,11 @@ class DrivingEnv(gym.Env):
                 self._collect()
                 self._lidar[j] = self._lidar[j - 1]
                 self._camera[3 * j: 3 * j + 3] = self._camera[3 * j - 3: 3 * j]
-        reward = -c.collision_weight * terms["r_col"] + sum(terms[k] for k in REWARD_TERMS[1:])
+        r_aeb = c.aeb_penalty * aeb_frames
+        reward = -c.collision_weight * terms["r_col"] + sum(terms[k] for k in REWARD_TERMS[1:]) + r_aeb
         success = self.world.ego_frenet[0] >= self.road.route_end_s and not self._off_road()
         info = self._info(collision, collided_with, radar, terms, success)
+        info.update(aeb=aeb_frames > 0, r_aeb=float(r_aeb))
         terminated = collision or (c.terminate_off_road and info["off_road"])
         truncated = not terminated and (success or self._frames >= c.max_frames)
         self._ended = terminated or truncated

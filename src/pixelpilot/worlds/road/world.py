@@ -41,6 +41,9 @@ class SensorSpec:
     radar_distance: float = 3.0       # m, paper 004 r_radar
     radar_cone_deg: float = 30.0      # full horizontal width of the radar cone (7 rays)
     lidar_thread: bool = True         # cast the LiDAR on a worker thread while the camera renders
+    aeb_range: float = 40.0           # m, the emergency-braking radar's reach (only cast when the env asks)
+    aeb_fan_deg: float = 60.0         # its full horizontal width (61 rays from the front bumper, 0.6 m up)
+    aeb_corridor: float = 0.4         # m beyond the ego's half width that its predicted path must keep clear
 
 
 @dataclass(frozen=True)
@@ -100,6 +103,10 @@ class RoadWorld:
         radar_dirs = np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], -1)
         self.radar = Lidar(m, radar_dirs, max(se.radar_distance * 4, 10.0), geomgroup=(0, 1, 1, 0, 0, 0),
                            exclude_body=self.ego_body)
+        half = np.deg2rad(se.aeb_fan_deg) / 2
+        az = np.linspace(-half, half, 61)
+        self.aeb_radar = Lidar(m, np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], -1), se.aeb_range,
+                               geomgroup=(0, 1, 1, 0, 0, 0), exclude_body=self.ego_body)
         rs = road.spec
         self.traffic = Traffic(sc.vehicles, rs.lane_d, rs.lane_dir, rs.lane_width, road.length, spec.idm,
                                spec.mobil, CAR_LENGTH, CAR_WIDTH, spec.traffic_speed_kmh)
@@ -194,6 +201,23 @@ class RoadWorld:
         hit = dist[dist >= 0]
         return float(hit.min()) if len(hit) else float("inf")
 
+    def path_gap(self) -> float:
+        """What an emergency-braking radar reads: the free distance (m) from the front bumper to the nearest
+        obstacle (static, traffic or pedestrian) on the ego's predicted path, inf if none within
+        ``SensorSpec.aeb_range``. A fan of rays from the bumper (``aeb_fan_deg``); a hit counts if it lies
+        within the ego's half width + ``aeb_corridor`` of the arc the current wheel angle drives
+        (:func:`on_path`). Like a car's own radar it sees the world, not the agent's (attackable) state."""
+        dist, _ = self.aeb_radar.scan(self.data, self.data.site_xpos[self.radar_site], self.ego.yaw)
+        hit = dist >= 0
+        if not hit.any():
+            return float("inf")
+        pts = self.aeb_radar.dirs[hit, :2] * dist[hit, None]          # ego frame: x ahead, y left
+        p = self.spec.bicycle
+        beta = np.arctan(p.rear_fraction * np.tan(self.ego.delta))
+        curvature = float(np.sin(beta) / (p.rear_fraction * p.wheelbase))
+        ahead = on_path(pts, curvature, EGO_DIMENSIONS[1] / 2 + self.spec.sensors.aeb_corridor)
+        return float(pts[ahead, 0].min()) if ahead.any() else float("inf")
+
     # ---------------------------------------------------------------------------------------
     def sense(self, rng: np.random.Generator | None = None, frame_out: np.ndarray | None = None,
               defer: bool = False) -> tuple[np.ndarray, np.ndarray, Any]:
@@ -275,6 +299,21 @@ class RoadWorld:
             self._chase.close()
 
 
+def on_path(points: np.ndarray, curvature: float, half_width: float) -> np.ndarray:
+    """(n,) True for the points (n, 2), in a car's frame (x ahead, y left, from its front), that lie ahead of
+    it within ``half_width`` of the circular arc of ``curvature`` (1/m, positive turning left) it drives
+    from there: the arc's lateral offset at x is ~ curvature x^2 / 2 (small angles)."""
+    x, y = points[:, 0], points[:, 1]
+    return (x > 0) & (np.abs(y - 0.5 * curvature * x * x) <= half_width)
+
+
+def stopping_distance(v: float | np.ndarray, decel: float, reaction_s: float, margin: float):
+    """Distance (m) a car at ``v`` m/s needs to stop: it rolls on for ``reaction_s``, then brakes at
+    ``decel`` m/s^2, and keeps ``margin`` m to spare."""
+    v = np.asarray(v, dtype=np.float64)
+    return margin + v * reaction_s + v * v / (2.0 * decel)
+
+
 _WORKER: dict[str, Any] = {}
 
 
@@ -314,4 +353,4 @@ class WorldCache:
         self._worlds.clear()
 
 
-__all__ = ["FrameEvents", "RoadWorld", "SensorSpec", "WorldCache", "WorldSpec"]
+__all__ = ["FrameEvents", "RoadWorld", "SensorSpec", "WorldCache", "WorldSpec", "on_path", "stopping_distance"]
