@@ -23,7 +23,8 @@ TINY = ["env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "network.filters
         "train.total_timesteps=150", "train.log_interval=50", "train.checkpoint_interval=150",
         "agent.learning_starts=50", "agent.batch_size=8", "replay.capacity=500", "eval.interval=75",
         "eval.episodes=1", "task.eval_episodes=2", "task.eval_num_roads=3", "task.attack_episodes=1",
-        "task.trajectory_episodes=2", "task.strip_frames=2", "guide.policy=lane_keeper", "guide.fraction_steps=100"]
+        "task.trajectory_episodes=2", "task.strip_frames=2", "guide.policy=lane_keeper", "guide.fraction_steps=100",
+        "env.eval_kwargs.aeb=true"]   # as configs/driving.yaml: the checkpoint picked for the car with its AEB
 POLICY_KEYS = {"mean_return", "return_ci95", "mean_speed_kmh", "mean_speed_kmh_ci95", "collision_rate",
                "collision_rate_ci95", "off_road_rate", "off_road_rate_ci95", "route_completion",
                "route_completion_ci95", "success_rate", "success_rate_ci95", "episodes", "road_seeds"}
@@ -217,3 +218,23 @@ def test_the_plain_dqn_and_the_baselines_drive_without_the_aeb_whatever_the_run_
     results, _ = ev.evaluate_policies(load_policy(out / "run"), cfg, 1, 7, aeb=True, paths=1, frames=1)
     assert list(results) == ["dqn", "dqn_aeb", "lane_keeper", "random"]
     assert seen == [False, True, False, False]
+
+
+def test_the_attack_study_attacks_the_agent_without_the_aeb(tiny_run, monkeypatch):
+    import pixelpilot.robustness.grid as grid
+    from pixelpilot.robustness.grid import run_attack_grid
+
+    out, _ = tiny_run
+    seen, make = [], grid.make_env
+
+    def recording(env_cfg, evaluation=False):
+        seen.append(env_cfg.eval_kwargs["aeb"])
+        return make(env_cfg, evaluation=evaluation)
+
+    monkeypatch.setattr(grid, "make_env", recording)
+    spec = next(iter(paper_grid(5).values()))
+    run_attack_grid(out / "run", [spec], episodes=1, seed=9, per_sensor=False)
+    assert seen and all(seen)                      # the run's own evaluation env has it (env.eval_kwargs.aeb)
+    seen.clear()
+    run_attack_grid(out / "run", [spec], episodes=1, seed=9, per_sensor=False, eval_kwargs={"aeb": False})
+    assert seen and not any(seen)                  # what the driving task's study passes

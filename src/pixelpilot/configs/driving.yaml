@@ -23,10 +23,15 @@ env:
     cont_reward: 0.1            # not given in the paper
     num_roads: 16               # 16 training roads (their scenes stay compiled; a new road costs ~60 ms)
                                 # aeb (the car's own emergency braking, not in the paper; Driving-v0's
-                                # docstring) stays off in training, as the paper's agent has none; the task
-                                # evaluates the same DQN again with it on (task.aeb, policy dqn_aeb)
+                                # docstring) stays off in training, as the paper's agent has none
   eval_kwargs:
     road_seed_offset: 100000    # evaluation on roads never trained on
+    aeb: true                   # not in the paper: the periodic evaluation (which picks the best checkpoint)
+                                # drives the car with its AEB, as deployed. The task reports the pick twice:
+                                # "dqn" always without the AEB, "dqn_aeb" with it (task.aeb); the attacks run
+                                # without it. Measured, 3 seeds (BENCHMARKS.md "The car's own emergency
+                                # braking"): with it route 0.89 / 0.94 / 0.98, collisions 0.02 / 0.03 / 0.04;
+                                # picked without it seed 2's checkpoint crawled (route 0.62)
 network:
   name: two_branch              # paper: one CNN per sensor, kernels 8, 4, 3
   filters: [32, 64, 64]         # paper: 64, 64, 64; the first layer at 32 halves its cost at 64 px

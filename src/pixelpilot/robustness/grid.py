@@ -173,13 +173,15 @@ def _play_attacks(grid: _Grid, parsed, rule, clean, detector, time_base) -> tupl
 
 def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episodes: int | None = None,
                     seed: int | None = None, out: str | Path | None = None, checkpoint: str | None = None,
-                    defense: str | None = None, per_sensor: bool = True, device: str = "cpu") -> dict:
+                    defense: str | None = None, per_sensor: bool = True, device: str = "cpu",
+                    eval_kwargs: dict | None = None) -> dict:
     """Clean baseline + each attack (``specs``; None: DEFAULT_GRID) on the same episode seeds.
 
     Returns the metrics dict; with ``out`` writes OUT/metrics.json, OUT/report.md and the figures
     (nothing is written if anything fails before). ``defense="detector[:fallback=...]"`` also runs
     the replay/freeze detector (calibrated on separate clean episodes) as a monitor on every attack,
-    and every attack again with its fallback action.
+    and every attack again with its fallback action. ``eval_kwargs`` override the run's evaluation env
+    kwargs (the driving task attacks its agent without the car's AEB: ``{"aeb": False}``).
     """
     run_dir = find_run(run_dir)
     default_grid = not specs
@@ -190,6 +192,9 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
     checkpoint = checkpoint or ("best" if _has_best(run_dir) else "latest")
     policy = load_policy(run_dir, device, checkpoint)
     cfg = policy.config
+    if eval_kwargs:
+        env = cfg.env.model_copy(update={"eval_kwargs": {**cfg.env.eval_kwargs, **eval_kwargs}})
+        cfg = cfg.model_copy(update={"env": env})
     torch.set_num_threads(cfg.train.torch_threads or auto_threads())  # as the run was trained
     episodes = episodes or DEFAULT_EPISODES
     seed = cfg.eval.seed if seed is None else seed

@@ -225,7 +225,8 @@ def run_attack_study(run_dir: Path, out: Path, task: DrivingTaskConfig, clean_le
         say(f"[attack] seed set {k + 1}/{task.attack_seed_sets}: {len(specs)} attacks x {task.attack_episodes} "
             f"episodes from seed {seed}")
         sets.append(run_attack_grid(run_dir, specs, episodes=task.attack_episodes, seed=seed,
-                                    out=out / f"seeds-{k}", per_sensor=False))
+                                    out=out / f"seeds-{k}", per_sensor=False,
+                                    eval_kwargs={"aeb": False}))   # the paper's agent: no AEB under attack
     clean = _pool(sets, None)
     pooled = {label: _with_changes(_pool(sets, text), clean) for label, text in grid.items()}
     for name, (title, labels) in FIGURES.items():
