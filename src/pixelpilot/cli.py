@@ -82,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--defense", metavar="SPEC", help="detector[:fallback=hold|K]: replay/freeze detector")
     p.add_argument("--no-sensor-table", action="store_true", help="skip the per-sensor DoS/replay grid")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
+    p.add_argument("--env", dest="env_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a kwarg of the run's evaluation env (repeatable), e.g. aeb=false: a driving run "
+                        "attacked without the car's emergency braking, as the driving task's study does")
     p.add_argument("--compare", type=Path, metavar="DIR",
                    help="a vanilla run (or its attack --out folder): run the same grid on it too and write "
                         "OUT/comparison.md (vanilla vs this run: %% of clean kept, the 80%% goal)")
@@ -175,10 +178,13 @@ def cmd_attack(args) -> int:
           "defense": args.defense, "per_sensor": not args.no_sensor_table, "device": args.device,
           "force": args.force}
     if args.compare is not None:
+        if args.env_overrides:
+            raise PixelpilotError("--env with --compare: the vanilla grid may be a saved one without it; "
+                                  "pass --env without --compare")
         summary = commands.attack_compare_command(args.run, args.compare, args.out, **kw)
         print(f"wrote {args.out}/metrics.json, {args.out}/report.md and {args.out}/comparison.md")
     else:
-        summary = commands.attack_command(args.run, args.out, **kw)
+        summary = commands.attack_command(args.run, args.out, **kw, env_overrides=args.env_overrides)
         print(f"wrote {args.out}/metrics.json and {args.out}/report.md")
     print(json.dumps(summary))
     return 0

@@ -238,3 +238,18 @@ def test_the_attack_study_attacks_the_agent_without_the_aeb(tiny_run, monkeypatc
     seen.clear()
     run_attack_grid(out / "run", [spec], episodes=1, seed=9, per_sensor=False, eval_kwargs={"aeb": False})
     assert seen and not any(seen)                  # what the driving task's study passes
+
+
+def test_the_attack_command_passes_env_overrides(tiny_run, monkeypatch, tmp_path):
+    import pixelpilot.robustness.grid as grid
+    from pixelpilot.cli import main
+
+    out, _ = tiny_run
+    seen, make = [], grid.make_env
+    monkeypatch.setattr(grid, "make_env", lambda c, evaluation=False: seen.append(c.eval_kwargs["aeb"]) or make(
+        c, evaluation=evaluation))
+    spec = next(iter(paper_grid(5).values()))
+    argv = ["attack", "--run", str(out), "--out", str(tmp_path / "att"), "--episodes", "1", "--attack", spec,
+            "--no-sensor-table", "--env", "aeb=false"]
+    assert main(argv) == 0
+    assert seen and not any(seen)

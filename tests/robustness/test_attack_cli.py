@@ -120,6 +120,9 @@ def test_dict_agent_gets_the_per_sensor_table_naming_the_cue_sensor(dict_run, tm
         (["--attack", "pgd:target=7"], ["target=7"]),
         (["--defense", "firewall"], ["unknown defense"]),
         (["--defense", "detector:fallback=9"], ["fallback=9", "0..3"]),
+        (["--env", "aeb"], ["--env 'aeb'", "KEY=VALUE"]),
+        (["--env", "sizee=3"], ["sizee"]),
+        (["--env", "aeb=false", "--compare", "/nonexistent"], ["--env with --compare"]),
     ],
 )
 def test_attack_errors_are_one_line_exit_2_and_write_nothing(image_run, tmp_path, capsys, argv, words):

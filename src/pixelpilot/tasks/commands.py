@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 import gymnasium as gym
+import yaml
 
 from pixelpilot.config import RunConfig, config_from_dict, load_config
 from pixelpilot.config.schema import MAX_SEED
@@ -77,13 +78,29 @@ def evaluate_command(run: Path, episodes: int | None, seed: int | None, epsilon:
     return {k: m[k] for k in ("episodes", "mean_return", "return_ci95", "mean_length") if k in m}
 
 
+def parse_env_overrides(items: list[str]) -> dict:
+    """``--env KEY=VALUE`` items as evaluation env kwargs (values read as YAML: false, 3, 0.5, text)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise PixelpilotError(f"--env {item!r} is invalid; pass KEY=VALUE, e.g. --env aeb=false")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise PixelpilotError(f"--env {item!r}: the value is not valid YAML; pass e.g. true, 3, 0.5") from None
+    return out
+
+
 def attack_command(run: Path, out: Path, attacks: list[str], episodes: int | None, seed: int | None,
                    checkpoint: str | None, defense: str | None, per_sensor: bool, device: str,
-                   force: bool = False) -> dict:
+                   force: bool = False, env_overrides: list[str] | None = None) -> dict:
     check_play_args(episodes, seed)
+    eval_kwargs = parse_env_overrides(env_overrides or [])
     check_output(out, "attack", force)
     m = run_attack_grid(find_run(run), attacks or None, episodes=episodes, seed=seed, out=out,
-                        checkpoint=checkpoint, defense=defense, per_sensor=per_sensor, device=device)
+                        checkpoint=checkpoint, defense=defense, per_sensor=per_sensor, device=device,
+                        eval_kwargs=eval_kwargs or None)
     return {"clean": round(m["clean"]["mean_return"], 4),
             **{t: round(m["attacks"][t]["mean_return"], 4) for t in m["ranking"]}}
 
