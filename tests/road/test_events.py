@@ -172,3 +172,16 @@ def test_emergency_braking_leaves_a_clear_road_alone():
     for bad in ({"aeb_penalty": 1.0}, {"aeb_decel": 0.0}, {"aeb": "on"}, {"aeb_margin_m": -1.0}):
         with pytest.raises(Exception, match=next(iter(bad))):
             DrivingEnv(**bad)
+
+
+def test_path_curvature_is_the_bicycles_turn_per_metre():
+    """The AEB's predicted arc bends as the bicycle model drives: yaw change / distance at a held wheel angle."""
+    from pixelpilot.worlds.road.vehicle import BicycleParams, EgoState, bicycle_step, path_curvature
+
+    p = BicycleParams()
+    for delta in (0.0, 0.1, -0.25):
+        st = EgoState(v=10.0, delta=delta)
+        nxt = bicycle_step(st, 0.0, 0.0, -delta / np.deg2rad(p.max_steer_deg), 0.01, p)   # steer holds delta
+        travelled = np.hypot(nxt.x - st.x, nxt.y - st.y)
+        assert (nxt.yaw - st.yaw) / travelled == pytest.approx(path_curvature(delta, p), rel=1e-3, abs=1e-12)
+    assert path_curvature(0.1, p) > 0 > path_curvature(-0.1, p)   # positive wheel angle: a left turn

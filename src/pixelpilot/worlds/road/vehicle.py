@@ -65,6 +65,17 @@ def longitudinal_accel(v: float | np.ndarray, throttle, brake, p: BicycleParams)
     return (p.throttle_accel * throttle - p.brake_decel * brake - p.rolling * (v > 0) - p.drag * v * v)
 
 
+def slip_angle(delta: float, p: BicycleParams) -> float:
+    """beta: the angle between the car's heading and its velocity for a front wheel angle ``delta`` (rad)."""
+    return float(np.arctan(p.rear_fraction * np.tan(delta)))
+
+
+def path_curvature(delta: float, p: BicycleParams) -> float:
+    """Curvature (1/m, positive to the left) of the path the car drives at a front wheel angle ``delta``:
+    yaw rate / speed = sin(beta) / l_r."""
+    return float(np.sin(slip_angle(delta, p)) / (p.rear_fraction * p.wheelbase))
+
+
 def bicycle_step(st: EgoState, throttle: float, brake: float, steer: float, dt: float,
                  p: BicycleParams) -> EgoState:
     """One Euler step of the kinematic bicycle; returns the new state."""
@@ -72,7 +83,7 @@ def bicycle_step(st: EgoState, throttle: float, brake: float, steer: float, dt: 
     target = -float(steer) * np.deg2rad(p.max_steer_deg)          # CARLA: +steer = right = clockwise
     delta = st.delta + (target - st.delta) * min(1.0, dt / p.steer_time_constant)
     lr = p.rear_fraction * p.wheelbase
-    beta = float(np.arctan(p.rear_fraction * np.tan(delta)))
+    beta = slip_angle(delta, p)
     x = st.x + v * np.cos(st.yaw + beta) * dt
     y = st.y + v * np.sin(st.yaw + beta) * dt
     yaw = st.yaw + v / lr * np.sin(beta) * dt
@@ -80,4 +91,4 @@ def bicycle_step(st: EgoState, throttle: float, brake: float, steer: float, dt: 
 
 
 __all__ = ["ACTIONS", "ACTION_NAMES", "BicycleParams", "EGO_DIMENSIONS", "EgoState", "bicycle_step",
-           "longitudinal_accel"]
+           "longitudinal_accel", "path_curvature", "slip_angle"]

@@ -25,7 +25,8 @@ from pixelpilot.worlds.road.scene import CAR_LENGTH, CAR_WIDTH, HIDDEN_Z, PED_RA
 from pixelpilot.worlds.road.sensors import (CLASS_NAMES, Camera, Lidar, bev_image, ray_directions,  # noqa: E402
                                            semantic_chw, semantic_rgb)
 from pixelpilot.worlds.road.traffic import IDMParams, MOBILParams, Others, Pedestrians, Traffic  # noqa: E402
-from pixelpilot.worlds.road.vehicle import EGO_DIMENSIONS, BicycleParams, EgoState, bicycle_step  # noqa: E402
+from pixelpilot.worlds.road.vehicle import (EGO_DIMENSIONS, BicycleParams, EgoState, bicycle_step,  # noqa: E402
+                                           path_curvature)
 
 
 @dataclass(frozen=True)
@@ -212,9 +213,7 @@ class RoadWorld:
         if not hit.any():
             return float("inf")
         pts = self.aeb_radar.dirs[hit, :2] * dist[hit, None]          # ego frame: x ahead, y left
-        p = self.spec.bicycle
-        beta = np.arctan(p.rear_fraction * np.tan(self.ego.delta))
-        curvature = float(np.sin(beta) / (p.rear_fraction * p.wheelbase))
+        curvature = path_curvature(self.ego.delta, self.spec.bicycle)
         ahead = on_path(pts, curvature, EGO_DIMENSIONS[1] / 2 + self.spec.sensors.aeb_corridor)
         return float(pts[ahead, 0].min()) if ahead.any() else float("inf")
 
