@@ -196,8 +196,10 @@ def test_same_seed_same_frames_and_people_turn_between_episodes():
     b.close()
 
 
-def test_native_batch_matches_sync_vector_env():
-    kwargs = {"size": 32, "max_steps": 15}
+@pytest.mark.parametrize("jitter", [0.0, 0.1])
+def test_native_batch_matches_sync_vector_env(jitter):
+    # with person_scale_jitter the batch's envs share one model that each holds its own person's size
+    kwargs = {"size": 32, "max_steps": 15, "person_scale_jitter": jitter}
     native = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="vector_entry_point",
                           **kwargs)
     sync = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="sync", **kwargs)
@@ -225,6 +227,8 @@ def test_native_batch_matches_sync_vector_env():
     ({"sise": 84}, "sise"),
     ({"train_people": ["ana"], "test_people": ["ana"]}, "train_people"),
     ({"start_box": [1.3, 0.8, 0.1]}, "start_box"),
+    ({"person_scale_jitter": 0.5}, "person_scale_jitter"),
+    ({"person_scale_jitter": -0.1}, "person_scale_jitter"),
 ])
 def test_bad_kwargs_name_the_kwarg_and_the_fix(kwargs, key):
     with pytest.raises(PixelpilotError) as err:
@@ -323,3 +327,44 @@ def test_the_declared_mirror_swaps_left_and_right_and_the_errors_agree(env):
         np.testing.assert_allclose(mirrored[:, :2], plain[:, :2], atol=1e-9)            # d, theta
         np.testing.assert_allclose(mirrored[:, 2], size - plain[:, 2], atol=1e-6)         # column mirrored
         np.testing.assert_allclose(mirrored[:, 3], plain[:, 3], atol=1e-6)                # row kept
+
+
+def test_person_scale_draws_the_person_larger_about_the_feet_and_restores_the_model():
+    env = ActiveShootingEnv(size=48, face_view=32, face_view_source=96)
+    m = env.world.model
+    nominal = m.geom_size.copy(), m.geom_pos.copy()
+    opts = {**FACING_STREET, "offset": (0.0, 0.0, 0.0)}
+    obs1, _ = env.reset(seed=0, options=opts)
+    face1 = env.ground_truth().face
+    obs2, _ = env.reset(seed=0, options={**opts, "person_scale": 1.1})
+    face2 = env.ground_truth().face
+    home_z = env.world.model.body("person_ana").pos[2]
+    # the face site 10 % higher above the feet, and 10 % further in front of the body's axis
+    assert face2[2] - home_z == pytest.approx(1.1 * (face1[2] - home_z), rel=1e-6)
+    head = m.geom("ana_head").id
+    assert m.geom_size[head] == pytest.approx(1.1 * nominal[0][head])
+    # fp is again 1.5 m in front of the (larger) face: the head fills more of the face view there
+    skin = np.array(PEOPLE_BY_NAME["ana"].skin) * 255
+    def skin_px(face):
+        return int((np.abs(face.astype(float).transpose(1, 2, 0) - skin).max(axis=2) < 60).sum())
+    assert skin_px(obs2["face"]) > 1.1 * skin_px(obs1["face"])
+    boxes, i = env.world.face_boxes(env._slot, 96)
+    wide2 = float(boxes[i, 2] - boxes[i, 0])
+    # back at 1.0, the model is as compiled and the frame is the first one again
+    obs3, _ = env.reset(seed=0, options=opts)
+    boxes, i = env.world.face_boxes(env._slot, 96)
+    assert wide2 == pytest.approx(1.1 * float(boxes[i, 2] - boxes[i, 0]), rel=1e-3)  # the box grows with the head
+    np.testing.assert_array_equal(m.geom_size, nominal[0])
+    np.testing.assert_array_equal(m.geom_pos, nominal[1])
+    np.testing.assert_array_equal(obs3["face"], obs1["face"])
+    env.close()
+
+
+def test_person_scale_jitter_draws_sizes_per_episode_and_is_off_by_default():
+    env = ActiveShootingEnv(size=32, person_scale_jitter=0.1)
+    scales = [env.reset(seed=k) and env._slot.scale for k in range(30)]
+    assert all(0.9 <= k <= 1.1 for k in scales) and np.std(scales) > 0.03
+    env.close()
+    env = ActiveShootingEnv(size=32)
+    assert {env.reset(seed=k) and env._slot.scale for k in range(5)} == {1.0}
+    env.close()

@@ -194,12 +194,14 @@ def test_the_cli_exits_2_with_one_line(tmp_path):
     assert not out.exists()
 
 
-def test_evaluation_envs_are_the_split_in_eq4_reward_alone():
-    cfg = load_config(default_config_path(), ["env.kwargs.size=32", "env.eval_kwargs={split: train}"])
+def test_evaluation_envs_are_the_split_in_eq4_reward_alone_at_the_people_s_own_sizes():
+    cfg = load_config(default_config_path(), ["env.kwargs.size=32", "env.eval_kwargs={split: train}",
+                                              "env.kwargs.person_scale_jitter=0.1"])
     assert cfg.env.kwargs["shaping"] > 0 and training_config(cfg).task == {} and cfg.task
     env = make_env(split_env(cfg.env, "test"), evaluation=True)
     s = env.unwrapped.settings
-    assert s.split == "test" and s.shaping == 0.0 and s.shaping_angle == 0.0
+    assert s.split == "test" and s.shaping == 0.0 and s.shaping_angle == 0.0 and s.person_scale_jitter == 0.0
+    assert make_env(cfg.env).unwrapped.settings.person_scale_jitter == 0.1   # training draws sizes
     train_env = make_env(cfg.env)
     assert set(s.pool).isdisjoint(train_env.unwrapped.settings.pool)
     env.close()

@@ -113,9 +113,9 @@ def training_config(cfg: RunConfig) -> RunConfig:
 
 def split_env(env: EnvConfig, split: str) -> EnvConfig:
     """The evaluation env (eval_kwargs over kwargs) on one split's people, in eq. 4's reward alone
-    (whatever shaping the training env adds)."""
+    and at their own sizes (whatever shaping and person_scale_jitter the training env adds)."""
     return env.model_copy(update={"eval_kwargs": {**env.eval_kwargs, "split": split, "shaping": 0.0,
-                                                  "shaping_angle": 0.0}})
+                                                  "shaping_angle": 0.0, "person_scale_jitter": 0.0}})
 
 
 __all__ = ["ENV_ID", "ActiveShootingTaskConfig", "FaceDetectorSettings", "default_config_path", "load_task_config", "split_env",

@@ -79,7 +79,7 @@ def load_face_detector(folder: Path, fd: FaceDetectorSettings) -> FaceModels:
 
 
 def _settings(cfg: RunConfig, fd: FaceDetectorSettings) -> tuple[dict, int, int, DetectorConfig]:
-    kw = {**cfg.env.kwargs, **cfg.env.eval_kwargs}
+    kw = {**cfg.env.kwargs, **cfg.env.eval_kwargs, "person_scale_jitter": 0.0}   # the people as they are
     size, source = int(kw.get("size", 84)), int(kw.get("face_view_source", 200))
     return kw, size, source, detector_config(fd, size)
 

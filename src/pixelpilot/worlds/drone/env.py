@@ -77,6 +77,14 @@ theta), an episode's shaping sums to phi(s_T) - phi(s_0), and the agent's discou
 cost (1 - gamma) x |phi| per step: a stronger pull to the shot than eq. 4's 1 - d, no longer strictly
 policy-invariant. Evaluation envs run with ``shaping: 0``.
 
+``person_scale_jitter`` j > 0 (not in the paper, off by default; training only, the task evaluates every
+split with 0) draws the episode's person at 1 + U(-j, j) times their size, scaled about the feet (all
+their geoms and the face site), so fp rises and falls with the face: from one frame a head's distance is
+known only from its size, and a DQN trained on ten people learns a size per person that misjudges the
+distance of people it has not seen (BENCHMARKS.md, "The mirror"); drawn sizes make a person's size say
+nothing about who it is. The envs of a batch share one model: each episode's size is written into it
+before anything reads the slot's geometry (``DroneWorld._use``).
+
 ``ActiveShootingEnv`` is the single env; ``ActiveShootingVectorEnv`` steps ``num_envs`` episodes
 (one MjData each) of one model with one renderer, with the same frames as gymnasium's SyncVectorEnv
 of the single env (env i seeded ``seed + i``) and next-step autoreset.
@@ -158,6 +166,7 @@ class DroneSettings:
     face_view: int = 0                     # > 0: observe also a face_view x face_view crop around the face
     face_view_source: int = 200            # ... cut from a frame rendered this size (paper 2.1: 200)
     face_view_jitter: int = 0              # training: the crop's centre moved by up to this many source px
+    person_scale_jitter: float = 0.0       # training: the episode's person scaled by 1 +- up to this (0: off)
     pool: tuple[str, ...] = field(default=(), init=False)
 
     @classmethod
@@ -232,6 +241,9 @@ class DroneSettings:
         for key, v in (("face_view", fv), ("face_view_source", src), ("face_view_jitter", self.face_view_jitter)):
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool):
                 raise bad(key, "use an integer number of pixels")
+        j = self.person_scale_jitter
+        if not isinstance(j, (int, float)) or isinstance(j, bool) or not 0.0 <= j <= 0.3:
+            raise bad("person_scale_jitter", "use a fraction from 0 (off) to 0.3, e.g. 0.1 (heights 1 +- 10 %)")
         if not 0 <= self.face_view_jitter <= src // 4:
             raise bad("face_view_jitter", f"use 0 (off) to {src // 4} source pixels (a quarter of face_view_source)")
         if fv and not (8 <= fv <= src <= 1024 and src >= self.size):
@@ -348,6 +360,7 @@ class _Slot:
     data: mujoco.MjData
     rng: np.random.Generator
     person: str = ""
+    scale: float = 1.0                         # the person's size this episode (person_scale_jitter)
     pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
     yaw: float = 0.0
     face: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -375,10 +388,39 @@ class DroneWorld:
         self.obstacles = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] != drone_body],
                                   dtype=np.int64)
         self.rbound = m.geom_rbound[self.obstacles].copy()
+        # person_scale_jitter: each person's geoms and face site, and their sizes as compiled, so that an
+        # episode's person can be drawn at another size on the shared model (see _use)
+        self._person_geoms = {p.name: np.flatnonzero(m.geom_bodyid == m.body(f"person_{p.name}").id)
+                              for p in self.people}
+        self._nominal = (m.geom_pos.copy(), m.geom_size.copy(), m.geom_rbound.copy(), m.site_pos.copy())
+        self._obstacle_index = {int(g): i for i, g in enumerate(self.obstacles)}
+        self._scaled: tuple[str, float] = ("", 1.0)   # which person the model holds scaled, and by what
         self.option = mujoco.MjvOption()
         self.option.geomgroup[DRONE_GROUP] = 0     # the drone's camera does not see the drone
         self.option.geomgroup[HIDDEN_GROUP] = 0
         self.option.sitegroup[:] = 0
+
+    # ---- the episode's person at its size -------------------------------------------------
+    def _use(self, slot: _Slot) -> None:
+        """Make the shared model hold ``slot``'s person at ``slot.scale`` (every other person as
+        compiled): the person's geoms and face site, positions and sizes, scaled about the feet (the
+        body's origin), as a person that much taller and broader would stand. Called before anything
+        reads geom sizes or computes poses for the slot (mj_forward, distances, the camera), since the
+        envs of a batch share one model; a no-op while the model already holds that scale."""
+        want = (slot.person, slot.scale) if slot.scale != 1.0 else ("", 1.0)
+        if want == self._scaled:
+            return
+        m, (pos0, size0, rb0, site0) = self.model, self._nominal
+        for name, k in (self._scaled, want):
+            if not name:
+                continue
+            g, site = self._person_geoms[name], self.face_site[name]
+            f = k if (name, k) == want else 1.0
+            m.geom_pos[g], m.geom_size[g], m.geom_rbound[g] = pos0[g] * f, size0[g] * f, rb0[g] * f
+            m.site_pos[site] = site0[site] * f
+            for gi in g:
+                self.rbound[self._obstacle_index[int(gi)]] = rb0[gi] * f
+        self._scaled = want
 
     # ---- poses ----------------------------------------------------------------------------
     def _set_drone(self, data: mujoco.MjData, pos: np.ndarray, yaw: float) -> None:
@@ -416,6 +458,10 @@ class DroneWorld:
                 yaws = {p.name: (-math.pi / 2 if p.home[1] > 0 else math.pi / 2) for p in self.people}
             if "person_yaw" in options:
                 yaws[name] = float(options["person_yaw"])
+            j = s.person_scale_jitter
+            slot.person = name
+            slot.scale = float(options.get("person_scale", 1.0 + rng.uniform(-j, j) if j else 1.0))
+            self._use(slot)
             offset = np.array(options["offset"], dtype=np.float64) if "offset" in options else \
                 rng.uniform(-1.0, 1.0, size=3) * np.array(s.start_box)
             self._turn_people(data, yaws)
@@ -451,6 +497,7 @@ class DroneWorld:
 
     def step(self, slot: _Slot, action: int) -> tuple[float, bool, bool, dict]:
         s = self.s
+        self._use(slot)
         before = slot.errors
         slot.pos, slot.yaw = apply_action(slot.pos, slot.yaw, int(action), s)
         slot.t += 1
@@ -498,6 +545,7 @@ class DroneWorld:
 
     def frame(self, renderer: mujoco.Renderer, slot: _Slot) -> np.ndarray:
         """The drone camera's frame, uint8 [3, H, W]."""
+        self._use(slot)
         renderer.update_scene(slot.data, camera=self.cam_id, scene_option=self.option)
         return np.ascontiguousarray(renderer.render().transpose(2, 0, 1))
 
@@ -513,6 +561,7 @@ class DroneWorld:
         the direction to the camera) and whose centre is in the frame: a square of ``FACE_HALF_SIDE``
         m half-side at the face site, projected (occlusion is not checked). The ground truth a face
         detector learns from; and the index of the episode's person among them (-1: not there)."""
+        self._use(slot)
         d = slot.data
         cam_pos, cam_mat = d.cam_xpos[self.cam_id], d.cam_xmat[self.cam_id]
         f = (size / 2) / math.tan(math.radians(self.s.fovy) / 2)
@@ -527,7 +576,7 @@ class DroneWorld:
             u, v = project(face, cam_pos, cam_mat, size, self.s.fovy)
             if not (0.0 <= u < size and 0.0 <= v < size):
                 continue
-            h = f * FACE_HALF_SIDE / depth
+            h = f * FACE_HALF_SIDE * (slot.scale if name == slot.person else 1.0) / depth
             if name == slot.person:
                 target = len(boxes)
             boxes.append((u - h, v - h, u + h, v + h))
@@ -545,6 +594,7 @@ class DroneWorld:
         s = self.s
         if not s.face_view:
             return self.frame(renderer, slot)
+        self._use(slot)
         renderer.update_scene(slot.data, camera=self.cam_id, scene_option=self.option)
         hwc = renderer.render()                  # resized and cropped as HWC: only the small arrays are copied
         slot.source = src = hwc.transpose(2, 0, 1)
@@ -567,6 +617,7 @@ class DroneWorld:
         cam.elevation = elevation
         opt = mujoco.MjvOption()
         opt.geomgroup[DRONE_GROUP] = 1     # MuJoCo draws groups 0-2 only by default
+        self._use(slot)
         renderer.update_scene(slot.data, camera=cam, scene_option=opt)
         return renderer.render().copy()
 
