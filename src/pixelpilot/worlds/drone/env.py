@@ -82,7 +82,8 @@ split with 0) draws the episode's person at 1 + U(-j, j) times their size, scale
 their geoms and the face site), so fp rises and falls with the face: from one frame a head's distance is
 known only from its size, and a DQN trained on ten people learns a size per person that misjudges the
 distance of people it has not seen (BENCHMARKS.md, "The mirror"); drawn sizes make a person's size say
-nothing about who it is. The envs of a batch share one model: each episode's size is written into it
+nothing about who it is (0.08 held unseen heads nearer fp but did not lower the test error end to end:
+BENCHMARKS.md, "People of drawn sizes"). The envs of a batch share one model: each episode's size is written into it
 before anything reads the slot's geometry (``DroneWorld._use``).
 
 ``ActiveShootingEnv`` is the single env; ``ActiveShootingVectorEnv`` steps ``num_envs`` episodes
