@@ -343,6 +343,9 @@ def test_person_scale_draws_the_person_larger_about_the_feet_and_restores_the_mo
     assert face2[2] - home_z == pytest.approx(1.1 * (face1[2] - home_z), rel=1e-6)
     head = m.geom("ana_head").id
     assert m.geom_size[head] == pytest.approx(1.1 * nominal[0][head])
+    slot_of_head = int(np.flatnonzero(env.world.obstacles == head)[0])   # the collision prefilter's bound too
+    assert env.world.rbound[slot_of_head] == pytest.approx(1.1 * env.world._nominal[2][head])
+    assert m.geom_rbound[head] == pytest.approx(1.1 * env.world._nominal[2][head])
     # fp is again 1.5 m in front of the (larger) face: the head fills more of the face view there
     skin = np.array(PEOPLE_BY_NAME["ana"].skin) * 255
     def skin_px(face):

@@ -394,7 +394,9 @@ class DroneWorld:
         self._person_geoms = {p.name: np.flatnonzero(m.geom_bodyid == m.body(f"person_{p.name}").id)
                               for p in self.people}
         self._nominal = (m.geom_pos.copy(), m.geom_size.copy(), m.geom_rbound.copy(), m.site_pos.copy())
-        self._obstacle_index = {int(g): i for i, g in enumerate(self.obstacles)}
+        where = {int(g): i for i, g in enumerate(self.obstacles)}
+        self._person_obstacles = {n: np.array([where[int(x)] for x in g], dtype=np.int64)
+                                  for n, g in self._person_geoms.items()}   # the same geoms in self.rbound
         self._scaled: tuple[str, float] = ("", 1.0)   # which person the model holds scaled, and by what
         self.option = mujoco.MjvOption()
         self.option.geomgroup[DRONE_GROUP] = 0     # the drone's camera does not see the drone
@@ -419,8 +421,7 @@ class DroneWorld:
             f = k if (name, k) == want else 1.0
             m.geom_pos[g], m.geom_size[g], m.geom_rbound[g] = pos0[g] * f, size0[g] * f, rb0[g] * f
             m.site_pos[site] = site0[site] * f
-            for gi in g:
-                self.rbound[self._obstacle_index[int(gi)]] = rb0[gi] * f
+            self.rbound[self._person_obstacles[name]] = rb0[g] * f
         self._scaled = want
 
     # ---- poses ----------------------------------------------------------------------------
