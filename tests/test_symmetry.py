@@ -9,7 +9,7 @@ import yaml
 import pixel_toy  # noqa: F401  (registers PixelToy-v0)
 from pixelpilot.config import config_from_dict
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.symmetry import (MOVES_KEY, SYMMETRIES_KEY, action_permutations, declared_action_table, dihedral,
+from pixelpilot.core.symmetry import (INVARIANT_KEY, MOVES_KEY, SYMMETRIES_KEY, action_permutations, declared_action_table, dihedral,
                                       turn_move)
 from pixelpilot.replay.buffer import Batch
 from pixelpilot.training.augment import augment_batch, symmetry_augment, turn_samples
@@ -165,9 +165,9 @@ def test_pqn_turns_its_minibatches_and_acts_on_the_average(tmp_path, monkeypatch
 
     calls = []
 
-    def counting(obs, actions, perm, rng, transforms=None):
+    def counting(obs, actions, perm, rng, transforms=None, still=()):
         calls.append(len(actions))
-        return turn_samples(obs, actions, perm, rng, transforms)
+        return turn_samples(obs, actions, perm, rng, transforms, still)
 
     monkeypatch.setattr(augment, "turn_samples", counting)
     cfg = config_from_dict({
@@ -188,8 +188,10 @@ def test_pqn_turns_its_minibatches_and_acts_on_the_average(tmp_path, monkeypatch
 class _Mirrored(gym.Env):
     """A tiny env that declares only the mirror (transform 4): actions 0 = left, 1 = right, 2 = stay."""
 
-    def __init__(self, declared=None, space=None):
+    def __init__(self, declared=None, space=None, invariant=None):
         self.metadata = {SYMMETRIES_KEY: {4: (1, 0, 2)} if declared is None else declared}
+        if invariant is not None:
+            self.metadata[INVARIANT_KEY] = invariant
         self.observation_space = space or gym.spaces.Dict(
             {"frame": gym.spaces.Box(0, 255, (3, 6, 8), np.uint8), "face": gym.spaces.Box(0, 255, (3, 4, 4), np.uint8)})
         self.action_space = gym.spaces.Discrete(3)
@@ -254,3 +256,51 @@ def test_dihedral_mirrors_non_square_pictures_and_refuses_to_quarter_turn_them()
     assert torch.equal(dihedral(t, torch.tensor([0, 4])), torch.stack([t[0], torch.flip(t[1], dims=(-1,))]))
     with pytest.raises(ValueError, match="quarter turns need square images"):
         dihedral(x, np.array([1, 0]))
+
+
+def _ranged_space(n=1):
+    return gym.spaces.Dict({"frame": gym.spaces.Box(0, 255, (3, 6, 8), np.uint8),
+                            "range": gym.spaces.Box(0.0, 5.0, (n,), np.float32)})
+
+
+def test_a_declared_invariant_vector_is_kept_as_it_is_by_augment_and_average():
+    """A vector the world declares unchanged by its transforms (the drone's rangefinder) passes the
+    check, is left alone by augment_batch, and is repeated as it is by the group average; an
+    undeclared one is still refused."""
+    from pixelpilot.models import GroupAveraged
+
+    with pytest.raises(PixelpilotError, match="needs image observations"):
+        declared_action_table(_Mirrored(space=_ranged_space()), "agent.symmetry_augment")
+    with pytest.raises(PixelpilotError, match="must list observation keys"):
+        declared_action_table(_Mirrored(space=_ranged_space(), invariant="range"), "agent.symmetry_augment")
+    table = declared_action_table(_Mirrored(space=_ranged_space(3), invariant=("range", "absent")),
+                                  "agent.symmetry_augment")
+    assert table.still == frozenset({"range"})
+    rng = np.random.default_rng(0)
+    obs = {"frame": rng.integers(0, 255, (32, 3, 6, 8), dtype=np.uint8),
+           "range": rng.random((32, 3)).astype(np.float32)}       # 3 wide: a flip would reorder it
+    b = Batch(obs=obs, actions=rng.integers(0, 3, 32), rewards=np.zeros(32, np.float32), next_obs=obs,
+              discounts=np.ones(32, np.float32), weights=np.ones(32, np.float32), indices=np.arange(32))
+    out = augment_batch(b, table.perm, np.random.default_rng(1), table.transforms, table.still)
+    flipped = np.random.default_rng(1).integers(0, 2, 32).astype(bool)
+    np.testing.assert_array_equal(out.obs["frame"][flipped], obs["frame"][flipped][..., ::-1])
+    np.testing.assert_array_equal(out.obs["range"], obs["range"])
+    assert not np.array_equal(dihedral(obs, np.full(32, 4))["range"], obs["range"])   # without still: flipped
+
+    class Reads(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.a, self.b = torch.nn.Linear(3 * 6 * 8, 3), torch.nn.Linear(3, 3)
+
+        def forward(self, x):
+            return self.a(x["frame"].flatten(1)) + self.b(x["range"])
+
+    torch.manual_seed(0)
+    net = Reads()
+    avg = GroupAveraged(net, table.perm, table.transforms, table.still)
+    x = {"frame": torch.rand(5, 3, 6, 8), "range": torch.rand(5, 3)}
+    q = avg(x)
+    expect = (net(x) + net({"frame": torch.flip(x["frame"], dims=(-1,)), "range": x["range"]})[:, [1, 0, 2]]) / 2
+    assert torch.allclose(q, expect, atol=1e-6)
+    mirrored = avg({"frame": torch.flip(x["frame"], dims=(-1,)), "range": x["range"]})
+    assert torch.allclose(mirrored[:, [1, 0, 2]], q, atol=1e-6)

@@ -96,6 +96,21 @@ def test_the_detected_view_crops_where_the_detector_points(model):
     np.testing.assert_array_equal(obs["face"], crop_around(blind.unwrapped.source_frame, (48.0, 48.0), 24))
 
 
+def test_the_detected_view_aims_the_rangefinder_where_it_crops(model):
+    """With face_range the detected view's range is read along the ray through the centre it found,
+    not through the face's true place."""
+    env = DetectedFaceView(ActiveShootingEnv(**KW, face_range=True, max_steps=6), model, threshold=0.3)
+    base = env.unwrapped
+    obs, _ = env.reset(seed=1)
+    differs = 0
+    for a in (0, 3, 8, 2):
+        assert obs["range"][0] == pytest.approx(base.world.range_at(base._slot, env.centre), abs=1e-6)
+        differs += env.centre != base.world.face_pixel(base._slot)
+        obs, *_ = env.step(a)
+    assert differs >= 1      # a detector's centre is not the true one
+    env.close()
+
+
 def test_the_batched_views_are_the_frame_by_frame_ones(model):
     """One detector pass over several envs' frames (the rollout callback) crops each env where the
     detector, run on that frame alone, points; the envs' own observations are left as they were;

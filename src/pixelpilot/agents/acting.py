@@ -85,7 +85,7 @@ class QActor:
         """Act on Q-values averaged over the picture's turns and mirrors the world declares
         (``agent.symmetry_average``; models/symmetric.py); ``table`` is the world's action table
         (core/symmetry.py). Updates and targets still use the plain network."""
-        self.acting_q = GroupAveraged(self.q, table.perm, table.transforms).to(self.device)
+        self.acting_q = GroupAveraged(self.q, table.perm, table.transforms, table.still).to(self.device)
 
     @torch.inference_mode()
     def q_values(self, obs: Any) -> torch.Tensor:

@@ -18,7 +18,9 @@ another street scene; turned a quarter, the sky is at the side) declares those i
 transform ``k`` besides the identity (the drone world: ``{4: ...}``, left <-> right and rotate_left <->
 rotate_right). :func:`declared_action_table` reads either declaration into an :class:`ActionTable`:
 the transforms (identity first) and one row of the action table per transform. Dict observations are
-turned key by key (every key must be an image).
+turned key by key: every key must be an image, or a vector the world declares unchanged by its
+transforms in ``metadata[INVARIANT_KEY]`` (the drone's rangefinder reading: a mirrored street is as far
+away), which is then left as it is.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ MOVES_KEY = "pixelpilot.action_moves"
 # env metadata: {transform k: (image of action a, for each a), ...} for the transforms besides the
 # identity under which the world looks the same (for worlds without grid moves; see above)
 SYMMETRIES_KEY = "pixelpilot.action_symmetries"
+# env metadata: (observation key, ...) of vectors the declared transforms leave as they are
+INVARIANT_KEY = "pixelpilot.symmetry_invariant_keys"
 NUM_TRANSFORMS = 8
 
 
@@ -45,6 +49,7 @@ class ActionTable(NamedTuple):
 
     transforms: np.ndarray   # [T] int64 in 0..7, the identity (0) first
     perm: np.ndarray         # [T, n_actions] int64
+    still: frozenset = frozenset()   # dict keys the transforms leave as they are (INVARIANT_KEY)
 
 
 def turn(x: Any, k: int) -> Any:
@@ -68,12 +73,12 @@ def turn(x: Any, k: int) -> Any:
     return torch.flip(y, dims=(-1,)) if k >= 4 else y
 
 
-def dihedral(x: Any, k: Any) -> Any:
+def dihedral(x: Any, k: Any, still: Any = ()) -> Any:
     """Image ``x[i]`` of a batch [N, ..., H, W] under transform ``k[i]`` (numpy array or torch tensor,
-    the same kind as ``x``, or a dict of them, each turned so); a new array, ``x`` is left as it was.
-    Quarter turns (odd ``k % 4``) need square images."""
+    the same kind as ``x``, or a dict of them, each turned so but the keys in ``still``, kept as they
+    are); a new array, ``x`` is left as it was. Quarter turns (odd ``k % 4``) need square images."""
     if isinstance(x, dict):
-        return {key: dihedral(v, k) for key, v in x.items()}
+        return {key: (v if key in still else dihedral(v, k)) for key, v in x.items()}
     ks = np.asarray(k.cpu().numpy() if hasattr(k, "cpu") else k).reshape(-1)   # on the host, once
     present = np.unique(ks)
     if x.shape[-1] != x.shape[-2] and (present % 2).any():
@@ -148,11 +153,20 @@ def declared_action_table(env: Any, setting: str, env_id: str = "the env") -> Ac
                               f"{actions}; fix metadata[{MOVES_KEY!r}] or {fix}")
     space = getattr(env, "single_observation_space", env.observation_space)
     spaces = dict(space.spaces) if isinstance(space, gym.spaces.Dict) else {"": space}
+    invariant = env_metadata(env, INVARIANT_KEY).get(INVARIANT_KEY) or ()
+    if isinstance(invariant, str) or not all(isinstance(k, str) for k in invariant):
+        raise PixelpilotError(f"{setting}: {env_id}'s metadata[{INVARIANT_KEY!r}] must list observation keys, "
+                              f"got {invariant!r}")
+    still = frozenset(k for k in invariant if k in spaces and k)
+    table = table._replace(still=still)
     quarter = bool((table.transforms % 2).any())
     for key, sub in spaces.items():
         what = f"{env_id}'s {key!r}" if key else env_id
+        if key in still:
+            continue
         if not isinstance(sub, gym.spaces.Box) or len(sub.shape) < 2:
-            raise PixelpilotError(f"{setting} needs image observations, {what} is {sub}; {fix}")
+            raise PixelpilotError(f"{setting} needs image observations (or vectors the world declares unchanged "
+                                  f"by its transforms), {what} is {sub}; {fix}")
         if quarter and sub.shape[-1] != sub.shape[-2]:
             raise PixelpilotError(f"{setting} turns pictures a quarter, which needs square images; "
                                   f"{what} is {sub.shape}; {fix}")
@@ -175,4 +189,4 @@ def _symmetry_table(declared: Any, n: int, where: str) -> ActionTable:
     return ActionTable(np.array(transforms, dtype=np.int64), np.array(rows, dtype=np.int64))
 
 
-__all__ = ["MOVES_KEY", "NUM_TRANSFORMS", "SYMMETRIES_KEY", "ActionTable", "action_permutations", "declared_action_table", "dihedral", "turn", "turn_move"]
+__all__ = ["INVARIANT_KEY", "MOVES_KEY", "NUM_TRANSFORMS", "SYMMETRIES_KEY", "ActionTable", "action_permutations", "declared_action_table", "dihedral", "turn", "turn_move"]

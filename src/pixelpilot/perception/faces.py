@@ -16,7 +16,8 @@ a detector instead:
   ``threshold`` or more the one nearest the face followed so far (at an episode's start, the one
   nearest the frame's centre: the drone starts pointing at its person) is the face; its box centre,
   scaled to the ``face_view_source`` render, centres the crop. No face found: the crop stays where
-  it was. With a face refiner (:mod:`pixelpilot.perception.face_refiner`) the centre of each find is
+  it was. With ``face_range`` the env's ``range`` (a rangefinder aimed at the view's centre) is read
+  again along the ray through the found centre. With a face refiner (:mod:`pixelpilot.perception.face_refiner`) the centre of each find is
   corrected on the source render's crop around it first. The views record the crop centre's error
   against the true face, in source pixels.
 """
@@ -178,10 +179,15 @@ class DetectedFaceViews:
         if all(c is None for c in crops):
             return batch
         face = np.array(batch["face"], copy=True)
+        ranged = "range" in batch        # face_range: the rangefinder aims where this view looks
+        reach = np.array(batch["range"], copy=True) if ranged else None
         for j, c in enumerate(crops):
             if c is not None:
                 face[j] = c
-        return {**batch, "face": face}
+                if ranged:
+                    base = self.bases[slots[j]]
+                    reach[j] = base.world.range_at(base._slot, self.centres[slots[j]])
+        return {**batch, "face": face, **({"range": reach} if ranged else {})}
 
 
 class DetectedFaceView(gym.Wrapper):
@@ -198,8 +204,8 @@ class DetectedFaceView(gym.Wrapper):
     detect_s = property(lambda self: self.finder.detect_s)
 
     def _view(self, obs: dict) -> dict:
-        crop = self.finder.views([0], obs["frame"][None])[0]
-        return obs if crop is None else {**obs, "face": crop}
+        batch = {k: np.asarray(v)[None] for k, v in obs.items()}
+        return {k: v[0] for k, v in self.finder.transform([0], batch).items()}
 
     def reset(self, **kwargs):
         self.finder.on_reset(0, 0, None, {})

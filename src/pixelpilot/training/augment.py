@@ -29,28 +29,29 @@ def _draw(perm: np.ndarray, transforms: Any, n: int, rng: np.random.Generator) -
     return j, (j if transforms is None else np.asarray(transforms)[j])
 
 
-def augment_batch(batch: Batch, perm: np.ndarray, rng: np.random.Generator, transforms: Any = None) -> Batch:
+def augment_batch(batch: Batch, perm: np.ndarray, rng: np.random.Generator, transforms: Any = None,
+                  still: Any = ()) -> Batch:
     """``batch`` with sample i turned by a random transform k[i]: observations and next observations
     by :func:`dihedral`, actions by the table's row for k[i]. ``perm`` [T, n_actions] has one row per
-    transform of ``transforms`` (None: the eight, in order)."""
+    transform of ``transforms`` (None: the eight, in order); dict keys in ``still`` are kept as they are."""
     j, k = _draw(perm, transforms, len(batch.actions), rng)
-    return batch._replace(obs=dihedral(batch.obs, k), next_obs=dihedral(batch.next_obs, k),
+    return batch._replace(obs=dihedral(batch.obs, k, still), next_obs=dihedral(batch.next_obs, k, still),
                           actions=perm[j, batch.actions])
 
 
 def turn_samples(obs: Any, actions: Any, perm: np.ndarray, rng: np.random.Generator,
-                 transforms: Any = None) -> tuple[Any, Any]:
+                 transforms: Any = None, still: Any = ()) -> tuple[Any, Any]:
     """Observations and actions (numpy or torch, each kept as it is given) with sample i turned by a
     random transform k[i]: for updates that need no next observation (PQN's minibatches)."""
     j, k = _draw(perm, transforms, len(actions), rng)
     if isinstance(actions, np.ndarray):
-        return dihedral(obs, k), perm[j, actions]
+        return dihedral(obs, k, still), perm[j, actions]
     import torch
 
     # the table looked up where the actions are (no copy of them to the host)
     table = torch.as_tensor(perm, dtype=actions.dtype, device=actions.device)
     turned = table[torch.as_tensor(j, device=actions.device), actions]
-    return dihedral(obs, k), turned
+    return dihedral(obs, k, still), turned
 
 
 class Augment:
@@ -61,10 +62,10 @@ class Augment:
         self.table, self.rng = table, rng
 
     def __call__(self, batch: Batch) -> Batch:
-        return augment_batch(batch, self.table.perm, self.rng, self.table.transforms)
+        return augment_batch(batch, self.table.perm, self.rng, self.table.transforms, self.table.still)
 
     def samples(self, obs: Any, actions: Any) -> tuple[Any, Any]:
-        return turn_samples(obs, actions, self.table.perm, self.rng, self.table.transforms)
+        return turn_samples(obs, actions, self.table.perm, self.rng, self.table.transforms, self.table.still)
 
 
 def symmetry_augment(envs, rng: np.random.Generator, env_id: str = "the env") -> Augment:

@@ -86,6 +86,13 @@ nothing about who it is (0.08 held unseen heads nearer fp but did not lower the 
 BENCHMARKS.md, "People of drawn sizes"). The envs of a batch share one model: each episode's size is written into it
 before anything reads the slot's geometry (``DroneWorld._use``).
 
+``face_range`` (not in the paper, off by default; needs ``face_view``) adds ``range`` to the observation:
+a rangefinder's reading, metres from the camera to the first surface along the ray through the face
+view's centre (MuJoCo's ``mj_ray`` on what the camera sees; ``face_range_max`` where nothing is nearer),
+as a laser or time-of-flight point sensor aimed by the face detector would read it (the task's detected
+view reads it again through the centre the detector found). A head's distance then does not rest on its
+size. The declared mirror leaves it as it is (``metadata[INVARIANT_KEY]``).
+
 ``ActiveShootingEnv`` is the single env; ``ActiveShootingVectorEnv`` steps ``num_envs`` episodes
 (one MjData each) of one model with one renderer, with the same frames as gymnasium's SyncVectorEnv
 of the single env (env i seeded ``seed + i``) and next-step autoreset.
@@ -109,7 +116,7 @@ from gymnasium.utils import seeding
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
-from pixelpilot.core.symmetry import SYMMETRIES_KEY
+from pixelpilot.core.symmetry import INVARIANT_KEY, SYMMETRIES_KEY
 from pixelpilot.worlds.drone.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec
 from pixelpilot.worlds.drone.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml
 
@@ -120,6 +127,7 @@ STAY = 8
 # so are eq. 4's reward and the episode's ends. Training may use it (agent.symmetry_augment) and acting
 # may average over it (agent.symmetry_average). The people's faces are left-right symmetric.
 SYMMETRIES = {4: (0, 1, 3, 2, 4, 5, 7, 6, 8)}
+INVARIANT = ("range",)   # face_range: the mirrored street's face is as far away
 FACE_HALF_SIDE = 0.09   # m: half the side of a face's box, at the face site (a head is ~0.18 m wide)
 
 METRICS = (
@@ -168,6 +176,8 @@ class DroneSettings:
     face_view_source: int = 200            # ... cut from a frame rendered this size (paper 2.1: 200)
     face_view_jitter: int = 0              # training: the crop's centre moved by up to this many source px
     person_scale_jitter: float = 0.0       # training: the episode's person scaled by 1 +- up to this (0: off)
+    face_range: bool = False               # with face_view: observe also 'range', a rangefinder aimed at the
+    face_range_max: float = 5.0            # ... face view's centre (m to the first surface, up to this)
     pool: tuple[str, ...] = field(default=(), init=False)
 
     @classmethod
@@ -245,6 +255,14 @@ class DroneSettings:
         j = self.person_scale_jitter
         if not isinstance(j, (int, float)) or isinstance(j, bool) or not 0.0 <= j <= 0.3:
             raise bad("person_scale_jitter", "use a fraction from 0 (off) to 0.3, e.g. 0.1 (heights 1 +- 10 %)")
+        if not isinstance(self.face_range, (bool, np.bool_)):
+            raise bad("face_range", "use true or false")
+        if self.face_range and not fv:
+            raise bad("face_range", "use it with face_view (e.g. 64), whose centre the rangefinder aims at, "
+                                    "or set face_range false")
+        r = self.face_range_max
+        if not isinstance(r, (int, float)) or isinstance(r, bool) or not 0.5 <= r <= 100.0:
+            raise bad("face_range_max", "use metres from 0.5 to 100 (the farthest range the sensor reports)")
         if not 0 <= self.face_view_jitter <= src // 4:
             raise bad("face_view_jitter", f"use 0 (off) to {src // 4} source pixels (a quarter of face_view_source)")
         if fv and not (8 <= fv <= src <= 1024 and src >= self.size):
@@ -402,6 +420,8 @@ class DroneWorld:
         self.option.geomgroup[DRONE_GROUP] = 0     # the drone's camera does not see the drone
         self.option.geomgroup[HIDDEN_GROUP] = 0
         self.option.sitegroup[:] = 0
+        self.drone_body = drone_body
+        self._ray_groups = np.asarray(self.option.geomgroup, dtype=np.uint8).copy()  # what the camera sees
 
     # ---- the episode's person at its size -------------------------------------------------
     def _use(self, slot: _Slot) -> None:
@@ -557,6 +577,21 @@ class DroneWorld:
         d = slot.data
         return project(slot.face, d.cam_xpos[self.cam_id], d.cam_xmat[self.cam_id], self.s.render_size, self.s.fovy)
 
+    def range_at(self, slot: _Slot, pixel: tuple[float, float]) -> float:
+        """A rangefinder's reading along the camera's ray through ``pixel`` (column, row) of the
+        render: metres from the camera to the first surface the camera sees (the drone's own body and
+        hidden geoms excluded, MuJoCo's mj_ray), ``face_range_max`` where nothing is nearer. A laser or
+        time-of-flight point sensor aimed where the face view looks (not in paper 002)."""
+        self._use(slot)
+        d, s = slot.data, self.s
+        f = (s.render_size / 2) / math.tan(math.radians(s.fovy) / 2)
+        x, y = (pixel[0] - s.render_size / 2) / f, (s.render_size / 2 - pixel[1]) / f
+        ray = d.cam_xmat[self.cam_id].reshape(3, 3) @ np.array([x, y, -1.0])
+        ray /= np.linalg.norm(ray)
+        hit = mujoco.mj_ray(self.model, d, d.cam_xpos[self.cam_id].copy(), ray, self._ray_groups, True,
+                            self.drone_body, None)
+        return float(s.face_range_max) if hit < 0 else min(float(hit), float(s.face_range_max))
+
     def face_boxes(self, slot: _Slot, size: int) -> tuple[np.ndarray, int]:
         """Boxes [x0, y0, x1, y1] (n, 4, float32) in a ``size`` px frame of the drone camera around
         every face of the pool that is turned toward the camera (the face normal within 90 degrees of
@@ -605,7 +640,10 @@ class DroneWorld:
         if s.face_view_jitter:   # training only: a detector's centre is a few pixels off (perception/faces.py)
             du, dv = slot.rng.integers(-s.face_view_jitter, s.face_view_jitter + 1, size=2)
             u, v = u + float(du), v + float(dv)
-        return {"frame": np.ascontiguousarray(small.transpose(2, 0, 1)), "face": crop_around(src, (u, v), s.face_view)}
+        obs = {"frame": np.ascontiguousarray(small.transpose(2, 0, 1)), "face": crop_around(src, (u, v), s.face_view)}
+        if s.face_range:
+            obs["range"] = np.array([self.range_at(slot, (u, v))], np.float32)
+        return obs
 
     def overview(self, renderer: mujoco.Renderer, slot: _Slot, distance: float = 4.0,
                  azimuth: float | None = None, elevation: float = -30.0) -> np.ndarray:
@@ -627,15 +665,17 @@ class DroneWorld:
 def _spaces(s: DroneSettings) -> tuple[gym.Space, gym.spaces.Discrete]:
     frame = gym.spaces.Box(0, 255, (3, s.size, s.size), np.uint8)
     if s.face_view:
-        frame = gym.spaces.Dict({"frame": frame,
-                                 "face": gym.spaces.Box(0, 255, (3, s.face_view, s.face_view), np.uint8)})
+        views = {"frame": frame, "face": gym.spaces.Box(0, 255, (3, s.face_view, s.face_view), np.uint8)}
+        if s.face_range:
+            views["range"] = gym.spaces.Box(0.0, float(s.face_range_max), (1,), np.float32)
+        frame = gym.spaces.Dict(views)
     return frame, gym.spaces.Discrete(len(ACTION_NAMES))
 
 
 def _blank(space: gym.Space):
     if isinstance(space, gym.spaces.Dict):
         return {k: _blank(v) for k, v in space.spaces.items()}
-    out = np.zeros(space.shape, np.uint8)
+    out = np.zeros(space.shape, space.dtype)
     out.flags.writeable = False
     return out
 
@@ -648,7 +688,8 @@ def _stack(views: list) -> np.ndarray | dict[str, np.ndarray]:
 
 class ActiveShootingEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS,
-                TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES, SYMMETRIES_KEY: SYMMETRIES}
+                TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES, SYMMETRIES_KEY: SYMMETRIES,
+                INVARIANT_KEY: INVARIANT}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
         self.settings = DroneSettings.from_kwargs(**kwargs)
@@ -740,7 +781,7 @@ class ActiveShootingVectorEnv(gym.vector.VectorEnv):
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
                          METRICS_KEY: METRICS, TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES,
-                         SYMMETRIES_KEY: SYMMETRIES}
+                         SYMMETRIES_KEY: SYMMETRIES, INVARIANT_KEY: INVARIANT}
         self.render_mode = render_mode
         self.world = DroneWorld(self.settings)
         self._renderer = self.world.open_renderer()
