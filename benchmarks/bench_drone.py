@@ -2,7 +2,8 @@
 ``pixelpilot/ActiveShooting-v0`` at the CPU default size (84) and the paper's 200x200, against the raw
 MuJoCo render ceiling of the same scene, measured side by side in one run.
 
-    .venv/bin/python benchmarks/bench_drone.py [--steps 400] [--sizes 84 200] [--face-view 64] [--markdown out.md]
+    .venv/bin/python benchmarks/bench_drone.py [--steps 400] [--sizes 84 200] [--face-view 64] [--face-range]
+                                               [--markdown out.md]
 
 Rows per size:
 
@@ -21,7 +22,8 @@ Rows per size:
 
 ``--face-view 64`` (the default) adds the CPU default size with the face view on (``face_view`` 64:
 the camera renders 200x200, the env resizes it to the frame and crops 64 px around the face); its
-ceiling is the raw 200x200 render of the same views.
+ceiling is the raw 200x200 render of the same views. ``--face-range`` measures that row with the
+rangefinder on too (``face_range``: one ``mj_ray`` a step beside the render).
 
 ``main()`` returns the markdown section (benchmarks/run_all.py can call it).
 """
@@ -60,10 +62,10 @@ def _per_s(fns: dict, n: int, rounds: int = 5) -> tuple[dict[str, float], dict[s
     return {k: max(v) for k, v in rates.items()}, {k: np.array(v) for k, v in rates.items()}
 
 
-def recorded_views(size: int, acts: np.ndarray, face_view: int = 0) -> list[mujoco.MjData]:
+def recorded_views(size: int, acts: np.ndarray, face_view: int = 0, face_range: bool = False) -> list[mujoco.MjData]:
     """The MjData of each step of an env run (seed 0, ``acts`` in turn, resets included), copied: what
     the env's camera sees, to render alone."""
-    env = ActiveShootingEnv(size=size, face_view=face_view)
+    env = ActiveShootingEnv(size=size, face_view=face_view, face_range=face_range)
     env.reset(seed=0)
     model, views = env.world.model, []
     for a in acts:
@@ -76,8 +78,10 @@ def recorded_views(size: int, acts: np.ndarray, face_view: int = 0) -> list[mujo
     return views
 
 
-def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15, face_view: int = 0) -> dict:
-    env = ActiveShootingEnv(size=size, face_view=face_view)
+def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15, face_view: int = 0,
+               face_range: bool = False) -> dict:
+    kw = {"size": size, "face_view": face_view, "face_range": face_range}
+    env = ActiveShootingEnv(**kw)
     env.reset(seed=0)
     world, slot, renderer = env.world, env._slot, env._renderer
 
@@ -93,7 +97,7 @@ def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15, face_
     rng = np.random.default_rng(0)
     acts = rng.integers(0, 9, size=steps + 1)
     # the timed env steps acts[0] once to warm up, then acts[0], acts[1], ...: views[1 + i] is its i-th view
-    views = recorded_views(size, np.concatenate([acts[:1], acts]), face_view)
+    views = recorded_views(size, np.concatenate([acts[:1], acts]), face_view, face_range)
 
     def ceiling(i):
         renderer.update_scene(views[1 + i % (len(views) - 1)], camera=world.cam_id, scene_option=world.option)
@@ -104,7 +108,7 @@ def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15, face_
         if term or trunc:
             env.reset()
 
-    vec = ActiveShootingVectorEnv(num_envs=num_envs, size=size, face_view=face_view)
+    vec = ActiveShootingVectorEnv(num_envs=num_envs, **kw)
     vec.reset(seed=0)
     vacts = rng.integers(0, 9, size=(steps + 1, num_envs))
     per_s, by_round = _per_s({"ceiling": ceiling, "fixed": fixed, "frame": frame, "step": step,
@@ -114,7 +118,7 @@ def bench_size(size: int, steps: int, num_envs: int = 4, rounds: int = 15, face_
                                                  num_envs * per_s["vec"])
     env.close()
     vec.close()
-    return {"size": size, "face_view": face_view, "render_size": env.settings.render_size, "people": len(env.world.people), "geoms": env.world.model.ngeom,
+    return {"size": size, "face_view": face_view, "face_range": face_range, "render_size": env.settings.render_size, "people": len(env.world.people), "geoms": env.world.model.ngeom,
             "ceiling_ms": 1e3 / ceiling_fps, "fixed_ms": 1e3 / per_s["fixed"], "frame_ms": 1e3 / frame_fps,
             "env_steps_per_s": step_sps,
             "vec_steps_per_s": vec_sps, "num_envs": num_envs,
@@ -140,7 +144,7 @@ def markdown(rows: list[dict], command: str) -> str:
     ]
     for r in rows:
         label = f"{r['size']}x{r['size']}" + (f" + {r['face_view']} px face view (render {r['render_size']})"
-                                             if r.get("face_view") else "")
+                                             if r.get("face_view") else "") + (" + rangefinder" if r.get("face_range") else "")
         lines.append(f"| {label} | {r['ceiling_ms']:.2f} | {r['fixed_ms']:.2f} | "
                      f"{r['frame_ms']:.2f} | "
                      f"{r['env_steps_per_s']:.0f} | {r['ceiling_ratio']:.2f} "
@@ -165,12 +169,14 @@ def main(argv: list[str] | None = None) -> str:
     p.add_argument("--sizes", type=int, nargs="+", default=[84, 200])
     p.add_argument("--face-view", type=int, nargs="*", default=[64],
                    help="also measure the CPU default size with this face view (env kwarg face_view; none: skip)")
+    p.add_argument("--face-range", action="store_true",
+                   help="with the face view, the rangefinder on too (env kwarg face_range)")
     p.add_argument("--markdown", default=None, help="also write the markdown section to this file")
     args = p.parse_args(argv)
     rows = []
     runs = [(size, 0) for size in args.sizes] + [(args.sizes[0], fv) for fv in args.face_view]
     for size, fv in runs:
-        r = bench_size(size, args.steps, face_view=fv)
+        r = bench_size(size, args.steps, face_view=fv, face_range=bool(fv) and args.face_range)
         rows.append(r)
         print(f"{size:>4}x{size:<4}{f' face view {fv}' if fv else ''} ceiling {r['ceiling_ms']:.2f} ms/frame | "
               f"env frame {r['frame_ms']:.2f} ms | "

@@ -70,7 +70,7 @@ def main() -> None:
     runs, defended = pairs(args.attack_run), pairs(args.attack_defended)
     sections.append(("attacks", "Attacks (issue 5)",
                      lambda: bench_attacks.main(runs=runs or None, defended=defended or None)))
-    sections.append(("drone", "Drone world (issue 12)", lambda: bench_drone.main([])))
+    sections.append(("drone", "Drone world (issue 12)", lambda: bench_drone.main(["--face-range"])))
     sections.append(("driving", "Driving (issue 13)", lambda: bench_driving.main([])))
     sections.append(("robot", "Robot (issue 14)", lambda: bench_robot.main([])))
     sections.append(("deploy", "Field export: ONNX latency (issue 15)", bench_deploy.main))

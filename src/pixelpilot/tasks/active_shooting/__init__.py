@@ -66,7 +66,11 @@ def face_view_note(cfg, face_summary: dict | None) -> str:
     where = ("found by the task's face detector (its upper bound, the view cut around the face's true place, "
              f"is the {TRUE_VIEW} row)" if face_summary else
              "cut around the face's true place (a perfect face detector: task.face_detector.enabled is false)")
-    return f"the whole frame and a {fv} px face view of the {cfg.env.kwargs.get('face_view_source', 200)} px render, {where}"
+    seen = f"the whole frame and a {fv} px face view of the {cfg.env.kwargs.get('face_view_source', 200)} px render, {where}"
+    if cfg.env.kwargs.get("face_range"):
+        seen += ("; and a rangefinder's reading along the ray through the view's centre (face_range, not in the "
+                 "paper)")
+    return seen
 
 
 def notes(settings, train_kwargs: dict) -> list[str]:
