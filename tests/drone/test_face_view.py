@@ -10,7 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import pixelpilot.worlds  # noqa: F401  (registers the ids)
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around, project
+from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around, pixel_ray, project
 
 # a MuJoCo camera looking along world +x with +z up (its -z axis is +x): columns x=(0,-1,0), y=(0,0,1), z=(-1,0,0)
 LOOK_X = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -23,6 +23,17 @@ def test_projection_is_a_pinhole():
     # 0.1 m to the right (world -y) and 0.2 m up at 2 m depth
     u, v = project(np.array([2.0, -0.1, 1.2]), np.array([0.0, 0.0, 1.0]), LOOK_X, 200, 45.0)
     assert (u, v) == pytest.approx((100 + f * 0.1 / 2, 100 - f * 0.2 / 2))
+
+
+def test_pixel_ray_is_the_inverse_of_the_projection():
+    cam = np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(pixel_ray((100.0, 100.0), LOOK_X, 200, 45.0), [1.0, 0.0, 0.0], atol=1e-12)
+    rot = np.array([[0.6, -0.8, 0.0], [0.8, 0.6, 0.0], [0.0, 0.0, 1.0]]) @ LOOK_X    # turned about z
+    for pixel in ((13.0, 170.5), (199.0, 0.0), (120.25, 64.0)):
+        ray = pixel_ray(pixel, rot, 200, 45.0)
+        assert np.linalg.norm(ray) == pytest.approx(1.0)
+        for t in (0.5, 3.0):
+            assert project(cam + t * ray, cam, rot, 200, 45.0) == pytest.approx(pixel)
 
 
 def test_crop_is_the_window_around_the_centre_kept_inside_the_frame():

@@ -360,6 +360,15 @@ def project(point: np.ndarray, cam_pos: np.ndarray, cam_mat: np.ndarray, size: i
     return size / 2 + f * float(v[0]) / depth, size / 2 - f * float(v[1]) / depth
 
 
+def pixel_ray(pixel: tuple[float, float], cam_mat: np.ndarray, size: int, fovy_deg: float) -> np.ndarray:
+    """The unit world direction from a MuJoCo camera through (column, row) of its square pinhole frame:
+    the inverse of :func:`project` (every point along it projects to ``pixel``). Pure."""
+    f = (size / 2) / math.tan(math.radians(fovy_deg) / 2)
+    x, y = (pixel[0] - size / 2) / f, (size / 2 - pixel[1]) / f
+    ray = np.asarray(cam_mat, dtype=np.float64).reshape(3, 3) @ np.array([x, y, -1.0])
+    return ray / np.linalg.norm(ray)
+
+
 @dataclass
 class GroundTruth:
     """What the scripted baselines may know: the drone pose and the face pose."""
@@ -584,12 +593,8 @@ class DroneWorld:
         time-of-flight point sensor aimed where the face view looks (not in paper 002)."""
         self._use(slot)
         d, s = slot.data, self.s
-        f = (s.render_size / 2) / math.tan(math.radians(s.fovy) / 2)
-        x, y = (pixel[0] - s.render_size / 2) / f, (s.render_size / 2 - pixel[1]) / f
-        ray = d.cam_xmat[self.cam_id].reshape(3, 3) @ np.array([x, y, -1.0])
-        ray /= np.linalg.norm(ray)
-        hit = mujoco.mj_ray(self.model, d, d.cam_xpos[self.cam_id].copy(), ray, self._ray_groups, True,
-                            self.drone_body, None)
+        ray = pixel_ray(pixel, d.cam_xmat[self.cam_id], s.render_size, s.fovy)
+        hit = mujoco.mj_ray(self.model, d, d.cam_xpos[self.cam_id], ray, self._ray_groups, True, self.drone_body, None)
         return float(s.face_range_max) if hit < 0 else min(float(hit), float(s.face_range_max))
 
     def face_boxes(self, slot: _Slot, size: int) -> tuple[np.ndarray, int]:
@@ -858,5 +863,6 @@ __all__ = [
     "errors",
     "face_in_frame",
     "look_direction",
+    "pixel_ray",
     "project",
 ]
