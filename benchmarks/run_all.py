@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -33,6 +34,38 @@ def _sections(path: Path) -> dict[str, str]:
     if title:
         out[title] = "\n".join(cur).rstrip()
     return out
+
+
+TOOK = re.compile(r"^_Section took \d+ s\._$", re.M)
+
+
+def hand_notes(section: str) -> str:
+    """What was written by hand below a measured section's ``_Section took N s._`` line: kept when
+    the section is measured again (``--only``), so notes on a table are not lost with it. Pure."""
+    m = TOOK.search(section)
+    return section[m.end():].strip() if m else ""
+
+
+def assemble(header: list[str], sections: list[tuple[str, str]], measured: dict[str, tuple[str, float]],
+             previous: dict[str, str]) -> str:
+    """BENCHMARKS.md from ``header``, the sections in order (``(key, title)``), those ``measured`` now
+    (key -> (body, seconds)) and the ``previous`` file's sections (:func:`_sections`): a section not
+    measured now stays as it was; a measured one keeps the notes written below its last table; sections
+    this script does not write (by hand, or by a world's own script) follow. Pure."""
+    parts = list(header)
+    for key, title in sections:
+        kept = previous.get(title.split(" (")[0])
+        if key not in measured:
+            if kept:  # keep the last measured section as it was
+                parts += [kept, ""]
+            continue
+        body, seconds = measured[key]
+        head = [] if body.lstrip().startswith("## ") else [f"## {title}", ""]
+        notes = hand_notes(kept) if kept else ""
+        parts += [*head, body, "", f"_Section took {seconds:.0f} s._", "", *([notes, ""] if notes else [])]
+    mine = {title.split(" (")[0] for _, title in sections}
+    parts += [body + "\n" for title, body in previous.items() if title not in mine and title != "Benchmarks"]
+    return "\n".join(parts)
 
 
 def main() -> None:
@@ -76,27 +109,21 @@ def main() -> None:
     sections.append(("deploy", "Field export: ONNX latency (issue 15)", bench_deploy.main))
     import bench_ray
     sections.append(("ray", "Render-bound sampling on Ray actors (issue 15)", lambda: bench_ray.main([])))
-    parts = ["# Benchmarks", "",
-             f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "
-             f"{dt.date.today().isoformat()}. Ratios are measured side by side in one run on the same "
-             "machine; absolute times depend on the machine and on what else runs on it.", ""]
-    previous = _sections(args.out) if args.only else {}
+    header = ["# Benchmarks", "",
+              f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "
+              f"{dt.date.today().isoformat()}. Ratios are measured side by side in one run on the same "
+              "machine; absolute times depend on the machine and on what else runs on it.", ""]
+    previous = _sections(args.out)
+    measured: dict[str, tuple[str, float]] = {}
     for key, title, fn in sections:
         if args.only and key not in args.only:
-            kept = previous.get(title.split(" (")[0])
-            if kept:  # keep the last measured section as it was
-                parts += [kept, ""]
             continue
         t = time.perf_counter()
         print(f"== {title}", flush=True)
         body = fn()
-        head = [] if body.lstrip().startswith("## ") else [f"## {title}", ""]
-        parts += [*head, body, "", f"_Section took {time.perf_counter() - t:.0f} s._", ""]
-    # sections this script does not measure (written by hand or by a world's own bench script) stay
-    mine = {title.split(" (")[0] for _, title, _ in sections}
-    previous = previous or _sections(args.out)
-    parts += [body + "\n" for title, body in previous.items() if title not in mine and title != "Benchmarks"]
-    atomic_write_text(args.out, "\n".join(parts))
+        measured[key] = (body, time.perf_counter() - t)
+    text = assemble(header, [(k, t) for k, t, _ in sections], measured, previous)
+    atomic_write_text(args.out, text)
     print(f"wrote {args.out}")
 
 

@@ -45,6 +45,22 @@ def test_each_sensor_key_gets_its_own_encoder():
     assert sum(isinstance(m, torch.nn.Conv2d) for m in net.encoder.towers["lidar"].modules()) == 4
 
 
+def test_a_vector_key_named_in_encoders_gets_an_mlp_of_its_own():
+    space = gym.spaces.Dict({"camera": img(3, 36, 36), "range": gym.spaces.Box(0, 5, (1,), np.float32)})
+    plain = build_q_network(space, gym.spaces.Discrete(3), NetworkConfig(name="nature", fc_size=32))
+    conv = plain.encoder.fc[0].in_features - 1            # unnamed, the vector joins as it is
+    cfg = NetworkConfig(name="nature", fc_size=32, encoders={"range": {"name": "mlp", "hidden_sizes": [16, 8]}})
+    net = build_q_network(space, gym.spaces.Discrete(3), cfg)
+    sizes = [(m.in_features, m.out_features) for m in net.encoder.towers["range"].modules()
+             if isinstance(m, torch.nn.Linear)]
+    assert sizes == [(1, 16), (16, 8)] and net.encoder.fc[0].in_features == conv + 8
+    obs = {"camera": torch.zeros(2, 3, 36, 36, dtype=torch.uint8), "range": torch.tensor([[0.5], [2.0]])}
+    feats = net.encoder.towers["range"](obs["range"])
+    assert feats.shape == (2, 8) and not torch.equal(feats[0], feats[1])   # the reading changes the features
+    with pytest.raises(ConfigError, match="network.encoders.range: 'range' is a vector \\(1,\\), not an image"):
+        build_q_network(space, gym.spaces.Discrete(3), NetworkConfig(name="nature", encoders={"range": "nature"}))
+
+
 def test_a_plugin_network_is_built_from_its_import_path():
     cfg = NetworkConfig(name="pixel_toy:TinyTower")
     net = build_q_network(img(1, 8, 8), gym.spaces.Discrete(2), cfg)

@@ -47,8 +47,17 @@ class Encoder(nn.Module):
         self.towers = nn.ModuleDict()
         n_feat = 0
         for key, sub in spaces.items():
-            where = f"network.encoders.{key}" if key in cfg.encoders else "network"
-            tower, n = build_tower(sub, cfg.encoder_for(key), where)
+            own = key in cfg.encoders
+            where = f"network.encoders.{key}" if own else "network"
+            enc = cfg.encoder_for(key)
+            tower, n = build_tower(sub, enc, where)
+            if own and not is_image(sub):   # a vector key given a tower of its own: only an MLP reads a vector
+                if enc.name != "mlp":
+                    raise ConfigError(f"{where}: {key!r} is a vector {tuple(sub.shape)}, not an image, so "
+                                      f"{enc.name!r} cannot read it; use mlp (e.g. {{name: mlp, hidden_sizes: [64]}}) "
+                                      "or remove the key")
+                mlp, n = _mlp(n, enc.hidden_sizes, enc.layer_norm)
+                tower = nn.Sequential(tower, mlp)
             self.towers[key or "obs"] = tower
             n_feat += n
         if cfg.name == "mlp":
