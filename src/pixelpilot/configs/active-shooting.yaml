@@ -57,6 +57,10 @@ network:
   name: nature                  # paper Table 1's layers, one tower per view (84 -> 20 -> 9 -> 7; 64 -> 15 -> 6 -> 4) ...
   filters: [16, 32, 32]         # ... at half its widths (paper 32, 64, 64; FC 512): 2.6x faster updates
   fc_size: 256                  # on one CPU thread (13 vs 34 ms per batch of 32)
+  encoders:                     # not in the paper: the rangefinder's one number through an MLP of its own
+    range: {name: mlp, hidden_sizes: [64]}   # (64 features beside the towers' 2,080), not one FC weight each:
+                                # true view, test people 0.155 / 0.148 m (seeds 0 / 1) against 0.162 / 0.213
+                                # with the range fed as it is (BENCHMARKS.md "The range through its own MLP")
 agent:
   double: true                  # not in the paper
   dueling: true                 # paper section 2.2
