@@ -51,11 +51,12 @@ class Encoder(nn.Module):
             where = f"network.encoders.{key}" if own else "network"
             enc = cfg.encoder_for(key)
             tower, n = build_tower(sub, enc, where)
-            if own and not is_image(sub):   # a vector key given a tower of its own: only an MLP reads a vector
+            if own and not is_image(sub) and ":" not in enc.name:   # a vector key named here (a plug-in
+                # builds its own tower): only an MLP reads a vector
                 if enc.name != "mlp":
                     raise ConfigError(f"{where}: {key!r} is a vector {tuple(sub.shape)}, not an image, so "
-                                      f"{enc.name!r} cannot read it; use mlp (e.g. {{name: mlp, hidden_sizes: [64]}}) "
-                                      "or remove the key")
+                                      f"{enc.name!r} cannot read it; use mlp (e.g. {{name: mlp, hidden_sizes: [64]}}), a "
+                                      "plug-in 'package.module:factory' or remove the key")
                 mlp, n = _mlp(n, enc.hidden_sizes, enc.layer_norm)
                 tower = nn.Sequential(tower, mlp)
             self.towers[key or "obs"] = tower
