@@ -20,7 +20,7 @@ from pixelpilot.tasks.registry import TaskOptions, get_task
 
 BIN = Path(sys.executable).parent
 # the whole frame (the face view is the last test's); size 32 needs padding on the Nature CNN's 2nd and 3rd convs (32 -> 7 -> 3 -> 3)
-TINY = ["env.kwargs.face_view=0", "env.kwargs.face_range=false", "task.eval_workers=1", "env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "env.kwargs.max_steps=20", "env.num_envs=2",
+TINY = ["env.kwargs.face_view=0", "env.kwargs.face_range=false", "network.encoders={}", "task.eval_workers=1", "env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "env.kwargs.max_steps=20", "env.num_envs=2",
         "train.total_timesteps=300", "train.log_interval=100", "train.checkpoint_interval=300",
         "agent.learning_starts=100", "replay.capacity=1000", "eval.interval=150", "eval.episodes=2",
         "task.eval_episodes=4", "task.eval_num_envs=2", "task.trajectory_episodes=2",
@@ -293,6 +293,7 @@ def test_the_report_says_what_drl_observed():
 
     cfg = load_config(default_config_path(), [])
     assert cfg.env.kwargs["face_range"] and "rangefinder" in face_view_note(cfg, {"arch": "small"})
+    assert "MLP of its own" in face_view_note(cfg, {"arch": "small"})   # the config's network.encoders.range
     plain = load_config(default_config_path(), ["env.kwargs.face_range=false"])
     note = face_view_note(plain, None)
     assert "rangefinder" not in note and "64 px face view" in note and "true place" in note

@@ -3,18 +3,17 @@
 # The CPU default (pixelpilot run active-shooting): 84x84 frames (render ~2-3 ms/frame,
 # benchmarks/bench_drone.py), a half-width Nature CNN, a larger replay pool, scaled and shaped
 # rewards and 13x fewer steps than the paper; the paper's values are in active-shooting-paper.yaml.
-# Time on 2 CPU cores: 51 min end to end without the rangefinder (e2e9: training 28 min with the face
-# detector and refiner beside it in a second process, the 2 x 500-episode evaluation 23 min; BENCHMARKS.md
-# "A detector trained twice as long"); the rangefinder's ray costs ~12 us a step (0.2 % of the step),
-# its runs trained and evaluated as fast (the end to end time with it not measured as one run).
+# Time on 2 CPU cores: 46 min end to end (e2e11: training 26 min with the face detector and refiner
+# beside it in a second process, the 2 x 500-episode evaluation 20 min; BENCHMARKS.md "The range through
+# its own MLP"); the rangefinder's ray costs ~12 us a step (0.2 % of the step).
 # Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". From the whole 84 px
 # frame this CNN reads the face's turn to ~8 degrees only (BENCHMARKS.md, "Can the pixels tell the
 # pose?") and the DQN did not beat stay; so the agent also sees a 64 px face view of the 200 px render
 # (face_view below, not in the paper: paper 003's detector-first order), cut around the face's true place
 # in training and around the task's face detector's find, corrected by its refiner, in every evaluation
 # the goals use, and a rangefinder reading along the view's centre (face_range below, not in the paper).
-# The goals of issue 12 (DRL test error <= 0.3x stay's) are still NOT reached: 0.36x (BENCHMARKS.md
-# "A rangefinder beside the camera"; 0.39x without the rangefinder, "A detector trained twice as long").
+# The goals of issue 12 (DRL test error <= 0.3x stay's) are still NOT reached: 0.31x (0.192 m; 0.25x on the
+# true face view; BENCHMARKS.md "The range through its own MLP"; 0.39x without the rangefinder).
 name: active-shooting
 env:
   id: pixelpilot/ActiveShooting-v0
@@ -32,17 +31,18 @@ env:
                                 # learn to approach; with gamma 0.95 (Ng et al.'s invariant form) its
                                 # (1 - gamma) phi bias paid for staying far and 65k steps did no better
     face_view: 64               # not in the paper: observe {frame: 84x84, face: 64x64 crop of the 200 px render
-    face_view_source: 200       # around the face}; 0 turns it off (with face_range: false; the whole frame alone, 1.01x stay)
+    face_view_source: 200       # around the face}; 0 turns it off (with face_range: false, network.encoders={}; the whole frame alone, 1.01x stay)
     face_view_jitter: 0         # training crops' centre moved by up to N px: 4 px (the detector's typical
                                 # error) closed the view gap but learned the approach worse and was no
                                 # better on the detected view (0.81x against 0.77x stay; BENCHMARKS.md)
     face_range: true            # not in the paper: a rangefinder aimed at the face view's centre (metres to the
                                 # first surface on that ray, MuJoCo's mj_ray; in evaluation through the detector's
-                                # centre), so a head's distance need not be judged by its size; false for an RGB-only
-                                # rig (e2e9's 0.238 m, 0.39x). Alone it did not lower the test error (the DQN still
-                                # judged by size: 0.231 / 0.213 m true view, seeds 0 / 1); with the sizes drawn below
+                                # centre), so a head's distance need not be judged by its size; false (with
+                                # network.encoders={}) for an RGB-only rig (e2e9's 0.238 m, 0.39x). Alone it did
+                                # not lower the test error (the DQN still judged by size: 0.231 / 0.213 m true view, seeds 0 / 1); with the sizes drawn below
                                 # 0.162 / 0.213 m, and 0.219 m (0.36x) on the goals' 500 detected-view episodes
-                                # (seed 0; seed 1 0.244 m). BENCHMARKS.md "A rangefinder beside the camera"
+                                # (seed 0; seed 1 0.244 m). BENCHMARKS.md "A rangefinder beside the camera";
+                                # read through its own MLP (network.encoders below): 0.192 m (0.31x)
     person_scale_jitter: 0.08   # not in the paper: each training episode's person at 1 +- U(j) times their size, so
                                 # that their size stops saying how far they are. Without the rangefinder 0.08 was
                                 # worse end to end (0.259 against 0.238 m; BENCHMARKS.md "People of drawn sizes")

@@ -70,6 +70,8 @@ def face_view_note(cfg, face_summary: dict | None) -> str:
     if cfg.env.kwargs.get("face_range"):
         seen += ("; and a rangefinder's reading along the ray through the view's centre (face_range, not in the "
                  "paper)")
+        if "range" in cfg.network.encoders:
+            seen += ", read through an MLP of its own (network.encoders.range)"
     return seen
 
 
