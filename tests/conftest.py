@@ -1,8 +1,24 @@
 import pixelpilot.core.gl  # noqa: F401  (before mujoco: the offscreen GL backend)
 
+import importlib.util
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture
+def bench_script():
+    """``bench_script("run_all")``: benchmarks/run_all.py loaded as a module (the scripts are no package)."""
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+    return load
 
 
 class CounterEnv(gym.Env):

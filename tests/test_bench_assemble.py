@@ -1,19 +1,6 @@
 """benchmarks/run_all.py writes BENCHMARKS.md: a section measured again keeps the notes written below
 its table, a section not measured stays as it was, hand-written sections follow."""
 
-import importlib.util
-from pathlib import Path
-
-RUN_ALL = Path(__file__).resolve().parents[1] / "benchmarks" / "run_all.py"
-
-
-def _run_all():
-    spec = importlib.util.spec_from_file_location("run_all", RUN_ALL)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 OLD = """# Benchmarks
 
 old header
@@ -39,8 +26,8 @@ Written by hand from the runs below.
 """
 
 
-def test_a_measured_section_keeps_its_hand_notes_and_the_others_stay(tmp_path):
-    mod = _run_all()
+def test_a_measured_section_keeps_its_hand_notes_and_the_others_stay(tmp_path, bench_script):
+    mod = bench_script("run_all")
     path = tmp_path / "BENCHMARKS.md"
     path.write_text(OLD)
     sections = [("drone", "Drone world (issue 12)"), ("driving", "Driving (issue 13)")]
@@ -55,8 +42,8 @@ def test_a_measured_section_keeps_its_hand_notes_and_the_others_stay(tmp_path):
     assert "Written by hand from the runs below." in text and "old header" not in text
 
 
-def test_hand_notes_are_what_follows_the_took_line():
-    mod = _run_all()
+def test_hand_notes_are_what_follows_the_took_line(bench_script):
+    mod = bench_script("run_all")
     assert mod.hand_notes("## A\n\n| x |\n\n_Section took 5 s._\n\nnote\n") == "note"
     assert mod.hand_notes("## A\n\n| x |\n\n_Section took 5 s._\n") == ""
     assert mod.hand_notes("## B (by hand)\n\nno took line\n") == ""

@@ -1,25 +1,12 @@
 """benchmarks/bench_drone.py's render ceiling renders the frames an env run shows (as BENCHMARKS.md says)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
 from pixelpilot.worlds.drone.env import ActiveShootingEnv
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_drone.py"
-
-
-def _bench_drone():
-    spec = importlib.util.spec_from_file_location("bench_drone", BENCH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_the_ceilings_recorded_views_are_the_frames_the_env_returns():
+def test_the_ceilings_recorded_views_are_the_frames_the_env_returns(bench_script):
     acts = np.random.default_rng(0).integers(0, 9, 150)
-    views = _bench_drone().recorded_views(32, acts)
+    views = bench_script("bench_drone").recorded_views(32, acts)
     env = ActiveShootingEnv(size=32)
     env.reset(seed=0)
     world, renderer, resets = env.world, env._renderer, 0
