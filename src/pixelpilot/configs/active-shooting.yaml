@@ -31,7 +31,8 @@ env:
                                 # learn to approach; with gamma 0.95 (Ng et al.'s invariant form) its
                                 # (1 - gamma) phi bias paid for staying far and 65k steps did no better
     face_view: 64               # not in the paper: observe {frame: 84x84, face: 64x64 crop of the 200 px render
-    face_view_source: 200       # around the face}; 0 turns it off (with face_range: false, network.encoders={}; the whole frame alone, 1.01x stay)
+    face_view_source: 200       # around the face}; 0 turns it off (with face_range: false and
+                                # network.encoders={}; the whole frame alone, 1.01x stay)
     face_view_jitter: 0         # training crops' centre moved by up to N px: 4 px (the detector's typical
                                 # error) closed the view gap but learned the approach worse and was no
                                 # better on the detected view (0.81x against 0.77x stay; BENCHMARKS.md)
@@ -39,7 +40,8 @@ env:
                                 # first surface on that ray, MuJoCo's mj_ray; in evaluation through the detector's
                                 # centre), so a head's distance need not be judged by its size; false (with
                                 # network.encoders={}) for an RGB-only rig (e2e9's 0.238 m, 0.39x). Alone it did
-                                # not lower the test error (the DQN still judged by size: 0.231 / 0.213 m true view, seeds 0 / 1); with the sizes drawn below
+                                # not lower the test error (the DQN still judged by size: 0.231 / 0.213 m true
+                                # view, seeds 0 / 1); with the sizes drawn below
                                 # 0.162 / 0.213 m, and 0.219 m (0.36x) on the goals' 500 detected-view episodes
                                 # (seed 0; seed 1 0.244 m). BENCHMARKS.md "A rangefinder beside the camera";
                                 # read through its own MLP (network.encoders below): 0.192 m (0.31x)
