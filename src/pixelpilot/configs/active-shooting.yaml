@@ -13,7 +13,7 @@
 # in training and around the task's face detector's find, corrected by its refiner, in every evaluation
 # the goals use, and a rangefinder reading along the view's centre (face_range below, not in the paper).
 # The goals of issue 12 (DRL test error <= 0.3x stay's) are still NOT reached: 0.31x (0.192 m; 0.25x on the
-# true face view; BENCHMARKS.md "The range through its own MLP"; 0.39x without the rangefinder).
+# true face view; seed 1: 0.300x; BENCHMARKS.md "The range through its own MLP"; 0.39x without the rangefinder).
 name: active-shooting
 env:
   id: pixelpilot/ActiveShooting-v0
