@@ -50,6 +50,7 @@ def test_a_vector_key_named_in_encoders_gets_an_mlp_of_its_own():
     plain = build_q_network(space, gym.spaces.Discrete(3), NetworkConfig(name="nature", fc_size=32))
     conv = plain.encoder.fc[0].in_features - 1            # unnamed, the vector joins as it is
     cfg = NetworkConfig(name="nature", fc_size=32, encoders={"range": {"name": "mlp", "hidden_sizes": [16, 8]}})
+    torch.manual_seed(0)   # an unseeded init could leave every ReLU of the last layer dark (~0.4 % of draws)
     net = build_q_network(space, gym.spaces.Discrete(3), cfg)
     sizes = [(m.in_features, m.out_features) for m in net.encoder.towers["range"].modules()
              if isinstance(m, torch.nn.Linear)]
