@@ -33,9 +33,12 @@ env:
     face_view: 64               # not in the paper: observe {frame: 84x84, face: 64x64 crop of the 200 px render
     face_view_source: 200       # around the face}; 0 turns it off (with face_range: false and
                                 # network.encoders={}; the whole frame alone, 1.01x stay)
-    face_view_jitter: 0         # training crops' centre moved by up to N px: 4 px (the detector's typical
-                                # error) closed the view gap but learned the approach worse and was no
-                                # better on the detected view (0.81x against 0.77x stay; BENCHMARKS.md)
+    face_view_jitter: 1         # not in the paper: training crops' centre moved by an integer offset in -1..1 px
+                                # per axis (the refined detector's crops are ~0.2 px off, the DQN steers
+                                # differently on crops a pixel apart): 500 detected test episodes 0.174 / 0.180 m
+                                # (0.28x / 0.29x stay, seeds 0 / 1) against 0.192 / 0.184 m with 0 (BENCHMARKS.md
+                                # "One pixel of crop jitter"); 4 px (the unrefined detector's error) learned the
+                                # approach worse (0.81x against 0.77x stay, before the refiner)
     face_range: true            # not in the paper: a rangefinder aimed at the face view's centre (metres to the
                                 # first surface on that ray, MuJoCo's mj_ray; in evaluation through the detector's
                                 # centre), so a head's distance need not be judged by its size; false (with
