@@ -3,17 +3,18 @@
 # The CPU default (pixelpilot run active-shooting): 84x84 frames (render ~2-3 ms/frame,
 # benchmarks/bench_drone.py), a half-width Nature CNN, a larger replay pool, scaled and shaped
 # rewards and 13x fewer steps than the paper; the paper's values are in active-shooting-paper.yaml.
-# Time on 2 CPU cores: 46 min end to end (e2e11: training 26 min with the face detector and refiner
-# beside it in a second process, the 2 x 500-episode evaluation 20 min; BENCHMARKS.md "The range through
-# its own MLP"); the rangefinder's ray costs ~12 us a step (0.2 % of the step).
+# Time on 2 CPU cores: 42 min end to end (e2e12: training 24 min with the face detector and refiner
+# beside it in a second process, the 2 x 500-episode evaluation 18 min; BENCHMARKS.md "One pixel of
+# crop jitter"); the rangefinder's ray costs ~12 us a step (0.2 % of the step).
 # Measured runs and what they reached: BENCHMARKS.md, "Drone active shooting". From the whole 84 px
 # frame this CNN reads the face's turn to ~8 degrees only (BENCHMARKS.md, "Can the pixels tell the
 # pose?") and the DQN did not beat stay; so the agent also sees a 64 px face view of the 200 px render
 # (face_view below, not in the paper: paper 003's detector-first order), cut around the face's true place
 # in training and around the task's face detector's find, corrected by its refiner, in every evaluation
 # the goals use, and a rangefinder reading along the view's centre (face_range below, not in the paper).
-# The goals of issue 12 (DRL test error <= 0.3x stay's) are still NOT reached: 0.31x (0.192 m; 0.25x on the
-# true face view; seed 1: 0.300x; BENCHMARKS.md "The range through its own MLP"; 0.39x without the rangefinder).
+# Issue 12's goals: DRL test error <= 0.3x stay's met, narrowly: 0.28x (0.174 m; seed 1 0.29x; 0.20x on the
+# true face view; BENCHMARKS.md "One pixel of crop jitter"; 0.31x without the jitter, 0.39x without the
+# rangefinder); <= 1.5x the scripted controller's (0.052 m) NOT met: 3.4x.
 name: active-shooting
 env:
   id: pixelpilot/ActiveShooting-v0
@@ -47,7 +48,8 @@ env:
                                 # view, seeds 0 / 1); with the sizes drawn below
                                 # 0.162 / 0.213 m, and 0.219 m (0.36x) on the goals' 500 detected-view episodes
                                 # (seed 0; seed 1 0.244 m). BENCHMARKS.md "A rangefinder beside the camera";
-                                # read through its own MLP (network.encoders below): 0.192 m (0.31x)
+                                # read through its own MLP (network.encoders below): 0.192 m (0.31x);
+                                # with face_view_jitter 1 too: 0.174 m (0.28x)
     person_scale_jitter: 0.08   # not in the paper: each training episode's person at 1 +- U(j) times their size, so
                                 # that their size stops saying how far they are. Without the rangefinder 0.08 was
                                 # worse end to end (0.259 against 0.238 m; BENCHMARKS.md "People of drawn sizes")
