@@ -37,6 +37,7 @@ import platform
 import sys
 import time
 
+import pixelpilot.core.gl  # noqa: F401  (sets MUJOCO_GL before mujoco's first import, so the script runs alone)
 import mujoco
 import numpy as np
 
