@@ -9,6 +9,7 @@ import numpy as np
 
 from pixelpilot.worlds.drone.env import ActiveShootingEnv
 
+
 def test_the_ceilings_recorded_views_are_the_frames_the_env_returns(bench_script):
     acts = np.random.default_rng(0).integers(0, 9, 150)
     views = bench_script("bench_drone").recorded_views(32, acts)
