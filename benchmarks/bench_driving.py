@@ -21,8 +21,8 @@ import time
 import numpy as np
 
 import pixelpilot.worlds  # noqa: F401  (registers the envs)
-from pixelpilot.worlds.road.baselines import LaneKeepingController, RandomPolicy, run_episode
-from pixelpilot.worlds.road.env import DrivingEnv
+from pixelpilot.worlds.driving.baselines import LaneKeepingController, RandomPolicy, run_episode
+from pixelpilot.worlds.driving.env import DrivingEnv
 
 # name -> (kwargs, road pool warmed up before timing)
 CONFIGS = {

@@ -41,7 +41,7 @@ import pixelpilot.core.gl  # noqa: F401  (sets MUJOCO_GL before mujoco's first i
 import mujoco
 import numpy as np
 
-from pixelpilot.worlds.drone.env import ActiveShootingEnv, ActiveShootingVectorEnv
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, ActiveShootingVectorEnv
 
 
 def _per_s(fns: dict, n: int, rounds: int = 5) -> tuple[dict[str, float], dict[str, np.ndarray]]:

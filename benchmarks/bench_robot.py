@@ -1,4 +1,4 @@
-"""Robot benchmarks (issue 14): RobotDrive-v0 env steps/s (CPU default and the paper's 8 x 320x160
+"""Robot benchmarks (issue 14): Robot-v0 env steps/s (CPU default and the paper's 8 x 320x160
 cameras), the Faster R-CNN's FPS on CPU on one and two threads (untrained weights: the cost of a
 forward pass does not depend on them, except through the number of boxes kept), and the FPS of the
 whole perception + decision loop (render the front cameras, detect, heat map, Q-network, step).
@@ -24,7 +24,7 @@ from pixelpilot.config.schema import AgentConfig, NetworkConfig
 from pixelpilot.agents.dqn import DQNLearner
 from pixelpilot.perception.detector import DetectorConfig, build_detector, load_detector, measure_fps
 from pixelpilot.perception.observation import DetectorHeatmapObservation
-from pixelpilot.worlds.robot.env import RobotDriveEnv
+from pixelpilot.worlds.robot.env import RobotEnv
 from pixelpilot.worlds.robot.rig import rgb_to_yuv
 
 ENVS = {"CPU default (8 cameras 160x80, 2 front rendered per step)": {},
@@ -32,7 +32,7 @@ ENVS = {"CPU default (8 cameras 160x80, 2 front rendered per step)": {},
 
 
 def env_sps(kw: dict, steps: int) -> float:
-    env = RobotDriveEnv(**kw)
+    env = RobotEnv(**kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     t = time.perf_counter()
@@ -48,7 +48,7 @@ def env_sps(kw: dict, steps: int) -> float:
 def loop_fps(model, steps: int, threads: int) -> tuple[float, float]:
     """(loop FPS, share of the loop in the detector) of detect + act + step on ``threads`` threads."""
     torch.set_num_threads(threads)
-    env = DetectorHeatmapObservation(RobotDriveEnv(), model, 0.5)
+    env = DetectorHeatmapObservation(RobotEnv(), model, 0.5)
     net = NetworkConfig(name="conv", layers=[[32, 5, 2], [64, 3, 2], [64, 3, 2]], fc_size=256)
     learner = DQNLearner(env.observation_space, env.action_space, AgentConfig(), net, torch.device("cpu"))
     obs, _ = env.reset(seed=0)
@@ -75,10 +75,10 @@ def main(argv: list[str] | None = None) -> str:
              "| what | per second |", "|---|---|"]
     for name, kw in ENVS.items():
         sps = env_sps(kw, args.steps)
-        lines.append(f"| RobotDrive-v0 env steps, {name}, segmentation heat map | {sps:.1f} |")
+        lines.append(f"| Robot-v0 env steps, {name}, segmentation heat map | {sps:.1f} |")
         print(name, sps, flush=True)
     frames = {"160x80": np.zeros((80, 160, 3), np.uint8), "320x160": np.zeros((160, 320, 3), np.uint8)}
-    env = RobotDriveEnv(camera_width=320, camera_height=160)
+    env = RobotEnv(camera_width=320, camera_height=160)
     env.reset(seed=4)
     frames["320x160"] = rgb_to_yuv(env.world.rig[3].rgb(env.world.data))
     env.close()

@@ -33,8 +33,8 @@ import torch.nn as nn
 
 from pixelpilot.config import load_config
 from pixelpilot.models.q_network import QNetwork
-from pixelpilot.worlds.drone.baselines import ScriptedController, ground_truths
-from pixelpilot.worlds.drone.env import STAY, ActiveShootingVectorEnv, DroneSettings, GroundTruth
+from pixelpilot.worlds.active_shooting.baselines import ScriptedController, ground_truths
+from pixelpilot.worlds.active_shooting.env import STAY, ActiveShootingVectorEnv, DroneSettings, GroundTruth
 
 NAMES = ("fp forward", "fp lateral", "fp up", "face bearing", "normal sin", "normal cos")
 

@@ -25,8 +25,8 @@ KWARGS = {
     "pixelpilot/Navigation-v0": lambda f: {"size": 36, "max_steps": 15},
     "pixelpilot/ActiveShooting-v0": lambda f: {"size": 32, "max_steps": 20},
     "pixelpilot/Driving-v0": lambda f: {"size": 32, "max_frames": 60},
-    "pixelpilot/RobotDrive-v0": lambda f: {"cameras": 2, "camera_width": 64, "camera_height": 32, "obs_width": 32,
-                                           "obs_height": 16, "max_frames": 60},
+    "pixelpilot/Robot-v0": lambda f: {"cameras": 2, "camera_width": 64, "camera_height": 32, "obs_width": 32,
+                                      "obs_height": 16, "max_frames": 60},
 }
 
 
@@ -57,3 +57,23 @@ def test_native_batch_matches_sync_vector_env(env_id, tmp_path_factory):
             np.testing.assert_array_equal(x[i], y[i], err_msg=f"step {t}, output {i}")
     native.close()
     sync.close()
+
+
+@pytest.mark.parametrize("old", sorted(pe.ALIASES))
+def test_old_id_warns_and_makes_the_same_env(old, tmp_path_factory):
+    new = pe.ALIASES[old]
+    kwargs = KWARGS[new](tmp_path_factory)
+    with pytest.warns(FutureWarning, match=f"env id {old} is now {new}; use {new}"):
+        before = gym.make(old, **kwargs)
+    after = gym.make(new, **kwargs)
+    assert type(before.unwrapped) is type(after.unwrapped)
+    a, _ = before.reset(seed=5)
+    b, _ = after.reset(seed=5)
+    np.testing.assert_array_equal(a, b)
+    for t, action in enumerate([0, 1, 2, 3, 4, 0, 0, 3]):
+        x, y = before.step(action), after.step(action)
+        np.testing.assert_array_equal(x[0], y[0], err_msg=f"step {t}")
+        assert x[1:4] == y[1:4], f"step {t}"
+    assert a.any(), "a blank frame would match anything"
+    before.close()
+    after.close()

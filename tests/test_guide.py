@@ -135,7 +135,7 @@ def test_bad_guide_on_the_cli_is_one_line_exit_2_and_writes_nothing(tmp_path, ca
 
 
 def test_the_drone_and_road_worlds_offer_their_scripted_policies():
-    from pixelpilot.worlds.drone.baselines import ScriptedController, ground_truths
+    from pixelpilot.worlds.active_shooting.baselines import ScriptedController, ground_truths
 
     envs = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="vector_entry_point", size=32)
     envs.reset(seed=3)

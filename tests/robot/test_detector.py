@@ -69,9 +69,9 @@ def test_detector_heatmap_in_a_sync_vector_env_matches_the_single_env_wrapper():
 
     kw = dict(SMALL, camera_width=64, camera_height=32, obs_width=32, obs_height=16, max_frames=40)
     model = build_detector(DetectorConfig(arch="tiny", min_size=32, max_size=64)).eval()   # untrained: some boxes
-    vec = DetectorHeatmapVector(gym.vector.SyncVectorEnv([lambda: gym.make("pixelpilot/RobotDrive-v0", **kw)] * 2),
+    vec = DetectorHeatmapVector(gym.vector.SyncVectorEnv([lambda: gym.make("pixelpilot/Robot-v0", **kw)] * 2),
                                 model, threshold=0.01)
-    single = [DetectorHeatmapObservation(gym.make("pixelpilot/RobotDrive-v0", **kw), model, 0.01) for _ in range(2)]
+    single = [DetectorHeatmapObservation(gym.make("pixelpilot/Robot-v0", **kw), model, 0.01) for _ in range(2)]
     raw, _ = vec.env.reset(seed=[3, 4])
     obs, _ = vec.reset(seed=[3, 4])
     one = [e.reset(seed=s)[0] for e, s in zip(single, (3, 4), strict=True)]
@@ -84,7 +84,7 @@ def test_detector_heatmap_in_a_sync_vector_env_matches_the_single_env_wrapper():
     vec.close()
     for e in single:
         e.close()
-    with pytest.raises(PixelpilotError, match="RobotDrive-v0 with detection_channel=true"):
+    with pytest.raises(PixelpilotError, match="Robot-v0 with detection_channel=true"):
         DetectorHeatmapVector(gym.vector.SyncVectorEnv([lambda: gym.make("CartPole-v1")]), model)
 
 

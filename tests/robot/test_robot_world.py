@@ -1,4 +1,4 @@
-"""RobotDrive-v0: the paper's speed rules, gap keeping, the stop rule and its measurements, boxes
+"""Robot-v0: the paper's speed rules, gap keeping, the stop rule and its measurements, boxes
 from the segmentation render at known positions, the env's checks."""
 
 import gymnasium as gym
@@ -9,8 +9,8 @@ from gymnasium.utils.env_checker import check_env
 
 import pixelpilot  # noqa: F401  (registers the envs)
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.worlds.robot.env import RobotDriveEnv
-from pixelpilot.worlds.road.traffic import IDMParams
+from pixelpilot.worlds.robot.env import RobotEnv
+from pixelpilot.worlds.driving.traffic import IDMParams
 from pixelpilot.worlds.robot.motion import (DECELERATE, FORWARD, LEFT, RIGHT, STOP, MotionParams, MotionState,
                                             apply_action, lane_change_safe, lateral_step, longitudinal_accel,
                                             min_stopping_distance, speed_step)
@@ -77,7 +77,7 @@ def test_lane_changes_need_speed_a_standing_robot_does_not_slide_sideways():
     assert slow == pytest.approx(-np.tan(np.radians(p.max_heading_deg)) * dt)
     assert lateral_step(3.49, 3.5, 20.0, dt, p) == pytest.approx(0.01)               # never past the lane
     # in the world: stopped, then asked to change lanes, the robot stays in its lane until it moves
-    env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, lane_change_check=False)
+    env = RobotEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, lane_change_check=False)
     env.reset(seed=0, options={"scenario_seed": 3})
     for _ in range(40):
         env.step(STOP)
@@ -93,7 +93,7 @@ def test_lane_changes_need_speed_a_standing_robot_does_not_slide_sideways():
 
 
 def test_env_speed_follows_the_set_speed_within_30_80():
-    env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=2, max_frames=1000,
+    env = RobotEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=2, max_frames=1000,
                         route_length=800.0)
     env.reset(seed=0, options={"scenario_seed": 3})
     t = env.world.traffic                                     # the one other robot: far behind, oncoming lane
@@ -115,7 +115,7 @@ def test_env_speed_follows_the_set_speed_within_30_80():
 
 
 def test_hard_brake_ahead_triggers_the_stop_rule_and_the_distances_are_physical():
-    env = RobotDriveEnv(**SMALL)
+    env = RobotEnv(**SMALL)
     found = 0
     for seed in seeds_of("hard_brake", 4):
         env.reset(seed=0, options={"scenario_seed": seed})
@@ -136,7 +136,7 @@ def test_hard_brake_ahead_triggers_the_stop_rule_and_the_distances_are_physical(
 
 
 def test_boxes_from_segmentation_match_objects_at_known_positions():
-    env = RobotDriveEnv(cameras=2, camera_width=160, camera_height=80, camera_spacing_deg=0.001, vehicles=1,
+    env = RobotEnv(cameras=2, camera_width=160, camera_height=80, camera_spacing_deg=0.001, vehicles=1,
                         pedestrians=1, parked_cars=False, curves=False)
     env.reset(seed=0, options={"scenario_seed": 3})
     w = env.world
@@ -176,20 +176,20 @@ def test_boxes_from_instances_and_heatmap_exact():
 
 
 def test_check_env_and_bad_kwargs():
-    env = gym.make("pixelpilot/RobotDrive-v0", **SMALL)
+    env = gym.make("pixelpilot/Robot-v0", **SMALL)
     check_env(env.unwrapped, skip_render_check=True)
     obs, _ = env.reset(seed=1)
     assert obs.shape == (4, 16, 64) and env.observation_space.contains(obs)
     env.close()
     with pytest.raises(PixelpilotError, match="no argument 'camras'"):
-        RobotDriveEnv(camras=8)
+        RobotEnv(camras=8)
     with pytest.raises(PixelpilotError, match="stop_rule"):
-        RobotDriveEnv(stop_rule="sometimes")
+        RobotEnv(stop_rule="sometimes")
 
 
 def test_a_crash_reports_where_the_other_robot_was():
     # a robot alongside in the next lane, and the ego changes lanes into it
-    env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, stop_rule="agent",
+    env = RobotEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, stop_rule="agent",
                         parked_cars=False, lane_change_check=False)
     env.reset(seed=0, options={"scenario_seed": 3})
     w, t = env.world, env.world.traffic
@@ -231,7 +231,7 @@ def test_lane_change_safety_mobil_criterion_by_hand():
 def test_a_lane_change_into_a_robot_alongside_is_called_off():
     # the staged side crash above with the check on (the default): the robot stays in its lane
     for check in (True, False):
-        env = RobotDriveEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, stop_rule="agent",
+        env = RobotEnv(**{**SMALL, "vehicles": 1}, scenarios=["free"], lanes_forward=3, stop_rule="agent",
                             parked_cars=False, lane_change_check=check)
         env.reset(seed=0, options={"scenario_seed": 3})
         w, t = env.world, env.world.traffic
@@ -257,7 +257,7 @@ def test_the_other_robots_look_like_robots_one_object_each_with_the_cars_contact
 
     looks = {}
     for look in ("robot", "car"):
-        env = RobotDriveEnv(**{**SMALL, "vehicles": 2}, traffic_look=look)
+        env = RobotEnv(**{**SMALL, "vehicles": 2}, traffic_look=look)
         env.reset(seed=0)
         m = env.world.model
         cls, inst = geom_instances(m)
@@ -275,4 +275,4 @@ def test_the_other_robots_look_like_robots_one_object_each_with_the_cars_contact
     assert [n for n, p in robot.items() if p[2]] == ["car_body0"]            # only the deck collides
     assert robot["car_body0"][3] != looks["car"]["car_body0"][3]             # not a car's colour
     with pytest.raises(PixelpilotError, match="traffic_look"):
-        RobotDriveEnv(traffic_look="truck")
+        RobotEnv(traffic_look="truck")

@@ -4,7 +4,7 @@
 # does not give are as in robot.yaml.
 name: robot-paper
 env:
-  id: pixelpilot/RobotDrive-v0
+  id: pixelpilot/Robot-v0
   num_envs: 1
   vectorization: sync
   kwargs:

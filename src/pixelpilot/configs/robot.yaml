@@ -1,12 +1,12 @@
 # Detector-guided mobile robot (paper 003): a Double DQN drives a robot among other robots and
-# pedestrians on a multi-lane road (pixelpilot/RobotDrive-v0) from its two front cameras (YUV,
+# pedestrians on a multi-lane road (pixelpilot/Robot-v0) from its two front cameras (YUV,
 # downscaled) and a detection heat map; a torchvision Faster R-CNN trained from scratch on rendered
 # frames is the detector. CPU default for 2 shared cores: the paper's structure at a quarter of its
 # camera pixels and a short run; configs/robot-paper.yaml has the paper's values. Values the paper
 # does not give are marked.
 name: robot
 env:
-  id: pixelpilot/RobotDrive-v0
+  id: pixelpilot/Robot-v0
   num_envs: 1
   vectorization: sync
   kwargs:

@@ -1,4 +1,4 @@
-"""The detector's data set: frames rendered from ``pixelpilot/RobotDrive-v0`` scenarios, labelled
+"""The detector's data set: frames rendered from ``pixelpilot/Robot-v0`` scenarios, labelled
 from the segmentation render (:mod:`pixelpilot.worlds.robot.rig`), and the 5-fold split over
 scenario seeds.
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write
-from pixelpilot.worlds.robot.env import RobotDriveEnv
+from pixelpilot.worlds.robot.env import RobotEnv
 from pixelpilot.worlds.robot.rig import rgb_to_yuv
 
 POLICY_P = (0.4, 0.15, 0.15, 0.05, 0.25)   # forward, left, right, stop, decelerate
@@ -50,7 +50,7 @@ def folds(seeds, k: int = 5) -> list[np.ndarray]:
 
 def render_frames(env_kwargs: dict, seeds, steps_per_seed: int = 30, every: int = 5, cameras: str = "all",
                   policy_seed: int = 0) -> FrameSet:
-    env = RobotDriveEnv(**env_kwargs)
+    env = RobotEnv(**env_kwargs)
     rng = np.random.default_rng(policy_seed)
     imgs, boxes, labels, sd, cams = [], [], [], [], []
     try:

@@ -34,8 +34,8 @@ import numpy as np
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import predict
 from pixelpilot.perception.face_refiner import crop_offset, refine
-from pixelpilot.worlds.drone.baselines import ScriptedController
-from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around
+from pixelpilot.worlds.active_shooting.baselines import ScriptedController
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
 
 FACE = 1   # the detector's one class (0 is torchvision's background)
 

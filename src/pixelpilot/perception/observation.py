@@ -1,6 +1,6 @@
 """The trained detector as the DQN's sensor front end.
 
-``DetectorHeatmapObservation`` wraps one ``pixelpilot/RobotDrive-v0`` (made with
+``DetectorHeatmapObservation`` wraps one ``pixelpilot/Robot-v0`` (made with
 ``detection_channel=True``) and replaces the heat map channel, which the env fills from the
 segmentation render (a perfect detector), with the boxes of a trained detector on the same
 front-camera frames (YUV, full camera resolution), each box filled with its score where the score
@@ -18,19 +18,19 @@ import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import predict
-from pixelpilot.worlds.robot.env import RobotDriveEnv
+from pixelpilot.worlds.robot.env import RobotEnv
 from pixelpilot.worlds.robot.rig import box_heatmap, rgb_to_yuv
 
 
-def _robot(env: gym.Env, who: str) -> RobotDriveEnv:
+def _robot(env: gym.Env, who: str) -> RobotEnv:
     base = env.unwrapped
-    if not isinstance(base, RobotDriveEnv) or not base.cfg.detection_channel:
-        raise PixelpilotError(f"{who} needs pixelpilot/RobotDrive-v0 with detection_channel=true; "
+    if not isinstance(base, RobotEnv) or not base.cfg.detection_channel:
+        raise PixelpilotError(f"{who} needs pixelpilot/Robot-v0 with detection_channel=true; "
                               "set env.kwargs.detection_channel: true")
     return base
 
 
-def write_heatmaps(bases: list[RobotDriveEnv], obs: np.ndarray, model, threshold: float) -> list[list[tuple]]:
+def write_heatmaps(bases: list[RobotEnv], obs: np.ndarray, model, threshold: float) -> list[list[tuple]]:
     """Replace the heat map channel of ``obs[i]`` (one observation per env of ``bases``) with the
     detector's boxes on env i's current front frames, in one detector batch; returns the detections
     (boxes, scores, labels) per env and front camera."""
@@ -67,7 +67,7 @@ class DetectorHeatmapObservation(gym.ObservationWrapper):
 
 
 class DetectorHeatmapVector(gym.vector.VectorObservationWrapper):
-    """Every sub-env's heat map from the detector, for a ``SyncVectorEnv`` of RobotDrive-v0 (the
+    """Every sub-env's heat map from the detector, for a ``SyncVectorEnv`` of Robot-v0 (the
     sub-envs' frames must be readable in this process: ``env.vectorization: sync``)."""
 
     def __init__(self, env: gym.vector.VectorEnv, model, threshold: float = 0.5):

@@ -64,7 +64,7 @@ class ActiveShootingTaskConfig(BaseModel):
     # the goals, on test people and the same episodes
     stay_ratio_target: float = Field(0.3, gt=0.0)      # DRL distance error <= 0.3 x stay's
     scripted_ratio_target: float = Field(1.5, gt=0.0)  # ... and <= 1.5 x the scripted controller's
-    # the scripted geometric controller (pixelpilot.worlds.drone.baselines.ScriptedController)
+    # the scripted geometric controller (pixelpilot.worlds.active_shooting.baselines.ScriptedController)
     scripted_angle_weight: float = Field(0.5, ge=0.0)
     scripted_margin: float = Field(0.8, gt=0.0, le=1.0)
     trajectory_episodes: int = Field(8, ge=1, le=64)   # test episodes drawn in the top-down plot

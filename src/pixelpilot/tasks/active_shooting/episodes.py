@@ -29,7 +29,7 @@ from pixelpilot.evaluation.stats import bootstrap_ci
 from pixelpilot.perception.faces import DetectedFaceViews
 from pixelpilot.tasks.active_shooting.config import ActiveShootingTaskConfig, split_env
 from pixelpilot.tasks.active_shooting.face import load_face_detector
-from pixelpilot.worlds.drone.baselines import ScriptedController, stay_policy
+from pixelpilot.worlds.active_shooting.baselines import ScriptedController, stay_policy
 
 POLICIES = ("drl", "stay", "scripted")
 # with a face detector (task.face_detector, env.kwargs.face_view > 0): "drl" plays on the face view the

@@ -15,7 +15,7 @@
    sets through ``run_attack_grid``, Figs. 3-5, action histograms and the paper's two findings.
 
 Choices where the paper is silent are in the configs (``configs/driving.yaml``), the world's
-docstrings (:mod:`pixelpilot.worlds.road.env`) and :mod:`pixelpilot.tasks.driving.attacks`.
+docstrings (:mod:`pixelpilot.worlds.driving.env`) and :mod:`pixelpilot.tasks.driving.attacks`.
 The ``task:`` section is validated by :class:`DrivingTaskConfig`.
 """
 

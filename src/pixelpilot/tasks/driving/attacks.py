@@ -34,7 +34,7 @@ from pixelpilot.reporting.plots import save_figure
 from pixelpilot.robustness.grid import run_attack_grid
 from pixelpilot.robustness.report import moving_average, plot_actions
 from pixelpilot.tasks.driving.config import DrivingTaskConfig
-from pixelpilot.worlds.road.vehicle import ACTION_NAMES
+from pixelpilot.worlds.driving.vehicle import ACTION_NAMES
 
 SENSORS = ("camera", "lidar")
 DUTY = "schedule=duty,duty=0.5"

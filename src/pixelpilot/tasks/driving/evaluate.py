@@ -18,7 +18,7 @@ from pixelpilot.config import RunConfig
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.rollout import Episodes, epsilon_greedy, rollout
 from pixelpilot.evaluation.stats import bootstrap_ci
-from pixelpilot.worlds.road.baselines import LaneKeepingController, RandomPolicy
+from pixelpilot.worlds.driving.baselines import LaneKeepingController, RandomPolicy
 
 POLICIES = ("dqn", "lane_keeper", "random")
 # the same DQN in a car with its own emergency braking (Driving-v0's aeb: the car brakes when its radar

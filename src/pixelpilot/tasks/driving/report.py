@@ -10,7 +10,7 @@ from pixelpilot.core.io import atomic_write_text
 from pixelpilot.reporting.mpl import plt
 from pixelpilot.reporting.plots import plot_training_curve, save_figure
 from pixelpilot.tasks.driving.evaluate import AEB_POLICY, Trace
-from pixelpilot.worlds.road.vehicle import ACTION_NAMES
+from pixelpilot.worlds.driving.vehicle import ACTION_NAMES
 
 LABELS = {"dqn": "DQN", AEB_POLICY: "DQN + the car's AEB", "lane_keeper": "lane keeper (ground truth)",
           "random": "random"}

@@ -38,7 +38,7 @@ from pixelpilot.tasks.robot.config import RobotTaskConfig, load_task_config, tra
 from pixelpilot.tasks.robot.detect import fold_scores
 from pixelpilot.tasks.robot.evaluate import closed_loop, hazard_first
 from pixelpilot.tasks.robot.report import write_report
-from pixelpilot.worlds.robot.env import RobotDriveConfig
+from pixelpilot.worlds.robot.env import RobotConfig
 from pixelpilot.worlds.robot.rig import DETECT_CLASSES
 
 PAPER = {"detection_accuracy": 93.1, "range": (91.9, 94.0), "braking_m": 6.5, "total_m": 8.7, "fps": "5-10"}
@@ -128,7 +128,7 @@ def run(options: TaskOptions) -> dict:
     cfg, task = load_task_config(options)
     train_cfg = training_config(cfg, task)
     kw = world_kwargs(cfg)
-    env_cfg = RobotDriveConfig.from_kwargs(kw)          # bad env kwargs stop here, before anything is written
+    env_cfg = RobotConfig.from_kwargs(kw)          # bad env kwargs stop here, before anything is written
     say = say_fn(options.quiet)
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)

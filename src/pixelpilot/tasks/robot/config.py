@@ -10,7 +10,7 @@ from pixelpilot.perception.detector import DetectorConfig
 from pixelpilot.tasks.registry import TaskOptions
 from pixelpilot.tasks.registry import load_task_config as _load
 
-ENV_ID = "pixelpilot/RobotDrive-v0"
+ENV_ID = "pixelpilot/Robot-v0"
 MAX_SEED = 2**31 - 1
 
 

@@ -22,14 +22,14 @@ from pixelpilot.perception.dataset import folds, load_frames, render_frames, sav
 from pixelpilot.perception.detector import load_detector, measure_fps, predict, train_detector
 from pixelpilot.tasks.registry import TaskOptions
 from pixelpilot.tasks.robot.config import load_task_config, world_kwargs
-from pixelpilot.worlds.robot.env import RobotDriveConfig
+from pixelpilot.worlds.robot.env import RobotConfig
 from pixelpilot.worlds.robot.rig import DETECT_CLASSES
 
 
 def _setup(options: TaskOptions, fold: int):
     cfg, task = load_task_config(options)
     kw = world_kwargs(cfg)
-    RobotDriveConfig.from_kwargs(kw)
+    RobotConfig.from_kwargs(kw)
     if not 0 <= fold < task.folds:
         raise PixelpilotError(f"--fold {fold}: pass a fold in 0..{task.folds - 1}")
     return cfg, task, kw

@@ -10,7 +10,7 @@ import numpy as np
 
 from pixelpilot.evaluation.policy import Policy
 from pixelpilot.perception.observation import DetectorHeatmapObservation
-from pixelpilot.worlds.robot.env import RobotDriveEnv
+from pixelpilot.worlds.robot.env import RobotEnv
 from pixelpilot.worlds.robot.motion import min_stopping_distance
 from pixelpilot.worlds.robot.world import scenario_for_seed
 
@@ -24,7 +24,7 @@ def hazard_first(seeds, kinds: tuple[str, ...], lanes: int, road_pool, n: int) -
 
 
 def closed_loop(policy: Policy, env_kwargs: dict, seeds, model=None, threshold: float = 0.5) -> list[dict]:
-    base = RobotDriveEnv(**env_kwargs)
+    base = RobotEnv(**env_kwargs)
     env = DetectorHeatmapObservation(base, model, threshold) if model is not None else base
     a_max = base.cfg.a_max
     out = []

@@ -1,4 +1,4 @@
-"""``pixelpilot/RobotDrive-v0``: paper 003's detector-guided mobile robot on the road world.
+"""``pixelpilot/Robot-v0``: paper 003's detector-guided mobile robot on the road world.
 
 The ego is a mobile robot on a multi-lane road among other robots (the road world's IDM / MOBIL
 traffic) and crossing pedestrians, with a scripted hazard per scenario (:mod:`world`: the robot ahead
@@ -45,9 +45,9 @@ import numpy as np
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, check_names, invalid
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
-from pixelpilot.worlds.road.roads import RoadSpec, generate_road
-from pixelpilot.worlds.road.scene import VEHICLE_LOOKS, SceneSpec
-from pixelpilot.worlds.road.world import WorldCache, WorldSpec
+from pixelpilot.worlds.driving.roads import RoadSpec, generate_road
+from pixelpilot.worlds.driving.scene import VEHICLE_LOOKS, SceneSpec
+from pixelpilot.worlds.driving.world import WorldCache, WorldSpec
 from pixelpilot.worlds.robot.motion import ACTION_NAMES, LEFT, RIGHT, MotionParams
 from pixelpilot.worlds.robot.rig import box_heatmap, rgb_to_yuv
 from pixelpilot.worlds.robot.world import (SCENARIO_KINDS, RigSpec, RobotWorld, RobotWorldSpec, StopRule,
@@ -64,8 +64,8 @@ SCENARIO_SEEDS = 2**31 - 1
 
 
 @dataclass(frozen=True)
-class RobotDriveConfig:
-    """The env's keyword arguments (``gym.make("pixelpilot/RobotDrive-v0", **kwargs)``)."""
+class RobotConfig:
+    """The env's keyword arguments (``gym.make("pixelpilot/Robot-v0", **kwargs)``)."""
 
     cameras: int = 8                  # paper: 8 vision sensors
     camera_width: int = 160           # paper: 320
@@ -104,8 +104,8 @@ class RobotDriveConfig:
     lane_change_penalty: float = 0.05
 
     @classmethod
-    def from_kwargs(cls, kwargs: dict[str, Any]) -> RobotDriveConfig:
-        check_names("RobotDrive-v0", cls, kwargs)
+    def from_kwargs(cls, kwargs: dict[str, Any]) -> RobotConfig:
+        check_names("Robot-v0", cls, kwargs)
         kw = dict(kwargs)
         for k in ("scenarios", "scenario_seeds"):
             if isinstance(kw.get(k), list):
@@ -116,12 +116,12 @@ class RobotDriveConfig:
 
     def validate(self) -> None:
         def bad(name: str, fix: str) -> PixelpilotError:
-            return invalid("RobotDrive-v0", self, name, fix)
+            return invalid("Robot-v0", self, name, fix)
 
         ints = {"cameras": 1, "camera_width": 16, "camera_height": 16, "front_cameras": 1, "obs_width": 8,
                 "obs_height": 8, "frames_per_step": 1, "max_frames": 1, "vehicles": 1, "pedestrians": 0,
                 "lanes_forward": 2, "lanes_backward": 0}
-        check_ints("RobotDrive-v0", self, ints)
+        check_ints("Robot-v0", self, ints)
         if self.camera_width > 640 or self.camera_height > 480:
             raise bad("camera_width" if self.camera_width > 640 else "camera_height",
                       "pass at most 640 x 480 (paper: 320 x 160)")
@@ -178,13 +178,13 @@ class RobotDriveConfig:
                         crosswalk_prob=1.0, parked_cars=self.parked_cars)
 
 
-class RobotDriveEnv(gym.Env):
+class RobotEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS}
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         if render_mode not in (None, "rgb_array"):
-            raise PixelpilotError(f"RobotDrive-v0 render_mode={render_mode!r} is invalid; pass 'rgb_array' or None")
-        self.cfg = c = RobotDriveConfig.from_kwargs(kwargs)
+            raise PixelpilotError(f"Robot-v0 render_mode={render_mode!r} is invalid; pass 'rgb_array' or None")
+        self.cfg = c = RobotConfig.from_kwargs(kwargs)
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=int(round(c.fps / c.frames_per_step)))
         self.channels = 3 + int(c.detection_channel)
@@ -263,7 +263,7 @@ class RobotDriveEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step() (the episode has ended)")
         a = int(action)
         if not 0 <= a < len(ACTION_NAMES):
-            raise PixelpilotError(f"RobotDrive-v0 action {action!r} is invalid; pass an integer in 0..4")
+            raise PixelpilotError(f"Robot-v0 action {action!r} is invalid; pass an integer in 0..4")
         c, w = self.cfg, self.world
         lane_before = w.motion.lane
         w.act(a)
@@ -300,4 +300,4 @@ class RobotDriveEnv(gym.Env):
         self.world = None
 
 
-__all__ = ["ACTION_NAMES", "METRICS", "REWARD_TERMS", "RobotDriveConfig", "RobotDriveEnv"]
+__all__ = ["ACTION_NAMES", "METRICS", "REWARD_TERMS", "RobotConfig", "RobotEnv"]

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pixelpilot.worlds.road.traffic import IDMParams, idm_acceleration
+from pixelpilot.worlds.driving.traffic import IDMParams, idm_acceleration
 
 ACTION_NAMES = ("forward", "left", "right", "stop", "decelerate")
 FORWARD, LEFT, RIGHT, STOP, DECELERATE = range(5)

@@ -23,7 +23,7 @@ import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pixelpilot.worlds.road.sensors import Camera  # noqa: E402
+from pixelpilot.worlds.driving.sensors import Camera  # noqa: E402
 
 DETECT_CLASSES: tuple[str, ...] = ("background", "person", "robot", "obstacle")
 _PREFIX = {"ped": (1, 1), "car": (2, 1000), "parked": (3, 2000)}   # geom prefix -> (class, instance base)

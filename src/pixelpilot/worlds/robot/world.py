@@ -32,10 +32,10 @@ import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pixelpilot.worlds.road.roads import Road  # noqa: E402
-from pixelpilot.worlds.road.scene import CAR_LENGTH, CAR_WIDTH  # noqa: E402
-from pixelpilot.worlds.road.world import FrameEvents, RoadWorld, WorldSpec  # noqa: E402
-from pixelpilot.worlds.road.traffic import lane_occupancy  # noqa: E402
+from pixelpilot.worlds.driving.roads import Road  # noqa: E402
+from pixelpilot.worlds.driving.scene import CAR_LENGTH, CAR_WIDTH  # noqa: E402
+from pixelpilot.worlds.driving.world import FrameEvents, RoadWorld, WorldSpec  # noqa: E402
+from pixelpilot.worlds.driving.traffic import lane_occupancy  # noqa: E402
 from pixelpilot.worlds.robot.motion import (MotionParams, MotionState, apply_action,  # noqa: E402
                                             lane_change_safe, lateral_step, longitudinal_accel, speed_step)
 from pixelpilot.worlds.robot.rig import RigCamera  # noqa: E402

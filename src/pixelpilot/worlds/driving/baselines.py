@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.worlds.road.traffic import IDMParams, idm_acceleration
-from pixelpilot.worlds.road.vehicle import ACTIONS, EGO_DIMENSIONS
+from pixelpilot.worlds.driving.traffic import IDMParams, idm_acceleration
+from pixelpilot.worlds.driving.vehicle import ACTIONS, EGO_DIMENSIONS
 
 STEERS = np.array([-0.5, -0.25, 0.0, 0.25, 0.5])
 STEER_ACTION = {-0.5: 4, -0.25: 2, 0.0: 1, 0.25: 3, 0.5: 5}

@@ -11,8 +11,8 @@ from gymnasium.utils.env_checker import check_env
 import pixelpilot.worlds  # noqa: F401  (registers the ids)
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
-from pixelpilot.worlds.drone.env import STAY, ActiveShootingEnv, face_in_frame
-from pixelpilot.worlds.drone.people import PEOPLE, PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE
+from pixelpilot.worlds.active_shooting.env import STAY, ActiveShootingEnv, face_in_frame
+from pixelpilot.worlds.active_shooting.people import PEOPLE, PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE
 
 FORWARD, BACKWARD, LEFT, RIGHT, UP, DOWN, ROT_L, ROT_R = range(8)
 # ana lives on the north pavement; heading -pi/2 faces the street (open space in front of her).

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pixelpilot.worlds.road.roads import Road
-from pixelpilot.worlds.road.vehicle import EGO_DIMENSIONS
+from pixelpilot.worlds.driving.roads import Road
+from pixelpilot.worlds.driving.vehicle import EGO_DIMENSIONS
 
 CAR_LENGTH, CAR_WIDTH = 4.5, 1.9
 PED_RADIUS = 0.28

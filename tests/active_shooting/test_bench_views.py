@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pixelpilot.worlds.drone.env import ActiveShootingEnv
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 
 def test_the_ceilings_recorded_views_are_the_frames_the_env_returns(bench_script):

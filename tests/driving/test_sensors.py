@@ -6,12 +6,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from pixelpilot.worlds.road.roads import RoadSpec, generate_road
-from pixelpilot.worlds.road.scene import SceneSpec
-from pixelpilot.worlds.road.sensors import (CLASS_ID, CLASS_NAMES, PALETTE, PREFIX_CLASS, Lidar, bev_image,
+from pixelpilot.worlds.driving.roads import RoadSpec, generate_road
+from pixelpilot.worlds.driving.scene import SceneSpec
+from pixelpilot.worlds.driving.sensors import (CLASS_ID, CLASS_NAMES, PALETTE, PREFIX_CLASS, Lidar, bev_image,
                                             geom_classes, line_pixels, lines_blocked, ray_directions, semantic_chw,
                                             semantic_rgb)
-from pixelpilot.worlds.road.world import RoadWorld, WorldSpec
+from pixelpilot.worlds.driving.world import RoadWorld, WorldSpec
 
 BOX_XML = """<mujoco><worldbody>
   <geom name="box_target" type="box" size="0.5 0.5 0.5" pos="10 0 1"/>

@@ -20,12 +20,12 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from pixelpilot.core.errors import PixelpilotError  # noqa: E402
-from pixelpilot.worlds.road.roads import Road  # noqa: E402
-from pixelpilot.worlds.road.scene import CAR_LENGTH, CAR_WIDTH, HIDDEN_Z, PED_RADIUS, SceneSpec, scene_xml  # noqa: E402
-from pixelpilot.worlds.road.sensors import (CLASS_NAMES, Camera, Lidar, bev_image, ray_directions,  # noqa: E402
+from pixelpilot.worlds.driving.roads import Road  # noqa: E402
+from pixelpilot.worlds.driving.scene import CAR_LENGTH, CAR_WIDTH, HIDDEN_Z, PED_RADIUS, SceneSpec, scene_xml  # noqa: E402
+from pixelpilot.worlds.driving.sensors import (CLASS_NAMES, Camera, Lidar, bev_image, ray_directions,  # noqa: E402
                                            semantic_chw, semantic_rgb)
-from pixelpilot.worlds.road.traffic import IDMParams, MOBILParams, Others, Pedestrians, Traffic  # noqa: E402
-from pixelpilot.worlds.road.vehicle import (EGO_DIMENSIONS, BicycleParams, EgoState, bicycle_step,  # noqa: E402
+from pixelpilot.worlds.driving.traffic import IDMParams, MOBILParams, Others, Pedestrians, Traffic  # noqa: E402
+from pixelpilot.worlds.driving.vehicle import (EGO_DIMENSIONS, BicycleParams, EgoState, bicycle_step,  # noqa: E402
                                            path_curvature)
 
 
@@ -227,7 +227,7 @@ class RoadWorld:
         most of it, and the render both let go of the GIL), on a copy of the MjData; ``defer=True``
         then returns the BEV as a ``Future``, so that the world can step on to its next frame while the
         scan finishes. The scans run one at a time in order, and only they draw from ``rng``: the frames
-        are those of sensing in turn (tests/road/test_env.py)."""
+        are those of sensing in turn (tests/driving/test_env.py)."""
         if not self.spec.sensors.lidar_thread:
             classes = self.camera.classes(self.data)
             frame = self._frame(classes, frame_out)

@@ -10,7 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import pixelpilot.worlds  # noqa: F401  (registers the ids)
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around, pixel_ray, project
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around, pixel_ray, project
 
 # a MuJoCo camera looking along world +x with +z up (its -z axis is +x): columns x=(0,-1,0), y=(0,0,1), z=(-1,0,0)
 LOOK_X = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])

@@ -3,8 +3,8 @@ policy does not."""
 
 import numpy as np
 
-from pixelpilot.worlds.road.baselines import LaneKeepingController, RandomPolicy, run_episode
-from pixelpilot.worlds.road.env import DrivingEnv
+from pixelpilot.worlds.driving.baselines import LaneKeepingController, RandomPolicy, run_episode
+from pixelpilot.worlds.driving.env import DrivingEnv
 
 # the controller reads ground truth only; small sensors keep the test fast (traffic does not depend on them)
 FAST = dict(size=16, lidar_channels=1, lidar_azimuth=8)

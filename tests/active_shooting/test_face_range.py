@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 import pixelpilot.worlds  # noqa: F401  (registers the ids)
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.symmetry import declared_action_table
-from pixelpilot.worlds.drone.env import ActiveShootingEnv
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 KW = {"size": 32, "face_view": 24, "face_view_source": 64, "face_range": True}
 

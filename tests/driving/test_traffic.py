@@ -4,7 +4,7 @@ into free lanes."""
 import numpy as np
 import pytest
 
-from pixelpilot.worlds.road.traffic import (IDMParams, MOBILParams, Others, Traffic, idm_acceleration,
+from pixelpilot.worlds.driving.traffic import (IDMParams, MOBILParams, Others, Traffic, idm_acceleration,
                                             lane_neighbours, lane_occupancy, mobil_accept, mobil_gain)
 
 P = IDMParams()  # a_max 1.5, b 2.0, T 1.5, s0 2, delta 4

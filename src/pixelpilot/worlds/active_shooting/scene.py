@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from pixelpilot.worlds.drone.people import PersonSpec, person_assets, person_xml
+from pixelpilot.worlds.active_shooting.people import PersonSpec, person_assets, person_xml
 
 PAVEMENT_Z = 0.12          # the pavements' top surface (kerb height); people stand on it
 STREET_HALF_WIDTH = 4.0

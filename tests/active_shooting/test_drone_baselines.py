@@ -3,8 +3,8 @@ poses; the stay baseline keeps its start error."""
 
 import numpy as np
 
-from pixelpilot.worlds.drone.baselines import ScriptedController, run_episode, stay_policy
-from pixelpilot.worlds.drone.env import ActiveShootingEnv
+from pixelpilot.worlds.active_shooting.baselines import ScriptedController, run_episode, stay_policy
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 
 def _backward(truth):
@@ -35,7 +35,7 @@ def test_ground_truth_policy_drives_native_and_sync_batches_alike():
     import gymnasium as gym
 
     import pixelpilot.worlds  # noqa: F401
-    from pixelpilot.worlds.drone.baselines import GroundTruthPolicy
+    from pixelpilot.worlds.active_shooting.baselines import GroundTruthPolicy
 
     kwargs = {"size": 16, "max_steps": 25}
     native = gym.make_vec("pixelpilot/ActiveShooting-v0", num_envs=2, vectorization_mode="vector_entry_point",

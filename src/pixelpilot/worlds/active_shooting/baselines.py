@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.worlds.drone.env import STAY, DroneSettings, GroundTruth, apply_action, errors, face_in_frame
+from pixelpilot.worlds.active_shooting.env import STAY, DroneSettings, GroundTruth, apply_action, errors, face_in_frame
 
 
 def stay_policy(truth: GroundTruth) -> int:

@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 import pixelpilot.worlds  # noqa: F401  (registers the envs)
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import declared_metrics
-from pixelpilot.worlds.road.env import REWARD_TERMS, DrivingEnv, speed_reward
+from pixelpilot.worlds.driving.env import REWARD_TERMS, DrivingEnv, speed_reward
 
 SMALL = dict(size=32, lidar_channels=4, lidar_azimuth=90)
 

@@ -1,6 +1,6 @@
 import pytest
 
-from pixelpilot.worlds.drone.env import ActiveShootingEnv
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 SMALL = {"size": 32}
 

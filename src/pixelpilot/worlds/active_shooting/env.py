@@ -36,7 +36,7 @@ values, but a collision inside the d1 ball is punished, not rewarded). The episo
 reaching the shot: the agent is paid to hold it (r_s) until ``max_steps`` (200: 20 s at the paper's
 ~10 steps per second) truncates.
 
-Choices where the paper is ambiguous (eq. 2-3), each tested in tests/drone/test_env.py:
+Choices where the paper is ambiguous (eq. 2-3), each tested in tests/active_shooting/test_env.py:
 
 * **Target viewpoint fp** (eq. 2): the point ``shot_distance`` (1.5 m) in front of the face along the
   face normal (the ``face_<name>`` site's x axis, horizontal), at the face's height. The paper gives
@@ -117,8 +117,8 @@ from gymnasium.utils import seeding
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
 from pixelpilot.core.symmetry import INVARIANT_KEY, SYMMETRIES_KEY
-from pixelpilot.worlds.drone.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec
-from pixelpilot.worlds.drone.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml
+from pixelpilot.worlds.active_shooting.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec
+from pixelpilot.worlds.active_shooting.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml
 
 ACTION_NAMES = ("forward", "backward", "left", "right", "up", "down", "rotate_left", "rotate_right", "stay")
 STAY = 8
@@ -137,7 +137,7 @@ METRICS = (
     InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
 )
 # scripted policies a training run may be guided by (the config's guide: section)
-GUIDES = {"scripted": "pixelpilot.worlds.drone.baselines:scripted_guide"}
+GUIDES = {"scripted": "pixelpilot.worlds.active_shooting.baselines:scripted_guide"}
 INFO_KEYS = ("distance_error", "angle_error", "in_zone", "is_success", "collision", "face_in_frame", "person",
              "reward_distance", "reward_proximity", "reward_stay", "reward_penalty", "reward_shaping",
              "reward_task")

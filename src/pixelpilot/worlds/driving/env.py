@@ -84,11 +84,11 @@ import numpy as np
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, check_names, invalid
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, InfoMetric
-from pixelpilot.worlds.road.roads import Road, RoadSpec, generate_road
-from pixelpilot.worlds.road.scene import CAMERA_HEIGHT_M, SceneSpec
-from pixelpilot.worlds.road.sensors import line_pixels, lines_blocked
-from pixelpilot.worlds.road.vehicle import ACTION_NAMES, ACTIONS, BicycleParams
-from pixelpilot.worlds.road.world import RoadWorld, SensorSpec, WorldCache, WorldSpec, stopping_distance
+from pixelpilot.worlds.driving.roads import Road, RoadSpec, generate_road
+from pixelpilot.worlds.driving.scene import CAMERA_HEIGHT_M, SceneSpec
+from pixelpilot.worlds.driving.sensors import line_pixels, lines_blocked
+from pixelpilot.worlds.driving.vehicle import ACTION_NAMES, ACTIONS, BicycleParams
+from pixelpilot.worlds.driving.world import RoadWorld, SensorSpec, WorldCache, WorldSpec, stopping_distance
 
 METRICS = (
     InfoMetric("collision", "collision_rate", "any", role="failure", higher_is_better=False),
@@ -98,7 +98,7 @@ METRICS = (
     InfoMetric("aeb", "aeb_step_share", "mean", higher_is_better=False),   # steps the car's AEB braked in
 )
 # scripted policies a training run may be guided by (the config's guide: section)
-GUIDES = {"lane_keeper": "pixelpilot.worlds.road.baselines:lane_keeper_guide"}
+GUIDES = {"lane_keeper": "pixelpilot.worlds.driving.baselines:lane_keeper_guide"}
 REWARD_TERMS = ("r_col", "r_radar", "r_speed", "r_cont", "r_steer", "r_proxi")
 PROXI_ANGLES_DEG = (-40.0, -20.0, 0.0, 20.0, 40.0)   # one line per Table I steer value, left to right
 PROXI_LENGTH = 0.5                                    # share of the frame's height (the ground ~11 m ahead)

@@ -228,7 +228,7 @@ class Lidar:
     sensor, every solid geom within range (from the corners of its bounding box), casts with MuJoCo only
     the rays inside some geom's bounds, and intersects the others with the scene's planes (the ground)
     in numpy, as MuJoCo's ``ray_plane`` does. A ray outside every solid's bounds cannot hit a solid, so
-    MuJoCo would have found the same plane hit (or none); tests/road/test_sensors.py checks it."""
+    MuJoCo would have found the same plane hit (or none); tests/driving/test_sensors.py checks it."""
 
     def __init__(self, model: mujoco.MjModel, directions: np.ndarray, max_range: float,
                  geomgroup=(1, 1, 1, 0, 0, 0), exclude_body: int = -1, noise_std: float = 0.0, cull: bool = False):

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from pixelpilot.worlds.road.env import DrivingEnv
-from pixelpilot.worlds.road.traffic import Others, Pedestrians, Traffic
-from pixelpilot.worlds.road.world import on_path, stopping_distance
+from pixelpilot.worlds.driving.env import DrivingEnv
+from pixelpilot.worlds.driving.traffic import Others, Pedestrians, Traffic
+from pixelpilot.worlds.driving.world import on_path, stopping_distance
 
 QUIET = dict(size=48, lidar_channels=2, lidar_azimuth=16, curves=False, junctions=False, parked_cars=False,
              pedestrians=0, start_lane=0)
@@ -86,7 +86,7 @@ def test_pedestrians_wait_for_a_near_car_then_cross():
 
 
 def test_ground_share_puts_the_ground_where_the_camera_sees_it():
-    from pixelpilot.worlds.road.env import ground_share
+    from pixelpilot.worlds.driving.env import ground_share
 
     h, pitch, fov = 1.6, 8.0, 90.0
     assert ground_share(h / np.tan(np.deg2rad(pitch)), h, pitch, fov) == pytest.approx(0.5)   # the optical axis
@@ -176,7 +176,7 @@ def test_emergency_braking_leaves_a_clear_road_alone():
 
 def test_path_curvature_is_the_bicycles_turn_per_metre():
     """The AEB's predicted arc bends as the bicycle model drives: yaw change / distance at a held wheel angle."""
-    from pixelpilot.worlds.road.vehicle import BicycleParams, EgoState, bicycle_step, path_curvature
+    from pixelpilot.worlds.driving.vehicle import BicycleParams, EgoState, bicycle_step, path_curvature
 
     p = BicycleParams()
     for delta in (0.0, 0.1, -0.25):

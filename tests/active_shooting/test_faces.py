@@ -12,7 +12,7 @@ from pixelpilot.core import batch as B
 from pixelpilot.perception.detector import predict
 from pixelpilot.perception.faces import (FACE, DetectedFaceView, DetectedFaceViews, box_centres, pick_face,
                                         render_face_frames)
-from pixelpilot.worlds.drone.env import ActiveShootingEnv, crop_around
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
 
 KW = {"size": 48, "face_view": 24, "face_view_source": 96}
 
