@@ -4,7 +4,7 @@ from pixelpilot.config import config_from_dict
 
 
 def probe_config(sensors=1, total=1500):
-    image = {"name": "illumination", "filters": [8, 16], "fc_size": 32}
+    image = {"name": "strided", "filters": [8, 16], "fc_size": 32}
     towers = {"name": "two_branch", "filters": [8, 8, 8], "fc_size": 32}  # kernels 8/4/3 need >= 36 px
     return config_from_dict(
         {

@@ -35,19 +35,32 @@ def test_nature_network_matches_mnih_2015_and_paper_002_table_1():
     assert net(x).shape == (1, 9)
 
 
-def test_illumination_network_matches_paper_000_table_2():
-    net = build_q_network(img(3, 224, 224), gym.spaces.Discrete(3), NetworkConfig(name="illumination"))
+def test_strided_network_matches_paper_000_table_2():
+    net = build_q_network(img(3, 224, 224), gym.spaces.Discrete(3), NetworkConfig(name="strided"))
     convs = [m for m in net.modules() if isinstance(m, torch.nn.Conv2d)]
     assert [c.out_channels for c in convs] == [16, 32, 64, 128]
     assert net.encoder.fc[0].out_features == 128
     assert net(torch.zeros(2, 3, 224, 224, dtype=torch.uint8)).shape == (2, 3)
 
 
-def test_navigation_network_is_two_conv_relu_pool_dropout_modules():
-    net = build_q_network(img(3, 84, 84), gym.spaces.Discrete(4), NetworkConfig(name="navigation"))
+def test_conv_pool_network_is_two_conv_relu_pool_dropout_modules():
+    net = build_q_network(img(3, 84, 84), gym.spaces.Discrete(4), NetworkConfig(name="conv_pool"))
     kinds = [type(m).__name__ for m in net.encoder.towers["obs"][1] if not isinstance(m, torch.nn.Flatten)]
     assert kinds == ["Conv2d", "ReLU", "MaxPool2d", "Dropout"] * 2
     assert net(torch.zeros(1, 3, 84, 84, dtype=torch.uint8)).shape == (1, 4)
+
+
+@pytest.mark.parametrize(("paper", "structural"), [("illumination", "strided"), ("navigation", "conv_pool")])
+def test_paper_tower_names_are_aliases_of_the_structural_ones(paper, structural):
+    nets = []
+    for name in (paper, structural):
+        torch.manual_seed(3)
+        nets.append(build_q_network(img(3, 64, 64), gym.spaces.Discrete(4), NetworkConfig(name=name)))
+    assert repr(nets[0]) == repr(nets[1])
+    a, b = nets[0].state_dict(), nets[1].state_dict()
+    assert list(a) == list(b) and len(a) > 4
+    for key in a:
+        torch.testing.assert_close(a[key], b[key], rtol=0, atol=0)
 
 
 def test_two_branch_network_has_one_tower_per_sensor():
@@ -64,7 +77,7 @@ def test_two_branch_network_has_one_tower_per_sensor():
 
 
 def test_uint8_images_are_scaled_inside_the_network():
-    net = build_q_network(img(3, 32, 32), gym.spaces.Discrete(2), NetworkConfig(name="illumination"))
+    net = build_q_network(img(3, 32, 32), gym.spaces.Discrete(2), NetworkConfig(name="strided"))
     x = torch.randint(0, 256, (4, 3, 32, 32), dtype=torch.uint8)
     torch.testing.assert_close(net(x), net(x.float() / 255.0))
 

@@ -73,7 +73,9 @@ def test_shipped_configs_validate(name, tmp_path):
     from pixelpilot.tasks.illumination import default_config_path, load_task_config
 
     cfg, task = load_task_config(TaskOptions(out=tmp_path, config=default_config_path().with_name(name)))
-    assert cfg.network.name == "illumination" and cfg.agent.loss == "huber"
+    # the default names the tower by its structure, the paper config by the paper's name (an alias)
+    assert cfg.network.name == {"illumination.yaml": "strided", "illumination-paper.yaml": "illumination"}[name]
+    assert cfg.agent.loss == "huber"
     if name == "illumination-paper.yaml":   # paper 000 Table 2 / section III.B.3
         assert task.resolution == 224 and cfg.replay.capacity == 1000 and cfg.agent.gamma == 0.99
         assert cfg.train.total_timesteps == 1000 * 500 and cfg.agent.target_update_interval == 10 * 500

@@ -70,7 +70,8 @@ class EncoderConfig(_Section):
     """One encoder (a tower per sensor key): a registered name, ``conv`` with ``layers``, or a
     plug-in ``"package.module:factory"`` (see pixelpilot.models.encoders)."""
 
-    # nature | illumination | navigation | two_branch | conv | mlp, or "module:factory"
+    # nature | strided | conv_pool | two_branch | conv | mlp, or "module:factory" (the paper names
+    # illumination = strided and navigation = conv_pool are aliases)
     name: str = "mlp"
     hidden_sizes: list[PositiveInt] = Field(default_factory=lambda: [256, 256], min_length=1)  # mlp layers
     filters: list[PositiveInt] | None = Field(None, min_length=1)  # conv filters per layer (network default if null)
@@ -80,7 +81,7 @@ class EncoderConfig(_Section):
     # conv: one entry per layer, [filters, kernel, stride] with optional padding and max-pool size,
     # e.g. the MinAtar net: [[16, 3, 1]] with fc_size 128
     layers: list[list[int]] | None = None
-    dropout: float = Field(0.25, ge=0.0, lt=1.0)  # navigation network's Dropout layers
+    dropout: float = Field(0.25, ge=0.0, lt=1.0)  # conv_pool network's Dropout layers
     layer_norm: bool = False  # LayerNorm after each hidden layer (conv: per channel map; FC; mlp)
 
     @field_validator("layers")

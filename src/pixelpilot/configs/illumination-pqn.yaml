@@ -13,7 +13,7 @@ env:
     episode_length: 500      # paper Procedure 1: 500 steps per episode
     terminate_on_invalid: false # paper ends an episode on an inapplicable transition; clipping teaches more per step
 network:
-  name: illumination            # paper Table 2: 4 conv 16/32/64/128 + FC 128
+  name: strided                 # paper Table 2: 4 conv 16/32/64/128 + FC 128 (the paper config names it illumination)
   fc_size: 128
   layer_norm: true              # PQN: LayerNorm after every hidden layer instead of a target network
 agent:

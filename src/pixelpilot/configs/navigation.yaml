@@ -25,7 +25,7 @@ env:
   eval_kwargs:
     shaping: 0.0
     layout_split: val           # periodic evaluation on held-out layouts (the report uses the test split)
-network:                        # not the paper's 2 x [Conv -> ReLU -> MaxPool -> Dropout] + FC (name: navigation,
+network:                        # not the paper's 2 x [Conv -> ReLU -> MaxPool -> Dropout] + FC (name: conv_pool,
   name: conv                    # filters [16, 32], dropout 0.1: test success 0.90-0.94 with the symmetries below):
   layers: [[32, 3, 1, 1], [64, 3, 2, 1], [64, 3, 1, 1]]   # no max-pool, so a 2 px cell keeps its place; ~3x the
   fc_size: 256                  # update time. Measured with the symmetries, 3 seeds: BENCHMARKS.md "Navigation: symmetries"

@@ -3,11 +3,15 @@
 | name          | source                          | body                                                |
 |---------------|---------------------------------|-----------------------------------------------------|
 | nature        | paper 002 Table 1 (Mnih 2015)   | conv 8x8/4 32, 4x4/2 64, 3x3/1 64, FC 512 (1)       |
-| illumination  | paper 000 Table 2, Fig. 5       | 4 conv 16/32/64/128 (3x3, stride 2), FC 128         |
-| navigation    | paper 001 section 2.2           | 2 x [Conv -> ReLU -> MaxPool -> Dropout], FC        |
+| strided       | paper 000 Table 2, Fig. 5       | 4 conv 16/32/64/128 (3x3, stride 2), FC 128         |
+| conv_pool     | paper 001 section 2.2           | 2 x [Conv -> ReLU -> MaxPool -> Dropout], FC        |
 | two_branch    | paper 004 section II.A.d        | one conv tower per sensor (64 filters, k 8/4/3), FC |
 | conv          | the config's ``layers``         | [filters, kernel, stride(, padding(, pool))] each   |
 | mlp           | vector observations             | hidden layers (default 256x256)                     |
+
+Towers are named by what they are; the name a paper's world first gave one is an alias
+(``ALIASES``: ``illumination`` is ``strided``, ``navigation`` is ``conv_pool``), so the paper configs
+and older runs keep building the same network.
 
 ``name: "package.module:factory"`` plugs in a user's own tower: ``factory(space, cfg)`` returns an
 ``nn.Module`` that maps a float batch ``[B, C, H, W]`` in [0, 1] (or ``[B, ...]`` vectors) to
@@ -86,13 +90,13 @@ def two_branch_tower(c, h, w, cfg: EncoderConfig, where: str) -> nn.Module:
     return nature_tower(c, h, w, cfg, where)
 
 
-def illumination_tower(c, h, w, cfg: EncoderConfig, where: str) -> nn.Module:
+def strided_tower(c, h, w, cfg: EncoderConfig, where: str) -> nn.Module:
     # Paper 000 states 4 conv layers with 16/32/64/128 filters and one FC layer of 128 nodes; kernel
     # sizes and strides are not given: 3x3 stride 2 halves the resolution each layer (224 -> 14).
     return _conv_stack(c, h, w, [[n, 3, 2, 1] for n in cfg.filters or [16, 32, 64, 128]], cfg, where)
 
 
-def navigation_tower(c, h, w, cfg: EncoderConfig, where: str) -> nn.Module:
+def conv_pool_tower(c, h, w, cfg: EncoderConfig, where: str) -> nn.Module:
     # Paper 001 section 2.2: the module Conv2d -> ReLU -> MaxPool2D -> Dropout, stacked twice.
     # Filter counts and kernel sizes are not given: 32 and 64 filters, 3x3 kernels, 2x2 pooling.
     return _conv_stack(c, h, w, [[n, 3, 1, 1, 2] for n in cfg.filters or [32, 64]], cfg, where,
@@ -110,12 +114,20 @@ TowerFn = Callable[[int, int, int, EncoderConfig, str], nn.Module]
 # name -> (image tower, default FC width or None for "no FC beyond the tower")
 TOWERS: dict[str, tuple[TowerFn | None, int | None]] = {
     "nature": (nature_tower, 512),
-    "illumination": (illumination_tower, 128),
-    "navigation": (navigation_tower, 128),
+    "strided": (strided_tower, 128),
+    "conv_pool": (conv_pool_tower, 128),
     "two_branch": (two_branch_tower, 512),
     "conv": (conv_tower, 128),
     "mlp": (None, None),
 }
+
+# a paper's name for a tower -> the tower's structural name
+ALIASES: dict[str, str] = {"illumination": "strided", "navigation": "conv_pool"}
+
+
+def tower_name(name: str) -> str:
+    """The structural name of ``name`` (itself unless it is an alias)."""
+    return ALIASES.get(name, name)
 
 
 def _plugin(name: str, where: str) -> Callable:
@@ -146,6 +158,7 @@ def plugin_tower(space: gym.spaces.Box, shape: tuple[int, ...], cfg: EncoderConf
 
 
 def default_fc(name: str) -> int | None:
+    name = tower_name(name)
     return TOWERS[name][1] if name in TOWERS else None
 
 
@@ -168,14 +181,14 @@ def build_tower(space: gym.spaces.Space, cfg: EncoderConfig, where: str) -> tupl
         tower = plugin_tower(space, shape, cfg, where)
         body = nn.Sequential(ImageInput(), tower) if is_image(space) else tower
         return body, int(_out_dim(tower, shape)[1])
-    if cfg.name not in TOWERS:
+    if tower_name(cfg.name) not in TOWERS:
         raise ConfigError(f"{where}: unknown network {cfg.name!r}; choose one of: {', '.join(sorted(TOWERS))} "
                           "or a plug-in 'package.module:factory'")
-    fn = TOWERS[cfg.name][0]
+    fn = TOWERS[tower_name(cfg.name)][0]
     if is_image(space):
         if fn is None:
             raise ConfigError(f"{where}: 'mlp' takes vector observations but this one is an image; use nature, "
-                              "illumination, navigation, two_branch or conv")
+                              "strided, conv_pool, two_branch or conv")
         c, h, w = image_chw(space)
         tower = fn(c, h, w, cfg, where)
         return nn.Sequential(ImageInput(), tower), int(np.prod(_out_dim(tower, (c, h, w))[1:]))
@@ -185,4 +198,4 @@ def build_tower(space: gym.spaces.Space, cfg: EncoderConfig, where: str) -> tupl
                       "(uint8, CHW) or Box vectors")
 
 
-__all__ = ["TOWERS", "ImageInput", "build_tower", "default_fc", "image_chw", "is_image"]
+__all__ = ["ALIASES", "TOWERS", "ImageInput", "build_tower", "default_fc", "image_chw", "is_image", "tower_name"]
