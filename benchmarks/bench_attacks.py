@@ -214,7 +214,7 @@ def bench_defenses(r: dict, root: Path, episodes: int, trained: dict[str, Path] 
     c = compare_grids(vanilla, grids, train_s=train_s)
     cost = update_and_step_costs(load_policy(r["run"]).config)
     a = defense["adversarial"].adversarial
-    from pixelpilot.training.loop import load_counters
+    from pixelpilot.runs import load_counters
 
     counters = load_counters(Path(r["run"]))
     updates, vsteps = counters["updates"], counters["vector_steps"]

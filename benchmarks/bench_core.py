@@ -25,7 +25,8 @@ import torch
 
 from pixelpilot.config import AgentConfig, NetworkConfig, load_config
 from pixelpilot.evaluation.evaluate import evaluate_run
-from pixelpilot.training.loop import auto_threads, train, training_round
+from pixelpilot.runs import auto_threads
+from pixelpilot.training.loop import train, training_round
 
 ROOT = Path(__file__).resolve().parents[1]
 SB3_THREADS = torch.get_num_threads()  # torch's default, read before anything changes it

@@ -33,7 +33,7 @@ from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.models import build_q_network
 from pixelpilot.reporting.logger import read_progress
 from pixelpilot.tasks.common import train_config
-from pixelpilot.training.loop import load_counters
+from pixelpilot.runs import load_counters
 
 ROOT = Path(__file__).resolve().parents[1]
 BAR, EVAL_EVERY, EVAL_EPISODES = 475.0, 5000, 10

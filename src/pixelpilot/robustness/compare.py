@@ -22,7 +22,7 @@ from typing import Any
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import read_json
 from pixelpilot.robustness.grid import run_attack_grid
-from pixelpilot.training.loop import load_counters
+from pixelpilot.runs import load_counters
 
 GOAL = 0.8  # issue 5: a defended agent keeps at least 80 % of its clean score under the same attack
 

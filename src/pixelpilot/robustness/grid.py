@@ -37,7 +37,7 @@ from pixelpilot.robustness.report import write_report
 from pixelpilot.robustness.spec import DEFAULT_GRID, AttackSpec, parse_attack, parse_attacks, sensor_grid
 from pixelpilot.robustness.wrappers import attacked_keys, make_attacked_env
 from pixelpilot.runs.folder import find_run
-from pixelpilot.training.loop import auto_threads
+from pixelpilot.runs import auto_threads
 
 DEFAULT_EPISODES = 10
 CALIBRATION_SEED_OFFSET = 100_000  # detector calibration episodes: seeds far from the evaluation seeds

@@ -344,3 +344,13 @@ def _load_tensors(file: Path, device: torch.device | str, fix: str) -> dict[str,
         first = str(exc).splitlines()[0][:100] if str(exc) else ""
         raise PixelpilotError(f"checkpoint {file.parent} is missing or corrupt ({file.name}: {type(exc).__name__}"
                               f"{': ' + first if first else ''}); {fix}") from None
+
+
+def load_state(run_dir: Path) -> dict:
+    """state.json of the run's latest checkpoint (counters, RNG states, hook states)."""
+    return read_state(Checkpointer(run_dir).latest())
+
+
+def load_counters(run_dir: Path) -> dict:
+    """The counters of the run's latest checkpoint (env steps, episodes, updates, wall clock)."""
+    return load_state(run_dir)["counters"]

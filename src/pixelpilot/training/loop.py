@@ -8,8 +8,6 @@ Defenses, dreams and other plug-ins come in as :class:`~pixelpilot.training.hook
 
 from __future__ import annotations
 
-import os
-import random
 import shutil
 import time
 from collections import deque
@@ -42,6 +40,7 @@ from pixelpilot.runs.checkpoints import (
 )
 from pixelpilot.runs.folder import check_logs
 from pixelpilot.runs.lock import RunLock
+from pixelpilot.runs.start import auto_threads, seed_everything
 from pixelpilot.training.collector import Collector
 from pixelpilot.training.augment import symmetry_augment
 from pixelpilot.training.guide import Guide
@@ -70,20 +69,6 @@ class Counters:
     resumes: int = 0
     wall_clock_s: float = 0.0
     eval_s: float = 0.0       # of wall_clock_s, spent in periodic evaluations
-
-
-def auto_threads() -> int:
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:
-        cores = os.cpu_count() or 1
-    return max(1, cores // 2)
-
-
-def seed_everything(seed: int) -> None:
-    random.seed(seed)
-    np.random.seed(seed % 2**32)
-    torch.manual_seed(seed)
 
 
 def _next_multiple(x: int, every: int) -> int:
@@ -412,14 +397,4 @@ def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool
             envs.close()
 
 
-def load_state(run_dir: Path) -> dict:
-    """state.json of the run's latest checkpoint (counters, RNG states, hook states)."""
-    return read_state(Checkpointer(run_dir).latest())
-
-
-def load_counters(run_dir: Path) -> dict:
-    return load_state(run_dir)["counters"]
-
-
-__all__ = ["TrainResult", "Trainer", "auto_threads", "load_counters", "load_state", "saved_config", "seed_everything", "train",
-           "training_round"]
+__all__ = ["TrainResult", "Trainer", "saved_config", "train", "training_round"]

@@ -40,7 +40,7 @@ from pixelpilot.tasks.active_shooting.report import PAPER_TABLE2, write_report
 from pixelpilot.tasks.common import (check_envs, guide_note, guide_summary, resumable, say_fn, task_run_dir,
                                      train_config)
 from pixelpilot.tasks.registry import TaskOptions
-from pixelpilot.training.loop import auto_threads, load_counters
+from pixelpilot.runs import auto_threads, load_counters
 
 
 def goals(metrics: dict, task: ActiveShootingTaskConfig) -> dict:

@@ -39,7 +39,7 @@ from pixelpilot.tasks.driving.config import (
 from pixelpilot.tasks.driving.evaluate import AEB_POLICY, evaluate_policies
 from pixelpilot.tasks.driving.report import write_report
 from pixelpilot.tasks.registry import TaskOptions
-from pixelpilot.training.loop import load_state
+from pixelpilot.runs import load_state
 
 ATTACK_SUBDIR = "attack"
 

@@ -32,7 +32,7 @@ from pixelpilot.evaluation.evaluate import load_policy  # noqa: E402
 from pixelpilot.tasks.common import resumable, say_fn, task_run_dir, train_config  # noqa: E402
 from pixelpilot.tasks.illumination.report import write_report  # noqa: E402
 from pixelpilot.tasks.registry import TaskOptions  # noqa: E402
-from pixelpilot.training.loop import load_counters  # noqa: E402
+from pixelpilot.runs import load_counters  # noqa: E402
 
 ENV_ID = "pixelpilot/Illumination-v0"
 

@@ -35,7 +35,7 @@ from pixelpilot.tasks.navigation.config import (
 )
 from pixelpilot.tasks.navigation.report import write_comparison, write_report
 from pixelpilot.tasks.registry import TaskOptions, cli_overrides
-from pixelpilot.training.loop import load_state
+from pixelpilot.runs import load_state
 
 def table2(episodes: list[dict], block: int) -> list[dict]:
     """Paper Table 2: mean training reward of each block of ``block`` episodes (episode index of the
