@@ -12,8 +12,6 @@
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import shutil
 import tempfile
 import time
@@ -24,6 +22,7 @@ import numpy as np
 import torch
 
 from pixelpilot.config import AgentConfig, NetworkConfig, load_config
+from pixelpilot.core.machine import describe
 from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.runs import auto_threads
 from pixelpilot.training.loop import train, training_round
@@ -33,15 +32,7 @@ SB3_THREADS = torch.get_num_threads()  # torch's default, read before anything c
 
 
 def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, torch {torch.__version__}"
+    return describe()
 
 
 def greedy_return(act, episodes=20, seed=1_000_000) -> float:

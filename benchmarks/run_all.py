@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from pixelpilot.core.io import atomic_write_text
+from pixelpilot.core.machine import describe
 
 
 def _sections(path: Path) -> dict[str, str]:
@@ -112,7 +113,9 @@ def main() -> None:
     header = ["# Benchmarks", "",
               f"Written by `make bench` (`.venv/bin/python benchmarks/run_all.py`) on "
               f"{dt.date.today().isoformat()}. Ratios are measured side by side in one run on the same "
-              "machine; absolute times depend on the machine and on what else runs on it.", ""]
+              "machine; absolute times depend on the machine and on what else runs on it.", "",
+              f"Machine of this writing: {describe()}. Learning figures are bit-identical only on the same "
+              "CPU kernels (docs/determinism.md).", ""]
     previous = _sections(args.out)
     measured: dict[str, tuple[str, float]] = {}
     for key, title, fn in sections:

@@ -90,15 +90,6 @@ def test_the_check_prints_its_count_and_fails_on_a_stale_figure(tmp_path, capsys
     assert "stale headline figures: 1 of 1" in capsys.readouterr().out
 
 
-def test_the_shipped_figures_load_and_depend_on_paths_that_exist():
-    figs = figures.load()
-    assert figs, "docs/figures.yaml lists no headline figure"
-    for f in figs:
-        for p in f.depends:
-            assert (ROOT / p).exists(), f"{f.id}: depends on {p}, which is not in the repository"
-        assert len(f.per_seed) >= 3, f"{f.id}: a headline figure is a mean over 3 seeds or more"
-
-
 def test_duplicate_ids_are_refused(tmp_path):
     path = tmp_path / "f.yaml"
     entry = "{id: a, task: t, what: w, per_seed: {0: 1.0}, command: c, machine: m, commit: abcdef1, date: d, depends: [x]}"

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from pixelpilot.config import load_config
 from pixelpilot.config.loader import ConfigError
@@ -249,8 +250,13 @@ def test_the_detector_trained_beside_the_dqn_is_the_one_trained_here(tmp_path):
     cfg = load_config(default_config_path(), ["env.kwargs.size=32", "env.kwargs.face_view=16",
                                               "env.kwargs.face_view_source=64"])
     fd = FaceDetectorSettings(arch="tiny", frames=24, iterations=6, batch_size=4, refine_frames=16, refine_steps=4)
-    train_face_detector(cfg, fd, tmp_path / "here", quiet=True, say=lambda *a: None)
-    assert BackgroundDetector(cfg, fd, tmp_path / "beside").wait() == 0
+    threads = torch.get_num_threads()
+    try:   # the task trains here on the run's torch threads (1); the child must too, whatever the cores
+        torch.set_num_threads(cfg.train.torch_threads)
+        train_face_detector(cfg, fd, tmp_path / "here", quiet=True, say=lambda *a: None)
+    finally:
+        torch.set_num_threads(threads)
+    assert BackgroundDetector(cfg, fd, tmp_path / "beside", cfg.train.torch_threads).wait() == 0
     for name in ("detector.safetensors", "refiner.safetensors"):
         weights = [(tmp_path / d / FOLDER / name).read_bytes() for d in ("here", "beside")]
         assert weights[0] == weights[1], name

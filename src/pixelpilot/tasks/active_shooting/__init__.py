@@ -114,7 +114,7 @@ def run(options: TaskOptions) -> dict:
     if task.train:
         if detector_on and task.face_detector.background and not face_detector_finished(cfg, task.face_detector, out):
             say(f"face detector: training in a second process beside the DQN, into {out / FACE_FOLDER}")
-            beside = BackgroundDetector(cfg, task.face_detector, out)
+            beside = BackgroundDetector(cfg, task.face_detector, out, cfg.train.torch_threads or auto_threads())
         try:
             train_config(train_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
         except BaseException:

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+import torch
 
 from pixelpilot.config import RunConfig, config_from_dict
 from pixelpilot.perception.box_metrics import Detections, detection_metrics
@@ -125,8 +126,9 @@ def _watch_parent(parent: int) -> None:
     os._exit(3)        # the task was killed: stop too (the folder's last checkpoint resumes it)
 
 
-def _background_job(cfg_data: dict, fd_data: dict, out: str, parent: int) -> None:
+def _background_job(cfg_data: dict, fd_data: dict, out: str, parent: int, threads: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    torch.set_num_threads(threads)
     cfg = config_from_dict(cfg_data, source="active-shooting face detector")
     train_face_detector(cfg, FaceDetectorSettings(**fd_data), Path(out), quiet=True, say=lambda *a, **k: None)
 
@@ -136,14 +138,16 @@ class BackgroundDetector:
     (``task.face_detector.background``; on 2 cores one each: the ~6 min of the detector leave the
     end to end time). The child has this process's seeds and settings, so its detector is the one
     :func:`train_face_detector` would train here; it checkpoints into OUT/face-detector as usual and
-    ends when this process dies (a killed task resumes both)."""
+    ends when this process dies (a killed task resumes both). ``threads``: the torch threads the task
+    trains and evaluates on (the run's ``train.torch_threads``); the child takes them too, not torch's
+    default of one per core, so the detector does not change with the machine's core count."""
 
-    def __init__(self, cfg: RunConfig, fd: FaceDetectorSettings, out: Path):
+    def __init__(self, cfg: RunConfig, fd: FaceDetectorSettings, out: Path, threads: int = 1):
         import multiprocessing as mp
 
         self.process = mp.get_context("spawn").Process(
             target=_background_job, args=(cfg.model_dump(mode="json"), fd.model_dump(mode="json"), str(out),
-                                          os.getpid()), daemon=True, name="face-detector")
+                                          os.getpid(), int(threads)), daemon=True, name="face-detector")
         self.process.start()
 
     def wait(self) -> int:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib.resources
 import time
 from pathlib import Path
+from typing import Literal
 
 import pixelpilot.core.gl  # noqa: E402,F401  (before mujoco: picks the offscreen GL backend)
 
@@ -72,6 +73,11 @@ class IlluminationTaskConfig(BaseModel):
     eval_iterations: int = Field(2000, ge=10)            # paper section IV: 2000 iterations
     eval_abrupt_interval: int = Field(250, ge=1)         # abrupt change "at regular intervals"
     eval_seed: int = 12345
+    # which weights the protocol evaluates: best, the checkpoint of the best periodic evaluation (eval.interval,
+    # eval.best_metric), played on the training vehicles' *training* images in the protocol's shape
+    # (eval_iterations steps, an abrupt change every eval_abrupt_interval), so the test images stay unseen
+    # until the protocol; latest, the last checkpoint (the paper trains and uses the last network)
+    checkpoint: Literal["best", "latest"] = "best"
     feedback_tune_iterations: int = Field(2000, ge=10)   # per candidate and sequence, on training images
 
     @model_validator(mode="after")
@@ -140,6 +146,13 @@ def _group_metrics(traces: list[Trace]) -> tuple[dict, dict]:
     return trace_metrics(traces).as_dict(), {tr.vehicle: trace_metrics([tr]).as_dict() for tr in traces}
 
 
+def validation_kwargs(task: IlluminationTaskConfig) -> dict:
+    """The periodic evaluation's env: the training images (the test images are the protocol's), played as
+    the protocol plays (its length and abrupt changes), so ``best`` is picked on what the goals measure."""
+    return {"split": "train", "episode_length": task.eval_iterations,
+            "abrupt_interval": task.eval_abrupt_interval, "terminate_on_invalid": False}
+
+
 def prepare_run(cfg: RunConfig, task: IlluminationTaskConfig, say=print, quiet: bool = False):
     """Data (rendered, cached or captured), the quality shift c, and the training RunConfig."""
     # 1. data: rendered (cached by scene hash) or captured
@@ -167,7 +180,7 @@ def prepare_run(cfg: RunConfig, task: IlluminationTaskConfig, say=print, quiet: 
     # 3. the core learner's config: env kwargs carry the data and c
     data = cfg.model_dump(mode="json")
     data["env"]["kwargs"] = {**data["env"]["kwargs"], **_env_kwargs(task, manifests, quality, reward_margin=margin)}
-    data["env"]["eval_kwargs"] = {**data["env"]["eval_kwargs"], "split": "test"}
+    data["env"]["eval_kwargs"] = {**data["env"]["eval_kwargs"], **validation_kwargs(task)}
     return config_from_dict(data, source="illumination task"), manifests, quality, train_data
 
 
@@ -263,7 +276,10 @@ def run(options: TaskOptions) -> dict:
     train_s = float(load_counters(run_dir).get("wall_clock_s", result.wall_clock_s))
     say(f"trained {result.env_steps} env steps in {train_s:.1f} s")
     t_eval = time.perf_counter()
-    metrics, traces, feedback = _evaluate_all(task, manifests, quality, train_data, load_policy(run_dir), say)
+    best = task.checkpoint == "best" and (run_dir / "checkpoints" / "best").is_dir()
+    policy = load_policy(run_dir, checkpoint="best" if best else "latest")
+    say(f"evaluating the {'best' if best else 'latest'} checkpoint (step {policy.step:,})")
+    metrics, traces, feedback = _evaluate_all(task, manifests, quality, train_data, policy, say)
     test, unseen = metrics["test"], metrics.get("unseen", {})
     metrics.update({
         "goals": _goals(test, unseen, train_s),
@@ -273,6 +289,7 @@ def run(options: TaskOptions) -> dict:
                     "train_images_in_zone": float(train_data.in_zone.mean())},
         "feedback": feedback,
         "training": {"wall_clock_s": train_s, "env_steps": int(result.env_steps)},
+        "checkpoint": "best" if best else "latest", "checkpoint_step": int(policy.step),
         "dataset": {"manifests": manifests, "resolution": task.resolution,
                     "settings": int(train_data.shape[1]), "captures": task.captures},
         "eval_s": time.perf_counter() - t_eval,
