@@ -187,3 +187,33 @@ def test_importing_pixelpilot_does_not_import_ray():
             if any(n.split(".")[0] == "ray" for n in names):
                 top_level.append(f"{f.relative_to(ROOT)}:{node.lineno}")
     assert top_level == []
+
+
+def _figures_of(run: Path) -> dict:
+    """A run's learning figures without its clocks: progress and evaluation rows, and metrics.json."""
+    clocks = {"time_s", "steps_per_s", "train_s", "wall_clock_s", "eval_s"}
+    rows = {name: [{k: v for k, v in json.loads(line).items() if k not in clocks}
+                   for line in (run / name).read_text().splitlines()]
+            for name in ("progress.jsonl", "evaluations.jsonl")}
+    metrics = json.loads((run / "metrics.json").read_text())
+    return {**rows, "mean_return": metrics["mean_return"], "returns": metrics["returns"]}
+
+
+def test_a_seed_sweep_reproduces_each_seeds_own_run(ray_local, tmp_path, capsys):
+    """Results that hold (issue 40): a trial of a sweep is the run `pixelpilot train` and `evaluate` give
+    for its seed, figure for figure (only the clocks differ)."""
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--config", str(ROOT / "configs" / "cartpole.yaml"), "--grid", "agent.learning_rate=[1e-3]",
+            "--seeds", "0-1", "--out", str(out), "--quiet", *TINY, "--set", "eval.interval=300"]
+    assert main(argv) == 0
+    plan = json.loads((out / "sweep.json").read_text())
+    assert sorted(t["seed"] for t in plan["trials"]) == [0, 1]
+    for t in plan["trials"]:
+        alone = tmp_path / f"alone_{t['seed']}"
+        assert main(["train", "--config", str(ROOT / "configs" / "cartpole.yaml"), "--out", str(alone), "--quiet",
+                     *TINY, "--set", "eval.interval=300", "--set", "agent.learning_rate=1e-3",
+                     "--set", f"train.seed={t['seed']}"]) == 0
+        trial = json.loads((out / t["folder"] / "metrics.json").read_text())
+        assert main(["evaluate", "--run", str(alone), "--episodes", str(trial["episodes"])]) == 0
+        assert _figures_of(out / t["folder"]) == _figures_of(alone), t["folder"]
+    capsys.readouterr()
