@@ -51,6 +51,7 @@ nav:
   - Reference:
       - Command line: reference/cli.md
       - Config schema: reference/config.md
+      - World settings: reference/worlds.md
   - Experiments:
       - Illumination: experiments/illumination.md
       - Navigation: experiments/navigation.md

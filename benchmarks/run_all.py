@@ -115,12 +115,15 @@ def _measurers(args) -> dict:
 
     pairs = lambda items: {k: Path(v) for k, _, v in (i.partition("=") for i in items)}  # noqa: E731
     runs, defended = pairs(args.attack_run), pairs(args.attack_defended)
-    out = {"core": bench_core.main, "solve": bench_solve.main, "solve-navigation": bench_solve.main_navigation,
-           "solve-illumination": bench_solve.main_illumination, "pqn-device": bench_solve.main_device,
-           "navigation": bench_navigation.main, "dreams": bench_dreams.main,
+    out = {"core": bench_core.main, "solve": bench_solve.main,
+           "solve-navigation": bench_solve.main_navigation,
+           "solve-illumination": bench_solve.main_illumination,
+           "pqn-device": bench_solve.main_device, "navigation": bench_navigation.main,
+           "dreams": bench_dreams.main,
            "attacks": lambda: bench_attacks.main(runs=runs or None, defended=defended or None),
            "drone": lambda: bench_drone.main(["--face-range"]), "driving": lambda: bench_driving.main([]),
-           "robot": lambda: bench_robot.main([]), "deploy": bench_deploy.main, "ray": lambda: bench_ray.main([])}
+           "robot": lambda: bench_robot.main([]), "deploy": bench_deploy.main,
+           "ray": lambda: bench_ray.main([])}
     try:
         import bench_illumination
         out["illumination"] = bench_illumination.main

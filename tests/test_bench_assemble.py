@@ -24,6 +24,7 @@ _Section took 20 s._
 """
 
 ROOT = Path(__file__).resolve().parent.parent
+FIX = "move it to docs/experiments/<world>.md (BENCHMARKS.md holds only what make bench writes)"
 
 
 def test_a_measured_section_is_replaced_and_the_others_stay(tmp_path, bench_script):
@@ -34,7 +35,8 @@ def test_a_measured_section_is_replaced_and_the_others_stay(tmp_path, bench_scri
     previous = mod._sections(path)
     assert mod.hand_written(previous, sections) == []
     text = mod.assemble(["# Benchmarks", "", "new header", ""], sections,
-                        {"drone": ("## Drone world (ActiveShooting-v0)\n\n| size | ratio |\n| 84 | 0.93 |", 12.0)},
+                        {"drone": ("## Drone world (ActiveShooting-v0)\n\n| size | ratio |\n| 84 | 0.93 |",
+                                   12.0)},
                         previous)
     assert text == ("# Benchmarks\n\nnew header\n\n## Drone world (ActiveShooting-v0)\n\n| size | ratio |\n"
                     "| 84 | 0.93 |\n\n_Section took 12 s._\n\n## Driving (issue 13)\n\n| ratio | 3.4 |\n\n"
@@ -44,15 +46,14 @@ def test_a_measured_section_is_replaced_and_the_others_stay(tmp_path, bench_scri
 def test_hand_written_text_is_refused_naming_the_section(tmp_path, bench_script):
     mod = bench_script("run_all")
     path = tmp_path / "BENCHMARKS.md"
-    path.write_text(OLD.replace("_Section took 130 s._\n", "_Section took 130 s._\n\nWritten by hand: it drifts.\n")
+    took = "_Section took 130 s._\n"
+    path.write_text(OLD.replace(took, took + "\nWritten by hand: it drifts.\n")
                     + "\n## Drone active shooting (paper 002)\n\nA story.\n")
     problems = mod.hand_written(mod._sections(path), [("drone", "Drone world (issue 12)"),
                                                       ("driving", "Driving (issue 13)")])
     assert problems == [
-        "section 'Drone active shooting' is not one make bench writes; move it to docs/experiments/<world>.md "
-        "(BENCHMARKS.md holds only what make bench writes)",
-        "section 'Drone world' has text below its '_Section took' line; move it to docs/experiments/<world>.md "
-        "(BENCHMARKS.md holds only what make bench writes)",
+        "section 'Drone active shooting' is not one make bench writes; " + FIX,
+        "section 'Drone world' has text below its '_Section took' line; " + FIX,
     ]
 
 

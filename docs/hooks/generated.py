@@ -16,6 +16,7 @@ and a line for it in mkdocs.yml's ``nav``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import inspect
 import os
@@ -106,35 +107,50 @@ def cli_page() -> str:
 FIELD_LINE = re.compile(r"^    (\w+)\s*:\s*(.+?)(?:\s*=\s*(.*?))?\s*(?:#\s*(.*))?$")
 
 
-def field_notes(model: type[BaseModel]) -> dict[str, tuple[str, str]]:
-    """field -> (its type as written in the source, the comment above or beside it), over the model's
-    bases too. The comments are the schema's documentation (config/schema.py writes them as comments,
-    not descriptions). Pure."""
+def field_notes(model: type) -> dict[str, tuple[str, str]]:
+    """field -> (its type as written in the source, the comment above or beside it), over the class's
+    bases too; for pydantic models and dataclasses alike. The comments are the schema's documentation
+    (config/schema.py and the worlds' settings write them as comments, not descriptions). Pure."""
+    names = set(_field_names(model))
     out: dict[str, tuple[str, str]] = {}
     for cls in reversed(model.__mro__):
-        if isinstance(cls, type) and issubclass(cls, BaseModel) and cls is not BaseModel:
-            out.update(_own_field_notes(cls, model))
+        if cls not in (object, BaseModel):
+            out.update(_own_field_notes(cls, names))
     return out
 
 
-def _own_field_notes(cls: type[BaseModel], model: type[BaseModel]) -> dict[str, tuple[str, str]]:
+def _field_names(cls: type) -> list[str]:
+    if isinstance(cls, type) and issubclass(cls, BaseModel):
+        return list(cls.model_fields)
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def _own_field_notes(cls: type, names: set[str]) -> dict[str, tuple[str, str]]:
     try:
         lines = inspect.getsource(cls).splitlines()
     except (OSError, TypeError):
         return {}
     out: dict[str, tuple[str, str]] = {}
     above: list[str] = []
+    last: str | None = None
     for line in lines[1:]:
         stripped = line.strip()
-        if line.startswith("    #") and not line.startswith("     "):
+        if stripped.startswith("#") and len(line) - len(line.lstrip()) > 4 and last:
+            typ, note = out[last]  # a comment continued under the one beside a field
+            out[last] = (typ, f"{note} {stripped.lstrip('#').strip()}".strip())
+            continue
+        if line.startswith("    #"):
             above.append(stripped.lstrip("#").strip())
+            last = None
             continue
         m = FIELD_LINE.match(line)
-        if m and m.group(1) in model.model_fields and not stripped.startswith(("def ", "@")):
+        if m and m.group(1) in names and not stripped.startswith(("def ", "@")):
             name, typ, _default, beside = m.groups()
             out[name] = (typ.strip(), " ".join([*above, beside or ""]).strip())
-        if not line.startswith("    #"):
-            above = []
+            last = name if beside else None
+        else:
+            last = None
+        above = []
     return out
 
 
@@ -169,7 +185,8 @@ def _default(info: FieldInfo) -> str:
 
 
 def _bounds(info: FieldInfo) -> str:
-    marks = {"ge": ">=", "gt": ">", "le": "<=", "lt": "<", "min_length": "length >=", "max_length": "length <="}
+    marks = {"ge": ">=", "gt": ">", "le": "<=", "lt": "<",
+             "min_length": "length >=", "max_length": "length <="}
     out = []
     for meta in info.metadata:
         for attr, mark in marks.items():
@@ -224,7 +241,8 @@ def config_page() -> str:
     out = ["# Config reference", "",
            "Generated from the pydantic models when this site is built: every key a run config takes, its "
            "type, default and bounds, and the comment the schema gives it. Unknown keys, wrong types and "
-           "values out of bounds are refused with one line naming the key ([Configs](../concepts/configs.md)).",
+           "values out of bounds are refused with one line naming the key "
+           "([Configs](../concepts/configs.md)).",
            "", "## Top level", "",
            markdown_table(["key", "type", "default", "what"],
                           [[f"`{n}`", f"`{field_notes(run).get(n, (str(i.annotation), ''))[0]}`", _default(i),
@@ -237,8 +255,57 @@ def config_page() -> str:
         out += model_markdown(model, name, 2, seen)
     out += model_markdown(sweep.SweepSection, "sweep", 2, seen)
     out += ["## `task` (one per task)", "",
-            "Each task validates its own `task:` section (`pixelpilot run TASK`; `pixelpilot train` refuses one).", ""]
+            "Each task validates its own `task:` section (`pixelpilot run TASK`; `pixelpilot train` "
+            "refuses one).", ""]
     for name, model in task_models().items():
         out += [f"### `pixelpilot run {name}`", ""]
         out += model_markdown(model, "task", 4, seen)
+    return "\n".join(out)
+
+
+# --------------------------------------------------------------------------- the worlds' settings
+def world_settings() -> list[type]:
+    """The settings class of each world: a frozen dataclass with ``from_kwargs`` (what its env's
+    kwargs are validated into) found in ``pixelpilot.worlds``'s modules, so that a world that adds one
+    needs no change here."""
+    worlds = importlib.import_module("pixelpilot.worlds")
+    found: dict[str, type] = {}
+    for mod in pkgutil.walk_packages(worlds.__path__, "pixelpilot.worlds."):
+        module = importlib.import_module(mod.name)
+        for obj in vars(module).values():
+            if (isinstance(obj, type) and dataclasses.is_dataclass(obj) and hasattr(obj, "from_kwargs")
+                    and obj.__module__ == module.__name__):
+                found[f"{obj.__module__}.{obj.__qualname__}"] = obj
+    return [found[k] for k in sorted(found)]
+
+
+def dataclass_markdown(cls: type, level: int = 2) -> list[str]:
+    """A settings dataclass: its docstring, then a table of its fields (type, default, comment)."""
+    notes = field_notes(cls)
+    rows = []
+    for f in dataclasses.fields(cls):
+        if f.default is not dataclasses.MISSING:
+            default = f"`{f.default!r}`"
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f"`{f.default_factory()!r}`"
+        else:
+            default = "required"
+        typ, note = notes.get(f.name, (_type_name(f.type), ""))
+        rows.append([f"`{f.name}`", f"`{typ}`", default, note])
+    doc = inspect.cleandoc(cls.__doc__) if cls.__doc__ else ""
+    package = cls.__module__.removeprefix("pixelpilot.worlds.").split(".")[0]
+    return [f"{'#' * level} `worlds/{package}`: `{cls.__qualname__}`", "",
+            *([doc.replace("\n", " "), ""] if doc else []), f"_`{cls.__module__}.{cls.__qualname__}`_", "",
+            markdown_table(["key", "type", "default", "what"], rows), ""]
+
+
+@page("reference/worlds.md")
+def worlds_page() -> str:
+    out = ["# World settings (`env.kwargs`)", "",
+           "Generated from the worlds' settings classes when this site is built: the keyword arguments each "
+           "world's env takes (`env.kwargs` and `env.eval_kwargs` in a config, or `gym.make(id, **kwargs)`), "
+           "with their defaults and the comment the code gives them. A key a world does not know, or a value "
+           "it refuses, is one line naming it.", ""]
+    for cls in world_settings():
+        out += dataclass_markdown(cls)
     return "\n".join(out)
