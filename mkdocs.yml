@@ -16,6 +16,8 @@ hooks:
   - docs/hooks/generated.py
 exclude_docs: |
   hooks/
+  *.py
+  *.yaml
 markdown_extensions:
   - admonition
   - tables
@@ -48,6 +50,7 @@ nav:
       - Sweeps and Ray: concepts/sweeps.md
       - Export and serve: concepts/export.md
       - Worlds, names and layout: concepts/layout.md
+      - Determinism: determinism.md
   - Reference:
       - Command line: reference/cli.md
       - Config schema: reference/config.md
