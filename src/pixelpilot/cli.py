@@ -7,7 +7,7 @@
                         [--compare VANILLA_RUN_OR_ATTACK_OUT]
     pixelpilot defend   --run DIR --defense SPEC [--defense SPEC] --out DIR [--set defense.KEY=VALUE]
     pixelpilot export   --run DIR --out FILE.onnx
-    pixelpilot serve    --model FILE.onnx [--source 0] [--send udp://HOST:PORT]
+    pixelpilot serve    --model FILE.onnx [--source 0] [--send udp://HOST:PORT|dali://HOST:PORT|mavlink+udp://HOST:PORT]
     pixelpilot sweep    (--config FILE | --task NAME) --grid KEY=[V1,V2] [--seeds 0-4] --out DIR
                         [--scheduler none|asha|median] [--address HOST:PORT]
     pixelpilot detect   train|eval --out DIR [--fold K] [--config FILE] [--set task.detector.KEY=VALUE ...]
@@ -61,6 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="best: the weights of the best periodic evaluation (eval.interval > 0)")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
     p.add_argument("--force", action="store_true", help="replace a metrics.json in the run that evaluate did not write")
+    p.add_argument("--video", type=int, metavar="N", help="also write the first N episodes as H.264 MP4s (and GIFs) "
+                   "into RUN/videos: the sensors, the world's view, the action, the reward, the metrics")
 
     p = sub.add_parser("run", help="run a task end to end: train, evaluate, report")
     p.add_argument("task", help="task name (see `pixelpilot run --help`): cartpole, illumination, ...")
@@ -114,8 +116,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", type=Path, required=True, metavar="FILE.onnx")
     p.add_argument("--source", default="0", help="camera index (0) or a video file")
     p.add_argument("--max-frames", type=int, help="stop after N frames (default: until the source ends)")
-    p.add_argument("--send", metavar="udp://HOST:PORT", help="also send each decision's JSON line to a rig "
-                   "(udp://HOST:PORT: one datagram each; tcp://HOST:PORT: one line each on a stream)")
+    p.add_argument("--send", metavar="udp://HOST:PORT", help="also send each decision to a rig "
+                   "(udp://HOST:PORT: one JSON datagram each; tcp://HOST:PORT: one line each on a stream; "
+                   "dali://HOST:PORT: the lamps' DAPC levels via a daliserver bridge; mavlink+udp://HOST:PORT: "
+                   "body-frame setpoints to a guided vehicle; see docs/rigs.md)")
+    p.add_argument("--lamps", metavar="A,B", help="dali://: the two lamps' short addresses 0-63 or groups g0-g15")
 
     p = sub.add_parser("sweep", help="a grid of settings x seeds on Ray Tune; every trial a run folder, a table and "
                        "plot of the final metric per setting with 95%% CIs over seeds")
@@ -158,7 +163,7 @@ def cmd_train(args) -> int:
 
 def cmd_evaluate(args) -> int:
     print(json.dumps(commands.evaluate_command(args.run, args.episodes, args.seed, args.epsilon, args.device,
-                                               args.checkpoint, force=args.force)))
+                                               args.checkpoint, force=args.force, video=args.video)))
     return 0
 
 
@@ -203,7 +208,7 @@ def cmd_export(args) -> int:
 
 
 def cmd_serve(args) -> int:
-    commands.serve_command(args.model, args.source, args.max_frames, args.send)
+    commands.serve_command(args.model, args.source, args.max_frames, args.send, args.lamps)
     return 0
 
 

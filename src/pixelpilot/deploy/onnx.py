@@ -4,14 +4,15 @@ The graph takes the observation exactly as the env emits it, batch first: uint8 
 images (the network scales them by 1/255 inside the graph) or float vectors; a dict observation
 becomes one input per sensor key, in the space's key order. The output ``q`` is ``[B, n_actions]``;
 the greedy action is its argmax. Metadata (``pixelpilot.*`` keys, JSON values): env id, observation
-spec (per input: name, shape, dtype), action names, checkpoint step, the run's network config.
+spec (per input: name, shape, dtype), action names, checkpoint step, the run's network config, and
+the actuator the world declares (``actuator``: its JSON spec, :mod:`pixelpilot.core.actuators`; null
+for a world without one).
 """
 
 from __future__ import annotations
 
 import io
 import json
-import sys
 import warnings
 from pathlib import Path
 
@@ -22,6 +23,7 @@ import torch
 from torch import nn
 
 import pixelpilot
+from pixelpilot.core.actuators import action_names, declared_actuator
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write_bytes
 from pixelpilot.envs import make_env
@@ -47,15 +49,6 @@ def observation_spec(space: gym.Space) -> list[dict]:
     return [{"name": k, "shape": list(s.shape), "dtype": str(s.dtype)} for k, s in spaces.items()]
 
 
-def action_names(env: gym.Env) -> list[str]:
-    """The env's own names where it has them (an ``action_names`` attribute, or its module's
-    ``ACTION_NAMES``), else the action indices."""
-    n = int(env.action_space.n)
-    base = env.unwrapped
-    names = getattr(base, "action_names", None) or getattr(sys.modules.get(type(base).__module__), "ACTION_NAMES", None)
-    return [str(x) for x in names] if names is not None and len(names) == n else [str(i) for i in range(n)]
-
-
 def export_onnx(run_dir: str | Path, out: str | Path, checkpoint: str = "latest") -> dict:
     """Write ``out`` (an .onnx file) from the run's ``checkpoint``; returns the metadata written."""
     run_dir, out = find_run(run_dir), Path(out)
@@ -67,6 +60,7 @@ def export_onnx(run_dir: str | Path, out: str | Path, checkpoint: str = "latest"
     env = make_env(policy.config.env, evaluation=True)
     try:
         space, names = env.observation_space, action_names(env)
+        actuator = declared_actuator(env)
     finally:
         env.close()
     spec = observation_spec(space)
@@ -79,7 +73,8 @@ def export_onnx(run_dir: str | Path, out: str | Path, checkpoint: str = "latest"
     proto = onnx.load_from_string(buf)
     meta = {"env_id": policy.config.env.id, "observation": spec, "action_names": names,
             "checkpoint": checkpoint, "checkpoint_step": policy.step, "run": str(run_dir),
-            "network": policy.config.network.model_dump(mode="json"), "pixelpilot_version": pixelpilot.__version__}
+            "network": policy.config.network.model_dump(mode="json"), "pixelpilot_version": pixelpilot.__version__,
+            "actuator": actuator.spec() if actuator is not None else None}
     for key, value in meta.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = f"pixelpilot.{key}", json.dumps(value)
@@ -104,4 +99,4 @@ def read_metadata(path: str | Path) -> dict:
             if p.key.startswith("pixelpilot.")}
 
 
-__all__ = ["export_onnx", "observation_spec", "read_metadata"]
+__all__ = ["action_names", "export_onnx", "observation_spec", "read_metadata"]

@@ -4,9 +4,13 @@
 the controller's board is small). ``serve`` reads frames with OpenCV's ``VideoCapture`` (a device
 index such as ``0``, or a video file), converts BGR to RGB, resizes to the model's input and
 reorders to CHW uint8, and prints one line per frame: the frame index, the action's index and name,
-and the decision latency. ``send`` (``udp://HOST:PORT`` or ``tcp://HOST:PORT``) also delivers each
-line to a rig (:mod:`pixelpilot.deploy.send`). Single-image models only (a dict of sensors needs its
-own reader).
+the decision latency. Where the model carries its world's actuator (``pixelpilot.actuator``
+metadata, :mod:`pixelpilot.core.actuators`), serve keeps the actuator's state (the current lamp
+setting) and adds each decision's rig command to the line. ``send`` also delivers each decision
+(:mod:`pixelpilot.deploy.send`): the JSON line over ``udp://`` or ``tcp://``, or the command on the
+rig's bus (``dali://``, ``mavlink+udp://``); the line then says ``wire_ms``, the time from the frame
+read to the bytes handed to the bus. Single-image models only (a dict of sensors needs its own
+reader).
 """
 
 from __future__ import annotations
@@ -20,9 +24,10 @@ import cv2
 import numpy as np
 import onnxruntime as ort
 
+from pixelpilot.core.actuators import Actuator, LadderActuator, actuator_from_spec
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.deploy.onnx import read_metadata
-from pixelpilot.deploy.send import ActionSender, parse_target
+from pixelpilot.deploy.send import check_target, open_sender
 
 
 class OnnxPolicy:
@@ -42,6 +47,8 @@ class OnnxPolicy:
             raise PixelpilotError(f"--model {path}: no pixelpilot metadata; export it with pixelpilot export")
         self.inputs = [s["name"] for s in self.meta["observation"]]
         self.action_names = self.meta.get("action_names", [])
+        spec = self.meta.get("actuator")
+        self.actuator: Actuator | None = actuator_from_spec(spec) if spec is not None else None
 
     def q_values(self, obs) -> np.ndarray:
         feeds = obs if isinstance(obs, dict) else {self.inputs[0]: obs}
@@ -71,39 +78,67 @@ def _open(source: str) -> cv2.VideoCapture:
     return cap
 
 
-def serve(model: str | Path, source: str, max_frames: int | None = None, say: Callable[[str], None] = print,
-          send: str | None = None) -> int:
-    """Run the loop until the source ends (or ``max_frames``); returns the frames decided. ``send``: also
-    deliver each decision's JSON line to ``udp://`` or ``tcp://`` HOST:PORT."""
-    if send is not None:
-        parse_target(send)  # a malformed target is refused before the model or the camera is opened
-    policy = OnnxPolicy(model)
+def _rig_actuator(policy: OnnxPolicy, model, send: str | None, channels) -> Actuator | None:
+    """The model's actuator; a bus target needs one whose command has the channels it carries."""
+    act = policy.actuator
+    if channels is None:
+        return act
+    if act is None or tuple(act.channels) != tuple(channels):
+        has = ", ".join(act.channels) if act is not None else "no actuator"
+        raise PixelpilotError(f"--send {send}: this bus carries {', '.join(channels)}; the model's world declares "
+                              f"{has} (export it again, or send udp:// JSON lines)")
+    return act
+
+
+def _check_model(policy: OnnxPolicy, model) -> list[int]:
     spec = policy.meta["observation"]
     if len(spec) != 1 or len(spec[0]["shape"]) != 3 or spec[0]["dtype"] != "uint8":
         raise PixelpilotError(f"--model {model}: serve drives single-camera models (uint8 CHW); this one takes "
                               f"{[s['name'] for s in spec]}")
+    if policy.actuator is not None and policy.actuator.n_actions != len(policy.action_names):
+        raise PixelpilotError(f"--model {model}: its actuator has {policy.actuator.n_actions} actions and the "
+                              f"network {len(policy.action_names)}; export it again")
+    return spec[0]["shape"]
+
+
+def serve(model: str | Path, source: str, max_frames: int | None = None, say: Callable[[str], None] = print,
+          send: str | None = None, lamps: str | None = None) -> int:
+    """Run the loop until the source ends (or ``max_frames``); returns the frames decided. ``send``: also
+    deliver each decision (JSON line or rig command); ``lamps``: the two DALI addresses of ``dali://``."""
+    # a malformed target is refused before the model or the camera is opened
+    channels = check_target(send, lamps) if send is not None else None
+    policy = OnnxPolicy(model)
+    shape = _check_model(policy, model)
+    actuator = _rig_actuator(policy, model, send, channels)
     cap = _open(source)
     sender = None
     n = 0
     try:
-        sender = ActionSender(send) if send is not None else None
+        sender = open_sender(send, lamps) if send is not None else None
+        if actuator is not None:
+            start = actuator.reset()
+            if sender is not None and isinstance(actuator, LadderActuator):
+                sender.deliver({"frame": None, "command": start})  # the rig starts where serve assumes it is
         while max_frames is None or n < max_frames:
             ok, frame = cap.read()
             if not ok:
                 break
             t = time.perf_counter()
-            a = int(policy.act(frame_to_obs(frame, spec[0]["shape"]))[0])
+            a = int(policy.act(frame_to_obs(frame, shape))[0])
             ms = (time.perf_counter() - t) * 1e3
             name = policy.action_names[a] if a < len(policy.action_names) else str(a)
-            line = json.dumps({"frame": n, "action": a, "name": name, "ms": round(ms, 3)})
+            decision = {"frame": n, "action": a, "name": name, "ms": round(ms, 3)}
+            if actuator is not None:
+                decision["command"] = actuator.command(a)
             if sender is not None:
-                sender.send(line)
-            say(line)
+                sender.deliver(decision)
+                decision["wire_ms"] = round((time.perf_counter() - t) * 1e3, 3)
+            say(json.dumps(decision))
             n += 1
     finally:
         cap.release()
         if sender is not None:
-            sender.close()
+            sender.close()  # a MAVLink vehicle is told to hold position, also on Ctrl-C
     if n == 0:
         raise PixelpilotError(f"--source {source}: no frame could be read")
     return n

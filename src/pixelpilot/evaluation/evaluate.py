@@ -7,9 +7,11 @@ from pathlib import Path
 import numpy as np
 
 from pixelpilot.config import RunConfig
+from pixelpilot.core.actuators import action_names
 from pixelpilot.core.io import atomic_write_json
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.policy import Policy, load_policy
+from pixelpilot.evaluation.record import EpisodeVideos, env_fps, make_video_env
 from pixelpilot.evaluation.rollout import Episodes, epsilon_greedy, rollout
 from pixelpilot.evaluation.stats import bootstrap_ci
 
@@ -29,30 +31,43 @@ def episode_summary(ep: Episodes, n_actions: int) -> dict:
 
 
 def run_episodes(policy, cfg: RunConfig, episodes: int, seed: int, epsilon: float = 0.0,
-                 num_envs: int | None = None) -> dict:
+                 num_envs: int | None = None, video: int = 0, video_dir: Path | None = None) -> dict:
     """Play ``episodes`` episodes on the evaluation env, episode i seeded with ``seed + i``
     (``num_envs`` of them at once, default ``eval.num_envs``; the results do not depend on it at
-    epsilon 0)."""
+    epsilon 0). ``video`` > 0: the first ``video`` episodes also as MP4 + GIF in ``video_dir``
+    (:mod:`pixelpilot.evaluation.record`); the metrics then list them under ``videos``."""
     n = max(1, min(num_envs or cfg.eval.num_envs, episodes))
-    envs = [make_env(cfg.env, evaluation=True) for _ in range(n)]
+    envs = [make_video_env(cfg.env) if video else make_env(cfg.env, evaluation=True) for _ in range(n)]
+    seeds = [seed + i for i in range(episodes)]
+    videos = None
     try:
-        ep = rollout(envs, epsilon_greedy(policy, epsilon, np.random.default_rng(seed)),
-                     [seed + i for i in range(episodes)])
+        if video:
+            videos = EpisodeVideos(envs, seeds, min(video, episodes), video_dir, action_names(envs[0]),
+                                   env_fps(envs[0]))
+        ep = rollout(envs, epsilon_greedy(policy, epsilon, np.random.default_rng(seed)), seeds,
+                     [videos] if videos is not None else [])
         n_actions = int(envs[0].action_space.n)
+    except BaseException:
+        if videos is not None:
+            videos.abort()
+        raise
     finally:
         for e in envs:
             e.close()
-    return {"seed": seed, "epsilon": epsilon, **episode_summary(ep, n_actions)}
+    extra = {"videos": sorted(videos.written, key=lambda v: v["seed"])} if videos is not None else {}
+    return {"seed": seed, "epsilon": epsilon, **episode_summary(ep, n_actions), **extra}
 
 
 def evaluate_run(run_dir: str | Path, episodes: int | None = None, seed: int | None = None,
                  epsilon: float | None = None, device: str = "cpu", write: bool = True,
-                 checkpoint: str = "latest") -> dict:
+                 checkpoint: str = "latest", video: int = 0) -> dict:
+    """``video`` > 0: the first ``video`` episodes also as RUN/videos/episode_<seed>.mp4 (and .gif)."""
     policy = load_policy(run_dir, device, checkpoint)
     cfg = policy.config
     metrics = run_episodes(policy, cfg, episodes or cfg.eval.episodes,
                            cfg.eval.seed if seed is None else seed,
-                           cfg.agent.eval_epsilon if epsilon is None else epsilon)
+                           cfg.agent.eval_epsilon if epsilon is None else epsilon,
+                           video=video, video_dir=Path(run_dir) / "videos")
     metrics.update(env_id=cfg.env.id, checkpoint_step=policy.step, checkpoint=checkpoint)
     if write:
         atomic_write_json(Path(run_dir) / "metrics.json", metrics)

@@ -68,14 +68,24 @@ def train_command(config: Path | None, overrides: list[str], out: Path | None, r
     return train_config(cfg, out or Path("runs") / cfg.name, quiet=quiet)
 
 
+def check_video(video: int | None) -> int:
+    if video is not None and video < 0:
+        raise PixelpilotError(f"--video {video}: give the number of episodes to record (0: none)")
+    return video or 0
+
+
 def evaluate_command(run: Path, episodes: int | None, seed: int | None, epsilon: float | None, device: str,
-                     checkpoint: str, force: bool = False) -> dict:
+                     checkpoint: str, force: bool = False, video: int | None = None) -> dict:
     check_play_args(episodes, seed, epsilon)
+    video = check_video(video)
     run_dir = find_run(run)
     check_evaluation_target(run_dir, force)
     m = evaluate_run(run_dir, episodes=episodes, seed=seed, epsilon=epsilon, device=device,
-                     checkpoint=checkpoint)
-    return {k: m[k] for k in ("episodes", "mean_return", "return_ci95", "mean_length") if k in m}
+                     checkpoint=checkpoint, video=video)
+    out = {k: m[k] for k in ("episodes", "mean_return", "return_ci95", "mean_length") if k in m}
+    if video:
+        out["videos"] = [str(run_dir / "videos" / v["mp4"]) for v in m["videos"]]
+    return out
 
 
 def parse_env_overrides(items: list[str]) -> dict:
@@ -154,10 +164,11 @@ def export_command(run: Path, fmt: str, out: Path, checkpoint: str | None, force
             "checkpoint_step": meta["checkpoint_step"]}
 
 
-def serve_command(model: Path, source: str, max_frames: int | None, send: str | None = None) -> int:
+def serve_command(model: Path, source: str, max_frames: int | None, send: str | None = None,
+                  lamps: str | None = None) -> int:
     if max_frames is not None and max_frames < 1:
         raise PixelpilotError(f"--max-frames {max_frames}: give at least 1")
-    return serve(model, source, max_frames, send=send)
+    return serve(model, source, max_frames, send=send, lamps=lamps)
 
 
 def list_envs() -> list[tuple[str, str, bool]]:

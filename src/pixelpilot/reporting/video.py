@@ -1,0 +1,154 @@
+"""Episode videos: frames composed from sensors, a person's view and text, written as H.264 MP4.
+
+Browsers play H.264 in an MP4 with ``yuv420p`` pixels; OpenCV's ``mp4v`` (MPEG-4 part 2) they do not.
+:class:`Mp4Writer` pipes frames to the ffmpeg that imageio-ffmpeg ships in its wheel (libx264,
+``+faststart`` so a browser starts playing before the file is loaded), into a temporary file that is
+renamed over the target when the episode ends: a killed run leaves no half video.
+
+A frame is panels side by side at one height (:func:`panel`: a CHW or HWC uint8 image, grey, RGB or
+a stack of RGB frames, of which the newest is shown; a float vector as text) over a black strip of
+text lines (the action, the reward, the world's declared metrics).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import cv2
+import imageio.v3 as iio
+import imageio_ffmpeg
+import numpy as np
+
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+LINE_PX = 16  # one text line of the strip (font scale 0.42)
+GIF_FRAMES = 60  # a report's GIF: the episode's first GIF_FRAMES * GIF_STRIDE steps
+GIF_STRIDE = 2
+
+
+def _hwc(img: np.ndarray) -> np.ndarray:
+    """uint8 HWC RGB from CHW or HWC, grey or RGB or stacked RGB frames (the newest: the last 3)."""
+    a = np.asarray(img)
+    if a.ndim == 2:
+        a = a[:, :, None]
+    if a.ndim == 3 and a.shape[0] < a.shape[1] and a.shape[0] < a.shape[2]:
+        a = a.transpose(1, 2, 0)  # CHW (channels fewer than rows and columns)
+    if a.dtype != np.uint8:
+        a = np.clip(a, 0, 255).astype(np.uint8)
+    c = a.shape[2]
+    if c == 1:
+        return np.repeat(a, 3, axis=2)
+    return np.ascontiguousarray(a[:, :, c - 3:] if c >= 3 else np.repeat(a[:, :, :1], 3, axis=2))
+
+
+def text_panel(lines: list[str], height: int, width: int) -> np.ndarray:
+    out = np.zeros((height, width, 3), np.uint8)
+    for i, text in enumerate(lines[: max(1, height // LINE_PX)]):
+        cv2.putText(out, text, (4, LINE_PX * (i + 1) - 4), FONT, 0.42, (235, 235, 235), 1, cv2.LINE_AA)
+    return out
+
+
+def panel(img: Any, height: int, title: str = "") -> np.ndarray:
+    """One panel ``height`` pixels high: an image scaled (nearest for small sensors, so pixels stay
+    pixels) or a vector's values as text; ``title`` in its corner."""
+    a = np.asarray(img)
+    if a.ndim <= 1:
+        vals = ", ".join(f"{float(v):.3g}" for v in a.reshape(-1)[:24])
+        return text_panel([title, *[vals[i:i + 28] for i in range(0, len(vals), 28)]], height, 220)
+    rgb = _hwc(a)
+    h, w = rgb.shape[:2]
+    width = max(2, int(round(w * height / h)))
+    inter = cv2.INTER_NEAREST if height >= h else cv2.INTER_AREA
+    out = cv2.resize(rgb, (width, height), interpolation=inter)
+    if title:
+        cv2.putText(out, title, (4, 14), FONT, 0.42, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(out, title, (4, 14), FONT, 0.42, (255, 255, 0), 1, cv2.LINE_AA)
+    return out
+
+
+def sensor_panels(obs: Any, height: int) -> list[np.ndarray]:
+    """A panel per sensor the agent sees (each key of a dict observation, in its order)."""
+    if isinstance(obs, dict):
+        return [panel(v, height, str(k)) for k, v in obs.items()]
+    return [panel(obs, height, "sensor")]
+
+
+def compose(panels: list[np.ndarray], lines: list[str], strip_lines: int = 2) -> np.ndarray:
+    """Panels side by side over a text strip; width and height even (H.264's 4:2:0 needs it)."""
+    row = np.concatenate(panels, axis=1)
+    strip = text_panel(lines, LINE_PX * strip_lines + 4, row.shape[1])
+    frame = np.concatenate([row, strip], axis=0)
+    h, w = frame.shape[:2]
+    return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)))
+
+
+def side_by_side(left: np.ndarray, right: np.ndarray, gap: int = 4) -> np.ndarray:
+    """Two composed frames next to each other (the shorter padded at the bottom), width even."""
+    h = max(left.shape[0], right.shape[0])
+    pad = lambda f: np.pad(f, ((0, h - f.shape[0]), (0, 0), (0, 0)))  # noqa: E731
+    frame = np.concatenate([pad(left), np.full((h, gap, 3), 255, np.uint8), pad(right)], axis=1)
+    return np.pad(frame, ((0, h % 2), (0, frame.shape[1] % 2), (0, 0)))
+
+
+class Mp4Writer:
+    """H.264 MP4 written atomically (module docstring); the frame size is fixed by the first frame."""
+
+    def __init__(self, path: str | Path, fps: float, keep_gif_frames: int = GIF_FRAMES * GIF_STRIDE):
+        self.path, self.fps = Path(path), float(fps)
+        self.tmp = self.path.with_name(f".{self.path.stem}.partial.mp4")
+        self._gen = None
+        self.size: tuple[int, int] | None = None
+        self.frames = 0
+        self.keep = keep_gif_frames
+        self.gif: list[np.ndarray] = []
+
+    def write(self, frame: np.ndarray) -> None:
+        if self._gen is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.size = (frame.shape[1], frame.shape[0])
+            self._gen = imageio_ffmpeg.write_frames(
+                str(self.tmp), self.size, fps=self.fps, codec="libx264", pix_fmt_in="rgb24",
+                pix_fmt_out="yuv420p", macro_block_size=2, quality=None,
+                output_params=["-preset", "veryfast", "-crf", "23", "-movflags", "+faststart"],
+                ffmpeg_log_level="error")
+            self._gen.send(None)
+        elif (frame.shape[1], frame.shape[0]) != self.size:
+            frame = cv2.resize(frame, self.size, interpolation=cv2.INTER_AREA)
+        self._gen.send(np.ascontiguousarray(frame))
+        if len(self.gif) < self.keep and self.frames % GIF_STRIDE == 0:
+            self.gif.append(cv2.resize(frame, (frame.shape[1] // 2 // 2 * 2, frame.shape[0] // 2 // 2 * 2),
+                                       interpolation=cv2.INTER_AREA))
+        self.frames += 1
+
+    def close(self) -> Path | None:
+        """Finish the file and rename it into place; None if no frame was written."""
+        if self._gen is None:
+            return None
+        try:
+            self._gen.close()
+        except BaseException:
+            self.tmp.unlink(missing_ok=True)
+            raise
+        os.replace(self.tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        if self._gen is not None:
+            try:
+                self._gen.close()
+            finally:
+                self.tmp.unlink(missing_ok=True)
+
+    def write_gif(self, path: str | Path) -> Path | None:
+        """The kept frames (every GIF_STRIDE-th of the first ones, half size) as a looping GIF."""
+        if not self.gif:
+            return None
+        path = Path(path)
+        tmp = path.with_name(f".{path.stem}.partial.gif")
+        iio.imwrite(tmp, np.stack(self.gif), extension=".gif", duration=1000.0 * GIF_STRIDE / self.fps, loop=0)
+        os.replace(tmp, path)
+        return path
+
+
+__all__ = ["Mp4Writer", "compose", "panel", "sensor_panels", "side_by_side", "text_panel"]
