@@ -126,7 +126,10 @@ def test_serve_sends_each_decision_over_udp_and_tcp(runs, tmp_path, capsys):
     printed = capsys.readouterr().out.splitlines()
     got = [udp.recv(4096).decode() for _ in range(5)]
     udp.close()
-    assert got == [p + "\n" for p in printed] and [json.loads(g)["frame"] for g in got] == list(range(5))
+    # the printed line adds wire_ms: the time until the line was on the socket, known only after sending
+    sent = [{k: v for k, v in json.loads(p).items() if k != "wire_ms"} for p in printed]
+    assert [json.loads(g) for g in got] == sent and all(g.endswith("\n") for g in got)
+    assert [json.loads(g)["frame"] for g in got] == list(range(5)) and all("wire_ms" in json.loads(p) for p in printed)
 
     server = socket.create_server(("127.0.0.1", 0))
     received = []
@@ -142,7 +145,8 @@ def test_serve_sends_each_decision_over_udp_and_tcp(runs, tmp_path, capsys):
                  "--send", f"tcp://127.0.0.1:{server.getsockname()[1]}"]) == 0
     t.join(10)
     server.close()
-    assert received == capsys.readouterr().out.splitlines() and len(received) == 4
+    printed = [{k: v for k, v in json.loads(p).items() if k != "wire_ms"} for p in capsys.readouterr().out.splitlines()]
+    assert [json.loads(r) for r in received] == printed and len(received) == 4
 
 
 @pytest.mark.parametrize("send, match", [("udp://no-port", "write udp://HOST:PORT"),

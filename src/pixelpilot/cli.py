@@ -91,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a vanilla run (or its attack --out folder): run the same grid on it too and write "
                         "OUT/comparison.md (vanilla vs this run: %% of clean kept, the 80%% goal)")
     p.add_argument("--force", action="store_true", help="write into an --out folder that attack did not make")
+    p.add_argument("--video", type=int, metavar="N", help="also write OUT/videos: clean beside attacked on the first N "
+                   "seeds (each --attack given, or the default grid's 3 most damaging), GIFs in report.md")
 
     p = sub.add_parser("defend", help="retrain a defended copy of a run (same config and budget + a training "
                        "defense), comparable with it under pixelpilot attack")
@@ -189,7 +191,8 @@ def cmd_attack(args) -> int:
         summary = commands.attack_compare_command(args.run, args.compare, args.out, **kw)
         print(f"wrote {args.out}/metrics.json, {args.out}/report.md and {args.out}/comparison.md")
     else:
-        summary = commands.attack_command(args.run, args.out, **kw, env_overrides=args.env_overrides)
+        summary = commands.attack_command(args.run, args.out, **kw, env_overrides=args.env_overrides,
+                                          video=args.video)
         print(f"wrote {args.out}/metrics.json and {args.out}/report.md")
     print(json.dumps(summary))
     return 0

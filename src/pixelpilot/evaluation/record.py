@@ -5,8 +5,8 @@ person: its third-person or top-down camera where it has one (``render_overview(
 outside camera), else ``env.render()`` of an env made with ``render_mode="rgb_array"`` (the driving
 and robot worlds' chase camera, the navigation grid, the illumination camera); below them the step,
 the action's name, the reward, the return so far and the world's declared metrics on that step.
-The frame after ``reset`` opens the video (no action yet); each step adds one, so an episode of T
-steps gives T + 1 frames.
+A frame is one agent step: the reading the agent acted on and the world's view at that moment (drawn
+before the step), the action it chose and what the step gave; an episode of T steps gives T frames.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def status_lines(step: int, name: str, reward: float | None, ret: float, info: d
 def episode_frame(seen: Any, view: np.ndarray | None, lines: list[str], height: int = PANEL_HEIGHT) -> np.ndarray:
     panels = sensor_panels(seen, height)
     if view is not None:
-        panels.append(panel(view, height, "view"))
+        panels.append(panel(view, height, "view", chw=False))
     return compose(panels, lines)
 
 
@@ -70,6 +70,7 @@ class _Take:
     seed: int
     ret: float = 0.0
     steps: int = 0
+    view: np.ndarray | None = None
 
 
 @dataclass
@@ -86,6 +87,7 @@ class EpisodeVideos:
     height: int = PANEL_HEIGHT
     written: list[dict] = field(default_factory=list)
     _takes: dict[int, _Take] = field(default_factory=dict)
+    _slot_take: dict[int, int] = field(default_factory=dict)
     declared: tuple[InfoMetric, ...] = ()
 
     def __post_init__(self):
@@ -96,12 +98,18 @@ class EpisodeVideos:
         return self.action_names[a] if 0 <= a < len(self.action_names) else str(a)
 
     def on_reset(self, slot: int, episode: int, obs: Any, info: dict) -> None:
+        self._slot_take[slot] = episode
         if episode >= self.count:
             return
-        take = _Take(Mp4Writer(self.out / f"episode_{self.seeds[episode]}.mp4", self.fps), self.seeds[episode])
-        self._takes[episode] = take
-        lines = status_lines(0, "", None, 0.0, info, self.declared)
-        take.writer.write(episode_frame(obs, human_view(self.envs[slot]), lines, self.height))
+        self._takes[episode] = _Take(Mp4Writer(self.out / f"episode_{self.seeds[episode]}.mp4", self.fps),
+                                     self.seeds[episode])
+
+    def transform(self, slots: list[int], batch: Any) -> Any:
+        for s in slots:  # the view the agent's reading belongs to: before the step
+            take = self._takes.get(self._slot_take.get(s, -1))
+            if take is not None:
+                take.view = human_view(self.envs[s])
+        return batch
 
     def on_step(self, slot: int, episode: int, seen: Any, action: int, reward: float, info: dict) -> None:
         take = self._takes.get(episode)
@@ -110,7 +118,7 @@ class EpisodeVideos:
         take.ret += reward
         take.steps += 1
         lines = status_lines(take.steps, self._name(action), reward, take.ret, info, self.declared)
-        take.writer.write(episode_frame(seen, human_view(self.envs[slot]), lines, self.height))
+        take.writer.write(episode_frame(seen, take.view, lines, self.height))
 
     def on_end(self, slot: int, episode: int, info: dict) -> None:
         take = self._takes.pop(episode, None)

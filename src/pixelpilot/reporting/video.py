@@ -5,8 +5,8 @@ Browsers play H.264 in an MP4 with ``yuv420p`` pixels; OpenCV's ``mp4v`` (MPEG-4
 ``+faststart`` so a browser starts playing before the file is loaded), into a temporary file that is
 renamed over the target when the episode ends: a killed run leaves no half video.
 
-A frame is panels side by side at one height (:func:`panel`: a CHW or HWC uint8 image, grey, RGB or
-a stack of RGB frames, of which the newest is shown; a float vector as text) over a black strip of
+A frame is panels side by side at one height (:func:`panel`: a sensor's CHW or a render's HWC uint8
+image, grey, RGB or a stack of RGB frames, of which the newest is shown; a float vector as text) over a black strip of
 text lines (the action, the reward, the world's declared metrics).
 """
 
@@ -27,13 +27,14 @@ GIF_FRAMES = 60  # a report's GIF: the episode's first GIF_FRAMES * GIF_STRIDE s
 GIF_STRIDE = 2
 
 
-def _hwc(img: np.ndarray) -> np.ndarray:
-    """uint8 HWC RGB from CHW or HWC, grey or RGB or stacked RGB frames (the newest: the last 3)."""
+def _hwc(img: np.ndarray, chw: bool) -> np.ndarray:
+    """uint8 HWC RGB from CHW (a sensor) or HWC (a render), grey or RGB or stacked RGB frames (the newest:
+    the last 3)."""
     a = np.asarray(img)
     if a.ndim == 2:
         a = a[:, :, None]
-    if a.ndim == 3 and a.shape[0] < a.shape[1] and a.shape[0] < a.shape[2]:
-        a = a.transpose(1, 2, 0)  # CHW (channels fewer than rows and columns)
+    elif chw:
+        a = a.transpose(1, 2, 0)
     if a.dtype != np.uint8:
         a = np.clip(a, 0, 255).astype(np.uint8)
     c = a.shape[2]
@@ -49,14 +50,15 @@ def text_panel(lines: list[str], height: int, width: int) -> np.ndarray:
     return out
 
 
-def panel(img: Any, height: int, title: str = "") -> np.ndarray:
-    """One panel ``height`` pixels high: an image scaled (nearest for small sensors, so pixels stay
-    pixels) or a vector's values as text; ``title`` in its corner."""
+def panel(img: Any, height: int, title: str = "", chw: bool = True) -> np.ndarray:
+    """One panel ``height`` pixels high: an image (``chw``: a sensor's CHW, else a render's HWC) scaled
+    (nearest for small sensors, so pixels stay pixels) or a vector's values as text; ``title`` in its
+    corner."""
     a = np.asarray(img)
     if a.ndim <= 1:
         vals = ", ".join(f"{float(v):.3g}" for v in a.reshape(-1)[:24])
         return text_panel([title, *[vals[i:i + 28] for i in range(0, len(vals), 28)]], height, 220)
-    rgb = _hwc(a)
+    rgb = _hwc(a, chw)
     h, w = rgb.shape[:2]
     width = max(2, int(round(w * height / h)))
     inter = cv2.INTER_NEAREST if height >= h else cv2.INTER_AREA

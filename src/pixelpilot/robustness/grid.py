@@ -35,6 +35,7 @@ from pixelpilot.robustness.metrics import (
 from pixelpilot.robustness.play import EpisodeLog, play
 from pixelpilot.robustness.report import write_report
 from pixelpilot.robustness.spec import DEFAULT_GRID, AttackSpec, parse_attack, parse_attacks, sensor_grid
+from pixelpilot.robustness.video import VIDEO_ATTACKS, attack_videos
 from pixelpilot.robustness.wrappers import attacked_keys, make_attacked_env
 from pixelpilot.runs.folder import find_run
 from pixelpilot.runs import auto_threads
@@ -174,18 +175,21 @@ def _play_attacks(grid: _Grid, parsed, rule, clean, detector, time_base) -> tupl
 def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episodes: int | None = None,
                     seed: int | None = None, out: str | Path | None = None, checkpoint: str | None = None,
                     defense: str | None = None, per_sensor: bool = True, device: str = "cpu",
-                    eval_kwargs: dict | None = None) -> dict:
+                    eval_kwargs: dict | None = None, video: int = 0) -> dict:
     """Clean baseline + each attack (``specs``; None: DEFAULT_GRID) on the same episode seeds.
 
     Returns the metrics dict; with ``out`` writes OUT/metrics.json, OUT/report.md and the figures
     (nothing is written if anything fails before). ``defense="detector[:fallback=...]"`` also runs
     the replay/freeze detector (calibrated on separate clean episodes) as a monitor on every attack,
     and every attack again with its fallback action. ``eval_kwargs`` override the run's evaluation env
-    kwargs (the driving task attacks its agent without the car's AEB: ``{"aeb": False}``).
+    kwargs (the driving task attacks its agent without the car's AEB: ``{"aeb": False}``). ``video`` > 0
+    (with ``out``): OUT/videos, clean beside attacked on the first ``video`` seeds, for each attack asked
+    for, or the default grid's VIDEO_ATTACKS most damaging ones (:mod:`pixelpilot.robustness.video`).
     """
     run_dir = find_run(run_dir)
     default_grid = not specs
     parsed = parse_attacks(specs)
+    requested = list(parsed)
     opts = parse_defense(defense) if defense else None
     if episodes is not None and episodes < 1:
         raise PixelpilotError(f"--episodes {episodes}: need at least 1 episode")
@@ -230,7 +234,11 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
     if detector is not None:
         metrics["detector"] = {**detector.summary(), "fallback": opts["fallback"], "calibration_seeds": calib_seeds}
     if out is not None:
-        write_report(Path(out), metrics, clean_log, logs, policy, space)
+        by_text = {s.text: s for s in parsed}
+        shown = [by_text[t] for t in metrics["ranking"][:VIDEO_ATTACKS]] if default_grid else requested
+        make = (lambda folder: attack_videos(policy, cfg.env, shown, grid.attackers, grid.seeds[:video], grid.epsilon,
+                                             folder)) if video else None
+        write_report(Path(out), metrics, clean_log, logs, policy, space, videos=make)
     return metrics
 
 

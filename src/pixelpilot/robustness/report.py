@@ -310,17 +310,31 @@ CHOICES = [
 ]
 
 
+def video_lines(videos: list[dict] | None, folder: str = "videos") -> list[str]:
+    """A GIF per video (its first steps), linked to the whole MP4."""
+    if not videos:
+        return []
+    lines = ["", "## Videos", "", "Clean (left) and attacked (right) on the same seed; the attacked half shows "
+             "the perturbation stretched to full grey. Each GIF is the first steps; click it for the MP4.", ""]
+    for v in videos:
+        title = f"{v['attack']}, seed {v['seed']}: return {v['clean_return']:.3g} clean, {v['attacked_return']:.3g} attacked"
+        still = f"![{title}]({folder}/{v['gif']})" if v.get("gif") else title
+        lines += [f"[{still}]({folder}/{v['mp4']})", ""]
+    return lines
+
+
 def render_markdown(metrics: dict, figures: dict[str, str]) -> str:
     lines = _summary_lines(metrics) + _ranking_lines(metrics) + _sensor_lines(metrics.get("sensors"))
-    lines += _detector_lines(metrics) + ["", "## Figures", ""]
+    lines += _detector_lines(metrics) + video_lines(metrics.get("videos")) + ["", "## Figures", ""]
     for title, name in figures.items():
         lines += [f"### {title}", "", f"![{title}]({name})", ""]
     return "\n".join(lines + CHOICES)
 
 
-def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space) -> None:
+def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space, videos=None) -> None:
     """Figures and report.md into a temporary folder beside ``out`` first, then moved into ``out``;
-    metrics.json last, so a failure leaves no half-written report (an existing OUT keeps its files)."""
+    metrics.json last, so a failure leaves no half-written report (an existing OUT keeps its files).
+    ``videos(folder) -> [written]``: the attack videos, made in the temporary folder's ``videos/``."""
     import gymnasium as gym
 
 
@@ -339,11 +353,16 @@ def write_report(out: Path, metrics: dict, clean_log, logs: dict, policy, space)
         if metrics.get("sensors") and isinstance(space, gym.spaces.Dict) and clean_log.frames:
             batch = {k: np.stack([f[k] for f in clean_log.frames]) for k in clean_log.frames[0]}
             metrics["sensors"]["gradient_share"] = gradient_share(policy.network, batch, space)
+        if videos is not None:
+            metrics["videos"] = videos(tmp / "videos")
         metrics["files"] = sorted([*figures.values(), "report.md", "metrics.json"])
         (tmp / "report.md").write_text(render_markdown(metrics, figures))
         out.mkdir(exist_ok=True)
         for name in [*figures.values(), "report.md"]:
             os.replace(tmp / name, out / name)
+        if videos is not None:
+            shutil.rmtree(out / "videos", ignore_errors=True)
+            os.replace(tmp / "videos", out / "videos")
         atomic_write_json(out / "metrics.json", metrics)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -104,13 +104,14 @@ def parse_env_overrides(items: list[str]) -> dict:
 
 def attack_command(run: Path, out: Path, attacks: list[str], episodes: int | None, seed: int | None,
                    checkpoint: str | None, defense: str | None, per_sensor: bool, device: str,
-                   force: bool = False, env_overrides: list[str] | None = None) -> dict:
+                   force: bool = False, env_overrides: list[str] | None = None, video: int | None = None) -> dict:
     check_play_args(episodes, seed)
+    video = check_video(video)
     eval_kwargs = parse_env_overrides(env_overrides or [])
     check_output(out, "attack", force)
     m = run_attack_grid(find_run(run), attacks or None, episodes=episodes, seed=seed, out=out,
                         checkpoint=checkpoint, defense=defense, per_sensor=per_sensor, device=device,
-                        eval_kwargs=eval_kwargs or None)
+                        eval_kwargs=eval_kwargs or None, video=video)
     return {"clean": round(m["clean"]["mean_return"], 4),
             **{t: round(m["attacks"][t]["mean_return"], 4) for t in m["ranking"]}}
 

@@ -114,9 +114,11 @@ import mujoco
 import numpy as np
 from gymnasium.utils import seeding
 
+from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
 from pixelpilot.core.symmetry import INVARIANT_KEY, SYMMETRIES_KEY
+from pixelpilot.worlds.active_shooting.actuator import body_frame
 from pixelpilot.worlds.active_shooting.people import PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE, PersonSpec
 from pixelpilot.worlds.active_shooting.scene import DRONE_GROUP, HIDDEN_GROUP, scene_xml
 
@@ -692,7 +694,7 @@ def _stack(views: list) -> np.ndarray | dict[str, np.ndarray]:
 
 
 class ActiveShootingEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS,
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS, ACTUATOR_KEY: body_frame,
                 TASK_REWARD_KEY: "reward_task", GUIDES_KEY: GUIDES, SYMMETRIES_KEY: SYMMETRIES,
                 INVARIANT_KEY: INVARIANT}
 

@@ -81,9 +81,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, check_names, invalid
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, InfoMetric
+from pixelpilot.worlds.driving.actuator import vehicle_control
 from pixelpilot.worlds.driving.roads import Road, RoadSpec, generate_road
 from pixelpilot.worlds.driving.scene import CAMERA_HEIGHT_M, SceneSpec
 from pixelpilot.worlds.driving.sensors import line_pixels, lines_blocked
@@ -257,7 +259,8 @@ class DrivingConfig:
 
 
 class DrivingEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 20, METRICS_KEY: METRICS, GUIDES_KEY: GUIDES}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20, METRICS_KEY: METRICS, GUIDES_KEY: GUIDES,
+                ACTUATOR_KEY: vehicle_control}
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         if render_mode not in (None, "rgb_array"):

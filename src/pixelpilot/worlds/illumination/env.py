@@ -35,8 +35,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
+from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.seeding import rngs_for
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
+from pixelpilot.worlds.illumination.actuator import lamp_ladder
 from pixelpilot.worlds.illumination.dataset import VehicleImages, load_vehicles, split_captures
 from pixelpilot.worlds.illumination.quality import QualityConfig, calibrate_c, image_stats, quality_terms
 from pixelpilot.core.errors import PixelpilotError
@@ -175,7 +177,7 @@ class IlluminationEnv(gym.Env):
     :class:`QualityConfig` settings; pass ``c`` there to use a constant calibrated elsewhere.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 2, METRICS_KEY: METRICS}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2, METRICS_KEY: METRICS, ACTUATOR_KEY: lamp_ladder}
 
     def __init__(self, manifests: Sequence[str] | None = None, vehicles: Sequence[str] | None = None,
                  split: str = "all", split_seed: int = 0, test_fraction: float = 1 / 3,

@@ -42,9 +42,11 @@ import cv2
 import gymnasium as gym
 import numpy as np
 
+from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, check_names, invalid
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
+from pixelpilot.worlds.robot.actuator import setpoints
 from pixelpilot.worlds.driving.roads import RoadSpec, generate_road
 from pixelpilot.worlds.driving.scene import VEHICLE_LOOKS, SceneSpec
 from pixelpilot.worlds.driving.world import WorldCache, WorldSpec
@@ -179,7 +181,7 @@ class RobotConfig:
 
 
 class RobotEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, METRICS_KEY: METRICS, ACTUATOR_KEY: setpoints}
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         if render_mode not in (None, "rgb_array"):

@@ -1,0 +1,98 @@
+"""Episode videos: evaluate --video and attack --video write H.264 MP4s that OpenCV and imageio read back
+with one frame per agent step, at the composed size, and a GIF that report.md embeds."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import imageio
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from probe_runs import probe_config
+
+from pixelpilot.cli import main
+from pixelpilot.evaluation.record import PANEL_HEIGHT, human_view
+from pixelpilot.reporting.video import LINE_PX, GIF_FRAMES, compose, panel
+from pixelpilot.training.loop import train
+from pixelpilot.worlds.navigation.env import NavigationEnv
+
+STRIP = 2 * LINE_PX + 4  # the text strip under the panels
+EPISODE = 20  # PixelProbe's episode length
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("videos")
+    train(probe_config(1, total=400), root / "probe", quiet=True)
+    return root / "probe"
+
+
+def read_back(path):
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+    cap.release()
+    reader = imageio.get_reader(str(path))
+    meta, frames = reader.get_meta_data(), [f for f in reader]
+    reader.close()
+    assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")  # what browsers play
+    assert len(frames) == n and frames[0].shape[1::-1] == size
+    return n, size, frames
+
+
+def test_evaluate_video_writes_one_h264_mp4_per_episode(run, capsys):
+    assert main(["evaluate", "--run", str(run), "--episodes", "3", "--video", "2", "--force"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [p.rsplit("/", 1)[1] for p in out["videos"]] == ["episode_1000000.mp4", "episode_1000001.mp4"]
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert [v["seed"] for v in metrics["videos"]] == [1000000, 1000001] and metrics["episodes"] == 3
+    for v in metrics["videos"]:
+        n, size, _ = read_back(run / "videos" / v["mp4"])
+        # one frame per step; the 16 px sensor and the 16 px render, each scaled to the panel height
+        assert n == v["frames"] == EPISODE and size == (2 * PANEL_HEIGHT, PANEL_HEIGHT + STRIP)
+        gif = iio.imread(run / "videos" / v["gif"])
+        assert gif.shape == (EPISODE // 2, (PANEL_HEIGHT + STRIP) // 2, PANEL_HEIGHT, 3)
+    assert not (run / "videos" / "episode_1000002.mp4").exists()
+
+
+def test_attack_video_puts_clean_and_attacked_side_by_side(run, tmp_path):
+    out = tmp_path / "attack"
+    assert main(["attack", "--run", str(run), "--out", str(out), "--attack", "noise:std=40", "--episodes", "2",
+                 "--video", "1", "--no-sensor-table"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    (v,) = metrics["videos"]
+    assert v["attack"] == "noise:std=40" and v["seed"] == metrics["seeds"][0]
+    n, size, frames = read_back(out / "videos" / v["mp4"])
+    # clean: sensor + view; attacked: sensor + |perturbation| + view; a 4 px white gap between them
+    assert n == EPISODE and size == (5 * PANEL_HEIGHT + 4, PANEL_HEIGHT + STRIP)
+    gap = frames[5][:PANEL_HEIGHT, 2 * PANEL_HEIGHT: 2 * PANEL_HEIGHT + 4]
+    assert gap.mean() > 240  # (H.264 blurs the edges a little)
+    perturbation = frames[5][40:PANEL_HEIGHT, 4 * PANEL_HEIGHT + 4 - PANEL_HEIGHT: 4 * PANEL_HEIGHT + 4]
+    assert perturbation.mean() > 20  # noise is on: the stretched difference is visible
+    report = (out / "report.md").read_text()
+    assert f"[![noise:std=40, seed {v['seed']}" in report and f"](videos/{v['gif']})](videos/{v['mp4']})" in report
+
+
+def test_panels_show_the_newest_frame_of_a_stack_and_vectors_as_text():
+    stack = np.zeros((9, 8, 8), np.uint8)
+    stack[6:] = 200  # the newest RGB frame of three
+    p = panel(stack, 32)
+    assert p.shape == (32, 32, 3) and (p == 200).all()
+    grey = panel(np.full((1, 4, 6), 90, np.uint8), 32)  # CHW grey
+    assert grey.shape == (32, 48, 3) and (grey == 90).all()
+    text = panel(np.array([0.5, -1.25], np.float32), 40, "range")
+    assert text.shape == (40, 220, 3) and text.max() > 200
+    frame = compose([p, grey], ["a", "b"])
+    assert frame.shape == (32 + STRIP, 80, 3) and frame.shape[0] % 2 == 0 and frame.shape[1] % 2 == 0
+
+
+def test_the_navigation_world_gives_its_top_down_view():
+    env = NavigationEnv(render_mode="rgb_array")
+    obs, _ = env.reset(seed=0)
+    view = human_view(env)
+    assert view is not None and view.ndim == 3 and view.shape[2] == 3 and view.dtype == np.uint8
+    assert GIF_FRAMES == 60
