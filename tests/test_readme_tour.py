@@ -154,7 +154,10 @@ def run_tour(commands: list[Command], tmp: Path, include_slow: bool, timeout: in
             continue
         add = [] if "--resume" in cmd.argv else extra.get(cmd.key, extra.get((cmd.key[0], None), []))
         if cmd.argv[0] == "make":
-            argv = ["make", "-C", str(ROOT), *cmd.argv[1:], f"OUT={tmp / 'runs' / 'demo'}", *add]
+            # -o: the venv this test runs in is the one to use; never let make reinstall pixelpilot into
+            # it (a worktree's newer pyproject.toml would re-point a shared venv's editable install)
+            argv = ["make", "-C", str(ROOT), "-o", ".venv/.installed", "-o", ".venv/.apt", *cmd.argv[1:],
+                    f"OUT={tmp / 'runs' / 'demo'}", *add]
             proc = subprocess.run(argv, cwd=tmp, env={**os.environ, **env}, capture_output=True, text=True,
                                   timeout=timeout)
             rc, err = proc.returncode, proc.stderr or proc.stdout
