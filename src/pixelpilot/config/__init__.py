@@ -19,11 +19,12 @@ from pixelpilot.config.schema import (
     ReplayConfig,
     RunConfig,
     TrainConfig,
+    WrapperConfig,
     register_section,
 )
 
 __all__ = [
     "SECTIONS", "AgentConfig", "EncoderConfig", "EnvConfig", "EvalConfig", "GuideConfig", "NetworkConfig", "ReplayConfig",
-    "RunConfig", "TrainConfig", "apply_overrides", "config_from_dict", "config_to_yaml", "load_config",
+    "RunConfig", "TrainConfig", "WrapperConfig", "apply_overrides", "config_from_dict", "config_to_yaml", "load_config",
     "parse_yaml", "register_section", "validate_section",
 ]

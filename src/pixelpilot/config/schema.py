@@ -14,6 +14,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    PrivateAttr,
     ValidationError,
     field_validator,
     model_serializer,
@@ -30,16 +31,47 @@ class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True, allow_inf_nan=False)
 
 
+class WrapperConfig(_Section):
+    """One gymnasium wrapper of ``env.wrappers``: ``name`` is its ``module:Class`` path (imported when
+    the env is made), ``kwargs`` its keyword arguments after the env."""
+
+    name: str = Field(min_length=3)
+    kwargs: dict[str, Any] = Field(default_factory=dict)
+    # Training envs only (reward clipping, a life lost ending an "episode"): evaluations, attacks and the
+    # exported model's env play whole games with the game's own rewards.
+    train_only: bool = False
+
+    @field_validator("name")
+    @classmethod
+    def _module_class(cls, v: str) -> str:
+        module, _, attr = v.partition(":")
+        if not module or not attr.isidentifier():
+            raise ValueError(f"{v!r} is not a 'module:Class' path; write e.g. gymnasium.wrappers:AtariPreprocessing")
+        return v
+
+
 class EnvConfig(_Section):
     id: str = "CartPole-v1"
     kwargs: dict[str, Any] = Field(default_factory=dict)
     # Evaluation env arguments, merged over ``kwargs`` (e.g. held-out layouts or test images).
     eval_kwargs: dict[str, Any] = Field(default_factory=dict)
+    # Gymnasium wrappers applied in order to every env the run makes (training, evaluation, attacks,
+    # export), e.g. [{name: "gymnasium.wrappers:AtariPreprocessing", kwargs: {frame_skip: 1}}]. Frames are
+    # stacked by replay.frame_stack, after the list (so a stacking wrapper here is refused). Left out of a
+    # saved config when empty, so older runs' configs and digests are unchanged.
+    wrappers: list[WrapperConfig] = Field(default_factory=list)
     num_envs: int = Field(1, ge=1, le=4096)
     # sync/async: gymnasium's SyncVectorEnv/AsyncVectorEnv; native: the env's own batched version;
     # ray: the envs split over Ray actors (pixelpilot.envs.ray_vector), same frames as sync; torch: the
-    # world's batch of tensors on train.device (navigation), stepped by PQN's device rollout.
-    vectorization: Literal["sync", "async", "native", "ray", "torch"] = "sync"
+    # world's batch of tensors on train.device (navigation), stepped by PQN's device rollout; envpool:
+    # EnvPool's C++ batch of the same game for the training envs (pixelpilot.envs.envpool_vector), its
+    # preprocessing from envpool_kwargs; evaluations play the gymnasium env through env.wrappers.
+    vectorization: Literal["sync", "async", "native", "ray", "torch", "envpool"] = "sync"
+    # vectorization=envpool only (left out of a saved config when unset): envpool.make's keyword
+    # arguments (episodic_life, reward_clip, noop_max, repeat_action_probability, ...).
+    envpool_kwargs: dict[str, Any] | None = None
+    # replay.frame_stack, copied here by RunConfig: every env of the run stacks that many frames
+    _frame_stack: int = PrivateAttr(1)
     # vectorization=ray only; left out of a saved config when unset, so older runs' configs (and their
     # checkpoints' digests) are unchanged. ray_actors: processes (None: one per CPU Ray has, at most
     # num_envs); ray_batch: what each actor steps its envs with (None: sync; native: the world's batch).
@@ -54,15 +86,25 @@ class EnvConfig(_Section):
         if self.ray_actors is not None and self.ray_actors > self.num_envs:
             raise ValueError(f"env.ray_actors={self.ray_actors} is more than env.num_envs={self.num_envs}: each "
                              "actor holds at least one env; lower env.ray_actors or raise env.num_envs")
+        if self.envpool_kwargs is not None and self.vectorization != "envpool":
+            raise ValueError("env.envpool_kwargs is read with env.vectorization: envpool only; set "
+                             "env.vectorization=envpool or remove it")
         return self
+
+    @property
+    def frame_stack(self) -> int:
+        """Frames each observation stacks (replay.frame_stack of the run this env belongs to)."""
+        return self._frame_stack
 
     @model_serializer(mode="wrap")
     def _omit_unset_ray(self, handler):
         data = handler(self)
         if isinstance(data, dict):
-            for key in ("ray_actors", "ray_batch"):
+            for key in ("ray_actors", "ray_batch", "envpool_kwargs"):
                 if key in data and data[key] is None:
                     del data[key]
+            if data.get("wrappers") == []:
+                del data["wrappers"]
         return data
 
 
@@ -288,6 +330,7 @@ class RunConfig(_Section):
 
     @model_validator(mode="after")
     def _check(self) -> RunConfig:
+        self.env._frame_stack = self.replay.frame_stack
         if self.agent.exploration_final_eps > self.agent.exploration_initial_eps:
             raise ValueError("agent.exploration_final_eps must be <= agent.exploration_initial_eps")
         if self.agent.algo == "pqn" and self.env.num_envs * self.agent.num_steps < self.agent.num_minibatches:

@@ -26,6 +26,11 @@ import numpy as np
 
 METRICS_KEY = "pixelpilot.metrics"
 TASK_REWARD_KEY = "pixelpilot.task_reward"
+# info keys of envs whose training "episodes" are pieces of one game (Atari's episodic-life wrappers,
+# EnvPool's episodic_life: a lost life ends one): whether the step ended the whole game, and the game's own
+# reward before clipping. Training logs count whole games in that reward (training/collector.py).
+GAME_OVER_KEY = "game_over"
+GAME_REWARD_KEY = "game_reward"
 # env metadata: {name: "module:factory"} of scripted policies a training run may be guided by
 # (pixelpilot.training.guide); factory(vector_env) -> (() -> actions of every sub-env)
 GUIDES_KEY = "pixelpilot.guides"

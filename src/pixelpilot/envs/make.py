@@ -10,10 +10,13 @@ import gymnasium as gym
 
 from pixelpilot.config import EnvConfig
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.envs.envpool_vector import make_envpool
 from pixelpilot.envs.ray_vector import RayVectorEnv
+from pixelpilot.envs.wrappers import Wrapped, apply_wrappers, check_wrappers
 from pixelpilot.worlds import TORCH_BATCHES
 
-_MODES = {"sync": "sync", "async": "async", "native": "vector_entry_point", "ray": "ray", "torch": "torch"}
+_MODES = {"sync": "sync", "async": "async", "native": "vector_entry_point", "ray": "ray", "torch": "torch",
+          "envpool": "envpool"}
 
 
 def env_kwargs(cfg: EnvConfig, evaluation: bool = False) -> dict:
@@ -24,14 +27,28 @@ def _known() -> str:
     return ", ".join(sorted(k for k in gym.registry if k.startswith("pixelpilot/")))
 
 
+def register_ale(env_id: str) -> None:
+    """Import ale-py for an ``ALE/`` id (importing it registers the games with gymnasium)."""
+    if env_id.startswith("ALE/") and env_id not in gym.registry:
+        try:
+            importlib.import_module("ale_py")
+        except ImportError:
+            raise PixelpilotError(f"env.id={env_id!r} needs the ale-py package; pip install ale-py (or "
+                                  "pip install 'pixelpilot[atari]')") from None
+
+
 def make_env(cfg: EnvConfig, evaluation: bool = False, **extra) -> gym.Env:
+    """One env of the run, wrapped by ``env.wrappers`` and its frames stacked (envs/wrappers.py)."""
+    check_wrappers(cfg)
+    register_ale(cfg.id)
     try:
-        return gym.make(cfg.id, **{**env_kwargs(cfg, evaluation), **extra})
+        env = gym.make(cfg.id, **{**env_kwargs(cfg, evaluation), **extra})
     except gym.error.Error as exc:
         raise PixelpilotError(f"env.id: cannot make {cfg.id!r} ({exc}); use a gymnasium id or one of: "
                               f"{_known()}") from None
     except (TypeError, ValueError) as exc:
         raise PixelpilotError(f"env.kwargs: {cfg.id} rejects its arguments ({exc}); fix env.kwargs") from None
+    return apply_wrappers(env, cfg, evaluation)
 
 
 def torch_batch_entry(env_id: str) -> str:
@@ -55,6 +72,18 @@ def make_vector_env(cfg: EnvConfig, num_envs: int | None = None, evaluation: boo
     n = num_envs or cfg.num_envs
     mode = _MODES[cfg.vectorization]
     kwargs = env_kwargs(cfg, evaluation)
+    check_wrappers(cfg)
+    register_ale(cfg.id)
+    if mode == "envpool":
+        return _envpool_matching_eval(cfg, n)
+    wrapped = bool(cfg.wrappers) or cfg.frame_stack > 1
+    if wrapped and mode not in ("sync", "async"):
+        raise PixelpilotError(f"env.wrappers and replay.frame_stack wrap gymnasium envs; env.vectorization="
+                              f"{cfg.vectorization} builds its batch without them: use env.vectorization=sync or async")
+    if wrapped:
+        if mode == "async":  # a bad wrapper fails here in one line, not in a subprocess
+            make_env(cfg, evaluation).close()
+        kwargs = {**kwargs, "wrappers": [Wrapped(cfg, evaluation)]}
     try:
         if mode == "torch":
             return make_torch_batch(cfg.id, n, device or "cpu", kwargs)
@@ -74,6 +103,23 @@ def make_vector_env(cfg: EnvConfig, num_envs: int | None = None, evaluation: boo
                               f"{_known()}") from None
     except (TypeError, ValueError) as exc:
         raise PixelpilotError(f"env.kwargs: {cfg.id} rejects its arguments ({exc}); fix env.kwargs") from None
+
+
+def _envpool_matching_eval(cfg: EnvConfig, n: int) -> gym.vector.VectorEnv:
+    """EnvPool's training batch, refused in one line where its frames are not the shape of the evaluation
+    env's (gymnasium's game through env.wrappers): the evaluated network would not fit them."""
+    envs = make_envpool(cfg, n)
+    ev = make_env(cfg, evaluation=True)
+    try:
+        if (ev.observation_space.shape, ev.observation_space.dtype, ev.action_space) != (
+                envs.single_observation_space.shape, envs.single_observation_space.dtype, envs.single_action_space):
+            raise PixelpilotError(
+                f"env.vectorization=envpool: EnvPool's frames {envs.single_observation_space} and actions "
+                f"{envs.single_action_space} differ from the evaluation env's {ev.observation_space} and "
+                f"{ev.action_space} (env.wrappers); make env.wrappers preprocess as env.envpool_kwargs does")
+    finally:
+        ev.close()
+    return envs
 
 
 def autoreset_mode(envs: gym.vector.VectorEnv) -> str:

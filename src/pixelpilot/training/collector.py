@@ -5,6 +5,10 @@ after an episode end returns the reset observation, ignores the action, and is n
 on the *same* step (the reset observation is returned at once and the true final one is in
 ``info["final_obs"]``). Either way, replay gets the real final observation of every episode and
 never a transition that spans two episodes.
+
+Logged episodes are whole games where the env's episodes are pieces of one (Atari's episodic life:
+``info["game_over"]``) and in the game's own reward where it is clipped for training
+(``info["game_reward"]``): the learner sees lives and clipped rewards, the logs do not.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import numpy as np
 
 from pixelpilot.core import batch as B
 
-from pixelpilot.core.metrics import by_role, declared_metrics, task_reward_key
+from pixelpilot.core.metrics import GAME_OVER_KEY, GAME_REWARD_KEY, by_role, declared_metrics, task_reward_key
 from pixelpilot.envs import autoreset_mode
 from pixelpilot.replay.buffer import ReplayBuffer
 
@@ -82,12 +86,12 @@ class Collector:
             stored = with_final_obs(next_obs, infos, done) if done.any() else next_obs
             self.replay.add(self.obs, actions, rewards, stored, terminated, truncated, **flags)
         self.obs = next_obs
-        # Episode returns in the task's own reward (the world declares the info key that carries it
-        # when it shapes its training reward); replay keeps the reward the agent learns from.
-        base = infos.get(self.reward_key) if self.reward_key and isinstance(infos, dict) else None
-        self.ep_return += np.where(real, rewards if base is None else base, 0.0)
+        self.ep_return += np.where(real, self._logged_reward(rewards, infos), 0.0)
         self.ep_length += real
         result = StepResult(int(real.sum()))
+        game_over = infos.get(GAME_OVER_KEY) if isinstance(infos, dict) else None
+        if game_over is not None:   # a lost life ends an episode, not the game the logs count
+            done = done & (np.asarray(game_over, bool) | np.asarray(truncated, bool))
         if done.any():
             idx = np.flatnonzero(done)
             result.finished_returns = [float(x) for x in self.ep_return[idx]]
@@ -98,3 +102,14 @@ class Collector:
             self.ep_return[idx] = 0.0
             self.ep_length[idx] = 0
         return result
+
+    def _logged_reward(self, rewards: np.ndarray, infos) -> np.ndarray:
+        """The reward episode returns are logged in: the game's own before clipping, or the task's own
+        where the world shapes its training reward (the info key it declares); replay keeps the reward
+        the agent learns from."""
+        if not isinstance(infos, dict):
+            return rewards
+        if GAME_REWARD_KEY in infos:
+            return np.asarray(infos[GAME_REWARD_KEY], np.float64)
+        base = infos.get(self.reward_key) if self.reward_key else None
+        return rewards if base is None else base
