@@ -62,6 +62,7 @@ TaskFn = Callable[[TaskOptions], dict]
 # name -> "module:function"; modules are imported only when the task runs.
 TASKS: dict[str, str] = {
     "active-shooting": "pixelpilot.tasks.active_shooting:run",
+    "atari": "pixelpilot.tasks.atari:run",
     "cartpole": "pixelpilot.tasks.generic:run_cartpole",
     "driving": "pixelpilot.tasks.driving:run",
     "illumination": "pixelpilot.tasks.illumination:run",
@@ -74,6 +75,7 @@ TASKS: dict[str, str] = {
 # name -> "module:function(options) -> RunConfig": the config a task trains (its data prepared, its env
 # kwargs filled in), without its evaluation and report; what `pixelpilot sweep --task NAME` trains.
 TRAINING: dict[str, str] = {
+    "atari": "pixelpilot.tasks.atari:training_config",
     "cartpole": "pixelpilot.tasks.generic:cartpole_training_config",
     "illumination": "pixelpilot.tasks.illumination:training_config",
 }
