@@ -27,6 +27,7 @@ from pixelpilot.core.actuators import action_names, declared_actuator
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write_bytes
 from pixelpilot.envs import make_env
+from pixelpilot.envs.wrappers import applied
 from pixelpilot.evaluation.policy import Policy, load_policy
 from pixelpilot.runs.folder import find_run
 
@@ -73,6 +74,8 @@ def export_onnx(run_dir: str | Path, out: str | Path, checkpoint: str = "latest"
     proto = onnx.load_from_string(buf)
     meta = {"env_id": policy.config.env.id, "observation": spec, "action_names": names,
             "checkpoint": checkpoint, "checkpoint_step": policy.step, "run": str(run_dir),
+            # what made the model's input from the env's frames (env.wrappers, then the frame stack)
+            "wrappers": applied(policy.config.env),
             "network": policy.config.network.model_dump(mode="json"), "pixelpilot_version": pixelpilot.__version__,
             "actuator": actuator.spec() if actuator is not None else None}
     for key, value in meta.items():

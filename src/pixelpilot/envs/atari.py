@@ -25,8 +25,9 @@ def _lives(env: gym.Env) -> int:
 
 
 class EpisodicLife(gym.Wrapper):
-    """A lost life terminates the episode; ``reset`` then goes on with the same game (one no-op step)
-    unless the game is over. ``info["game_over"]``: the game itself ended (or was truncated)."""
+    """A lost life terminates the episode; ``reset`` then goes on with the same game from where it is
+    (its last observation, no step taken, so no reward is lost) unless the game is over.
+    ``info["game_over"]``: the game itself ended (or was truncated)."""
 
     ends_episode_at_life_loss = True   # envs/wrappers.py: must be train_only
 
@@ -36,23 +37,21 @@ class EpisodicLife(gym.Wrapper):
             raise ValueError("EpisodicLife needs an ALE game (env.unwrapped.ale)")
         self.lives = 0
         self.game_over = True
+        self.last_obs = None
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.game_over = bool(terminated or truncated)
         lives = _lives(self.env)
         lost = 0 < lives < self.lives
-        self.lives = lives
-        info = {**info, GAME_OVER_KEY: self.game_over}
-        return obs, reward, terminated or lost, truncated, info
+        self.lives, self.last_obs = lives, obs
+        return obs, reward, terminated or lost, truncated, {**info, GAME_OVER_KEY: self.game_over}
 
     def reset(self, *, seed=None, options=None):
-        if self.game_over or seed is not None:
+        if self.game_over or seed is not None or self.last_obs is None:
             obs, info = self.env.reset(seed=seed, options=options)
-        else:   # the life was lost, not the game: a no-op step starts the next life
-            obs, _, terminated, truncated, info = self.env.step(0)
-            if terminated or truncated:
-                obs, info = self.env.reset(options=options)
+        else:   # the life was lost, not the game: the next life starts where the game is
+            obs, info = self.last_obs, {}
         self.game_over = False
         self.lives = _lives(self.env)
         return obs, info

@@ -121,8 +121,11 @@ class ReplayBuffer:
         self.nbytes = total
         shapes = ", ".join(f"{k or 'obs'} {'x'.join(map(str, s))} {self.dtypes[k].name}"
                            for k, s in self.frame_shapes.items())
+        # the frames themselves, one per transition: what a replay that stores each frame once must cost
+        self.frame_bytes = self.capacity * frame_bytes
         self.summary = (f"replay: {self.capacity:,} transitions, one frame each ({shapes}) = "
-                        f"{_fmt_bytes(total)} of {_fmt_bytes(avail)} available")
+                        f"{_fmt_bytes(total)} ({total / max(self.frame_bytes, 1):.3f}x the frames' own "
+                        f"{_fmt_bytes(self.frame_bytes)}) of {_fmt_bytes(avail)} available")
         if total > max_memory_fraction * avail:
             raise PixelpilotError(
                 f"replay.capacity={self.capacity:,} needs {_fmt_bytes(total)} but only "

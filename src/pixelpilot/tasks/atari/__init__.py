@@ -47,7 +47,7 @@ class AtariTask(BaseModel):
 def game_name(env_id: str) -> str:
     """``ALE/MontezumaRevenge-v5`` -> ``montezuma_revenge`` (the scores table's key)."""
     name = env_id.removeprefix("ALE/").split("-v")[0]
-    return re.sub(r"(?<=[a-z])(?=[A-Z])", "_", name).lower()
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
 
 
 def reference_scores(env_id: str) -> dict | None:
