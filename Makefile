@@ -26,7 +26,7 @@ $(APT_STAMP):
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -c constraints.txt -e '.[test,bench,ray,docs]'
+	$(BIN)/pip install -q -c constraints.txt -e '.[test,bench,ray,docs,atari]'
 	@touch $@
 
 demo: $(APT_STAMP) $(STAMP)
