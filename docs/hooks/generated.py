@@ -206,7 +206,9 @@ def model_markdown(model: type[BaseModel], key: str, level: int = 2, seen: set |
     for name, info in model.model_fields.items():
         typ, note = notes.get(name, (_type_name(info.annotation), ""))
         rows.append([f"`{name}`", f"`{typ}`", _default(info), _bounds(info), note])
-        nested += [(name, m) for m in _models_in(info.annotation) if m not in seen]
+        # a section under a dict (network.encoders: {KEY: {...}}) is named with its KEY
+        key_of = f"{name}.KEY" if get_origin(info.annotation) is dict else name
+        nested += [(key_of, m) for m in _models_in(info.annotation) if m not in seen]
     out = [f"{'#' * level} `{key}`", "", *([doc.replace("\n", " "), ""] if doc else []),
            f"_`{model.__module__}.{model.__qualname__}`_", "",
            markdown_table(["key", "type", "default", "bounds", "what"], rows), ""]
