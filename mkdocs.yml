@@ -42,7 +42,7 @@ nav:
       - Active shooting (paper 002): tasks/active-shooting.md
       - Driving under attack (paper 004): tasks/driving.md
       - Detector-guided robot (paper 003): tasks/robot.md
-      - Atari (ale-py, EnvPool): atari.md
+      - Atari (ale-py, EnvPool): tasks/atari.md
   - Concepts:
       - Configs: concepts/configs.md
       - Runs and folders: concepts/runs.md
