@@ -83,15 +83,18 @@ def test_shipped_configs_validate(name, tmp_path):
 
 
 @pytest.mark.slow
-def test_default_config_reaches_the_goals(tmp_path):
-    """Learning threshold of issue 3 with the shipped default config (about 5 minutes on 2 cores)."""
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_default_config_reaches_the_goals(tmp_path, seed):
+    """Learning threshold of issues 3 and 40 with the shipped default config, on every one of three seeds
+    (about 5 minutes each on 2 cores)."""
     from pixelpilot.tasks.registry import TaskOptions
     from pixelpilot.tasks.illumination import run
 
-    m = run(TaskOptions(out=tmp_path / "demo", quiet=True))
+    m = run(TaskOptions(out=tmp_path / "demo", quiet=True, seed=seed))
     assert m["in_zone_fraction"] >= 0.95
     assert m["unseen"]["in_zone_fraction"] >= 0.90
     assert m["recovery_ratio"] <= 1.2
+    assert m["reversals_per_100_steps"] < 5 and m["unseen"]["reversals_per_100_steps"] < 5
     # and it beats every pixel-only baseline by a wide margin
     for b in ("random", "no_action", "feedback"):
         assert m["in_zone_fraction"] > m["baselines"][b]["test"]["in_zone_fraction"] + 0.2

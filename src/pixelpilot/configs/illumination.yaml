@@ -35,7 +35,16 @@ train:
   log_interval: 2000
   checkpoint_interval: 20000
 eval:
-  episodes: 5
+  # Not in the paper (it uses the last network). The task evaluates the best periodic checkpoint
+  # (task.checkpoint: best): every 5k env steps, 6 episodes played on the training vehicles'
+  # *training* images in the protocol's shape (2000 steps, an abrupt change every 250), scored by the
+  # training reward (in the strict zone, minus the action cost: slow recovery and oscillation both
+  # cost). The last checkpoint is a coin toss here: on this 2-core AMD EPYC host seed 0's gave
+  # in-zone 0.845 on the test images (docs/experiments/illumination.md).
+  episodes: 6
+  num_envs: 6                   # the 6 episodes in lockstep: one forward pass a step
+  interval: 5000
+  best_metric: mean_return
 task:
   train_vehicles: [white_sedan, red_hatchback, black_suv]
   unseen_vehicles: [silver_sedan, blue_suv, yellow_compact]

@@ -242,6 +242,13 @@ def _goals(test: dict, unseen: dict, train_s: float) -> dict:
     }
 
 
+def _checkpoint_note(best: bool, step: int) -> str:
+    if best:
+        return (f"evaluated: the best periodic checkpoint (step {step:,}), picked on the training vehicles' training "
+                "images played as the protocol plays them (the test images are first seen here)")
+    return f"evaluated: the last checkpoint (step {step:,})"
+
+
 def _notes(task, quality, feedback: dict, unseen: dict) -> list[str]:
     q = quality
     return [f"feedback controller tuned on training images: setpoint mean L* = {feedback['setpoint']}, "
@@ -296,7 +303,7 @@ def run(options: TaskOptions) -> dict:
     })
     atomic_write_json(out / "metrics.json", metrics)
     write_report(out, metrics, train_data, traces["dqn"]["test"], traces["dqn"].get("unseen", []),
-                 run_dir / "progress.jsonl", _notes(task, quality, feedback, unseen))
+                 run_dir / "progress.jsonl", [_checkpoint_note(best, policy.step), *_notes(task, quality, feedback, unseen)])
     say(f"in zone: test {test['in_zone_fraction']:.3f}, unseen {unseen.get('in_zone_fraction')}; "
         f"recovery ratio {test['recovery_ratio']}; report: {out / 'report.md'}")
     return metrics
