@@ -22,8 +22,8 @@ import torch
 
 from pixelpilot.evaluation.evaluate import load_policy
 from pixelpilot.perception.detector import load_detector, predict
-from pixelpilot.perception.face_refiner import crop_offset, load_refiner, refine
-from pixelpilot.perception.faces import box_centres
+from pixelpilot.tasks.active_shooting.face_refiner import crop_offset, load_refiner, refine
+from pixelpilot.tasks.active_shooting.face_finder import box_centres
 from pixelpilot.runs.checkpoints import saved_config
 from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
 

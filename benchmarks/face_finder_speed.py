@@ -20,8 +20,8 @@ import numpy as np
 import torch
 
 from pixelpilot.perception.detector import load_detector, predict, set_test_proposals
-from pixelpilot.perception.face_refiner import load_refiner, refine, render_refiner_crops
-from pixelpilot.perception.faces import render_face_frames
+from pixelpilot.tasks.active_shooting.face_refiner import load_refiner, refine, render_refiner_crops
+from pixelpilot.tasks.active_shooting.face_finder import render_face_frames
 from pixelpilot.runs.checkpoints import saved_config
 
 

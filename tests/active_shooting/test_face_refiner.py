@@ -1,11 +1,11 @@
-"""The face refiner behind the detector (pixelpilot.perception.face_refiner)."""
+"""The face refiner behind the detector (pixelpilot.tasks.active_shooting.face_refiner)."""
 
 import numpy as np
 import pytest
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.perception.face_refiner import (RefinerConfig, crop_offset, load_refiner, refine, refiner_finished,
-                                                render_refiner_crops, train_refiner)
+from pixelpilot.tasks.active_shooting.face_refiner import (RefinerConfig, crop_offset, load_refiner, refine,
+                                                           refiner_finished, render_refiner_crops, train_refiner)
 from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
 
 KW = {"size": 48, "face_view": 24, "face_view_source": 96}

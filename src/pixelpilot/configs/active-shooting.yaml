@@ -123,10 +123,10 @@ task:                           # pixelpilot run active-shooting (tasks/active_s
   eval_workers: 2               # the two splits in two processes (2 cores)
   true_view_episodes: 100       # DRL on the true face view (the detector's upper bound): the first 100
   face_detector:                # torchvision Faster R-CNN from scratch on 8,000 rendered frames of the
-    frames: 8000                # training people (pixelpilot/perception/faces.py); ~13 min on one core,
+    frames: 8000                # training people (tasks/active_shooting/face_finder.py); ~13 min on one core,
     iterations: 2000            # in a second process while the DQN trains (background: true)
     arch: small
-    refine: true                # + the face refiner (perception/face_refiner.py, ~8 min): the find's centre
+    refine: true                # + the face refiner (tasks/active_shooting/face_refiner.py, ~8 min): the centre
     refine_frames: 6000         # read again on the 200 px crop around it (test people: 0.517 -> 0.281 m for
     refine_steps: 6000          # the same checkpoint; BENCHMARKS.md "Under the hour"). Twice the frames and
                                 # steps of both (were 4,000 / 1,000 and 3,000 / 3,000) still finish inside

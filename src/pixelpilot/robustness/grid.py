@@ -22,7 +22,6 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.policy import Policy, load_policy
 from pixelpilot.robustness.adversarial import make_attacker
-from pixelpilot.robustness.detector import GuardedPolicy, ReplayFreezeDetector, parse_defense
 from pixelpilot.robustness.metrics import (
     damage_key,
     defended_summary,
@@ -35,6 +34,7 @@ from pixelpilot.robustness.metrics import (
 from pixelpilot.robustness.play import EpisodeLog, play
 from pixelpilot.robustness.report import write_report
 from pixelpilot.robustness.spec import DEFAULT_GRID, AttackSpec, parse_attack, parse_attacks, sensor_grid
+from pixelpilot.robustness.tamper_detector import GuardedPolicy, ReplayFreezeDetector, parse_defense
 from pixelpilot.robustness.video import VIDEO_ATTACKS, attack_videos
 from pixelpilot.robustness.wrappers import attacked_keys, make_attacked_env
 from pixelpilot.runs.folder import find_run

@@ -15,7 +15,7 @@ import numpy as np
 
 from pixelpilot.core import batch as B
 from pixelpilot.evaluation.rollout import Episodes, epsilon_greedy, rollout
-from pixelpilot.robustness.detector import GuardedPolicy
+from pixelpilot.robustness.tamper_detector import GuardedPolicy
 
 
 @dataclass

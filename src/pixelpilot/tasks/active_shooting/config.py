@@ -24,7 +24,7 @@ Split = Literal["train", "test"]
 class FaceDetectorSettings(BaseModel):
     """``task.face_detector``: with ``env.kwargs.face_view`` > 0 the DQN trains on the face view cut
     around the face's true place; the task then trains a face detector on rendered frames of the
-    training people (pixelpilot.perception.faces) and evaluates the DQN on the view the detector
+    training people (.face_finder) and evaluates the DQN on the view the detector
     finds (the figures the goals use), beside the true view (an upper bound)."""
 
     model_config = ConfigDict(extra="forbid")
@@ -41,7 +41,7 @@ class FaceDetectorSettings(BaseModel):
     proposals: int = Field(20, ge=1)
     # train it in a second process while the DQN trains (2 cores: one each); false: after the DQN, here
     background: bool = True
-    # a second stage (pixelpilot/perception/face_refiner.py): a small CNN corrects each find's centre on
+    # a second stage (face_refiner.py beside this file): a small CNN corrects each find's centre on
     # the source render's crop around it (test people: median 1.8 -> 0.4 px); trained after the detector
     refine: bool = True
     refine_frames: int = Field(3000, ge=16)   # rendered frames of the training people, 4 crops each

@@ -26,9 +26,9 @@ from pixelpilot.envs import make_env
 from pixelpilot.evaluation.rollout import Episodes, rollout
 from pixelpilot.evaluation.evaluate import load_policy
 from pixelpilot.evaluation.stats import bootstrap_ci
-from pixelpilot.perception.faces import DetectedFaceViews
 from pixelpilot.tasks.active_shooting.config import ActiveShootingTaskConfig, split_env
 from pixelpilot.tasks.active_shooting.face import load_face_detector
+from pixelpilot.tasks.active_shooting.face_finder import DetectedFaceViews
 from pixelpilot.worlds.active_shooting.baselines import ScriptedController, stay_policy
 
 POLICIES = ("drl", "stay", "scripted")

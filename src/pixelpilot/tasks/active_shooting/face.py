@@ -1,6 +1,6 @@
 """The face detector step of ``pixelpilot run active-shooting`` (``task.face_detector``, when the
 config's env has ``face_view`` > 0): train torchvision's Faster R-CNN on frames of the training
-people (pixelpilot.perception.faces), score it on frames of the test people, and hand it to the
+people (:mod:`.face_finder`), score it on frames of the test people, and hand it to the
 evaluation. The detector lives in ``OUT/face-detector/`` (safetensors + JSON, checkpointed): a
 killed run renders its frames again (seeded, ~45 s) and resumes the detector; a finished one is
 loaded as it is.
@@ -20,12 +20,12 @@ import torch
 
 from pixelpilot.config import RunConfig, config_from_dict
 from pixelpilot.perception.box_metrics import Detections, detection_metrics
-from pixelpilot.perception.face_refiner import (RefinerConfig, load_refiner, refine, refiner_finished,
-                                                render_refiner_crops, train_refiner)
 from pixelpilot.perception.detector import (DetectorConfig, detector_finished, load_detector, predict,
                                             set_test_proposals, train_detector)
-from pixelpilot.perception.faces import FACE, FaceFrames, box_centres, render_face_frames
 from pixelpilot.tasks.active_shooting.config import FaceDetectorSettings
+from pixelpilot.tasks.active_shooting.face_finder import FACE, FaceFrames, box_centres, render_face_frames
+from pixelpilot.tasks.active_shooting.face_refiner import (RefinerConfig, load_refiner, refine, refiner_finished,
+                                                           render_refiner_crops, train_refiner)
 
 FOLDER = "face-detector"     # the detector's files and the refiner's (detector.*, refiner.*)
 

@@ -125,7 +125,8 @@ def face_lines(metrics: dict) -> list[str]:
     r = fd.get("refiner")
     if r:
         lines += [f"The face refiner (a small CNN on the {r.get('side', '')} source crop around each find, "
-                  f"pixelpilot/perception/face_refiner.py), {r['steps']} steps: on {r['test_crops']} crops of the test "
+                  f"tasks/active_shooting/face_refiner.py), {r['steps']} steps: "
+                  f"on {r['test_crops']} crops of the test "
                   f"people moved by up to {r['max_offset_px']:g} px (median {r['offset_px_median']:.1f} px) it finds the "
                   f"face within {r['error_px_median']:.2f} px (median; 90th percentile {r['error_px_p90']:.2f}).", ""]
     lines += ["| split | DRL's face view: centre error median (px) | 90th percentile | within 2 px | within 8 px "

@@ -644,7 +644,7 @@ class DroneWorld:
         slot.source = src = hwc.transpose(2, 0, 1)
         small = hwc if s.size == s.render_size else cv2.resize(hwc, (s.size, s.size), interpolation=cv2.INTER_AREA)
         u, v = self.face_pixel(slot)
-        if s.face_view_jitter:   # training only: a detector's centre is a few pixels off (perception/faces.py)
+        if s.face_view_jitter:   # training only: a detector's centre is a few pixels off (the face finder)
             du, dv = slot.rng.integers(-s.face_view_jitter, s.face_view_jitter + 1, size=2)
             u, v = u + float(du), v + float(dv)
         obs = {"frame": np.ascontiguousarray(small.transpose(2, 0, 1)), "face": crop_around(src, (u, v), s.face_view)}
@@ -745,7 +745,7 @@ class ActiveShootingEnv(gym.Env):
     @property
     def source_frame(self) -> np.ndarray | None:
         """With ``face_view``: the full ``face_view_source`` render of the current observation, the
-        frame a face detector's box is cut from (pixelpilot.perception.faces); else None."""
+        frame a face detector's box is cut from (pixelpilot.tasks.active_shooting.face_finder); else None."""
         return None if self._slot is None or not self.camera_on else self._slot.source
 
     def render(self):

@@ -1,4 +1,6 @@
-"""A replay / freeze detector for sensor streams, and a policy guard that falls back when it fires.
+"""The tamper detector: replay / freeze detection on sensor streams, and a policy guard that falls
+back when it fires (``--defense detector``). Not an object detector: those are in
+:mod:`pixelpilot.perception.detector`.
 
 Paper 004 notes that replayed data "has the same signature as the actual data" and is "tough to
 detect". Value checks cannot see it, but *time* can: a live sensor does not return the same bytes

@@ -17,8 +17,8 @@ a detector instead:
   nearest the frame's centre: the drone starts pointing at its person) is the face; its box centre,
   scaled to the ``face_view_source`` render, centres the crop. No face found: the crop stays where
   it was. With ``face_range`` the env's ``range`` (a rangefinder aimed at the view's centre) is read
-  again along the ray through the found centre. With a face refiner (:mod:`pixelpilot.perception.face_refiner`) the centre of each find is
-  corrected on the source render's crop around it first. The views record the crop centre's error
+  again along the ray through the found centre. With a face refiner (:mod:`.face_refiner`) the
+  centre of each find is corrected on the source render's crop around it first. The views record the crop centre's error
   against the true face, in source pixels.
 """
 
@@ -33,7 +33,7 @@ import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import predict
-from pixelpilot.perception.face_refiner import crop_offset, refine
+from pixelpilot.tasks.active_shooting.face_refiner import crop_offset, refine
 from pixelpilot.worlds.active_shooting.baselines import ScriptedController
 from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
 
@@ -159,7 +159,7 @@ class DetectedFaceViews:
         return out
 
     def centres_refined(self, slots: list[int], found_at: dict[int, tuple[float, float]]) -> None:
-        """The face refiner (pixelpilot.perception.face_refiner) on the crops around the detector's
+        """The face refiner (pixelpilot.tasks.active_shooting.face_refiner) on the crops around the detector's
         finds: each centre becomes the crop's middle plus the offset it reads."""
         js = sorted(found_at)
         crops, middles = [], []

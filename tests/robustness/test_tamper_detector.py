@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 
 import pixelpilot.worlds  # noqa: F401
-from pixelpilot.robustness.detector import GuardedPolicy, ReplayFreezeDetector, parse_defense
+from pixelpilot.robustness.tamper_detector import GuardedPolicy, ReplayFreezeDetector, parse_defense
 from pixelpilot.robustness.wrappers import make_attacked_env
 from pixelpilot.core.errors import PixelpilotError
 

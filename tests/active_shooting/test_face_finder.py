@@ -1,4 +1,4 @@
-"""The drone's face detector data and the detected face view (pixelpilot.perception.faces)."""
+"""The drone's face finder: its data and the detected face view (tasks/active_shooting/face_finder.py)."""
 
 import math
 
@@ -10,8 +10,8 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import DetectorConfig, train_detector
 from pixelpilot.core import batch as B
 from pixelpilot.perception.detector import predict
-from pixelpilot.perception.faces import (FACE, DetectedFaceView, DetectedFaceViews, box_centres, pick_face,
-                                        render_face_frames)
+from pixelpilot.tasks.active_shooting.face_finder import (FACE, DetectedFaceView, DetectedFaceViews, box_centres,
+                                                          pick_face, render_face_frames)
 from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
 
 KW = {"size": 48, "face_view": 24, "face_view_source": 96}
@@ -144,7 +144,7 @@ def test_the_batched_views_are_the_frame_by_frame_ones(model):
 def test_a_refiner_moves_each_find_to_where_it_reads_the_face(model):
     """With a refiner the view's centre is the crop's middle plus the offset the refiner reads on the
     crop around the detector's find; the detector's own centre is still recorded."""
-    from pixelpilot.perception.face_refiner import RefinerConfig, build_refiner, crop_offset, refine
+    from pixelpilot.tasks.active_shooting.face_refiner import RefinerConfig, build_refiner, crop_offset, refine
 
     refiner = build_refiner(RefinerConfig(side=24, max_offset=4.0)).eval()
     envs = [ActiveShootingEnv(**KW, max_steps=6) for _ in range(2)]

@@ -1,6 +1,6 @@
 """A second stage behind the face detector: where exactly in its crop the face is.
 
-The detector (:mod:`pixelpilot.perception.faces`) reads the agent's 84 px frame, so its box centre
+The face finder (:mod:`.face_finder`) reads the agent's 84 px frame, so its box centre
 is a few source pixels off the face (~1.5 px on held-out frames, 3-4 px along DRL episodes, where the
 face is close and large), and a DQN trained on crops cut around the face's true place changes its
 action on 2 px shifts (BENCHMARKS.md, "The face view"). Cascades of coarse detection and fine
