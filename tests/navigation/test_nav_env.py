@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 import torch
 
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.worlds.navigation.env import NavigationEnv, NavigationVectorEnv, layout_seed
 from pixelpilot.worlds.navigation.layout import (Layout, WorldSpec, cells_mask, connected, frame_chw,
                                                generate_layout, goal_distances, layout_from_masks)
@@ -177,5 +178,21 @@ def test_value_potential_makes_optimal_moves_worth_zero():
     env.reset(seed=0, options={"layout": lay})
     _, r_away, *_ = env.step(UP)                                 # into the edge: stays, costs more than 0
     assert r_away < -1.0
-    with pytest.raises(ValueError, match="shaping_potential"):
+    with pytest.raises(PixelpilotError, match="Navigation-v0 argument shaping_potential='magic' is invalid; "
+                                              "pass 'distance' or 'value'"):
         make(shaping=1.0, shaping_potential="magic")
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"sise": 24}, "Navigation-v0 has no argument 'sise'; remove it or use one of: actions, "),
+    ({"actions": 6}, "Navigation-v0 argument actions=6 is invalid; pass 4 or 8"),
+    ({"wall": "bounce"}, "Navigation-v0 argument wall='bounce' is invalid; pass 'block' or 'collide'"),
+    ({"max_steps": 0}, "Navigation-v0 argument max_steps=0 is invalid; pass an integer >= 1"),
+    ({"grid": 2}, "Navigation-v0 arguments: grid must be >= 3 cells, got 2; fix that argument"),
+    ({"layouts": []}, "Navigation-v0 argument layouts=() is invalid; pass at least one Layout"),
+])
+def test_bad_kwargs_are_one_line_naming_the_argument(kwargs, message):
+    for build in (NavigationEnv, lambda **kw: NavigationVectorEnv(num_envs=2, **kw)):
+        with pytest.raises(PixelpilotError) as err:
+            build(**kwargs)
+        assert str(err.value).startswith(message) and "\n" not in str(err.value)

@@ -95,5 +95,5 @@ def test_table2_blocks_and_steps_to_target():
 def test_bad_env_argument_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):
     rc = main(["run", "navigation", "--quiet", "--out", str(tmp_path / "y"), "--set", "env.kwargs.actions=5"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "env.kwargs" in err[0] and "actions must be 4 or 8" in err[0]
+    assert rc == 2 and len(err) == 1 and err[0].endswith("Navigation-v0 argument actions=5 is invalid; pass 4 or 8")
     assert not (tmp_path / "y").exists()

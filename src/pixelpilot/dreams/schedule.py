@@ -147,7 +147,7 @@ class DreamSchedule:
             # the learner turns dream samples as it turns real ones (agent.symmetry_augment)
             self.augment = symmetry_augment(self.envs, self.rng, "the dream env") if ac.symmetry_augment else None
         else:
-            self.envs.s.layouts = list(self.layouts)
+            self.envs.set_layouts(self.layouts)
         self.collector.reset(seed=int(self.rng.integers(2**31)))
 
     def run(self, learner: DQNLearner, real: ReplayBuffer, env_steps: int, epsilon: float) -> dict:

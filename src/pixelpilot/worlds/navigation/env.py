@@ -28,13 +28,17 @@ next-step autoreset.
 
 from __future__ import annotations
 
-from typing import Literal
+import functools
+from dataclasses import dataclass, replace
+from typing import Any
 
 import cv2
 import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.kwargs import check_ints, check_names, invalid
 from pixelpilot.core.seeding import rngs_for
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
 from pixelpilot.core.symmetry import MOVES_KEY
@@ -45,6 +49,7 @@ MOVES4 = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], dtype=np.int64)
 MOVES8 = np.concatenate([MOVES4, np.array([(-1, -1), (-1, 1), (1, -1), (1, 1)], dtype=np.int64)])
 ACTION_NAMES = ("up", "down", "left", "right", "up_left", "up_right", "down_left", "down_right")
 LAYOUT_SEEDS = 2**30  # seed pool per split when num_layouts is None
+ENV_NAME = "Navigation-v0"
 
 
 def make_spec(size: int, grid: int, obstacles, obstacle_cells, min_goal_distance: int,
@@ -66,48 +71,81 @@ def layout_seed(rng: np.random.Generator, split: str, num_layouts: int | None) -
     return 3 * k + SPLITS[split]
 
 
-class _Settings:
-    """Arguments shared by the single and the batched env, validated once."""
+@dataclass(frozen=True)
+class NavigationConfig:
+    """The env's keyword arguments (``gym.make("pixelpilot/Navigation-v0", **kwargs)``), shared by the
+    single env, its numpy batch and its torch batch, validated once (:meth:`from_kwargs`)."""
 
-    def __init__(self, size=84, grid=12, actions=4, obstacles=(3, 6), obstacle_cells=(1, 3),
-                 min_goal_distance=3, margin=None, max_steps=100, move_reward=-1.0, collision_reward=-300.0,
-                 goal_reward=25.0, wall: Literal["block", "collide"] = "block",
-                 layout_split: Literal["train", "val", "test", "all"] = "train", num_layouts=None,
-                 layouts: list[Layout] | None = None, shaping: float = 0.0, shaping_gamma: float = 0.99,
-                 shaping_potential: Literal["distance", "value"] = "distance"):
-        if actions not in (4, 8):
-            raise ValueError(f"actions must be 4 or 8, got {actions}")
-        if wall not in ("block", "collide"):
-            raise ValueError(f"wall must be 'block' or 'collide', got {wall!r}")
-        if layout_split not in ("train", "val", "test", "all"):
-            raise ValueError(f"layout_split must be train, val, test or all, got {layout_split!r}")
-        if max_steps < 1:
-            raise ValueError("max_steps must be >= 1")
-        if num_layouts is not None and num_layouts < 1:
-            raise ValueError("num_layouts must be >= 1 or None")
-        self.spec = make_spec(size, grid, obstacles, obstacle_cells, min_goal_distance, margin)
-        self.moves = MOVES4 if actions == 4 else MOVES8
-        self.max_steps = int(max_steps)
-        self.move_reward, self.collision_reward, self.goal_reward = (float(move_reward), float(collision_reward),
-                                                                      float(goal_reward))
-        self.wall = wall
-        self.split, self.num_layouts = layout_split, num_layouts
-        if layouts is not None:
-            layouts = list(layouts)
-            if not layouts:
-                raise ValueError("layouts is empty; pass at least one Layout or None for generated layouts")
-            g = self.spec.grid
-            for lay in layouts:
-                if lay.blocked.shape != (g, g) or lay.obstacle_mask.shape != (self.spec.size,) * 2:
-                    raise ValueError(f"a layout is for a different world (blocked {lay.blocked.shape}, mask "
-                                     f"{lay.obstacle_mask.shape}); expected grid {g} and size {self.spec.size}")
-        self.layouts = layouts
-        if shaping < 0 or not 0.0 <= shaping_gamma <= 1.0:
-            raise ValueError("shaping must be >= 0 and shaping_gamma in [0, 1]")
-        if shaping_potential not in ("distance", "value"):
-            raise ValueError(f"shaping_potential must be 'distance' or 'value', got {shaping_potential!r}")
-        self.shaping, self.shaping_gamma = float(shaping), float(shaping_gamma)
-        self.shaping_potential = shaping_potential
+    size: int = 84                    # image side in pixels
+    grid: int = 12                    # cells per side
+    actions: int = 4                  # 4 moves, or 8 with the diagonals
+    obstacles: tuple = (3, 6)         # obstacle count, inclusive range
+    obstacle_cells: tuple = (1, 3)    # obstacle width and height in cells, inclusive range
+    min_goal_distance: int = 3        # shortest free path from start to goal, in moves
+    margin: int | None = None         # agent/goal inset in pixels (None: 1 if cells are >= 5 px, else 0)
+    max_steps: int = 100
+    move_reward: float = -1.0         # paper Table 1
+    collision_reward: float = -300.0  # paper Table 1
+    goal_reward: float = 25.0         # paper Table 1
+    wall: str = "block"               # block (stay in place) or collide (moving off the image ends it)
+    layout_split: str = "train"       # train, val, test or all (layout seeds 3k, 3k+1, 3k+2)
+    num_layouts: int | None = None    # distinct layouts per split (None: any seed)
+    layouts: tuple | None = None      # Layouts to pick from (e.g. parsed dreams) instead of generated ones
+    shaping: float = 0.0              # not in the paper: potential-based shaping (module docstring)
+    shaping_gamma: float = 0.99
+    shaping_potential: str = "distance"  # distance or value (:meth:`potential`)
+
+    @classmethod
+    def from_kwargs(cls, kwargs: dict[str, Any]) -> NavigationConfig:
+        check_names(ENV_NAME, cls, kwargs)
+        kw = dict(kwargs)
+        for k in ("obstacles", "obstacle_cells", "layouts"):
+            if isinstance(kw.get(k), list):
+                kw[k] = tuple(kw[k])
+        cfg = cls(**kw)
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        def bad(name: str, fix: str) -> PixelpilotError:
+            return invalid(ENV_NAME, self, name, fix)
+
+        check_ints(ENV_NAME, self, {"size": 1, "grid": 1, "min_goal_distance": 1, "max_steps": 1})
+        if self.actions not in (4, 8):
+            raise bad("actions", "pass 4 or 8")
+        if self.wall not in ("block", "collide"):
+            raise bad("wall", "pass 'block' or 'collide'")
+        if self.layout_split not in ("train", "val", "test", "all"):
+            raise bad("layout_split", "pass train, val, test or all")
+        if self.num_layouts is not None and (isinstance(self.num_layouts, bool) or self.num_layouts < 1):
+            raise bad("num_layouts", "pass an integer >= 1 or None")
+        if self.shaping < 0:
+            raise bad("shaping", "pass a number >= 0 (0: no shaping)")
+        if not 0.0 <= self.shaping_gamma <= 1.0:
+            raise bad("shaping_gamma", "pass a number in [0, 1]")
+        if self.shaping_potential not in ("distance", "value"):
+            raise bad("shaping_potential", "pass 'distance' or 'value'")
+        try:
+            spec = self.spec
+        except (TypeError, ValueError) as exc:
+            raise PixelpilotError(f"{ENV_NAME} arguments: {exc}; fix that argument") from None
+        if self.layouts is not None:
+            if not self.layouts:
+                raise bad("layouts", "pass at least one Layout, or None for generated layouts")
+            for lay in self.layouts:
+                if lay.blocked.shape != (spec.grid, spec.grid) or lay.obstacle_mask.shape != (spec.size,) * 2:
+                    raise bad("layouts", f"a layout is for a different world (blocked {lay.blocked.shape}, mask "
+                                         f"{lay.obstacle_mask.shape}); pass layouts of grid {spec.grid} and "
+                                         f"size {spec.size}")
+
+    @functools.cached_property
+    def spec(self) -> WorldSpec:
+        return make_spec(self.size, self.grid, self.obstacles, self.obstacle_cells, self.min_goal_distance,
+                         self.margin)
+
+    @property
+    def moves(self) -> np.ndarray:
+        return MOVES4 if self.actions == 4 else MOVES8
 
     def distances(self, lay: Layout) -> np.ndarray:
         return goal_distances(lay.blocked, tuple(lay.goal), self.moves)
@@ -135,7 +173,7 @@ class _Settings:
     def next_layout(self, rng: np.random.Generator) -> Layout:
         if self.layouts is not None:
             return self.layouts[int(rng.integers(len(self.layouts)))]
-        return generate_layout(layout_seed(rng, self.split, self.num_layouts), self.spec)
+        return generate_layout(layout_seed(rng, self.layout_split, self.num_layouts), self.spec)
 
     def spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
         s = self.spec.size
@@ -165,7 +203,7 @@ class NavigationEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, **DECLARED}
 
     def __init__(self, render_mode: str | None = None, **kwargs):
-        self.s = _Settings(**kwargs)
+        self.s = NavigationConfig.from_kwargs(kwargs)
         self.spec_world = self.s.spec
         self.observation_space, self.action_space = self.s.spaces()
         self.metadata = {**NavigationEnv.metadata, MOVES_KEY: self.s.declared_moves()}
@@ -248,7 +286,7 @@ class NavigationVectorEnv(gym.vector.VectorEnv):
     """
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, copy: bool = True, **kwargs):
-        self.s = _Settings(**kwargs)
+        self.s = NavigationConfig.from_kwargs(kwargs)
         spec = self.s.spec
         self.num_envs = int(num_envs)
         self.single_observation_space, self.single_action_space = self.s.spaces()
@@ -274,6 +312,11 @@ class NavigationVectorEnv(gym.vector.VectorEnv):
         self._moves = self.s.moves
         self._rows3 = np.arange(n)[:, None, None]
         self._chan3 = np.arange(3)[None, :, None]
+
+    def set_layouts(self, layouts) -> None:
+        """Pick from these layouts from the next reset on (the dream phases hand in fresh ones)."""
+        self.s = replace(self.s, layouts=tuple(layouts))
+        self.s.validate()
 
     def _reset_envs(self, idx: np.ndarray) -> None:
         spec = self.s.spec
@@ -347,4 +390,4 @@ class NavigationVectorEnv(gym.vector.VectorEnv):
         return self._render().transpose(0, 2, 3, 1)
 
 
-__all__ = ["ACTION_NAMES", "MOVES4", "MOVES8", "NavigationEnv", "NavigationVectorEnv", "layout_seed", "make_spec"]
+__all__ = ["ACTION_NAMES", "MOVES4", "MOVES8", "NavigationConfig", "NavigationEnv", "NavigationVectorEnv", "layout_seed", "make_spec"]

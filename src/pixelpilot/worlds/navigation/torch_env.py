@@ -22,13 +22,13 @@ import torch
 from pixelpilot.core.metrics import DEVICE_BATCH_KEY
 from pixelpilot.core.seeding import rngs_for
 from pixelpilot.core.symmetry import MOVES_KEY
-from pixelpilot.worlds.navigation.env import DECLARED, _Settings
+from pixelpilot.worlds.navigation.env import DECLARED, NavigationConfig
 from pixelpilot.worlds.navigation.layout import AGENT_RGB, background_chw
 
 
 class TorchNavigationBatch(gym.vector.VectorEnv):
     def __init__(self, num_envs: int = 1, device: str | torch.device = "cpu", reset_queue: int = 16, **kwargs):
-        self.s = _Settings(**kwargs)
+        self.s = NavigationConfig.from_kwargs(kwargs)
         if int(reset_queue) < 1:
             raise ValueError(f"reset_queue must be >= 1, got {reset_queue}")
         spec = self.s.spec
@@ -168,7 +168,7 @@ class TorchNavigationBatch(gym.vector.VectorEnv):
         truncated = live & ~terminated & (self._t >= s.max_steps)
         self._pos = new
         infos = self._infos(success, collision)
-        if s.shaping:  # F = gamma * phi(s') - phi(s), phi = 0 at terminal states (as _Settings.shaping_term)
+        if s.shaping:  # F = gamma * phi(s') - phi(s), phi = 0 at terminal states (as NavigationConfig.shaping_term)
             phi_after = torch.where(terminated, torch.zeros_like(reward), self._phi[self._rows, new[:, 0], new[:, 1]])
             f = s.shaping_gamma * phi_after - self._phi[self._rows, before[:, 0], before[:, 1]]
             infos["unshaped_reward"] = reward
