@@ -41,6 +41,7 @@ class Figure(BaseModel):
     commit: str = Field(min_length=7)        # the commit the code was at when it was measured
     date: str
     depends: list[str] = Field(min_length=1)  # repository paths whose change makes it stale
+    readme: bool = False                     # shown in the README's tasks table (as short())
 
     @model_validator(mode="after")
     def _seeds(self) -> "Figure":
@@ -61,6 +62,12 @@ class Figure(BaseModel):
         t = {2: 12.706, 3: 4.303, 4: 3.182, 5: 2.776, 6: 2.571, 7: 2.447, 8: 2.365, 9: 2.306, 10: 2.262}
         half = t.get(len(vals), 1.96) * statistics.stdev(vals) / math.sqrt(len(vals))
         return self.mean - half, self.mean + half
+
+    def short(self) -> str:
+        """``0.970 ±0.008 (3 seeds)``: the mean and the 95 % interval's half-width, for the README's table."""
+        d, ci = self.digits, self.ci95
+        half = f" ±{(ci[1] - ci[0]) / 2:.{d}f}" if ci else ""
+        return f"{self.mean:.{d}f}{half} ({len(self.per_seed)} seed{'s' if len(self.per_seed) > 1 else ''})"
 
     def headline(self) -> str:
         """``0.970 (95% CI 0.962-0.978, 3 seeds)``: the string the README and docs show."""
@@ -127,7 +134,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--file", type=Path, default=FIGURES)
     ap.add_argument("--repo", type=Path, default=HERE.parent)
     args = ap.parse_args(argv)
-    figs = load(args.file)
+    try:
+        figs = load(args.file)
+    except (OSError, yaml.YAMLError, ValueError) as exc:   # pydantic's ValidationError is a ValueError
+        print(f"error: {args.file}: {str(exc).splitlines()[0]}; fix the entry", file=sys.stderr)
+        return 2
     why = stale(figs, args.repo)
     if args.markdown:
         print(markdown(figs, why), end="")

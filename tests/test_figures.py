@@ -1,6 +1,7 @@
 """Figures that know their code (issue 40): docs/figures.yaml and its stale check (docs/figures.py)."""
 
 import importlib.util
+import re
 import subprocess
 from pathlib import Path
 
@@ -76,6 +77,7 @@ def test_headline_is_the_mean_over_seeds_with_a_t_interval():
     # mean 0.95, sd 0.05, t(2) 4.303: half-width 4.303 * 0.05 / sqrt(3) = 0.1242
     assert fig.headline() == "0.950 (95% CI 0.826-1.074, 3 seeds)"
     assert _figure("abcdef1", per_seed={0: 0.5}).headline() == "0.500 (1 seed)"
+    assert fig.short() == "0.950 ±0.124 (3 seeds)" and _figure("abcdef1", per_seed={0: 0.5}).short() == "0.500 (1 seed)"
 
 
 def test_the_check_prints_its_count_and_fails_on_a_stale_figure(tmp_path, capsys):
@@ -96,3 +98,27 @@ def test_duplicate_ids_are_refused(tmp_path):
     path.write_text(f"- {entry}\n- {entry}\n")
     with pytest.raises(ValueError, match="listed twice"):
         figures.load(path)
+def test_the_shipped_figures_load_and_depend_on_paths_that_exist():
+    figs = figures.load()
+    assert figs, "docs/figures.yaml lists no headline figure"
+    for f in figs:
+        for p in f.depends:
+            assert (ROOT / p).exists(), f"{f.id}: depends on {p}, which is not in the repository"
+        assert len(f.per_seed) >= 3, f"{f.id}: a headline figure is a mean over 3 seeds or more"
+
+
+
+
+def test_the_readme_tasks_table_shows_the_recorded_figures():
+    """The README's row of a task shows its headline figure as docs/figures.yaml records it (so a figure
+    measured again cannot be left behind in the README)."""
+    rows = {}
+    for line in (ROOT / "README.md").read_text().splitlines():
+        m = re.match(r"\| \[([\w-]+)\]", line)
+        if m:
+            rows[m.group(1)] = line
+    shown = [f for f in figures.load() if f.readme]
+    assert shown, "no figure of docs/figures.yaml is marked readme: true"
+    for f in shown:
+        assert f.task in rows, f"README's tasks table has no row for {f.task}"
+        assert f.short() in rows[f.task], f"README's {f.task} row does not show {f.id} as {f.short()!r}"

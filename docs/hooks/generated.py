@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
+import importlib.util
 import inspect
 import os
 import pkgutil
@@ -311,3 +312,25 @@ def worlds_page() -> str:
     for cls in world_settings():
         out += dataclass_markdown(cls)
     return "\n".join(out)
+
+
+def _figures_module():
+    """docs/figures.py (the headline figures' data and stale check; build code beside the pages)."""
+    spec = importlib.util.spec_from_file_location("pixelpilot_docs_figures", ROOT / "docs" / "figures.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@page("figures.md")
+def figures_page() -> str:
+    fig = _figures_module()
+    figs = fig.load()
+    why = fig.stale(figs, ROOT)
+    return ("# Headline figures\n\n"
+            "Each headline figure the README and the task pages show, from `docs/figures.yaml`: the mean over "
+            "seeds with its 95 % interval (Student's t), each seed's figure, the command (SEED: each seed), the "
+            "machine and the commit it was measured at. A figure is **stale** when the code it depends on (its "
+            "world, task, learner, config) has changed since that commit: it belongs to other code until it is "
+            f"measured again. `make figures` lists them. Now: **{len(why)} of {len(figs)} stale**.\n\n"
+            + fig.markdown(figs, why))

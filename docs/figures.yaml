@@ -1,0 +1,40 @@
+# Headline figures: the README's tasks table and the task pages show these (docs/figures.py renders them
+# and checks which are stale: make figures). Each is a mean over seeds; per_seed holds every seed's own.
+# commit: the code the runs trained and evaluated on; depends: the paths whose change makes it stale.
+- id: illumination.in_zone_test
+  task: illumination
+  what: in-zone fraction, test images
+  per_seed: {0: 0.9695, 1: 0.9695, 2: 0.9695}
+  goal: ">= 0.95"
+  paper: "back in the zone ~10 steps after a change (Fig. 9); no in-zone rate"
+  digits: 4
+  readme: true
+  command: ".venv/bin/pixelpilot run illumination --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; load average 12-19"
+  commit: "9508800c55cac170d29259e3c7e1a7215dfb5f93"
+  date: "2026-12-24"
+  depends: &illumination [src/pixelpilot/worlds/illumination, src/pixelpilot/tasks/illumination,
+                          src/pixelpilot/training, src/pixelpilot/agents, src/pixelpilot/replay,
+                          src/pixelpilot/models, src/pixelpilot/evaluation, configs/illumination.yaml]
+- id: illumination.in_zone_unseen
+  task: illumination
+  what: in-zone fraction, unseen vehicles
+  per_seed: {0: 0.97617, 1: 0.97617, 2: 0.97617}
+  goal: ">= 0.90"
+  digits: 3
+  command: ".venv/bin/pixelpilot run illumination --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; load average 12-19"
+  commit: "9508800c55cac170d29259e3c7e1a7215dfb5f93"
+  date: "2026-12-24"
+  depends: *illumination
+- id: illumination.recovery_ratio
+  task: illumination
+  what: recovery ratio, test images (1.0 = the fewest steps possible)
+  per_seed: {0: 1.0, 1: 1.0, 2: 1.0}
+  goal: "<= 1.2"
+  digits: 2
+  command: ".venv/bin/pixelpilot run illumination --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; load average 12-19"
+  commit: "9508800c55cac170d29259e3c7e1a7215dfb5f93"
+  date: "2026-12-24"
+  depends: *illumination
