@@ -25,9 +25,10 @@ from pathlib import Path
 
 import pixelpilot.core.gl  # noqa: F401  (before any task imports mujoco: the offscreen GL backend)
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.sweeps import run_sweep
+from pixelpilot.sweeps import SweepOptions, run_sweep
 from pixelpilot.tasks import commands
-from pixelpilot.tasks.registry import TaskOptions, cli_overrides
+from pixelpilot.tasks.registry import TaskOptions, cli_overrides, task_summaries
+from pixelpilot.tasks.runner import run_task
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -43,15 +44,14 @@ def _overrides(args) -> list[str]:
     return cli_overrides(args.overrides, args.seed, args.device)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pixelpilot", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _add_train(sub) -> None:
     p = sub.add_parser("train", help="train a DQN agent from a config")
     _common(p)
     p.add_argument("--out", type=Path, help="run folder (default runs/<config name>)")
     p.add_argument("--resume", type=Path, metavar="DIR", help="continue a killed run from its last checkpoint")
 
+
+def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="evaluate a trained run; writes metrics.json into the run")
     p.add_argument("--run", type=Path, required=True, metavar="DIR")
     p.add_argument("--episodes", type=int)
@@ -64,13 +64,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", type=int, metavar="N", help="also write the first N episodes as H.264 MP4s (and GIFs) "
                    "into RUN/videos: the sensors, the world's view, the action, the reward, the metrics")
 
-    p = sub.add_parser("run", help="run a task end to end: train, evaluate, report")
-    p.add_argument("task", help="task name (see `pixelpilot run --help`): cartpole, illumination, ...")
+
+def _add_run(sub) -> None:
+    tasks = "\n".join(f"  {name:20s}{line}" for name, line in sorted(task_summaries().items()))
+    p = sub.add_parser("run", help="run a task end to end: train, evaluate, report",
+                       description="Run a task end to end: load and check its config, train into OUT/run (or "
+                       "resume it: rerun the same command after a kill; a finished run is only re-evaluated), pick "
+                       "the checkpoint, evaluate, write OUT/metrics.json and OUT/report.md.",
+                       epilog=f"tasks:\n{tasks}", formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("task", help="one of the tasks listed below")
     _common(p)
     p.add_argument("--out", type=Path, help="output folder (default runs/<task>)")
     p.add_argument("--dream", action="store_true", help="(navigation) train with dream worlds too")
     p.add_argument("--force", action="store_true", help="write into an --out folder this task did not make")
 
+
+def _add_attack(sub) -> None:
     p = sub.add_parser("attack", help="evaluate a trained run under attacks (paper 004); writes metrics.json, "
                        "report.md and figures into --out")
     p.add_argument("--run", type=Path, required=True, metavar="DIR")
@@ -94,6 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", type=int, metavar="N", help="also write OUT/videos: clean beside attacked on the first N "
                    "seeds (each --attack given, or the default grid's 3 most damaging), GIFs in report.md")
 
+
+def _add_defend(sub) -> None:
     p = sub.add_parser("defend", help="retrain a defended copy of a run (same config and budget + a training "
                        "defense), comparable with it under pixelpilot attack")
     p.add_argument("--run", type=Path, required=True, metavar="DIR", help="the vanilla run")
@@ -105,6 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="e.g. --set 'defense.augment=[\"noise:std=16\"]' (only defense.* keys)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
+
+def _add_export(sub) -> None:
     p = sub.add_parser("export", help="write a run's greedy Q-network for the field (ONNX, with its observation "
                        "spec and action names as metadata)")
     p.add_argument("--run", type=Path, required=True, metavar="DIR")
@@ -113,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", choices=["latest", "best"], help="default: best if the run has one")
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
 
+
+def _add_serve(sub) -> None:
     p = sub.add_parser("serve", help="drive an exported model from a camera or a video file (onnxruntime); "
                        "prints one action per frame")
     p.add_argument("--model", type=Path, required=True, metavar="FILE.onnx")
@@ -124,11 +139,14 @@ def build_parser() -> argparse.ArgumentParser:
                    "body-frame setpoints to a guided vehicle; see docs/rigs.md)")
     p.add_argument("--lamps", metavar="A,B", help="dali://: the two lamps' short addresses 0-63 or groups g0-g15")
 
+
+def _add_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="a grid of settings x seeds on Ray Tune; every trial a run folder, a table and "
                        "plot of the final metric per setting with 95%% CIs over seeds")
     p.add_argument("--config", type=Path, help="a run config (trained as pixelpilot train does); with --task, "
                    "replaces the task's config")
-    p.add_argument("--task", help="sweep what a task trains (cartpole, illumination): its data and env, not its report")
+    p.add_argument("--task", help="sweep what a task trains (any task of `pixelpilot run --help`), each trial scored "
+                   "by the task's own evaluation and metric; no report")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=[V1,V2,...]",
                    help="values of a config key (repeatable: the settings are the product); or the config's sweep: grid")
     p.add_argument("--seeds", help="0-4, 0,3,7 or 2 (default: the sweep: section's, else 0)")
@@ -138,10 +156,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", choices=["none", "asha", "median"], help="stop weak trials early (default none)")
     p.add_argument("--address", help="a Ray cluster (HOST:PORT, ray://HOST:10001 or auto); default: Ray on this machine")
     p.add_argument("--cpus-per-trial", type=float, help="CPUs Ray reserves per trial (default 1)")
-    p.add_argument("--metric", help="the table's number from each trial's metrics.json (default mean_return; "
-                   "e.g. in_zone_fraction)")
+    p.add_argument("--metric", help="the table's number from each trial's metrics.json (default mean_return, or "
+                   "the task's headline number with --task, e.g. in_zone_fraction)")
     p.add_argument("--quiet", action="store_true", help="no Tune progress tables")
 
+
+def _add_detect(sub) -> None:
     p = sub.add_parser("detect", help="train or evaluate the robot's detector (paper 003) on one fold of the robot "
                        "task's rendered data; writes metrics.json (mAP@0.5, recall@0.5, precision, FPS)")
     p.add_argument("action", choices=["train", "eval"])
@@ -152,6 +172,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a config value, e.g. --set task.detector.iterations=200 (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pixelpilot", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_train, _add_evaluate, _add_run, _add_attack, _add_defend, _add_export, _add_serve, _add_sweep,
+                _add_detect):
+        add(sub)
     sub.add_parser("envs", help="list pixelpilot's registered environments")
     return parser
 
@@ -173,7 +200,7 @@ def cmd_run(args) -> int:
     out = args.out or Path("runs") / args.task
     opts = TaskOptions(out=out, config=args.config, overrides=list(args.overrides), seed=args.seed,
                        device=args.device, quiet=args.quiet, extra={"dream": args.dream})
-    metrics = commands.run_command(args.task, opts, force=args.force)
+    metrics = run_task(args.task, opts, force=args.force)
     print(f"wrote {out}/metrics.json and {out}/report.md")
     headline = {k: v for k, v in metrics.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
     print(json.dumps(dict(list(headline.items())[:12])))
@@ -216,8 +243,9 @@ def cmd_serve(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    summary = run_sweep(args.config, args.task, args.grid, args.seeds, args.out, args.overrides, args.scheduler,
-                        args.address, args.cpus_per_trial, args.quiet, args.metric)
+    summary = run_sweep(SweepOptions(out=args.out, config=args.config, task=args.task, grid=args.grid, seeds=args.seeds,
+                                     overrides=args.overrides, scheduler=args.scheduler, address=args.address,
+                                     cpus_per_trial=args.cpus_per_trial, quiet=args.quiet, metric=args.metric))
     print(f"wrote {args.out}/results.md, results.csv, results.json and final_metric.png")
     print(json.dumps(summary))
     if summary["errored"]:

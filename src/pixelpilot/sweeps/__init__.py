@@ -5,5 +5,6 @@ Ray is imported only while a sweep runs (``import pixelpilot`` does not import i
 """
 
 from pixelpilot.sweeps.run import run_sweep
+from pixelpilot.sweeps.spec import SweepOptions
 
-__all__ = ["run_sweep"]
+__all__ = ["SweepOptions", "run_sweep"]

@@ -3,7 +3,8 @@
 Layout of ``--out``::
 
     sweep.json                       the plan: grid, seeds, every trial's resolved config
-    trials/<setting>/seed_<n>/       one run folder per trial (as pixelpilot train writes it, + metrics.json)
+    trials/<setting>/seed_<n>/       one run folder per trial (as pixelpilot train writes it, + metrics.json);
+                                     with --task, the task's folder (run/ and the task's metrics.json)
     ray/tune/                        Ray Tune's experiment (its result.json/progress.csv per trial,
                                      experiment state; Tuner.restore and ExperimentAnalysis read it)
     results.md, results.csv, results.json, final_metric.png
@@ -22,9 +23,10 @@ from pathlib import Path
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write_json
 from pixelpilot.sweeps.cluster import check_address, ray_session
-from pixelpilot.sweeps.spec import SCHEDULERS, parse_grid, parse_seeds, plan_sweep, read_sweep_section
+from pixelpilot.sweeps.spec import SCHEDULERS, SweepOptions, parse_grid, parse_seeds, plan_sweep, read_sweep_section
 from pixelpilot.sweeps.table import write_results
 from pixelpilot.sweeps.trial import run_trial
+from pixelpilot.tasks.registry import get_task
 
 PLAN = "sweep.json"
 
@@ -61,66 +63,77 @@ def _scheduler(name: str, max_steps: int):
     return None
 
 
-def run_sweep(config: Path | None, task: str | None, grid_items: list[str], seeds: str | None, out: Path,
-              overrides: list[str], scheduler: str | None = None, address: str | None = None,
-              cpus_per_trial: float | None = None, quiet: bool = False, metric: str | None = None) -> dict:
-    section = read_sweep_section(config)
-    grid = parse_grid(grid_items) if grid_items else section.grid
+def _checked(options: SweepOptions) -> dict:
+    """The sweep's settings (flags over the config's ``sweep:`` section), checked before any work."""
+    section = read_sweep_section(options.config)
+    grid = parse_grid(options.grid) if options.grid else section.grid
     for key, values in grid.items():
         if not values:
             raise PixelpilotError(f"sweep.grid.{key}: give at least one value")
-    seed_list = parse_seeds(seeds if seeds is not None else (section.seeds if section.seeds is not None else "0"))
-    scheduler = scheduler or section.scheduler or "none"
+    seeds = options.seeds if options.seeds is not None else (section.seeds if section.seeds is not None else "0")
+    scheduler = options.scheduler or section.scheduler or "none"
     if scheduler not in SCHEDULERS:
         raise PixelpilotError(f"--scheduler {scheduler}: choose one of {', '.join(SCHEDULERS)}")
-    cpus = cpus_per_trial if cpus_per_trial is not None else (section.cpus_per_trial or 1.0)
+    cpus = options.cpus_per_trial if options.cpus_per_trial is not None else (section.cpus_per_trial or 1.0)
     if not cpus > 0:
         raise PixelpilotError(f"--cpus-per-trial {cpus}: give a positive number of CPUs")
-    address = address or section.address
-    metric = metric or section.metric or "mean_return"
+    task = get_task(options.task) if options.task is not None else None
+    metric = options.metric or section.metric or (task.metric if task else "mean_return")
     if not metric.replace("_", "").isalnum():
         raise PixelpilotError(f"--metric {metric!r}: name a number in a run's metrics.json, e.g. mean_return")
-    check_address(address)  # seconds, before the configs (a task may render its data first)
-    out = Path(out)
+    return {"grid": grid, "seeds": parse_seeds(seeds), "scheduler": scheduler, "cpus": cpus, "metric": metric,
+            "mode": task.mode if task else "max", "address": options.address or section.address}
+
+
+def _tuner(plan, sweep: dict, checked: dict, out: Path, quiet: bool):
+    """Tune's experiment in ``out/ray/tune``: restored where it exists, else a new grid of settings x seeds."""
+    from ray import tune  # Ray is running by now
+
+    trainable = tune.with_resources(tune.with_parameters(run_trial, sweep=sweep), {"cpu": checked["cpus"]})
+    storage = out.resolve() / "ray"
+    path = storage / "tune"
+    if tune.Tuner.can_restore(str(path)):
+        return tune.Tuner.restore(str(path), trainable, resume_unfinished=True, resume_errored=True)
+    sched = _scheduler(checked["scheduler"], max(t.config["train"]["total_timesteps"] for t in plan.trials))
+    return tune.Tuner(
+        trainable,
+        param_space={"setting": tune.grid_search(list(range(len(plan.settings)))),
+                     "seed": tune.grid_search(checked["seeds"])},
+        tune_config=tune.TuneConfig(scheduler=sched, metric="score" if sched else None,
+                                    mode="max" if sched else None, reuse_actors=True),
+        run_config=tune.RunConfig(name="tune", storage_path=str(storage), verbose=0 if quiet else 1,
+                                  failure_config=tune.FailureConfig(max_failures=0)))
+
+
+def run_sweep(options: SweepOptions) -> dict:
+    checked = _checked(options)
+    check_address(checked["address"])  # seconds, before the configs (a task may render its data first)
+    out = Path(options.out)
     saved = _check_out(out)
-    plan = plan_sweep(config, task, grid, seed_list, overrides, quiet=quiet)
-    sweep = {**plan.to_json(), "out": str(out.resolve()), "scheduler": scheduler}
+    plan = plan_sweep(options.config, options.task, checked["grid"], checked["seeds"], options.overrides,
+                      quiet=options.quiet)
+    scheduler, metric = checked["scheduler"], checked["metric"]
+    sweep = {**plan.to_json(), "out": str(out.resolve()), "scheduler": scheduler, "metric": metric,
+             "mode": checked["mode"]}
     if saved is not None and (saved.get("trials") != sweep["trials"] or saved.get("scheduler") != scheduler):
         raise PixelpilotError(f"--out {out} holds a different sweep (another grid, seed list, config or scheduler); "
                               "rerun it with the same command, or choose a new --out")
-    max_steps = max(t.config["train"]["total_timesteps"] for t in plan.trials)
     t0 = time.perf_counter()
-    with ray_session(address, quiet=quiet) as ray:
-        from ray import tune  # Ray is running by now
-
+    with ray_session(checked["address"], quiet=options.quiet) as ray:
         out.mkdir(parents=True, exist_ok=True)
         if saved is None:
             atomic_write_json(out / PLAN, sweep)
-        trainable = tune.with_resources(tune.with_parameters(run_trial, sweep=sweep), {"cpu": cpus})
-        storage = out.resolve() / "ray"
-        path = storage / "tune"
-        if tune.Tuner.can_restore(str(path)):
-            tuner = tune.Tuner.restore(str(path), trainable, resume_unfinished=True, resume_errored=True)
-        else:
-            sched = _scheduler(scheduler, max_steps)
-            tuner = tune.Tuner(
-                trainable,
-                param_space={"setting": tune.grid_search(list(range(len(plan.settings)))),
-                             "seed": tune.grid_search(seed_list)},
-                tune_config=tune.TuneConfig(scheduler=sched, metric="score" if sched else None,
-                                            mode="max" if sched else None, reuse_actors=True),
-                run_config=tune.RunConfig(name="tune", storage_path=str(storage), verbose=0 if quiet else 1,
-                                          failure_config=tune.FailureConfig(max_failures=0)))
-        grid_result = tuner.fit()
+        grid_result = _tuner(plan, sweep, checked, out, options.quiet).fit()
         errors = [str(e).strip().splitlines()[-1][:200] for e in grid_result.errors]
         del ray
     wall = time.perf_counter() - t0
     rows = write_results(out, sweep, scheduler, wall, metric)
-    best = max((r for r in rows if r["mean"] is not None), key=lambda r: r["mean"], default=None)
+    pick = min if checked["mode"] == "min" else max
+    best = pick((r for r in rows if r["mean"] is not None), key=lambda r: r["mean"], default=None)
     return {"out": str(out), "trials": len(plan.trials), "scheduler": scheduler,
             "finished": sum(r["seeds_finished"] for r in rows), "errored": len(errors),
             "first_error": errors[0] if errors else None, "metric": metric, "best_setting": best["setting"] if best else None,
             "best_mean": round(best["mean"], 4) if best else None, "wall_clock_s": round(wall, 1)}
 
 
-__all__ = ["run_sweep"]
+__all__ = ["SweepOptions", "run_sweep"]

@@ -32,7 +32,8 @@ from pixelpilot.config.loader import parse_yaml
 from pixelpilot.config.schema import MAX_SEED
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import read_text
-from pixelpilot.tasks.registry import TaskOptions, get_training
+from pixelpilot.tasks.registry import TaskOptions, get_task
+from pixelpilot.tasks.runner import load_task
 
 MAX_TRIALS = 10_000
 SCHEDULERS = ("none", "asha", "median")
@@ -111,11 +112,29 @@ def setting_name(index: int, setting: dict[str, Any]) -> str:
 
 
 @dataclass
+class SweepOptions:
+    """What ``pixelpilot sweep`` was asked (its flags; the config's ``sweep:`` section fills the rest)."""
+
+    out: Path
+    config: Path | None = None
+    task: str | None = None
+    grid: list[str] = field(default_factory=list)       # --grid KEY=[V1,V2] items
+    seeds: str | None = None
+    overrides: list[str] = field(default_factory=list)  # --set for every trial
+    scheduler: str | None = None
+    address: str | None = None
+    cpus_per_trial: float | None = None
+    quiet: bool = False
+    metric: str | None = None
+
+
+@dataclass
 class Trial:
     setting: int
     seed: int
     folder: str          # relative to the sweep's out: trials/<setting>/seed_<n>
-    config: dict         # the resolved RunConfig (JSON)
+    config: dict         # the resolved RunConfig (JSON): what the trial trains
+    settings: dict | None = None  # a task's validated task: section (JSON); None: a plain config
 
 
 @dataclass
@@ -155,18 +174,21 @@ def _base_without_sweep(config: Path) -> dict:
     return {k: v for k, v in data.items() if k != "sweep"} if isinstance(data, dict) else data
 
 
-def resolve_config(config: Path | None, task: str | None, overrides: list[str], quiet: bool) -> RunConfig:
-    """One trial's RunConfig: the task's training config, or the config file as ``pixelpilot train`` reads it."""
+def resolve_config(config: Path | None, task: str | None, overrides: list[str],
+                   quiet: bool) -> tuple[RunConfig, dict | None]:
+    """One setting's RunConfig and task settings: the task's training config and its validated ``task:``
+    section, or the config file as ``pixelpilot train`` reads it (no settings)."""
     if task is not None:
-        fn = get_training(task)
-        return fn(TaskOptions(out=Path("."), config=_strip_sweep(config), overrides=overrides, quiet=quiet))
+        run = load_task(get_task(task), TaskOptions(out=Path("."), config=_strip_sweep(config), overrides=overrides,
+                                                    quiet=quiet))
+        return run.train_cfg, run.settings.model_dump(mode="json")
     if config is None:
         raise PixelpilotError("pixelpilot sweep needs --config FILE (a run config) or --task NAME")
     base = _base_without_sweep(config)
     if isinstance(base, dict) and base.get("task"):
         raise PixelpilotError(f"{config}: the task: section ({', '.join(map(str, base['task']))}) is read by a task; "
                               "pass --task NAME to sweep the task's training, or remove the section")
-    return load_config(None, overrides, base=base if isinstance(base, dict) else {})
+    return load_config(None, overrides, base=base if isinstance(base, dict) else {}), None
 
 
 _STRIPPED: dict[str, Path] = {}
@@ -204,16 +226,16 @@ def plan_sweep(config: Path | None, task: str | None, grid: dict[str, list[Any]]
     for i, setting in enumerate(settings):
         over = list(overrides) + [f"{k}={_yaml_value(v)}" for k, v in setting.items()]
         try:
-            cfg = resolve_config(config, task, over, quiet)
+            cfg, task_settings = resolve_config(config, task, over, quiet)
         except PixelpilotError as exc:
             raise PixelpilotError(f"--grid setting {names[i]}: {exc}") from None
         for seed in seeds:
             data = cfg.model_dump(mode="json")
             data["train"]["seed"] = seed
             data = config_from_dict(data, source=plan.source).model_dump(mode="json")
-            plan.trials.append(Trial(i, seed, f"trials/{names[i]}/seed_{seed}", data))
+            plan.trials.append(Trial(i, seed, f"trials/{names[i]}/seed_{seed}", data, task_settings))
     return plan
 
 
-__all__ = ["SCHEDULERS", "SweepPlan", "SweepSection", "Trial", "parse_grid", "parse_seeds", "plan_sweep",
+__all__ = ["SCHEDULERS", "SweepOptions", "SweepPlan", "SweepSection", "Trial", "parse_grid", "parse_seeds", "plan_sweep",
            "read_sweep_section", "setting_name"]

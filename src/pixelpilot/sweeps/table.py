@@ -22,6 +22,7 @@ from pixelpilot.evaluation.stats import t_ci95
 from pixelpilot.reporting.logger import read_progress
 from pixelpilot.reporting.mpl import plt
 from pixelpilot.reporting.plots import save_figure
+from pixelpilot.runs.folder import RUN_SUBDIR
 
 
 def _final(run_dir: Path, metric: str) -> float | None:
@@ -34,7 +35,8 @@ def _final(run_dir: Path, metric: str) -> float | None:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) else None
 
 
-def _last_step(run_dir: Path) -> int:
+def _last_step(folder: Path) -> int:
+    run_dir = folder / RUN_SUBDIR if (folder / RUN_SUBDIR).is_dir() else folder  # a task's trial: its run inside
     try:
         rows = read_progress(run_dir / "progress.jsonl")
     except Exception:  # a damaged log only loses the step column of an unfinished trial
@@ -73,7 +75,7 @@ def render_markdown(rows: list[dict], plan: dict, scheduler: str, wall_s: float 
              f"{len(plan['names'])} settings x {len(plan['seeds'])} seeds (seeds {plan['seeds']}), scheduler "
              f"{scheduler}" + (f", {wall_s:.0f} s wall clock" if wall_s is not None else "") + f". Final metric: `{metric}` of "
              "the greedy evaluation of each trial's final weights (`metrics.json` in its run folder, as "
-             "`pixelpilot evaluate` writes it); mean and 95% Student-t interval over the finished seeds.", "",
+             "`pixelpilot evaluate` writes it, or the task's own evaluation with `--task`); mean and 95% Student-t interval over the finished seeds.", "",
              "| setting | " + " | ".join(keys) + f" | finished seeds | {metric} (mean) | 95% CI | per seed | "
              "stopped/unfinished (last step) |",
              "|---|" + "---|" * len(keys) + "---|---|---|---|---|"]

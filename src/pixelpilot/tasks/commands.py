@@ -27,7 +27,7 @@ from pixelpilot.runs.checkpoints import saved_config
 from pixelpilot.runs.folder import find_run
 from pixelpilot.runs.outputs import check_evaluation_target, check_output
 from pixelpilot.tasks.common import train_config
-from pixelpilot.tasks.registry import TaskOptions, get_task
+from pixelpilot.tasks.registry import TaskOptions
 from pixelpilot.training.loop import TrainResult
 
 
@@ -146,13 +146,6 @@ def defend_command(run: Path, specs: list[str], out: Path, overrides: list[str] 
     return train_config(cfg, out, quiet=quiet)
 
 
-def run_command(task: str, options: TaskOptions, force: bool = False) -> dict:
-    """``pixelpilot run TASK``: its --out must be new, empty or this task's folder (or --force)."""
-    fn = get_task(task)
-    check_output(options.out, "run", force)
-    return fn(options)
-
-
 def export_command(run: Path, fmt: str, out: Path, checkpoint: str | None, force: bool = False) -> dict:
     if fmt != "onnx":
         raise PixelpilotError(f"--format {fmt}: pixelpilot exports onnx; use --format onnx")
@@ -183,7 +176,7 @@ def list_envs() -> list[tuple[str, str, bool]]:
 
 __all__ = ["attack_command", "attack_compare_command", "check_play_args", "defend_command", "detect_command",
            "evaluate_command",
-           "list_envs", "run_command", "train_command"]
+           "list_envs", "train_command"]
 
 
 def detect_command(action: str, options: TaskOptions, fold: int = 0) -> dict:

@@ -1,22 +1,32 @@
-"""Task registry: `pixelpilot run NAME` looks NAME up here.
+"""The tasks: ``pixelpilot run NAME`` and ``pixelpilot sweep --task NAME`` look NAME up here.
 
-A task is a function ``fn(options: TaskOptions) -> dict`` that trains, evaluates and writes a report
-into ``options.out`` and returns its metrics. Task modules are imported lazily so that importing
-pixelpilot stays cheap.
+Each entry names a module whose ``TASK`` is a :class:`pixelpilot.tasks.protocol.Task`; the first line
+of the module's docstring is the task's one-line summary (``pixelpilot run --help`` lists them).
+Modules are imported only when their task runs (they pull in mujoco, torchvision, diffusers), and the
+summaries are read from the source without importing it.
 """
 
 from __future__ import annotations
 
+import ast
 import importlib
-from collections.abc import Callable
+import importlib.resources
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import importlib.resources
-from typing import Any
-
-from pixelpilot.config import RunConfig, load_config, validate_section
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.tasks.protocol import Task
+
+TASKS: dict[str, str] = {
+    "active-shooting": "pixelpilot.tasks.active_shooting",
+    "atari": "pixelpilot.tasks.atari",
+    "cartpole": "pixelpilot.tasks.cartpole",
+    "driving": "pixelpilot.tasks.driving",
+    "illumination": "pixelpilot.tasks.illumination",
+    "navigation": "pixelpilot.tasks.navigation",
+    "navigation-compare": "pixelpilot.tasks.navigation.compare",
+    "robot": "pixelpilot.tasks.robot",
+}
 
 
 @dataclass
@@ -45,54 +55,22 @@ def packaged_config(name: str) -> Path:
     return Path(str(importlib.resources.files("pixelpilot") / "configs" / name))
 
 
-def load_task_config(options: TaskOptions, default: str, model: type, env_id: str, task: str,
-                     extra: list[str] | None = None) -> tuple[RunConfig, Any]:
-    """A task's config (``--config`` or its packaged ``default``) with --set/--seed/--device applied,
-    its ``task:`` section validated by ``model`` and its env checked to be ``env_id`` (one-line errors)."""
-    path = options.config or packaged_config(default)
-    cfg = load_config(path, cli_overrides(options.overrides, options.seed, options.device) + list(extra or []))
-    section = validate_section(model, cfg.task, prefix="task", source=str(path))
-    if cfg.env.id != env_id:
-        raise PixelpilotError(f"{path}: env.id must be {env_id} for the {task} task; fix env.id")
-    return cfg, section
-
-
-TaskFn = Callable[[TaskOptions], dict]
-
-# name -> "module:function"; modules are imported only when the task runs.
-TASKS: dict[str, str] = {
-    "active-shooting": "pixelpilot.tasks.active_shooting:run",
-    "atari": "pixelpilot.tasks.atari:run",
-    "cartpole": "pixelpilot.tasks.generic:run_cartpole",
-    "driving": "pixelpilot.tasks.driving:run",
-    "illumination": "pixelpilot.tasks.illumination:run",
-    "navigation": "pixelpilot.tasks.navigation:run",
-    "navigation-compare": "pixelpilot.tasks.navigation:run_compare",
-    "robot": "pixelpilot.tasks.robot:run",
-}
-
-
-# name -> "module:function(options) -> RunConfig": the config a task trains (its data prepared, its env
-# kwargs filled in), without its evaluation and report; what `pixelpilot sweep --task NAME` trains.
-TRAINING: dict[str, str] = {
-    "atari": "pixelpilot.tasks.atari:training_config",
-    "cartpole": "pixelpilot.tasks.generic:cartpole_training_config",
-    "illumination": "pixelpilot.tasks.illumination:training_config",
-}
-
-
-def get_training(name: str) -> Callable[[TaskOptions], RunConfig]:
-    if name not in TRAINING:
-        known = f"; the tasks a sweep trains: {', '.join(sorted(TRAINING))}" if name in TASKS else ""
-        raise PixelpilotError(f"--task {name}: no task of that name trains in a sweep{known}; pass one of "
-                              f"{', '.join(sorted(TRAINING))}, or sweep a config without a task: section")
-    module, fn = TRAINING[name].split(":")
-    return getattr(importlib.import_module(module), fn)
-
-
-def get_task(name: str) -> TaskFn:
+def get_task(name: str) -> Task:
     if name not in TASKS:
         raise PixelpilotError(f"unknown task {name!r}; choose one of: {', '.join(sorted(TASKS))}")
-    module, fn = TASKS[name].split(":")
-    # imported by name when the task runs: task modules pull in heavy libraries (mujoco, diffusers)
-    return getattr(importlib.import_module(module), fn)
+    return importlib.import_module(TASKS[name]).TASK
+
+
+def task_summaries() -> dict[str, str]:
+    """name -> the first line of its module's docstring, read from the source (nothing imported)."""
+    here = Path(__file__).resolve().parent  # the tasks package: its modules' files, found without importing them
+    out = {}
+    for name, module in TASKS.items():
+        base = here.joinpath(*module.split(".")[2:])
+        source = base / "__init__.py" if base.is_dir() else base.with_suffix(".py")
+        doc = ast.get_docstring(ast.parse(source.read_text(encoding="utf-8"))) or ""
+        out[name] = doc.strip().splitlines()[0] if doc.strip() else ""
+    return out
+
+
+__all__ = ["TASKS", "TaskOptions", "cli_overrides", "get_task", "packaged_config", "task_summaries"]

@@ -1,4 +1,4 @@
-"""The active-shooting task's settings (``task:``), its default config and the configs it derives.
+"""The active-shooting task's settings (``task:``) and its evaluation envs.
 
 The training run gets the config without its ``task:`` section: the task's settings decide only the
 evaluation and the report, so a rerun with other ``task.*`` values (fewer episodes, say) resumes the
@@ -7,15 +7,11 @@ same run and re-evaluates it instead of refusing a changed config.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from pixelpilot.config import EnvConfig, RunConfig, config_from_dict
-from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.tasks.registry import TaskOptions, packaged_config
-from pixelpilot.tasks.registry import load_task_config as _load
+from pixelpilot.config import EnvConfig
 
 ENV_ID = "pixelpilot/ActiveShooting-v0"
 Split = Literal["train", "test"]
@@ -87,30 +83,6 @@ class ActiveShootingTaskConfig(BaseModel):
         return v
 
 
-def default_config_path() -> Path:
-    return packaged_config("active-shooting.yaml")
-
-
-def load_task_config(options: TaskOptions) -> tuple[RunConfig, ActiveShootingTaskConfig]:
-    """The config with --set applied, and its ``task:`` section validated (one-line errors)."""
-    path = options.config or default_config_path()
-    cfg, task = _load(options, "active-shooting.yaml", ActiveShootingTaskConfig, ENV_ID, "active-shooting")
-    # the task evaluates each split's people itself: training must see the training people only
-    for section in ("kwargs", "eval_kwargs"):
-        kw = getattr(cfg.env, section)
-        if "people" in kw or kw.get("split", "train") != "train":
-            raise PixelpilotError(f"{path}: env.{section} must use the train split (the task evaluates the "
-                                  f"test people itself); remove env.{section}.people and set split: train")
-    return cfg, task
-
-
-def training_config(cfg: RunConfig) -> RunConfig:
-    """The run's config: everything but ``task:`` (see the module docstring)."""
-    data = cfg.model_dump(mode="json")
-    data["task"] = {}
-    return config_from_dict(data, source="active-shooting training")
-
-
 def split_env(env: EnvConfig, split: str) -> EnvConfig:
     """The evaluation env (eval_kwargs over kwargs) on one split's people, in eq. 4's reward alone
     and at their own sizes (whatever shaping and person_scale_jitter the training env adds)."""
@@ -118,5 +90,4 @@ def split_env(env: EnvConfig, split: str) -> EnvConfig:
                                                   "shaping_angle": 0.0, "person_scale_jitter": 0.0}})
 
 
-__all__ = ["ENV_ID", "ActiveShootingTaskConfig", "FaceDetectorSettings", "default_config_path", "load_task_config", "split_env",
-           "training_config"]
+__all__ = ["ENV_ID", "ActiveShootingTaskConfig", "FaceDetectorSettings", "split_env"]

@@ -1,7 +1,7 @@
-"""The ``atari`` task: ``pixelpilot run atari --set env.id=ALE/Breakout-v5``.
+"""Atari: one ALE game from its pixels, scored whole games by the standard protocol, raw and human-normalised.
 
-Trains ``configs/atari-pqn.yaml`` (or ``--config configs/atari-dqn.yaml``) on one ALE game, then
-evaluates the chosen checkpoint with the standard protocol (Machado et al. 2018): sticky actions as v5
+``pixelpilot run atari --set env.id=ALE/Breakout-v5`` trains ``configs/atari-pqn.yaml`` (or
+``--config configs/atari-dqn.yaml``) on one ALE game, then evaluates the chosen checkpoint with the standard protocol (Machado et al. 2018): sticky actions as v5
 has them (repeat_action_probability 0.25), up to 30 no-op starts, at most 108,000 frames per game,
 whole games with the game's own score (the training-only wrappers, episodic life and reward clipping,
 left out). Reports the raw score and the human-normalised one, (score - random) / (human - random),
@@ -18,16 +18,14 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from pixelpilot.config import RunConfig, load_config, validate_section
+from pixelpilot.config import RunConfig
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.io import atomic_write_json
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.evaluate import episode_summary
-from pixelpilot.evaluation.policy import load_policy
+from pixelpilot.evaluation.policy import Policy
 from pixelpilot.evaluation.rollout import epsilon_greedy, rollout
 from pixelpilot.tasks.atari.report import FrameGrabber, plot_curves, save_frames, write_report
-from pixelpilot.tasks.common import check_envs, resumable, task_run_dir, train_config
-from pixelpilot.tasks.registry import TaskOptions, cli_overrides, packaged_config
+from pixelpilot.tasks.protocol import Task, TaskRun
 
 SCORES = Path(__file__).resolve().parent / "scores.json"
 # the standard protocol's settings (Machado et al. 2018, section 5; Mnih et al. 2015 for the no-ops)
@@ -59,14 +57,10 @@ def normalised(score: float, ref: dict | None) -> float | None:
     return None if ref is None else (score - ref["random"]) / (ref["human"] - ref["random"])
 
 
-def training_config(options: TaskOptions) -> RunConfig:
-    """What ``pixelpilot run atari`` trains (its config with --set/--seed/--device applied)."""
-    path = options.config or packaged_config("atari-pqn.yaml")
-    cfg = load_config(path, cli_overrides(options.overrides, options.seed, options.device))
-    if not cfg.env.id.startswith("ALE/"):
-        raise PixelpilotError(f"{path}: the atari task plays ALE games; set env.id=ALE/<Game>-v5, e.g. "
+def check(run: TaskRun) -> None:
+    if not run.cfg.env.id.startswith("ALE/"):
+        raise PixelpilotError(f"{run.source}: the atari task plays ALE games; set env.id=ALE/<Game>-v5, e.g. "
                               "--set env.id=ALE/Breakout-v5")
-    return cfg
 
 
 def _wrapper_setting(env, attr: str):
@@ -94,42 +88,41 @@ def protocol(cfg: RunConfig) -> dict:
     return got
 
 
-def evaluate(run_dir: Path, cfg: RunConfig, task: AtariTask, checkpoint: str, out: Path) -> dict:
-    """Whole games of the chosen checkpoint on the evaluation env; the first game's frames saved."""
-    policy = load_policy(run_dir, "cpu", checkpoint)
+def prepare(run: TaskRun) -> None:
+    run.state["protocol"] = protocol(run.train_cfg)
+
+
+def evaluate_trained(policy: Policy, cfg: RunConfig, task: AtariTask, run: TaskRun) -> dict:
+    """Whole games of the chosen checkpoint on the evaluation env; the first game's frames kept."""
     seeds = [cfg.eval.seed + i for i in range(task.eval_episodes)]
     envs = [make_env(cfg.env, evaluation=True)]
-    grab = FrameGrabber(task.frames)
+    grab = run.state["frames"] = FrameGrabber(task.frames)
     try:
-        ep = rollout(envs, epsilon_greedy(policy, cfg.agent.eval_epsilon, np.random.default_rng(cfg.eval.seed)), seeds, [grab])
+        act = epsilon_greedy(policy, cfg.agent.eval_epsilon, np.random.default_rng(cfg.eval.seed))
+        ep = rollout(envs, act, seeds, [grab])
         n_actions = int(envs[0].action_space.n)
     finally:
         envs[0].close()
-    if task.frames:
-        save_frames(grab.frames, out / "frames.png")
-    return {"seed": seeds[0], "epsilon": cfg.agent.eval_epsilon, "checkpoint": checkpoint,
-            "checkpoint_step": policy.step, **episode_summary(ep, n_actions)}
-
-
-def run(options: TaskOptions) -> dict:
-    cfg = training_config(options)
-    task = validate_section(AtariTask, cfg.task, prefix="task")
-    out = Path(options.out)
-    run_dir = task_run_dir(out)
-    check_envs(cfg)
-    proto = protocol(cfg)
-    result = train_config(cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
-    best = cfg.eval.interval > 0 and (run_dir / "checkpoints" / "best").is_dir()
-    metrics = evaluate(run_dir, cfg, task, "best" if best else "latest", out)
     ref = reference_scores(cfg.env.id)
-    metrics.update(env_id=cfg.env.id, game=game_name(cfg.env.id), protocol=proto, reference=ref,
+    metrics = {"seed": seeds[0], "epsilon": cfg.agent.eval_epsilon, "checkpoint": run.checkpoint,
+               "checkpoint_step": policy.step, **episode_summary(ep, n_actions)}
+    metrics.update(env_id=cfg.env.id, game=game_name(cfg.env.id), protocol=run.state["protocol"], reference=ref,
                    human_normalised=normalised(metrics["mean_return"], ref),
                    scores_source=json.loads(SCORES.read_text())["source"],
-                   train_env_steps=result.env_steps, train_wall_clock_s=round(result.wall_clock_s, 2))
-    plot_curves(run_dir, out / "learning_curve.png", f"{cfg.name}: {cfg.env.id}")
-    atomic_write_json(out / "metrics.json", metrics)
-    write_report(out / "report.md", cfg, metrics, frames=bool(task.frames))
+                   train_env_steps=int(run.counters["env_steps"]),
+                   train_wall_clock_s=round(float(run.counters["wall_clock_s"]), 2))
     return metrics
 
 
-__all__ = ["AtariTask", "game_name", "normalised", "protocol", "reference_scores", "run", "training_config"]
+def write_task_report(out: Path, metrics: dict, run: TaskRun) -> None:
+    cfg, frames = run.train_cfg, run.settings.frames
+    if frames:
+        save_frames(run.state["frames"].frames, out / "frames.png")
+    plot_curves(run.run_dir, out / "learning_curve.png", f"{cfg.name}: {cfg.env.id}")
+    write_report(out / "report.md", cfg, metrics, frames=bool(frames))
+
+
+TASK = Task(name="atari", config="atari-pqn.yaml", settings=AtariTask, check=check, prepare=prepare,
+            training_config=lambda cfg, task: cfg, evaluate=evaluate_trained, report=write_task_report)
+
+__all__ = ["TASK", "AtariTask", "game_name", "normalised", "protocol", "reference_scores"]

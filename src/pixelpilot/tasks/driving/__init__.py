@@ -1,4 +1,6 @@
-"""``pixelpilot run driving``: paper 004 (Aikins, Jagtap and Gao) end to end in the MuJoCo road world.
+"""Paper 004: a two-branch DQN drives on camera and LiDAR, then is attacked (MuJoCo road world).
+
+``pixelpilot run driving`` reproduces Aikins, Jagtap and Gao end to end:
 
 1. Train the two-branch DQN (one CNN tower per sensor key, ``network.encoders`` may give each its
    own) on ``pixelpilot/Driving-v0`` with the core learner, into ``OUT/run/`` (a rerun on the same
@@ -21,27 +23,33 @@ The ``task:`` section is validated by :class:`DrivingTaskConfig`.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
+from time import perf_counter
 
-from pixelpilot.core.io import atomic_write_json
-from pixelpilot.evaluation.policy import load_policy
+from pixelpilot.config import RunConfig
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.evaluation.policy import Policy
 from pixelpilot.reporting.logger import read_progress
-from pixelpilot.tasks.common import (check_envs, guide_note, guide_summary, resumable, say_fn, task_run_dir,
-                                     train_config)
+from pixelpilot.tasks.common import check_envs, guide_note, guide_summary
 from pixelpilot.tasks.driving.attacks import run_attack_study
-from pixelpilot.tasks.driving.config import (
-    DrivingTaskConfig,
-    heldout_config,
-    load_task_config,
-    training_config,
-)
+from pixelpilot.tasks.driving.config import ENV_ID, MAX_SEED, DrivingTaskConfig, heldout_config
 from pixelpilot.tasks.driving.evaluate import AEB_POLICY, evaluate_policies
 from pixelpilot.tasks.driving.report import write_report
-from pixelpilot.tasks.registry import TaskOptions
-from pixelpilot.runs import load_state
+from pixelpilot.tasks.protocol import Task, TaskRun, without_task_section
 
 ATTACK_SUBDIR = "attack"
+
+
+def check(run: TaskRun) -> None:
+    task = run.settings
+    if task.eval_seed + task.eval_episodes > MAX_SEED:
+        raise PixelpilotError(f"task.eval_seed={task.eval_seed}: the episode seeds run past {MAX_SEED}; "
+                              "pass a smaller seed")
+    last = task.attack_seed + (task.attack_seed_sets - 1) * task.attack_seed_stride + task.attack_episodes
+    if last > MAX_SEED:
+        raise PixelpilotError(f"task.attack_seed={task.attack_seed}: the attack seed sets run past {MAX_SEED}; "
+                              "pass a smaller attack_seed or attack_seed_stride")
+    check_envs(heldout_config(run.cfg, task))
 
 
 def goals(results: dict, task: DrivingTaskConfig) -> dict:
@@ -59,26 +67,12 @@ def goals(results: dict, task: DrivingTaskConfig) -> dict:
     return out
 
 
-def run(options: TaskOptions) -> dict:
-    out = Path(options.out)
-    cfg, task = load_task_config(options)   # a bad task: value stops here, before anything is written
-    cfg = training_config(cfg)
-    check_envs(cfg)
-    heldout = heldout_config(cfg, task)
-    check_envs(heldout)
-    say = say_fn(options.quiet)
-    t0 = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
-    run_dir = task_run_dir(out)
-    train_config(cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
-    counters = load_state(run_dir)["counters"]
-    say(f"trained {counters['env_steps']:,} env steps in {counters['wall_clock_s']:.0f} s")
-
-    checkpoint = "best" if (run_dir / "checkpoints" / "best").is_dir() else "latest"
-    policy = load_policy(run_dir, checkpoint=checkpoint)
-    results, traces = evaluate_policies(policy, heldout, task.eval_episodes, task.eval_seed, task.eval_num_envs,
-                                        task.trajectory_episodes, task.strip_frames, aeb=task.aeb)
-    episodes = read_progress(run_dir / "episodes.jsonl")
+def evaluate(policy: Policy, cfg: RunConfig, task: DrivingTaskConfig, run: TaskRun) -> dict:
+    """The DQN, the lane keeper and a random policy on held-out roads; then the attack study."""
+    results, run.state["traces"] = evaluate_policies(policy, heldout_config(cfg, task), task.eval_episodes,
+                                                     task.eval_seed, task.eval_num_envs, task.trajectory_episodes,
+                                                     task.strip_frames, aeb=task.aeb)
+    counters = run.counters
     metrics: dict = {
         # headline numbers first (the CLI prints the first scalars)
         "dqn_route_completion": results["dqn"]["route_completion"],
@@ -93,26 +87,31 @@ def run(options: TaskOptions) -> dict:
         "goals": goals(results, task),
         "eval": {"episodes": task.eval_episodes, "seed": task.eval_seed,
                  "road_seed_offset": task.eval_road_seed_offset, "num_roads": task.eval_num_roads},
-        "train": {"env_steps": int(counters["env_steps"]), "episodes": len(episodes),
-                  "wall_clock_s": float(counters["wall_clock_s"]), "checkpoint": checkpoint,
+        "train": {"env_steps": int(counters["env_steps"]), "episodes": len(read_progress(run.run_dir / "episodes.jsonl")),
+                  "wall_clock_s": float(counters["wall_clock_s"]), "checkpoint": run.checkpoint,
                   "checkpoint_step": int(policy.step), "guide": guide_summary(cfg)},
         "notes": guide_note(cfg),
     }
     for name in results:
-        say(f"{name}: route completion {results[name]['route_completion']:.3f}, collisions "
-            f"{results[name]['collision_rate']:.3f}, return {results[name]['mean_return']:.1f}")
+        run.say(f"{name}: route completion {results[name]['route_completion']:.3f}, collisions "
+                f"{results[name]['collision_rate']:.3f}, return {results[name]['mean_return']:.1f}")
     if task.attacks:
-        study = run_attack_study(run_dir, out / ATTACK_SUBDIR, task, results["dqn"]["mean_length"], say)
+        study = run_attack_study(run.run_dir, run.out / ATTACK_SUBDIR, task, results["dqn"]["mean_length"], run.say)
         metrics["attack"] = {"report": f"{ATTACK_SUBDIR}/report.md", "seed_sets": len(study["seed_sets"]),
                              "episodes_per_set": task.attack_episodes,
                              "finding_a_agrees": study["finding_a"]["agrees"],
                              "finding_b_agrees": study["finding_b"]["agrees"],
                              "most_relied_on": study["finding_b"]["most_relied_on"]}
-    metrics["wall_clock_s"] = round(time.perf_counter() - t0, 2)
-    atomic_write_json(out / "metrics.json", metrics)
-    write_report(out, run_dir, metrics, traces)
-    say(f"report: {out / 'report.md'}" + (f", {out / ATTACK_SUBDIR / 'report.md'}" if task.attacks else ""))
+    metrics["wall_clock_s"] = round(perf_counter() - run.started, 2)
     return metrics
 
 
-__all__ = ["DrivingTaskConfig", "run"]
+def report(out: Path, metrics: dict, run: TaskRun) -> None:
+    write_report(out, run.run_dir, metrics, run.state["traces"])
+    run.say(f"report: {out / 'report.md'}" + (f", {out / ATTACK_SUBDIR / 'report.md'}" if "attack" in metrics else ""))
+
+
+TASK = Task(name="driving", config="driving.yaml", settings=DrivingTaskConfig, env_id=ENV_ID, check=check,
+            training_config=without_task_section, evaluate=evaluate, report=report, metric="dqn_route_completion")
+
+__all__ = ["TASK", "DrivingTaskConfig", "goals"]

@@ -1,20 +1,16 @@
-"""The driving task's settings (``task:``), its default config and its held-out evaluation config.
+"""The driving task's settings (``task:``) and its held-out evaluation config.
 
 The ``task:`` section is the task's own: it is removed from the config the run is trained with
-(:func:`training_config`), so changing an evaluation or attack setting never makes a finished run
-look like a different one (the run's config digest covers every section it was trained with).
+(:func:`pixelpilot.tasks.protocol.without_task_section`), so changing an evaluation or attack setting
+never makes a finished run look like a different one (the run's config digest covers every section
+it was trained with).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from pydantic import BaseModel, ConfigDict, Field
 
 from pixelpilot.config import RunConfig, config_from_dict
-from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.tasks.registry import TaskOptions, packaged_config
-from pixelpilot.tasks.registry import load_task_config as _load
 
 ENV_ID = "pixelpilot/Driving-v0"
 MAX_SEED = 2**31 - 1
@@ -50,27 +46,6 @@ class DrivingTaskConfig(BaseModel):
     attack_seed_stride: int = Field(10_000, ge=1, le=10_000_000)
 
 
-def default_config_path() -> Path:
-    return packaged_config("driving.yaml")
-
-
-def load_task_config(options: TaskOptions) -> tuple[RunConfig, DrivingTaskConfig]:
-    cfg, task = _load(options, "driving.yaml", DrivingTaskConfig, ENV_ID, "driving")
-    if task.eval_seed + task.eval_episodes > MAX_SEED:
-        raise PixelpilotError(f"task.eval_seed={task.eval_seed}: the episode seeds run past {MAX_SEED}; "
-                              "pass a smaller seed")
-    last = task.attack_seed + (task.attack_seed_sets - 1) * task.attack_seed_stride + task.attack_episodes
-    if last > MAX_SEED:
-        raise PixelpilotError(f"task.attack_seed={task.attack_seed}: the attack seed sets run past {MAX_SEED}; "
-                              "pass a smaller attack_seed or attack_seed_stride")
-    return cfg, task
-
-
-def training_config(cfg: RunConfig) -> RunConfig:
-    """The config the run is trained with: everything but the task's own section."""
-    return cfg.model_copy(update={"task": {}})
-
-
 def heldout_config(cfg: RunConfig, task: DrivingTaskConfig) -> RunConfig:
     """The run's config with evaluation on the task's held-out road pool."""
     data = cfg.model_dump(mode="json")
@@ -80,5 +55,4 @@ def heldout_config(cfg: RunConfig, task: DrivingTaskConfig) -> RunConfig:
     return config_from_dict(data, source="driving held-out roads")
 
 
-__all__ = ["DrivingTaskConfig", "ENV_ID", "default_config_path", "heldout_config", "load_task_config",
-           "training_config"]
+__all__ = ["MAX_SEED", "DrivingTaskConfig", "ENV_ID", "heldout_config"]

@@ -1,187 +1,45 @@
-"""``pixelpilot run illumination``: paper 000 end to end.
+"""Paper 000: a DQN dims two lamps so that a camera's images of parked vehicles stay in the quality zone.
 
-Render the studio dataset (or reuse the cache, or load the user's captures), calibrate the quality
-shift c on the training vehicles' training images, train the DQN with the core learner, evaluate it
-and the baselines with the paper's section IV protocol, and write ``metrics.json`` and the report.
+``pixelpilot run illumination`` renders the studio data set (or reuses the cache, or loads the user's
+captures), calibrates the quality shift c on the training vehicles' training images, trains the DQN
+with the core learner, evaluates it and the baselines with the paper's section IV protocol, and
+writes ``metrics.json`` and the report.
 
-The ``task:`` section of the config is validated by :class:`IlluminationTaskConfig`.
+The ``task:`` section is validated by :class:`IlluminationTaskConfig`.
 """
 
 from __future__ import annotations
 
-import importlib.resources
 import time
 from pathlib import Path
-from typing import Literal
 
-import pixelpilot.core.gl  # noqa: E402,F401  (before mujoco: picks the offscreen GL backend)
+import numpy as np
 
-import numpy as np  # noqa: E402
-from pydantic import BaseModel, ConfigDict, Field, model_validator  # noqa: E402
-
-from pixelpilot.config import RunConfig, config_from_dict, load_config, validate_section  # noqa: E402
-from pixelpilot.worlds.illumination.baselines import (feedback_policy, no_action_policy, oracle_policy,  # noqa: E402
+from pixelpilot.config import RunConfig
+from pixelpilot.evaluation.policy import Policy
+from pixelpilot.tasks.illumination.config import ENV_ID, IlluminationTaskConfig
+from pixelpilot.tasks.illumination.data import prepare_run, protocol_envs, training_data
+from pixelpilot.tasks.illumination.protocol import Trace, run_protocol, trace_metrics
+from pixelpilot.tasks.illumination.report import write_report
+from pixelpilot.tasks.protocol import Task, TaskRun
+from pixelpilot.worlds.illumination.baselines import (feedback_policy, no_action_policy, oracle_policy,
                                                     random_policy, tune_feedback)
-from pixelpilot.worlds.illumination.env import (IlluminationEnv, calibrate_c_per_vehicle, default_cache_dir,  # noqa: E402
-                                                 resolve_data)
-from pixelpilot.tasks.illumination.protocol import Trace, run_protocol, trace_metrics  # noqa: E402
-from pixelpilot.worlds.illumination.quality import QualityConfig, image_stats  # noqa: E402
-from pixelpilot.worlds.illumination.studio import PAPER_LEVELS, StudioConfig, render_dataset  # noqa: E402
-from pixelpilot.core.errors import PixelpilotError  # noqa: E402
-from pixelpilot.core.io import atomic_write_json  # noqa: E402
-from pixelpilot.evaluation.evaluate import load_policy  # noqa: E402
-from pixelpilot.tasks.common import resumable, say_fn, task_run_dir, train_config  # noqa: E402
-from pixelpilot.tasks.illumination.report import write_report  # noqa: E402
-from pixelpilot.tasks.registry import TaskOptions  # noqa: E402
-from pixelpilot.runs import load_counters  # noqa: E402
-
-ENV_ID = "pixelpilot/Illumination-v0"
+from pixelpilot.worlds.illumination.quality import image_stats
 
 
-class IlluminationTaskConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    # Paper 000 section IV: three vehicles for training (their images split 2:1 into train/test);
-    # the unseen vehicles test generalisation (not in the paper).
-    train_vehicles: list[str] = Field(default_factory=lambda: ["white_sedan", "red_hatchback", "black_suv"])
-    unseen_vehicles: list[str] = Field(default_factory=lambda: ["silver_sedan", "blue_suv", "yellow_compact"])
-    # Captured datasets: manifest.csv files from a real rig; when set, nothing is rendered.
-    manifests: list[str] | None = None
-    # rendered datasets, one folder per vehicle and scene hash; None: $PIXELPILOT_CACHE/illumination,
-    # else ~/.cache/pixelpilot/illumination (where gymnasium.make of the env without data renders too)
-    cache_dir: str | None = None
-    resolution: int = Field(32, ge=8, le=512)     # square observation side (paper: 224)
-    # Studio (rendered datasets only); see pixelpilot.worlds.illumination.studio.StudioConfig
-    levels: list[int] = Field(default_factory=lambda: list(PAPER_LEVELS))  # paper: 20 DALI levels per lamp
-    captures: int = Field(3, ge=2)                # paper: 3 captures per setting
-    dimming_curve: str = "linear"
-    lamp_power: float = Field(2.0, gt=0.0)
-    ambient: float = Field(0.12, ge=0.0)
-    flicker: float = Field(0.05, ge=0.0)
-    noise_std: float = Field(2.0, ge=0.0)
-    render_seed: int = 0
-    quality: QualityConfig = Field(default_factory=QualityConfig)
-    test_fraction: float = Field(1 / 3, gt=0.0, lt=1.0)   # paper: 2:1 train/test split
-    split_seed: int = 0
-    step_size: int = Field(25, ge=1)              # settings moved per increase/decrease action
-    abrupt_band: float = Field(0.05, gt=0.0, le=0.5)     # "very high / very low": top/bottom 5 % of settings
-    train_abrupt_interval: int = Field(100, ge=0)        # abrupt changes while training (0: none)
-    action_cost: float = Field(0.0, ge=0.0, lt=1.0)      # training reward penalty per move (paper: none)
-    # Training rewards q >= margin, the margin chosen so that this share of the training images is
-    # rewarded (a stricter zone than quality.zone_fraction); None: reward q >= 0 as the paper.
-    train_zone_fraction: float | None = Field(None, gt=0.0, lt=1.0)
-    eval_iterations: int = Field(2000, ge=10)            # paper section IV: 2000 iterations
-    eval_abrupt_interval: int = Field(250, ge=1)         # abrupt change "at regular intervals"
-    eval_seed: int = 12345
-    # which weights the protocol evaluates: best, the checkpoint of the best periodic evaluation (eval.interval,
-    # eval.best_metric), played on the training vehicles' *training* images in the protocol's shape
-    # (eval_iterations steps, an abrupt change every eval_abrupt_interval), so the test images stay unseen
-    # until the protocol; latest, the last checkpoint (the paper trains and uses the last network)
-    checkpoint: Literal["best", "latest"] = "best"
-    feedback_tune_iterations: int = Field(2000, ge=10)   # per candidate and sequence, on training images
-
-    @model_validator(mode="after")
-    def _check(self) -> "IlluminationTaskConfig":
-        if not self.train_vehicles:
-            raise ValueError("train_vehicles must list at least one vehicle")
-        if set(self.train_vehicles) & set(self.unseen_vehicles):
-            raise ValueError("a vehicle cannot be both a training and an unseen vehicle")
-        if self.eval_abrupt_interval >= self.eval_iterations:
-            raise ValueError("eval_abrupt_interval must be smaller than eval_iterations")
-        if any(not 0 <= lv <= 254 for lv in self.levels) or len(set(self.levels)) != len(self.levels):
-            raise ValueError("levels must be distinct DALI levels in 0-254")
-        return self
+def training_config(cfg: RunConfig, task: IlluminationTaskConfig) -> RunConfig:
+    """What the DQN trains: the data rendered (or cached) and c calibrated into the env kwargs."""
+    return prepare_run(cfg, task, say=lambda *a: None, quiet=True)[0]
 
 
-def default_config_path() -> Path:
-    return Path(str(importlib.resources.files("pixelpilot") / "configs" / "illumination.yaml"))
-
-
-def load_task_config(options: TaskOptions) -> tuple[RunConfig, IlluminationTaskConfig]:
-    path = options.config or default_config_path()
-    overrides = list(options.overrides)
-    if options.seed is not None:
-        overrides.append(f"train.seed={options.seed}")
-    if options.device is not None:
-        overrides.append(f"train.device={options.device}")
-    cfg = load_config(path, overrides)
-    task = validate_section(IlluminationTaskConfig, cfg.task, prefix="task", source=str(path))
-    if cfg.env.id != ENV_ID:
-        raise PixelpilotError(f"{path}: env.id must be {ENV_ID} for the illumination task; fix env.id")
-    return cfg, task
-
-
-def prepare_data(task: IlluminationTaskConfig, quiet: bool) -> tuple[list[str], float | None]:
-    """Manifests of all vehicles (rendered or captured) and the render time (None if all cached)."""
-    if task.manifests:
-        return [str(Path(m).expanduser()) for m in task.manifests], None
-    studio = StudioConfig(width=task.resolution, height=task.resolution, levels=tuple(task.levels),
-                          captures=task.captures, dimming_curve=task.dimming_curve,  # type: ignore[arg-type]
-                          lamp_power=task.lamp_power, ambient=task.ambient, flicker=task.flicker,
-                          noise_std=task.noise_std, seed=task.render_seed)
-    cache = Path(task.cache_dir).expanduser() if task.cache_dir else default_cache_dir()
-    manifests, seconds = render_dataset([*task.train_vehicles, *task.unseen_vehicles], studio, cache, quiet=quiet)
-    return [str(m) for m in manifests], seconds
-
-
-def _env_kwargs(task: IlluminationTaskConfig, manifests: list[str], quality: QualityConfig, **over) -> dict:
-    kw = {"manifests": manifests, "vehicles": list(task.train_vehicles), "split": "train",
-          "split_seed": task.split_seed, "test_fraction": task.test_fraction, "resolution": task.resolution,
-          "quality": quality.model_dump(), "step_size": task.step_size, "abrupt_band": task.abrupt_band,
-          "abrupt_interval": task.train_abrupt_interval, "action_cost": task.action_cost}
-    kw.update(over)
-    return kw
-
-
-def protocol_envs(task: IlluminationTaskConfig, manifests: list[str], quality: QualityConfig,
-                  vehicles: list[str], split: str, iterations: int) -> list[IlluminationEnv]:
-    return [IlluminationEnv(**_env_kwargs(task, manifests, quality, vehicles=[v], split=split,
-                                          episode_length=iterations,
-                                          abrupt_interval=task.eval_abrupt_interval,
-                                          terminate_on_invalid=False))
-            for v in vehicles]
+def prepare(run: TaskRun) -> None:
+    kw = run.train_cfg.env.kwargs
+    run.say(f"dataset: {len(kw['manifests'])} manifests; quality shift c = {kw['quality']['c']:.4f}; "
+            f"training reward: q >= {kw.get('reward_margin', 0.0):.4f}")
 
 
 def _group_metrics(traces: list[Trace]) -> tuple[dict, dict]:
     return trace_metrics(traces).as_dict(), {tr.vehicle: trace_metrics([tr]).as_dict() for tr in traces}
-
-
-def validation_kwargs(task: IlluminationTaskConfig) -> dict:
-    """The periodic evaluation's env: the training images (the test images are the protocol's), played as
-    the protocol plays (its length and abrupt changes), so ``best`` is picked on what the goals measure."""
-    return {"split": "train", "episode_length": task.eval_iterations,
-            "abrupt_interval": task.eval_abrupt_interval, "terminate_on_invalid": False}
-
-
-def prepare_run(cfg: RunConfig, task: IlluminationTaskConfig, say=print, quiet: bool = False):
-    """Data (rendered, cached or captured), the quality shift c, and the training RunConfig."""
-    # 1. data: rendered (cached by scene hash) or captured
-    manifests, render_s = prepare_data(task, quiet)
-    say(f"dataset: {len(manifests)} manifests" + (f", rendered in {render_s:.1f} s" if render_s else " (cached)"))
-
-    # 2. quality shift c, calibrated on the training vehicles' training images only
-    quality = task.quality
-    if quality.c is None:
-        calib = resolve_data(manifests, task.train_vehicles, "train", task.split_seed, task.test_fraction,
-                             task.resolution, quality, None)
-        quality = quality.model_copy(update={"c": calib.c})
-    train_data = resolve_data(manifests, task.train_vehicles, "train", task.split_seed, task.test_fraction,
-                              task.resolution, quality, None)
-    say(f"quality shift c = {quality.c:.4f}; training images in the zone: {train_data.in_zone.mean():.3f}")
-    if task.train_zone_fraction is not None:
-        t = train_data.terms
-        lvl = np.broadcast_to(train_data.level[:, :, None], t["q"].shape)
-        strict = quality.model_copy(update={"zone_fraction": task.train_zone_fraction})
-        margin = max(float(quality.c - calibrate_c_per_vehicle(t["entropy"], t["luminance"], lvl, strict)), 0.0)
-        say(f"training reward: q >= {margin:.4f} (a {task.train_zone_fraction:.0%} zone on the training images)")
-    else:
-        margin = 0.0
-
-    # 3. the core learner's config: env kwargs carry the data and c
-    data = cfg.model_dump(mode="json")
-    data["env"]["kwargs"] = {**data["env"]["kwargs"], **_env_kwargs(task, manifests, quality, reward_margin=margin)}
-    data["env"]["eval_kwargs"] = {**data["env"]["eval_kwargs"], **validation_kwargs(task)}
-    return config_from_dict(data, source="illumination task"), manifests, quality, train_data
 
 
 def _evaluate_all(task, manifests, quality, train_data, policy, say) -> tuple[dict, dict, dict]:
@@ -264,29 +122,12 @@ def _notes(task, quality, feedback: dict, unseen: dict) -> list[str]:
             "reversals: an increase right after a decrease or vice versa, chosen on an in-zone image"]
 
 
-def training_config(options: TaskOptions) -> RunConfig:
-    """What ``pixelpilot run illumination`` trains: its data rendered (or cached) and c calibrated into
-    the env kwargs. A sweep's trials train this config; the task's protocol evaluation is not run."""
-    cfg, task = load_task_config(options)
-    return prepare_run(cfg, task, say_fn(options.quiet), options.quiet)[0]
-
-
-def run(options: TaskOptions) -> dict:
-    out = Path(options.out)
-    cfg, task = load_task_config(options)
-    out.mkdir(parents=True, exist_ok=True)
-    say = say_fn(options.quiet)
-    run_cfg, manifests, quality, train_data = prepare_run(cfg, task, say, options.quiet)
-    run_dir = task_run_dir(out)
-    # a re-run continues (or just re-evaluates) the run
-    result = train_config(run_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet)
-    train_s = float(load_counters(run_dir).get("wall_clock_s", result.wall_clock_s))
-    say(f"trained {result.env_steps} env steps in {train_s:.1f} s")
+def evaluate(policy: Policy, cfg: RunConfig, task: IlluminationTaskConfig, run: TaskRun) -> dict:
+    manifests, quality, train_data = training_data(cfg, task)
+    train_s = float(run.counters["wall_clock_s"])
     t_eval = time.perf_counter()
-    best = task.checkpoint == "best" and (run_dir / "checkpoints" / "best").is_dir()
-    policy = load_policy(run_dir, checkpoint="best" if best else "latest")
-    say(f"evaluating the {'best' if best else 'latest'} checkpoint (step {policy.step:,})")
-    metrics, traces, feedback = _evaluate_all(task, manifests, quality, train_data, policy, say)
+    run.say(f"evaluating the {run.checkpoint} checkpoint (step {policy.step:,})")
+    metrics, traces, feedback = _evaluate_all(task, manifests, quality, train_data, policy, run.say)
     test, unseen = metrics["test"], metrics.get("unseen", {})
     metrics.update({
         "goals": _goals(test, unseen, train_s),
@@ -295,15 +136,28 @@ def run(options: TaskOptions) -> dict:
         "quality": {"c": quality.c, "w1": quality.w1, "w2": quality.w2, "zone_fraction": quality.zone_fraction,
                     "train_images_in_zone": float(train_data.in_zone.mean())},
         "feedback": feedback,
-        "training": {"wall_clock_s": train_s, "env_steps": int(result.env_steps)},
-        "checkpoint": "best" if best else "latest", "checkpoint_step": int(policy.step),
+        "training": {"wall_clock_s": train_s, "env_steps": int(run.counters["env_steps"])},
+        "checkpoint": run.checkpoint, "checkpoint_step": int(policy.step),
         "dataset": {"manifests": manifests, "resolution": task.resolution,
                     "settings": int(train_data.shape[1]), "captures": task.captures},
         "eval_s": time.perf_counter() - t_eval,
     })
-    atomic_write_json(out / "metrics.json", metrics)
-    write_report(out, metrics, train_data, traces["dqn"]["test"], traces["dqn"].get("unseen", []),
-                 run_dir / "progress.jsonl", [_checkpoint_note(best, policy.step), *_notes(task, quality, feedback, unseen)])
-    say(f"in zone: test {test['in_zone_fraction']:.3f}, unseen {unseen.get('in_zone_fraction')}; "
-        f"recovery ratio {test['recovery_ratio']}; report: {out / 'report.md'}")
+    notes = [_checkpoint_note(run.checkpoint == "best", policy.step), *_notes(task, quality, feedback, unseen)]
+    run.state.update(train_data=train_data, traces=traces["dqn"], notes=notes)
     return metrics
+
+
+def report(out: Path, metrics: dict, run: TaskRun) -> None:
+    traces = run.state["traces"]
+    write_report(out, metrics, run.state["train_data"], traces["test"], traces.get("unseen", []),
+                 run.run_dir / "progress.jsonl", run.state["notes"])
+    test, unseen = metrics["test"], metrics.get("unseen", {})
+    run.say(f"in zone: test {test['in_zone_fraction']:.3f}, unseen {unseen.get('in_zone_fraction')}; "
+            f"recovery ratio {test['recovery_ratio']}; report: {out / 'report.md'}")
+
+
+TASK = Task(name="illumination", config="illumination.yaml", settings=IlluminationTaskConfig, env_id=ENV_ID,
+            training_config=training_config, prepare=prepare, evaluate=evaluate, report=report,
+            checkpoint=lambda task: task.checkpoint, metric="in_zone_fraction")
+
+__all__ = ["TASK", "IlluminationTaskConfig", "training_config"]

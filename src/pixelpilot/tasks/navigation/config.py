@@ -1,16 +1,11 @@
-"""The navigation task's settings (``task:``), its default config and its test-layout evaluation config."""
+"""The navigation task's settings (``task:``), and its test-layout evaluation config."""
 
 from __future__ import annotations
 
-import importlib.resources
-from pathlib import Path
-
 from pydantic import BaseModel, ConfigDict, Field
 
-from pixelpilot.config import RunConfig, config_from_dict, load_config, validate_section
-from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.config import RunConfig, config_from_dict, validate_section
 from pixelpilot.dreams.schedule import DreamConfig
-from pixelpilot.tasks.registry import TaskOptions, cli_overrides
 
 ENV_ID = "pixelpilot/Navigation-v0"
 
@@ -26,22 +21,6 @@ class NavigationTaskConfig(BaseModel):
     compare_seeds: list[int] = Field(default_factory=lambda: [0, 1, 2])
     dream_enabled: bool = False                  # --dream sets it
     dream: dict = Field(default_factory=dict)    # pixelpilot.dreams.schedule.DreamConfig
-
-
-def default_config_path() -> Path:
-    return Path(str(importlib.resources.files("pixelpilot") / "configs" / "navigation.yaml"))
-
-
-def load_task_config(options: TaskOptions) -> tuple[RunConfig, NavigationTaskConfig]:
-    path = options.config or default_config_path()
-    overrides = cli_overrides(options.overrides, options.seed, options.device)
-    if options.extra.get("dream"):
-        overrides.append("task.dream_enabled=true")
-    cfg = load_config(path, overrides)
-    task = validate_section(NavigationTaskConfig, cfg.task, prefix="task", source=str(path))
-    if cfg.env.id != ENV_ID:
-        raise PixelpilotError(f"{path}: env.id must be {ENV_ID} for the navigation task; fix env.id")
-    return cfg, task
 
 
 def dream_config(task: NavigationTaskConfig, source: str):

@@ -1,4 +1,7 @@
-"""``pixelpilot run robot``: paper 003 (detector-guided mobile robot) end to end, Table 1 by k-fold CV.
+"""Paper 003: a Double DQN drives a mobile robot on a detector's boxes; Table 1 by k-fold cross-validation.
+
+``pixelpilot run robot``:
+
 
 1. Render the data set (:mod:`pixelpilot.perception.dataset`): ``task.scenario_seeds`` scenarios,
    every rig camera every ``task.every`` steps, boxes from the segmentation render -> ``OUT/data/``.
@@ -21,22 +24,21 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
+from time import perf_counter
 
 import numpy as np
 
-from pixelpilot.core.io import atomic_write_json
-from pixelpilot.evaluation.policy import load_policy
+from pixelpilot.config import RunConfig
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.evaluation.policy import Policy
 from pixelpilot.perception.dataset import folds, load_frames, render_frames, save_frames
-from pixelpilot.perception.detector import detector_finished, load_detector, measure_fps, train_detector
+from pixelpilot.perception.detector import load_detector, measure_fps
 from pixelpilot.perception.observation import DetectorHeatmapVector
-from pixelpilot.runs.checkpoints import Checkpointer
-from pixelpilot.tasks.common import resumable, say_fn, task_run_dir, train_config
-from pixelpilot.tasks.registry import TaskOptions
-from pixelpilot.tasks.robot.config import RobotTaskConfig, load_task_config, training_config, world_kwargs
-from pixelpilot.tasks.robot.detect import fold_scores
+from pixelpilot.tasks.protocol import Task, TaskRun
+from pixelpilot.tasks.robot.config import ENV_ID, RobotTaskConfig, training_config, world_kwargs
 from pixelpilot.tasks.robot.evaluate import closed_loop, hazard_first
+from pixelpilot.tasks.robot.folds import fold_detectors, train_folds_in_parallel
 from pixelpilot.tasks.robot.report import write_report
 from pixelpilot.worlds.robot.env import RobotConfig
 from pixelpilot.worlds.robot.rig import DETECT_CLASSES
@@ -44,76 +46,38 @@ from pixelpilot.worlds.robot.rig import DETECT_CLASSES
 PAPER = {"detection_accuracy": 93.1, "range": (91.9, 94.0), "braking_m": 6.5, "total_m": 8.7, "fps": "5-10"}
 
 
-def _train_fold(data_file: str, held: list[int], dcfg, folder: str) -> float:
-    """One fold's detector in a worker process (it reads the frames itself: nothing large is pickled);
-    returns the seconds its training took."""
-    data = load_frames(Path(data_file))
-    train = data.subset(~np.isin(data.seeds, held))
-    t0 = time.perf_counter()
-    train_detector(train.images, train.boxes, train.labels, dcfg, Path(folder), quiet=True)
-    return time.perf_counter() - t0
+def check(run: TaskRun) -> None:
+    task, cfg = run.settings, run.cfg
+    for name in ("loop_detector", "train_heatmap"):
+        if getattr(task, name) not in ("faster_rcnn", "segmentation"):
+            raise PixelpilotError(f"task.{name}={getattr(task, name)!r} is invalid; pass faster_rcnn or segmentation")
+    if task.scenario_seeds < task.folds:
+        raise PixelpilotError(f"task.scenario_seeds={task.scenario_seeds} cannot make {task.folds} folds; "
+                              "pass at least task.folds seeds")
+    if task.train_seed_offset < task.scenario_seeds:
+        raise PixelpilotError("task.train_seed_offset overlaps the CV seeds; pass an offset >= task.scenario_seeds")
+    task.detector.detector_config()
+    if not cfg.env.kwargs.get("detection_channel", True):
+        raise PixelpilotError("env.kwargs.detection_channel must be true for the robot task; set it to true")
+    RobotConfig.from_kwargs(world_kwargs(cfg))  # bad env kwargs stop here, before anything is written
 
 
-def train_folds_in_parallel(out: Path, data_file: Path, seed_folds, task: RobotTaskConfig, say) -> dict[int, float]:
-    """Train the folds' detectors ``task.detector_workers`` at a time, each in its own process on
-    ``detector.threads`` threads; each writes its checkpoints to its fold folder, which
-    :func:`fold_detectors` then resumes (already finished: no iteration left) and scores. Returns the
-    training seconds of each fold trained here."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    todo = [k for k in range(len(seed_folds))
-            if not detector_finished(out / "detector" / f"fold{k}", task.detector.detector_config(seed=k))]
-    if len(todo) < 2 or task.detector_workers < 2:
-        return {}
-    seconds = {}
-    say(f"training {len(todo)} fold detectors, {min(task.detector_workers, len(todo))} at a time ...")
-    with ProcessPoolExecutor(min(task.detector_workers, len(todo)), mp_context=mp.get_context("spawn")) as pool:
-        jobs = {pool.submit(_train_fold, str(data_file), [int(x) for x in seed_folds[k]],
-                            task.detector.detector_config(seed=k), str(out / "detector" / f"fold{k}")): k for k in todo}
-        for job in as_completed(jobs):
-            seconds[jobs[job]] = job.result()
-            say(f"fold {jobs[job]}: detector trained ({seconds[jobs[job]]:.0f} s)")
-    return seconds
-
-
-def fold_detectors(out: Path, data, seed_folds, task: RobotTaskConfig, say,
-                   trained_s: dict[int, float] | None = None) -> list[dict]:
-    """Train (or resume) and score each fold's detector; ``trained_s``: the seconds of folds trained
-    elsewhere (:func:`train_folds_in_parallel`), reported as their training time."""
-    rows = []
-    for k, held in enumerate(seed_folds):
-        test = np.isin(data.seeds, held)
-        train, ev = data.subset(~test), data.subset(test)
-        folder = out / "detector" / f"fold{k}"
-        dcfg = task.detector.detector_config(seed=k)
-        t0 = time.perf_counter()
-        model, losses = train_detector(train.images, train.boxes, train.labels, dcfg, folder, quiet=True)
-        train_s = (trained_s or {}).get(k, 0.0) + time.perf_counter() - t0
-        m = fold_scores(model, ev, task)
-        rows.append({"fold": k, "seeds": [int(x) for x in held], "train_images": len(train), "test_images": len(ev),
-                     "loss_first": float(np.mean(losses[:10])) if losses else None,
-                     "loss_last": float(np.mean(losses[-10:])) if losses else None, "train_s": round(train_s, 1),
-                     **m, "ap50": {DETECT_CLASSES[c]: v for c, v in m["ap50"].items()},
-                     **{k: {DETECT_CLASSES[c]: v for c, v in m[k].items()}
-                        for k in ("recall50_class", "precision50_class", "gt_boxes_class")},
-                     "ap50_all": {DETECT_CLASSES[c]: v for c, v in m["ap50_all"].items()}})
-        say(f"fold {k}: detector mAP@0.5 {m['map50']:.3f}, recall@0.5 {m['recall50']:.3f}, "
-            f"precision {m['precision50']:.3f} ({len(ev)} held-out frames)")
-    return rows
-
-
-def finite(x):
-    """NaN / inf -> None, recursively (metrics.json is strict JSON)."""
-    if isinstance(x, dict):
-        return {k: finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [finite(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
+def prepare(run: TaskRun) -> None:
+    """Render the frames, train and score the fold detectors; fold 0's in the training loop if asked."""
+    task, out = run.settings, run.out
+    kw = world_kwargs(run.train_cfg)
+    data_file = out / "data" / "frames.npz"
+    if not data_file.is_file():
+        run.say(f"rendering {task.scenario_seeds} scenarios ...")
+        save_frames(render_frames(kw, range(task.scenario_seeds), task.steps_per_seed, task.every), data_file)
+    data = load_frames(data_file)
+    seed_folds = folds(range(task.scenario_seeds), task.folds)
+    trained_s = train_folds_in_parallel(out, data_file, seed_folds, task, run.say)
+    run.state.update(data=data, seed_folds=seed_folds,
+                     det_rows=fold_detectors(out, data, seed_folds, task, run.say, trained_s))
+    if task.train_heatmap == "faster_rcnn":
+        front_end = load_detector(out / "detector" / "fold0")[0]
+        run.wrap_env = lambda envs: DetectorHeatmapVector(envs, front_end, task.detector.threshold)
 
 
 def summarise(values) -> dict:
@@ -123,50 +87,11 @@ def summarise(values) -> dict:
     return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()), "n": len(v)}
 
 
-def run(options: TaskOptions) -> dict:
-    out = Path(options.out)
-    cfg, task = load_task_config(options)
-    train_cfg = training_config(cfg, task)
-    kw = world_kwargs(cfg)
-    env_cfg = RobotConfig.from_kwargs(kw)          # bad env kwargs stop here, before anything is written
-    say = say_fn(options.quiet)
-    t0 = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
-
-    data_file = out / "data" / "frames.npz"
-    if not data_file.is_file():
-        say(f"rendering {task.scenario_seeds} scenarios ...")
-        save_frames(render_frames(kw, range(task.scenario_seeds), task.steps_per_seed, task.every), data_file)
-    data = load_frames(data_file)
-    seed_folds = folds(range(task.scenario_seeds), task.folds)
-    trained_s = train_folds_in_parallel(out, data_file, seed_folds, task, say)
-    det_rows = fold_detectors(out, data, seed_folds, task, say, trained_s)
-
-    run_dir = task_run_dir(out)
-    wrap = None
-    if task.train_heatmap == "faster_rcnn":
-        front_end = load_detector(out / "detector" / "fold0")[0]
-        wrap = lambda envs: DetectorHeatmapVector(envs, front_end, task.detector.threshold)
-    train_config(train_cfg, run_dir, resume=resumable(run_dir), quiet=options.quiet, wrap_env=wrap)
-    policy = load_policy(run_dir, checkpoint="latest")
-    counters = Checkpointer.load(Checkpointer(run_dir).latest(), "cpu")[2]["counters"]
-    say(f"DQN: {counters['env_steps']:,} env steps in {counters['wall_clock_s']:.0f} s")
-
-    episodes, fold_rows = [], []
-    for k, held in enumerate(seed_folds):
-        model = load_detector(out / "detector" / f"fold{k}")[0] if task.loop_detector == "faster_rcnn" else None
-        seeds = hazard_first(held, tuple(env_cfg.scenarios), env_cfg.lanes_forward, env_cfg.road_pool,
-                             task.eval_episodes_per_fold)
-        eps = closed_loop(policy, kw, seeds, model, task.detector.threshold)
-        for e in eps:
-            e["fold"] = k
-        episodes += eps
-        stopped = [e for e in eps if e["stopped"]]
-        hazard = [e for e in eps if e["scenario"] != "free"]
-        steps, wall = sum(e["steps"] for e in eps), sum(e["loop_s"] for e in eps)
-        det = det_rows[k]
-        fold_rows.append({
-            "fold": k, "detection_recall50": det["recall50"], "detection_precision50": det["precision50"],
+def fold_row(k: int, eps: list[dict], det: dict) -> dict:
+    stopped = [e for e in eps if e["stopped"]]
+    hazard = [e for e in eps if e["scenario"] != "free"]
+    steps, wall = sum(e["steps"] for e in eps), sum(e["loop_s"] for e in eps)
+    return {"fold": k, "detection_recall50": det["recall50"], "detection_precision50": det["precision50"],
             "map50": det["map50"], "recall50_all": det["recall50_all"], "precision50_all": det["precision50_all"],
             "episodes": len(eps), "hazard_episodes": len(hazard),
             "collision_rate": float(np.mean([e["collision"] for e in eps])),
@@ -176,20 +101,49 @@ def run(options: TaskOptions) -> dict:
             "total_stopping_distance_m": summarise([e["total_stopping_distance_m"] for e in stopped])["mean"],
             "hazard_speed_kmh": summarise([e["hazard_speed_kmh"] for e in stopped])["mean"],
             "braking_ratio": summarise([e["braking_ratio"] for e in stopped])["mean"],
-            "loop_fps": steps / wall if wall > 0 else None})
-        say(f"fold {k}: collisions {fold_rows[-1]['collision_rate']:.2f}, stops {len(stopped)}/{len(eps)}, "
-            f"loop {fold_rows[-1]['loop_fps']:.1f} FPS")
+            "loop_fps": steps / wall if wall > 0 else None}
 
-    model0 = load_detector(out / "detector" / "fold0")[0]
-    frame = data.images[0]
-    fps = {"detector_fps_1_thread": measure_fps(model0, frame, 1), "detector_fps_2_threads": measure_fps(model0, frame, 2)}
+
+def drive_folds(policy: Policy, cfg: RunConfig, task: RobotTaskConfig, run: TaskRun) -> tuple[list, list]:
+    """Per fold: the DQN on its held-out scenarios with its detector in the loop."""
+    kw, env_cfg = world_kwargs(cfg), RobotConfig.from_kwargs(world_kwargs(cfg))
+    episodes, rows = [], []
+    for k, held in enumerate(run.state["seed_folds"]):
+        model = load_detector(run.out / "detector" / f"fold{k}")[0] if task.loop_detector == "faster_rcnn" else None
+        seeds = hazard_first(held, tuple(env_cfg.scenarios), env_cfg.lanes_forward, env_cfg.road_pool,
+                             task.eval_episodes_per_fold)
+        eps = [{**e, "fold": k} for e in closed_loop(policy, kw, seeds, model, task.detector.threshold)]
+        episodes += eps
+        rows.append(fold_row(k, eps, run.state["det_rows"][k]))
+        run.say(f"fold {k}: collisions {rows[-1]['collision_rate']:.2f}, stops {sum(e['stopped'] for e in eps)}/{len(eps)}, "
+                f"loop {rows[-1]['loop_fps']:.1f} FPS")
+    return episodes, rows
+
+
+def goals(task: RobotTaskConfig, recall, precision, col, loop_fps) -> dict:
+    return {"recall_precision": {"value": [recall, precision],
+                                 "target": f">= {task.recall_target} and >= {task.precision_target}",
+                                 "met": bool((recall or 0) >= task.recall_target
+                                             and (precision or 0) >= task.precision_target)},
+            "hazard_collision_rate": {"value": col, "target": f"<= {task.collision_target}",
+                                      "met": bool(col is not None and col <= task.collision_target)},
+            "loop_fps": {"value": loop_fps, "target": f">= {task.loop_fps_target}",
+                         "met": bool(loop_fps is not None and loop_fps >= task.loop_fps_target)}}
+
+
+def evaluate(policy: Policy, cfg: RunConfig, task: RobotTaskConfig, run: TaskRun) -> dict:
+    env_cfg = RobotConfig.from_kwargs(world_kwargs(cfg))
+    data, det_rows = run.state["data"], run.state["det_rows"]
+    episodes, fold_rows = drive_folds(policy, cfg, task, run)
+    model0 = run.state["model0"] = load_detector(run.out / "detector" / "fold0")[0]
+    fps = {f"detector_fps_{n}_thread{'s' if n > 1 else ''}": measure_fps(model0, data.images[0], n) for n in (1, 2)}
     hazard_eps = [e for e in episodes if e["scenario"] != "free"]
     recall = summarise([r["recall50"] for r in det_rows])
     every = {k: summarise([r[f"{k}_all"] for r in det_rows])["mean"] for k in ("recall50", "precision50", "map50")}
     precision = summarise([r["precision50"] for r in det_rows])
     col = float(np.mean([e["collision"] for e in hazard_eps])) if hazard_eps else None
     loop_fps = summarise([r["loop_fps"] for r in fold_rows])["mean"]
-    metrics = {
+    return {
         "detection_recall50": recall["mean"], "detection_precision50": precision["mean"],
         "map50": summarise([r["map50"] for r in det_rows])["mean"],
         "min_object_height": task.min_object_height, "detection_recall50_all": every["recall50"],
@@ -207,25 +161,23 @@ def run(options: TaskOptions) -> dict:
                      for name in DETECT_CLASSES[1:]},
         "folds": fold_rows, "detector_folds": det_rows, "episodes": episodes,
         "loop_detector": task.loop_detector, "dqn_observation_heatmap_in_training": task.train_heatmap,
-        "paper": PAPER,
-        "goals": {
-            "recall_precision": {"value": [recall["mean"], precision["mean"]],
-                                 "target": f">= {task.recall_target} and >= {task.precision_target}",
-                                 "met": bool((recall["mean"] or 0) >= task.recall_target
-                                             and (precision["mean"] or 0) >= task.precision_target)},
-            "hazard_collision_rate": {"value": col, "target": f"<= {task.collision_target}",
-                                      "met": bool(col is not None and col <= task.collision_target)},
-            "loop_fps": {"value": loop_fps, "target": f">= {task.loop_fps_target}",
-                         "met": bool(loop_fps is not None and loop_fps >= task.loop_fps_target)}},
-        "train": {"env_steps": int(counters["env_steps"]), "wall_clock_s": float(counters["wall_clock_s"])},
+        "paper": PAPER, "goals": goals(task, recall["mean"], precision["mean"], col, loop_fps),
+        "train": {"env_steps": int(run.counters["env_steps"]), "wall_clock_s": float(run.counters["wall_clock_s"])},
         "data": {"images": len(data), "boxes": int(sum(len(b) for b in data.boxes)),
                  "camera": [env_cfg.camera_width, env_cfg.camera_height], "cameras": env_cfg.cameras},
+        "wall_clock_s": round(perf_counter() - run.started, 2),
     }
-    metrics["wall_clock_s"] = round(time.perf_counter() - t0, 2)
-    metrics = finite(metrics)
-    atomic_write_json(out / "metrics.json", metrics)
-    write_report(out, metrics, data, seed_folds, model0, env_cfg.a_max, task.detector.threshold)
-    return metrics
 
 
-__all__ = ["RobotTaskConfig", "run"]
+def report(out: Path, metrics: dict, run: TaskRun) -> None:
+    a_max = RobotConfig.from_kwargs(world_kwargs(run.train_cfg)).a_max
+    write_report(out, metrics, run.state["data"], run.state["seed_folds"], run.state["model0"], a_max,
+                 run.settings.detector.threshold)
+
+
+# the weights training ended with, as this task has always evaluated them
+TASK = Task(name="robot", config="robot.yaml", settings=RobotTaskConfig, env_id=ENV_ID, check=check, prepare=prepare,
+            training_config=training_config, evaluate=evaluate, report=report, checkpoint=lambda task: "latest",
+            metric="collision_rate", mode="min")
+
+__all__ = ["TASK", "RobotTaskConfig", "fold_detectors", "train_folds_in_parallel"]

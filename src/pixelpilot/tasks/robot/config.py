@@ -5,10 +5,7 @@ from __future__ import annotations
 from pydantic import BaseModel, ConfigDict, Field
 
 from pixelpilot.config import RunConfig, config_from_dict
-from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import DetectorConfig
-from pixelpilot.tasks.registry import TaskOptions
-from pixelpilot.tasks.registry import load_task_config as _load
 
 ENV_ID = "pixelpilot/Robot-v0"
 MAX_SEED = 2**31 - 1
@@ -62,22 +59,6 @@ class RobotTaskConfig(BaseModel):
     loop_fps_target: float = Field(10.0, gt=0.0)
 
 
-def load_task_config(options: TaskOptions) -> tuple[RunConfig, RobotTaskConfig]:
-    cfg, task = _load(options, "robot.yaml", RobotTaskConfig, ENV_ID, "robot")
-    for name in ("loop_detector", "train_heatmap"):
-        if getattr(task, name) not in ("faster_rcnn", "segmentation"):
-            raise PixelpilotError(f"task.{name}={getattr(task, name)!r} is invalid; pass faster_rcnn or segmentation")
-    if task.scenario_seeds < task.folds:
-        raise PixelpilotError(f"task.scenario_seeds={task.scenario_seeds} cannot make {task.folds} folds; "
-                              "pass at least task.folds seeds")
-    if task.train_seed_offset < task.scenario_seeds:
-        raise PixelpilotError("task.train_seed_offset overlaps the CV seeds; pass an offset >= task.scenario_seeds")
-    task.detector.detector_config()
-    if not cfg.env.kwargs.get("detection_channel", True):
-        raise PixelpilotError("env.kwargs.detection_channel must be true for the robot task; set it to true")
-    return cfg, task
-
-
 def training_config(cfg: RunConfig, task: RobotTaskConfig) -> RunConfig:
     """The DQN's config: the task section removed, the training scenario pool set (disjoint from the folds)."""
     data = cfg.model_dump(mode="json")
@@ -92,4 +73,4 @@ def world_kwargs(cfg: RunConfig) -> dict:
     return {k: v for k, v in cfg.env.kwargs.items() if k not in ("scenario_seeds", "scenario_seed")}
 
 
-__all__ = ["ENV_ID", "RobotTaskConfig", "load_task_config", "training_config", "world_kwargs"]
+__all__ = ["ENV_ID", "RobotTaskConfig", "training_config", "world_kwargs"]

@@ -20,16 +20,16 @@ from pixelpilot.core.io import atomic_write_json
 from pixelpilot.perception.box_metrics import Detections, detection_metrics
 from pixelpilot.perception.dataset import folds, load_frames, render_frames, save_frames
 from pixelpilot.perception.detector import load_detector, measure_fps, predict, train_detector
-from pixelpilot.tasks.registry import TaskOptions
-from pixelpilot.tasks.robot.config import load_task_config, world_kwargs
-from pixelpilot.worlds.robot.env import RobotConfig
+from pixelpilot.tasks.registry import TaskOptions, get_task
+from pixelpilot.tasks.robot.config import world_kwargs
+from pixelpilot.tasks.runner import load_task
 from pixelpilot.worlds.robot.rig import DETECT_CLASSES
 
 
 def _setup(options: TaskOptions, fold: int):
-    cfg, task = load_task_config(options)
+    run = load_task(get_task("robot"), options)  # the robot task's checks, its env kwargs among them
+    cfg, task = run.cfg, run.settings
     kw = world_kwargs(cfg)
-    RobotConfig.from_kwargs(kw)
     if not 0 <= fold < task.folds:
         raise PixelpilotError(f"--fold {fold}: pass a fold in 0..{task.folds - 1}")
     return cfg, task, kw
