@@ -14,10 +14,11 @@ from pixelpilot.config import load_config
 from pixelpilot.config.loader import ConfigError
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.envs import make_env
-from pixelpilot.tasks.active_shooting import run
-from pixelpilot.tasks.active_shooting.config import default_config_path, split_env, training_config
+from pixelpilot.tasks.active_shooting import TASK
+from pixelpilot.tasks.active_shooting.config import split_env
 from pixelpilot.tasks.active_shooting.episodes import END_KINDS, Recorder, end_kind, ends_summary, held_shots
-from pixelpilot.tasks.registry import TaskOptions, get_task
+from pixelpilot.tasks.registry import TaskOptions, get_task, packaged_config
+from pixelpilot.tasks.runner import run_task
 
 BIN = Path(sys.executable).parent
 # the whole frame (the face view is the last test's); size 32 needs padding on the Nature CNN's 2nd and 3rd convs (32 -> 7 -> 3 -> 3)
@@ -26,6 +27,16 @@ TINY = ["env.kwargs.face_view=0", "env.kwargs.face_range=false", "network.encode
         "agent.learning_starts=100", "replay.capacity=1000", "eval.interval=150", "eval.episodes=2",
         "task.eval_episodes=4", "task.eval_num_envs=2", "task.trajectory_episodes=2",
         "guide.policy=scripted", "guide.initial_fraction=0.5", "guide.fraction_steps=200"]
+
+
+def run(options: TaskOptions) -> dict:
+    return run_task("active-shooting", options)
+
+
+def default_config_path():
+    return packaged_config(TASK.config)
+
+
 SPLIT_KEYS = {"mean_distance_error", "mean_angle_error", "mean_reward", "success_rate", "mean_steps"}
 
 
@@ -37,7 +48,7 @@ def tiny_run(tmp_path_factory):
 
 
 def test_the_task_is_registered():
-    assert get_task("active-shooting") is run
+    assert get_task("active-shooting") is TASK
 
 
 def test_writes_every_file_and_metric(tiny_run):
@@ -198,7 +209,7 @@ def test_the_cli_exits_2_with_one_line(tmp_path):
 def test_evaluation_envs_are_the_split_in_eq4_reward_alone_at_the_people_s_own_sizes():
     cfg = load_config(default_config_path(), ["env.kwargs.size=32", "env.eval_kwargs={split: train}",
                                               "env.kwargs.person_scale_jitter=0.1"])
-    assert cfg.env.kwargs["shaping"] > 0 and training_config(cfg).task == {} and cfg.task
+    assert cfg.env.kwargs["shaping"] > 0 and TASK.training_config(cfg, None).task == {} and cfg.task
     env = make_env(split_env(cfg.env, "test"), evaluation=True)
     s = env.unwrapped.settings
     assert s.split == "test" and s.shaping == 0.0 and s.shaping_angle == 0.0 and s.person_scale_jitter == 0.0
@@ -270,9 +281,10 @@ def test_the_detector_beside_the_dqn_stops_when_the_task_is_killed(tmp_path):
     script = f"""
 import sys, time
 from pixelpilot.config import load_config
-from pixelpilot.tasks.active_shooting.config import FaceDetectorSettings, default_config_path
+from pixelpilot.tasks.active_shooting.config import FaceDetectorSettings
 from pixelpilot.tasks.active_shooting.face import BackgroundDetector
-cfg = load_config(default_config_path(), ["env.kwargs.size=32", "env.kwargs.face_view=16", "env.kwargs.face_view_source=64"])
+from pixelpilot.tasks.registry import packaged_config
+cfg = load_config(packaged_config("active-shooting.yaml"), ["env.kwargs.size=32", "env.kwargs.face_view=16", "env.kwargs.face_view_source=64"])
 b = BackgroundDetector(cfg, FaceDetectorSettings(arch="tiny", frames=24, iterations=100000, batch_size=4), {str(tmp_path)!r})
 print(b.process.pid, flush=True)
 time.sleep(120)

@@ -11,12 +11,18 @@ from pathlib import Path
 import pytest
 
 from pixelpilot.config.loader import ConfigError
-from pixelpilot.tasks.driving import run
+from pixelpilot.tasks.driving import TASK
 from pixelpilot.tasks.driving.attacks import finding_a, finding_b, paper_grid, replay_record
 from pixelpilot.tasks.registry import TaskOptions, get_task
+from pixelpilot.tasks.runner import run_task
 
 BIN = Path(sys.executable).parent
 # size 32 needs padding on the 2nd and 3rd convs (32 -> 7 -> 3 -> 3); 30 frames = 10 env steps
+
+def run(options: TaskOptions) -> dict:
+    return run_task("driving", options)
+
+
 TINY = ["env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "network.filters=[8, 8, 8]", "network.fc_size=32",
         "env.kwargs.max_frames=30", "env.kwargs.lidar_channels=2", "env.kwargs.lidar_azimuth=16",
         "env.kwargs.vehicles=3", "env.kwargs.pedestrians=1", "env.kwargs.num_roads=2",
@@ -38,7 +44,7 @@ def tiny_run(tmp_path_factory):
 
 
 def test_the_task_is_registered():
-    assert get_task("driving") is run
+    assert get_task("driving") is TASK
 
 
 def test_writes_every_file_and_metric(tiny_run):

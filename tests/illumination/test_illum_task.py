@@ -69,10 +69,12 @@ def test_bad_task_key_exits_2(tmp_path):
 
 @pytest.mark.parametrize("name", ["illumination.yaml", "illumination-paper.yaml"])
 def test_shipped_configs_validate(name, tmp_path):
-    from pixelpilot.tasks.registry import TaskOptions
-    from pixelpilot.tasks.illumination import default_config_path, load_task_config
+    from pixelpilot.tasks.illumination import TASK
+    from pixelpilot.tasks.registry import TaskOptions, packaged_config
+    from pixelpilot.tasks.runner import load_settings
 
-    cfg, task = load_task_config(TaskOptions(out=tmp_path, config=default_config_path().with_name(name)))
+    run = load_settings(TASK, TaskOptions(out=tmp_path, config=packaged_config(name)))
+    cfg, task = run.cfg, run.settings
     # the default names the tower by its structure, the paper config by the paper's name (an alias)
     assert cfg.network.name == {"illumination.yaml": "strided", "illumination-paper.yaml": "illumination"}[name]
     assert cfg.agent.loss == "huber"
@@ -88,9 +90,9 @@ def test_default_config_reaches_the_goals(tmp_path, seed):
     """Learning threshold of issues 3 and 40 with the shipped default config, on every one of three seeds
     (about 5 minutes each on 2 cores)."""
     from pixelpilot.tasks.registry import TaskOptions
-    from pixelpilot.tasks.illumination import run
+    from pixelpilot.tasks.runner import run_task
 
-    m = run(TaskOptions(out=tmp_path / "demo", quiet=True, seed=seed))
+    m = run_task("illumination", TaskOptions(out=tmp_path / "demo", quiet=True, seed=seed))
     assert m["in_zone_fraction"] >= 0.95
     assert m["unseen"]["in_zone_fraction"] >= 0.90
     assert m["recovery_ratio"] <= 1.2

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from pixelpilot.models import build_q_network
-from pixelpilot.robustness.adversarial import Attacker, fgsm, perturb, q_margin
+from pixelpilot.robustness.adversarial import PGD, Attacker, fgsm, perturb, q_margin
 from pixelpilot.robustness.spec import parse_attack
 from pixelpilot.config import NetworkConfig
 from pixelpilot.core.errors import PixelpilotError
@@ -55,7 +55,7 @@ def test_untargeted_attacks_lower_the_margin_of_the_greedy_action(space, method)
     adv = (
         fgsm(net, batch, space, 4 / 255)
         if method == "fgsm"
-        else perturb(net, batch, space, 4 / 255, steps=10, rng=np.random.default_rng(0))
+        else perturb(net, batch, space, PGD(4 / 255, steps=10), rng=np.random.default_rng(0))
     )
     m0, m1 = q_margin(q0, greedy), q_margin(q(net, adv), greedy)
     assert (m1 < m0).all(), (m0, m1)
@@ -69,7 +69,7 @@ def test_targeted_attacks_raise_the_margin_of_the_target(method):
     adv = (
         fgsm(net, batch, IMG, 8 / 255, target=target)
         if method == "fgsm"
-        else perturb(net, batch, IMG, 8 / 255, steps=10, target=target, rng=np.random.default_rng(1))
+        else perturb(net, batch, IMG, PGD(8 / 255, steps=10, target=target), rng=np.random.default_rng(1))
     )
     assert (q_margin(q(net, adv), target) > q_margin(q0, target)).all()
 
@@ -80,7 +80,7 @@ def test_perturbations_stay_within_eps_and_within_the_space(eps_levels):
     batch["camera"][:, :, :2] = 0  # pixels at the bounds must stay inside [0, 255]
     batch["camera"][:, :, -2:] = 255
     for steps in (1, 10):
-        adv = perturb(net, batch, DICT, eps_levels / 255, steps=steps, rng=np.random.default_rng(0))
+        adv = perturb(net, batch, DICT, PGD(eps_levels / 255, steps=steps), rng=np.random.default_rng(0))
         cam = adv["camera"].astype(int) - batch["camera"]
         assert adv["camera"].dtype == np.uint8 and np.abs(cam).max() == eps_levels
         speed = adv["speed"] - batch["speed"]
@@ -92,12 +92,12 @@ def test_perturbations_stay_within_eps_and_within_the_space(eps_levels):
 
 def test_zero_eps_changes_nothing_and_a_sensor_attack_only_its_sensor():
     net, batch = net_for(DICT), batch_for(DICT)
-    for out in (fgsm(net, batch, DICT, 0.0), perturb(net, batch, DICT, 0.0, steps=5)):
+    for out in (fgsm(net, batch, DICT, 0.0), perturb(net, batch, DICT, PGD(0.0, steps=5))):
         assert all(np.array_equal(out[k], batch[k]) for k in batch)
-    out = perturb(net, batch, DICT, 4 / 255, steps=3, sensor="speed", rng=np.random.default_rng(0))
+    out = perturb(net, batch, DICT, PGD(4 / 255, steps=3, sensor="speed"), rng=np.random.default_rng(0))
     assert np.array_equal(out["camera"], batch["camera"]) and not np.array_equal(out["speed"], batch["speed"])
     with pytest.raises(PixelpilotError, match="target=9"):
-        perturb(net, batch, DICT, 4 / 255, target=9)
+        perturb(net, batch, DICT, PGD(4 / 255, target=9))
 
 
 def test_transfer_attacker_uses_the_surrogate_only():
@@ -111,10 +111,10 @@ def test_transfer_attacker_uses_the_surrogate_only():
     assert (q_margin(q(surrogate, adv), s_greedy) < q_margin(q(surrogate, batch), s_greedy)).all()
     assert np.abs(adv.astype(int) - batch).max() == 4
     # computed from the surrogate alone: the same as PGD on the surrogate with the same random start
-    same = perturb(surrogate, batch, IMG, 4 / 255, steps=5, rng=np.random.default_rng(0))
+    same = perturb(surrogate, batch, IMG, PGD(4 / 255, steps=5), rng=np.random.default_rng(0))
     assert np.array_equal(adv, same)
     assert not np.array_equal(
-        adv, perturb(victim, batch, IMG, 4 / 255, steps=5, rng=np.random.default_rng(0))
+        adv, perturb(victim, batch, IMG, PGD(4 / 255, steps=5), rng=np.random.default_rng(0))
     )
 
 

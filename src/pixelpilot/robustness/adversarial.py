@@ -113,30 +113,35 @@ def _random_start(inputs, eps: float, gen: np.random.Generator, device) -> list[
     return out
 
 
-def perturb(
-    net: torch.nn.Module,
-    obs: Any,
-    space: gym.Space,
-    eps: float,
-    steps: int = 10,
-    alpha: float | None = None,
-    target: int | None = None,
-    sensor: str | None = None,
-    random_start: bool = True,
-    rng: np.random.Generator | None = None,
-    labels: np.ndarray | None = None,
-) -> Any:
-    """PGD (FGSM with ``steps=1, random_start=False, alpha=eps``) on a batch of observations.
+@dataclass(frozen=True)
+class PGD:
+    """One PGD attack's settings: the eps-ball (a fraction of each input's range), the number of
+    steps and their size (default 2.5 eps / steps), an optional target action (targeted: descend
+    towards it), an optional sensor (a dict observation's key; the others are left untouched) and a
+    random start inside the ball. FGSM is ``PGD(eps, steps=1, alpha=eps, random_start=False)``."""
+
+    eps: float
+    steps: int = 10
+    alpha: float | None = None
+    target: int | None = None
+    sensor: str | None = None
+    random_start: bool = True
+
+
+def perturb(net: torch.nn.Module, obs: Any, space: gym.Space, attack: PGD, rng: np.random.Generator | None = None,
+            labels: np.ndarray | None = None) -> Any:
+    """``attack`` (PGD, or FGSM) on a batch of observations.
 
     ``obs``: a batch (leading axis B) as the env emits it, an array or a dict of arrays. Returns the
-    same structure; keys other than ``sensor`` (when given) are returned untouched. ``labels``
+    same structure; keys other than ``attack.sensor`` (when given) are returned untouched. ``labels``
     overrides the action the untargeted attack pushes away from (default: ``net``'s greedy action on
     the clean batch; transfer attacks pass the surrogate's own greedy action this way).
     """
+    eps, steps, target = attack.eps, attack.steps, attack.target
     if eps < 0:
         raise ValueError("eps must be >= 0")
     device = next(net.parameters()).device
-    keys = _keys(space, sensor)
+    keys = _keys(space, attack.sensor)
     is_dict = isinstance(space, gym.spaces.Dict)
     inputs = [_prepare(obs[k] if is_dict else obs, _sub(space, k), eps, device, k) for k in keys]
     if eps == 0 or all(torch.equal(i.lo, i.hi) for i in inputs):
@@ -146,7 +151,7 @@ def perturb(
         if is_dict
         else {}
     )
-    alpha = (2.5 * eps / steps) if alpha is None else alpha
+    alpha = (2.5 * eps / steps) if attack.alpha is None else attack.alpha
 
     def q_of(xs: list[torch.Tensor]) -> torch.Tensor:
         if is_dict:
@@ -163,7 +168,7 @@ def perturb(
             q0 = q_of(xs)
         labels_t = _labels(q0, target, labels)
         sign = -1.0 if target is not None else 1.0  # targeted: descend towards the target
-        if random_start:
+        if attack.random_start:
             xs = _random_start(inputs, eps, rng or np.random.default_rng(), device)
         with torch.enable_grad():
             for _ in range(steps):
@@ -195,18 +200,8 @@ def fgsm(
     sensor: str | None = None,
     labels: np.ndarray | None = None,
 ) -> Any:
-    return perturb(
-        net,
-        obs,
-        space,
-        eps,
-        steps=1,
-        alpha=eps,
-        target=target,
-        sensor=sensor,
-        random_start=False,
-        labels=labels,
-    )
+    return perturb(net, obs, space, PGD(eps, steps=1, alpha=eps, target=target, sensor=sensor, random_start=False),
+                   labels=labels)
 
 
 def q_margin(q: np.ndarray, action: np.ndarray | int) -> np.ndarray:
@@ -227,26 +222,14 @@ class Attacker:
 
     def __init__(self, net: torch.nn.Module, space: gym.Space, params: dict, kind: str, seed: int = 0):
         self.net, self.space, self.kind = net, space, kind
-        self.eps, self.target, self.sensor = params["eps"], params.get("target"), params.get("sensor")
         fg = kind == "fgsm"
-        self.steps = 1 if fg else params["steps"]
-        self.alpha = params["eps"] if fg else params.get("alpha")
-        self.random_start = False if fg else params.get("random_start", True)
+        self.attack = PGD(params["eps"], steps=1 if fg else params["steps"],
+                          alpha=params["eps"] if fg else params.get("alpha"), target=params.get("target"),
+                          sensor=params.get("sensor"), random_start=False if fg else params.get("random_start", True))
         self.rng = np.random.default_rng(seed)
 
     def __call__(self, batch: Any) -> Any:
-        return perturb(
-            self.net,
-            batch,
-            self.space,
-            self.eps,
-            self.steps,
-            self.alpha,
-            self.target,
-            self.sensor,
-            self.random_start,
-            self.rng,
-        )
+        return perturb(self.net, batch, self.space, self.attack, self.rng)
 
 
 def _same_space(a: gym.Space, b: gym.Space) -> bool:

@@ -45,7 +45,7 @@ from pixelpilot.core import batch as B
 from pixelpilot.config import apply_overrides, config_from_dict, register_section, validate_section
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.numbers import fraction_of_range
-from pixelpilot.robustness.adversarial import perturb
+from pixelpilot.robustness.adversarial import PGD, perturb
 from pixelpilot.robustness.spec import ACTION_KINDS, ADVERSARIAL_KINDS, AttackSpec, parse_attack
 from pixelpilot.robustness.vector import make_attacked_vector_env
 from pixelpilot.training.hooks import TrainHooks
@@ -183,7 +183,7 @@ def adversarial_batch(
     k = min(b, math.floor(fraction * b + 0.5))
     if k == 0:
         return obs, 0
-    adv = perturb(net, B.take(obs, slice(0, k)), space, eps, steps=steps, alpha=alpha, random_start=True, rng=rng)
+    adv = perturb(net, B.take(obs, slice(0, k)), space, PGD(eps, steps=steps, alpha=alpha, random_start=True), rng=rng)
     return B.concat([adv, B.take(obs, slice(k, None))]), k
 
 

@@ -30,8 +30,9 @@ from pixelpilot.tasks.protocol import Task, TaskRun
 from pixelpilot.tasks.registry import TaskOptions, cli_overrides, get_task, packaged_config
 
 
-def load_task(task: Task, options: TaskOptions) -> TaskRun:
-    """The task's config loaded and checked, and the config it trains: one-line errors, nothing written."""
+def load_settings(task: Task, options: TaskOptions) -> TaskRun:
+    """The task's config loaded and checked (its settings, its env id, the task's own checks); one-line
+    errors. The config it trains is not made yet (``run.train_cfg`` is the loaded config)."""
     path = options.config or packaged_config(task.config)
     flags = [override for flag, override in task.flags.items() if options.extra.get(flag)]
     cfg = load_config(path, cli_overrides(options.overrides, options.seed, options.device) + flags)
@@ -42,7 +43,13 @@ def load_task(task: Task, options: TaskOptions) -> TaskRun:
                   quiet=options.quiet, extra=dict(options.extra), options=options)
     if task.check is not None:
         task.check(run)
-    run.train_cfg = task.training_config(cfg, settings)
+    return run
+
+
+def load_task(task: Task, options: TaskOptions) -> TaskRun:
+    """The task's config loaded and checked, and the config it trains: one-line errors, nothing written."""
+    run = load_settings(task, options)
+    run.train_cfg = task.training_config(run.cfg, run.settings)
     check_envs(run.train_cfg)
     return run
 
@@ -95,9 +102,10 @@ def train_and_evaluate(task: Task, run: TaskRun) -> dict:
     return finite(task.evaluate(policy, run.train_cfg, run.settings, run))
 
 
-def run_task(name: str, options: TaskOptions, force: bool = False) -> dict:
-    """``pixelpilot run TASK``: its ``--out`` must be new, empty or this task's folder (or ``--force``)."""
-    task = get_task(name)
+def run_task(task: str | Task, options: TaskOptions, force: bool = False) -> dict:
+    """``pixelpilot run TASK`` (a registered name, or a Task): its ``--out`` must be new, empty or this
+    task's folder (or ``--force``)."""
+    task = get_task(task) if isinstance(task, str) else task
     check_output(options.out, "run", force)
     run = load_task(task, options)
     if task.study is not None:
@@ -108,4 +116,4 @@ def run_task(name: str, options: TaskOptions, force: bool = False) -> dict:
     return metrics
 
 
-__all__ = ["finite", "load_task", "pick_checkpoint", "run_task", "train_and_evaluate", "train_or_resume"]
+__all__ = ["finite", "load_settings", "load_task", "pick_checkpoint", "run_task", "train_and_evaluate", "train_or_resume"]

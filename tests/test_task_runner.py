@@ -1,0 +1,119 @@
+"""The one task runner on a probe task: train, resume after a kill, re-evaluate a finished run; the
+--out rules and one-line errors; ``pixelpilot run --help`` lists every registered task."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pixelpilot.cli import main
+from pixelpilot.config.loader import ConfigError
+from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.runs.checkpoints import Checkpointer
+from pixelpilot.tasks.registry import TASKS, TaskOptions, get_task, task_summaries
+from pixelpilot.tasks.runner import run_task
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from kill_runs import kill_after_checkpoint  # noqa: E402
+from probe_task import PROBE, write_probe_config  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def steps_logged(run_dir: Path) -> list[int]:
+    return [json.loads(x)["step"] for x in (run_dir / "progress.jsonl").read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("probe")
+    cfg = write_probe_config(tmp / "probe.yaml")
+    out = tmp / "out"
+    return out, cfg, run_task(PROBE, TaskOptions(out=out, config=cfg, quiet=True))
+
+
+def test_a_task_trains_evaluates_and_writes_its_metrics_and_report(finished):
+    out, _, m = finished
+    assert json.loads((out / "metrics.json").read_text()) == m
+    assert (out / "report.md").read_text() == f"# probe\n\nmean return {m['mean_return']:.2f}\n"
+    assert m["train_env_steps"] == 1500 and m["episodes"] == 10
+    # the config it trained has no task: section (evaluation settings are not the run's identity)
+    assert "eval_episodes" not in (out / "run" / "config.yaml").read_text()
+    # the checkpoint the task asks for (the best periodic evaluation's, where the run has one)
+    assert m["checkpoint"] == "best" and m["checkpoint_step"] == Checkpointer(out / "run").load_best()[1]
+    assert m["mean_return"] >= 15.0  # 20-step episodes; a random policy scores 5
+
+
+def test_a_rerun_re_evaluates_a_finished_run_without_training(finished):
+    out, cfg, first = finished
+    before = (out / "run" / "progress.jsonl").read_text()
+    again = run_task(PROBE, TaskOptions(out=out, config=cfg, overrides=["task.eval_episodes=3"], quiet=True))
+    assert (out / "run" / "progress.jsonl").read_text() == before
+    assert again["episodes"] == 3 and again["checkpoint_step"] == first["checkpoint_step"]
+    assert json.loads((out / "metrics.json").read_text())["episodes"] == 3
+
+
+def test_a_killed_task_resumes_from_its_last_checkpoint(tmp_path):
+    cfg = write_probe_config(tmp_path / "probe.yaml", total=1500, checkpoint_interval=500)
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, str(ROOT / "tests" / "probe_task.py"), str(out), str(cfg)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    killed = kill_after_checkpoint(proc, out / "run", 500, timeout=300)
+    assert killed is not None and killed < 1500 and not (out / "metrics.json").exists()
+    m = run_task(PROBE, TaskOptions(out=out, config=cfg, quiet=True))
+    state = json.loads(next((out / "run" / "checkpoints").glob("step_*1500/state.json")).read_text())
+    assert state["counters"]["resumes"] == 1 and m["train_env_steps"] == 1500
+    steps = steps_logged(out / "run")
+    assert steps == sorted(set(steps)) and steps[-1] == 1500   # each step logged once: resumed, not restarted
+
+
+def test_bad_task_values_are_one_line_and_write_nothing(tmp_path):
+    cfg = write_probe_config(tmp_path / "probe.yaml")
+    for override, match in (("task.eval_episodes=0", "task.eval_episodes"), ("task.eval_episods=3", "eval_episods"),
+                            ("env.id=CartPole-v1", "env.id must be pixelpilot/PixelProbe-v0")):
+        out = tmp_path / override.split("=")[0]
+        with pytest.raises((ConfigError, PixelpilotError)) as exc:
+            run_task(PROBE, TaskOptions(out=out, config=cfg, overrides=[override], quiet=True))
+        assert match in str(exc.value) and "\n" not in str(exc.value)
+        assert not out.exists()
+
+
+def test_train_false_needs_a_trained_run(tmp_path):
+    cfg = write_probe_config(tmp_path / "probe.yaml")
+    with pytest.raises(PixelpilotError, match="task.train=false evaluates the run in .* but it has no checkpoint"):
+        run_task(PROBE, TaskOptions(out=tmp_path / "out", config=cfg, overrides=["task.train=false"], quiet=True))
+
+
+def test_out_must_be_new_empty_or_the_tasks_own(finished, tmp_path):
+    out, cfg, _ = finished
+    with pytest.raises(PixelpilotError, match="already holds a run, not the output of pixelpilot run"):
+        run_task(PROBE, TaskOptions(out=out / "run", config=cfg, quiet=True))
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    with pytest.raises(PixelpilotError, match="files pixelpilot did not write"):
+        run_task(PROBE, TaskOptions(out=mine, config=cfg, quiet=True))
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+
+
+def test_run_help_lists_every_task_with_its_line(capsys):
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = capsys.readouterr().out
+    listed = text[text.index("tasks:"):].splitlines()[1:]
+    summaries = task_summaries()
+    assert [line.split()[0] for line in listed] == sorted(TASKS)
+    for line in listed:
+        name = line.split()[0]
+        assert line.strip() == f"{name:20s}{summaries[name]}".strip() and len(summaries[name]) > 20
+
+
+def test_every_registered_task_is_a_task_of_its_name():
+    for name in TASKS:
+        task = get_task(name)
+        assert task.name == name and task.mode in ("max", "min")
+        assert (ROOT / "src" / "pixelpilot" / "configs" / task.config).is_file()
