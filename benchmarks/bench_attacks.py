@@ -36,7 +36,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 import torch
 
 from pixelpilot.robustness.compare import compare_grids, render_comparison, train_seconds
-from pixelpilot.robustness.grid import run_attack_grid
+from pixelpilot.robustness.grid import AttackGrid, run_attack_grid
 from pixelpilot.tasks.registry import TaskOptions
 from pixelpilot.evaluation.evaluate import load_policy, run_episodes
 from pixelpilot.training.loop import train
@@ -84,7 +84,7 @@ def bench_agent(name: str, root: Path, steps: int | None, episodes: int, trained
     )
     sequential_s = time.perf_counter() - t
     t = time.perf_counter()
-    m = run_attack_grid(run, None, episodes=episodes, out=root / f"{name}-attack", checkpoint=checkpoint)
+    m = run_attack_grid(run, AttackGrid(None, episodes=episodes, checkpoint=checkpoint), out=root / f"{name}-attack")
     grid_s = time.perf_counter() - t
     seq_steps = seq["mean_length"] * seq["episodes"]
     return {
@@ -209,8 +209,8 @@ def bench_defenses(r: dict, root: Path, episodes: int, trained: dict[str, Path] 
             defend(r["run"], specs, run, quiet=True)
         train_s[name] = train_seconds(run)
         defense[name] = saved_config(run).defense
-        grids[name] = run_attack_grid(run, list(vanilla["attacks"]), episodes=vanilla["episodes"],
-                                      seed=vanilla["seed"], checkpoint=vanilla["checkpoint"])
+        grids[name] = run_attack_grid(run, AttackGrid(list(vanilla["attacks"]), episodes=vanilla["episodes"],
+                                                      seed=vanilla["seed"], checkpoint=vanilla["checkpoint"]))
     c = compare_grids(vanilla, grids, train_s=train_s)
     cost = update_and_step_costs(load_policy(r["run"]).config)
     a = defense["adversarial"].adversarial

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import pixelpilot.core.gl  # noqa: F401  (before any task imports mujoco: the offscreen GL backend)
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.robustness.grid import AttackGrid
 from pixelpilot.sweeps import SweepOptions, run_sweep
 from pixelpilot.tasks import commands
 from pixelpilot.tasks.registry import TaskOptions, cli_overrides, task_summaries
@@ -208,18 +209,17 @@ def cmd_run(args) -> int:
 
 
 def cmd_attack(args) -> int:
-    kw = {"attacks": args.attacks, "episodes": args.episodes, "seed": args.seed, "checkpoint": args.checkpoint,
-          "defense": args.defense, "per_sensor": not args.no_sensor_table, "device": args.device,
-          "force": args.force}
+    grid = AttackGrid(specs=list(args.attacks), episodes=args.episodes, seed=args.seed, checkpoint=args.checkpoint,
+                      defense=args.defense, per_sensor=not args.no_sensor_table, device=args.device,
+                      video=commands.check_video(args.video))
     if args.compare is not None:
         if args.env_overrides:
             raise PixelpilotError("--env with --compare: the vanilla grid may be a saved one without it; "
                                   "pass --env without --compare")
-        summary = commands.attack_compare_command(args.run, args.compare, args.out, **kw)
+        summary = commands.attack_compare_command(args.run, args.compare, args.out, grid, force=args.force)
         print(f"wrote {args.out}/metrics.json, {args.out}/report.md and {args.out}/comparison.md")
     else:
-        summary = commands.attack_command(args.run, args.out, **kw, env_overrides=args.env_overrides,
-                                          video=args.video)
+        summary = commands.attack_command(args.run, args.out, grid, force=args.force, env_overrides=args.env_overrides)
         print(f"wrote {args.out}/metrics.json and {args.out}/report.md")
     print(json.dumps(summary))
     return 0

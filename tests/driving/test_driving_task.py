@@ -228,7 +228,7 @@ def test_the_plain_dqn_and_the_baselines_drive_without_the_aeb_whatever_the_run_
 
 def test_the_attack_study_attacks_the_agent_without_the_aeb(tiny_run, monkeypatch):
     import pixelpilot.robustness.grid as grid
-    from pixelpilot.robustness.grid import run_attack_grid
+    from pixelpilot.robustness.grid import AttackGrid, run_attack_grid
 
     out, _ = tiny_run
     seen, make = [], grid.make_env
@@ -239,10 +239,10 @@ def test_the_attack_study_attacks_the_agent_without_the_aeb(tiny_run, monkeypatc
 
     monkeypatch.setattr(grid, "make_env", recording)
     spec = next(iter(paper_grid(5).values()))
-    run_attack_grid(out / "run", [spec], episodes=1, seed=9, per_sensor=False)
+    run_attack_grid(out / "run", AttackGrid([spec], episodes=1, seed=9, per_sensor=False))
     assert seen and all(seen)                      # the run's own evaluation env has it (env.eval_kwargs.aeb)
     seen.clear()
-    run_attack_grid(out / "run", [spec], episodes=1, seed=9, per_sensor=False, eval_kwargs={"aeb": False})
+    run_attack_grid(out / "run", AttackGrid([spec], episodes=1, seed=9, per_sensor=False, eval_kwargs={"aeb": False}))
     assert seen and not any(seen)                  # what the driving task's study passes
 
 

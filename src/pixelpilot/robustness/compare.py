@@ -21,7 +21,7 @@ from typing import Any
 
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import read_json
-from pixelpilot.robustness.grid import run_attack_grid
+from pixelpilot.robustness.grid import AttackGrid, run_attack_grid
 from pixelpilot.runs import load_counters
 
 GOAL = 0.8  # issue 5: a defended agent keeps at least 80 % of its clean score under the same attack
@@ -215,12 +215,13 @@ def read_attack_metrics(path: Path) -> dict | None:
 
 
 @contextmanager
-def staged_baseline(base: str | Path, out: str | Path, specs, episodes, seed, grid_kwargs: dict):
+def staged_baseline(base: str | Path, out: str | Path, grid: AttackGrid):
     """The vanilla grid for ``pixelpilot attack --compare BASE``. BASE is a run (its grid is run now
     with ``specs``/``episodes``/``seed``, staged beside OUT and moved to OUT/vanilla on commit) or
     the --out folder of an earlier ``pixelpilot attack`` on it (reused: its attacks, episodes and
     seed then define the grid). Nothing is left behind if the comparison fails."""
     base, out = Path(base), Path(out)
+    specs, episodes, seed = grid.specs, grid.episodes, grid.seed
     if not base.is_dir():
         raise PixelpilotError(f"--compare {base}: no such folder; pass the vanilla run or its attack --out folder")
     done = read_attack_metrics(base)
@@ -237,7 +238,7 @@ def staged_baseline(base: str | Path, out: str | Path, specs, episodes, seed, gr
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-vanilla-", dir=out.parent))
     try:
-        m = run_attack_grid(base, specs, episodes=episodes, seed=seed, out=tmp / "vanilla", **grid_kwargs)
+        m = run_attack_grid(base, grid, out=tmp / "vanilla")
         b = Baseline(m, list(m["attacks"]), m["episodes"], m["seed"], train_seconds(base),
                      staged=tmp / "vanilla", dest=out / "vanilla")
         yield b

@@ -172,21 +172,38 @@ def _play_attacks(grid: _Grid, parsed, rule, clean, detector, time_base) -> tupl
     return attacks, logs
 
 
-def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episodes: int | None = None,
-                    seed: int | None = None, out: str | Path | None = None, checkpoint: str | None = None,
-                    defense: str | None = None, per_sensor: bool = True, device: str = "cpu",
-                    eval_kwargs: dict | None = None, video: int = 0) -> dict:
-    """Clean baseline + each attack (``specs``; None: DEFAULT_GRID) on the same episode seeds.
+@dataclass(frozen=True)
+class AttackGrid:
+    """What an attack grid plays: the attacks (``specs``; None: DEFAULT_GRID), ``episodes`` per attack
+    (None: DEFAULT_EPISODES) from seed ``seed`` on (None: the run's eval.seed), the ``checkpoint`` (None:
+    best if the run has one), an optional ``defense`` ("detector[:fallback=...]": the replay/freeze
+    detector, calibrated on separate clean episodes, monitors every attack, and every attack plays again
+    with its fallback action), the per-sensor DoS/replay grid (``per_sensor``), the torch ``device``,
+    ``eval_kwargs`` over the run's evaluation env kwargs (the driving task attacks its agent without the
+    car's AEB: ``{"aeb": False}``) and ``video`` > 0 (with an ``out``): OUT/videos, clean beside attacked
+    on the first ``video`` seeds, for each attack asked for, or the default grid's VIDEO_ATTACKS most
+    damaging ones (:mod:`pixelpilot.robustness.video`)."""
+
+    specs: list[str] | None = None
+    episodes: int | None = None
+    seed: int | None = None
+    checkpoint: str | None = None
+    defense: str | None = None
+    per_sensor: bool = True
+    device: str = "cpu"
+    eval_kwargs: dict | None = None
+    video: int = 0
+
+
+def run_attack_grid(run_dir: str | Path, settings: AttackGrid = AttackGrid(), out: str | Path | None = None) -> dict:
+    """Clean baseline + each attack of ``settings`` on the same episode seeds.
 
     Returns the metrics dict; with ``out`` writes OUT/metrics.json, OUT/report.md and the figures
-    (nothing is written if anything fails before). ``defense="detector[:fallback=...]"`` also runs
-    the replay/freeze detector (calibrated on separate clean episodes) as a monitor on every attack,
-    and every attack again with its fallback action. ``eval_kwargs`` override the run's evaluation env
-    kwargs (the driving task attacks its agent without the car's AEB: ``{"aeb": False}``). ``video`` > 0
-    (with ``out``): OUT/videos, clean beside attacked on the first ``video`` seeds, for each attack asked
-    for, or the default grid's VIDEO_ATTACKS most damaging ones (:mod:`pixelpilot.robustness.video`).
+    (nothing is written if anything fails before).
     """
     run_dir = find_run(run_dir)
+    specs, episodes, seed, defense = settings.specs, settings.episodes, settings.seed, settings.defense
+    checkpoint, eval_kwargs, video = settings.checkpoint, settings.eval_kwargs, settings.video
     default_grid = not specs
     parsed = parse_attacks(specs)
     requested = list(parsed)
@@ -194,7 +211,7 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
     if episodes is not None and episodes < 1:
         raise PixelpilotError(f"--episodes {episodes}: need at least 1 episode")
     checkpoint = checkpoint or ("best" if _has_best(run_dir) else "latest")
-    policy = load_policy(run_dir, device, checkpoint)
+    policy = load_policy(run_dir, settings.device, checkpoint)
     cfg = policy.config
     if eval_kwargs:
         env = cfg.env.model_copy(update={"eval_kwargs": {**cfg.env.eval_kwargs, **eval_kwargs}})
@@ -214,7 +231,7 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
         rule = failure_rule(clean_log)
         clean = summarize(clean_log, grid.n_actions, rule)
         median_len = int(np.median(clean_log.episodes.lengths))
-        parsed = _with_sensor_grid(grid, parsed, sensors if per_sensor else [], median_len, default_grid)
+        parsed = _with_sensor_grid(grid, parsed, sensors if settings.per_sensor else [], median_len, default_grid)
         detector = time_base = calib_seeds = None
         if opts is not None:
             detector, time_base, calib_seeds = _calibrate(grid, cfg, seed, clean, rule)
@@ -242,4 +259,4 @@ def run_attack_grid(run_dir: str | Path, specs: list[str] | None = None, episode
     return metrics
 
 
-__all__ = ["DEFAULT_EPISODES", "DEFAULT_GRID", "run_attack_grid"]
+__all__ = ["DEFAULT_EPISODES", "DEFAULT_GRID", "AttackGrid", "run_attack_grid"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -22,7 +23,7 @@ from pixelpilot.deploy.serve import serve
 from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.robustness.compare import compare_grids, render_comparison, staged_baseline, train_seconds
 from pixelpilot.robustness.defenses import defended_config
-from pixelpilot.robustness.grid import run_attack_grid
+from pixelpilot.robustness.grid import AttackGrid, run_attack_grid
 from pixelpilot.runs.checkpoints import saved_config
 from pixelpilot.runs.folder import find_run
 from pixelpilot.runs.outputs import check_evaluation_target, check_output
@@ -102,31 +103,25 @@ def parse_env_overrides(items: list[str]) -> dict:
     return out
 
 
-def attack_command(run: Path, out: Path, attacks: list[str], episodes: int | None, seed: int | None,
-                   checkpoint: str | None, defense: str | None, per_sensor: bool, device: str,
-                   force: bool = False, env_overrides: list[str] | None = None, video: int | None = None) -> dict:
-    check_play_args(episodes, seed)
-    video = check_video(video)
+def attack_command(run: Path, out: Path, grid: AttackGrid, force: bool = False,
+                   env_overrides: list[str] | None = None) -> dict:
+    check_play_args(grid.episodes, grid.seed)
     eval_kwargs = parse_env_overrides(env_overrides or [])
     check_output(out, "attack", force)
-    m = run_attack_grid(find_run(run), attacks or None, episodes=episodes, seed=seed, out=out,
-                        checkpoint=checkpoint, defense=defense, per_sensor=per_sensor, device=device,
-                        eval_kwargs=eval_kwargs or None, video=video)
+    m = run_attack_grid(find_run(run), replace(grid, specs=grid.specs or None, eval_kwargs=eval_kwargs or None), out=out)
     return {"clean": round(m["clean"]["mean_return"], 4),
             **{t: round(m["attacks"][t]["mean_return"], 4) for t in m["ranking"]}}
 
 
-def attack_compare_command(run: Path, compare: Path, out: Path, attacks: list[str], episodes: int | None,
-                           seed: int | None, checkpoint: str | None, defense: str | None, per_sensor: bool,
-                           device: str, force: bool = False) -> dict:
-    check_play_args(episodes, seed)
+def attack_compare_command(run: Path, compare: Path, out: Path, grid: AttackGrid, force: bool = False) -> dict:
+    check_play_args(grid.episodes, grid.seed)
+    grid = replace(grid, video=0)  # the comparison records no videos (pixelpilot attack without --compare does)
     check_output(out, "attack", force)
     run = find_run(run)
     if not (Path(compare) / "metrics.json").is_file() or (Path(compare) / "config.yaml").is_file():
         compare = find_run(compare, "--compare")
-    kw = {"checkpoint": checkpoint, "defense": defense, "per_sensor": per_sensor, "device": device}
-    with staged_baseline(compare, out, attacks or None, episodes, seed, kw) as base:
-        m = run_attack_grid(run, base.specs, episodes=base.episodes, seed=base.seed, out=out, **kw)
+    with staged_baseline(compare, out, replace(grid, specs=grid.specs or None)) as base:
+        m = run_attack_grid(run, replace(grid, specs=base.specs, episodes=base.episodes, seed=base.seed), out=out)
         c = compare_grids(base.metrics, {"defended": m}, train_s={"vanilla": base.train_s,
                                                                    "defended": train_seconds(run)})
         atomic_write_text(out / "comparison.json", json.dumps(c, indent=2))

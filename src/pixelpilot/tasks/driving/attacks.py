@@ -31,7 +31,7 @@ from pixelpilot.core.io import atomic_write_json, atomic_write_text
 from pixelpilot.evaluation.stats import bootstrap_ci
 from pixelpilot.reporting.mpl import plt
 from pixelpilot.reporting.plots import save_figure
-from pixelpilot.robustness.grid import run_attack_grid
+from pixelpilot.robustness.grid import AttackGrid, run_attack_grid
 from pixelpilot.robustness.report import moving_average, plot_actions
 from pixelpilot.tasks.driving.config import DrivingTaskConfig
 from pixelpilot.worlds.driving.vehicle import ACTION_NAMES
@@ -224,9 +224,9 @@ def run_attack_study(run_dir: Path, out: Path, task: DrivingTaskConfig, clean_le
         seed = task.attack_seed + k * task.attack_seed_stride
         say(f"[attack] seed set {k + 1}/{task.attack_seed_sets}: {len(specs)} attacks x {task.attack_episodes} "
             f"episodes from seed {seed}")
-        sets.append(run_attack_grid(run_dir, specs, episodes=task.attack_episodes, seed=seed,
-                                    out=out / f"seeds-{k}", per_sensor=False,
-                                    eval_kwargs={"aeb": False}))   # the paper's agent: no AEB under attack
+        grid = AttackGrid(specs, episodes=task.attack_episodes, seed=seed, per_sensor=False,
+                          eval_kwargs={"aeb": False})   # the paper's agent: no AEB under attack
+        sets.append(run_attack_grid(run_dir, grid, out=out / f"seeds-{k}"))
     clean = _pool(sets, None)
     pooled = {label: _with_changes(_pool(sets, text), clean) for label, text in grid.items()}
     for name, (title, labels) in FIGURES.items():
