@@ -44,6 +44,7 @@ nav:
       - Detector-guided robot (paper 003): tasks/robot.md
       - Atari (ale-py, EnvPool): tasks/atari.md
   - Concepts:
+      - Tasks, one protocol: concepts/tasks.md
       - Configs: concepts/configs.md
       - Runs and folders: concepts/runs.md
       - The learners: concepts/learners.md

@@ -37,7 +37,8 @@ import torch
 
 from pixelpilot.robustness.compare import compare_grids, render_comparison, train_seconds
 from pixelpilot.robustness.grid import AttackGrid, run_attack_grid
-from pixelpilot.tasks.registry import TaskOptions
+from pixelpilot.tasks.registry import TaskOptions, get_task
+from pixelpilot.tasks.runner import load_task
 from pixelpilot.evaluation.evaluate import load_policy, run_episodes
 from pixelpilot.training.loop import train
 
@@ -48,20 +49,13 @@ DEFENSES = {"adversarial": ["adversarial"], "augment": ["augment"], "augment_dos
 
 
 def illumination_config(out: Path, steps: int | None):
-    from pixelpilot.tasks.illumination import load_task_config, prepare_run
-
     over = [f"train.total_timesteps={steps}"] if steps else []
-    cfg, task = load_task_config(TaskOptions(out=out, overrides=over, quiet=True))
-    cfg, *_ = prepare_run(cfg, task, say=lambda *a: None, quiet=True)
-    return cfg
+    return load_task(get_task("illumination"), TaskOptions(out=out, overrides=over, quiet=True)).train_cfg
 
 
 def navigation_config(out: Path, steps: int | None):
-    from pixelpilot.tasks.navigation import load_task_config
-
     over = [f"train.total_timesteps={steps}"] if steps else []
-    cfg, _ = load_task_config(TaskOptions(out=out, overrides=over, quiet=True))
-    return cfg
+    return load_task(get_task("navigation"), TaskOptions(out=out, overrides=over, quiet=True)).train_cfg
 
 
 AGENTS = {"illumination": illumination_config, "navigation": navigation_config}

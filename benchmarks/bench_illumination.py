@@ -97,12 +97,12 @@ def bench_render(resolution: int = DEFAULT_RES, cache: Path | None = None) -> tu
 def bench_train() -> dict:
     """The default config end to end (``pixelpilot run illumination``) in a temporary folder."""
     from pixelpilot.tasks.registry import TaskOptions
-    from pixelpilot.tasks.illumination import run
+    from pixelpilot.tasks.runner import run_task
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-illum-run-"))
     try:
         t = time.perf_counter()
-        m = run(TaskOptions(out=tmp, quiet=True))
+        m = run_task("illumination", TaskOptions(out=tmp, quiet=True))
         total = time.perf_counter() - t
         return {"train_s": m["training"]["wall_clock_s"], "env_steps": m["training"]["env_steps"], "total_s": total,
                 "in_zone_test": m["in_zone_fraction"], "in_zone_unseen": m["unseen"]["in_zone_fraction"],
@@ -115,17 +115,16 @@ def bench_paper_episode(steps_after_start: int = 300) -> dict:
     """Per-episode wall-clock of configs/illumination-paper.yaml (224x224, one env, one update per
     step), measured over ``steps_after_start`` training steps after learning_starts and scaled to the
     paper's 500-step episode."""
-    from pixelpilot.tasks.registry import TaskOptions
-    from pixelpilot.tasks.illumination import default_config_path, load_task_config, prepare_run
+    from pixelpilot.tasks.registry import TaskOptions, get_task, packaged_config
+    from pixelpilot.tasks.runner import load_task
     from pixelpilot.training.loop import train
 
-    paper = default_config_path().with_name("illumination-paper.yaml")
+    paper = packaged_config("illumination-paper.yaml")
     tmp = Path(tempfile.mkdtemp(prefix="bench-illum-paper-"))
     try:
-        cfg, task = load_task_config(TaskOptions(out=tmp, config=paper, overrides=[
+        run_cfg = load_task(get_task("illumination"), TaskOptions(out=tmp, config=paper, overrides=[
             "train.device=cpu", f"train.total_timesteps={500 + steps_after_start}", "train.log_interval=100",
-            "train.save_replay=never", "task.unseen_vehicles=[]"]))
-        run_cfg, *_ = prepare_run(cfg, task, say=lambda *a: None, quiet=True)
+            "train.save_replay=never", "task.unseen_vehicles=[]"])).train_cfg
         train(run_cfg, tmp / "run", quiet=True)
         rows = [json.loads(x) for x in (tmp / "run" / "progress.jsonl").read_text().splitlines()]
         sps = [r["steps_per_s"] for r in rows if r["step"] > 600]  # rows fully after learning_starts

@@ -74,8 +74,9 @@ def bench_env(num_envs: int = 256, steps: int = 400) -> list[dict]:
 
 def run_compare(out: Path, seeds: list[int]) -> dict:
     from pixelpilot.tasks.registry import TaskOptions
-    from pixelpilot.tasks.navigation import run_compare as compare
-    return compare(TaskOptions(out=out, overrides=[f"task.compare_seeds={json.dumps(seeds)}"], quiet=True))
+    from pixelpilot.tasks.runner import run_task
+    return run_task("navigation-compare", TaskOptions(out=out, overrides=[f"task.compare_seeds={json.dumps(seeds)}"],
+                                                      quiet=True))
 
 
 def main(argv: list[str] | None = None) -> str:

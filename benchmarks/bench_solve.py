@@ -87,11 +87,12 @@ def solve_pixelpilot(config: str, seed: int, steps: int, metric: str = "mean_ret
     over = [f"train.seed={seed}", f"train.total_timesteps={steps}", f"eval.interval={eval_every}",
             f"eval.episodes={episodes}", "train.checkpoint_interval=10000000", *extra]
     if config.startswith("illumination"):  # the task renders (or finds cached) its data and calibrates c
-        from pixelpilot.tasks.illumination import training_config
-        from pixelpilot.tasks.registry import TaskOptions
+        from pixelpilot.tasks.registry import TaskOptions, get_task
+        from pixelpilot.tasks.runner import load_task
 
-        cfg = training_config(TaskOptions(out=Path(tempfile.gettempdir()), config=ROOT / "configs" / config,
-                                          overrides=over, quiet=True))
+        cfg = load_task(get_task("illumination"), TaskOptions(out=Path(tempfile.gettempdir()),
+                                                              config=ROOT / "configs" / config, overrides=over,
+                                                              quiet=True)).train_cfg
     else:
         cfg = load_config(ROOT / "configs" / config, over)
     tmp = Path(tempfile.mkdtemp())
