@@ -75,7 +75,8 @@ def render_markdown(rows: list[dict], plan: dict, scheduler: str, wall_s: float 
              f"{len(plan['names'])} settings x {len(plan['seeds'])} seeds (seeds {plan['seeds']}), scheduler "
              f"{scheduler}" + (f", {wall_s:.0f} s wall clock" if wall_s is not None else "") + f". Final metric: `{metric}` of "
              "the greedy evaluation of each trial's final weights (`metrics.json` in its run folder, as "
-             "`pixelpilot evaluate` writes it, or the task's own evaluation with `--task`); mean and 95% Student-t interval over the finished seeds.", "",
+             "`pixelpilot evaluate` writes it, or the task's own evaluation with `--task`); mean and 95% "
+             "Student-t interval over the finished seeds.", "",
              "| setting | " + " | ".join(keys) + f" | finished seeds | {metric} (mean) | 95% CI | per seed | "
              "stopped/unfinished (last step) |",
              "|---|" + "---|" * len(keys) + "---|---|---|---|---|"]

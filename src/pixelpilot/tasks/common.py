@@ -11,7 +11,7 @@ from pathlib import Path
 from pixelpilot.config import RunConfig
 from pixelpilot.envs import make_env
 from pixelpilot.robustness.defenses import defense_hooks
-from pixelpilot.runs.folder import RUN_SUBDIR, find_run
+from pixelpilot.runs.folder import find_run
 from pixelpilot.training.hooks import TrainHooks
 from pixelpilot.training.loop import TrainResult, train
 
@@ -50,10 +50,6 @@ def guide_note(cfg: RunConfig) -> list[str]:
             + ". Every evaluation here runs the learner alone."]
 
 
-def task_run_dir(out: Path) -> Path:
-    return Path(out) / RUN_SUBDIR
-
-
 def resumable(run_dir: Path) -> bool:
     """A task rerun on the same --out continues its run where it has one."""
     return (run_dir / "config.yaml").is_file()
@@ -65,8 +61,4 @@ def check_envs(cfg: RunConfig) -> None:
         make_env(cfg.env, evaluation=evaluation).close()
 
 
-def say_fn(quiet: bool):
-    return (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
-
-
-__all__ = ["check_envs", "find_run", "guide_note", "guide_summary", "hooks_for", "resumable", "say_fn", "task_run_dir", "train_config"]
+__all__ = ["check_envs", "find_run", "guide_note", "guide_summary", "hooks_for", "resumable", "train_config"]

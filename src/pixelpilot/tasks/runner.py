@@ -116,4 +116,5 @@ def run_task(task: str | Task, options: TaskOptions, force: bool = False) -> dic
     return metrics
 
 
-__all__ = ["finite", "load_settings", "load_task", "pick_checkpoint", "run_task", "train_and_evaluate", "train_or_resume"]
+__all__ = ["finite", "load_settings", "load_task", "pick_checkpoint", "run_task", "train_and_evaluate",
+           "train_or_resume"]

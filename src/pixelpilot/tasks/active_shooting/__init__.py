@@ -1,7 +1,7 @@
 """Paper 002: a drone flies to a frontal, well-framed shot of a person's face from its camera's pixels.
 
-``pixelpilot run active-shooting`` (issue 12) trains the paper's DQN (dueling Nature CNN with prioritized replay, the core learner) on the ten
-training people of ``pixelpilot/ActiveShooting-v0``, keeps the run in ``OUT/run/``, then plays the
+``pixelpilot run active-shooting`` (issue 12) trains the paper's DQN (dueling Nature CNN with
+prioritized replay, the core learner) on the ten training people of ``pixelpilot/ActiveShooting-v0``, keeps the run in ``OUT/run/``, then plays the
 trained agent, the stay baseline (paper Table 2) and the scripted geometric controller (an upper
 bound that reads the face pose) on the same seeded episodes of the train and the test people, and
 writes ``OUT/metrics.json`` (per policy and split: distance and angle errors, reward, success rate,

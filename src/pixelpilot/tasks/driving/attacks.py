@@ -224,9 +224,9 @@ def run_attack_study(run_dir: Path, out: Path, task: DrivingTaskConfig, clean_le
         seed = task.attack_seed + k * task.attack_seed_stride
         say(f"[attack] seed set {k + 1}/{task.attack_seed_sets}: {len(specs)} attacks x {task.attack_episodes} "
             f"episodes from seed {seed}")
-        grid = AttackGrid(specs, episodes=task.attack_episodes, seed=seed, per_sensor=False,
-                          eval_kwargs={"aeb": False})   # the paper's agent: no AEB under attack
-        sets.append(run_attack_grid(run_dir, grid, out=out / f"seeds-{k}"))
+        settings = AttackGrid(specs, episodes=task.attack_episodes, seed=seed, per_sensor=False,
+                              eval_kwargs={"aeb": False})   # the paper's agent: no AEB under attack
+        sets.append(run_attack_grid(run_dir, settings, out=out / f"seeds-{k}"))
     clean = _pool(sets, None)
     pooled = {label: _with_changes(_pool(sets, text), clean) for label, text in grid.items()}
     for name, (title, labels) in FIGURES.items():

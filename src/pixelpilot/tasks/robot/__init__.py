@@ -115,7 +115,8 @@ def drive_folds(policy: Policy, cfg: RunConfig, task: RobotTaskConfig, run: Task
         eps = [{**e, "fold": k} for e in closed_loop(policy, kw, seeds, model, task.detector.threshold)]
         episodes += eps
         rows.append(fold_row(k, eps, run.state["det_rows"][k]))
-        run.say(f"fold {k}: collisions {rows[-1]['collision_rate']:.2f}, stops {sum(e['stopped'] for e in eps)}/{len(eps)}, "
+        stops = sum(e["stopped"] for e in eps)
+        run.say(f"fold {k}: collisions {rows[-1]['collision_rate']:.2f}, stops {stops}/{len(eps)}, "
                 f"loop {rows[-1]['loop_fps']:.1f} FPS")
     return episodes, rows
 
