@@ -82,6 +82,12 @@ def test_bad_task_values_are_one_line_and_write_nothing(tmp_path):
         assert not out.exists()
 
 
+def test_a_flag_of_another_task_is_refused(tmp_path, capsys):
+    assert main(["run", "cartpole", "--dream", "--out", str(tmp_path / "cp")]) == 2
+    assert capsys.readouterr().err.strip() == "pixelpilot: error: --dream is not a flag of the cartpole task; drop it"
+    assert not (tmp_path / "cp").exists()
+
+
 def test_train_false_needs_a_trained_run(tmp_path):
     cfg = write_probe_config(tmp_path / "probe.yaml")
     with pytest.raises(PixelpilotError, match="task.train=false evaluates the run in .* but it has no checkpoint"):

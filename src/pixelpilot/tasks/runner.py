@@ -34,6 +34,9 @@ def load_settings(task: Task, options: TaskOptions) -> TaskRun:
     """The task's config loaded and checked (its settings, its env id, the task's own checks); one-line
     errors. The config it trains is not made yet (``run.train_cfg`` is the loaded config)."""
     path = options.config or packaged_config(task.config)
+    for flag, on in options.extra.items():
+        if on and flag not in task.flags:
+            raise PixelpilotError(f"--{flag} is not a flag of the {task.name} task; drop it")
     flags = [override for flag, override in task.flags.items() if options.extra.get(flag)]
     cfg = load_config(path, cli_overrides(options.overrides, options.seed, options.device) + flags)
     settings = validate_section(task.settings, cfg.task, prefix="task", source=str(path))
