@@ -1,8 +1,11 @@
 """The one task runner on a probe task: train, resume after a kill, re-evaluate a finished run; the
 --out rules and one-line errors; ``pixelpilot run --help`` lists every registered task."""
 
+import importlib
+import inspect
 import json
 import os
+import pkgutil
 import subprocess
 import sys
 from pathlib import Path
@@ -123,3 +126,12 @@ def test_every_registered_task_is_a_task_of_its_name():
         task = get_task(name)
         assert task.name == name and task.mode in ("max", "min")
         assert (ROOT / "src" / "pixelpilot" / "configs" / task.config).is_file()
+
+
+def test_no_task_module_hides_a_submodule_of_its_package():
+    """``import pixelpilot.tasks.driving.evaluate as ev`` must give the module, not a function of that name."""
+    for module in TASKS.values():
+        pkg = importlib.import_module(module)
+        for sub in pkgutil.iter_modules(getattr(pkg, "__path__", [])):
+            importlib.import_module(f"{module}.{sub.name}")
+            assert inspect.ismodule(getattr(pkg, sub.name)), f"{module}.{sub.name}"

@@ -29,7 +29,7 @@ def training_config(cfg: RunConfig, settings: NoSettings) -> RunConfig:
     return cfg
 
 
-def evaluate(policy: Policy, cfg: RunConfig, settings: NoSettings, run: TaskRun) -> dict:
+def evaluate_trained(policy: Policy, cfg: RunConfig, settings: NoSettings, run: TaskRun) -> dict:
     metrics = run_episodes(policy, cfg, cfg.eval.episodes, cfg.eval.seed, cfg.agent.eval_epsilon)
     metrics.update(env_id=cfg.env.id, checkpoint_step=policy.step, checkpoint=run.checkpoint,
                    train_env_steps=int(run.counters["env_steps"]),
@@ -37,7 +37,7 @@ def evaluate(policy: Policy, cfg: RunConfig, settings: NoSettings, run: TaskRun)
     return metrics
 
 
-def report(out: Path, metrics: dict, run: TaskRun) -> None:
+def write_task_report(out: Path, metrics: dict, run: TaskRun) -> None:
     cfg = run.train_cfg
     plot_training_curve(run.run_dir / "progress.jsonl", out / "training_curve.png", title=f"{cfg.name}: {cfg.env.id}")
     lo, hi = metrics["return_ci95"]
@@ -57,4 +57,4 @@ def report(out: Path, metrics: dict, run: TaskRun) -> None:
 
 
 TASK = Task(name="cartpole", config="cartpole.yaml", settings=NoSettings, training_config=training_config,
-            evaluate=evaluate, report=report, metric="mean_return")
+            evaluate=evaluate_trained, report=write_task_report, metric="mean_return")

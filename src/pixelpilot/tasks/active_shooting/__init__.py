@@ -129,7 +129,7 @@ def notes(settings, train_kwargs: dict) -> list[str]:
     ]
 
 
-def evaluate(policy: Policy, cfg: RunConfig, task: ActiveShootingTaskConfig, run: TaskRun) -> dict:
+def evaluate_trained(policy: Policy, cfg: RunConfig, task: ActiveShootingTaskConfig, run: TaskRun) -> dict:
     torch.set_num_threads(cfg.train.torch_threads or auto_threads())  # as in training (also task.train=false)
     face_model, face_summary = face_detector(cfg, task, run)
     t_eval = time.perf_counter()
@@ -171,14 +171,15 @@ def evaluate(policy: Policy, cfg: RunConfig, task: ActiveShootingTaskConfig, run
     }
 
 
-def report(out: Path, metrics: dict, run: TaskRun) -> None:
+def write_task_report(out: Path, metrics: dict, run: TaskRun) -> None:
     write_report(out, run.run_dir, metrics, run.state["recorders"], run.state["settings"], run.state["notes"])
     errs = ", ".join(f"{p} {metrics[f'{p}_test_distance_error']:.3f} m" for p in POLICIES)
     run.say(f"test people, distance error: {errs}; report: {out / 'report.md'}")
 
 
 TASK = Task(name="active-shooting", config="active-shooting.yaml", settings=ActiveShootingTaskConfig, env_id=ENV_ID,
-            check=check, prepare=prepare, training_config=without_task_section, evaluate=evaluate, report=report,
-            checkpoint=lambda task: task.checkpoint, metric="drl_test_distance_error", mode="min")
+            check=check, prepare=prepare, training_config=without_task_section, evaluate=evaluate_trained,
+            report=write_task_report, checkpoint=lambda task: task.checkpoint, metric="drl_test_distance_error",
+            mode="min")
 
 __all__ = ["TASK", "ActiveShootingTaskConfig", "goals"]

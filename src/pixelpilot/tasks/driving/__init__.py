@@ -67,7 +67,7 @@ def goals(results: dict, task: DrivingTaskConfig) -> dict:
     return out
 
 
-def evaluate(policy: Policy, cfg: RunConfig, task: DrivingTaskConfig, run: TaskRun) -> dict:
+def evaluate_trained(policy: Policy, cfg: RunConfig, task: DrivingTaskConfig, run: TaskRun) -> dict:
     """The DQN, the lane keeper and a random policy on held-out roads; then the attack study."""
     results, run.state["traces"] = evaluate_policies(policy, heldout_config(cfg, task), task.eval_episodes,
                                                      task.eval_seed, task.eval_num_envs, task.trajectory_episodes,
@@ -106,12 +106,13 @@ def evaluate(policy: Policy, cfg: RunConfig, task: DrivingTaskConfig, run: TaskR
     return metrics
 
 
-def report(out: Path, metrics: dict, run: TaskRun) -> None:
+def write_task_report(out: Path, metrics: dict, run: TaskRun) -> None:
     write_report(out, run.run_dir, metrics, run.state["traces"])
     run.say(f"report: {out / 'report.md'}" + (f", {out / ATTACK_SUBDIR / 'report.md'}" if "attack" in metrics else ""))
 
 
 TASK = Task(name="driving", config="driving.yaml", settings=DrivingTaskConfig, env_id=ENV_ID, check=check,
-            training_config=without_task_section, evaluate=evaluate, report=report, metric="dqn_route_completion")
+            training_config=without_task_section, evaluate=evaluate_trained, report=write_task_report,
+            metric="dqn_route_completion")
 
 __all__ = ["TASK", "DrivingTaskConfig", "goals"]

@@ -122,7 +122,7 @@ def _notes(task, quality, feedback: dict, unseen: dict) -> list[str]:
             "reversals: an increase right after a decrease or vice versa, chosen on an in-zone image"]
 
 
-def evaluate(policy: Policy, cfg: RunConfig, task: IlluminationTaskConfig, run: TaskRun) -> dict:
+def evaluate_trained(policy: Policy, cfg: RunConfig, task: IlluminationTaskConfig, run: TaskRun) -> dict:
     manifests, quality, train_data = training_data(cfg, task)
     train_s = float(run.counters["wall_clock_s"])
     t_eval = time.perf_counter()
@@ -147,7 +147,7 @@ def evaluate(policy: Policy, cfg: RunConfig, task: IlluminationTaskConfig, run: 
     return metrics
 
 
-def report(out: Path, metrics: dict, run: TaskRun) -> None:
+def write_task_report(out: Path, metrics: dict, run: TaskRun) -> None:
     traces = run.state["traces"]
     write_report(out, metrics, run.state["train_data"], traces["test"], traces.get("unseen", []),
                  run.run_dir / "progress.jsonl", run.state["notes"])
@@ -157,7 +157,7 @@ def report(out: Path, metrics: dict, run: TaskRun) -> None:
 
 
 TASK = Task(name="illumination", config="illumination.yaml", settings=IlluminationTaskConfig, env_id=ENV_ID,
-            training_config=training_config, prepare=prepare, evaluate=evaluate, report=report,
+            training_config=training_config, prepare=prepare, evaluate=evaluate_trained, report=write_task_report,
             checkpoint=lambda task: task.checkpoint, metric="in_zone_fraction")
 
 __all__ = ["TASK", "IlluminationTaskConfig", "training_config"]

@@ -101,7 +101,7 @@ def on_test_layouts(policy: Policy, task: NavigationTaskConfig, checkpoint: str)
     return {**m, "checkpoint": checkpoint, "checkpoint_step": policy.step}
 
 
-def evaluate(policy: Policy, cfg: RunConfig, task: NavigationTaskConfig, run: TaskRun) -> dict:
+def evaluate_trained(policy: Policy, cfg: RunConfig, task: NavigationTaskConfig, run: TaskRun) -> dict:
     m = on_test_layouts(policy, task, run.checkpoint)
     metrics = summarize(run.run_dir, task, m, run.sleep, task.dream_enabled)
     metrics["guide"], metrics["notes"] = guide_summary(cfg), guide_note(cfg)
@@ -109,14 +109,14 @@ def evaluate(policy: Policy, cfg: RunConfig, task: NavigationTaskConfig, run: Ta
     return metrics
 
 
-def report(out: Path, metrics: dict, run: TaskRun) -> None:
+def write_task_report(out: Path, metrics: dict, run: TaskRun) -> None:
     write_report(out, run.run_dir, metrics, run.settings)
     run.say(f"test layouts: success {metrics['success_rate']:.3f}, collisions {metrics['collision_rate']:.3f}, "
             f"mean reward {metrics['mean_reward']:.1f}; report: {out / 'report.md'}")
 
 
 TASK = Task(name="navigation", config="navigation.yaml", settings=NavigationTaskConfig, env_id=ENV_ID,
-            check=check, prepare=prepare, training_config=lambda cfg, task: cfg, evaluate=evaluate,
-            report=report, metric="success_rate", flags={"dream": "task.dream_enabled=true"})
+            check=check, prepare=prepare, training_config=lambda cfg, task: cfg, evaluate=evaluate_trained,
+            report=write_task_report, metric="success_rate", flags={"dream": "task.dream_enabled=true"})
 
 __all__ = ["TASK", "NavigationTaskConfig", "steps_to_target", "summarize", "table2"]

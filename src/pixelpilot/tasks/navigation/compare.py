@@ -10,6 +10,7 @@ steps with 95% confidence intervals, and the real steps each needs to reach the 
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from pixelpilot.tasks.navigation import TASK as NAVIGATION
 from pixelpilot.tasks.navigation import on_test_layouts, steps_to_target, summarize
 from pixelpilot.tasks.navigation.config import dream_config
 from pixelpilot.tasks.navigation.report import write_comparison
-from pixelpilot.tasks.protocol import Task, TaskRun
+from pixelpilot.tasks.protocol import TaskRun
 from pixelpilot.tasks.registry import cli_overrides
 
 THRESHOLDS = [0.5, 0.6, 0.7, 0.8, 0.9]
@@ -96,8 +97,7 @@ def compare(run: TaskRun) -> dict:
     return {k: v for k, v in summary.items() if k != "runs"}
 
 
-TASK = Task(name="navigation-compare", config=NAVIGATION.config, settings=NAVIGATION.settings,
-            env_id=NAVIGATION.env_id, training_config=NAVIGATION.training_config, evaluate=NAVIGATION.evaluate,
-            report=NAVIGATION.report, metric=NAVIGATION.metric, study=compare)
+# the navigation task's protocol (a sweep of this task trains and scores it), run as a comparison
+TASK = replace(NAVIGATION, name="navigation-compare", flags={}, study=compare)
 
 __all__ = ["TASK", "THRESHOLDS", "compare"]

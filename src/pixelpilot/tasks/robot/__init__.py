@@ -132,7 +132,7 @@ def goals(task: RobotTaskConfig, recall, precision, col, loop_fps) -> dict:
                          "met": bool(loop_fps is not None and loop_fps >= task.loop_fps_target)}}
 
 
-def evaluate(policy: Policy, cfg: RunConfig, task: RobotTaskConfig, run: TaskRun) -> dict:
+def evaluate_trained(policy: Policy, cfg: RunConfig, task: RobotTaskConfig, run: TaskRun) -> dict:
     env_cfg = RobotConfig.from_kwargs(world_kwargs(cfg))
     data, det_rows = run.state["data"], run.state["det_rows"]
     episodes, fold_rows = drive_folds(policy, cfg, task, run)
@@ -170,7 +170,7 @@ def evaluate(policy: Policy, cfg: RunConfig, task: RobotTaskConfig, run: TaskRun
     }
 
 
-def report(out: Path, metrics: dict, run: TaskRun) -> None:
+def write_task_report(out: Path, metrics: dict, run: TaskRun) -> None:
     a_max = RobotConfig.from_kwargs(world_kwargs(run.train_cfg)).a_max
     write_report(out, metrics, run.state["data"], run.state["seed_folds"], run.state["model0"], a_max,
                  run.settings.detector.threshold)
@@ -178,7 +178,7 @@ def report(out: Path, metrics: dict, run: TaskRun) -> None:
 
 # the weights training ended with, as this task has always evaluated them
 TASK = Task(name="robot", config="robot.yaml", settings=RobotTaskConfig, env_id=ENV_ID, check=check, prepare=prepare,
-            training_config=training_config, evaluate=evaluate, report=report, checkpoint=lambda task: "latest",
-            metric="collision_rate", mode="min")
+            training_config=training_config, evaluate=evaluate_trained, report=write_task_report,
+            checkpoint=lambda task: "latest", metric="collision_rate", mode="min")
 
 __all__ = ["TASK", "RobotTaskConfig", "fold_detectors", "train_folds_in_parallel"]
