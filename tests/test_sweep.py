@@ -54,7 +54,7 @@ def test_seed_and_grid_specs():
     (["--seeds", "3-1"], "--seeds 3-1"),
     (["--address", "127.0.0.1:PORT"], "no Ray cluster answers there"),
     (["--address", "not an address"], "write HOST:PORT"),
-    (["--task", "navigatoin"], "unknown task 'navigatoin'; choose one of: active-shooting, cartpole"),
+    (["--task", "navigatoin"], "unknown task 'navigatoin'; choose one of: active-shooting, atari, cartpole"),
 ])
 def test_bad_sweep_input_is_one_line_and_writes_nothing(tmp_path, capsys, extra, match):
     s = socket.socket()

@@ -22,6 +22,9 @@ NAVIGATION = {"eval.interval": 100, "task.eval_episodes": 2, "env.kwargs.size": 
 # per task: what makes it tiny (its env, its evaluation, its own data)
 TINY = {
     "cartpole": {"eval.interval": 100},
+    "atari": {"env.id": "ALE/Breakout-v5", "train.total_timesteps": 128, "agent.num_steps": 16, "eval.interval": 0,
+              "task.eval_episodes": 1, "task.frames": 0, "env.kwargs.max_num_frames_per_episode": 200,
+              "train.log_interval": 64, "train.checkpoint_interval": 128},
     "active-shooting": {"env.kwargs.face_view": 0, "env.kwargs.face_range": False, "network.encoders": {},
                         "env.kwargs.size": 32, "network.conv_padding": [0, 1, 1], "env.kwargs.max_steps": 10,
                         "env.num_envs": 2, "eval.interval": 100, "task.eval_episodes": 2, "task.eval_num_envs": 2,
@@ -59,9 +62,18 @@ def test_every_task_has_a_tiny_budget():
     assert sorted(TINY) == sorted(TASKS)
 
 
-@pytest.mark.parametrize("name", sorted(TASKS))
+# A 2x2 sweep is four trials on Ray: about a minute for cartpole on this 2-core machine when idle, two to
+# three for a task that renders its world (measured under load: 100-135 s each, cartpole 59 s). The eight
+# together do not fit the fast tier's five minutes: cartpole runs there, every task in the slow tier.
+FAST = {"cartpole"}
+
+
+@pytest.mark.parametrize("name", [n if n in FAST else pytest.param(n, marks=pytest.mark.slow) for n in sorted(TASKS)])
 def test_a_2x2_sweep_of_every_task_trains_its_config_and_scores_its_metric(name, ray_local, tmp_path, capsys,
                                                                           monkeypatch):
+    if name == "atari":
+        pytest.importorskip("ale_py")
+        pytest.importorskip("envpool")
     monkeypatch.setenv("PIXELPILOT_CACHE", str(tmp_path / "cache"))  # the illumination studio renders here
     task = get_task(name)
     out = tmp_path / "sweep"

@@ -1,6 +1,7 @@
 """The one task runner on a probe task: train, resume after a kill, re-evaluate a finished run; the
 --out rules and one-line errors; ``pixelpilot run --help`` lists every registered task."""
 
+import ast
 import importlib
 import inspect
 import json
@@ -129,9 +130,14 @@ def test_every_registered_task_is_a_task_of_its_name():
 
 
 def test_no_task_module_hides_a_submodule_of_its_package():
-    """``import pixelpilot.tasks.driving.evaluate as ev`` must give the module, not a function of that name."""
+    """``import pixelpilot.tasks.driving.evaluate as ev`` must give the module, not a function of that name,
+    and no name a task module imports is replaced by a submodule of the same name (robot's ``folds``)."""
     for module in TASKS.values():
         pkg = importlib.import_module(module)
         for sub in pkgutil.iter_modules(getattr(pkg, "__path__", [])):
             importlib.import_module(f"{module}.{sub.name}")
             assert inspect.ismodule(getattr(pkg, sub.name)), f"{module}.{sub.name}"
+            tree = ast.parse(Path(pkg.__file__).read_text())
+            imported = {a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names
+                        if n.module != f"{module}.{sub.name}"}
+            assert sub.name not in imported, f"{module} imports a name {sub.name!r} that its submodule replaces"

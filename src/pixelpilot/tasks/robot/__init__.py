@@ -38,7 +38,7 @@ from pixelpilot.perception.observation import DetectorHeatmapVector
 from pixelpilot.tasks.protocol import Task, TaskRun
 from pixelpilot.tasks.robot.config import ENV_ID, RobotTaskConfig, training_config, world_kwargs
 from pixelpilot.tasks.robot.evaluate import closed_loop, hazard_first
-from pixelpilot.tasks.robot.folds import fold_detectors, train_folds_in_parallel
+from pixelpilot.tasks.robot.detectors import fold_detectors, train_folds_in_parallel
 from pixelpilot.tasks.robot.report import write_report
 from pixelpilot.worlds.robot.env import RobotConfig
 from pixelpilot.worlds.robot.rig import DETECT_CLASSES
