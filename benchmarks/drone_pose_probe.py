@@ -34,7 +34,10 @@ import torch.nn as nn
 from pixelpilot.config import load_config
 from pixelpilot.models.q_network import QNetwork
 from pixelpilot.worlds.active_shooting.baselines import ScriptedController, ground_truths
-from pixelpilot.worlds.active_shooting.env import STAY, ActiveShootingVectorEnv, DroneSettings, GroundTruth
+from pixelpilot.worlds.active_shooting.env import ActiveShootingVectorEnv
+from pixelpilot.worlds.active_shooting.kinematics import STAY
+from pixelpilot.worlds.active_shooting.settings import ActiveShootingConfig
+from pixelpilot.worlds.active_shooting.world import GroundTruth
 
 NAMES = ("fp forward", "fp lateral", "fp up", "face bearing", "normal sin", "normal cos")
 
@@ -160,7 +163,7 @@ def main(argv: list[str] | None = None) -> None:
         p.error(f"--crop / --face-crop {side} must be between 1 and --size {args.size} "
                 "(or 0 for the whole frame)")
     o = (args.size - side) // 2
-    fovy = DroneSettings.from_kwargs(size=args.size).fovy
+    fovy = ActiveShootingConfig.from_kwargs({"size": args.size}).fovy
 
     def view(frames: np.ndarray, centres: np.ndarray) -> np.ndarray:
         if args.face_crop:
@@ -191,7 +194,7 @@ def main(argv: list[str] | None = None) -> None:
     for name, sd, r, sd_seen, r_seen in zip(NAMES, yt.std(0), rmse, y[seen].std(0), rmse_seen):
         print(f"| {name} | {sd:.3f} | {r:.3f} | {1 - (r / sd) ** 2:.2f} | {1 - (r_seen / sd_seen) ** 2:.2f} |")
 
-    settings = DroneSettings.from_kwargs(size=args.size)
+    settings = ActiveShootingConfig.from_kwargs({"size": args.size})
     ctrl = ScriptedController(settings)
 
     def on_predicted_pose(obs, truths):

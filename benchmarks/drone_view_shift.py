@@ -25,7 +25,8 @@ from pixelpilot.perception.detector import load_detector, predict
 from pixelpilot.tasks.active_shooting.face_refiner import crop_offset, load_refiner, refine
 from pixelpilot.tasks.active_shooting.face_finder import box_centres
 from pixelpilot.runs.checkpoints import saved_config
-from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
+from pixelpilot.worlds.active_shooting.camera import crop_around
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 SHIFTS = {"right 2 px": (2, 0), "left 2 px": (-2, 0), "down 2 px": (0, 2), "up 2 px": (0, -2), "right 4 px": (4, 0)}
 

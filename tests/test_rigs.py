@@ -33,7 +33,9 @@ from pixelpilot.core.actuators import ACTUATOR_KEY, LadderActuator, actuator_fro
 from pixelpilot.deploy.mavlink import MOVE_MASK, TURN_MASK
 from pixelpilot.deploy.onnx import _export
 from pixelpilot.deploy.serve import serve
-from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, DroneSettings, apply_action
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
+from pixelpilot.worlds.active_shooting.kinematics import apply_action
+from pixelpilot.worlds.active_shooting.settings import ActiveShootingConfig
 from pixelpilot.worlds.driving.env import DrivingConfig, DrivingEnv
 from pixelpilot.worlds.driving.vehicle import ACTIONS
 from pixelpilot.worlds.illumination.dataset import VehicleImages
@@ -230,7 +232,7 @@ DRONE_NAMES = ["forward", "backward", "left", "right", "up", "down", "rotate_lef
 def drone_model(tmp_path_factory):
     assert ActiveShootingEnv.metadata[ACTUATOR_KEY] is not None
     act = declared_actuator(SimpleNamespace(metadata=ActiveShootingEnv.metadata,
-                                            settings=DroneSettings.from_kwargs()))
+                                            settings=ActiveShootingConfig.from_kwargs({})))
     root = tmp_path_factory.mktemp("drone-model")
     return write_model(root / "drone.onnx", (3, 16, 16), DRONE_NAMES, act), clip(root / "clip.avi", 60, seed=4)
 
@@ -256,7 +258,7 @@ def test_mavlink_setpoints_decode_to_the_drone_worlds_step(drone_model):
     assert len(actions) == 60 and len(set(actions)) == 9, actions
     sent = [m for _, m in vehicle.setpoints]
     assert len(sent) == 61 and vehicle.heartbeats >= 1  # one per decision, then the hold at the end
-    s = DroneSettings.from_kwargs()
+    s = ActiveShootingConfig.from_kwargs({})
     pos, yaw = np.array([0.0, 0.0, 1.5]), 0.4
     for a, msg in zip(actions, sent):
         assert msg.type_mask in (MOVE_MASK, TURN_MASK)

@@ -11,7 +11,8 @@ from gymnasium.utils.env_checker import check_env
 import pixelpilot.worlds  # noqa: F401  (registers the ids)
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
-from pixelpilot.worlds.active_shooting.env import STAY, ActiveShootingEnv, face_in_frame
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
+from pixelpilot.worlds.active_shooting.kinematics import STAY, face_in_frame
 from pixelpilot.worlds.active_shooting.people import PEOPLE, PEOPLE_BY_NAME, TEST_PEOPLE, TRAIN_PEOPLE
 
 FORWARD, BACKWARD, LEFT, RIGHT, UP, DOWN, ROT_L, ROT_R = range(8)
@@ -234,7 +235,8 @@ def test_bad_kwargs_name_the_kwarg_and_the_fix(kwargs, key):
     with pytest.raises(PixelpilotError) as err:
         gym.make("pixelpilot/ActiveShooting-v0", **kwargs)
     msg = str(err.value)
-    assert f"'{key}'" in msg and "\n" not in msg
+    assert msg.startswith("ActiveShooting-v0 ") and "\n" not in msg
+    assert f"argument {key}=" in msg or f"no argument '{key}'" in msg
     assert any(w in msg for w in ("use", "choose", "did you mean", "give", "keep", "must"))
 
 
@@ -273,7 +275,7 @@ def test_shaping_is_potential_based_and_off_by_default():
     _, r, _, _, info = plain.step(FORWARD)
     assert info["reward_shaping"] == 0.0 and r == info["reward_task"] == pytest.approx(0.64, abs=1e-9)
     plain.close()
-    with pytest.raises(PixelpilotError, match="kwarg 'shaping'=-1.0 is invalid"):
+    with pytest.raises(PixelpilotError, match="ActiveShooting-v0 argument shaping=-1.0 is invalid; use a number >= 0"):
         ActiveShootingEnv(size=32, shaping=-1.0)
 
 

@@ -12,7 +12,8 @@ from pixelpilot.core import batch as B
 from pixelpilot.perception.detector import predict
 from pixelpilot.tasks.active_shooting.face_finder import (FACE, DetectedFaceView, DetectedFaceViews, box_centres,
                                                           pick_face, render_face_frames)
-from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
+from pixelpilot.worlds.active_shooting.camera import crop_around
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 KW = {"size": 48, "face_view": 24, "face_view_source": 96}
 

@@ -126,4 +126,4 @@ def test_bad_range_kwargs_are_one_line(kwargs, key):
     with pytest.raises(PixelpilotError) as err:
         ActiveShootingEnv(**kwargs)
     msg = str(err.value)
-    assert f"'{key}'" in msg and "\n" not in msg and "use" in msg
+    assert msg.startswith(f"ActiveShooting-v0 argument {key}=") and "\n" not in msg and "use" in msg

@@ -6,7 +6,8 @@ import pytest
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.tasks.active_shooting.face_refiner import (RefinerConfig, crop_offset, load_refiner, refine,
                                                            refiner_finished, render_refiner_crops, train_refiner)
-from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
+from pixelpilot.worlds.active_shooting.camera import crop_around
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 KW = {"size": 48, "face_view": 24, "face_view_source": 96}
 

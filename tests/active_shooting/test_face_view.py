@@ -10,7 +10,8 @@ from gymnasium.utils.env_checker import check_env
 
 import pixelpilot.worlds  # noqa: F401  (registers the ids)
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around, pixel_ray, project
+from pixelpilot.worlds.active_shooting.camera import crop_around, pixel_ray, project
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 # a MuJoCo camera looking along world +x with +z up (its -z axis is +x): columns x=(0,-1,0), y=(0,0,1), z=(-1,0,0)
 LOOK_X = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -135,7 +136,7 @@ def test_bad_face_view_kwargs_are_one_line(kwargs):
     with pytest.raises(PixelpilotError) as err:
         ActiveShootingEnv(**kwargs)
     msg = str(err.value)
-    assert "'face_view" in msg and "\n" not in msg and "use" in msg
+    assert msg.startswith("ActiveShooting-v0 argument face_view") and "\n" not in msg and "use" in msg
 
 
 def test_camera_off_blank_is_the_dict_and_render_still_draws():

@@ -184,7 +184,8 @@ def test_value_potential_makes_optimal_moves_worth_zero():
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
-    ({"sise": 24}, "Navigation-v0 has no argument 'sise'; remove it or use one of: actions, "),
+    ({"sise": 24}, "Navigation-v0 has no argument 'sise'; did you mean 'size'?"),
+    ({"zzz": 24}, "Navigation-v0 has no argument 'zzz'; remove it or use one of: actions, collision_reward, "),
     ({"actions": 6}, "Navigation-v0 argument actions=6 is invalid; pass 4 or 8"),
     ({"wall": "bounce"}, "Navigation-v0 argument wall='bounce' is invalid; pass 'block' or 'collide'"),
     ({"max_steps": 0}, "Navigation-v0 argument max_steps=0 is invalid; pass an integer >= 1"),

@@ -4,20 +4,39 @@ argument and the fix."""
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import fields
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
 
 
+T = TypeVar("T")
+
+
 def check_names(env: str, cls: type, kwargs: dict[str, Any]) -> None:
-    """Every key of ``kwargs`` is a field of the dataclass ``cls``."""
-    names = {f.name for f in fields(cls)}
+    """Every key of ``kwargs`` is an init field of the dataclass ``cls``."""
+    names = sorted(f.name for f in fields(cls) if f.init)
     for k in kwargs:
         if k not in names:
-            raise PixelpilotError(f"{env} has no argument {k!r}; remove it or use one of: {', '.join(sorted(names))}")
+            near = difflib.get_close_matches(str(k), names, n=1)
+            hint = f"did you mean {near[0]!r}? Otherwise " if near else ""
+            raise PixelpilotError(f"{env} has no argument {k!r}; {hint}remove it or use one of: {', '.join(names)}")
+
+
+def from_kwargs(cls: type[T], env: str, kwargs: dict[str, Any], tuples: tuple[str, ...] = ()) -> T:
+    """A world's frozen settings dataclass from gymnasium kwargs: unknown names refused, the lists a
+    YAML config gives for ``tuples`` made tuples, then ``validate()`` (one line naming the argument)."""
+    check_names(env, cls, kwargs)
+    kw = dict(kwargs)
+    for k in tuples:
+        if isinstance(kw.get(k), list):
+            kw[k] = tuple(kw[k])
+    cfg = cls(**kw)
+    cfg.validate()
+    return cfg
 
 
 def invalid(env: str, obj: Any, name: str, fix: str) -> PixelpilotError:
@@ -32,4 +51,4 @@ def check_ints(env: str, obj: Any, minimums: dict[str, int]) -> None:
             raise invalid(env, obj, name, f"pass an integer >= {lo}")
 
 
-__all__ = ["check_ints", "check_names", "invalid"]
+__all__ = ["check_ints", "check_names", "from_kwargs", "invalid"]

@@ -35,7 +35,8 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import predict
 from pixelpilot.tasks.active_shooting.face_refiner import crop_offset, refine
 from pixelpilot.worlds.active_shooting.baselines import ScriptedController
-from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
+from pixelpilot.worlds.active_shooting.camera import crop_around
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 FACE = 1   # the detector's one class (0 is torchvision's background)
 

@@ -28,7 +28,8 @@ import numpy as np
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write, atomic_write_json, read_json
 from pixelpilot.worlds.active_shooting.baselines import ScriptedController
-from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv, crop_around
+from pixelpilot.worlds.active_shooting.camera import crop_around
+from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 
 WEIGHTS, META = "refiner.safetensors", "refiner.json"
 

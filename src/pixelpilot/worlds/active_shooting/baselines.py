@@ -20,7 +20,9 @@ from collections.abc import Callable
 import numpy as np
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.worlds.active_shooting.env import STAY, DroneSettings, GroundTruth, apply_action, errors, face_in_frame
+from pixelpilot.worlds.active_shooting.kinematics import STAY, apply_action, errors, face_in_frame
+from pixelpilot.worlds.active_shooting.settings import ActiveShootingConfig
+from pixelpilot.worlds.active_shooting.world import GroundTruth
 
 
 def stay_policy(truth: GroundTruth) -> int:
@@ -30,7 +32,7 @@ def stay_policy(truth: GroundTruth) -> int:
 class ScriptedController:
     """Greedy one-step geometric controller over the 9 actions (see the module docstring)."""
 
-    def __init__(self, settings: DroneSettings, angle_weight: float = 0.5, margin: float = 0.8):
+    def __init__(self, settings: ActiveShootingConfig, angle_weight: float = 0.5, margin: float = 0.8):
         self.s = settings
         self.angle_weight = float(angle_weight)
         # Aim inside the zone, not at its edge: a pose with d just under d1 may leave it on a

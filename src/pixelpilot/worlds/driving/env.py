@@ -83,7 +83,7 @@ import numpy as np
 
 from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.kwargs import check_ints, check_names, invalid
+from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, InfoMetric
 from pixelpilot.worlds.driving.actuator import vehicle_control
 from pixelpilot.worlds.driving.roads import Road, RoadSpec, generate_road
@@ -190,10 +190,7 @@ class DrivingConfig:
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> DrivingConfig:
-        check_names("Driving-v0", cls, kwargs)
-        cfg = cls(**kwargs)
-        cfg.validate()
-        return cfg
+        return from_kwargs(cls, "Driving-v0", kwargs)
 
     def validate(self) -> None:
         def bad(name: str, fix: str) -> PixelpilotError:

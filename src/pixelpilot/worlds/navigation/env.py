@@ -38,7 +38,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.kwargs import check_ints, check_names, invalid
+from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
 from pixelpilot.core.seeding import rngs_for
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
 from pixelpilot.core.symmetry import MOVES_KEY
@@ -97,14 +97,7 @@ class NavigationConfig:
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> NavigationConfig:
-        check_names(ENV_NAME, cls, kwargs)
-        kw = dict(kwargs)
-        for k in ("obstacles", "obstacle_cells", "layouts"):
-            if isinstance(kw.get(k), list):
-                kw[k] = tuple(kw[k])
-        cfg = cls(**kw)
-        cfg.validate()
-        return cfg
+        return from_kwargs(cls, ENV_NAME, kwargs, tuples=("obstacles", "obstacle_cells", "layouts"))
 
     def validate(self) -> None:
         def bad(name: str, fix: str) -> PixelpilotError:

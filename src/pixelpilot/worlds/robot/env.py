@@ -44,7 +44,7 @@ import numpy as np
 
 from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.kwargs import check_ints, check_names, invalid
+from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
 from pixelpilot.worlds.robot.actuator import setpoints
 from pixelpilot.worlds.driving.roads import RoadSpec, generate_road
@@ -107,14 +107,7 @@ class RobotConfig:
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> RobotConfig:
-        check_names("Robot-v0", cls, kwargs)
-        kw = dict(kwargs)
-        for k in ("scenarios", "scenario_seeds"):
-            if isinstance(kw.get(k), list):
-                kw[k] = tuple(kw[k])
-        cfg = cls(**kw)
-        cfg.validate()
-        return cfg
+        return from_kwargs(cls, "Robot-v0", kwargs, tuples=("scenarios", "scenario_seeds"))
 
     def validate(self) -> None:
         def bad(name: str, fix: str) -> PixelpilotError:
