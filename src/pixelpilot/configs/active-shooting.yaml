@@ -26,7 +26,7 @@ env:
     max_steps: 200              # paper section 2.1: 20 s at ~10 steps per second
     # actions, eq. 4 rewards and bounds: the env's defaults are the paper's (section 2.1, 2.3)
     shaping: 100.0              # not in the paper: each move earns 100 x (how much nearer fp it took the
-    shaping_angle: 50.0         # drone, m) + 50 x (how much it cut theta, rad); see worlds/active_shooting/env.py.
+    shaping_angle: 50.0         # drone, m) + 50 x (how much it cut theta, rad); see worlds/active_shooting/settings.py.
     shaping_gamma: 1.0          # Undiscounted: an episode's shaping sums to 100 (d0 - dT) + 50 (th0 - thT).
                                 # Without shaping 48k steps found the shot in 1 of 60 episodes and did not
                                 # learn to approach; with gamma 0.95 (Ng et al.'s invariant form) its

@@ -82,13 +82,13 @@ def notes(settings, train_kwargs: dict) -> list[str]:
     trained_on = "training reward: eq. 4 alone"
     if shaping.get("shaping") or shaping.get("shaping_angle"):
         trained_on = (f"training reward: eq. 4 plus the world's shaping ({listed}; not in the paper, see "
-                      "worlds/active_shooting/env.py); every evaluation: eq. 4 alone")
+                      "worlds/active_shooting/settings.py); every evaluation: eq. 4 alone")
     return [
         trained_on,
         f"frames {s.size}x{s.size} RGB (paper 200x200); fovy {s.fovy:g} deg; target viewpoint fp "
         f"{s.shot_distance} m in front of the face along its normal (the paper gives no distance)",
         "theta (eq. 3) is the angle between the camera axis and the direction to the face; frontal-ness "
-        "is measured by d, since fp lies on the face normal (pixelpilot/worlds/active_shooting/env.py)",
+        "is measured by d, since fp lies on the face normal (pixelpilot/worlds/active_shooting/world.py)",
         f"start poses: fp plus an offset uniform in +-{s.start_box[0]} m along the normal, "
         f"+-{s.start_box[1]} m across, +-{s.start_box[2]} m up, pointing at the face (as the world draws "
         "them)",
