@@ -19,12 +19,16 @@ Errors the user can fix print one line and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
+import os
+import signal
 import sys
 from pathlib import Path
 
 import pixelpilot.core.gl  # noqa: F401  (before any task imports mujoco: the offscreen GL backend)
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.trust import ALLOW_VAR, trust_all_code
 from pixelpilot.sweeps import run_sweep
 from pixelpilot.tasks import commands
 from pixelpilot.tasks.registry import TaskOptions, cli_overrides
@@ -39,6 +43,12 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _trust(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--trust-code", action="store_true",
+                   help=f"let the run's config import code outside pixelpilot and gymnasium (network.name or env.id "
+                        f"'module:...'); or allow single modules with {ALLOW_VAR}=mod1,mod2 (see docs/trust.md)")
+
+
 def _overrides(args) -> list[str]:
     return cli_overrides(args.overrides, args.seed, args.device)
 
@@ -51,6 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--out", type=Path, help="run folder (default runs/<config name>)")
     p.add_argument("--resume", type=Path, metavar="DIR", help="continue a killed run from its last checkpoint")
+    _trust(p)
 
     p = sub.add_parser("evaluate", help="evaluate a trained run; writes metrics.json into the run")
     p.add_argument("--run", type=Path, required=True, metavar="DIR")
@@ -63,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace a metrics.json in the run that evaluate did not write")
     p.add_argument("--video", type=int, metavar="N", help="also write the first N episodes as H.264 MP4s (and GIFs) "
                    "into RUN/videos: the sensors, the world's view, the action, the reward, the metrics")
+    _trust(p)
 
     p = sub.add_parser("run", help="run a task end to end: train, evaluate, report")
     p.add_argument("task", help="task name (see `pixelpilot run --help`): cartpole, illumination, ...")
@@ -93,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="write into an --out folder that attack did not make")
     p.add_argument("--video", type=int, metavar="N", help="also write OUT/videos: clean beside attacked on the first N "
                    "seeds (each --attack given, or the default grid's 3 most damaging), GIFs in report.md")
+    _trust(p)
 
     p = sub.add_parser("defend", help="retrain a defended copy of a run (same config and budget + a training "
                        "defense), comparable with it under pixelpilot attack")
@@ -103,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="defense.KEY=VALUE",
                    help="e.g. --set 'defense.augment=[\"noise:std=16\"]' (only defense.* keys)")
+    _trust(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = sub.add_parser("export", help="write a run's greedy Q-network for the field (ONNX, with its observation "
@@ -112,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, metavar="FILE.onnx")
     p.add_argument("--checkpoint", choices=["latest", "best"], help="default: best if the run has one")
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    _trust(p)
 
     p = sub.add_parser("serve", help="drive an exported model from a camera or a video file (onnxruntime); "
                        "prints one action per frame")
@@ -245,19 +260,83 @@ def cmd_envs(args) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def _standard_streams() -> None:
+    """A closed stdin, stdout or stderr (``2>&-``) gets /dev/null: otherwise the next file opened takes
+    its descriptor, and whatever writes to stderr (a library's warning) writes into that file."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            null = os.open(os.devnull, os.O_RDWR)
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+    if sys.stderr is None:
+        sys.stderr = open(2, "w", closefd=False)
+    if sys.stdout is None:
+        sys.stdout = open(1, "w", closefd=False)
+    # run folders may have names that are not UTF-8: print their bytes as they are
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="surrogateescape")
+    # a file-size limit (ulimit -f) kills the process with SIGXFSZ by default: get EFBIG (a one-line error) instead
+    if hasattr(signal, "SIGXFSZ"):
+        try:
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        except ValueError:  # not the main thread (main() called from a library's worker)
+            pass
+
+
+def _error(text: str) -> None:
+    """One line on stderr (if stderr is gone or full, the exit status still says it)."""
     try:
-        return {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,
-                "defend": cmd_defend, "export": cmd_export, "serve": cmd_serve, "sweep": cmd_sweep, "detect": cmd_detect,
-                "envs": cmd_envs}[args.command](args)
+        print(f"pixelpilot: error: {' '.join(text.splitlines())}", file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+_OS_FIX = {errno.ENOSPC: "free disk space or write elsewhere", errno.EDQUOT: "free space in your quota",
+           errno.EFBIG: "the file-size limit (ulimit -f) is too small for it: raise it or write less",
+           errno.EROFS: "the file system is read-only: write elsewhere",
+           errno.EACCES: "fix the permissions or write elsewhere", errno.ENAMETOOLONG: "choose a shorter path"}
+
+
+def _os_error(exc: OSError) -> str:
+    where = exc.filename if exc.filename is not None else "a file"
+    code = errno.errorcode.get(exc.errno, "") if exc.errno else ""
+    what = f"{code}: {exc.strerror}" if code and exc.strerror else (exc.strerror or type(exc).__name__)
+    fix = _OS_FIX.get(exc.errno, "free disk space, fix the permissions or choose a shorter or other path")
+    return f"cannot write or read {where} ({what}); {fix}"
+
+
+def _broken_pipe() -> int:
+    """The reader of stdout went away (``| head``): stop quietly, as command-line tools do."""
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())  # so the flush at exit does not fail again
+    except (OSError, ValueError):
+        pass
+    return 128 + signal.SIGPIPE
+
+
+def main(argv: list[str] | None = None) -> int:
+    _standard_streams()
+    args = build_parser().parse_args(argv)
+    if getattr(args, "trust_code", False):
+        trust_all_code()
+    try:
+        status = {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,
+                  "defend": cmd_defend, "export": cmd_export, "serve": cmd_serve, "sweep": cmd_sweep,
+                  "detect": cmd_detect, "envs": cmd_envs}[args.command](args)
+        sys.stdout.flush()  # a reader gone (| head) is found here, not in the interpreter's last flush
+        return status
     except PixelpilotError as exc:
-        print(f"pixelpilot: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)  # always one line
+        _error(str(exc))  # always one line
         return 2
-    except OSError as exc:  # the file system said no: a full disk, a read-only or too long path, ...
-        where = exc.filename if exc.filename is not None else "a file"
-        print(f"pixelpilot: error: cannot write or read {where} ({exc.strerror or type(exc).__name__}); free disk "
-              "space, fix the permissions or choose a shorter or other path", file=sys.stderr)
+    except BrokenPipeError:
+        return _broken_pipe()
+    except OSError as exc:  # the file system said no: a full disk, a file-size limit, a read-only or too long path
+        _error(_os_error(exc))
         return 2
     except KeyboardInterrupt:
         print("pixelpilot: interrupted; resume with --resume (train) or the same command (run)", file=sys.stderr)

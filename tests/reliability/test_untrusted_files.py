@@ -202,7 +202,7 @@ def test_full_disk_is_one_line_and_the_run_restarts_in_place(tmp_path, capsys, m
     cfg = write_config(tmp_path / "c.yaml", tiny_config())
     monkeypatch.setattr(checkpoints, "save_file", full)
     one_line_exit_2(["train", "--config", str(cfg), "--out", str(tmp_path / "r"), "--quiet"], capsys,
-                    "(No space left on device); free disk space")
+                    "(ENOSPC: No space left on device); free disk space")
     monkeypatch.undo()
     assert not (tmp_path / "r" / "checkpoints" / "latest.json").exists()
     assert main(["train", "--resume", str(tmp_path / "r")]) == 0  # not --quiet: it says it starts over

@@ -2,6 +2,7 @@
 
 from pixelpilot.config.loader import (
     apply_overrides,
+    code_modules,
     config_from_dict,
     config_to_yaml,
     load_config,
@@ -25,6 +26,7 @@ from pixelpilot.config.schema import (
 
 __all__ = [
     "SECTIONS", "AgentConfig", "EncoderConfig", "EnvConfig", "EvalConfig", "GuideConfig", "NetworkConfig", "ReplayConfig",
-    "RunConfig", "TrainConfig", "WrapperConfig", "apply_overrides", "config_from_dict", "config_to_yaml", "load_config",
+    "RunConfig", "TrainConfig", "WrapperConfig", "apply_overrides", "code_modules", "config_from_dict", "config_to_yaml",
+    "load_config",
     "parse_yaml", "register_section", "validate_section",
 ]

@@ -15,6 +15,7 @@ from pydantic import BaseModel, ValidationError
 from pixelpilot.config.schema import RunConfig
 from pixelpilot.core.errors import ConfigError
 from pixelpilot.core.io import read_text
+from pixelpilot.core.trust import trust_modules
 
 # --------------------------------------------------------------------------------------------
 # YAML loading. PyYAML follows YAML 1.1, where "1e-3" is a string; accept it as a float, as users
@@ -22,7 +23,27 @@ from pixelpilot.core.io import read_text
 
 
 class _Loader(yaml.SafeLoader):
-    pass
+    def construct_mapping(self, node, deep=False):
+        # PyYAML keeps the last of two equal keys; a key (or section) written twice is a mistake whose
+        # first value would be dropped silently
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if isinstance(key_node, yaml.ScalarNode) and key_node.tag != "tag:yaml.org,2002:merge":
+                    key = self.construct_object(key_node)
+                    if key in seen:
+                        raise _DuplicateKey(key, seen[key], key_node.start_mark.line + 1)
+                    try:
+                        seen[key] = key_node.start_mark.line + 1
+                    except TypeError:
+                        pass
+        return super().construct_mapping(node, deep)
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key: Any, first: int, again: int):
+        super().__init__(key, first, again)
+        self.key, self.first, self.again = key, first, again
 
 
 _Loader.add_implicit_resolver(
@@ -77,6 +98,9 @@ def parse_yaml(text: str, source: str = "<string>") -> Any:
             return loader.construct_document(node)
         finally:
             loader.dispose()
+    except _DuplicateKey as exc:
+        raise ConfigError(f"{source}: key {exc.key!r} is given twice (lines {exc.first} and {exc.again}); keep "
+                          "one of them") from None
     except RecursionError:
         raise ConfigError(f"{source}: nested too deeply to be a config; flatten it") from None
     except yaml.YAMLError as exc:
@@ -99,8 +123,8 @@ def _format_error(exc: ValidationError, prefix: str, source: str) -> str:
     value = err.get("input")
     shown = "" if isinstance(value, dict) else f" (got {_short(value)})"
     msg = err["msg"].removeprefix("Value error, ")
-    where = f"'{loc}'" if loc else "config"
-    return f"{source}: {where}: {msg}{shown}; fix it in the file or with --set {loc or 'KEY'}=VALUE"
+    where = f"'{loc}': " if loc else ""
+    return f"{source}: {where}{msg}{shown}; fix it in the file or with --set {loc or 'KEY'}=VALUE"
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
@@ -109,9 +133,12 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         if "=" not in item:
             raise ConfigError(f"override {item!r} is not KEY=VALUE; write it as --set agent.gamma=0.99")
         key, raw = item.split("=", 1)
-        parts = [p for p in key.strip().split(".") if p]
-        if not parts:
+        parts = key.strip().split(".")
+        if not key.strip():
             raise ConfigError(f"override {item!r} has an empty key; write it as --set agent.gamma=0.99")
+        if not all(re.fullmatch(r"[A-Za-z0-9_][\w-]*", p) for p in parts):
+            raise ConfigError(f"override {item!r}: the key {key.strip()!r} is not SECTION.KEY (no empty parts, "
+                              "spaces or odd characters); write it as --set agent.gamma=0.99")
         node = data
         for p in parts[:-1]:
             child = node.get(p)
@@ -156,7 +183,25 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         data = parse_yaml(read_text(path, "config file", "save it as UTF-8 YAML", MAX_BYTES), source=source)
         data = _top_level(data, source)
     data = apply_overrides(data, list(overrides or []))
-    return config_from_dict(data, source=source)
+    cfg = config_from_dict(data, source=source)
+    if base is None:  # the user's own file and --set: the code they name is theirs (pixelpilot.core.trust)
+        trust_modules([module for _, module in code_modules(cfg)])
+    return cfg
+
+
+def code_modules(cfg: RunConfig) -> list[tuple[str, str]]:
+    """(key, module) for every key of ``cfg`` that names code to import: ``network.name`` and
+    ``network.encoders.KEY`` as "module:callable", ``env.id`` as "module:Env-v0"."""
+    found = []
+    if ":" in cfg.network.name:
+        found.append(("network.name", cfg.network.name.partition(":")[0]))
+    for key, enc in cfg.network.encoders.items():
+        name = enc if isinstance(enc, str) else enc.name
+        if ":" in name:
+            found.append((f"network.encoders.{key}", name.partition(":")[0]))
+    if ":" in cfg.env.id:
+        found.append(("env.id", cfg.env.id.partition(":")[0]))
+    return found
 
 
 def config_to_yaml(cfg: RunConfig) -> str:

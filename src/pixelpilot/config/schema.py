@@ -8,6 +8,8 @@ register their own top-level section with :func:`register_section`; ``config`` i
 
 from __future__ import annotations
 
+import math
+import re
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -24,6 +26,27 @@ from pydantic import (
 PositiveInt = Annotated[int, Field(ge=1)]
 NonNegativeInt = Annotated[int, Field(ge=0)]
 MAX_SEED = 2**32 - 1  # numpy's legacy seeding and gymnasium's reset take 32-bit seeds
+# a trillion env steps: years of simulation at 10k steps/s, so a larger total is a typo (or an overflow)
+MAX_TIMESTEPS = 10**12
+# a run's name is a folder in runs/: one path component, no separator, no leading dot
+RUN_NAME = r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,99}$"
+
+
+def first_non_finite(value: Any, where: str) -> str | None:
+    """The key path of the first NaN or infinite number inside nested dicts/lists, else None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return where
+    if isinstance(value, dict):
+        items = value.items()
+    elif isinstance(value, (list, tuple)):
+        items = enumerate(value)
+    else:
+        return None
+    for k, v in items:
+        found = first_non_finite(v, f"{where}.{k}")
+        if found is not None:
+            return found
+    return None
 
 
 class _Section(BaseModel):
@@ -225,7 +248,7 @@ class ReplayConfig(_Section):
 
 
 class TrainConfig(_Section):
-    total_timesteps: int = Field(50_000, ge=1)
+    total_timesteps: int = Field(50_000, ge=1, le=MAX_TIMESTEPS)
     seed: int = Field(0, ge=0, le=MAX_SEED)
     device: Literal["auto", "cpu", "cuda"] = "auto"
     # CPU threads for torch; 0 = auto: half the cores (at least 1). Small DQN nets gain little from
@@ -286,6 +309,7 @@ class GuideConfig(_Section):
 
 
 class RunConfig(_Section):
+    # a folder name, never a path: runs/<name> stays inside runs/
     name: str = "run"
     env: EnvConfig = Field(default_factory=EnvConfig)
     network: NetworkConfig = Field(default_factory=NetworkConfig)
@@ -328,9 +352,28 @@ class RunConfig(_Section):
                     data[name] = getattr(self, name).model_dump(mode="json")
         return data
 
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, v: str) -> str:
+        if not re.fullmatch(RUN_NAME, v) or ".." in v:
+            raise ValueError("a run's name is a folder name in runs/, not a path: letters, digits, '.', '-', '_' "
+                             "(at most 100, no '..'), e.g. cartpole-2")
+        return v
+
     @model_validator(mode="after")
     def _check(self) -> RunConfig:
         self.env._frame_stack = self.replay.frame_stack
+        # reward, shaping and task values live in free-form mappings the schema's types do not reach
+        for where, value in (("env.kwargs", self.env.kwargs), ("env.eval_kwargs", self.env.eval_kwargs),
+                             ("task", self.task)):
+            bad = first_non_finite(value, where)
+            if bad is not None:
+                raise ValueError(f"{bad} is NaN or infinite; no reward, shaping or task value can be, give a "
+                                 "finite number")
+        if self.agent.algo == "dqn" and self.agent.batch_size > self.replay.capacity:
+            raise ValueError(f"agent.batch_size={self.agent.batch_size} is more than replay.capacity="
+                             f"{self.replay.capacity}: no batch could ever be sampled; lower the batch size or raise "
+                             "the capacity")
         if self.agent.exploration_final_eps > self.agent.exploration_initial_eps:
             raise ValueError("agent.exploration_final_eps must be <= agent.exploration_initial_eps")
         if self.agent.algo == "pqn" and self.env.num_envs * self.agent.num_steps < self.agent.num_minibatches:

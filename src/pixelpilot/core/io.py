@@ -9,8 +9,10 @@ else with one :class:`PixelpilotError` line naming the file and the fix.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -34,6 +36,64 @@ def current_umask() -> int:
     old = os.umask(0o022)
     os.umask(old)
     return old
+
+
+def follow_umask(path: str | Path) -> None:
+    """Give ``path`` the mode a new file gets under the user's umask (libraries such as safetensors
+    create theirs 0600)."""
+    os.chmod(path, 0o666 & ~current_umask())
+
+
+def refuse_link(path: str | Path, what: str, fix: str) -> None:
+    """A run never follows a symbolic link it did not make: one line if ``path`` is one."""
+    path = Path(path)
+    if path.is_symlink():
+        try:
+            target = os.readlink(path)
+        except OSError:
+            target = "?"
+        raise PixelpilotError(f"{what} {path} is a symbolic link (to {target}); pixelpilot does not follow links "
+                              f"inside a run it did not make: {fix}")
+
+
+def open_regular(path: str | Path, what: str, fix: str, follow: bool = True, flags: int = os.O_RDONLY) -> int:
+    """A descriptor on ``path`` if it is a regular file: a FIFO or a device (which would block or never
+    end) is refused, and with ``follow=False`` so is a symbolic link (``O_NOFOLLOW``)."""
+    path = Path(path)
+    nofollow = 0 if follow else os.O_NOFOLLOW
+    try:
+        fd = os.open(path, flags | os.O_NONBLOCK | nofollow | getattr(os, "O_CLOEXEC", 0), 0o666)
+    except IsADirectoryError:
+        raise PixelpilotError(f"{what} {path} is a folder, not a file; {fix}") from None
+    except FileNotFoundError:
+        raise PixelpilotError(f"{what} {path} not found; {fix}") from None
+    except OSError as exc:
+        if exc.errno == errno.ELOOP and not follow:
+            refuse_link(path, what, fix)
+        raise PixelpilotError(f"{what} {path} cannot be read ({exc.strerror}); {fix}") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = ("a folder" if stat.S_ISDIR(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode)
+                else "not a regular file")
+        raise PixelpilotError(f"{what} {path} is {kind}, not a regular file; {fix}")
+    os.set_blocking(fd, True)
+    return fd
+
+
+def read_bytes(path: str | Path, what: str, fix: str, max_bytes: int, follow: bool = True) -> bytes:
+    """At most ``max_bytes`` of a regular file (one line if it is larger, or not a regular file)."""
+    fd = open_regular(path, what, fix, follow)
+    size = os.fstat(fd).st_size
+    try:
+        with os.fdopen(fd, "rb") as fh:
+            data = fh.read(min(size, max_bytes) + 1)  # not max_bytes + 1: read() allocates what it is asked
+    except OSError as exc:
+        raise PixelpilotError(f"{what} {path} cannot be read ({exc.strerror}); {fix}") from None
+    if len(data) > max_bytes:
+        raise PixelpilotError(f"{what} {path} is larger than {max_bytes // 1024:,} KiB; {fix}")
+    return data
 
 
 def fsync_dir(path: str | Path) -> None:
@@ -65,8 +125,8 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        os.chmod(tmp_path, 0o666 & ~current_umask())
         write(tmp_path)
+        os.chmod(tmp_path, 0o666 & ~current_umask())  # after: some writers replace the file (safetensors: 0600)
         with open(tmp_path, "rb") as fh:
             os.fsync(fh.fileno())
         fault("io.before_replace")
@@ -91,20 +151,11 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 
 
 # --------------------------------------------------------------------------- untrusted reads
-def read_text(path: str | Path, what: str, fix: str, max_bytes: int = 4 * MIB) -> str:
-    """The UTF-8 text of ``path`` (a ``what``: 'config', 'manifest', ...); one-line errors with ``fix``."""
+def read_text(path: str | Path, what: str, fix: str, max_bytes: int = 4 * MIB, follow: bool = True) -> str:
+    """The UTF-8 text of ``path`` (a ``what``: 'config', 'manifest', ...); one-line errors with ``fix``.
+    ``follow=False``: a file inside a run, where a symbolic link is refused rather than followed."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(max_bytes + 1)
-    except IsADirectoryError:
-        raise PixelpilotError(f"{what} {path} is a folder, not a file; {fix}") from None
-    except FileNotFoundError:
-        raise PixelpilotError(f"{what} {path} not found; {fix}") from None
-    except OSError as exc:
-        raise PixelpilotError(f"{what} {path} cannot be read ({exc.strerror}); {fix}") from None
-    if len(data) > max_bytes:
-        raise PixelpilotError(f"{what} {path} is larger than {max_bytes // 1024:,} KiB; {fix}")
+    data = read_bytes(path, what, fix, max_bytes, follow)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -114,9 +165,10 @@ def read_text(path: str | Path, what: str, fix: str, max_bytes: int = 4 * MIB) -
     return text
 
 
-def read_json(path: str | Path, what: str, fix: str, expect: type = dict, max_bytes: int = 16 * MIB) -> Any:
+def read_json(path: str | Path, what: str, fix: str, expect: type = dict, max_bytes: int = 16 * MIB,
+              follow: bool = True) -> Any:
     """A JSON file whose top level is an ``expect`` (dict or list); NaN/Infinity are refused."""
-    text = read_text(path, what, fix, max_bytes)
+    text = read_text(path, what, fix, max_bytes, follow)
 
     def no_constants(name: str) -> Any:
         raise ValueError(f"{name} is not JSON")

@@ -9,6 +9,7 @@ import numpy as np
 from pixelpilot.config import RunConfig
 from pixelpilot.core.actuators import action_names
 from pixelpilot.core.io import atomic_write_json
+from pixelpilot.core.metrics import declared_metrics
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.policy import Policy, load_policy
 from pixelpilot.evaluation.record import EpisodeVideos, env_fps, make_video_env
@@ -28,6 +29,21 @@ def episode_summary(ep: Episodes, n_actions: int) -> dict:
         "returns": [float(x) for x in r],
         **ep.summary,
     }
+
+
+# the numbers every evaluation's metrics.json holds, whatever the world
+EVALUATION_FIGURES = ("episodes", "mean_return", "std_return", "min_return", "max_return", "mean_length",
+                      "checkpoint_step")
+
+
+def evaluation_figures(cfg: RunConfig) -> list[str]:
+    """The numbers an evaluation of ``cfg``'s runs writes: the return statistics and the metrics its
+    evaluation env declares (what a sweep's table may read)."""
+    env = make_env(cfg.env, evaluation=True)
+    try:
+        return [*EVALUATION_FIGURES, *(m.name for m in declared_metrics(env))]
+    finally:
+        env.close()
 
 
 def run_episodes(policy, cfg: RunConfig, episodes: int, seed: int, epsilon: float = 0.0,
@@ -74,4 +90,4 @@ def evaluate_run(run_dir: str | Path, episodes: int | None = None, seed: int | N
     return metrics
 
 
-__all__ = ["Policy", "bootstrap_ci", "episode_summary", "evaluate_run", "load_policy", "run_episodes"]
+__all__ = ["EVALUATION_FIGURES", "Policy", "bootstrap_ci", "episode_summary", "evaluate_run", "evaluation_figures", "load_policy", "run_episodes"]

@@ -21,9 +21,11 @@ best.json may only name a folder or file inside this run's checkpoints, and weig
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
+import os
 import re
 import shutil
 from pathlib import Path
@@ -32,24 +34,71 @@ from typing import Annotated, Any
 import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load as load_bytes
+from safetensors.torch import save_file
 
-from pixelpilot.config import RunConfig, config_from_dict, parse_yaml
+from pixelpilot.config import RunConfig, code_modules, config_from_dict, parse_yaml
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.faults import fault
-from pixelpilot.core.io import MIB, atomic_write, atomic_write_json, fsync_dir, fsync_tree, read_json, read_text
+from pixelpilot.core.trust import check_module
+from pixelpilot.core.io import (
+    MIB,
+    atomic_write,
+    atomic_write_json,
+    follow_umask,
+    fsync_dir,
+    fsync_tree,
+    read_bytes,
+    read_json,
+    read_text,
+    refuse_link,
+)
 
 STEP_DIR = re.compile(r"^step_(\d{12})(?:-(\d{1,6}))?$")  # step_000000010000, or -1.. for a re-save
 BEST_FILE = re.compile(r"^model(?:-\d{1,15})?\.safetensors$")
 CONFIG_MAX_BYTES = 1 * MIB
+WEIGHTS_MAX_BYTES = 64 * 1024 * MIB
+LINK_FIX = "replace the link with the run's own file or folder, or retrain"
 
 
 def saved_config(run_dir: str | Path) -> RunConfig:
+    """A run's config.yaml, checked: no link, not empty, and (unless trusted) no code outside pixelpilot."""
     path = Path(run_dir) / "config.yaml"
+    refuse_link(path, "run config", LINK_FIX)
     if not path.is_file():
         raise PixelpilotError(f"{run_dir} is not a pixelpilot run (no config.yaml); pass a runs/<name> folder")
-    text = read_text(path, "run config", "restore the run's config.yaml or retrain", CONFIG_MAX_BYTES)
-    return config_from_dict(parse_yaml(text, str(path)), str(path))
+    fix = "restore the run's config.yaml or retrain"
+    data = parse_yaml(read_text(path, "run config", fix, CONFIG_MAX_BYTES, follow=False), str(path))
+    if not data:  # an empty file would load as every default: a different run, not this one
+        raise PixelpilotError(f"run config {path} is empty; {fix}")
+    cfg = config_from_dict(data, str(path))
+    check_config_code(cfg, path)
+    return cfg
+
+
+def check_config_code(cfg: RunConfig, source: Path) -> None:
+    """A loaded run imports no code outside pixelpilot and gymnasium unless trusted (core.trust)."""
+    for key, module in code_modules(cfg):
+        check_module(module, key, str(source))
+
+
+def save_tensors(tensors: dict[str, torch.Tensor], path: Path) -> None:
+    """safetensors' own writer, then the mode the umask gives (it creates its files 0600). A write the
+    file system refuses (a full disk) is an OSError naming the file, as Python's own writes are."""
+    try:
+        save_file(tensors, str(path))
+    except SafetensorError as exc:
+        text = str(exc)
+        code = next((c for c in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT) if os.strerror(c) in text), errno.EIO)
+        raise OSError(code, os.strerror(code), str(path)) from None
+    follow_umask(path)
+
+
+def check_no_links(folder: Path, what: str) -> None:
+    """Nothing in a checkpoint folder (weights, state, replay arrays) may be a symbolic link."""
+    refuse_link(folder, what, LINK_FIX)
+    for p in folder.rglob("*"):
+        refuse_link(p, what, LINK_FIX)
 
 
 def config_identity(cfg_dict: dict) -> dict:
@@ -127,11 +176,17 @@ def _shape_error(path: Path, exc: ValidationError) -> PixelpilotError:
 def read_state(path: Path) -> dict:
     """A checkpoint's state.json, checked (counters are whole numbers >= 0, RNG states well formed)."""
     f = path / "state.json"
-    raw = read_json(f, "checkpoint state", "resume from an earlier checkpoint or retrain")
+    raw = read_json(f, "checkpoint state", "resume from an earlier checkpoint or retrain", follow=False)
     try:
         _State.model_validate(raw)
     except ValidationError as exc:
         raise _shape_error(f, exc) from None
+    m = STEP_DIR.match(path.name)
+    steps = raw["counters"]["env_steps"]
+    if m and int(m.group(1)) != steps:  # the folder is named by the step it saved: counters of another
+        raise PixelpilotError(f"{f}: its counters say env step {steps:,} but the checkpoint is {path.name}; the "
+                              "checkpoint is damaged: resume from an earlier one (delete this step folder and "
+                              "checkpoints/latest.json) or retrain")
     return raw
 
 
@@ -214,15 +269,20 @@ class Checkpointer:
         final = self.dir / name
         tmp = self.dir / f".tmp-{name}"
         shutil.rmtree(tmp, ignore_errors=True)
+        self._check_dir()
         tmp.mkdir(parents=True)
-        save_file(model, str(tmp / "model.safetensors"))
-        save_file(opt_tensors, str(tmp / "optimizer.safetensors"))
-        state = {**state, "optimizer": opt_meta, "has_replay": replay is not None}
-        (tmp / "state.json").write_text(json.dumps(state, indent=1, allow_nan=False), encoding="utf-8")
-        if replay is not None:
-            replay.save(tmp / "replay")
-        fault("checkpoint.files_written")
-        fsync_tree(tmp)
+        try:
+            save_tensors(model, tmp / "model.safetensors")
+            save_tensors(opt_tensors, tmp / "optimizer.safetensors")
+            state = {**state, "optimizer": opt_meta, "has_replay": replay is not None}
+            (tmp / "state.json").write_text(json.dumps(state, indent=1, allow_nan=False), encoding="utf-8")
+            if replay is not None:
+                replay.save(tmp / "replay")
+            fault("checkpoint.files_written")
+            fsync_tree(tmp)
+        except BaseException:  # a full disk, a file-size limit: no half-written folder is left behind
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
         fault("checkpoint.fsynced")
         if final.exists():  # an unnamed leftover (a kill before latest.json named it): not the loadable one
             shutil.rmtree(final)
@@ -243,9 +303,11 @@ class Checkpointer:
         model = _cpu(model)
         check_finite(model, f"best checkpoint at step {step:,}", "the run diverged; lower agent.learning_rate")
         folder = self.dir / "best"
+        self._check_dir()
+        refuse_link(folder, "best checkpoint folder", LINK_FIX)
         folder.mkdir(parents=True, exist_ok=True)
         file = f"model-{step}.safetensors"
-        atomic_write(folder / file, lambda p: save_file(model, str(p)))
+        atomic_write(folder / file, lambda p: save_tensors(model, p))
         fault("best.files_written")
         atomic_write_json(folder / "best.json", {"step": step, "mean_return": float(mean_return), "file": file,
                                                 **({"picked_by": picked_by} if picked_by else {})})
@@ -257,13 +319,20 @@ class Checkpointer:
         fault("best.pruned")
         return folder
 
+    def _check_dir(self) -> None:
+        """checkpoints/ must be this run's own folder: a link to another run's would be written and pruned."""
+        refuse_link(self.dir, "checkpoint folder", LINK_FIX)
+
     def _step_dirs(self) -> list[Path]:
         """Complete checkpoint folders, oldest first (temporary folders start with '.')."""
+        self._check_dir()
         if not self.dir.is_dir():
             return []
         found = []
         for p in self.dir.iterdir():
             m = STEP_DIR.match(p.name)
+            if m:
+                refuse_link(p, "checkpoint", LINK_FIX)
             if m and p.is_dir():
                 found.append((int(m.group(1)), int(m.group(2) or 0), p))
         return [p for *_, p in sorted(found)]
@@ -277,14 +346,17 @@ class Checkpointer:
 
     # ------------------------------------------------------------------ loading
     def has_any(self) -> bool:
+        self._check_dir()
         return (self.dir / "latest.json").is_file() or bool(self._step_dirs())
 
     def _pointer_target(self) -> Path | None:
+        self._check_dir()
         pointer = self.dir / "latest.json"
+        fix = "delete it to resume from the newest step_* folder"
+        refuse_link(pointer, "checkpoint pointer", fix)
         if not pointer.is_file():
             return None
-        fix = "delete it to resume from the newest step_* folder"
-        raw = read_json(pointer, "checkpoint pointer", fix, max_bytes=64 * 1024)
+        raw = read_json(pointer, "checkpoint pointer", fix, max_bytes=64 * 1024, follow=False)
         name, step = raw.get("path"), raw.get("step")
         if not isinstance(name, str) or not STEP_DIR.match(name):
             raise PixelpilotError(f"{pointer}: 'path' must name a step_* folder of this run (got {name!r}); {fix}")
@@ -309,11 +381,14 @@ class Checkpointer:
     def load_best(self) -> tuple[dict[str, torch.Tensor], int]:
         path = self.dir / "best"
         pointer = path / "best.json"
+        self._check_dir()
+        if path.is_dir() or path.is_symlink():
+            check_no_links(path, "best checkpoint")
         if not pointer.is_file():
             raise PixelpilotError(f"{self.dir.parent} has no best checkpoint; train with eval.interval > 0 "
                                   "or evaluate the latest one")
         fix = "evaluate the latest checkpoint (--checkpoint latest) or retrain"
-        raw = read_json(pointer, "best checkpoint", fix, max_bytes=64 * 1024)
+        raw = read_json(pointer, "best checkpoint", fix, max_bytes=64 * 1024, follow=False)
         step, file = raw.get("step"), raw.get("file", "model.safetensors")
         if type(step) is not int or step < 0:
             raise PixelpilotError(f"{pointer}: 'step' must be a whole number >= 0 (got {step!r}); {fix}")
@@ -327,6 +402,7 @@ class Checkpointer:
     def load(path: Path, device: torch.device | str = "cpu") -> tuple[dict[str, torch.Tensor], dict, dict]:
         """(model tensors, optimizer state dict, state) of one checkpoint folder, all checked."""
         fix = "resume from an earlier checkpoint or retrain"
+        check_no_links(path, "checkpoint")
         model = _load_tensors(path / "model.safetensors", device, fix)
         check_finite(model, f"checkpoint {path}/model.safetensors", fix)
         opt_tensors = _load_tensors(path / "optimizer.safetensors", device, fix)
@@ -336,10 +412,12 @@ class Checkpointer:
 
 
 def _load_tensors(file: Path, device: torch.device | str, fix: str) -> dict[str, torch.Tensor]:
+    refuse_link(file, "checkpoint weights", LINK_FIX)
     if not file.is_file():
         raise PixelpilotError(f"checkpoint {file.parent} is missing or corrupt ({file.name} is missing); {fix}")
+    data = read_bytes(file, "checkpoint weights", fix, WEIGHTS_MAX_BYTES, follow=False)  # O_NOFOLLOW
     try:
-        return load_file(str(file), device=str(device))
+        return {k: v.to(device) for k, v in load_bytes(data).items()}
     except (OSError, SafetensorError, ValueError, RuntimeError) as exc:
         first = str(exc).splitlines()[0][:100] if str(exc) else ""
         raise PixelpilotError(f"checkpoint {file.parent} is missing or corrupt ({file.name}: {type(exc).__name__}"

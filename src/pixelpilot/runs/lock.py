@@ -14,6 +14,7 @@ import shutil
 from pathlib import Path
 
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.io import open_regular
 
 LOCK_NAME = ".lock"
 
@@ -33,9 +34,34 @@ class RunLock:
         if self.dir.exists() and not self.dir.is_dir():
             raise PixelpilotError(f"{self.flag} {self.dir} is a file, not a folder; choose a folder for the run")
         self.created = not self.dir.exists()
+        self.top = self.dir  # the outermost folder this lock creates (parents of --out included)
+        while self.created and not self.top.parent.exists():
+            self.top = self.top.parent
         self.dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self._lock()
+        except BaseException:
+            self._remove_created()
+            raise
+        return self
+
+    def _remove_created(self) -> None:
+        """Remove the folders this lock made if nothing but the lock was written into them."""
+        if not self.created:
+            return
+        if {p.name for p in self.dir.iterdir()} <= {LOCK_NAME}:
+            shutil.rmtree(self.dir, ignore_errors=True)
+            d = self.dir.parent
+            while d != self.top.parent and d.is_dir() and not any(d.iterdir()):
+                d.rmdir()
+                d = d.parent
+
+    def _lock(self) -> None:
         path = self.dir / LOCK_NAME
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        # O_NOFOLLOW and a regular file only: a .lock that is a link (or a FIFO) is not this run's, and
+        # truncating it would truncate whatever it points to
+        fd = open_regular(path, "lock file", "delete it (the run makes its own lock) and retry", follow=False,
+                          flags=os.O_RDWR | os.O_CREAT)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -48,13 +74,11 @@ class RunLock:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self.fd = fd
-        return self
 
     def release(self) -> None:
         if self.fd is None:
             return
-        if self.created and {p.name for p in self.dir.iterdir()} == {LOCK_NAME}:
-            shutil.rmtree(self.dir, ignore_errors=True)
+        self._remove_created()
         os.close(self.fd)  # closing the descriptor drops the flock
         self.fd = None
 

@@ -15,6 +15,7 @@ check are recognised too):
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 from pixelpilot.core.errors import PixelpilotError
@@ -51,19 +52,62 @@ def _holds(folder: Path) -> str:
     return "files pixelpilot did not write"
 
 
+# the folders a task keeps its runs in: run/, or NAME-seedN/ (one per seed of a comparison)
+TASK_RUN = re.compile(rf"^(?:{RUN_SUBDIR}|[A-Za-z0-9][A-Za-z0-9._-]*-seed\d+)$")
+# what a run writes into its own folder: no command's --out may go there
+RUN_OWN = ("checkpoints", "tb", RUN_SUBDIR, "config.yaml", ".lock")
+
+
 def _made_by(folder: Path, command: str) -> bool:
     if command == "attack":
         return _is_attack_output(folder) and not is_run(folder) and not (folder / RUN_SUBDIR).exists()
     if command == "run":
         if is_run(folder) or _is_attack_output(folder):
             return False
-        return any(p.is_dir() and is_run(p) for p in folder.iterdir())
+        # a task's own run folder, by the names tasks give them (a user's folder holding some run is not one)
+        return any(TASK_RUN.match(p.name) and p.is_dir() and is_run(p) for p in folder.iterdir())
     raise ValueError(command)
 
 
-def check_output(out: str | Path, command: str, force: bool, flag: str = "--out") -> Path:
-    """Refuse ``out`` unless it is new, empty, was written by ``command`` before, or ``force``."""
+def check_not_in_run(out: str | Path, flag: str = "--out", own_run: Path | None = None) -> None:
+    """``out`` may not sit inside a run folder (its checkpoints, logs, or a run beside them): that would
+    write into another run. An attack's results may go inside the run it attacks (``RUN/attack``),
+    never into what the run writes itself (checkpoints/, tb/)."""
+    out = Path(out).absolute()
+    own = Path(own_run).resolve() if own_run is not None else None
+    child = out
+    for parent in out.parents:
+        if is_run(parent):
+            real = parent.resolve()
+            if real != own or child.name in RUN_OWN:
+                where = "the run it attacks" if real == own else "another run"
+                raise PixelpilotError(f"{flag} {out} is inside {where} ({parent}); a command writes only into "
+                                      "its own folder: choose a folder outside the run")
+        child = parent
+
+
+def check_new_run(out: str | Path, flag: str = "--out") -> None:
+    """train/defend ``--out``: a new or empty folder (or one holding a run: train says to resume it),
+    never a folder of the user's own files (a progress.jsonl there would be appended to)."""
     out = Path(out)
+    check_not_in_run(out, flag)
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        what = "a symbolic link" if out.is_symlink() else "a file"
+        raise PixelpilotError(f"{flag} {out} is {what}, not a folder; choose a new folder for the run")
+    if not out.is_dir() or is_run(out) or (out / "checkpoints").is_dir():
+        return
+    names = sorted(p.name for p in out.iterdir() if p.name != ".lock")
+    if names:
+        shown = ", ".join(names[:4]) + (", ..." if len(names) > 4 else "")
+        raise PixelpilotError(f"{flag} {out} already holds files pixelpilot did not write ({shown}); choose a new "
+                              "or empty folder for the run")
+
+
+def check_output(out: str | Path, command: str, force: bool, flag: str = "--out", own_run: Path | None = None) -> Path:
+    """Refuse ``out`` unless it is new, empty, was written by ``command`` before, or ``force``; and
+    (force or not) unless it is outside every run but ``own_run``."""
+    out = Path(out)
+    check_not_in_run(out, flag, own_run)
     if out.exists() and not out.is_dir():
         raise PixelpilotError(f"{flag} {out} is a file, not a folder; choose a folder for the results")
     if not out.exists() or force or not any(out.iterdir()) or _made_by(out, command):
@@ -85,4 +129,4 @@ def check_evaluation_target(run_dir: Path, force: bool) -> None:
                           "to replace it")
 
 
-__all__ = ["check_evaluation_target", "check_output"]
+__all__ = ["check_evaluation_target", "check_new_run", "check_not_in_run", "check_output"]

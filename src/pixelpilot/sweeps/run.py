@@ -19,8 +19,10 @@ import json
 import time
 from pathlib import Path
 
+from pixelpilot.config import config_from_dict
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write_json
+from pixelpilot.evaluation.evaluate import evaluation_figures
 from pixelpilot.sweeps.cluster import check_address, ray_session
 from pixelpilot.sweeps.spec import SCHEDULERS, parse_grid, parse_seeds, plan_sweep, read_sweep_section
 from pixelpilot.sweeps.table import write_results
@@ -84,6 +86,10 @@ def run_sweep(config: Path | None, task: str | None, grid_items: list[str], seed
     out = Path(out)
     saved = _check_out(out)
     plan = plan_sweep(config, task, grid, seed_list, overrides, quiet=quiet)
+    figures = evaluation_figures(config_from_dict(plan.trials[0].config))
+    if metric not in figures:  # before any trial trains: the table could never be filled
+        raise PixelpilotError(f"--metric {metric}: the trials' metrics.json will not hold it; pick one of: "
+                              f"{', '.join(figures)}")
     sweep = {**plan.to_json(), "out": str(out.resolve()), "scheduler": scheduler}
     if saved is not None and (saved.get("trials") != sweep["trials"] or saved.get("scheduler") != scheduler):
         raise PixelpilotError(f"--out {out} holds a different sweep (another grid, seed list, config or scheduler); "

@@ -193,6 +193,9 @@ def plan_sweep(config: Path | None, task: str | None, grid: dict[str, list[Any]]
                overrides: list[str], quiet: bool = True) -> SweepPlan:
     if config is not None:
         _read_yaml(config)  # a missing or unreadable file is named once, before any setting
+    if "train.seed" in grid:  # each trial's seed is set from the seed list: a grid over it would be overwritten
+        raise PixelpilotError("--grid train.seed: a sweep's seeds come from --seeds (or sweep.seeds); drop "
+                              "train.seed from the grid and pass its values as --seeds")
     keys = list(grid)
     settings = [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
     if len(settings) * len(seeds) > MAX_TRIALS:

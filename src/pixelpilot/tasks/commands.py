@@ -25,7 +25,7 @@ from pixelpilot.robustness.defenses import defended_config
 from pixelpilot.robustness.grid import run_attack_grid
 from pixelpilot.runs.checkpoints import saved_config
 from pixelpilot.runs.folder import find_run
-from pixelpilot.runs.outputs import check_evaluation_target, check_output
+from pixelpilot.runs.outputs import check_evaluation_target, check_new_run, check_not_in_run, check_output
 from pixelpilot.tasks.common import train_config
 from pixelpilot.tasks.registry import TaskOptions, get_task
 from pixelpilot.training.loop import TrainResult
@@ -65,7 +65,9 @@ def train_command(config: Path | None, overrides: list[str], out: Path | None, r
         return train_config(cfg, run_dir, resume=True, quiet=quiet)
     cfg = load_config(config, overrides)
     _no_task_section(cfg, config)
-    return train_config(cfg, out or Path("runs") / cfg.name, quiet=quiet)
+    out = out or Path("runs") / cfg.name
+    check_new_run(out)
+    return train_config(cfg, out, quiet=quiet)
 
 
 def check_video(video: int | None) -> int:
@@ -108,8 +110,9 @@ def attack_command(run: Path, out: Path, attacks: list[str], episodes: int | Non
     check_play_args(episodes, seed)
     video = check_video(video)
     eval_kwargs = parse_env_overrides(env_overrides or [])
-    check_output(out, "attack", force)
-    m = run_attack_grid(find_run(run), attacks or None, episodes=episodes, seed=seed, out=out,
+    run_dir = find_run(run)
+    check_output(out, "attack", force, own_run=run_dir)
+    m = run_attack_grid(run_dir, attacks or None, episodes=episodes, seed=seed, out=out,
                         checkpoint=checkpoint, defense=defense, per_sensor=per_sensor, device=device,
                         eval_kwargs=eval_kwargs or None, video=video)
     return {"clean": round(m["clean"]["mean_return"], 4),
@@ -120,8 +123,8 @@ def attack_compare_command(run: Path, compare: Path, out: Path, attacks: list[st
                            seed: int | None, checkpoint: str | None, defense: str | None, per_sensor: bool,
                            device: str, force: bool = False) -> dict:
     check_play_args(episodes, seed)
-    check_output(out, "attack", force)
     run = find_run(run)
+    check_output(out, "attack", force, own_run=run)
     if not (Path(compare) / "metrics.json").is_file() or (Path(compare) / "config.yaml").is_file():
         compare = find_run(compare, "--compare")
     kw = {"checkpoint": checkpoint, "defense": defense, "per_sensor": per_sensor, "device": device}
@@ -141,6 +144,7 @@ def defend_command(run: Path, specs: list[str], out: Path, overrides: list[str] 
     """Retrain a defended copy of a run into ``out``; everything is checked before ``out`` is written."""
     run_dir, out = find_run(run), Path(out)
     cfg = defended_config(saved_config(run_dir), specs, overrides)
+    check_not_in_run(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise PixelpilotError(f"--out {out} is not an empty folder; choose a new folder for the defended run")
     return train_config(cfg, out, quiet=quiet)
