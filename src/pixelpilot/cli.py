@@ -28,6 +28,7 @@ from pathlib import Path
 
 import pixelpilot.core.gl  # noqa: F401  (before any task imports mujoco: the offscreen GL backend)
 from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.streams import ensure_standard_streams
 from pixelpilot.core.trust import ALLOW_VAR, trust_all_code
 from pixelpilot.sweeps import run_sweep
 from pixelpilot.tasks import commands
@@ -261,20 +262,9 @@ def cmd_envs(args) -> int:
 
 
 def _standard_streams() -> None:
-    """A closed stdin, stdout or stderr (``2>&-``) gets /dev/null: otherwise the next file opened takes
-    its descriptor, and whatever writes to stderr (a library's warning) writes into that file."""
-    for fd in (0, 1, 2):
-        try:
-            os.fstat(fd)
-        except OSError:
-            null = os.open(os.devnull, os.O_RDWR)
-            if null != fd:
-                os.dup2(null, fd)
-                os.close(null)
-    if sys.stderr is None:
-        sys.stderr = open(2, "w", closefd=False)
-    if sys.stdout is None:
-        sys.stdout = open(1, "w", closefd=False)
+    """Closed descriptors got /dev/null when pixelpilot was imported (pixelpilot.core.streams); here the
+    rest of what the machine may do to a command line tool."""
+    ensure_standard_streams()
     # run folders may have names that are not UTF-8: print their bytes as they are
     for stream in (sys.stdout, sys.stderr):
         if hasattr(stream, "reconfigure"):
@@ -285,6 +275,19 @@ def _standard_streams() -> None:
             signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         except ValueError:  # not the main thread (main() called from a library's worker)
             pass
+
+
+def _check_paths(args) -> None:
+    """Paths that are not UTF-8 (bytes from another encoding): refused before any work, since the run's
+    logs (TensorBoard's) and reports cannot name them."""
+    for name, value in vars(args).items():
+        if isinstance(value, Path):
+            try:
+                str(value).encode("utf-8")
+            except UnicodeEncodeError as exc:
+                bad = str(value)[exc.start].encode("utf-8", "surrogateescape")
+                raise PixelpilotError(f"--{name.replace('_', '-')} {value}: the path is not UTF-8 text (byte 0x"
+                                      f"{bad.hex()} at {exc.start}); rename it, or choose a UTF-8 path")
 
 
 def _error(text: str) -> None:
@@ -325,6 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "trust_code", False):
         trust_all_code()
     try:
+        _check_paths(args)
         status = {"train": cmd_train, "evaluate": cmd_evaluate, "run": cmd_run, "attack": cmd_attack,
                   "defend": cmd_defend, "export": cmd_export, "serve": cmd_serve, "sweep": cmd_sweep,
                   "detect": cmd_detect, "envs": cmd_envs}[args.command](args)

@@ -15,9 +15,10 @@ from torch import nn
 
 from pixelpilot.config import AgentConfig, NetworkConfig
 from pixelpilot.core.batch import batch_size, map_obs, take
-from pixelpilot.core.errors import PixelpilotError
+from pixelpilot.core.errors import ConfigError, PixelpilotError
 from pixelpilot.core.symmetry import ActionTable
 from pixelpilot.models import GroupAveraged, build_q_network
+from pixelpilot.replay.buffer import available_memory_bytes
 
 # (online Q-network, observation batch, observation space) -> observation batch of the same shape:
 # e.g. adversarial examples for robust training (pixelpilot.robustness.defenses).
@@ -52,6 +53,30 @@ def make_adam(params, lr: float, eps: float) -> torch.optim.Optimizer:
         return torch.optim.Adam(params, lr=lr, eps=eps)
 
 
+# float32 bytes per parameter a learner holds: online and target weights, the gradient, Adam's two moments
+BYTES_PER_PARAMETER = 4 * 5
+
+
+def check_network_fits(observation_space: gym.Space, action_space: gym.Space, network: NetworkConfig,
+                       dueling: bool, max_fraction: float = 0.8) -> None:
+    """Count the Q-network's parameters on torch's meta device (no memory) and refuse one whose weights,
+    target, gradient and optimizer state cannot fit in the memory available, as the replay buffer does,
+    before the allocation fails or the machine swaps."""
+    try:
+        with torch.device("meta"):
+            probe = build_q_network(observation_space, action_space, network, dueling=dueling)
+    except PixelpilotError:
+        raise
+    except Exception:  # a plug-in that cannot be built on the meta device: the real build checks it
+        return
+    n = sum(p.numel() for p in probe.parameters())
+    need, avail = n * BYTES_PER_PARAMETER, available_memory_bytes()
+    if need > max_fraction * avail:
+        raise ConfigError(f"network: {n:,} parameters need {need / 2**30:,.1f} GiB (weights, target, gradients and "
+                          f"Adam's state) but {avail / 2**30:,.1f} GiB is available; make network.hidden_sizes, "
+                          "fc_size or filters smaller")
+
+
 @dataclass
 class UpdateInfo:
     loss: torch.Tensor       # scalar, detached
@@ -72,6 +97,7 @@ class QActor:
             # flushing them to zero changes no result that matters and keeps updates fast.
             torch.set_flush_denormal(True)
         self.n_actions = int(action_space.n)
+        check_network_fits(observation_space, action_space, network, agent.dueling)
         self.q = build_q_network(observation_space, action_space, network, dueling=agent.dueling).to(self.device)
         self.optimizer = make_adam(self.q.parameters(), agent.learning_rate, agent.adam_eps)
         # Only networks with dropout/batch-norm need switching to eval mode for acting.

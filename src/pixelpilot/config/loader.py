@@ -177,9 +177,10 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
     if path is not None:
         path = Path(path)
         source = str(path)
-        if not path.is_file():
+        if not path.exists() or path.is_dir():
             what = "is a folder, not a file" if path.is_dir() else "not found"
             raise ConfigError(f"config file {path} {what}; pass an existing YAML file")
+        # a FIFO or a device (/dev/zero) is refused by read_text, which never blocks on one
         data = parse_yaml(read_text(path, "config file", "save it as UTF-8 YAML", MAX_BYTES), source=source)
         data = _top_level(data, source)
     data = apply_overrides(data, list(overrides or []))

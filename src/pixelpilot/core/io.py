@@ -9,9 +9,11 @@ else with one :class:`PixelpilotError` line naming the file and the fix.
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import json
 import os
+import shutil
 import stat
 import tempfile
 from collections.abc import Callable
@@ -180,3 +182,97 @@ def read_json(path: str | Path, what: str, fix: str, expect: type = dict, max_by
     if not isinstance(obj, expect):
         raise PixelpilotError(f"{what} {path} holds a JSON {type(obj).__name__}, not a {expect.__name__}; {fix}")
     return obj
+
+
+# --------------------------------------------------------------------------- folders that commit whole
+RENAME_EXCHANGE = 2  # linux/fs.h: swap two paths in one step
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap ``a`` and ``b`` atomically (Linux renameat2); False where the system cannot."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd = -100
+    ok = fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), RENAME_EXCHANGE) == 0
+    if not ok and ctypes.get_errno() not in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()), str(b))
+    return ok
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _sweep_stale(out: Path) -> None:
+    """Staging folders beside ``out`` whose process is gone (killed before it committed or cleaned up)."""
+    for p in out.parent.glob(f".{out.name}.staging-*"):
+        pid = p.name.removeprefix(f".{out.name}.staging-").split("-")[0]
+        if pid.isdigit() and not _alive(int(pid)) and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+
+
+class StagedFolder:
+    """``with StagedFolder(out) as stage:`` write a command's files into ``stage`` (a folder beside
+    ``out``); when the block ends without an error, ``stage`` becomes ``out`` in one rename (an
+    existing ``out`` swapped out atomically, then removed), so ``out`` holds the old set of files or
+    the new set, never a mix. On an error nothing is left: no staging folder, and no ``out`` or parent
+    folder that was not there before. ``keep=True`` starts the stage with (hard links to) ``out``'s
+    files, for writing into a folder that holds other files too."""
+
+    def __init__(self, out: str | Path, keep: bool = False):
+        self.out, self.keep = Path(out), keep
+        self.stage: Path | None = None
+        self.made: Path | None = None  # the outermost parent folder this created
+
+    def __enter__(self) -> Path:
+        parent = self.out.parent
+        while not parent.exists():
+            self.made, parent = parent, parent.parent
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        _sweep_stale(self.out)
+        self.stage = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.staging-{os.getpid()}-", dir=self.out.parent))
+        os.chmod(self.stage, 0o777 & ~current_umask())
+        if self.keep and self.out.is_dir():
+            shutil.copytree(self.out, self.stage, symlinks=True, dirs_exist_ok=True, copy_function=_link_or_copy)
+        return self.stage
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc_type is None:
+                self._commit()
+        finally:
+            if self.stage is not None and self.stage.exists():
+                shutil.rmtree(self.stage, ignore_errors=True)
+            if exc_type is not None and self.made is not None and not self.out.exists():
+                shutil.rmtree(self.made, ignore_errors=True)
+
+    def _commit(self) -> None:
+        fsync_tree(self.stage)
+        fault("staged.before_swap")
+        if self.out.is_dir() and not self.out.is_symlink():
+            if not _exchange(self.stage, self.out):  # no renameat2: two renames (a kill between leaves the old set)
+                old = self.out.parent / f".{self.out.name}.staging-{os.getpid()}-old"
+                os.rename(self.out, old)
+                os.rename(self.stage, self.out)
+                self.stage = old
+        else:
+            os.rename(self.stage, self.out)
+            self.stage = None
+        fsync_dir(self.out.parent)
+        fault("staged.swapped")
+
+
+def _link_or_copy(src: str, dst: str) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)

@@ -24,6 +24,11 @@ def parse_target(target: str) -> tuple[str, str, int]:
     m = re.fullmatch(r"(udp|tcp)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})", target.strip())
     if not m or not 0 < int(m.group(3)) < 65536:
         raise PixelpilotError(f"--send {target!r}: {_FORM}")
+    host = m.group(2)
+    # a DNS name is at most 253 characters in labels of 1 to 63 (a longer one fails deep in the resolver)
+    if not host.startswith("[") and (len(host) > 253 or any(not 0 < len(label) <= 63 for label in host.split("."))):
+        raise PixelpilotError(f"--send {target!r}: {host[:40]!r}... is not a host name (at most 253 characters, "
+                              f"labels of 1 to 63); {_FORM}")
     return m.group(1), m.group(2).strip("[]"), int(m.group(3))
 
 

@@ -30,23 +30,67 @@ from pixelpilot.deploy.onnx import read_metadata
 from pixelpilot.deploy.send import check_target, open_sender
 
 
+_ORT_TYPES = {"uint8": "tensor(uint8)", "float32": "tensor(float)", "float64": "tensor(double)",
+              "int64": "tensor(int64)", "int32": "tensor(int32)"}
+MAX_SIDE = 8192  # a camera frame's side: a larger declared input is no camera model
+
+
+def _meta_error(path: Path, problem: str) -> PixelpilotError:
+    return PixelpilotError(f"--model {path}: {problem}; the file's pixelpilot metadata does not match its graph "
+                           "(edited or from elsewhere): export it again with pixelpilot export")
+
+
+def check_metadata(meta: dict, session, path: Path) -> None:
+    """The metadata serve reads (observation spec, action names) against the graph it will run, all
+    before the first frame: names, shapes and dtypes of the inputs, the ``q`` output, one name per action."""
+    spec = meta.get("observation")
+    if not isinstance(spec, list) or not spec or not all(isinstance(s, dict) for s in spec):
+        raise _meta_error(path, "'observation' is not a list of inputs")
+    graph_inputs = {i.name: i for i in session.get_inputs()}
+    if [s.get("name") for s in spec] != list(graph_inputs):
+        raise _meta_error(path, f"'observation' names {[s.get('name') for s in spec]!r} but the graph's inputs are "
+                                f"{list(graph_inputs)!r}")
+    for s in spec:
+        shape, dtype, node = s.get("shape"), s.get("dtype"), graph_inputs[s["name"]]
+        if not isinstance(shape, list) or not all(type(d) is int and 1 <= d <= MAX_SIDE for d in shape):
+            raise _meta_error(path, f"input {s['name']!r} has shape {shape!r}, not a list of sizes 1 to {MAX_SIDE}")
+        graph_shape = list(node.shape)[1:]
+        if len(graph_shape) != len(shape) or any(isinstance(g, int) and g != d for g, d in zip(graph_shape, shape)):
+            raise _meta_error(path, f"input {s['name']!r} is declared {shape} but the graph takes {graph_shape}")
+        if _ORT_TYPES.get(dtype) != node.type:
+            raise _meta_error(path, f"input {s['name']!r} is declared {dtype!r} but the graph takes {node.type}")
+    outputs = {o.name: o for o in session.get_outputs()}
+    if "q" not in outputs:
+        raise _meta_error(path, f"the graph has no output 'q' (it has {list(outputs)!r})")
+    q_shape = list(outputs["q"].shape)
+    names = meta.get("action_names")
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) and len(n) <= 200 for n in names):
+        raise _meta_error(path, "'action_names' is not a list of names")
+    if len(q_shape) != 2 or (isinstance(q_shape[1], int) and q_shape[1] != len(names)):
+        raise _meta_error(path, f"{len(names)} action names but the graph's q output is {q_shape}")
+
+
 class OnnxPolicy:
     def __init__(self, path: str | Path, threads: int = 1):
         path = Path(path)
         if not path.is_file():
             raise PixelpilotError(f"--model {path}: no such file; pass a model written by pixelpilot export")
         try:
-            self.meta = read_metadata(path)
             opts = ort.SessionOptions()
             opts.intra_op_num_threads = opts.inter_op_num_threads = threads
             self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnx/onnxruntime raise their own types for a damaged file
             raise PixelpilotError(f"--model {path}: not a loadable ONNX model ({type(exc).__name__}); "
                                   "export it again with pixelpilot export") from None
+        try:
+            self.meta = read_metadata(path)
+        except Exception as exc:  # a metadata value that is not JSON, or a file onnx cannot parse
+            raise _meta_error(path, f"its metadata does not read ({type(exc).__name__})") from None
         if "observation" not in self.meta:
             raise PixelpilotError(f"--model {path}: no pixelpilot metadata; export it with pixelpilot export")
+        check_metadata(self.meta, self.session, path)
         self.inputs = [s["name"] for s in self.meta["observation"]]
-        self.action_names = self.meta.get("action_names", [])
+        self.action_names = self.meta["action_names"]
         spec = self.meta.get("actuator")
         self.actuator: Actuator | None = actuator_from_spec(spec) if spec is not None else None
 
@@ -71,7 +115,16 @@ def frame_to_obs(frame_bgr: np.ndarray, shape: list[int]) -> np.ndarray:
     return np.ascontiguousarray(img.transpose(2, 0, 1))[None]
 
 
+MAX_CAMERA = 1023  # V4L2 numbers its devices /dev/video0..; OpenCV takes a C int
+
+
 def _open(source: str) -> cv2.VideoCapture:
+    if source.isdigit() and int(source) > MAX_CAMERA:
+        raise PixelpilotError(f"--source {source}: a camera index is 0 to {MAX_CAMERA} (0 is the first camera); "
+                              "pass an index or a video file")
+    if not source.isdigit() and "://" not in source and not Path(source).is_file():
+        raise PixelpilotError(f"--source {source}: cannot open it: no such video file, nor a camera index; pass 0 for the "
+                              "first camera or an existing video file")
     cap = cv2.VideoCapture(int(source)) if source.isdigit() else cv2.VideoCapture(source)
     if not cap.isOpened():
         raise PixelpilotError(f"--source {source}: cannot open it as a camera index or a video file")

@@ -5,6 +5,7 @@ device."""
 from __future__ import annotations
 
 import importlib
+import os
 
 import gymnasium as gym
 
@@ -20,7 +21,17 @@ _MODES = {"sync": "sync", "async": "async", "native": "vector_entry_point", "ray
 
 
 def env_kwargs(cfg: EnvConfig, evaluation: bool = False) -> dict:
-    return {**cfg.kwargs, **(cfg.eval_kwargs if evaluation else {})}
+    kwargs = {**cfg.kwargs, **(cfg.eval_kwargs if evaluation else {})}
+    check_display(kwargs, "env.eval_kwargs" if evaluation and "render_mode" in cfg.eval_kwargs else "env.kwargs")
+    return kwargs
+
+
+def check_display(kwargs: dict, where: str) -> None:
+    """``render_mode: human`` opens a window: on a machine without a display it would fail deep in
+    pygame or GLFW once the env first renders; refused here, before any work."""
+    if kwargs.get("render_mode") == "human" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise PixelpilotError(f"{where}.render_mode=human needs a display, and this machine has none (no DISPLAY "
+                              "or WAYLAND_DISPLAY); remove it, or use render_mode=rgb_array")
 
 
 def _known() -> str:

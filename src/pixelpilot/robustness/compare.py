@@ -23,6 +23,8 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import read_json
 from pixelpilot.robustness.grid import run_attack_grid
 from pixelpilot.runs import load_counters
+from pixelpilot.runs.checkpoints import config_identity, saved_config
+from pixelpilot.runs.folder import is_run
 
 GOAL = 0.8  # issue 5: a defended agent keeps at least 80 % of its clean score under the same attack
 
@@ -214,6 +216,52 @@ def read_attack_metrics(path: Path) -> dict | None:
     return m
 
 
+def _trained_as(cfg_dict: dict) -> dict:
+    """What two runs of a comparison must share: the config but its name, its training defense and its
+    evaluation settings (the grid sets its own episodes and seeds)."""
+    ident = config_identity(cfg_dict)
+    for key in ("name", "defense", "eval"):
+        ident.pop(key, None)
+    ident["env"].pop("vectorization", None)  # defend retrains a torch-batch run on the same world's numpy batch
+    return ident
+
+
+def check_comparable(run: Path, base: str | Path) -> None:
+    """``attack --compare BASE``: the vanilla side must be the same env and config as ``run`` (but its
+    defense), or the comparison and its "same config" label are false. BASE is a run or an earlier
+    attack's --out folder (its metrics name the run and env it attacked)."""
+    base = Path(base)
+    ours = saved_config(run).model_dump(mode="json")
+    done = read_attack_metrics(base) if base.is_dir() and not is_run(base) else None
+    if done is not None:
+        if done.get("env_id") != ours["env"]["id"]:
+            raise PixelpilotError(f"--compare {base}: that grid attacked {done.get('env_id')!r}, this run is "
+                                  f"{ours['env']['id']!r}; compare runs of the same env")
+        vanilla = Path(done["run"]) if isinstance(done.get("run"), str) else None
+        if vanilla is None or not is_run(vanilla):
+            return  # the vanilla run was moved: its env is all that can be checked
+        base = vanilla
+    theirs = saved_config(base).model_dump(mode="json")
+    if _trained_as(theirs)["env"] != _trained_as(ours)["env"]:
+        raise PixelpilotError(f"--compare {base}: another env ({theirs['env']['id']} with its kwargs) than {run} "
+                              f"({ours['env']['id']}); compare a run with the vanilla run of the same env")
+    a, b = _flat(_trained_as(theirs)), _flat(_trained_as(ours))
+    diff = sorted(k for k in set(a) | set(b) if a.get(k, None) != b.get(k, None))
+    if diff:
+        raise PixelpilotError(f"--compare {base}: not the same config as {run} (they differ in "
+                              f"{', '.join(diff[:5])}); compare a defended run with the vanilla run it was made from")
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 @contextmanager
 def staged_baseline(base: str | Path, out: str | Path, specs, episodes, seed, grid_kwargs: dict):
     """The vanilla grid for ``pixelpilot attack --compare BASE``. BASE is a run (its grid is run now
@@ -245,4 +293,4 @@ def staged_baseline(base: str | Path, out: str | Path, specs, episodes, seed, gr
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-__all__ = ["GOAL", "Baseline", "read_attack_metrics", "compare_grids", "render_comparison", "staged_baseline", "train_seconds"]
+__all__ = ["GOAL", "Baseline", "check_comparable", "read_attack_metrics", "compare_grids", "render_comparison", "staged_baseline", "train_seconds"]

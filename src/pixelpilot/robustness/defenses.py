@@ -211,6 +211,13 @@ def defense_hooks(cfg, hooks: TrainHooks | None = None) -> TrainHooks:
         specs = list(d.augment)
         hooks.wrap_env = lambda envs: augment_training_env(envs, specs)
     if d.adversarial is not None:
+        # a DQN samples no batch before learning_starts
+        first = max(d.adversarial.start_step, cfg.agent.learning_starts if cfg.agent.algo == "dqn" else 0)
+        if first >= cfg.train.total_timesteps:
+            raise PixelpilotError(f"defense.adversarial.start_step={d.adversarial.start_step}: the first adversarial "
+                                  f"batch would come at env step {first:,}, but the run trains "
+                                  f"{cfg.train.total_timesteps:,} (train.total_timesteps): the defense would never "
+                                  "start; lower start_step (or agent.learning_starts) or train longer")
         hooks.batch_transform = AdversarialBatches(d.adversarial, cfg.train.seed)
         hooks.batch_transform_start = d.adversarial.start_step
     return hooks

@@ -116,6 +116,13 @@ def check_output(out: str | Path, command: str, force: bool, flag: str = "--out"
                           f"choose a new folder, or pass --force to write into it anyway")
 
 
+def owns_output(out: str | Path, command: str) -> bool:
+    """Whether ``command``'s new set of files replaces all of ``out`` (new, empty, or its own earlier
+    output), rather than going in beside files it did not write (``--force``)."""
+    out = Path(out)
+    return not out.is_dir() or not any(out.iterdir()) or _made_by(out, command)
+
+
 def check_evaluation_target(run_dir: Path, force: bool) -> None:
     """``evaluate`` writes RUN/metrics.json: refuse to replace one that is not an evaluation's."""
     m = _metrics(run_dir)
@@ -129,4 +136,4 @@ def check_evaluation_target(run_dir: Path, force: bool) -> None:
                           "to replace it")
 
 
-__all__ = ["check_evaluation_target", "check_new_run", "check_not_in_run", "check_output"]
+__all__ = ["check_evaluation_target", "check_new_run", "check_not_in_run", "check_output", "owns_output"]

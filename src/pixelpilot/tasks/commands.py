@@ -16,16 +16,16 @@ import yaml
 from pixelpilot.config import RunConfig, config_from_dict, load_config
 from pixelpilot.config.schema import MAX_SEED
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.io import atomic_write_text
+from pixelpilot.core.io import StagedFolder, atomic_write_text
 from pixelpilot.deploy.onnx import export_onnx
 from pixelpilot.deploy.serve import serve
 from pixelpilot.evaluation.evaluate import evaluate_run
-from pixelpilot.robustness.compare import compare_grids, render_comparison, staged_baseline, train_seconds
+from pixelpilot.robustness.compare import check_comparable, compare_grids, render_comparison, staged_baseline, train_seconds
 from pixelpilot.robustness.defenses import defended_config
 from pixelpilot.robustness.grid import run_attack_grid
 from pixelpilot.runs.checkpoints import saved_config
 from pixelpilot.runs.folder import find_run
-from pixelpilot.runs.outputs import check_evaluation_target, check_new_run, check_not_in_run, check_output
+from pixelpilot.runs.outputs import check_evaluation_target, check_new_run, check_not_in_run, check_output, owns_output
 from pixelpilot.tasks.common import train_config
 from pixelpilot.tasks.registry import TaskOptions, get_task
 from pixelpilot.training.loop import TrainResult
@@ -112,9 +112,11 @@ def attack_command(run: Path, out: Path, attacks: list[str], episodes: int | Non
     eval_kwargs = parse_env_overrides(env_overrides or [])
     run_dir = find_run(run)
     check_output(out, "attack", force, own_run=run_dir)
-    m = run_attack_grid(run_dir, attacks or None, episodes=episodes, seed=seed, out=out,
-                        checkpoint=checkpoint, defense=defense, per_sensor=per_sensor, device=device,
-                        eval_kwargs=eval_kwargs or None, video=video)
+    # metrics, report and figures are staged beside OUT and swapped in together: the old set or the new one
+    with StagedFolder(out, keep=not owns_output(out, "attack")) as stage:
+        m = run_attack_grid(run_dir, attacks or None, episodes=episodes, seed=seed, out=stage,
+                            checkpoint=checkpoint, defense=defense, per_sensor=per_sensor, device=device,
+                            eval_kwargs=eval_kwargs or None, video=video)
     return {"clean": round(m["clean"]["mean_return"], 4),
             **{t: round(m["attacks"][t]["mean_return"], 4) for t in m["ranking"]}}
 
@@ -127,13 +129,15 @@ def attack_compare_command(run: Path, compare: Path, out: Path, attacks: list[st
     check_output(out, "attack", force, own_run=run)
     if not (Path(compare) / "metrics.json").is_file() or (Path(compare) / "config.yaml").is_file():
         compare = find_run(compare, "--compare")
+    check_comparable(run, compare)
     kw = {"checkpoint": checkpoint, "defense": defense, "per_sensor": per_sensor, "device": device}
-    with staged_baseline(compare, out, attacks or None, episodes, seed, kw) as base:
-        m = run_attack_grid(run, base.specs, episodes=base.episodes, seed=base.seed, out=out, **kw)
+    with StagedFolder(out, keep=not owns_output(out, "attack")) as stage, \
+            staged_baseline(compare, stage, attacks or None, episodes, seed, kw) as base:
+        m = run_attack_grid(run, base.specs, episodes=base.episodes, seed=base.seed, out=stage, **kw)
         c = compare_grids(base.metrics, {"defended": m}, train_s={"vanilla": base.train_s,
                                                                    "defended": train_seconds(run)})
-        atomic_write_text(out / "comparison.json", json.dumps(c, indent=2))
-        atomic_write_text(out / "comparison.md", render_comparison(c))
+        atomic_write_text(stage / "comparison.json", json.dumps(c, indent=2))
+        atomic_write_text(stage / "comparison.md", render_comparison(c))
         base.commit()
     s = c["summary"]["defended"]
     return {"goal_met": f"{s['goal_met']}/{s['attacks']}", "misses": s["misses"]}

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pixelpilot.config import RunConfig, load_config
+from pixelpilot.core.errors import ConfigError
 from pixelpilot.core.io import atomic_write_json, atomic_write_text
 from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.reporting.plots import plot_training_curve
@@ -18,9 +19,19 @@ def task_overrides(options: TaskOptions) -> list[str]:
     return cli_overrides(options.overrides, options.seed, options.device)
 
 
+def generic_config(options: TaskOptions, default_config: Path) -> RunConfig:
+    """The config of a generic task: it has no task settings, so a task: key is a mistake, not ignored."""
+    cfg = load_config(options.config or default_config, task_overrides(options))
+    if cfg.task:
+        key = next(iter(cfg.task))
+        raise ConfigError(f"{options.config or default_config}: unknown key 'task.{key}' (this task has no task "
+                          "settings); remove it or check its spelling")
+    return cfg
+
+
 def run_config(options: TaskOptions, default_config: Path) -> dict:
     """Train into OUT/run (resuming if it holds an unfinished run), evaluate, plot, write OUT/report.md."""
-    cfg = load_config(options.config or default_config, task_overrides(options))
+    cfg = generic_config(options, default_config)
     out = Path(options.out)
     run_dir = task_run_dir(out)
     check_envs(cfg)
@@ -49,7 +60,7 @@ def run_config(options: TaskOptions, default_config: Path) -> dict:
 
 def cartpole_training_config(options: TaskOptions) -> RunConfig:
     """What ``pixelpilot run cartpole`` trains (a sweep's trials train it)."""
-    return load_config(options.config or CONFIG_DIR / "cartpole.yaml", task_overrides(options))
+    return generic_config(options, CONFIG_DIR / "cartpole.yaml")
 
 
 def run_cartpole(options: TaskOptions) -> dict:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pixelpilot.config import RunConfig, config_from_dict
 from pixelpilot.core.errors import PixelpilotError
@@ -30,6 +30,16 @@ class DetectorSection(BaseModel):
     threshold: float = Field(0.5, gt=0.0, lt=1.0)
     threads: int = Field(1, ge=1, le=64)
     repeat_threshold: float = Field(0.0, ge=0.0, le=1.0)
+
+    @model_validator(mode="after")
+    def _known(self) -> "DetectorSection":
+        # checked where the config is read: a bad arch or schedule otherwise fails in a background
+        # detector process while the DQN trains
+        try:
+            self.detector_config()
+        except PixelpilotError as exc:
+            raise ValueError(str(exc)) from None
+        return self
 
     def detector_config(self, seed: int = 0) -> DetectorConfig:
         cfg = DetectorConfig(**self.model_dump(), seed=seed)
