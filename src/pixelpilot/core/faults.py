@@ -5,7 +5,8 @@ SIGKILL or a power cut would), so every save step can be tested for resumability
 Points (in the order a checkpoint save reaches them): ``checkpoint.files_written``,
 ``checkpoint.fsynced``, ``checkpoint.renamed``, ``checkpoint.latest_written``, ``checkpoint.pruned``;
 ``best.files_written``, ``best.pointer_written``, ``best.pruned``; ``io.before_replace`` (every
-atomic file write); ``train.logged`` (after each progress row, before any checkpoint too).
+atomic file write); ``train.logged`` (after each progress row, before any checkpoint too). Outside
+training: ``staged.before_swap`` and ``staged.swapped`` (a command's staged output folder, e.g. attack's).
 """
 
 from __future__ import annotations
