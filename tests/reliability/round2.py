@@ -5,8 +5,11 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from helpers import snapshot
+import pytest
+
+from helpers import snapshot, tiny_config
 from pixelpilot.cli import main
+from pixelpilot.training.loop import train
 
 
 def copy_run(trained: Path, dst: Path) -> Path:
@@ -34,3 +37,11 @@ def leftovers(folder: Path) -> list[str]:
         if ".staging-" in p.name or p.name.startswith(".tmp-") or "-vanilla-" in p.name:
             found.append(str(p))
     return found
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A finished tiny CartPole run (helpers.tiny_config), trained once per test module; copy it to edit."""
+    run = tmp_path_factory.mktemp("trained") / "run"
+    train(tiny_config(), run, quiet=True)
+    return run

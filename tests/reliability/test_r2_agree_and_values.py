@@ -18,17 +18,9 @@ from pixelpilot.config import config_from_dict, load_config, parse_yaml, validat
 from pixelpilot.core.errors import ConfigError, PixelpilotError
 from pixelpilot.runs.checkpoints import read_state
 from pixelpilot.tasks.robot.config import RobotTaskConfig
-from pixelpilot.training.loop import train
-from round2 import copy_run, refused
+from round2 import copy_run, refused, trained  # noqa: F401  (trained: a fixture)
 
 STEP = f"step_{TOTAL:012d}"
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    run = tmp_path_factory.mktemp("agree") / "run"
-    train(tiny_config(), run, quiet=True)
-    return run
 
 
 # --------------------------------------------------------------------------- files that agree

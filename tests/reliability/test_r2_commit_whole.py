@@ -15,21 +15,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from helpers import tiny_config
+
 from pixelpilot.cli import main
 from pixelpilot.core import faults
 from pixelpilot.core.io import StagedFolder, atomic_write_text
-from pixelpilot.training.loop import train
-from round2 import leftovers, refused
+from round2 import leftovers, refused, trained  # noqa: F401  (trained: a fixture)
 
 ATTACK = ["--attack", "dos:schedule=duty,duty=0.5", "--no-sensor-table"]
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    run = tmp_path_factory.mktemp("whole") / "run"
-    train(tiny_config(), run, quiet=True)
-    return run
 
 
 def contents(folder: Path) -> dict[str, bytes]:

@@ -17,17 +17,9 @@ from hypothesis import strategies as st
 from helpers import TOTAL, snapshot, tiny_config, write_config
 from pixelpilot.config import config_from_dict
 from pixelpilot.core.errors import ConfigError
-from pixelpilot.training.loop import train
-from round2 import copy_run, refused
+from round2 import copy_run, refused, trained  # noqa: F401  (trained: a fixture)
 
 STEP = f"step_{TOTAL:012d}"
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    run = tmp_path_factory.mktemp("owned") / "run"
-    train(tiny_config(), run, quiet=True)
-    return run
 
 
 def test_a_lock_that_is_a_link_is_refused_and_its_target_untouched(trained, tmp_path, capsys):
