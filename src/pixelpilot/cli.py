@@ -265,10 +265,6 @@ def _standard_streams() -> None:
     """Closed descriptors got /dev/null when pixelpilot was imported (pixelpilot.core.streams); here the
     rest of what the machine may do to a command line tool."""
     ensure_standard_streams()
-    # run folders may have names that are not UTF-8: print their bytes as they are
-    for stream in (sys.stdout, sys.stderr):
-        if hasattr(stream, "reconfigure"):
-            stream.reconfigure(errors="surrogateescape")
     # a file-size limit (ulimit -f) kills the process with SIGXFSZ by default: get EFBIG (a one-line error) instead
     if hasattr(signal, "SIGXFSZ"):
         try:
@@ -285,9 +281,11 @@ def _check_paths(args) -> None:
             try:
                 str(value).encode("utf-8")
             except UnicodeEncodeError as exc:
-                bad = str(value)[exc.start].encode("utf-8", "surrogateescape")
-                raise PixelpilotError(f"--{name.replace('_', '-')} {value}: the path is not UTF-8 text (byte 0x"
-                                      f"{bad.hex()} at {exc.start}); rename it, or choose a UTF-8 path")
+                raw = os.fsencode(value)
+                shown = raw.decode("utf-8", "backslashreplace")  # the bad bytes as \xff: printable anywhere
+                bad = raw[len(str(value)[:exc.start].encode("utf-8", "surrogateescape"))]
+                raise PixelpilotError(f"--{name.replace('_', '-')} {shown}: the path is not UTF-8 text (byte "
+                                      f"0x{bad:02x}); rename it, or choose a UTF-8 path")
 
 
 def _error(text: str) -> None:
@@ -317,7 +315,7 @@ def _broken_pipe() -> int:
     try:
         null = os.open(os.devnull, os.O_WRONLY)
         os.dup2(null, sys.stdout.fileno())  # so the flush at exit does not fail again
-    except (OSError, ValueError):
+    except (OSError, ValueError, AttributeError):  # no descriptor under this stdout: nothing to flush at exit
         pass
     return 128 + signal.SIGPIPE
 

@@ -17,6 +17,7 @@ import shutil
 import stat
 import tempfile
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -98,6 +99,18 @@ def read_bytes(path: str | Path, what: str, fix: str, max_bytes: int, follow: bo
     return data
 
 
+@contextmanager
+def naming(path: str | Path):
+    """An OSError from writing ``path`` names it: Python's file objects raise a full disk or a file-size
+    limit without a file name, and "cannot write a file" does not say which."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror or os.strerror(exc.errno), str(path)) from None
+        raise
+
+
 def fsync_dir(path: str | Path) -> None:
     """Make a rename or unlink inside ``path`` durable."""
     fd = os.open(str(path), os.O_RDONLY)
@@ -127,7 +140,8 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        write(tmp_path)
+        with naming(path):
+            write(tmp_path)
         os.chmod(tmp_path, 0o666 & ~current_umask())  # after: some writers replace the file (safetensors: 0600)
         with open(tmp_path, "rb") as fh:
             os.fsync(fh.fileno())

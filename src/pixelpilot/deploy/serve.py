@@ -118,13 +118,17 @@ def frame_to_obs(frame_bgr: np.ndarray, shape: list[int]) -> np.ndarray:
 MAX_CAMERA = 1023  # V4L2 numbers its devices /dev/video0..; OpenCV takes a C int
 
 
-def _open(source: str) -> cv2.VideoCapture:
+def check_source(source: str) -> None:
+    """A camera index in range or an existing video file (or a stream URL), before anything is opened."""
     if source.isdigit() and int(source) > MAX_CAMERA:
         raise PixelpilotError(f"--source {source}: a camera index is 0 to {MAX_CAMERA} (0 is the first camera); "
                               "pass an index or a video file")
     if not source.isdigit() and "://" not in source and not Path(source).is_file():
         raise PixelpilotError(f"--source {source}: cannot open it: no such video file, nor a camera index; pass 0 for the "
                               "first camera or an existing video file")
+
+
+def _open(source: str) -> cv2.VideoCapture:
     cap = cv2.VideoCapture(int(source)) if source.isdigit() else cv2.VideoCapture(source)
     if not cap.isOpened():
         raise PixelpilotError(f"--source {source}: cannot open it as a camera index or a video file")
@@ -160,6 +164,7 @@ def serve(model: str | Path, source: str, max_frames: int | None = None, say: Ca
     deliver each decision (JSON line or rig command); ``lamps``: the two DALI addresses of ``dali://``."""
     # a malformed target is refused before the model or the camera is opened
     channels = check_target(send, lamps) if send is not None else None
+    check_source(source)
     policy = OnnxPolicy(model)
     shape = _check_model(policy, model)
     actuator = _rig_actuator(policy, model, send, channels)
@@ -197,4 +202,4 @@ def serve(model: str | Path, source: str, max_frames: int | None = None, say: Ca
     return n
 
 
-__all__ = ["OnnxPolicy", "frame_to_obs", "serve"]
+__all__ = ["OnnxPolicy", "check_metadata", "check_source", "frame_to_obs", "serve"]

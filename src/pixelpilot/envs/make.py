@@ -82,6 +82,7 @@ def make_vector_env(cfg: EnvConfig, num_envs: int | None = None, evaluation: boo
     """``device``: where a torch batch lives (``env.vectorization: torch``; default cpu)."""
     n = num_envs or cfg.num_envs
     mode = _MODES[cfg.vectorization]
+    check_display(cfg.eval_kwargs, "env.eval_kwargs")  # training's envs come first: its evaluations' are checked too
     kwargs = env_kwargs(cfg, evaluation)
     check_wrappers(cfg)
     register_ale(cfg.id)

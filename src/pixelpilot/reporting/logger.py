@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from pixelpilot.core.io import atomic_write_text
+from pixelpilot.core.io import atomic_write_text, naming
 
 # progress.jsonl key -> TensorBoard tag (CleanRL-style names)
 TB_TAGS = {
@@ -65,8 +65,9 @@ class RunLogger:
     def log(self, row: dict) -> None:
         self.flush_episodes()
         row = {k: _clean(v) for k, v in row.items()}
-        self.fh.write(json.dumps(row) + "\n")
-        self.fh.flush()
+        with naming(self.path):
+            self.fh.write(json.dumps(row) + "\n")
+            self.fh.flush()
         if self.tb is not None:
             step = row["step"]
             for key, tag in TB_TAGS.items():
@@ -79,12 +80,12 @@ class RunLogger:
 
     def flush_episodes(self) -> None:
         if self._episodes:
-            with open(self.episodes_path, "a") as fh:
+            with naming(self.episodes_path), open(self.episodes_path, "a") as fh:
                 fh.write("".join(self._episodes))
             self._episodes = []
 
     def log_eval(self, row: dict) -> None:
-        with open(self.eval_path, "a") as fh:
+        with naming(self.eval_path), open(self.eval_path, "a") as fh:
             fh.write(json.dumps({k: _clean(v) for k, v in row.items()}) + "\n")
         if self.tb is not None:
             self.tb.add_scalar("eval/mean_return", row["mean_return"], row["step"])

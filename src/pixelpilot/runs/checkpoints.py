@@ -48,6 +48,7 @@ from pixelpilot.core.io import (
     follow_umask,
     fsync_dir,
     fsync_tree,
+    naming,
     read_bytes,
     read_json,
     read_text,
@@ -275,11 +276,14 @@ class Checkpointer:
             save_tensors(model, tmp / "model.safetensors")
             save_tensors(opt_tensors, tmp / "optimizer.safetensors")
             state = {**state, "optimizer": opt_meta, "has_replay": replay is not None}
-            (tmp / "state.json").write_text(json.dumps(state, indent=1, allow_nan=False), encoding="utf-8")
+            with naming(final / "state.json"):
+                (tmp / "state.json").write_text(json.dumps(state, indent=1, allow_nan=False), encoding="utf-8")
             if replay is not None:
-                replay.save(tmp / "replay")
+                with naming(final / "replay"):
+                    replay.save(tmp / "replay")
             fault("checkpoint.files_written")
-            fsync_tree(tmp)
+            with naming(final):
+                fsync_tree(tmp)
         except BaseException:  # a full disk, a file-size limit: no half-written folder is left behind
             shutil.rmtree(tmp, ignore_errors=True)
             raise
