@@ -19,11 +19,12 @@ import torch
 
 from pixelpilot.agents.dqn import DQNLearner, resolve_device
 from pixelpilot.agents.schedules import linear_schedule
-from pixelpilot.config import SECTIONS, RunConfig, config_to_yaml
+from pixelpilot.config import SECTIONS, RunConfig, code_modules, config_to_yaml
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.faults import fault
 from pixelpilot.core.io import atomic_write_text
 from pixelpilot.core.metrics import declared_metrics, higher_is_better
+from pixelpilot.core.trust import trust_modules
 from pixelpilot.core.symmetry import declared_action_table
 from pixelpilot.envs import make_vector_env
 from pixelpilot.envs.make import torch_batch_entry
@@ -386,6 +387,7 @@ def train(cfg: RunConfig, run_dir: str | Path, resume: bool = False, quiet: bool
     with RunLock(run_dir, "--resume" if resume else "--out"):
         ckpt = Checkpointer(run_dir, keep=cfg.train.keep_checkpoints)
         ckpt_path, restart = _checkpoint_to_resume(cfg, run_dir, ckpt, resume, quiet)
+        trust_modules([m for _, m in code_modules(cfg)])  # the run this process trains is its own (core.trust)
         torch.set_num_threads(cfg.train.torch_threads or auto_threads())
         seed_everything(cfg.train.seed)
         envs = make_vector_env(cfg.env, device=device)
