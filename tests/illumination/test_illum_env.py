@@ -130,6 +130,22 @@ def test_bad_settings_raise_user_errors():
         IlluminationEnv(**_kw(quality={"w3": 1.0}))
 
 
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"step_size": 400}, "Illumination-v0 argument step_size=400 is invalid; pass an integer from 1 to "),
+    ({"episode_length": 0}, "Illumination-v0 argument episode_length=0 is invalid; pass an integer >= 1"),
+    ({"split": "val"}, "Illumination-v0 argument split='val' is invalid; pass 'all', 'train' or 'test'"),
+    ({"abrupt_band": 0.7}, "Illumination-v0 argument abrupt_band=0.7 is invalid; pass a share"),
+    ({"action_cost": 1.0}, "Illumination-v0 argument action_cost=1.0 is invalid; pass a number in [0, 1)"),
+    ({"step_sise": 3}, "Illumination-v0 has no argument 'step_sise'; did you mean 'step_size'?"),
+])
+def test_bad_kwargs_are_one_line_naming_the_argument(kwargs, message):
+    from pixelpilot.core.errors import PixelpilotError
+    for build in (IlluminationEnv, lambda **kw: IlluminationVectorEnv(num_envs=2, **kw)):
+        with pytest.raises(PixelpilotError) as err:
+            build(**_kw(**kwargs))
+        assert str(err.value).startswith(message) and "\n" not in str(err.value)
+
+
 def test_reward_margin_and_action_cost_change_the_reward_not_the_zone():
     env = IlluminationEnv(**_kw(reward_margin=0.05, action_cost=0.1, episode_length=100))
     env.reset(seed=0)

@@ -204,7 +204,7 @@ class DroneWorld:
         slot.pos, slot.yaw, slot.t = pos, math.atan2(math.sin(yaw), math.cos(yaw)), 0
         self._set_drone(data, slot.pos, slot.yaw)
         d, theta = slot.errors = errors(slot.pos, slot.yaw, face, target)
-        return self._info(slot, d, theta, False, False, False, (0.0, 0.0, 0.0, 0.0))
+        return self._info(slot, False, False, False, (0.0, 0.0, 0.0, 0.0))
 
     def step(self, slot: Slot, action: int) -> tuple[float, bool, bool, dict]:
         s = self.s
@@ -227,11 +227,12 @@ class DroneWorld:
         truncated = (not failed) and slot.t >= s.max_steps
         shaped = bool(s.shaping or s.shaping_angle)
         shaping = s.shaping_gamma * s.potential(d, theta) - s.potential(*before) if shaped else 0.0
-        info = self._info(slot, d, theta, in_zone, in_zone and truncated, collision, terms, visible, shaping)
+        info = self._info(slot, in_zone, in_zone and truncated, collision, terms, visible, shaping)
         return float(sum(terms)) + shaping, failed, truncated, info
 
-    def _info(self, slot: Slot, d: float, theta: float, in_zone: bool, success: bool, collision: bool,
+    def _info(self, slot: Slot, in_zone: bool, success: bool, collision: bool,
               terms: tuple[float, float, float, float], visible: bool = True, shaping: float = 0.0) -> dict:
+        d, theta = slot.errors   # the pose's (d, theta), set before every call
         return {"distance_error": d, "angle_error": theta, "in_zone": bool(in_zone),
                 "is_success": bool(success), "collision": bool(collision), "face_in_frame": bool(visible),
                 "person": slot.person,

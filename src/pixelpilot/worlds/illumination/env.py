@@ -36,6 +36,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from pixelpilot.core.actuators import ACTUATOR_KEY
+from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
 from pixelpilot.core.seeding import rngs_for
 from pixelpilot.core.metrics import METRICS_KEY, InfoMetric
 from pixelpilot.worlds.illumination.actuator import lamp_ladder
@@ -148,6 +149,57 @@ def resolve_data(manifests: Sequence[str] | None, vehicles: Sequence[str] | None
     return _data_cached(json.dumps(spec, sort_keys=True))
 
 
+ENV_NAME = "Illumination-v0"
+
+
+@dataclass(frozen=True)
+class IlluminationConfig:
+    """The env's keyword arguments (``gym.make("pixelpilot/Illumination-v0", **kwargs)``), shared by the
+    single env and its native batch, validated once (:meth:`from_kwargs`).
+
+    Data: ``manifests`` (paths of manifest.csv, rendered or captured) or ``vehicle_data`` (arrays);
+    without either, the default studio vehicles are rendered into the cache. ``vehicles`` picks some,
+    ``split`` selects the paper's 2:1 train/test split of each vehicle's captures. ``quality`` holds
+    :class:`QualityConfig` settings; pass ``c`` there to use a constant calibrated elsewhere.
+    """
+
+    manifests: tuple | None = None
+    vehicles: tuple | None = None
+    split: str = "all"                # all, train or test (the 2:1 split of each vehicle's captures)
+    split_seed: int = 0
+    test_fraction: float = 1 / 3      # paper section IV: 2:1 train/test
+    resolution: int | None = None     # square images of this side (None: as rendered or captured)
+    quality: dict | None = None       # QualityConfig settings (eq. 1-5)
+    step_size: int = 20               # settings an action moves (module docstring)
+    # Not called max_episode_steps: gymnasium.make() takes that name for its own TimeLimit wrapper and
+    # never passes it on, so the env and its native batch would disagree on episode length.
+    episode_length: int = 500         # paper section III.B.3: 500
+    abrupt_interval: int = 0          # steps between abrupt changes (0: none; paper section IV)
+    abrupt_band: float = 0.05         # an abrupt change jumps into the top or bottom 5 % of settings
+    terminate_on_invalid: bool = False
+    action_cost: float = 0.0          # not in the paper (module docstring)
+    reward_margin: float = 0.0        # not in the paper (module docstring)
+    vehicle_data: tuple | None = None  # VehicleImages to use instead of manifests
+
+    @classmethod
+    def from_kwargs(cls, kwargs: dict[str, Any]) -> IlluminationConfig:
+        return from_kwargs(cls, ENV_NAME, kwargs, tuples=("manifests", "vehicles", "vehicle_data"))
+
+    def validate(self) -> None:
+        def bad(name: str, fix: str) -> PixelpilotError:
+            return invalid(ENV_NAME, self, name, fix)
+
+        check_ints(ENV_NAME, self, {"step_size": 1, "episode_length": 1, "abrupt_interval": 0})
+        if self.split not in ("all", "train", "test"):
+            raise bad("split", "pass 'all', 'train' or 'test'")
+        if not 0.0 < self.abrupt_band <= 0.5:
+            raise bad("abrupt_band", "pass a share of the settings in (0, 0.5]")
+        if not 0.0 <= self.action_cost < 1.0:
+            raise bad("action_cost", "pass a number in [0, 1)")
+        if not isinstance(self.terminate_on_invalid, bool):
+            raise bad("terminate_on_invalid", "pass true or false")
+
+
 class _Episodes:
     """Draws an episode's randomness from a generator, in one fixed order (single and vector env)."""
 
@@ -169,41 +221,24 @@ class _Episodes:
 
 
 class IlluminationEnv(gym.Env):
-    """One camera, two lamps, one vehicle per episode. See the module docstring for the dynamics.
-
-    Data: ``manifests`` (paths of manifest.csv, rendered or captured) or ``vehicle_data`` (arrays);
-    without either, the default studio vehicles are rendered into the cache. ``vehicles`` picks some,
-    ``split`` selects the paper's 2:1 train/test split of each vehicle's captures. ``quality`` holds
-    :class:`QualityConfig` settings; pass ``c`` there to use a constant calibrated elsewhere.
-    """
+    """One camera, two lamps, one vehicle per episode. See the module docstring for the dynamics and
+    :class:`IlluminationConfig` for the keyword arguments."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2, METRICS_KEY: METRICS, ACTUATOR_KEY: lamp_ladder}
 
-    def __init__(self, manifests: Sequence[str] | None = None, vehicles: Sequence[str] | None = None,
-                 split: str = "all", split_seed: int = 0, test_fraction: float = 1 / 3,
-                 resolution: int | None = None, quality: dict | None = None, step_size: int = 20,
-                 episode_length: int = 500, abrupt_interval: int = 0, abrupt_band: float = 0.05,
-                 terminate_on_invalid: bool = False, action_cost: float = 0.0, reward_margin: float = 0.0,
-                 vehicle_data: Sequence[VehicleImages] | None = None, render_mode: str | None = None):
-        self.data = resolve_data(manifests, vehicles, split, split_seed, test_fraction, resolution, quality,
-                                 vehicle_data)
+    def __init__(self, render_mode: str | None = None, **kwargs: Any):
+        self.cfg = c = IlluminationConfig.from_kwargs(kwargs)
+        self.data = resolve_data(c.manifests, c.vehicles, c.split, c.split_seed, c.test_fraction, c.resolution,
+                                 c.quality, c.vehicle_data)
         V, S, C = self.data.shape
-        if not 1 <= step_size < S:
-            raise PixelpilotError(f"step_size={step_size} must be between 1 and {S - 1} (the settings count - 1)")
-        # Not called max_episode_steps: gymnasium.make() takes that name for its own TimeLimit wrapper
-        # and never passes it on, so the env and its native batch would disagree on episode length.
-        if episode_length < 1:
-            raise PixelpilotError(f"episode_length={episode_length} must be >= 1")
-        if abrupt_interval < 0 or not 0.0 < abrupt_band <= 0.5:
-            raise PixelpilotError("abrupt_interval must be >= 0 (0: none) and abrupt_band in (0, 0.5]")
-        self.step_size, self.episode_length = int(step_size), int(episode_length)
-        self.abrupt_interval, self.terminate_on_invalid = int(abrupt_interval), bool(terminate_on_invalid)
-        if not 0.0 <= action_cost < 1.0:
-            raise PixelpilotError(f"action_cost={action_cost} must be in [0, 1)")
-        self.action_cost = float(action_cost)
-        self.reward_margin = float(reward_margin)
+        if not c.step_size < S:
+            raise invalid(ENV_NAME, c, "step_size", f"pass an integer from 1 to {S - 1} (the settings count - 1)")
+        self.step_size, self.episode_length = int(c.step_size), int(c.episode_length)
+        self.abrupt_interval, self.terminate_on_invalid = int(c.abrupt_interval), bool(c.terminate_on_invalid)
+        self.action_cost = float(c.action_cost)
+        self.reward_margin = float(c.reward_margin)
         self.render_mode = render_mode
-        self._episodes = _Episodes(V, S, C, self.episode_length, self.abrupt_interval, abrupt_band)
+        self._episodes = _Episodes(V, S, C, self.episode_length, self.abrupt_interval, c.abrupt_band)
         self.observation_space = gym.spaces.Box(0, 255, self.data.images.shape[3:], np.uint8)
         self.action_space = gym.spaces.Discrete(3)
         self._vehicle = self._index = self._t = 0

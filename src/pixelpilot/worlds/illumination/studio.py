@@ -134,22 +134,48 @@ def _rgba(rgb: Sequence[float], a: float = 1.0) -> str:
     return " ".join(f"{x:.3f}" for x in (*rgb, a))
 
 
-def scene_xml(v: VehicleSpec, cfg: StudioConfig) -> str:
-    """MJCF of the studio with vehicle ``v``. Lights 0 and 1 are the controllable lamps."""
-    zb = v.ground_clearance + v.body_height / 2
-    zc = v.ground_clearance + v.body_height + v.cabin_height / 2
-    hl, hw = v.length / 2, v.width / 2
-    cl, ch = v.cabin_length / 2, v.cabin_height / 2
-    wheel_x = hl - 0.75 * v.wheel_radius - 0.35
+def _wheels_xml(v: VehicleSpec) -> str:
+    wheel_x = v.length / 2 - 0.75 * v.wheel_radius - 0.35
     wheels = []
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-        x, y = sx * wheel_x, sy * (hw - 0.12)
+        x, y = sx * wheel_x, sy * (v.width / 2 - 0.12)
         wheels.append(
             f'<geom name="tyre{i}" type="cylinder" size="{v.wheel_radius:.3f} 0.11" pos="{x:.3f} {y:.3f} '
             f'{v.wheel_radius:.3f}" euler="90 0 0" material="tyre"/>'
             f'<geom name="rim{i}" type="cylinder" size="{0.6 * v.wheel_radius:.3f} 0.115" pos="{x:.3f} '
             f'{y:.3f} {v.wheel_radius:.3f}" euler="90 0 0" material="rim"/>'
         )
+    return "".join(wheels)
+
+
+def _vehicle_xml(v: VehicleSpec) -> str:
+    """The vehicle body: a box body with a hood, a cabin with windows, four wheels."""
+    zb = v.ground_clearance + v.body_height / 2
+    zc = v.ground_clearance + v.body_height + v.cabin_height / 2
+    hl, hw = v.length / 2, v.width / 2
+    cl, ch = v.cabin_length / 2, v.cabin_height / 2
+    return f"""    <body name="vehicle" pos="0 0 0">
+      <geom name="body" type="box" size="{hl:.3f} {hw:.3f} {v.body_height / 2:.3f}" pos="0 0 {zb:.3f}"
+            material="paint"/>
+      <geom name="hood" type="capsule" size="{v.body_height / 2.2:.3f} {hw - 0.25:.3f}"
+            pos="{hl - 0.1:.3f} 0 {zb:.3f}" euler="90 0 0" material="paint"/>
+      <geom name="cabin" type="box" size="{cl:.3f} {hw - 0.12:.3f} {ch:.3f}"
+            pos="{v.cabin_offset:.3f} 0 {zc:.3f}" material="paint"/>
+      <geom name="window_side_l" type="box" size="{cl - 0.15:.3f} 0.01 {ch * 0.7:.3f}"
+            pos="{v.cabin_offset:.3f} {-(hw - 0.11):.3f} {zc + 0.03:.3f}" material="glass"/>
+      <geom name="window_side_r" type="box" size="{cl - 0.15:.3f} 0.01 {ch * 0.7:.3f}"
+            pos="{v.cabin_offset:.3f} {hw - 0.11:.3f} {zc + 0.03:.3f}" material="glass"/>
+      <geom name="windscreen" type="box" size="0.01 {hw - 0.2:.3f} {ch * 0.75:.3f}"
+            pos="{v.cabin_offset + cl + 0.005:.3f} 0 {zc:.3f}" material="glass"/>
+      <geom name="roof_glass" type="box" size="{cl * 0.5:.3f} {hw * 0.5:.3f} 0.01"
+            pos="{v.cabin_offset:.3f} 0 {zc + ch + 0.005:.3f}" material="glass"/>
+      {_wheels_xml(v)}
+    </body>
+"""
+
+
+def scene_xml(v: VehicleSpec, cfg: StudioConfig) -> str:
+    """MJCF of the studio with vehicle ``v``. Lights 0 and 1 are the controllable lamps."""
     amb = cfg.ambient
     return f"""
 <mujoco model="illumination_studio">
@@ -194,24 +220,7 @@ def scene_xml(v: VehicleSpec, cfg: StudioConfig) -> str:
     <geom name="frame_v2" type="box" size="0.05 0.05 1.8" pos="0 -3.55 1.8" material="steel"/>
     <geom name="lamp_side_box" type="box" size="0.25 0.05 0.2" pos="0.3 -3.45 1.9" material="lamp_glass"/>
     <geom name="lamp_top_box" type="box" size="0.25 0.2 0.05" pos="0 -1.2 3.5" material="lamp_glass"/>
-    <body name="vehicle" pos="0 0 0">
-      <geom name="body" type="box" size="{hl:.3f} {hw:.3f} {v.body_height / 2:.3f}" pos="0 0 {zb:.3f}"
-            material="paint"/>
-      <geom name="hood" type="capsule" size="{v.body_height / 2.2:.3f} {hw - 0.25:.3f}"
-            pos="{hl - 0.1:.3f} 0 {zb:.3f}" euler="90 0 0" material="paint"/>
-      <geom name="cabin" type="box" size="{cl:.3f} {hw - 0.12:.3f} {ch:.3f}"
-            pos="{v.cabin_offset:.3f} 0 {zc:.3f}" material="paint"/>
-      <geom name="window_side_l" type="box" size="{cl - 0.15:.3f} 0.01 {ch * 0.7:.3f}"
-            pos="{v.cabin_offset:.3f} {-(hw - 0.11):.3f} {zc + 0.03:.3f}" material="glass"/>
-      <geom name="window_side_r" type="box" size="{cl - 0.15:.3f} 0.01 {ch * 0.7:.3f}"
-            pos="{v.cabin_offset:.3f} {hw - 0.11:.3f} {zc + 0.03:.3f}" material="glass"/>
-      <geom name="windscreen" type="box" size="0.01 {hw - 0.2:.3f} {ch * 0.75:.3f}"
-            pos="{v.cabin_offset + cl + 0.005:.3f} 0 {zc:.3f}" material="glass"/>
-      <geom name="roof_glass" type="box" size="{cl * 0.5:.3f} {hw * 0.5:.3f} 0.01"
-            pos="{v.cabin_offset:.3f} 0 {zc + ch + 0.005:.3f}" material="glass"/>
-      {''.join(wheels)}
-    </body>
-    <camera name="rig" pos="-2.9 -4.6 1.7" xyaxes="0.85 -0.53 0 0.12 0.19 0.975" fovy="45"/>
+{_vehicle_xml(v)}    <camera name="rig" pos="-2.9 -4.6 1.7" xyaxes="0.85 -0.53 0 0.12 0.19 0.975" fovy="45"/>
   </worldbody>
 </mujoco>
 """
