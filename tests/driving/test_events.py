@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pixelpilot.worlds.driving.env import DrivingEnv
-from pixelpilot.worlds.driving.traffic import Others, Pedestrians, Traffic
+from pixelpilot.worlds.driving.traffic import LaneRing, Others, Pedestrians, Traffic
 from pixelpilot.worlds.driving.world import on_path, stopping_distance
 
 QUIET = dict(size=48, lidar_channels=2, lidar_azimuth=16, curves=False, junctions=False, parked_cars=False,
@@ -62,7 +62,7 @@ def test_steering_off_the_road_is_reported_and_can_end_the_episode():
 
 
 def test_traffic_stops_for_a_pedestrian_in_its_lane():
-    t = Traffic(1, lane_d=np.array([-1.75, 1.75]), lane_dir=np.array([1, -1]), lane_width=3.5, ring=1000.0)
+    t = Traffic(1, LaneRing(d=np.array([-1.75, 1.75]), direction=np.array([1, -1]), width=3.5, ring=1000.0))
     t.s[:], t.lane[:], t.v[:], t.v0[:] = 20.0, 0, 10.0, 10.0
     t.d[:] = -1.75
     ped = Others(s=np.array([60.0]), d=np.array([-1.5]), v_along=np.zeros(1), half_len=np.full(1, 0.3),

@@ -4,7 +4,7 @@ into free lanes."""
 import numpy as np
 import pytest
 
-from pixelpilot.worlds.driving.traffic import (IDMParams, MOBILParams, Others, Traffic, idm_acceleration,
+from pixelpilot.worlds.driving.traffic import (IDMParams, LaneRing, MOBILParams, Others, Traffic, idm_acceleration,
                                             lane_neighbours, lane_occupancy, mobil_accept, mobil_gain)
 
 P = IDMParams()  # a_max 1.5, b 2.0, T 1.5, s0 2, delta 4
@@ -52,7 +52,7 @@ def _others(s=(), d=(), v=()):
 
 def _two_lane_traffic(s, lanes, v, v0, decision_interval=0.0):
     # MOBIL decides every frame here (interval 0), so that no frame of a test goes unchecked
-    t = Traffic(len(s), lane_d=np.array([-5.25, -1.75]), lane_dir=np.array([1, 1]), lane_width=3.5, ring=1000.0,
+    t = Traffic(len(s), LaneRing(d=np.array([-5.25, -1.75]), direction=np.array([1, 1]), width=3.5, ring=1000.0),
                 mobil=MOBILParams(decision_interval=decision_interval))
     t.s, t.lane = np.array(s, float), np.array(lanes)
     t.d = t.lane_d[t.lane].copy()

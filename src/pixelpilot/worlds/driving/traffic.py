@@ -135,15 +135,27 @@ class _Actors(NamedTuple):
     direction: np.ndarray
 
 
+@dataclass(frozen=True)
+class LaneRing:
+    """The lanes the cars drive on: each lane's lateral offset ``d`` (m, + left) and direction (+1 along
+    the road, -1 against it), the lane width, and the ring's length (m; cars wrap around it)."""
+
+    d: np.ndarray
+    direction: np.ndarray
+    width: float
+    ring: float
+
+
 class Traffic:
     """``n`` cars on the lanes of a road ring, stepped together."""
 
-    def __init__(self, n: int, lane_d: np.ndarray, lane_dir: np.ndarray, lane_width: float, ring: float,
-                 idm: IDMParams = IDMParams(), mobil: MOBILParams = MOBILParams(),
-                 length: float = 4.5, width: float = 1.9, speed_range_kmh=(25.0, 40.0)):
+    def __init__(self, n: int, lanes: LaneRing, idm: IDMParams = IDMParams(),
+                 mobil: MOBILParams = MOBILParams(), length: float = 4.5, width: float = 1.9,
+                 speed_range_kmh=(25.0, 40.0)):
         self.n = int(n)
-        self.lane_d, self.lane_dir = np.asarray(lane_d, dtype=np.float64), np.asarray(lane_dir, dtype=np.int64)
-        self.lane_width, self.ring = float(lane_width), float(ring)
+        self.lane_d = np.asarray(lanes.d, dtype=np.float64)
+        self.lane_dir = np.asarray(lanes.direction, dtype=np.int64)
+        self.lane_width, self.ring = float(lanes.width), float(lanes.ring)
         self.idm, self.mobil = idm, mobil
         self.length, self.width = float(length), float(width)
         self.speed_range = tuple(v / 3.6 for v in speed_range_kmh)
@@ -347,5 +359,5 @@ class Pedestrians:
         return np.where(self.target > self.d, np.pi / 2, -np.pi / 2)
 
 
-__all__ = ["IDMParams", "MOBILParams", "Others", "Pedestrians", "Traffic", "idm_acceleration", "lane_neighbours",
+__all__ = ["IDMParams", "LaneRing", "MOBILParams", "Others", "Pedestrians", "Traffic", "idm_acceleration", "lane_neighbours",
            "lane_occupancy", "mobil_accept", "mobil_gain"]

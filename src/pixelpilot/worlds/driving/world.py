@@ -24,7 +24,8 @@ from pixelpilot.worlds.driving.roads import Road  # noqa: E402
 from pixelpilot.worlds.driving.scene import CAR_LENGTH, CAR_WIDTH, HIDDEN_Z, PED_RADIUS, SceneSpec, scene_xml  # noqa: E402
 from pixelpilot.worlds.driving.sensors import (CLASS_NAMES, Camera, Lidar, bev_image, ray_directions,  # noqa: E402
                                            semantic_chw, semantic_rgb)
-from pixelpilot.worlds.driving.traffic import IDMParams, MOBILParams, Others, Pedestrians, Traffic  # noqa: E402
+from pixelpilot.worlds.driving.traffic import (IDMParams, LaneRing, MOBILParams, Others,  # noqa: E402
+                                              Pedestrians, Traffic)
 from pixelpilot.worlds.driving.vehicle import (EGO_DIMENSIONS, BicycleParams, EgoState, bicycle_step,  # noqa: E402
                                            path_curvature)
 
@@ -109,8 +110,9 @@ class RoadWorld:
         self.aeb_radar = Lidar(m, np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], -1), se.aeb_range,
                                geomgroup=(0, 1, 1, 0, 0, 0), exclude_body=self.ego_body)
         rs = road.spec
-        self.traffic = Traffic(sc.vehicles, rs.lane_d, rs.lane_dir, rs.lane_width, road.length, spec.idm,
-                               spec.mobil, CAR_LENGTH, CAR_WIDTH, spec.traffic_speed_kmh)
+        lanes = LaneRing(rs.lane_d, rs.lane_dir, rs.lane_width, road.length)
+        self.traffic = Traffic(sc.vehicles, lanes, spec.idm, spec.mobil, CAR_LENGTH, CAR_WIDTH,
+                               spec.traffic_speed_kmh)
         wait_d = (rs.edge_right - rs.kerb_width - 1.0, rs.edge_left + rs.kerb_width + 1.0)   # 1 m onto each pavement
         self.pedestrians = Pedestrians(sc.pedestrians, road.crosswalks, wait_d, road.length, PED_RADIUS)
         self.dt = 1.0 / spec.fps
