@@ -52,6 +52,7 @@ nav:
       - Export and serve: concepts/export.md
       - Worlds, names and layout: concepts/layout.md
       - Determinism: determinism.md
+      - Runs you can trust: trust.md
   - Headline figures: figures.md
   - Reference:
       - Command line: reference/cli.md

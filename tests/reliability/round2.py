@@ -7,9 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from helpers import snapshot, tiny_config
+from helpers import snapshot
 from pixelpilot.cli import main
-from pixelpilot.training.loop import train
 
 
 def copy_run(trained: Path, dst: Path) -> Path:
@@ -39,9 +38,7 @@ def leftovers(folder: Path) -> list[str]:
     return found
 
 
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    """A finished tiny CartPole run (helpers.tiny_config), trained once per test module; copy it to edit."""
-    run = tmp_path_factory.mktemp("trained") / "run"
-    train(tiny_config(), run, quiet=True)
-    return run
+@pytest.fixture(scope="session")
+def trained(trained_tiny):
+    """The session's tiny run (conftest.trained_tiny) under the name these tests use."""
+    return trained_tiny

@@ -17,6 +17,7 @@ from helpers import TOTAL, tiny_config, write_config
 from pixelpilot.config import config_from_dict, load_config, parse_yaml, validate_section
 from pixelpilot.core.errors import ConfigError, PixelpilotError
 from pixelpilot.runs.checkpoints import read_state
+from pixelpilot.tasks.illumination import IlluminationTaskConfig
 from pixelpilot.tasks.robot.config import RobotTaskConfig
 from round2 import copy_run, refused, trained  # noqa: F401  (trained: a fixture)
 
@@ -186,3 +187,13 @@ def test_a_yaml_mapping_with_a_repeated_key_is_refused(keys):
             parse_yaml(text, "c.yaml")
     else:
         assert parse_yaml(text, "c.yaml") == {"agent": {k: 1 for k in keys}}
+
+
+def test_impossible_world_settings_are_refused_when_the_env_is_made(tmp_path, capsys):
+    cfg = write_config(tmp_path / "c.yaml", tiny_config())
+    refused(["train", "--config", cfg, "--out", tmp_path / "run", "--set", "env.id=pixelpilot/Navigation-v0",
+             "--set", "env.kwargs={grid: 5, min_goal_distance: 9}", "--set", "network.name=navigation"], capsys,
+            "min_goal_distance", "at most 8")
+    with pytest.raises(ConfigError, match="train_vehicles lists white_sedan twice"):
+        validate_section(IlluminationTaskConfig, {"train_vehicles": ["white_sedan", "white_sedan"]}, "task", "i.yaml")
+    assert not (tmp_path / "run").exists()

@@ -27,10 +27,8 @@ from pixelpilot.worlds.illumination.dataset import load_vehicles, read_manifest
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    run = tmp_path_factory.mktemp("trained") / "run"
-    train(tiny_config(), run, quiet=True)
-    return run
+def trained(trained_tiny):
+    return trained_tiny  # conftest's session run: tiny_config(), trained once
 
 
 @pytest.fixture

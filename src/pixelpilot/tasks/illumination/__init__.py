@@ -84,6 +84,11 @@ class IlluminationTaskConfig(BaseModel):
     def _check(self) -> "IlluminationTaskConfig":
         if not self.train_vehicles:
             raise ValueError("train_vehicles must list at least one vehicle")
+        for key in ("train_vehicles", "unseen_vehicles"):
+            names = getattr(self, key)
+            if len(set(names)) != len(names):  # twice in one list: its images counted twice, its score weighted
+                twice = sorted({n for n in names if names.count(n) > 1})
+                raise ValueError(f"{key} lists {', '.join(twice)} twice; list each vehicle once")
         if set(self.train_vehicles) & set(self.unseen_vehicles):
             raise ValueError("a vehicle cannot be both a training and an unseen vehicle")
         if self.eval_abrupt_interval >= self.eval_iterations:

@@ -129,6 +129,8 @@ def resolve_data(manifests: Sequence[str] | None, vehicles: Sequence[str] | None
                  quality: dict | QualityConfig | None, vehicle_data: Sequence[VehicleImages] | None) -> EnvData:
     if split not in ("all", "train", "test"):
         raise PixelpilotError(f"split={split!r}; use 'all', 'train' or 'test'")
+    if vehicles and len(set(vehicles)) != len(vehicles):
+        raise PixelpilotError(f"vehicles={list(vehicles)!r} names a vehicle twice; list each vehicle once")
     if isinstance(quality, QualityConfig):
         qcfg = quality
     else:

@@ -118,6 +118,10 @@ class NavigationConfig:
             raise bad("shaping_gamma", "pass a number in [0, 1]")
         if self.shaping_potential not in ("distance", "value"):
             raise bad("shaping_potential", "pass 'distance' or 'value'")
+        far = 2 * (self.grid - 1)  # corner to corner: no generated layout puts start and goal further apart
+        if self.layouts is None and self.min_goal_distance > far:
+            raise bad("min_goal_distance", f"pass at most {far}, the farthest two cells of a {self.grid}x{self.grid} "
+                                           "grid are apart (no layout could be generated)")
         try:
             spec = self.spec
         except (TypeError, ValueError) as exc:
