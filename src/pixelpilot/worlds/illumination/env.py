@@ -165,22 +165,21 @@ class IlluminationConfig:
     :class:`QualityConfig` settings; pass ``c`` there to use a constant calibrated elsewhere.
     """
 
-    manifests: tuple | None = None
-    vehicles: tuple | None = None
+    manifests: tuple | None = None    # paths of manifest.csv files (rendered or captured on a rig)
+    vehicles: tuple | None = None     # the vehicles to use (None: every one in the data)
     split: str = "all"                # all, train or test (the 2:1 split of each vehicle's captures)
-    split_seed: int = 0
+    split_seed: int = 0               # seed of that split
     test_fraction: float = 1 / 3      # paper section IV: 2:1 train/test
     resolution: int | None = None     # square images of this side (None: as rendered or captured)
     quality: dict | None = None       # QualityConfig settings (eq. 1-5)
-    step_size: int = 20               # settings an action moves (module docstring)
-    # Not called max_episode_steps: gymnasium.make() takes that name for its own TimeLimit wrapper and
-    # never passes it on, so the env and its native batch would disagree on episode length.
-    episode_length: int = 500         # paper section III.B.3: 500
+    step_size: int = 20               # settings an action moves along the 400 sorted by level
+    episode_length: int = 500         # paper section III.B.3: 500 steps
     abrupt_interval: int = 0          # steps between abrupt changes (0: none; paper section IV)
     abrupt_band: float = 0.05         # an abrupt change jumps into the top or bottom 5 % of settings
-    terminate_on_invalid: bool = False
-    action_cost: float = 0.0          # not in the paper (module docstring)
-    reward_margin: float = 0.0        # not in the paper (module docstring)
+    terminate_on_invalid: bool = False  # an action that would leave the range ends the episode (paper's
+                                        # "inapplicable transition"); otherwise it is clipped
+    action_cost: float = 0.0          # not in the paper: a cost per increase/decrease
+    reward_margin: float = 0.0        # not in the paper: reward only q >= margin (a stricter zone to train on)
     vehicle_data: tuple | None = None  # VehicleImages to use instead of manifests
 
     @classmethod
@@ -235,6 +234,8 @@ class IlluminationEnv(gym.Env):
         V, S, C = self.data.shape
         if not c.step_size < S:
             raise invalid(ENV_NAME, c, "step_size", f"pass an integer from 1 to {S - 1} (the settings count - 1)")
+        # episode_length, not max_episode_steps: gymnasium.make() takes that name for its own TimeLimit
+        # wrapper and never passes it on, so the env and its native batch would disagree on episode length
         self.step_size, self.episode_length = int(c.step_size), int(c.episode_length)
         self.abrupt_interval, self.terminate_on_invalid = int(c.abrupt_interval), bool(c.terminate_on_invalid)
         self.action_cost = float(c.action_cost)
