@@ -11,9 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import socket
-import struct
-import threading
 import time
 from types import SimpleNamespace
 
@@ -22,8 +19,6 @@ import numpy as np
 import onnx
 import pytest
 import torch
-from dali.command import Command
-from dali.frame import ForwardFrame
 from dali.gear.general import DAPC, QueryControlGearPresent
 from pymavlink import mavutil
 from torch import nn
@@ -32,6 +27,7 @@ from pixelpilot.cli import main
 from pixelpilot.core.actuators import ACTUATOR_KEY, LadderActuator, actuator_from_spec, declared_actuator
 from pixelpilot.deploy.mavlink import MOVE_MASK, TURN_MASK
 from pixelpilot.deploy.onnx import _export
+from pixelpilot.deploy.peers import DaliBridge, Vehicle
 from pixelpilot.deploy.serve import serve
 from pixelpilot.worlds.active_shooting.env import ActiveShootingEnv
 from pixelpilot.worlds.active_shooting.kinematics import apply_action
@@ -93,29 +89,6 @@ def lamp_grid_env() -> IlluminationEnv:
     vehicle = VehicleImages("grid", lamps, level.astype(float), images)
     return IlluminationEnv(vehicle_data=[vehicle], quality={"w1": 0.0, "w2": 1.0, "c": -0.3, "sigma": 1e9},
                            step_size=3, episode_length=100)
-
-
-class DaliBridge:
-    """A daliserver on 127.0.0.1: 4-byte requests [2, 0, frame], 4-byte replies [2, status, value, 0]."""
-
-    def __init__(self, present=(1, 2)):
-        self.present, self.commands = set(present), []
-        self.sock = socket.create_server(("127.0.0.1", 0))
-        self.port = self.sock.getsockname()[1]
-        threading.Thread(target=self._serve, daemon=True).start()
-
-    def _serve(self):
-        conn, _ = self.sock.accept()
-        with conn:
-            while len(data := conn.recv(4)) == 4:
-                ver, _, hi, lo = struct.unpack("BBBB", data)
-                cmd = Command.from_frame(ForwardFrame(16, [hi, lo]))
-                self.commands.append(cmd)
-                yes = isinstance(cmd, QueryControlGearPresent) and cmd.destination.address in self.present
-                conn.sendall(struct.pack("BBBB", ver, 1 if yes else 0, 0xFF if yes else 0, 0))
-
-    def close(self):
-        self.sock.close()
 
 
 def test_dali_frames_decode_to_the_lamp_levels_the_world_steps_to(tmp_path):
@@ -190,41 +163,6 @@ def test_bad_rig_targets_are_one_line_and_exit_2(tmp_path, capsys, argv, match):
 
 
 # --------------------------------------------------------------------------------------- MAVLink
-class Vehicle:
-    """An ArduPilot-like copter on 127.0.0.1 (pymavlink udpin): heartbeats in ``mode``, records setpoints."""
-
-    def __init__(self, mode: int = 4):
-        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        probe.bind(("127.0.0.1", 0))
-        self.port = probe.getsockname()[1]
-        probe.close()
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=1, source_component=1)
-        self.mode, self.setpoints, self.heartbeats = mode, [], 0
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self):
-        last = 0.0
-        while not self.stop.is_set():
-            msg = self.conn.recv_match(blocking=True, timeout=0.02)
-            if msg is not None and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-                self.setpoints.append((time.monotonic(), msg))
-            elif msg is not None and msg.get_type() == "HEARTBEAT":
-                self.heartbeats += 1
-            if self.conn.clients and time.monotonic() - last > 0.1:  # udpin: a peer has written to it
-                self.conn.mav.heartbeat_send(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                             M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_SAFETY_ARMED,
-                                             self.mode, M.MAV_STATE_ACTIVE)
-                last = time.monotonic()
-
-    def close(self):
-        time.sleep(0.1)
-        self.stop.set()
-        self.thread.join(timeout=1.0)
-        self.conn.close()
-
-
 DRONE_NAMES = ["forward", "backward", "left", "right", "up", "down", "rotate_left", "rotate_right", "stay"]
 
 

@@ -13,13 +13,15 @@ text lines (the action, the reward, the world's declared metrics).
 from __future__ import annotations
 
 import os
+import queue
+import threading
 from pathlib import Path
 from typing import Any
 
 import cv2
-import imageio.v3 as iio
 import imageio_ffmpeg
 import numpy as np
+from PIL import Image
 
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 LINE_PX = 16  # one text line of the strip (font scale 0.42)
@@ -82,7 +84,7 @@ def compose(panels: list[np.ndarray], lines: list[str], strip_lines: int = 2) ->
     strip = text_panel(lines, LINE_PX * strip_lines + 4, row.shape[1])
     frame = np.concatenate([row, strip], axis=0)
     h, w = frame.shape[:2]
-    return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)))
+    return frame if h % 2 == 0 and w % 2 == 0 else np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)))
 
 
 def side_by_side(left: np.ndarray, right: np.ndarray, gap: int = 4) -> np.ndarray:
@@ -94,12 +96,18 @@ def side_by_side(left: np.ndarray, right: np.ndarray, gap: int = 4) -> np.ndarra
 
 
 class Mp4Writer:
-    """H.264 MP4 written atomically (module docstring); the frame size is fixed by the first frame."""
+    """H.264 MP4 written atomically (module docstring); the frame size is fixed by the first frame.
+
+    Frames go to ffmpeg from a thread of their own through a short queue, so the rollout does not wait
+    on the pipe while the encoder is busy (it waits only when the queue is full)."""
 
     def __init__(self, path: str | Path, fps: float, keep_gif_frames: int = GIF_FRAMES * GIF_STRIDE):
         self.path, self.fps = Path(path), float(fps)
         self.tmp = self.path.with_name(f".{self.path.stem}.partial.mp4")
         self._gen = None
+        self._queue: queue.Queue = queue.Queue(maxsize=32)
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
         self.size: tuple[int, int] | None = None
         self.frames = 0
         self.keep = keep_gif_frames
@@ -112,23 +120,44 @@ class Mp4Writer:
             self._gen = imageio_ffmpeg.write_frames(
                 str(self.tmp), self.size, fps=self.fps, codec="libx264", pix_fmt_in="rgb24",
                 pix_fmt_out="yuv420p", macro_block_size=2, quality=None,
-                output_params=["-preset", "veryfast", "-crf", "23", "-movflags", "+faststart"],
+                # ultrafast, one thread: an evaluation's frames are small, and the encoder must not take the
+                # cores the rollout runs on (make bench: the time video adds to an evaluation)
+                output_params=["-preset", "ultrafast", "-crf", "23", "-threads", "1", "-movflags", "+faststart"],
                 ffmpeg_log_level="error")
             self._gen.send(None)
+            self._thread = threading.Thread(target=self._pump, daemon=True)
+            self._thread.start()
         elif (frame.shape[1], frame.shape[0]) != self.size:
             frame = cv2.resize(frame, self.size, interpolation=cv2.INTER_AREA)
-        self._gen.send(np.ascontiguousarray(frame))
+        if self._error is not None:
+            raise self._error
+        self._queue.put(np.ascontiguousarray(frame))
         if len(self.gif) < self.keep and self.frames % GIF_STRIDE == 0:
             self.gif.append(cv2.resize(frame, (frame.shape[1] // 2 // 2 * 2, frame.shape[0] // 2 // 2 * 2),
                                        interpolation=cv2.INTER_AREA))
         self.frames += 1
+
+    def _pump(self) -> None:
+        while (frame := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._gen.send(frame)
+                except BaseException as exc:  # noqa: BLE001  (raised in the rollout's thread by write/close)
+                    self._error = exc
+
+    def _finish(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+        self._gen.close()
+        if self._error is not None:
+            raise self._error
 
     def close(self) -> Path | None:
         """Finish the file and rename it into place; None if no frame was written."""
         if self._gen is None:
             return None
         try:
-            self._gen.close()
+            self._finish()
         except BaseException:
             self.tmp.unlink(missing_ok=True)
             raise
@@ -138,7 +167,9 @@ class Mp4Writer:
     def abort(self) -> None:
         if self._gen is not None:
             try:
-                self._gen.close()
+                self._finish()
+            except BaseException:  # noqa: BLE001  (aborting: the file is dropped either way)
+                pass
             finally:
                 self.tmp.unlink(missing_ok=True)
 
@@ -148,7 +179,11 @@ class Mp4Writer:
             return None
         path = Path(path)
         tmp = path.with_name(f".{path.stem}.partial.gif")
-        iio.imwrite(tmp, np.stack(self.gif), extension=".gif", duration=1000.0 * GIF_STRIDE / self.fps, loop=0)
+        # a fast octree palette per frame: Pillow's default median cut takes seconds for 60 frames
+        frames = [Image.fromarray(f).quantize(64, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+                  for f in self.gif]
+        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:], loop=0,
+                       duration=int(round(1000.0 * GIF_STRIDE / self.fps)), optimize=False)
         os.replace(tmp, path)
         return path
 

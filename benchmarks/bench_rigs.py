@@ -1,0 +1,202 @@
+"""Issue 44's goals: what episode videos add to an evaluation, and serve's decision-to-wire latency.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_rigs.py
+
+- Video: the same seeded evaluation of each world's default config and network (random weights: the
+  frames, not the weights, cost the time) played without and with ``video`` for every episode, in
+  turns (plain, video, plain, video), the faster of each kept. Goal: video adds <= 15 %.
+- Serve: the illumination and the drone network exported to ONNX with the world's actuator, fed the
+  frames of a recorded clip (the world's own observations, scaled to 320 px as a camera gives them),
+  pinned to one core, sending to a local peer on 127.0.0.1 (a daliserver bridge for the lamps, a
+  MAVLink vehicle for the drone). ``wire_ms`` is serve's own figure: from the frame read to the
+  bytes handed to the bus (DALI: the bridge's reply received). Goals: <= 5 ms lamps, <= 10 ms drone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+import cv2  # noqa: E402
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import onnx  # noqa: E402
+import torch  # noqa: E402
+
+import pixelpilot.core.gl  # noqa: E402,F401  (before mujoco)
+from pixelpilot.agents.dqn import DQNLearner  # noqa: E402
+from pixelpilot.config import load_config  # noqa: E402
+from pixelpilot.core.actuators import action_names, declared_actuator  # noqa: E402
+from pixelpilot.deploy.onnx import _export, _Positional, observation_spec  # noqa: E402
+from pixelpilot.deploy.peers import DaliBridge, Vehicle  # noqa: E402
+from pixelpilot.deploy.serve import serve  # noqa: E402
+from pixelpilot.envs import make_env  # noqa: E402
+from pixelpilot.evaluation.evaluate import run_episodes  # noqa: E402
+from pixelpilot.evaluation.policy import Policy  # noqa: E402
+from pixelpilot.evaluation.record import PANEL_HEIGHT  # noqa: E402
+from pixelpilot.models import build_q_network  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+# (world, config, env kwargs for the bench, episodes): illumination's network on the task's 32 px images
+# (its episodes are 500 steps), the drone's on its 84 px camera (up to 200)
+WORLDS = [("illumination", "illumination.yaml", {"resolution": 32}, 2),
+          ("active-shooting", "active-shooting.yaml", {}, 4)]
+
+
+def _cfg(name: str, extra: dict):
+    cfg = load_config(ROOT / "configs" / name)
+    env = cfg.env.model_copy(update={"kwargs": {**cfg.env.kwargs, **extra},
+                                     "eval_kwargs": {**cfg.env.eval_kwargs, **extra}})
+    return cfg.model_copy(update={"env": env})
+
+
+def _policy(cfg) -> Policy:
+    env = make_env(cfg.env, evaluation=True)
+    try:
+        learner = DQNLearner(env.observation_space, env.action_space, cfg.agent, cfg.network, torch.device("cpu"))
+    finally:
+        env.close()
+    learner.q.eval()
+    return Policy(learner, cfg, 0)
+
+
+def video_overhead(name: str, config: str, extra: dict, episodes: int) -> dict:
+    cfg = _cfg(config, extra)
+    policy = _policy(cfg)
+    run_episodes(policy, cfg, 1, cfg.eval.seed)  # warm-up: caches, lazy imports
+    plain, video, cpu_plain, cpu_video = [], [], [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(2):
+            t, c = time.perf_counter(), _cpu()
+            m = run_episodes(policy, cfg, episodes, cfg.eval.seed)
+            plain.append(time.perf_counter() - t)
+            cpu_plain.append(_cpu() - c)
+            t, c = time.perf_counter(), _cpu()
+            mv = run_episodes(policy, cfg, episodes, cfg.eval.seed, video=episodes, video_dir=Path(tmp) / str(i))
+            video.append(time.perf_counter() - t)
+            cpu_video.append(_cpu() - c)
+            assert mv["returns"] == m["returns"]  # recording does not change the episodes
+        steps = int(sum(v["frames"] for v in mv["videos"]))
+        size = cv2.VideoCapture(str(Path(tmp) / "1" / mv["videos"][0]["mp4"]))
+        wh = (int(size.get(cv2.CAP_PROP_FRAME_WIDTH)), int(size.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+        size.release()
+    return {"world": name, "episodes": episodes, "steps": steps, "size": wh, "plain_s": min(plain),
+            "video_s": min(video), "added": min(video) / min(plain) - 1.0,
+            "cpu_added": min(cpu_video) / min(cpu_plain) - 1.0}
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and its finished children (ffmpeg): on a shared machine the wall
+    clock also counts the time others hold the cores."""
+    s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+
+
+def _clip(env: gym.Env, path: Path, frames: int = 300) -> Path:
+    """A recorded clip of the world's own observations (random actions), 320 px as a camera gives them."""
+    rng = np.random.default_rng(0)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (320, 320))
+    obs, _ = env.reset(seed=0)
+    for _ in range(frames):
+        img = obs["frame"] if isinstance(obs, dict) else obs
+        writer.write(cv2.cvtColor(cv2.resize(img.transpose(1, 2, 0), (320, 320)), cv2.COLOR_RGB2BGR))
+        obs, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
+        if term or trunc:
+            obs, _ = env.reset()
+    writer.release()
+    return path
+
+
+def _model(cfg, env: gym.Env, shape: tuple[int, ...], path: Path) -> Path:
+    """The config's network (random weights) on one camera image, exported with the world's actuator."""
+    space = gym.spaces.Box(0, 255, shape, np.uint8)
+    net = build_q_network(space, env.action_space, cfg.network, dueling=cfg.agent.dueling).eval()
+    spec = observation_spec(space)
+    sample = (torch.zeros([1, *shape], dtype=torch.uint8),)
+    proto = onnx.load_from_string(_export(_Positional(net, None).eval(), sample, ["obs"],
+                                          {"obs": {0: "batch"}, "q": {0: "batch"}}))
+    meta = {"observation": spec, "action_names": action_names(env), "actuator": declared_actuator(env).spec()}
+    for k, v in meta.items():
+        e = proto.metadata_props.add()
+        e.key, e.value = f"pixelpilot.{k}", json.dumps(v)
+    path.write_bytes(proto.SerializeToString())
+    return path
+
+
+def serve_latency(name: str, config: str, extra: dict, tmp: Path) -> dict:
+    cfg = _cfg(config, extra)
+    env = make_env(cfg.env, evaluation=True)
+    try:
+        space = env.observation_space
+        frame = space["frame"] if isinstance(space, gym.spaces.Dict) else space
+        clip = _clip(env, tmp / f"{name}.avi")
+        model = _model(cfg, env.unwrapped, frame.shape, tmp / f"{name}.onnx")
+    finally:
+        env.close()
+    lines: list[str] = []
+    cpus = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(cpus)})  # one core, as the controller's board
+    try:
+        if name == "illumination":
+            peer = DaliBridge(present=(1, 2))
+            serve(model, str(clip), send=f"dali://127.0.0.1:{peer.port}", lamps="1,2", say=lines.append)
+            sent = sum(1 for c in peer.commands if type(c).__name__ == "DAPC")
+        else:
+            peer = Vehicle(mode=4)
+            serve(model, str(clip), send=f"mavlink+udp://127.0.0.1:{peer.port}", say=lines.append)
+            time.sleep(0.1)
+            sent = len(peer.setpoints)
+        peer.close()
+    finally:
+        os.sched_setaffinity(0, cpus)
+    d = [json.loads(x) for x in lines][20:]  # the first 20 decisions warm onnxruntime up
+    wire, ms = np.array([x["wire_ms"] for x in d]), np.array([x["ms"] for x in d])
+    return {"world": name, "frames": len(d), "sent": sent, "decide_ms": float(np.median(ms)),
+            "wire_ms": float(np.median(wire)), "wire_p95": float(np.percentile(wire, 95)),
+            "shape": "x".join(map(str, frame.shape)), "network": cfg.network.name}
+
+
+def main() -> str:
+    torch.set_num_threads(1)
+    rows = []
+    for world in WORLDS:
+        r = video_overhead(*world)
+        print(r, flush=True)
+        rows.append(f"| {r['world']} | {r['episodes']} | {r['steps']} | {r['size'][0]}x{r['size'][1]} | "
+                    f"{r['plain_s']:.2f} | {r['video_s']:.2f} | {100 * r['added']:+.0f} % | "
+                    f"{100 * r['cpu_added']:+.0f} % | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
+    lat = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, config, extra, goal in [("illumination", "illumination.yaml", {"resolution": 32}, 5.0),
+                                          ("active-shooting", "active-shooting.yaml", {}, 10.0)]:
+            r = serve_latency(name, config, extra, Path(tmp))
+            print(r, flush=True)
+            lat.append(f"| {r['world']} | `{r['network']}` {r['shape']} | {r['frames']} | {r['sent']} | "
+                       f"{r['decide_ms']:.2f} | {r['wire_ms']:.2f} | {r['wire_p95']:.2f} | <= {goal:g} ms: "
+                       f"{'met' if r['wire_ms'] <= goal else 'NOT met'} |")
+    return "\n".join([
+        "Episode videos: each world's default config (random weights), the same seeded evaluation without and with "
+        f"every episode recorded, in turns, the faster of two each; panels {PANEL_HEIGHT} px high, H.264 "
+        "(libx264 veryfast, CRF 23) through imageio-ffmpeg, one torch thread. "
+        "Command: `.venv/bin/python benchmarks/bench_rigs.py`.", "",
+        "| world | episodes | frames | video size | evaluation s | with video s | added (wall) | added (CPU, with "
+        "ffmpeg's) | goal <= 15 % (wall) |",
+        "|---|---|---|---|---|---|---|---|---|", *rows, "",
+        "serve, decision to wire: a recorded clip of the world's observations (320 px, MJPG), one core "
+        "(sched_setaffinity), onnxruntime one thread, the peer on 127.0.0.1 (DALI: a daliserver-protocol bridge, "
+        "each DAPC waits for its reply; MAVLink: a vehicle in GUIDED). Median over the clip after 20 warm-up "
+        "frames; wire = frame read to bytes on the socket.", "",
+        "| world | network, input | frames | commands on the wire | decide ms | wire ms (median) | wire ms (p95) | goal |",
+        "|---|---|---|---|---|---|---|---|", *lat,
+    ])
+
+
+if __name__ == "__main__":
+    print(main())
