@@ -50,6 +50,8 @@ nav:
       - Attacks and defenses: concepts/attacks.md
       - Sweeps and Ray: concepts/sweeps.md
       - Export and serve: concepts/export.md
+      - "Driving a rig: DALI and MAVLink": rigs.md
+      - Episode videos: videos.md
       - Worlds, names and layout: concepts/layout.md
       - Determinism: determinism.md
       - Runs you can trust: trust.md

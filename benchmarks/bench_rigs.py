@@ -34,6 +34,7 @@ import pixelpilot.core.gl  # noqa: E402,F401  (before mujoco)
 from pixelpilot.agents.dqn import DQNLearner  # noqa: E402
 from pixelpilot.config import load_config  # noqa: E402
 from pixelpilot.core.actuators import action_names, declared_actuator  # noqa: E402
+from pixelpilot.deploy.dali import DaliSender  # noqa: E402
 from pixelpilot.deploy.onnx import _export, _Positional, observation_spec  # noqa: E402
 from pixelpilot.deploy.peers import DaliBridge, Vehicle  # noqa: E402
 from pixelpilot.deploy.serve import serve  # noqa: E402
@@ -47,7 +48,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # (world, config, env kwargs for the bench, episodes): illumination's network on the task's 32 px images
 # (its episodes are 500 steps), the drone's on its 84 px camera (up to 200)
 WORLDS = [("illumination", "illumination.yaml", {"resolution": 32}, 2),
-          ("active-shooting", "active-shooting.yaml", {}, 4)]
+          ("active-shooting", "active-shooting.yaml", {}, 8)]
 
 
 def _cfg(name: str, extra: dict):
@@ -117,7 +118,8 @@ def _clip(env: gym.Env, path: Path, frames: int = 300) -> Path:
 def _model(cfg, env: gym.Env, shape: tuple[int, ...], path: Path) -> Path:
     """The config's network (random weights) on one camera image, exported with the world's actuator."""
     space = gym.spaces.Box(0, 255, shape, np.uint8)
-    net = build_q_network(space, env.action_space, cfg.network, dueling=cfg.agent.dueling).eval()
+    network = cfg.network.model_copy(update={"encoders": {}})  # the camera alone (serve reads one camera)
+    net = build_q_network(space, env.action_space, network, dueling=cfg.agent.dueling).eval()
     spec = observation_spec(space)
     sample = (torch.zeros([1, *shape], dtype=torch.uint8),)
     proto = onnx.load_from_string(_export(_Positional(net, None).eval(), sample, ["obs"],
@@ -144,10 +146,12 @@ def serve_latency(name: str, config: str, extra: dict, tmp: Path) -> dict:
     cpus = os.sched_getaffinity(0)
     os.sched_setaffinity(0, {min(cpus)})  # one core, as the controller's board
     try:
+        changed = None
         if name == "illumination":
             peer = DaliBridge(present=(1, 2))
             serve(model, str(clip), send=f"dali://127.0.0.1:{peer.port}", lamps="1,2", say=lines.append)
             sent = sum(1 for c in peer.commands if type(c).__name__ == "DAPC")
+            changed = _dapc_pair_ms()
         else:
             peer = Vehicle(mode=4)
             serve(model, str(clip), send=f"mavlink+udp://127.0.0.1:{peer.port}", say=lines.append)
@@ -158,9 +162,27 @@ def serve_latency(name: str, config: str, extra: dict, tmp: Path) -> dict:
         os.sched_setaffinity(0, cpus)
     d = [json.loads(x) for x in lines][20:]  # the first 20 decisions warm onnxruntime up
     wire, ms = np.array([x["wire_ms"] for x in d]), np.array([x["ms"] for x in d])
-    return {"world": name, "frames": len(d), "sent": sent, "decide_ms": float(np.median(ms)),
-            "wire_ms": float(np.median(wire)), "wire_p95": float(np.percentile(wire, 95)),
-            "shape": "x".join(map(str, frame.shape)), "network": cfg.network.name}
+    out = {"world": name, "frames": len(d), "sent": sent, "decide_ms": float(np.median(ms)),
+           "wire_ms": float(np.median(wire)), "wire_p95": float(np.percentile(wire, 95)),
+           "shape": "x".join(map(str, frame.shape)), "network": cfg.network.name}
+    if changed is not None:  # a decision that moves both lamps: the decision plus two DAPC round trips
+        out["changed_ms"] = out["decide_ms"] + changed
+    return out
+
+
+def _dapc_pair_ms(n: int = 200) -> float:
+    """Median ms of one command that changes both lamps (two DAPC, each waiting for the bridge's reply):
+    random weights keep choosing one action, so the clip alone moves the lamps only until the ladder's end."""
+    peer = DaliBridge(present=(1, 2))
+    sender = DaliSender(f"dali://127.0.0.1:{peer.port}", "1,2")
+    times = []
+    for i in range(n + 20):
+        t = time.perf_counter()
+        sender.send({"lamp1": 100 + i % 2, "lamp2": 50 + i % 2})
+        times.append(time.perf_counter() - t)
+    sender.close()
+    peer.close()
+    return float(np.median(times[20:]) * 1e3)
 
 
 def main() -> str:
@@ -178,9 +200,13 @@ def main() -> str:
                                           ("active-shooting", "active-shooting.yaml", {}, 10.0)]:
             r = serve_latency(name, config, extra, Path(tmp))
             print(r, flush=True)
+            worst = max(r["wire_p95"], r.get("changed_ms", 0.0))
             lat.append(f"| {r['world']} | `{r['network']}` {r['shape']} | {r['frames']} | {r['sent']} | "
-                       f"{r['decide_ms']:.2f} | {r['wire_ms']:.2f} | {r['wire_p95']:.2f} | <= {goal:g} ms: "
-                       f"{'met' if r['wire_ms'] <= goal else 'NOT met'} |")
+                       f"{r['decide_ms']:.2f} | {r['wire_ms']:.2f} | {r['wire_p95']:.2f} | "
+                       f"{r['changed_ms']:.2f} |" if "changed_ms" in r else
+                       f"| {r['world']} | `{r['network']}` {r['shape']} | {r['frames']} | {r['sent']} | "
+                       f"{r['decide_ms']:.2f} | {r['wire_ms']:.2f} | {r['wire_p95']:.2f} | every decision sends |")
+            lat[-1] += f" <= {goal:g} ms: {'met' if worst <= goal else 'NOT met'} |"
     return "\n".join([
         "Episode videos: each world's default config (random weights), the same seeded evaluation without and with "
         f"every episode recorded, in turns, the faster of two each; panels {PANEL_HEIGHT} px high, H.264 "
@@ -192,9 +218,13 @@ def main() -> str:
         "serve, decision to wire: a recorded clip of the world's observations (320 px, MJPG), one core "
         "(sched_setaffinity), onnxruntime one thread, the peer on 127.0.0.1 (DALI: a daliserver-protocol bridge, "
         "each DAPC waits for its reply; MAVLink: a vehicle in GUIDED). Median over the clip after 20 warm-up "
-        "frames; wire = frame read to bytes on the socket.", "",
-        "| world | network, input | frames | commands on the wire | decide ms | wire ms (median) | wire ms (p95) | goal |",
-        "|---|---|---|---|---|---|---|---|", *lat,
+        "frames; wire = frame read to bytes on the socket. Random weights choose one action on every frame, so the "
+        "lamps stop at the ladder's end after a few decisions; 'both lamps change' adds the median of 200 commands "
+        "that change both lamps (two DAPC round trips) to the median decision. The goal is checked on the larger of "
+        "p95 and that.", "",
+        "| world | network, input | frames | commands on the wire | decide ms | wire ms (median) | wire ms (p95) | "
+        "both lamps change ms | goal |",
+        "|---|---|---|---|---|---|---|---|---|", *lat,
     ])
 
 

@@ -55,6 +55,7 @@ SECTIONS = [
     ("driving", "Driving (issue 13)"),
     ("robot", "Robot (issue 14)"),
     ("deploy", "Field export: ONNX latency (issue 15)"),
+    ("rigs", "Episode videos and serve to a rig (issue 44)"),
     ("ray", "Render-bound sampling on Ray actors (issue 15)"),
 ]
 
@@ -110,6 +111,7 @@ def _measurers(args) -> dict:
     import bench_driving
     import bench_navigation
     import bench_ray
+    import bench_rigs
     import bench_robot
     import bench_solve
 
@@ -122,7 +124,7 @@ def _measurers(args) -> dict:
            "dreams": bench_dreams.main,
            "attacks": lambda: bench_attacks.main(runs=runs or None, defended=defended or None),
            "drone": lambda: bench_drone.main(["--face-range"]), "driving": lambda: bench_driving.main([]),
-           "robot": lambda: bench_robot.main([]), "deploy": bench_deploy.main,
+           "robot": lambda: bench_robot.main([]), "deploy": bench_deploy.main, "rigs": bench_rigs.main,
            "ray": lambda: bench_ray.main([])}
     try:
         import bench_illumination

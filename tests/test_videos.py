@@ -13,8 +13,10 @@ import pytest
 from probe_runs import probe_config
 
 from pixelpilot.cli import main
+from pixelpilot.evaluation.policy import load_policy
 from pixelpilot.evaluation.record import PANEL_HEIGHT, human_view
-from pixelpilot.reporting.video import LINE_PX, GIF_FRAMES, compose, panel
+from pixelpilot.reporting.video import GIF_FRAMES, LINE_PX, compose, panel
+from pixelpilot.tasks.common import task_videos
 from pixelpilot.training.loop import train
 from pixelpilot.worlds.navigation.env import NavigationEnv
 
@@ -96,3 +98,14 @@ def test_the_navigation_world_gives_its_top_down_view():
     view = human_view(env)
     assert view is not None and view.ndim == 3 and view.shape[2] == 3 and view.dtype == np.uint8
     assert GIF_FRAMES == 60
+
+
+def test_a_tasks_report_shows_eval_video_episodes(run, tmp_path):
+    policy = load_policy(run)
+    cfg = policy.config.model_copy(update={"eval": policy.config.eval.model_copy(update={"video_episodes": 1})})
+    videos, lines = task_videos(policy, cfg, tmp_path)
+    assert [v["mp4"] for v in videos] == ["episode_1000000.mp4"] and (tmp_path / "videos" / "episode_1000000.gif").is_file()
+    assert lines[0] == "## Videos" and "[![seed 1000000: return 20, 20 steps](videos/episode_1000000.gif)]" \
+        "(videos/episode_1000000.mp4)" in lines
+    off = cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"video_episodes": 0})})
+    assert task_videos(policy, off, tmp_path / "none") == ([], []) and not (tmp_path / "none").exists()

@@ -273,6 +273,9 @@ class EvalConfig(_Section):
     # what "best" means: mean_return, or a metric the world declares (its name in metrics.json, e.g.
     # mean_distance_error for ActiveShooting-v0); lower is better where the world says so
     best_metric: str = Field("mean_return", min_length=1)
+    # episodes a task's report shows as videos (H.264 MP4 + GIF, pixelpilot.evaluation.record): a few,
+    # so a report stays quick to make and to read; 0 = none
+    video_episodes: int = Field(2, ge=0, le=20)
 
 
 # Top-level sections that layers above ``config`` add (name -> pydantic model), e.g. ``defense``.

@@ -188,4 +188,16 @@ class Mp4Writer:
         return path
 
 
-__all__ = ["Mp4Writer", "compose", "panel", "sensor_panels", "side_by_side", "text_panel"]
+def video_markdown(videos: list[dict], folder: str, caption: str) -> list[str]:
+    """A report's video section: each video's GIF linked to its MP4 (``videos``: what a recorder wrote)."""
+    if not videos:
+        return []
+    lines = ["## Videos", "", caption, ""]
+    for v in videos:
+        title = f"seed {v['seed']}: return {v['return']:.3g}, {v['frames']} steps"
+        still = f"![{title}]({folder}/{v['gif']})" if v.get("gif") else title
+        lines += [f"[{still}]({folder}/{v['mp4']})", ""]
+    return lines
+
+
+__all__ = ["Mp4Writer", "video_markdown", "compose", "panel", "sensor_panels", "side_by_side", "text_panel"]

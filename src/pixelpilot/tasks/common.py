@@ -10,6 +10,8 @@ from pathlib import Path
 
 from pixelpilot.config import RunConfig
 from pixelpilot.envs import make_env
+from pixelpilot.evaluation.evaluate import run_episodes
+from pixelpilot.reporting.video import video_markdown
 from pixelpilot.robustness.defenses import defense_hooks
 from pixelpilot.runs.folder import RUN_SUBDIR, find_run
 from pixelpilot.training.hooks import TrainHooks
@@ -70,3 +72,16 @@ def say_fn(quiet: bool):
 
 
 __all__ = ["check_envs", "find_run", "guide_note", "guide_summary", "hooks_for", "resumable", "say_fn", "task_run_dir", "train_config"]
+
+
+def task_videos(policy, cfg: RunConfig, out: Path) -> tuple[list[dict], list[str]]:
+    """``eval.video_episodes`` episodes of the evaluation env as OUT/videos (the first evaluation seeds),
+    and the report's lines that show them (GIFs linked to the MP4s)."""
+    n = cfg.eval.video_episodes
+    if n == 0:
+        return [], []
+    m = run_episodes(policy, cfg, n, cfg.eval.seed, cfg.agent.eval_epsilon, video=n, video_dir=Path(out) / "videos")
+    caption = (f"The first {n} evaluation episodes (`eval.video_episodes`): what the agent sees, the world's view, "
+               "the action, the reward and the world's metrics at every step. Each GIF is the first steps; click "
+               "it for the whole MP4.")
+    return m["videos"], video_markdown(m["videos"], "videos", caption)

@@ -7,9 +7,9 @@ from pathlib import Path
 from pixelpilot.config import RunConfig, load_config
 from pixelpilot.core.errors import ConfigError
 from pixelpilot.core.io import atomic_write_json, atomic_write_text
-from pixelpilot.evaluation.evaluate import evaluate_run
+from pixelpilot.evaluation.evaluate import evaluate_run, load_policy
 from pixelpilot.reporting.plots import plot_training_curve
-from pixelpilot.tasks.common import check_envs, resumable, task_run_dir, train_config
+from pixelpilot.tasks.common import check_envs, resumable, task_run_dir, task_videos, train_config
 from pixelpilot.tasks.registry import TaskOptions, cli_overrides
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -39,6 +39,7 @@ def run_config(options: TaskOptions, default_config: Path) -> dict:
     best = cfg.eval.interval > 0 and (run_dir / "checkpoints" / "best").is_dir()
     metrics = evaluate_run(run_dir, write=False, checkpoint="best" if best else "latest")
     metrics.update(train_env_steps=result.env_steps, train_wall_clock_s=round(result.wall_clock_s, 2))
+    metrics["videos"], video_lines = task_videos(load_policy(run_dir, checkpoint=metrics["checkpoint"]), cfg, out)
     atomic_write_json(out / "metrics.json", metrics)
     plot_training_curve(run_dir / "progress.jsonl", out / "training_curve.png", title=f"{cfg.name}: {cfg.env.id}")
     lo, hi = metrics["return_ci95"]
@@ -54,6 +55,7 @@ def run_config(options: TaskOptions, default_config: Path) -> dict:
         "",
         "![training curve](training_curve.png)",
         "",
+        *video_lines,
     ]))
     return metrics
 

@@ -30,7 +30,7 @@ from pixelpilot.worlds.illumination.studio import PAPER_LEVELS, StudioConfig, re
 from pixelpilot.core.errors import PixelpilotError  # noqa: E402
 from pixelpilot.core.io import atomic_write_json  # noqa: E402
 from pixelpilot.evaluation.evaluate import load_policy  # noqa: E402
-from pixelpilot.tasks.common import resumable, say_fn, task_run_dir, train_config  # noqa: E402
+from pixelpilot.tasks.common import resumable, say_fn, task_run_dir, task_videos, train_config  # noqa: E402
 from pixelpilot.tasks.illumination.report import write_report  # noqa: E402
 from pixelpilot.tasks.registry import TaskOptions  # noqa: E402
 from pixelpilot.runs import load_counters  # noqa: E402
@@ -306,9 +306,11 @@ def run(options: TaskOptions) -> dict:
                     "settings": int(train_data.shape[1]), "captures": task.captures},
         "eval_s": time.perf_counter() - t_eval,
     })
+    metrics["videos"], video_lines = task_videos(policy, run_cfg, out)
     atomic_write_json(out / "metrics.json", metrics)
     write_report(out, metrics, train_data, traces["dqn"]["test"], traces["dqn"].get("unseen", []),
-                 run_dir / "progress.jsonl", [_checkpoint_note(best, policy.step), *_notes(task, quality, feedback, unseen)])
+                 run_dir / "progress.jsonl", [_checkpoint_note(best, policy.step), *_notes(task, quality, feedback, unseen)],
+                 videos=video_lines)
     say(f"in zone: test {test['in_zone_fraction']:.3f}, unseen {unseen.get('in_zone_fraction')}; "
         f"recovery ratio {test['recovery_ratio']}; report: {out / 'report.md'}")
     return metrics
