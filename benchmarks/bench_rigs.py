@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 import os
 import resource
 import tempfile
@@ -144,6 +145,14 @@ def serve_latency(name: str, config: str, extra: dict, tmp: Path) -> dict:
         env.close()
     lines: list[str] = []
     cpus = os.sched_getaffinity(0)
+    if name != "illumination":
+        # the vehicle in a process of its own, started before serve is pinned: a peer thread in serve's
+        # process would hold the GIL that serve's sends wait for (up to the 5 ms switch interval)
+        ctx = mp.get_context("spawn")
+        ports, counts, stop = ctx.Queue(), ctx.Queue(), ctx.Event()
+        proc = ctx.Process(target=_vehicle, args=(ports, counts, stop), daemon=True)
+        proc.start()
+        vehicle_port = ports.get(timeout=60)
     os.sched_setaffinity(0, {min(cpus)})  # one core, as the controller's board
     try:
         changed = None
@@ -152,14 +161,16 @@ def serve_latency(name: str, config: str, extra: dict, tmp: Path) -> dict:
             serve(model, str(clip), send=f"dali://127.0.0.1:{peer.port}", lamps="1,2", say=lines.append)
             sent = sum(1 for c in peer.commands if type(c).__name__ == "DAPC")
             changed = _dapc_pair_ms()
+            peer.close()
         else:
-            peer = Vehicle(mode=4)
-            serve(model, str(clip), send=f"mavlink+udp://127.0.0.1:{peer.port}", say=lines.append)
+            serve(model, str(clip), send=f"mavlink+udp://127.0.0.1:{vehicle_port}", say=lines.append)
             time.sleep(0.1)
-            sent = len(peer.setpoints)
-        peer.close()
     finally:
         os.sched_setaffinity(0, cpus)
+    if name != "illumination":
+        stop.set()
+        sent = counts.get(timeout=10)
+        proc.join(timeout=10)
     d = [json.loads(x) for x in lines][20:]  # the first 20 decisions warm onnxruntime up
     wire, ms = np.array([x["wire_ms"] for x in d]), np.array([x["ms"] for x in d])
     out = {"world": name, "frames": len(d), "sent": sent, "decide_ms": float(np.median(ms)),
@@ -168,6 +179,17 @@ def serve_latency(name: str, config: str, extra: dict, tmp: Path) -> dict:
     if changed is not None:  # a decision that moves both lamps: the decision plus two DAPC round trips
         out["changed_ms"] = out["decide_ms"] + changed
     return out
+
+
+def _vehicle(ports, counts, stop) -> None:
+    # on the controller the autopilot is another machine; here, at the lowest priority, its wake-up on each
+    # datagram (done in the sender's sendto on loopback) does not preempt serve on a loaded machine
+    os.nice(19)
+    v = Vehicle(mode=4)
+    ports.put(v.port)
+    stop.wait()
+    v.close()
+    counts.put(len(v.setpoints))
 
 
 def _dapc_pair_ms(n: int = 200) -> float:
@@ -210,14 +232,15 @@ def main() -> str:
     return "\n".join([
         "Episode videos: each world's default config (random weights), the same seeded evaluation without and with "
         f"every episode recorded, in turns, the faster of two each; panels {PANEL_HEIGHT} px high, H.264 "
-        "(libx264 veryfast, CRF 23) through imageio-ffmpeg, one torch thread. "
+        "(libx264 ultrafast, CRF 23, one encoder thread) through imageio-ffmpeg, one torch thread; load average "
+        f"{os.getloadavg()[0]:.0f} when the section was written. "
         "Command: `.venv/bin/python benchmarks/bench_rigs.py`.", "",
         "| world | episodes | frames | video size | evaluation s | with video s | added (wall) | added (CPU, with "
         "ffmpeg's) | goal <= 15 % (wall) |",
         "|---|---|---|---|---|---|---|---|---|", *rows, "",
         "serve, decision to wire: a recorded clip of the world's observations (320 px, MJPG), one core "
         "(sched_setaffinity), onnxruntime one thread, the peer on 127.0.0.1 (DALI: a daliserver-protocol bridge, "
-        "each DAPC waits for its reply; MAVLink: a vehicle in GUIDED). Median over the clip after 20 warm-up "
+        "each DAPC waits for its reply; MAVLink: a vehicle in GUIDED, in a process of its own). Median over the clip after 20 warm-up "
         "frames; wire = frame read to bytes on the socket. Random weights choose one action on every frame, so the "
         "lamps stop at the ladder's end after a few decisions; 'both lamps change' adds the median of 200 commands "
         "that change both lamps (two DAPC round trips) to the median decision. The goal is checked on the larger of "
