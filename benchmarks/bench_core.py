@@ -25,7 +25,8 @@ from pixelpilot.config import AgentConfig, NetworkConfig, load_config
 from pixelpilot.core.machine import describe
 from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.runs import auto_threads
-from pixelpilot.training.loop import train, training_round
+from pixelpilot.training.loop import train
+from pixelpilot.training.step import training_round
 
 ROOT = Path(__file__).resolve().parents[1]
 SB3_THREADS = torch.get_num_threads()  # torch's default, read before anything changes it
@@ -126,7 +127,7 @@ def bench_update(net_name: str, res: int, batch: int = 32, n: int = 30, double: 
     ``round_steps`` > 1 the learner runs whole training rounds as the training loop does (batches drawn
     together, target net evaluated once) and the floor runs as many bare updates."""
     from pixelpilot.agents.dqn import DQNLearner
-    from pixelpilot.replay import ReplayBuffer
+    from pixelpilot.replay import ReplayBuffer, ReplaySettings
     if net_name == "mlp":
         space = gym.spaces.Box(-np.inf, np.inf, (res,), np.float32)
         frames = np.random.default_rng(1).standard_normal((64, 1, res)).astype(np.float32)
@@ -138,7 +139,7 @@ def bench_update(net_name: str, res: int, batch: int = 32, n: int = 30, double: 
     acts = gym.spaces.Discrete(3)
     agent = AgentConfig(double=double)
     learner = DQNLearner(space, acts, agent, NetworkConfig(name=net_name), "cpu")
-    buf = ReplayBuffer(space, capacity=2000, verbose=False)
+    buf = ReplayBuffer(space, ReplaySettings(2000), verbose=False)
     rng = np.random.default_rng(0)
     for i in range(600):
         buf.add(frames[i % 64], rng.integers(0, 3, 1), rng.random(1), frames[(i + 1) % 64],

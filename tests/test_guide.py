@@ -157,11 +157,11 @@ def test_a_margin_loss_without_a_guide_is_one_config_line():
 
 
 def test_guided_transitions_reach_the_replay_flagged(tmp_path):
-    from pixelpilot.replay.buffer import ReplayBuffer
+    from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
     from pixelpilot.training.collector import Collector
 
     envs = gym.make_vec("pixel_toy:PixelToy-v0", num_envs=4, vectorization_mode="sync")
-    replay = ReplayBuffer(envs.single_observation_space, 200, num_envs=4, verbose=False)
+    replay = ReplayBuffer(envs.single_observation_space, ReplaySettings(200, 4), verbose=False)
     col = Collector(envs, replay)
     col.reset(seed=0)
     g = Guide(GuideConfig(policy="oracle", initial_fraction=0.5, final_fraction=0.5), envs)

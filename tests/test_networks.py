@@ -7,7 +7,7 @@ from pixelpilot.agents.dqn import DQNLearner
 from pixelpilot.models import DuelingHead, build_q_network
 from pixelpilot.config import AgentConfig, NetworkConfig
 from pixelpilot.core.errors import ConfigError
-from pixelpilot.replay import ReplayBuffer
+from pixelpilot.replay import ReplayBuffer, ReplaySettings
 
 
 def img(c, h, w):
@@ -110,7 +110,7 @@ def _learner(**agent):
 
 
 def _filled_replay(space, n=64):
-    buf = ReplayBuffer(space, capacity=256, verbose=False)
+    buf = ReplayBuffer(space, ReplaySettings(256), verbose=False)
     rng = np.random.default_rng(0)
     for _ in range(n):
         o = rng.standard_normal((1, 4)).astype(np.float32)

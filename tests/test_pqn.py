@@ -136,7 +136,7 @@ def test_pqn_terminal_memory_holds_the_rollouts_terminations_and_joins_every_min
     update = PQNLearner.update
 
     def recording(self, obs, actions, returns, transform=None, demo=None):
-        seen.append((made[0].terminal.size, len(actions), returns.detach().clone()))
+        seen.append((made[0].size, len(actions), returns.detach().clone()))
         return update(self, obs, actions, returns, transform, demo=demo)
 
     monkeypatch.setattr(PQNLearner, "update", recording)
@@ -149,17 +149,16 @@ def test_pqn_terminal_memory_holds_the_rollouts_terminations_and_joins_every_min
         "train": {"total_timesteps": 512, "torch_threads": 1, "checkpoint_interval": 512},
         "eval": {"episodes": 1, "interval": 0},
     })
-    from pixelpilot.training.pqn import PQNTrainer
+    from pixelpilot.training import pqn
 
-    init = PQNTrainer._make_replay
+    class Kept(pqn.TerminalMemory):   # the memory train_pqn makes, kept for the checks below
+        def __init__(self, capacity):
+            super().__init__(capacity)
+            made.append(self)
 
-    def keep(self, quiet):
-        made.append(self)
-        return init(self, quiet)
-
-    monkeypatch.setattr(PQNTrainer, "_make_replay", keep)
+    monkeypatch.setattr(pqn, "TerminalMemory", Kept)
     train(cfg, tmp_path / "run", quiet=True)
-    mem = made[0].terminal
+    mem = made[0]
     assert 0 < mem.size <= 32
     # a termination's target is its scaled reward alone: a crash (-30) or the goal (+2.5, after the move's -0.1)
     ends = {-30.0, -30.1, 2.5, 2.4}
@@ -176,21 +175,41 @@ def test_terminal_memory_needs_both_settings(tmp_path):
 
 
 def test_pqn_evaluates_when_its_weights_change_not_mid_rollout(tmp_path, monkeypatch):
-    from pixelpilot.training.pqn import PQNTrainer
+    from pixelpilot.training import pqn, services
 
-    seen = []
-    real = PQNTrainer.periodic_eval
+    seen, rollouts = [], []
 
-    def spy(self):
-        seen.append((self.c.env_steps, len(self.replay), self.learner.num_updates))
-        real(self)
+    class Kept(pqn.Rollout):   # the rollout train_pqn fills, to see its size at each evaluation
+        def __init__(self):
+            super().__init__()
+            if not rollouts:
+                rollouts.append(self)
 
-    monkeypatch.setattr(PQNTrainer, "periodic_eval", spy)
+    real = services.run_episodes
+
+    def spy(learner, *args):
+        seen.append((len(rollouts[0]), learner.num_updates))
+        return real(learner, *args)
+
+    monkeypatch.setattr(pqn, "Rollout", Kept)
+    monkeypatch.setattr(services, "run_episodes", spy)
     cfg = probe_pqn(total=1200).model_dump(mode="json")
     cfg["eval"] = {"episodes": 2, "interval": 100}  # due every 100 steps, a rollout is 128
     train(config_from_dict(cfg), tmp_path / "run", quiet=True)
     assert len(seen) >= 8
-    assert all(size == 0 and updates > 0 for _, size, updates in seen), seen  # right after a learn
-    assert len({updates for *_, updates in seen}) == len(seen)  # never twice on the same weights
-    steps = [r["step"] for r in read_progress(tmp_path / "run" / "evaluations.jsonl")]
-    assert steps == [s for s, *_ in seen]
+    assert all(size == 0 and updates > 0 for size, updates in seen), seen  # right after a learn
+    assert len({updates for _, updates in seen}) == len(seen)  # never twice on the same weights
+    rows = read_progress(tmp_path / "run" / "evaluations.jsonl")
+    assert len(rows) == len(seen)
+
+
+def test_every_agent_algo_the_config_accepts_has_its_loop_in_the_registry():
+    from typing import get_args
+
+    from pixelpilot.config import AgentConfig
+    from pixelpilot.training import LOOPS
+    from pixelpilot.training.dqn import train_dqn
+    from pixelpilot.training.pqn import train_pqn
+
+    assert set(get_args(AgentConfig.model_fields["algo"].annotation)) == set(LOOPS) == {"dqn", "pqn"}
+    assert LOOPS["dqn"] is train_dqn and LOOPS["pqn"] is train_pqn

@@ -1,9 +1,11 @@
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.replay import ReplayBuffer, SumTree
+from pixelpilot.replay import ReplayBuffer, ReplaySettings, SumTree
 from pixelpilot.training.collector import Collector
 
 
@@ -19,7 +21,7 @@ def add(buf, obs, a, r, nxt, term=False, trunc=False):
 def scripted_buffer(n_step, gamma=0.5):
     """Episode 1 (frames 10,11,12 -> final 13) terminates; episode 2 (20,21 -> 22) is truncated;
     episode 3 (30,31 -> 32) is still running. Rewards 1..7 in order."""
-    buf = ReplayBuffer(vec_space(), capacity=100, n_step=n_step, gamma=gamma, verbose=False)
+    buf = ReplayBuffer(vec_space(), ReplaySettings(100, n_step=n_step, gamma=gamma), verbose=False)
     add(buf, 10, 0, 1.0, 11); add(buf, 11, 1, 2.0, 12); add(buf, 12, 0, 3.0, 13, term=True)
     add(buf, 20, 1, 4.0, 21); add(buf, 21, 0, 5.0, 22, trunc=True)
     add(buf, 30, 1, 6.0, 31); add(buf, 31, 0, 7.0, 32)
@@ -55,7 +57,7 @@ def test_n_step_targets_by_hand():
 
 
 def test_ring_overwrite_drops_old_transitions_and_stays_consistent():
-    buf = ReplayBuffer(vec_space(), capacity=5, verbose=False)
+    buf = ReplayBuffer(vec_space(), ReplaySettings(5), verbose=False)
     for i in range(50):
         end = i % 7 == 6
         add(buf, float(i), 0, float(i), float(i) + 0.5 if end else float(i + 1), term=end)
@@ -69,7 +71,7 @@ def test_ring_overwrite_drops_old_transitions_and_stays_consistent():
 
 def test_image_replay_stores_about_one_frame_per_transition(counter_env_cls):
     space = gym.spaces.Box(0, 255, (3, 84, 84), np.uint8)
-    buf = ReplayBuffer(space, capacity=1000, verbose=False)
+    buf = ReplayBuffer(space, ReplaySettings(1000), verbose=False)
     frame = 3 * 84 * 84
     assert buf.frames[""].shape == (1, buf.L, 3, 84, 84)
     assert buf.L <= 1000 + 2
@@ -81,7 +83,7 @@ def test_frame_stacks_are_rebuilt_from_single_frames(counter_env_cls):
     # Stacks sampled from replay must equal the stacks the env produced, frame for frame.
     env3 = gym.wrappers.FrameStackObservation(counter_env_cls(lengths=(3, 6, 2, 5)), 4)
     envs3 = gym.vector.SyncVectorEnv([lambda: env3])
-    buf3 = ReplayBuffer(envs3.single_observation_space, capacity=200, frame_stack=4, verbose=False)
+    buf3 = ReplayBuffer(envs3.single_observation_space, ReplaySettings(200, frame_stack=4), verbose=False)
     assert buf3.frames[""].shape[2:] == (1, 4, 4)  # one frame per slot, not a stack
     col3 = Collector(envs3, buf3)
     col3.reset(seed=0)
@@ -106,7 +108,7 @@ def test_frame_stacks_are_rebuilt_from_single_frames(counter_env_cls):
 def test_collector_stores_true_final_obs_under_both_autoreset_modes(counter_env_cls, mode):
     envs = gym.vector.SyncVectorEnv([lambda: counter_env_cls((3, 5)), lambda: counter_env_cls((4, 2, 6))],
                                     autoreset_mode=mode)
-    buf = ReplayBuffer(envs.single_observation_space, capacity=500, num_envs=2, verbose=False)
+    buf = ReplayBuffer(envs.single_observation_space, ReplaySettings(500, 2), verbose=False)
     col = Collector(envs, buf)
     col.reset(seed=0)
     n_real = sum(col.step(np.array([0, 1])).n_real for _ in range(100))
@@ -128,7 +130,7 @@ def test_collector_stores_true_final_obs_under_both_autoreset_modes(counter_env_
 def test_dict_observations_are_stored_per_sensor():
     space = gym.spaces.Dict({"camera": gym.spaces.Box(0, 255, (3, 8, 8), np.uint8),
                              "lidar": gym.spaces.Box(0, 255, (1, 8, 8), np.uint8)})
-    buf = ReplayBuffer(space, capacity=10, verbose=False)
+    buf = ReplayBuffer(space, ReplaySettings(10), verbose=False)
     for i in range(4):
         o = {"camera": np.full((1, 3, 8, 8), i, np.uint8), "lidar": np.full((1, 1, 8, 8), 10 + i, np.uint8)}
         n = {"camera": np.full((1, 3, 8, 8), i + 1, np.uint8), "lidar": np.full((1, 1, 8, 8), 11 + i, np.uint8)}
@@ -142,7 +144,7 @@ def test_dict_observations_are_stored_per_sensor():
 def test_capacity_that_does_not_fit_in_memory_is_refused():
     space = gym.spaces.Box(0, 255, (3, 224, 224), np.uint8)
     with pytest.raises(PixelpilotError, match="replay.capacity=.*lower replay.capacity"):
-        ReplayBuffer(space, capacity=10_000_000, verbose=False)
+        ReplayBuffer(space, ReplaySettings(10_000_000), verbose=False)
 
 
 def test_sum_tree_totals_and_find():
@@ -170,8 +172,7 @@ def test_sum_tree_proportional_sampling_chi_square():
 
 
 def test_prioritized_importance_weights():
-    buf = ReplayBuffer(vec_space(), capacity=10, prioritized=True, alpha=1.0, priority_eps=0.0,
-                       verbose=False)
+    buf = ReplayBuffer(vec_space(), ReplaySettings(10, prioritized=True, alpha=1.0, priority_eps=0.0), verbose=False)
     for i in range(4):
         add(buf, float(i), 0, 0.0, float(i + 1))
     idx = buf.valid_indices()
@@ -194,7 +195,7 @@ def test_prioritized_importance_weights():
 def test_save_and_load_roundtrip(tmp_path):
     buf = scripted_buffer(n_step=2)
     buf.save(tmp_path / "r")
-    other = ReplayBuffer(vec_space(), capacity=100, n_step=2, gamma=0.5, verbose=False)
+    other = ReplayBuffer(vec_space(), ReplaySettings(100, n_step=2, gamma=0.5), verbose=False)
     other.load(tmp_path / "r")
     assert transitions(other) == transitions(buf)
 
@@ -218,7 +219,7 @@ def test_end_episodes_closes_running_episodes_at_their_newest_frame():
 
 
 def test_guide_flags_are_stored_batched_saved_and_default_to_false(tmp_path):
-    buf = ReplayBuffer(vec_space(), capacity=100, verbose=False)
+    buf = ReplayBuffer(vec_space(), ReplaySettings(100), verbose=False)
     for i, demo in enumerate([True, False, True]):
         buf.add(np.array([[i]], np.float32), np.array([0]), np.array([0.0]), np.array([[i + 1]], np.float32),
                 np.array([False]), np.array([False]), demo=np.array([demo]))
@@ -227,10 +228,26 @@ def test_guide_flags_are_stored_batched_saved_and_default_to_false(tmp_path):
     assert {float(o[0]): bool(d) for o, d in zip(b.obs, b.demo)} == {0.0: True, 1.0: False, 2.0: True, 3.0: False}
     assert list(b.slice(slice(1, 3)).demo) == list(b.demo[1:3])
     buf.save(tmp_path / "r")
-    again = ReplayBuffer(vec_space(), capacity=100, verbose=False)
+    again = ReplayBuffer(vec_space(), ReplaySettings(100), verbose=False)
     again.load(tmp_path / "r")
     assert list(again.batch_at(again.valid_indices()).demo) == list(b.demo)
     (tmp_path / "r" / "demo.npy").unlink()                             # a replay saved before the flags existed
-    old = ReplayBuffer(vec_space(), capacity=100, verbose=False)
+    old = ReplayBuffer(vec_space(), ReplaySettings(100), verbose=False)
     old.load(tmp_path / "r")
     assert not old.batch_at(old.valid_indices()).demo.any() and len(old) == 4
+
+
+def test_replay_settings_from_a_run_config_take_the_replay_section_and_the_agents_return():
+    from pixelpilot.config import config_from_dict
+
+    cfg = config_from_dict({"agent": {"n_step": 3, "gamma": 0.9, "prioritized": True},
+                            "replay": {"capacity": 500, "alpha": 0.5, "priority_eps": 0.01, "frame_stack": 2,
+                                       "max_memory_fraction": 0.5}})
+    s = ReplaySettings.from_config(cfg.replay, cfg.agent, num_envs=4, seed=11)
+    assert s == ReplaySettings(500, 4, frame_stack=2, n_step=3, gamma=0.9, prioritized=True, alpha=0.5,
+                               priority_eps=0.01, seed=11, max_memory_fraction=0.5)
+    buf = ReplayBuffer(gym.spaces.Box(0, 1, (2, 3), np.float32), s, verbose=False)
+    assert (buf.capacity, buf.num_envs, buf.k, buf.n_step, buf.gamma, buf.alpha) == (500, 4, 2, 3, 0.9, 0.5)
+    assert buf.L == 125 + 2 + 1 and buf.frame_shapes[""] == (3,)      # 500 / 4 per stream, stack padding, next frame
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.capacity = 10

@@ -11,7 +11,8 @@ from pixelpilot.reporting.logger import read_progress
 from pixelpilot.evaluation.evaluate import evaluate_run, load_policy
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.runs.checkpoints import _Counters, read_state
-from pixelpilot.training.loop import Counters, train
+from pixelpilot.training.loop import train
+from pixelpilot.training.services import Counters
 
 TIMING = {"steps_per_s", "time_s"}
 

@@ -47,7 +47,7 @@ def test_sleep_phase_plays_dream_layouts_and_trains_the_learner(tmp_path):
     from pixelpilot.dreams.schedule import DreamConfig, DreamSchedule
     from pixelpilot.worlds.navigation.env import NavigationVectorEnv
     from pixelpilot.worlds.navigation.layout import WorldSpec, frame_chw, generate_layout
-    from pixelpilot.replay.buffer import ReplayBuffer
+    from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
     from pixelpilot.training.collector import Collector
 
     kw = {"size": 16, "grid": 8, "max_steps": 20}
@@ -55,7 +55,7 @@ def test_sleep_phase_plays_dream_layouts_and_trains_the_learner(tmp_path):
                             "network": {"name": "navigation", "filters": [8, 8], "fc_size": 32},
                             "agent": {"batch_size": 16, "train_freq": 1, "target_update_interval": 100}})
     real_env = NavigationVectorEnv(num_envs=2, **kw)
-    real = ReplayBuffer(real_env.single_observation_space, 2000, 2, verbose=False)
+    real = ReplayBuffer(real_env.single_observation_space, ReplaySettings(2000, 2), verbose=False)
     col = Collector(real_env, real)
     col.reset(seed=0)
     for _ in range(100):

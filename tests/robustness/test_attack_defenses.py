@@ -54,11 +54,11 @@ def test_configs_without_a_defense_load_and_save_as_before():
 # --------------------------------------------------------------------------- augmentation
 def test_augmentation_attacks_what_replay_stores_and_never_the_evaluation_env(tmp_path, monkeypatch):
     import pixelpilot.evaluation.evaluate as ev
-    from pixelpilot.training import loop
+    from pixelpilot.training import dqn
 
     stored, evaluated = [], []
 
-    class Recording(loop.ReplayBuffer):
+    class Recording(dqn.ReplayBuffer):
         def add(self, obs, *args, **kwargs):
             stored.append(np.array(obs))
             return super().add(obs, *args, **kwargs)
@@ -70,7 +70,7 @@ def test_augmentation_attacks_what_replay_stores_and_never_the_evaluation_env(tm
         return gym.wrappers.TransformObservation(env, lambda o: evaluated.append(o.copy()) or o,
                                                  env.observation_space)
 
-    monkeypatch.setattr(loop, "ReplayBuffer", Recording)
+    monkeypatch.setattr(dqn, "ReplayBuffer", Recording)
     monkeypatch.setattr(ev, "make_env", recording_make_env)
     train(probe_with({"augment": ["noise:std=40"]}), tmp_path / "aug", quiet=True)
     assert stored and evaluated
@@ -85,16 +85,16 @@ def test_augmentation_attacks_what_replay_stores_and_never_the_evaluation_env(tm
 
 
 def test_random_dos_augmentation_blanks_about_its_share_of_training_frames(tmp_path, monkeypatch):
-    from pixelpilot.training import loop
+    from pixelpilot.training import dqn
 
     stored = []
 
-    class Recording(loop.ReplayBuffer):
+    class Recording(dqn.ReplayBuffer):
         def add(self, obs, *args, **kwargs):
             stored.append(np.array(obs))
             return super().add(obs, *args, **kwargs)
 
-    monkeypatch.setattr(loop, "ReplayBuffer", Recording)
+    monkeypatch.setattr(dqn, "ReplayBuffer", Recording)
     # bursts of 5 starting with probability 0.05: on a share 5*0.05/(1+5*0.05) = 0.2 of the steps
     train(probe_with({"augment": ["dos:frequency=0.05,duration=5"]}, total=2000), tmp_path / "dos", quiet=True)
     frames = np.concatenate(stored)

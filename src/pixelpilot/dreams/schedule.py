@@ -32,10 +32,10 @@ from pixelpilot.dreams.diffusion import DiffusionConfig, DreamModel
 from pixelpilot.dreams.parse import count_reasons, parse_frames
 from pixelpilot.worlds.navigation.env import NavigationVectorEnv, make_spec
 from pixelpilot.core.io import atomic_write, atomic_write_json
-from pixelpilot.replay.buffer import ReplayBuffer
+from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
 from pixelpilot.training.augment import symmetry_augment
 from pixelpilot.training.collector import Collector
-from pixelpilot.training.step import UpdateClock, collect_and_learn
+from pixelpilot.training.step import Learning, StepAt, UpdateClock, collect_and_learn
 
 
 class DreamConfig(BaseModel):
@@ -140,9 +140,9 @@ class DreamSchedule:
         if self.envs is None:
             self.envs = NavigationVectorEnv(num_envs=self.cfg.num_envs, layouts=self.layouts, **self.env_kwargs)
             ac = self.run_cfg.agent
-            self.replay = ReplayBuffer(self.envs.single_observation_space, self.cfg.replay_capacity,
-                                       self.cfg.num_envs, n_step=ac.n_step, gamma=ac.gamma, seed=int(self.rng.integers(2**31)),
-                                       verbose=False)
+            settings = ReplaySettings(self.cfg.replay_capacity, self.cfg.num_envs, n_step=ac.n_step, gamma=ac.gamma,
+                                      seed=int(self.rng.integers(2**31)))
+            self.replay = ReplayBuffer(self.envs.single_observation_space, settings, verbose=False)
             self.collector = Collector(self.envs, self.replay)
             # the learner turns dream samples as it turns real ones (agent.symmetry_augment)
             self.augment = symmetry_augment(self.envs, self.rng, "the dream env") if ac.symmetry_augment else None
@@ -163,11 +163,11 @@ class DreamSchedule:
         n_target = int(round(c.sleep_ratio * c.wake_steps))
         # dream transitions stored before sleep updates begin count across phases (the replay persists)
         clock = UpdateClock(ac, max(ac.batch_size, c.learning_starts), self.dream_steps // ac.target_update_interval)
+        parts = Learning(learner, self.collector, self.replay, clock, self.rng, augment=self.augment)
         steps = vector_steps = 0
         returns, successes = [], []
         while steps < n_target:
-            out = collect_and_learn(learner, self.collector, self.replay, clock, self.dream_steps + steps,
-                                    vector_steps, eps, self.rng, augment=self.augment)
+            out = collect_and_learn(parts, StepAt(self.dream_steps + steps, vector_steps, eps))
             steps += out.step.n_real
             vector_steps += 1
             returns += out.step.finished_returns

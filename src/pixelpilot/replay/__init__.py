@@ -1,4 +1,4 @@
-from pixelpilot.replay.buffer import Batch, ReplayBuffer
+from pixelpilot.replay.buffer import Batch, ReplayBuffer, ReplaySettings
 from pixelpilot.replay.sum_tree import SumTree
 
-__all__ = ["Batch", "ReplayBuffer", "SumTree"]
+__all__ = ["Batch", "ReplayBuffer", "ReplaySettings", "SumTree"]

@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 
+from pixelpilot.config import AgentConfig, ReplayConfig
 from pixelpilot.core import batch as B
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import read_json
@@ -78,23 +80,48 @@ def _fmt_bytes(n: float) -> str:
     return f"{n:.1f} TiB"
 
 
+@dataclass(frozen=True)
+class ReplaySettings:
+    """What a replay memory holds and how it samples: ``capacity`` transitions over ``num_envs``
+    streams of ``frame_stack``-frame observations, ``n_step`` returns discounted by ``gamma``,
+    proportional priorities (``prioritized``, ``alpha``, ``priority_eps``) drawn with ``seed``; it
+    refuses to take more than ``max_memory_fraction`` of the available memory."""
+
+    capacity: int
+    num_envs: int = 1
+    frame_stack: int = 1
+    n_step: int = 1
+    gamma: float = 0.99
+    prioritized: bool = False
+    alpha: float = 0.6
+    priority_eps: float = 1e-6
+    seed: int = 0
+    max_memory_fraction: float = 0.8
+
+    @classmethod
+    def from_config(cls, replay: ReplayConfig, agent: AgentConfig, num_envs: int, seed: int) -> ReplaySettings:
+        """A run's replay: the config's ``replay:`` section and the agent's n-step return and priorities."""
+        return cls(replay.capacity, num_envs, frame_stack=replay.frame_stack, n_step=agent.n_step, gamma=agent.gamma,
+                   prioritized=agent.prioritized, alpha=replay.alpha, priority_eps=replay.priority_eps, seed=seed,
+                   max_memory_fraction=replay.max_memory_fraction)
+
+
 class ReplayBuffer:
-    def __init__(self, observation_space: gym.Space, capacity: int, num_envs: int = 1, *,
-                 frame_stack: int = 1, n_step: int = 1, gamma: float = 0.99, prioritized: bool = False,
-                 alpha: float = 0.6, priority_eps: float = 1e-6, seed: int = 0,
-                 max_memory_fraction: float = 0.8, verbose: bool = True):
-        self.num_envs = int(num_envs)
-        self.k = int(frame_stack)
-        self.n_step = int(n_step)
-        self.gamma = float(gamma)
-        self.prioritized = bool(prioritized)
-        self.alpha = float(alpha)
-        self.priority_eps = float(priority_eps)
-        self.capacity = int(capacity)
+    def __init__(self, observation_space: gym.Space, settings: ReplaySettings, verbose: bool = True):
+        s = settings
+        self.settings = s
+        self.num_envs = int(s.num_envs)
+        self.k = int(s.frame_stack)
+        self.n_step = int(s.n_step)
+        self.gamma = float(s.gamma)
+        self.prioritized = bool(s.prioritized)
+        self.alpha = float(s.alpha)
+        self.priority_eps = float(s.priority_eps)
+        self.capacity = int(s.capacity)
         # Slots per stream: capacity/num_envs transitions plus room for the pending next frame and the
         # first stack's padding.
-        self.L = int(math.ceil(capacity / self.num_envs)) + self.k + 1
-        self.rng = np.random.default_rng(seed)
+        self.L = int(math.ceil(self.capacity / self.num_envs)) + self.k + 1
+        self.rng = np.random.default_rng(s.seed)
 
         self.is_dict = isinstance(observation_space, gym.spaces.Dict)
         spaces = dict(observation_space.spaces) if self.is_dict else {"": observation_space}
@@ -126,6 +153,7 @@ class ReplayBuffer:
         self.summary = (f"replay: {self.capacity:,} transitions, one frame each ({shapes}) = "
                         f"{_fmt_bytes(total)} ({total / max(self.frame_bytes, 1):.3f}x the frames' own "
                         f"{_fmt_bytes(self.frame_bytes)}) of {_fmt_bytes(avail)} available")
+        max_memory_fraction = s.max_memory_fraction
         if total > max_memory_fraction * avail:
             raise PixelpilotError(
                 f"replay.capacity={self.capacity:,} needs {_fmt_bytes(total)} but only "

@@ -1,4 +1,7 @@
-"""Training: the run loop (loop.py) for DQN and, registered beside it, PQN's (pqn.py); hooks, the
-collector and the shared collect-and-learn step."""
+"""Training: ``train`` (loop.py) runs the loop ``agent.algo`` names (:data:`~pixelpilot.training.loop.LOOPS`):
+``train_dqn`` (dqn.py) or ``train_pqn`` (pqn.py), both calling one run's services (services.py);
+hooks, the collector and DQN's step pieces (step.py) beside them."""
 
-from pixelpilot.training import loop, pqn  # noqa: F401  (pqn registers its trainer in loop.TRAINERS)
+from pixelpilot.training.loop import LOOPS, TrainResult, train
+
+__all__ = ["LOOPS", "TrainResult", "train"]

@@ -1,5 +1,5 @@
-"""PQN training: the run loop of :class:`~pixelpilot.training.loop.Trainer` (logs, periodic evaluation,
-checkpoints, resume) with rollouts instead of a replay buffer.
+"""PQN's run loop: ``train_pqn(run, envs)``, beside DQN's: rollouts instead of a replay buffer, and the
+same run services (logs, periodic evaluation, checkpoints, resume: training/services.py).
 
 Each vector step's transitions go into a :class:`Rollout` (the collector hands them over as it would
 to a replay, with the true final observations and gymnasium's next-step reset steps masked out);
@@ -19,18 +19,23 @@ the finished episodes) comes back.
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
 
+from pixelpilot.agents.dqn import ObsTransform
 from pixelpilot.agents.pqn import PQNLearner
+from pixelpilot.config import AgentConfig
 from pixelpilot.core import batch as B
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import is_device_batch
-from pixelpilot.training.collector import StepResult
+from pixelpilot.training.augment import Augment
+from pixelpilot.training.collector import Collector, StepResult
 from pixelpilot.training.device_rollout import DeviceRollout
-from pixelpilot.training.loop import TRAINERS, Trainer
+from pixelpilot.training.guide import Guide
+from pixelpilot.training.services import RunServices, TrainResult
 
 VALUE_CHUNK = 4096  # next observations valued per forward pass
 
@@ -120,150 +125,162 @@ class TerminalMemory:
         return B.take(self.obs, rows), self.actions[rows], self.targets[rows]
 
 
-class PQNTrainer(Trainer):
-    """Trainer with a PQNLearner and a rollout in place of the DQN learner and its replay; on a device
-    batch (``env.vectorization: torch``) a :class:`~pixelpilot.training.device_rollout.DeviceRollout`,
-    stepped a whole rollout at a time with actions chosen on the device."""
+class Flat(NamedTuple):
+    """A rollout flattened to rows ``t * N + env``: observations, actions and Q(lambda) returns of every
+    row, the real rows (flat indices), which rows terminated, and the guide's flags (None: none read)."""
 
-    def _make_learner(self, device) -> PQNLearner:
-        if self.hooks.sleep is not None:
-            raise PixelpilotError("agent.algo=pqn has no replay for sleep (dream) phases; train dreams with "
-                                  "agent.algo=dqn")
-        envs = self.envs
-        return PQNLearner(envs.single_observation_space, envs.single_action_space, self.cfg.agent, self.cfg.network,
-                          device)
+    obs: Any
+    actions: torch.Tensor
+    returns: torch.Tensor
+    rows: np.ndarray
+    terminated: np.ndarray
+    demo: torch.Tensor | None
 
-    def _make_replay(self, quiet: bool) -> Rollout | DeviceRollout:
-        ac = self.cfg.agent
-        self.terminal = TerminalMemory(ac.terminal_memory) if ac.terminal_memory > 0 else None
-        self.on_device = is_device_batch(self.envs)
-        if self.on_device:
-            if self.envs.device != self.learner.device:
-                raise PixelpilotError(f"the torch batch is on {self.envs.device}, the network on {self.learner.device}; "
-                                      "build both on train.device")
-            return DeviceRollout(self.envs, ac.num_steps)
-        return Rollout()
 
-    def _make_collector(self):
-        return self.replay if self.on_device else super()._make_collector()
+@dataclass(frozen=True)
+class Minibatches:
+    """How the epochs draw: the agent's ``update_epochs`` / ``num_minibatches`` / ``terminal_samples``,
+    the run's generator, the terminal memory and the augmentation (each None where off), and whether
+    the observations are tensors on the device (indexed with device indices)."""
 
-    def evaluation_ready(self) -> bool:
-        return self.learned  # the step that ended a rollout: the weights just changed
+    agent: AgentConfig
+    rng: np.random.Generator
+    terminal: TerminalMemory | None
+    augment: Augment | None
+    on_device: bool
 
-    def _advance(self, epsilon: float) -> tuple[StepResult, list]:
-        """One vector step into the rollout (the guide's actions where one is configured); the updates
-        once it is full (or the budget is spent). On a device batch, a whole rollout."""
-        if self.on_device:
-            return self._advance_device(epsilon)
-        actions = self.learner.act(self.collector.obs, epsilon, self.rng)
+
+def _next_values(learner: PQNLearner, flat_next, count: int) -> torch.Tensor:
+    return torch.cat([learner.max_q(B.take(flat_next, slice(i, i + VALUE_CHUNK)))
+                      for i in range(0, count, VALUE_CHUNK)])
+
+
+def q_lambda(learner: PQNLearner, ro: Rollout, demo_loss: bool) -> Flat:
+    """Q(lambda) returns over a host rollout, flattened (``demo_loss``: keep the guide's flags)."""
+    T, N = len(ro), len(ro.rewards[0])
+    values = _next_values(learner, B.concat(ro.next_obs), T * N).view(T, N)
+    dev = values.device
+    term = torch.as_tensor(np.stack(ro.terminated), device=dev)
+    end = term | torch.as_tensor(np.stack(ro.truncated), device=dev)
+    returns = learner.targets(torch.as_tensor(np.stack(ro.rewards), device=dev), values, term, end).view(-1)
+    demo = torch.as_tensor(np.concatenate(ro.demo), device=dev) if ro.demo and demo_loss else None
+    return Flat(B.concat(ro.obs), torch.as_tensor(np.concatenate(ro.actions), device=dev), returns,
+                np.flatnonzero(np.concatenate(ro.valid)), np.concatenate(ro.terminated), demo)
+
+
+def q_lambda_device(learner: PQNLearner, ro: DeviceRollout, demo_loss: bool) -> Flat:
+    """:func:`q_lambda` on a device rollout: the observations indexed where they are; the rows' masks
+    come from :meth:`DeviceRollout.finished`'s one copy (call it after ``finished()``)."""
+    T, N = len(ro), ro.num_envs
+    obs_all = ro.obs[:T + 1]
+    values = _next_values(learner, obs_all[1:].reshape(T * N, *obs_all.shape[2:]), T * N).view(T, N)
+    term = ro.terminated[:T]
+    returns = learner.targets(ro.rewards[:T], values, term, term | ro.truncated[:T]).view(-1)
+    demo = ro.demo[:T].reshape(-1) if ro.has_demo and demo_loss else None
+    return Flat(obs_all[:T].reshape(T * N, *obs_all.shape[2:]), ro.actions[:T].reshape(-1), returns,
+                np.flatnonzero(ro.host_valid.reshape(-1)), ro.host_terminated.reshape(-1), demo)
+
+
+def epochs(learner: PQNLearner, flat: Flat, mb: Minibatches, transform: ObsTransform | None) -> list:
+    """``update_epochs`` passes over the rollout's real rows in shuffled minibatches, each joined by
+    remembered episode ends (``agent.terminal_memory``), each sample turned where
+    ``agent.symmetry_augment`` asks."""
+    ac, mem, dev = mb.agent, mb.terminal, flat.returns.device
+    rows, obs, actions, returns = flat.rows, flat.obs, flat.actions, flat.returns
+    size = max(1, -(-rows.size // ac.num_minibatches))
+    if mem is not None:
+        ended = rows[flat.terminated[rows]]
+        if ended.size:
+            te = torch.as_tensor(ended, device=dev)
+            mem.add(B.take(obs, te if mb.on_device else ended), actions[te], returns[te])
+    infos = []
+    for _ in range(ac.update_epochs):
+        perm = mb.rng.permutation(rows)
+        for i in range(0, perm.size, size):
+            rows_mb = perm[i:i + size]
+            t = torch.as_tensor(rows_mb, device=dev)
+            mb_obs, mb_actions, mb_returns = B.take(obs, t if mb.on_device else rows_mb), actions[t], returns[t]
+            mb_demo = None if flat.demo is None else flat.demo[t]
+            if mem is not None and mem.size:  # agent.terminal_memory: remembered episode ends join
+                m_obs, m_act, m_ret = mem.sample(ac.terminal_samples, mb.rng)
+                mb_obs = B.concat([mb_obs, m_obs])
+                mb_actions = torch.cat([mb_actions, torch.as_tensor(m_act, device=dev)])
+                mb_returns = torch.cat([mb_returns, torch.as_tensor(m_ret, device=dev)])
+                if mb_demo is not None:
+                    mb_demo = torch.cat([mb_demo, torch.zeros(len(m_act), dtype=torch.bool, device=dev)])
+            if mb.augment is not None:  # agent.symmetry_augment: each sample turned, its target kept
+                mb_obs, mb_actions = mb.augment.samples(mb_obs, mb_actions)
+            infos.append(learner.update(mb_obs, mb_actions, mb_returns, transform, demo=mb_demo))
+    return infos
+
+
+def device_rollout(run: RunServices, learner: PQNLearner, ro: DeviceRollout, guide: Guide | None,
+                   epsilon: float) -> StepResult:
+    """``agent.num_steps`` vector steps of a device batch (fewer where the budget ends sooner) with
+    actions, guide draws and episode counts on the device. Epsilon and the guide's fraction follow the
+    env steps as a host rollout's would, counting every env every step (the reset steps of next-step
+    autoreset are counted once the rollout is in)."""
+    c, n = run.counters, ro.num_envs
+    remaining = run.cfg.train.total_timesteps - c.env_steps
+    for t in range(min(run.cfg.agent.num_steps, max(1, -(-remaining // n)))):
+        at = c.env_steps + t * n
+        actions = learner.act_tensor(ro.current, epsilon if t == 0 else run.epsilon_at(at))
         demo = None
-        if self.guide is not None:
-            actions, demo = self.guide.apply(actions, self.c.env_steps, self.rng)
-        step = self.collector.step(actions, demo)
-        done = self.c.env_steps + step.n_real >= self.cfg.train.total_timesteps
-        full = len(self.replay) >= self.cfg.agent.num_steps
-        return step, self._learn() if full or (done and len(self.replay)) else []
-
-    def _advance_device(self, epsilon: float) -> tuple[StepResult, list]:
-        """``agent.num_steps`` vector steps (fewer where the budget ends sooner) with actions, guide
-        draws and episode counts on the device, then the updates. Epsilon and the guide's fraction
-        follow the env steps as a host rollout's would, counting every env every step (the reset
-        steps of next-step autoreset are counted once the rollout is in)."""
-        ro, n = self.replay, self.envs.num_envs
-        remaining = self.cfg.train.total_timesteps - self.c.env_steps
-        steps = min(self.cfg.agent.num_steps, max(1, -(-remaining // n)))
-        for t in range(steps):
-            at = self.c.env_steps + t * n
-            actions = self.learner.act_tensor(ro.current, epsilon if t == 0 else self.epsilon_at(at))
-            demo = None
-            if self.guide is not None:
-                actions, demo = self.guide.apply(actions, at, self.rng)
-            ro.step(actions, demo)
-        result = ro.finished()
-        return result, self._learn_device()
-
-    def _set_learning_rate(self) -> None:
-        ac = self.cfg.agent
-        if ac.anneal_lr:
-            frac = max(0.0, 1.0 - self.c.env_steps / self.cfg.train.total_timesteps)
-            self.learner.set_learning_rate(ac.learning_rate * frac)
-
-    def _next_values(self, flat_next, count: int) -> torch.Tensor:
-        return torch.cat([self.learner.max_q(B.take(flat_next, slice(i, i + VALUE_CHUNK)))
-                          for i in range(0, count, VALUE_CHUNK)])
-
-    def _learn(self) -> list:
-        """Q(lambda) targets on the rollout, then the epochs of minibatch updates; drops the rollout."""
-        ro, ac, lr = self.replay, self.cfg.agent, self.learner
-        self._set_learning_rate()
-        T, N = len(ro), len(ro.rewards[0])
-        values = self._next_values(B.concat(ro.next_obs), T * N).view(T, N)
-        dev = values.device
-        term = torch.as_tensor(np.stack(ro.terminated), device=dev)
-        end = term | torch.as_tensor(np.stack(ro.truncated), device=dev)
-        returns = lr.targets(torch.as_tensor(np.stack(ro.rewards), device=dev), values, term, end).view(-1)
-        obs, actions = B.concat(ro.obs), torch.as_tensor(np.concatenate(ro.actions), device=dev)
-        rows = np.flatnonzero(np.concatenate(ro.valid))
-        # the guide's flags, where the margin loss reads them
-        flagged = ro.demo and ac.demo_loss_weight > 0
-        demo = torch.as_tensor(np.concatenate(ro.demo), device=dev) if flagged else None
-        infos = self._epochs(obs, actions, returns, rows, np.concatenate(ro.terminated), demo)
-        ro.clear()
-        return infos
-
-    def _learn_device(self) -> list:
-        """:meth:`_learn` on a device rollout: the same targets and epochs, the observations indexed where
-        they are; the rows' masks come from :meth:`DeviceRollout.finished`'s one copy (the minibatches are
-        drawn on the host, as for a host rollout). Call it after ``finished()``."""
-        ro, ac, lr = self.replay, self.cfg.agent, self.learner
-        self._set_learning_rate()
-        T, N = len(ro), ro.num_envs
-        obs_all = ro.obs[:T + 1]
-        values = self._next_values(obs_all[1:].reshape(T * N, *obs_all.shape[2:]), T * N).view(T, N)
-        term = ro.terminated[:T]
-        returns = lr.targets(ro.rewards[:T], values, term, term | ro.truncated[:T]).view(-1)
-        obs = obs_all[:T].reshape(T * N, *obs_all.shape[2:])
-        rows = np.flatnonzero(ro.host_valid.reshape(-1))   # copied by finished(), with the episodes
-        demo = ro.demo[:T].reshape(-1) if ro.has_demo and ac.demo_loss_weight > 0 else None
-        infos = self._epochs(obs, ro.actions[:T].reshape(-1), returns, rows, ro.host_terminated.reshape(-1), demo)
-        ro.clear()
-        return infos
-
-    def _epochs(self, obs, actions: torch.Tensor, returns: torch.Tensor, rows: np.ndarray, terminated: np.ndarray,
-                demo: torch.Tensor | None) -> list:
-        """``update_epochs`` passes over the rollout's real rows (``rows``, flat indices) in shuffled
-        minibatches, each joined by remembered episode ends (``agent.terminal_memory``)."""
-        ac, lr, dev = self.cfg.agent, self.learner, returns.device
-        on_device = self.on_device   # the observations are tensors: indexed with device indices
-        size = max(1, -(-rows.size // ac.num_minibatches))
-        transform = self.hooks.transform_at(self.c.env_steps)
-        mem = self.terminal
-        if mem is not None:
-            ended = rows[terminated[rows]]
-            if ended.size:
-                te = torch.as_tensor(ended, device=dev)
-                mem.add(B.take(obs, te if on_device else ended), actions[te], returns[te])
-        infos = []
-        for _ in range(ac.update_epochs):
-            perm = self.rng.permutation(rows)
-            for i in range(0, perm.size, size):
-                mb = perm[i:i + size]
-                t = torch.as_tensor(mb, device=dev)
-                mb_obs, mb_actions, mb_returns = B.take(obs, t if on_device else mb), actions[t], returns[t]
-                mb_demo = None if demo is None else demo[t]
-                if mem is not None and mem.size:  # agent.terminal_memory: remembered episode ends join
-                    m_obs, m_act, m_ret = mem.sample(ac.terminal_samples, self.rng)
-                    mb_obs = B.concat([mb_obs, m_obs])
-                    mb_actions = torch.cat([mb_actions, torch.as_tensor(m_act, device=dev)])
-                    mb_returns = torch.cat([mb_returns, torch.as_tensor(m_ret, device=dev)])
-                    if mb_demo is not None:
-                        mb_demo = torch.cat([mb_demo, torch.zeros(len(m_act), dtype=torch.bool, device=dev)])
-                if self.augment is not None:  # agent.symmetry_augment: each sample turned, its target kept
-                    mb_obs, mb_actions = self.augment.samples(mb_obs, mb_actions)
-                infos.append(lr.update(mb_obs, mb_actions, mb_returns, transform, demo=mb_demo))
-        return infos
+        if guide is not None:
+            actions, demo = guide.apply(actions, at, run.rng)
+        ro.step(actions, demo)
+    return ro.finished()
 
 
-__all__ = ["PQNTrainer", "Rollout", "TerminalMemory"]
+def train_pqn(run: RunServices, envs) -> TrainResult:
+    """Train a :class:`~pixelpilot.agents.pqn.PQNLearner` on ``envs`` to ``train.total_timesteps``."""
+    cfg, c = run.cfg, run.counters
+    ac, total = cfg.agent, cfg.train.total_timesteps
+    if run.hooks.sleep is not None:
+        raise PixelpilotError("agent.algo=pqn has no replay for sleep (dream) phases; train dreams with "
+                              "agent.algo=dqn")
+    learner = PQNLearner(envs.single_observation_space, envs.single_action_space, ac, cfg.network, run.device)
+    terminal = TerminalMemory(ac.terminal_memory) if ac.terminal_memory > 0 else None
+    on_device = is_device_batch(envs)
+    if on_device and envs.device != learner.device:
+        raise PixelpilotError(f"the torch batch is on {envs.device}, the network on {learner.device}; "
+                              "build both on train.device")
+    rollout = DeviceRollout(envs, ac.num_steps) if on_device else Rollout()
+    guide, augment = run.extras(envs, learner)
+    minibatches = Minibatches(ac, run.rng, terminal, augment, on_device)
+    with run.begin(learner):   # resumed from the last checkpoint (a fresh rollout), or a new run's folder
+        collector = rollout if on_device else Collector(envs, rollout)
+        collector.reset(seed=run.env_seed)
+        while c.env_steps < total:
+            epsilon = run.epsilon_at(c.env_steps)
+            # the rollout: one vector step into it (the guide's actions where one is configured), or on
+            # a device batch a whole rollout at once
+            if on_device:
+                step = device_rollout(run, learner, rollout, guide, epsilon)
+            else:
+                actions = learner.act(collector.obs, epsilon, run.rng)
+                demo = None
+                if guide is not None:
+                    actions, demo = guide.apply(actions, c.env_steps, run.rng)
+                step = collector.step(actions, demo)
+            updates = []
+            ends = c.env_steps + step.n_real >= total
+            if on_device or len(rollout) >= ac.num_steps or (ends and len(rollout)):
+                # Q(lambda) targets on the full rollout, then epochs of minibatches; the rollout is dropped
+                if ac.anneal_lr:
+                    learner.set_learning_rate(ac.learning_rate * max(0.0, 1.0 - c.env_steps / total))
+                demo_loss = ac.demo_loss_weight > 0
+                flat = q_lambda_device(learner, rollout, demo_loss) if on_device else q_lambda(learner, rollout,
+                                                                                                 demo_loss)
+                updates = epochs(learner, flat, minibatches, run.hooks.transform_at(c.env_steps))
+                rollout.clear()
+            run.count(step, updates)
+            # log, evaluate (right after an update: never stale weights, never twice the same) and
+            # checkpoint when due
+            run.log_when_due(epsilon)
+            run.evaluate_when_due(ready=bool(updates))
+            run.checkpoint_when_due()
+        return run.finish()
 
-TRAINERS["pqn"] = PQNTrainer
+
+__all__ = ["Flat", "Minibatches", "Rollout", "TerminalMemory", "epochs", "q_lambda", "q_lambda_device", "train_pqn"]

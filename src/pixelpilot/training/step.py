@@ -1,11 +1,12 @@
-"""One step of collect-and-learn, shared by the training loop and any extra phase (e.g. dreams).
+"""DQN's step in pieces: when to sync and train (``UpdateClock``), a training round, and the whole
+step at once (``collect_and_learn``) for phases outside the run loop (dreams).
 
 ``UpdateClock`` says when a stream of collected steps syncs the target network (every
 ``target_update_interval`` env steps, SB3 semantics) and when it trains (every ``train_freq``
 vector steps once ``learning_starts`` transitions are in and a batch fits in the replay);
-``collect_and_learn`` acts, stores the transitions and runs the training round that is due.
+``collect_and_learn`` acts, stores the transitions and runs the training round that is due, as
+:func:`~pixelpilot.training.dqn.train_dqn` does in its loop.
 """
-
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -77,34 +78,57 @@ class UpdateClock:
 class StepOutcome:
     step: StepResult
     updates: list[UpdateInfo] = field(default_factory=list)
-    guided: int = 0          # sub-envs that took the guide's action this step
 
 
-def collect_and_learn(learner: DQNLearner, collector: Collector, replay: ReplayBuffer, clock: UpdateClock,
-                      env_steps: int, vector_steps: int, epsilon: float, rng: np.random.Generator,
-                      beta: float = 1.0, transform: ObsTransform | None = None,
-                      explore_only: bool = False, guide: Guide | None = None,
-                      augment: Augment | None = None) -> StepOutcome:
-    """Act on ``collector.obs`` (uniformly at random while ``explore_only``; each sub-env takes the
-    ``guide``'s action instead with its scheduled probability), step, store, then sync the target and
-    train as ``clock`` says. ``env_steps``/``vector_steps`` count before this step."""
-    if explore_only:
-        actions = rng.integers(0, learner.n_actions, size=collector.envs.num_envs)
+@dataclass(frozen=True)
+class Learning:
+    """What a stream of collect-and-learn steps acts and learns with (one dream phase's worlds, say):
+    the learner, the collector and the replay it fills, the clock of syncs and training rounds, the
+    generator of random actions, and optionally a ``guide`` and an ``augment``ation of sampled batches."""
+
+    learner: DQNLearner
+    collector: Collector
+    replay: ReplayBuffer
+    clock: UpdateClock
+    rng: np.random.Generator
+    guide: Guide | None = None
+    augment: Augment | None = None
+
+
+@dataclass(frozen=True)
+class StepAt:
+    """Where one step stands: the env and vector steps counted before it, its epsilon, prioritized
+    replay's ``beta``, the batch ``transform`` due, and ``explore_only`` (uniformly random actions)."""
+
+    env_steps: int
+    vector_steps: int
+    epsilon: float
+    beta: float = 1.0
+    transform: ObsTransform | None = None
+    explore_only: bool = False
+
+
+def collect_and_learn(parts: Learning, at: StepAt) -> StepOutcome:
+    """Act on the collector's observations (uniformly at random while ``at.explore_only``; each sub-env
+    takes the guide's action instead with its scheduled probability), step, store, then sync the
+    target and train as the clock says."""
+    learner, rng = parts.learner, parts.rng
+    if at.explore_only:
+        actions = rng.integers(0, learner.n_actions, size=parts.collector.envs.num_envs)
     else:
-        actions = learner.act(collector.obs, epsilon, rng)
+        actions = learner.act(parts.collector.obs, at.epsilon, rng)
     demo = None
-    if guide is not None:
-        actions, demo = guide.apply(actions, env_steps, rng)
-    out = StepOutcome(collector.step(actions, demo), guided=0 if demo is None else int(demo.sum()))
-    env_steps += out.step.n_real
-    vector_steps += 1
-    if clock.sync_due(env_steps):
+    if parts.guide is not None:
+        actions, demo = parts.guide.apply(actions, at.env_steps, rng)
+    out = StepOutcome(parts.collector.step(actions, demo))
+    env_steps, vector_steps = at.env_steps + out.step.n_real, at.vector_steps + 1
+    if parts.clock.sync_due(env_steps):
         learner.update_target()
-    if clock.train_due(env_steps, vector_steps, len(replay)):
+    if parts.clock.train_due(env_steps, vector_steps, len(parts.replay)):
         ac = learner.cfg
-        out.updates = list(training_round(learner, replay, ac.gradient_steps, ac.batch_size, beta, transform,
-                                          augment))
+        out.updates = list(training_round(learner, parts.replay, ac.gradient_steps, ac.batch_size, at.beta,
+                                          at.transform, parts.augment))
     return out
 
 
-__all__ = ["ROUND_BYTES", "StepOutcome", "UpdateClock", "collect_and_learn", "training_round"]
+__all__ = ["ROUND_BYTES", "Learning", "StepAt", "StepOutcome", "UpdateClock", "collect_and_learn", "training_round"]
