@@ -14,12 +14,14 @@ from __future__ import annotations
 from pixelpilot.agents.dqn import DQNLearner
 from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
 from pixelpilot.training.collector import Collector
+from pixelpilot.training.guide import apply_guide
 from pixelpilot.training.services import RunServices, TrainResult
 from pixelpilot.training.step import UpdateClock, training_round
 
 
 def train_dqn(run: RunServices, envs) -> TrainResult:
-    """Train a :class:`~pixelpilot.agents.dqn.DQNLearner` on ``envs`` (a vector env) to ``train.total_timesteps``."""
+    """Train a :class:`~pixelpilot.agents.dqn.DQNLearner` on ``envs`` (a vector env) for
+    ``train.total_timesteps`` env steps."""
     cfg, c, sleep = run.cfg, run.counters, run.hooks.sleep
     ac, rc, total = cfg.agent, cfg.replay, cfg.train.total_timesteps
     learner = DQNLearner(envs.single_observation_space, envs.single_action_space, ac, cfg.network, run.device)
@@ -39,9 +41,7 @@ def train_dqn(run: RunServices, envs) -> TrainResult:
                 actions = run.rng.integers(0, learner.n_actions, size=envs.num_envs)
             else:
                 actions = learner.act(collector.obs, epsilon, run.rng)
-            demo = None
-            if guide is not None:
-                actions, demo = guide.apply(actions, c.env_steps, run.rng)
+            actions, demo = apply_guide(guide, actions, c.env_steps, run.rng)
             # step the envs and store the transitions
             step = collector.step(actions, demo)
             env_steps, vector_steps = c.env_steps + step.n_real, c.vector_steps + 1

@@ -76,4 +76,10 @@ class Guide:
         return torch.where(take, guided, actions), take
 
 
-__all__ = ["Guide"]
+def apply_guide(guide: Guide | None, actions, env_steps: int, rng: np.random.Generator):
+    """(actions, flags): :meth:`Guide.apply` where the run has a guide; the actions as they are and no
+    flags where it has none."""
+    return (actions, None) if guide is None else guide.apply(actions, env_steps, rng)
+
+
+__all__ = ["Guide", "apply_guide"]

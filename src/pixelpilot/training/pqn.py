@@ -34,7 +34,7 @@ from pixelpilot.core.metrics import is_device_batch
 from pixelpilot.training.augment import Augment
 from pixelpilot.training.collector import Collector, StepResult
 from pixelpilot.training.device_rollout import DeviceRollout
-from pixelpilot.training.guide import Guide
+from pixelpilot.training.guide import Guide, apply_guide
 from pixelpilot.training.services import RunServices, TrainResult
 
 VALUE_CHUNK = 4096  # next observations valued per forward pass
@@ -225,10 +225,7 @@ def device_rollout(run: RunServices, learner: PQNLearner, ro: DeviceRollout, gui
     for t in range(min(run.cfg.agent.num_steps, max(1, -(-remaining // n)))):
         at = c.env_steps + t * n
         actions = learner.act_tensor(ro.current, epsilon if t == 0 else run.epsilon_at(at))
-        demo = None
-        if guide is not None:
-            actions, demo = guide.apply(actions, at, run.rng)
-        ro.step(actions, demo)
+        ro.step(*apply_guide(guide, actions, at, run.rng))
     return ro.finished()
 
 
@@ -259,9 +256,7 @@ def train_pqn(run: RunServices, envs) -> TrainResult:
                 step = device_rollout(run, learner, rollout, guide, epsilon)
             else:
                 actions = learner.act(collector.obs, epsilon, run.rng)
-                demo = None
-                if guide is not None:
-                    actions, demo = guide.apply(actions, c.env_steps, run.rng)
+                actions, demo = apply_guide(guide, actions, c.env_steps, run.rng)
                 step = collector.step(actions, demo)
             updates = []
             ends = c.env_steps + step.n_real >= total

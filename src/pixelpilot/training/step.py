@@ -19,7 +19,7 @@ from pixelpilot.config import AgentConfig
 from pixelpilot.replay.buffer import Batch, ReplayBuffer
 from pixelpilot.training.augment import Augment
 from pixelpilot.training.collector import Collector, StepResult
-from pixelpilot.training.guide import Guide
+from pixelpilot.training.guide import Guide, apply_guide
 
 ROUND_BYTES = 64 * 2**20  # observations sampled at once for one training round
 
@@ -117,9 +117,7 @@ def collect_and_learn(parts: Learning, at: StepAt) -> StepOutcome:
         actions = rng.integers(0, learner.n_actions, size=parts.collector.envs.num_envs)
     else:
         actions = learner.act(parts.collector.obs, at.epsilon, rng)
-    demo = None
-    if parts.guide is not None:
-        actions, demo = parts.guide.apply(actions, at.env_steps, rng)
+    actions, demo = apply_guide(parts.guide, actions, at.env_steps, rng)
     out = StepOutcome(parts.collector.step(actions, demo))
     env_steps, vector_steps = at.env_steps + out.step.n_real, at.vector_steps + 1
     if parts.clock.sync_due(env_steps):
