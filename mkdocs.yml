@@ -47,6 +47,7 @@ nav:
       - Configs: concepts/configs.md
       - Runs and folders: concepts/runs.md
       - The learners: concepts/learners.md
+      - The training loops: training-loops.md
       - Attacks and defenses: concepts/attacks.md
       - Sweeps and Ray: concepts/sweeps.md
       - Export and serve: concepts/export.md

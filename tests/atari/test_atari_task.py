@@ -9,7 +9,7 @@ import pytest
 
 from pixelpilot.cli import main
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.replay.buffer import ReplayBuffer
+from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
 from pixelpilot.tasks.atari import game_name, normalised, reference_scores
 
 
@@ -60,7 +60,7 @@ def test_a_million_atari_frames_are_stored_once(capsys):
     """1M transitions of 4 stacked 84x84 frames: the buffer holds one frame each, its arrays within 1.05x
     the frames' own bytes (np.zeros maps the pages lazily: the 6.6 GiB are not touched here)."""
     space = gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
-    buf = ReplayBuffer(space, 1_000_000, 1, frame_stack=4, max_memory_fraction=1.0, verbose=True)
+    buf = ReplayBuffer(space, ReplaySettings(1_000_000, 1, frame_stack=4, max_memory_fraction=1.0), verbose=True)
     line = capsys.readouterr().out.strip()
     frames = 1_000_000 * 84 * 84
     arrays = sum(a.nbytes for a in (*buf.frames.values(), buf.actions, buf.rewards, buf.terminated, buf.ended,
@@ -74,4 +74,4 @@ def test_a_replay_the_machine_cannot_hold_is_refused_in_one_line():
     space = gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
     with pytest.raises(PixelpilotError, match=r"replay.capacity=1,000,000,000 needs 6.4 TiB but only .* lower "
                                               r"replay.capacity to at most"):
-        ReplayBuffer(space, 1_000_000_000, 1, frame_stack=4, verbose=False)
+        ReplayBuffer(space, ReplaySettings(1_000_000_000, 1, frame_stack=4), verbose=False)

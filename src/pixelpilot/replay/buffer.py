@@ -108,8 +108,7 @@ class ReplaySettings:
 
 class ReplayBuffer:
     def __init__(self, observation_space: gym.Space, settings: ReplaySettings, verbose: bool = True):
-        s = settings
-        self.settings = s
+        self.settings = s = settings
         self.num_envs = int(s.num_envs)
         self.k = int(s.frame_stack)
         self.n_step = int(s.n_step)

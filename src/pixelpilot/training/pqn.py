@@ -230,7 +230,8 @@ def device_rollout(run: RunServices, learner: PQNLearner, ro: DeviceRollout, gui
 
 
 def train_pqn(run: RunServices, envs) -> TrainResult:
-    """Train a :class:`~pixelpilot.agents.pqn.PQNLearner` on ``envs`` to ``train.total_timesteps``."""
+    """Train a :class:`~pixelpilot.agents.pqn.PQNLearner` on ``envs`` (a vector env, or a device batch)
+    for ``train.total_timesteps`` env steps."""
     cfg, c = run.cfg, run.counters
     ac, total = cfg.agent, cfg.train.total_timesteps
     if run.hooks.sleep is not None:
@@ -264,9 +265,8 @@ def train_pqn(run: RunServices, envs) -> TrainResult:
                 # Q(lambda) targets on the full rollout, then epochs of minibatches; the rollout is dropped
                 if ac.anneal_lr:
                     learner.set_learning_rate(ac.learning_rate * max(0.0, 1.0 - c.env_steps / total))
-                demo_loss = ac.demo_loss_weight > 0
-                flat = q_lambda_device(learner, rollout, demo_loss) if on_device else q_lambda(learner, rollout,
-                                                                                                 demo_loss)
+                targets = q_lambda_device if on_device else q_lambda
+                flat = targets(learner, rollout, ac.demo_loss_weight > 0)
                 updates = epochs(learner, flat, minibatches, run.hooks.transform_at(c.env_steps))
                 rollout.clear()
             run.count(step, updates)
