@@ -57,6 +57,7 @@ SECTIONS = [
     ("deploy", "Field export: ONNX latency (issue 15)"),
     ("rigs", "Episode videos and serve to a rig (issue 44)"),
     ("ray", "Render-bound sampling on Ray actors (issue 15)"),
+    ("atari", "Atari: Breakout throughput and replay memory (issue 42)"),
 ]
 
 
@@ -103,6 +104,7 @@ def assemble(header: list[str], sections: list[tuple[str, str]], measured: dict[
 def _measurers(args) -> dict:
     """key -> the function that measures that section (the benchmarks/ scripts, imported here: they
     are heavy, and a refused BENCHMARKS.md should be refused before they load)."""
+    import bench_atari
     import bench_attacks
     import bench_core
     import bench_deploy
@@ -125,7 +127,7 @@ def _measurers(args) -> dict:
            "attacks": lambda: bench_attacks.main(runs=runs or None, defended=defended or None),
            "drone": lambda: bench_drone.main(["--face-range"]), "driving": lambda: bench_driving.main([]),
            "robot": lambda: bench_robot.main([]), "deploy": bench_deploy.main, "rigs": bench_rigs.main,
-           "ray": lambda: bench_ray.main([])}
+           "ray": lambda: bench_ray.main([]), "atari": bench_atari.main}
     try:
         import bench_illumination
         out["illumination"] = bench_illumination.main
