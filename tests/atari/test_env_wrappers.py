@@ -122,3 +122,17 @@ def test_configs_without_wrappers_save_as_before():
     env = make_env(cfg.env)
     assert type(env).__name__ != "FrameStackObservation" and np.shape(env.reset(seed=0)[0]) == (4,)
     env.close()
+
+
+def test_a_loaded_run_imports_a_wrapper_module_only_when_trusted(tmp_path, monkeypatch):
+    from pixelpilot.config import code_modules
+    from pixelpilot.core.trust import ALLOW_VAR, TRUST_ALL_VAR, check_module
+
+    cfg = config_from_dict(toy_config([PAD, {"name": "pixelpilot.envs.atari:FireReset"}]))
+    assert ("env.wrappers[0].name", "atari_toys") in code_modules(cfg)
+    assert ("env.wrappers[1].name", "pixelpilot.envs.atari") in code_modules(cfg)
+    monkeypatch.delenv(ALLOW_VAR, raising=False)
+    monkeypatch.delenv(TRUST_ALL_VAR, raising=False)
+    with pytest.raises(PixelpilotError, match="--trust-code"):
+        check_module("atari_toys", "env.wrappers[0].name", "run/config.yaml")
+    check_module("pixelpilot.envs.atari", "env.wrappers[1].name", "run/config.yaml")

@@ -192,7 +192,8 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
 
 def code_modules(cfg: RunConfig) -> list[tuple[str, str]]:
     """(key, module) for every key of ``cfg`` that names code to import: ``network.name`` and
-    ``network.encoders.KEY`` as "module:callable", ``env.id`` as "module:Env-v0"."""
+    ``network.encoders.KEY`` as "module:callable", ``env.id`` as "module:Env-v0", ``env.wrappers[i].name``
+    as "module:Class"."""
     found = []
     if ":" in cfg.network.name:
         found.append(("network.name", cfg.network.name.partition(":")[0]))
@@ -202,6 +203,7 @@ def code_modules(cfg: RunConfig) -> list[tuple[str, str]]:
             found.append((f"network.encoders.{key}", name.partition(":")[0]))
     if ":" in cfg.env.id:
         found.append(("env.id", cfg.env.id.partition(":")[0]))
+    found += [(f"env.wrappers[{i}].name", w.name.partition(":")[0]) for i, w in enumerate(cfg.env.wrappers)]
     return found
 
 
