@@ -48,11 +48,15 @@ nav:
       - Configs: concepts/configs.md
       - Runs and folders: concepts/runs.md
       - The learners: concepts/learners.md
+      - The training loops: training-loops.md
       - Attacks and defenses: concepts/attacks.md
       - Sweeps and Ray: concepts/sweeps.md
       - Export and serve: concepts/export.md
+      - "Driving a rig: DALI and MAVLink": rigs.md
+      - Episode videos: videos.md
       - Worlds, names and layout: concepts/layout.md
       - Determinism: determinism.md
+      - Runs you can trust: trust.md
   - Headline figures: figures.md
   - Reference:
       - Command line: reference/cli.md

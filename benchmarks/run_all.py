@@ -55,7 +55,9 @@ SECTIONS = [
     ("driving", "Driving (issue 13)"),
     ("robot", "Robot (issue 14)"),
     ("deploy", "Field export: ONNX latency (issue 15)"),
+    ("rigs", "Episode videos and serve to a rig (issue 44)"),
     ("ray", "Render-bound sampling on Ray actors (issue 15)"),
+    ("atari", "Atari: Breakout throughput and replay memory (issue 42)"),
 ]
 
 
@@ -102,6 +104,7 @@ def assemble(header: list[str], sections: list[tuple[str, str]], measured: dict[
 def _measurers(args) -> dict:
     """key -> the function that measures that section (the benchmarks/ scripts, imported here: they
     are heavy, and a refused BENCHMARKS.md should be refused before they load)."""
+    import bench_atari
     import bench_attacks
     import bench_core
     import bench_deploy
@@ -110,6 +113,7 @@ def _measurers(args) -> dict:
     import bench_driving
     import bench_navigation
     import bench_ray
+    import bench_rigs
     import bench_robot
     import bench_solve
 
@@ -122,8 +126,8 @@ def _measurers(args) -> dict:
            "dreams": bench_dreams.main,
            "attacks": lambda: bench_attacks.main(runs=runs or None, defended=defended or None),
            "drone": lambda: bench_drone.main(["--face-range"]), "driving": lambda: bench_driving.main([]),
-           "robot": lambda: bench_robot.main([]), "deploy": bench_deploy.main,
-           "ray": lambda: bench_ray.main([])}
+           "robot": lambda: bench_robot.main([]), "deploy": bench_deploy.main, "rigs": bench_rigs.main,
+           "ray": lambda: bench_ray.main([]), "atari": bench_atari.main}
     try:
         import bench_illumination
         out["illumination"] = bench_illumination.main

@@ -20,8 +20,10 @@ import json
 import time
 from pathlib import Path
 
+from pixelpilot.config import config_from_dict
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write_json
+from pixelpilot.evaluation.evaluate import evaluation_figures
 from pixelpilot.sweeps.cluster import check_address, ray_session
 from pixelpilot.sweeps.spec import SCHEDULERS, SweepOptions, parse_grid, parse_seeds, plan_sweep, read_sweep_section
 from pixelpilot.sweeps.table import write_results
@@ -113,6 +115,11 @@ def run_sweep(options: SweepOptions) -> dict:
     plan = plan_sweep(options.config, options.task, checked["grid"], checked["seeds"], options.overrides,
                       quiet=options.quiet)
     scheduler, metric = checked["scheduler"], checked["metric"]
+    if options.task is None:  # a task's trials hold the task's own metrics (its evaluation), not evaluate's
+        figures = evaluation_figures(config_from_dict(plan.trials[0].config))
+        if metric not in figures:  # before any trial trains: the table could never be filled
+            raise PixelpilotError(f"--metric {metric}: the trials' metrics.json will not hold it; pick one of: "
+                                  f"{', '.join(figures)}")
     sweep = {**plan.to_json(), "out": str(out.resolve()), "scheduler": scheduler, "metric": metric,
              "mode": checked["mode"]}
     if saved is not None and (saved.get("trials") != sweep["trials"] or saved.get("scheduler") != scheduler):

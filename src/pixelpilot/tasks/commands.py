@@ -17,16 +17,16 @@ import yaml
 from pixelpilot.config import RunConfig, config_from_dict, load_config
 from pixelpilot.config.schema import MAX_SEED
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.io import atomic_write_text
+from pixelpilot.core.io import StagedFolder, atomic_write_text
 from pixelpilot.deploy.onnx import export_onnx
 from pixelpilot.deploy.serve import serve
 from pixelpilot.evaluation.evaluate import evaluate_run
-from pixelpilot.robustness.compare import compare_grids, render_comparison, staged_baseline, train_seconds
+from pixelpilot.robustness.compare import check_comparable, compare_grids, render_comparison, staged_baseline, train_seconds
 from pixelpilot.robustness.defenses import defended_config
 from pixelpilot.robustness.grid import AttackGrid, run_attack_grid
 from pixelpilot.runs.checkpoints import saved_config
 from pixelpilot.runs.folder import find_run
-from pixelpilot.runs.outputs import check_evaluation_target, check_output
+from pixelpilot.runs.outputs import check_evaluation_target, check_new_run, check_not_in_run, check_output, owns_output
 from pixelpilot.tasks.common import train_config
 from pixelpilot.tasks.registry import TaskOptions
 from pixelpilot.training.loop import TrainResult
@@ -66,7 +66,9 @@ def train_command(config: Path | None, overrides: list[str], out: Path | None, r
         return train_config(cfg, run_dir, resume=True, quiet=quiet)
     cfg = load_config(config, overrides)
     _no_task_section(cfg, config)
-    return train_config(cfg, out or Path("runs") / cfg.name, quiet=quiet)
+    out = out or Path("runs") / cfg.name
+    check_new_run(out)
+    return train_config(cfg, out, quiet=quiet)
 
 
 def check_video(video: int | None) -> int:
@@ -107,25 +109,31 @@ def attack_command(run: Path, out: Path, grid: AttackGrid, force: bool = False,
                    env_overrides: list[str] | None = None) -> dict:
     check_play_args(grid.episodes, grid.seed)
     eval_kwargs = parse_env_overrides(env_overrides or [])
-    check_output(out, "attack", force)
-    m = run_attack_grid(find_run(run), replace(grid, specs=grid.specs or None, eval_kwargs=eval_kwargs or None), out=out)
+    run_dir = find_run(run)
+    check_output(out, "attack", force, own_run=run_dir)
+    # metrics, report and figures are staged beside OUT and swapped in together: the old set or the new one
+    with StagedFolder(out, keep=not owns_output(out, "attack")) as stage:
+        m = run_attack_grid(run_dir, replace(grid, specs=grid.specs or None, eval_kwargs=eval_kwargs or None),
+                            out=stage)
     return {"clean": round(m["clean"]["mean_return"], 4),
             **{t: round(m["attacks"][t]["mean_return"], 4) for t in m["ranking"]}}
 
 
 def attack_compare_command(run: Path, compare: Path, out: Path, grid: AttackGrid, force: bool = False) -> dict:
     check_play_args(grid.episodes, grid.seed)
-    grid = replace(grid, video=0)  # the comparison records no videos (pixelpilot attack without --compare does)
-    check_output(out, "attack", force)
+    grid = replace(grid, specs=grid.specs or None, video=0)  # the comparison records no videos
     run = find_run(run)
+    check_output(out, "attack", force, own_run=run)
     if not (Path(compare) / "metrics.json").is_file() or (Path(compare) / "config.yaml").is_file():
         compare = find_run(compare, "--compare")
-    with staged_baseline(compare, out, replace(grid, specs=grid.specs or None)) as base:
-        m = run_attack_grid(run, replace(grid, specs=base.specs, episodes=base.episodes, seed=base.seed), out=out)
+    check_comparable(run, compare)
+    with StagedFolder(out, keep=not owns_output(out, "attack")) as stage, \
+            staged_baseline(compare, stage, grid) as base:
+        m = run_attack_grid(run, replace(grid, specs=base.specs, episodes=base.episodes, seed=base.seed), out=stage)
         c = compare_grids(base.metrics, {"defended": m}, train_s={"vanilla": base.train_s,
                                                                    "defended": train_seconds(run)})
-        atomic_write_text(out / "comparison.json", json.dumps(c, indent=2))
-        atomic_write_text(out / "comparison.md", render_comparison(c))
+        atomic_write_text(stage / "comparison.json", json.dumps(c, indent=2))
+        atomic_write_text(stage / "comparison.md", render_comparison(c))
         base.commit()
     s = c["summary"]["defended"]
     return {"goal_met": f"{s['goal_met']}/{s['attacks']}", "misses": s["misses"]}
@@ -136,6 +144,7 @@ def defend_command(run: Path, specs: list[str], out: Path, overrides: list[str] 
     """Retrain a defended copy of a run into ``out``; everything is checked before ``out`` is written."""
     run_dir, out = find_run(run), Path(out)
     cfg = defended_config(saved_config(run_dir), specs, overrides)
+    check_not_in_run(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise PixelpilotError(f"--out {out} is not an empty folder; choose a new folder for the defended run")
     return train_config(cfg, out, quiet=quiet)

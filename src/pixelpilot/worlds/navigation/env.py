@@ -38,7 +38,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.kwargs import check_ints, check_names, invalid
+from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
 from pixelpilot.core.seeding import rngs_for
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
 from pixelpilot.core.symmetry import MOVES_KEY
@@ -97,14 +97,7 @@ class NavigationConfig:
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> NavigationConfig:
-        check_names(ENV_NAME, cls, kwargs)
-        kw = dict(kwargs)
-        for k in ("obstacles", "obstacle_cells", "layouts"):
-            if isinstance(kw.get(k), list):
-                kw[k] = tuple(kw[k])
-        cfg = cls(**kw)
-        cfg.validate()
-        return cfg
+        return from_kwargs(cls, ENV_NAME, kwargs, tuples=("obstacles", "obstacle_cells", "layouts"))
 
     def validate(self) -> None:
         def bad(name: str, fix: str) -> PixelpilotError:
@@ -125,6 +118,10 @@ class NavigationConfig:
             raise bad("shaping_gamma", "pass a number in [0, 1]")
         if self.shaping_potential not in ("distance", "value"):
             raise bad("shaping_potential", "pass 'distance' or 'value'")
+        far = 2 * (self.grid - 1)  # corner to corner: no generated layout puts start and goal further apart
+        if self.layouts is None and self.min_goal_distance > far:
+            raise bad("min_goal_distance", f"pass at most {far}, the farthest two cells of a {self.grid}x{self.grid} "
+                                           "grid are apart (no layout could be generated)")
         try:
             spec = self.spec
         except (TypeError, ValueError) as exc:
