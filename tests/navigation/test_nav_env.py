@@ -189,7 +189,7 @@ def test_value_potential_makes_optimal_moves_worth_zero():
     ({"actions": 6}, "Navigation-v0 argument actions=6 is invalid; pass 4 or 8"),
     ({"wall": "bounce"}, "Navigation-v0 argument wall='bounce' is invalid; pass 'block' or 'collide'"),
     ({"max_steps": 0}, "Navigation-v0 argument max_steps=0 is invalid; pass an integer >= 1"),
-    ({"grid": 2}, "Navigation-v0 arguments: grid must be >= 3 cells, got 2; fix that argument"),
+    ({"grid": 2, "min_goal_distance": 1}, "Navigation-v0 arguments: grid must be >= 3 cells, got 2; fix that argument"),
     ({"layouts": []}, "Navigation-v0 argument layouts=() is invalid; pass at least one Layout"),
 ])
 def test_bad_kwargs_are_one_line_naming_the_argument(kwargs, message):
