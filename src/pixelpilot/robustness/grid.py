@@ -31,7 +31,7 @@ from pixelpilot.robustness.metrics import (
     sensor_table,
     summarize,
 )
-from pixelpilot.robustness.play import EpisodeLog, play
+from pixelpilot.robustness.play import EpisodeLog, Recording, play
 from pixelpilot.robustness.report import write_report
 from pixelpilot.robustness.spec import DEFAULT_GRID, AttackSpec, parse_attack, parse_attacks, sensor_grid
 from pixelpilot.robustness.tamper_detector import GuardedPolicy, ReplayFreezeDetector, parse_defense
@@ -95,7 +95,7 @@ class _Grid:
                  if detector is not None else None)
         return play(envs, self.policy, self.seeds, self.epsilon,
                     attacker=self.attackers.get(spec.text) if spec is not None else None,
-                    guard=guard, fallback=fallback, keep_frames=keep_frames)
+                    guard=guard, fallback=fallback, record=Recording(frames=keep_frames))
 
 
 def _check_fallback(defense: str | None, opts: dict | None, n_actions: int) -> None:
@@ -140,7 +140,7 @@ def _calibrate(grid: _Grid, cfg, seed: int, clean: dict, rule) -> tuple[ReplayFr
     calib_seeds = [CALIBRATION_SEED_OFFSET + seed + i for i in range(max(len(grid.envs), CALIBRATION_EPISODES))]
     extra = [make_env(cfg.env, evaluation=True) for _ in range(len(calib_seeds) - len(grid.envs))]
     try:
-        calib = play(grid.envs + extra, grid.policy, calib_seeds, grid.epsilon, record_readings=True)
+        calib = play(grid.envs + extra, grid.policy, calib_seeds, grid.epsilon, record=Recording(readings=True))
     finally:
         for e in extra:
             e.close()

@@ -103,10 +103,20 @@ class Guard:
         return actions
 
 
+@dataclass(frozen=True)
+class Recording:
+    """What ``play`` keeps besides the episodes: the first ``frames`` observations of each episode, and
+    every sensor reading (``readings``, for calibrating a detector)."""
+
+    frames: int = 0
+    readings: bool = False
+
+
 def play(envs: list[gym.Env], policy, seeds: list[int], epsilon: float = 0.0, attacker=None,
-         guard: GuardedPolicy | None = None, fallback: bool = False, keep_frames: int = 0,
-         record_readings: bool = False) -> EpisodeLog:
+         guard: GuardedPolicy | None = None, fallback: bool = False,
+         record: Recording = Recording()) -> EpisodeLog:
     """Play one episode per env in lockstep (env i reset with ``seeds[i]``)."""
+    keep_frames, record_readings = record.frames, record.readings
     traces = _Traces(len(seeds), keep_frames, record_readings)
     callbacks: list[Any] = [traces]
     if attacker is not None:
@@ -119,4 +129,4 @@ def play(envs: list[gym.Env], policy, seeds: list[int], epsilon: float = 0.0, at
                       traces.frames, traces.readings if record_readings else [])
 
 
-__all__ = ["EpisodeLog", "play"]
+__all__ = ["EpisodeLog", "Recording", "play"]
