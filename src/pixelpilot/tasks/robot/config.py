@@ -5,6 +5,7 @@ from __future__ import annotations
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pixelpilot.config import RunConfig, config_from_dict
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.perception.detector import DetectorConfig
 
 ENV_ID = "pixelpilot/Robot-v0"
