@@ -6,6 +6,7 @@ torch, on one core, batch 1 (issue 15): what a controller's board pays per frame
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -14,30 +15,37 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
+import pixelpilot.core.gl  # noqa: F401  (sets MUJOCO_GL before mujoco's first import, so the script runs alone)
 from pixelpilot.config import load_config
 from pixelpilot.deploy.onnx import _export, _Positional, observation_spec
+from pixelpilot.envs import make_env
 from pixelpilot.models import build_q_network
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def img(c, s):
-    return gym.spaces.Box(0, 255, (c, s, s), np.uint8)
+# (world, config, env kwargs the task sets): illumination's task renders its camera at the task's resolution
+WORLDS = [("cartpole", "cartpole.yaml"), ("illumination", "illumination.yaml"), ("navigation", "navigation.yaml"),
+          ("active-shooting", "active-shooting.yaml"), ("driving", "driving.yaml"), ("robot", "robot.yaml")]
 
 
 def worlds():
-    """(config, observation space, actions) of each world's default config, without building its env."""
-    cfg = lambda name: load_config(ROOT / "configs" / name)  # noqa: E731
-    ill, nav, drone, drv = (cfg(n) for n in ("illumination.yaml", "navigation.yaml", "active-shooting.yaml",
-                                             "driving.yaml"))
-    s = drv.env.kwargs.get("size", 64)
-    return [
-        ("cartpole", cfg("cartpole.yaml"), gym.spaces.Box(-np.inf, np.inf, (4,), np.float32), 2),
-        ("illumination", ill, img(3, ill.task.get("resolution", 32)), 3),
-        ("navigation", nav, img(3, nav.env.kwargs["size"]), 4),
-        ("active-shooting", drone, img(3, drone.env.kwargs.get("size", 84)), 9),
-        ("driving", drv, gym.spaces.Dict({"lidar": img(3, s), "camera": img(9, s)}), 6),
-    ]
+    """(name, config, observation space, actions) of each world's default config: the spaces of its
+    evaluation env, as ``pixelpilot export`` sees them (a space written by hand here drifted from the
+    world: the drone's rangefinder and face view came in and its ``network.encoders`` no longer fit)."""
+    out = []
+    for name, file in WORLDS:
+        cfg = load_config(ROOT / "configs" / file)
+        if "resolution" in cfg.task:
+            res = {"resolution": cfg.task["resolution"]}
+            cfg = cfg.model_copy(update={"env": cfg.env.model_copy(update={
+                "kwargs": {**cfg.env.kwargs, **res}, "eval_kwargs": {**cfg.env.eval_kwargs, **res}})})
+        env = make_env(cfg.env, evaluation=True)
+        try:
+            out.append((name, cfg, env.observation_space, int(env.action_space.n)))
+        finally:
+            env.close()
+    return out
 
 
 def median_ms(fn, n=200) -> float:
@@ -77,8 +85,10 @@ def main() -> str:
         print(rows[-1], flush=True)
     return "\n".join([
         "Per-decision latency, batch 1, one thread each, median of 200 calls after 20 warm-ups; the network of "
-        f"each world's default config (random weights: latency does not depend on them). torch {torch.__version__}, "
-        f"onnxruntime {ort.__version__}. Command: `.venv/bin/python benchmarks/bench_deploy.py`.", "",
+        "each world's default config on its evaluation env's observations, every sensor (random weights: latency "
+        f"does not depend on them). torch {torch.__version__}, "
+        f"onnxruntime {ort.__version__}; load average {os.getloadavg()[0]:.0f} when the section was written (a shared "
+        "machine: the timings are not a quiet core's). Command: `.venv/bin/python benchmarks/bench_deploy.py`.", "",
         "| world | network | input | torch ms | onnxruntime ms | onnxruntime speed-up |", "|---|---|---|---|---|---|",
         *rows,
     ])
