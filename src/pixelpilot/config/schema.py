@@ -328,8 +328,11 @@ class RunConfig(_Section):
     # Training defenses (null: none; the schema is registered by pixelpilot.robustness.defenses).
     # Left out of the saved config when null, so runs without one keep byte-identical config.yaml.
     defense: Any = None
+    # Learning in a world model's imagination (null: none; the schema is registered by
+    # pixelpilot.dreams.learned). Left out of the saved config when null, like defense.
+    dream: Any = None
 
-    @field_validator("defense", mode="before")
+    @field_validator("defense", "dream", mode="before")
     @classmethod
     def _registered(cls, v: Any, info) -> Any:
         if v is None:
@@ -348,7 +351,7 @@ class RunConfig(_Section):
     def _omit_unset_sections(self, handler):
         data = handler(self)
         if isinstance(data, dict):
-            for name in ("guide", "defense"):
+            for name in ("guide", "defense", "dream"):
                 if data.get(name, 0) is None:
                     del data[name]
                 elif isinstance(getattr(self, name), BaseModel):

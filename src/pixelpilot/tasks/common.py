@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pixelpilot.config import RunConfig
+from pixelpilot.dreams.learned import dream_hooks
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.evaluate import run_episodes
 from pixelpilot.reporting.video import video_markdown
@@ -18,11 +19,12 @@ from pixelpilot.training.hooks import TrainHooks
 from pixelpilot.training.loop import TrainResult, train
 
 
-def hooks_for(cfg: RunConfig, sleep=None, on_row=None, wrap_env=None) -> TrainHooks:
-    """The training hooks a config asks for: its ``defense:`` section, plus an optional sleep phase,
-    an optional listener of logged rows (a sweep's reporter) and an optional training-env wrapper (a
-    task's sensor front end; a defense's augmentation wraps outside it)."""
-    hooks = defense_hooks(cfg, TrainHooks(sleep=sleep, on_row=on_row))
+def hooks_for(cfg: RunConfig, sleep=None, on_row=None, wrap_env=None, run_dir: Path | None = None) -> TrainHooks:
+    """The training hooks a config asks for: its ``defense:`` and ``dream:`` sections (the world model
+    lives in ``run_dir``), plus an optional sleep phase, an optional listener of logged rows (a sweep's
+    reporter) and an optional training-env wrapper (a task's sensor front end; a defense's augmentation
+    wraps outside it)."""
+    hooks = dream_hooks(cfg, run_dir, defense_hooks(cfg, TrainHooks(sleep=sleep, on_row=on_row)))
     if wrap_env is not None:
         outer = hooks.wrap_env
         hooks.wrap_env = wrap_env if outer is None else (lambda envs: outer(wrap_env(envs)))
@@ -31,7 +33,7 @@ def hooks_for(cfg: RunConfig, sleep=None, on_row=None, wrap_env=None) -> TrainHo
 
 def train_config(cfg: RunConfig, run_dir: Path, resume: bool = False, quiet: bool = False,
                  sleep=None, on_row=None, wrap_env=None) -> TrainResult:
-    return train(cfg, run_dir, resume=resume, quiet=quiet, hooks=hooks_for(cfg, sleep, on_row, wrap_env))
+    return train(cfg, run_dir, resume=resume, quiet=quiet, hooks=hooks_for(cfg, sleep, on_row, wrap_env, run_dir))
 
 
 def guide_summary(cfg: RunConfig) -> dict | None:

@@ -31,6 +31,8 @@ def train_dqn(run: RunServices, envs) -> TrainResult:
     with run.begin(learner, replay):   # resumed from the last checkpoint, or a new run's folder
         clock = UpdateClock(ac, ac.learning_starts, c.target_syncs)
         collector = Collector(envs, replay)
+        # what updates sample: the replay, or (dreams) the replay mixed with imagined transitions
+        source = run.hooks.replay_view(replay) if run.hooks.replay_view is not None else replay
         collector.reset(seed=run.env_seed)
         while c.env_steps < total:
             epsilon = run.epsilon_at(c.env_steps)
@@ -51,7 +53,7 @@ def train_dqn(run: RunServices, envs) -> TrainResult:
                 c.target_syncs = clock.target_syncs
             updates = []
             if clock.train_due(env_steps, vector_steps, len(replay)):
-                updates = list(training_round(learner, replay, ac.gradient_steps, ac.batch_size, beta, transform,
+                updates = list(training_round(learner, source, ac.gradient_steps, ac.batch_size, beta, transform,
                                               augment))
             run.count(step, updates)
             if sleep is not None and c.env_steps < total and sleep.due(c.env_steps):

@@ -10,6 +10,9 @@ Training knows no attack, defense, dream or world by name; what those layers add
   ``run(learner, replay, env_steps, epsilon) -> dict`` (a progress row), ``fields() -> dict``
   (added to progress and evaluation rows), ``state_dict()`` and ``load_state_dict(d)`` (saved with
   every checkpoint).
+- ``replay_view(replay) -> sampler``: what DQN's updates sample from, given the real replay (an object
+  with ``sample(n, beta)``, ``update_priorities`` and ``len``: e.g. real transitions mixed with
+  imagined ones); the real replay's counts and contents stay the loop's.
 - ``on_row(kind, row)``: called with every progress row (``kind`` "progress") and periodic
   evaluation row ("eval") as it is logged, e.g. to report it to a sweep's scheduler (Ray Tune).
 """
@@ -39,6 +42,7 @@ class TrainHooks:
     batch_transform: ObsTransform | None = None
     batch_transform_start: int = 0
     sleep: SleepHook | None = None
+    replay_view: Callable[[Any], Any] | None = None
     on_row: Callable[[str, dict], None] | None = None
     # the registered config sections (pixelpilot.config.SECTIONS) these hooks carry out, e.g. "defense"
     sections: frozenset[str] = frozenset()

@@ -50,8 +50,9 @@ def training_round(learner: DQNLearner, replay: ReplayBuffer, gradient_steps: in
         n = min(chunk, gradient_steps - done)
         big = draw(batch_size * n)
         next_q = learner.target_values(big.next_obs)
+        rows = len(big.actions) // n  # batch_size, or more where a mixed replay adds imagined rows to each batch
         for i in range(n):
-            sl = slice(i * batch_size, (i + 1) * batch_size)
+            sl = slice(i * rows, (i + 1) * rows)
             yield learner.update(big.slice(sl), next_q_target=next_q[sl], transform=transform)
         done += n
 

@@ -1,0 +1,92 @@
+"""How good a world model is, on real transitions it was never trained on (frames.HOLD_OUT), and the
+picture of it: real frames beside the model's continuations under the same actions.
+
+Every error comes with the error of a model that predicts nothing changes (the newest frame again, the
+mean reward), so a small number is read against what copying would score.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pixelpilot.core.io import atomic_write
+from pixelpilot.dreams.frames import model_batch, runs_from
+from pixelpilot.dreams.imagine import push
+from pixelpilot.dreams.world_model import WorldModel
+from pixelpilot.replay.buffer import ReplayBuffer
+
+
+def pixel_mse(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean squared error of uint8 frames on the [0, 1] scale."""
+    return float(np.mean((a.astype(np.float32) / 255.0 - b.astype(np.float32) / 255.0) ** 2))
+
+
+def one_step_errors(model: WorldModel, replay: ReplayBuffer, held: np.ndarray, k: int) -> dict:
+    """One-step frame error, reward error and termination accuracy on the held-out slots ``held``."""
+    mb = model_batch(replay, held, k)
+    pred = model.predict(mb.context, mb.actions)
+    term = mb.terminated
+    row = {"model_one_step_mse": pixel_mse(pred.next_frame, mb.next_frame),
+           "copy_one_step_mse": pixel_mse(mb.context[:, -1], mb.next_frame),
+           "reward_mae": float(np.mean(np.abs(pred.rewards - mb.rewards))),
+           "mean_reward_mae": float(np.mean(np.abs(mb.rewards.mean() - mb.rewards))),
+           "termination_accuracy": float(np.mean(pred.terminated == term)),
+           "held_out": int(len(held))}
+    # terminations are rare: how many of the real ones the model calls, and how many it invents
+    row["termination_recall"] = float(pred.terminated[term].mean()) if term.any() else None
+    row["false_terminations"] = float(pred.terminated[~term].mean()) if (~term).any() else None
+    return row
+
+
+def open_loop(model: WorldModel, replay: ReplayBuffer, starts: np.ndarray, k: int, steps: int) -> tuple[np.ndarray, ...]:
+    """From real slots ``starts`` (each followed by ``steps`` real transitions of its episode), the real
+    frames and the model's frames after 1..``steps`` steps under the real actions: both uint8
+    [B, steps, C, H, W]."""
+    context = model_batch(replay, starts, k).context
+    real, dreamt = [], []
+    for j in range(steps):
+        mb = model_batch(replay, starts + j, k)  # the real transition j steps on (same stream: same row)
+        pred = model.predict(context, mb.actions)
+        real.append(mb.next_frame)
+        dreamt.append(pred.next_frame)
+        context = push(context, pred.next_frame)
+    return np.stack(real, 1), np.stack(dreamt, 1)
+
+
+def k_step_errors(model: WorldModel, replay: ReplayBuffer, held: np.ndarray, k: int, steps: int) -> dict:
+    """The frame error after ``steps`` open-loop steps from held-out starts (and copying's)."""
+    starts = runs_from(replay, held, steps)
+    if len(starts) == 0:
+        return {"model_k_step_mse": None, "copy_k_step_mse": None, "k_step_starts": 0}
+    real, dreamt = open_loop(model, replay, starts, k, steps)
+    first = model_batch(replay, starts, k).context[:, -1]
+    return {"model_k_step_mse": pixel_mse(dreamt[:, -1], real[:, -1]), "copy_k_step_mse": pixel_mse(first, real[:, -1]),
+            "k_step_starts": int(len(starts))}
+
+
+def continuation_image(real: np.ndarray, dreamt: np.ndarray, path: Path, scale: int = 4) -> Path:
+    """A PNG: for each start, a row of real frames above a row of the model's continuation (uint8
+    [B, T, C, H, W] each), ``scale`` x nearest-neighbour, a 2 px gap between starts."""
+    rows = []
+    for r, d in zip(real, dreamt):
+        for seq in (r, d):
+            tiles = [np.pad(_rgb(f), ((0, 0), (0, 1), (0, 0)), constant_values=128) for f in seq]
+            rows.append(np.concatenate(tiles, 1))
+        rows.append(np.full((2, rows[-1].shape[1], 3), 255, np.uint8))
+    grid = np.concatenate(rows, 0)
+    grid = cv2.resize(grid, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+
+    ok, png = cv2.imencode(".png", grid[:, :, ::-1])
+    return atomic_write(path, lambda tmp: tmp.write_bytes(png.tobytes()))
+
+
+def _rgb(frame: np.ndarray) -> np.ndarray:
+    """(C, H, W) uint8 -> (H, W, 3): grey for one channel, the first three otherwise."""
+    hwc = frame.transpose(1, 2, 0)
+    return np.repeat(hwc[:, :, :1], 3, axis=2) if hwc.shape[2] < 3 else np.ascontiguousarray(hwc[:, :, :3])
+
+
+__all__ = ["continuation_image", "k_step_errors", "one_step_errors", "open_loop", "pixel_mse"]
