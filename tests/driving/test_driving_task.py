@@ -30,7 +30,7 @@ TINY = ["env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "network.filters
         "agent.learning_starts=50", "agent.batch_size=8", "replay.capacity=500", "eval.interval=75",
         "eval.episodes=1", "task.eval_episodes=2", "task.eval_num_roads=3", "task.attack_episodes=1",
         "task.trajectory_episodes=2", "task.strip_frames=2", "guide.policy=lane_keeper", "guide.fraction_steps=100",
-        "env.eval_kwargs.aeb=true"]   # as configs/driving.yaml: the checkpoint picked for the car with its AEB
+        "env.eval_kwargs.aeb=true"]   # the checkpoint picked for the car with its AEB (the attacks must still drop it)
 POLICY_KEYS = {"mean_return", "return_ci95", "mean_speed_kmh", "mean_speed_kmh_ci95", "collision_rate",
                "collision_rate_ci95", "off_road_rate", "off_road_rate_ci95", "route_completion",
                "route_completion_ci95", "success_rate", "success_rate_ci95", "episodes", "road_seeds"}

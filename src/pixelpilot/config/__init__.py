@@ -19,6 +19,7 @@ from pixelpilot.config.schema import (
     NetworkConfig,
     ReplayConfig,
     RunConfig,
+    ShieldConfig,
     TrainConfig,
     WrapperConfig,
     register_section,
@@ -26,7 +27,7 @@ from pixelpilot.config.schema import (
 
 __all__ = [
     "SECTIONS", "AgentConfig", "EncoderConfig", "EnvConfig", "EvalConfig", "GuideConfig", "NetworkConfig", "ReplayConfig",
-    "RunConfig", "TrainConfig", "WrapperConfig", "apply_overrides", "code_modules", "config_from_dict", "config_to_yaml",
+    "RunConfig", "ShieldConfig", "TrainConfig", "WrapperConfig", "apply_overrides", "code_modules", "config_from_dict", "config_to_yaml",
     "load_config",
     "parse_yaml", "register_section", "validate_section",
 ]

@@ -311,6 +311,23 @@ class GuideConfig(_Section):
     fraction_steps: int = Field(100_000, ge=1)
 
 
+class ShieldConfig(_Section):
+    """Learning from a world's shield (Driving-v0's AEB; ``metadata["pixelpilot.shield"]``): the shield
+    overrides unsafe actions in training and its interventions become part of what the DQN learns
+    (safe RL by shielding, Alshiekh et al. 2018; learning from interventions, Saunders et al. 2018). The
+    cost of an override (the world's, e.g. Driving-v0's ``aeb_penalty``) is added to the stored reward
+    whatever this section says; this section says which action an overridden step is stored with and
+    whether it is a demonstration for the margin loss. Needs the shield switched on in ``env.kwargs``."""
+
+    # executed: the shield's action (the brake), true to the dynamics that produced the next state, so
+    # the learner models the car without the shield (DQfD / learning from interventions). agent: the
+    # agent's own action with the cost (Saunders et al.'s blocker), a model of the shielded car
+    store: Literal["agent", "executed"] = "executed"
+    # overridden steps count as demonstrations of the executed action for agent.demo_loss_weight's DQfD
+    # margin loss (it pushes Q(brake) agent.demo_margin above the agent's other actions there)
+    margin: bool = True
+
+
 class RunConfig(_Section):
     # a folder name, never a path: runs/<name> stays inside runs/
     name: str = "run"
@@ -325,6 +342,8 @@ class RunConfig(_Section):
     # Exploration guided by a scripted policy of the world (null: none; see GuideConfig). Left out of
     # the saved config when null.
     guide: GuideConfig | None = None
+    # Learning from the world's shield (null: none; see ShieldConfig). Left out of the saved config when null.
+    shield: ShieldConfig | None = None
     # Training defenses (null: none; the schema is registered by pixelpilot.robustness.defenses).
     # Left out of the saved config when null, so runs without one keep byte-identical config.yaml.
     defense: Any = None
@@ -351,7 +370,7 @@ class RunConfig(_Section):
     def _omit_unset_sections(self, handler):
         data = handler(self)
         if isinstance(data, dict):
-            for name in ("guide", "defense", "dream"):
+            for name in ("guide", "shield", "defense", "dream"):
                 if data.get(name, 0) is None:
                     del data[name]
                 elif isinstance(getattr(self, name), BaseModel):
@@ -389,7 +408,21 @@ class RunConfig(_Section):
         if self.agent.algo == "pqn" and (self.agent.terminal_memory > 0) != (self.agent.terminal_samples > 0):
             raise ValueError("agent.terminal_memory and agent.terminal_samples go together (a memory and the samples "
                              "each minibatch takes from it); set both > 0, or both 0 for plain PQN")
-        if self.agent.demo_loss_weight > 0 and self.guide is None:
-            raise ValueError("agent.demo_loss_weight > 0 needs a guide: section (the margin loss applies to the "
-                             "guide's transitions); add one or set agent.demo_loss_weight: 0")
+        margin_from_shield = self.shield is not None and self.shield.margin
+        if self.agent.demo_loss_weight > 0 and self.guide is None and not margin_from_shield:
+            raise ValueError("agent.demo_loss_weight > 0 needs a guide: section or shield.margin: true (the margin "
+                             "loss applies to their transitions); add one or set agent.demo_loss_weight: 0")
+        if self.shield is not None:
+            self._check_shield(self.shield)
         return self
+
+    def _check_shield(self, shield: ShieldConfig) -> None:
+        if self.agent.algo != "dqn":
+            raise ValueError("shield: learning from a shield is the DQN's (its collector stores the overrides); "
+                             "set agent.algo: dqn or remove the shield section")
+        if shield.margin and shield.store != "executed":
+            raise ValueError("shield.margin: true needs shield.store: executed (the margin loss raises the stored "
+                             "action); set store: executed or margin: false")
+        if shield.margin and self.agent.demo_loss_weight <= 0:
+            raise ValueError("shield.margin: true needs agent.demo_loss_weight > 0 (the margin loss's weight; "
+                             "DQfD: 1.0); set it or margin: false")

@@ -22,16 +22,16 @@ env:
     radar_distance: 3.0         # paper: 3 m
     cont_reward: 0.1            # not given in the paper
     num_roads: 16               # 16 training roads (their scenes stay compiled; a new road costs ~60 ms)
-                                # aeb (the car's own emergency braking, not in the paper; Driving-v0's
-                                # docstring) stays off in training, as the paper's agent has none
+    aeb: true                   # not in the paper (its agent has none): training drives the car with its own
+                                # emergency braking as a shield (Driving-v0's docstring; the shield: section)
+    aeb_penalty: -1.0           # not in the paper: the cost of a frame the AEB brakes in, added to the learner's
+                                # reward only (never an evaluation's): as much as the best frame earns (r_speed's
+                                # peak +1, r_cont 0.1), so an override never pays
   eval_kwargs:
     road_seed_offset: 100000    # evaluation on roads never trained on
-    aeb: true                   # not in the paper: the periodic evaluation (which picks the best checkpoint)
-                                # drives the car with its AEB, as deployed. The task reports the pick twice:
-                                # "dqn" always without the AEB, "dqn_aeb" with it (task.aeb); the attacks run
-                                # without it. Measured, 3 seeds (BENCHMARKS.md "The car's own emergency
-                                # braking"): with it route 0.89 / 0.94 / 0.98, collisions 0.02 / 0.03 / 0.04;
-                                # picked without it seed 2's checkpoint crawled (route 0.62)
+    aeb: false                  # the periodic evaluation (which picks the best checkpoint) drives without the
+                                # AEB: the policy is judged alone (issue 43). The task reports the pick twice:
+                                # "dqn" without the AEB, "dqn_aeb" with it (task.aeb); the attacks run without it
 network:
   name: two_branch              # paper: one CNN per sensor, kernels 8, 4, 3
   filters: [32, 64, 64]         # paper: 64, 64, 64; the first layer at 32 halves its cost at 64 px
@@ -54,8 +54,14 @@ agent:
   exploration_final_eps: 0.05
   exploration_fraction: 0.3     # 9k steps of annealing in the 30k-step run
   demo_loss_weight: 1.0         # not in the paper: DQfD's large-margin loss (Hester et al. 2018; lambda 1, margin
-  demo_margin: 0.8              # 0.8) on the lane keeper's transitions. Measured (30k steps, 100 held-out
+  demo_margin: 0.8              # 0.8) on the lane keeper's transitions and the AEB's overrides. Measured (30k steps, 100 held-out
                                 # episodes, seeds 0-2): collisions 0.27 / 0.07 / 0.16, route 0.93 / 0.87 / 0.88
+shield:                         # not in the paper: learning from the AEB's overrides (issue 43; ShieldConfig)
+  store: executed               # an overridden step is stored with the brake the car executed, true to the
+                                # dynamics that made the next state (DQfD, Hester et al. 2018; learning from
+                                # interventions): the learner models the car without its AEB
+  margin: true                  # and counts as a demonstration for the margin loss above (lambda 1, margin 0.8):
+                                # Q(brake) above the agent's chosen action where the AEB had to step in
 guide:                          # not in the paper: exploration guided by the world's lane keeper (README,
   policy: lane_keeper           # "Guided exploration"): half the steps at first, none from 15k on. Measured
   initial_fraction: 0.5         # (30k steps, one seed, 20 held-out episodes): route completion 0.52 -> 0.91,

@@ -37,6 +37,8 @@ GUIDES_KEY = "pixelpilot.guides"
 # env metadata: True on a vector env whose steps take and return torch tensors on its ``.device``
 # (a world's torch batch, ``env.vectorization: torch``); PQN steps it with its device rollout
 DEVICE_BATCH_KEY = "pixelpilot.device_batch"
+# env metadata: a ShieldInfo, where the world has a shield that can override the agent's action (Driving-v0's AEB)
+SHIELD_KEY = "pixelpilot.shield"
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,21 @@ class InfoMetric:
     reduce: Literal["any", "final", "mean"] = "any"
     role: Literal["success", "failure"] | None = None
     higher_is_better: bool = True
+
+
+@dataclass(frozen=True)
+class ShieldInfo:
+    """The info keys a world with a shield reports on every step: whether the shield overrode the
+    agent (``intervened``), the agent's own action, the action executed, and the cost of the override
+    (a reward <= 0 the world leaves out of its reward: a learner adds it to what it stores, so no
+    evaluation figure ever includes it; training/collector.py). ``switch`` names the env kwarg that turns
+    the shield on."""
+
+    intervened: str
+    agent_action: str
+    executed_action: str
+    cost: str
+    switch: str
 
 
 def env_metadata(env: Any, key: str = METRICS_KEY) -> dict:
@@ -77,6 +94,11 @@ def higher_is_better(name: str, metrics: tuple[InfoMetric, ...]) -> bool:
 
 def is_device_batch(env: Any) -> bool:
     return bool(env_metadata(env, DEVICE_BATCH_KEY).get(DEVICE_BATCH_KEY, False))
+
+
+def declared_shield(env: Any) -> ShieldInfo | None:
+    found = env_metadata(env, SHIELD_KEY).get(SHIELD_KEY)
+    return found if isinstance(found, ShieldInfo) else None
 
 
 def task_reward_key(env: Any) -> str | None:

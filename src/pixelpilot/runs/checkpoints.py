@@ -144,6 +144,7 @@ class _Counters(_Strict):
     resumes: NonNeg = 0
     wall_clock_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
     eval_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    shield_interventions: NonNeg = 0   # absent from checkpoints saved before the shield counted: none
 
 
 class _Rng(_Strict):

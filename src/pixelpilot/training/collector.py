@@ -6,6 +6,12 @@ on the *same* step (the reset observation is returned at once and the true final
 ``info["final_obs"]``). Either way, replay gets the real final observation of every episode and
 never a transition that spans two episodes.
 
+Where the world has a shield (``metadata["pixelpilot.shield"]``, Driving-v0's AEB) the stored reward
+is the env's plus the step's shield cost from ``info`` (the logged returns stay the env's), and with a
+``shield:`` section (:class:`~pixelpilot.config.ShieldConfig`) an overridden step is stored with the
+executed action from ``info`` (``store: executed``) or the agent's own (``store: agent``), flagged as
+a demonstration for the margin loss where ``margin`` says so.
+
 Logged episodes are whole games where the env's episodes are pieces of one (Atari's episodic life:
 ``info["game_over"]``) and in the game's own reward where it is clipped for training
 (``info["game_reward"]``): the learner sees lives and clipped rewards, the logs do not.
@@ -20,7 +26,15 @@ import numpy as np
 
 from pixelpilot.core import batch as B
 
-from pixelpilot.core.metrics import GAME_OVER_KEY, GAME_REWARD_KEY, by_role, declared_metrics, task_reward_key
+from pixelpilot.config import ShieldConfig
+from pixelpilot.core.metrics import (
+    GAME_OVER_KEY,
+    GAME_REWARD_KEY,
+    by_role,
+    declared_metrics,
+    declared_shield,
+    task_reward_key,
+)
 from pixelpilot.envs import autoreset_mode
 from pixelpilot.replay.buffer import ReplayBuffer
 
@@ -46,11 +60,32 @@ class StepResult:
     # where several vector steps are handed over at once: the transitions of this result up to and
     # including each finished episode's last step (None: all ended on its one step)
     finished_real: list[int] | None = None
+    interventions: int = 0                        # of the stored transitions, the ones the world's shield overrode
+
+
+def _info_values(infos, key: str, default, n: int) -> np.ndarray:
+    """A vector env's per-env values of info ``key``, ``default`` where an env did not report it."""
+    if not isinstance(infos, dict) or key not in infos:
+        return np.full(n, default)
+    values = np.asarray(infos[key])
+    has = np.asarray(infos.get(f"_{key}", np.ones(n, bool)), bool)
+    return np.where(has, values, default)
+
+
+@dataclass(frozen=True)
+class Shielded:
+    """What one vector step stores where a shield may have overridden the agent."""
+
+    actions: np.ndarray
+    rewards: np.ndarray
+    demo: np.ndarray | None
+    intervened: np.ndarray
 
 
 class Collector:
-    def __init__(self, envs: gym.vector.VectorEnv, replay: ReplayBuffer):
+    def __init__(self, envs: gym.vector.VectorEnv, replay: ReplayBuffer, shield: ShieldConfig | None = None):
         self.envs, self.replay = envs, replay
+        self.shield, self.shield_info = shield, declared_shield(envs)
         self.mode = autoreset_mode(envs)
         n = envs.num_envs
         self.obs = None
@@ -74,21 +109,22 @@ class Collector:
         a guide)."""
         next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
         done = np.logical_or(terminated, truncated)
-        flags = {} if demo is None else {"demo": demo}   # a PQN rollout stores no guide flags
+        kept = self.shielded(actions, rewards, infos, demo)
+        flags = {} if kept.demo is None else {"demo": kept.demo}   # a PQN rollout stores no guide flags
         if self.mode == "next_step":
             real = ~self.prev_done  # the step after an episode end only resets that env
-            self.replay.add(self.obs, actions, rewards, next_obs, terminated, truncated,
+            self.replay.add(self.obs, kept.actions, kept.rewards, next_obs, terminated, truncated,
                             mask=None if real.all() else real, **flags)
             done = done & real
             self.prev_done = done
         else:
             real = np.ones(len(done), dtype=bool)
             stored = with_final_obs(next_obs, infos, done) if done.any() else next_obs
-            self.replay.add(self.obs, actions, rewards, stored, terminated, truncated, **flags)
+            self.replay.add(self.obs, kept.actions, kept.rewards, stored, terminated, truncated, **flags)
         self.obs = next_obs
         self.ep_return += np.where(real, self._logged_reward(rewards, infos), 0.0)
         self.ep_length += real
-        result = StepResult(int(real.sum()))
+        result = StepResult(int(real.sum()), interventions=int((kept.intervened & real).sum()))
         game_over = infos.get(GAME_OVER_KEY) if isinstance(infos, dict) else None
         if game_over is not None:   # a lost life ends an episode, not the game the logs count
             done = done & (np.asarray(game_over, bool) | np.asarray(truncated, bool))
@@ -102,6 +138,24 @@ class Collector:
             self.ep_return[idx] = 0.0
             self.ep_length[idx] = 0
         return result
+
+    def shielded(self, actions, rewards, infos, demo: np.ndarray | None) -> Shielded:
+        """The actions, rewards and demonstration flags to store for one vector step: as they are where
+        the world has no shield; else the reward plus the shield's cost, and (``shield:``) an overridden
+        step's action the executed one or the agent's, both as the env's info reports them."""
+        keys, n = self.shield_info, len(rewards)
+        if keys is None:
+            return Shielded(actions, rewards, demo, np.zeros(n, bool))
+        hit = _info_values(infos, keys.intervened, False, n).astype(bool)
+        stored_rewards = np.asarray(rewards, np.float64) + _info_values(infos, keys.cost, 0.0, n).astype(np.float64)
+        if self.shield is None:
+            return Shielded(actions, stored_rewards.astype(np.asarray(rewards).dtype), demo, hit)
+        key = keys.executed_action if self.shield.store == "executed" else keys.agent_action
+        reported = _info_values(infos, key, -1, n)
+        out = np.where(hit & (reported >= 0), reported, actions).astype(np.asarray(actions).dtype)
+        if self.shield.margin:
+            demo = hit if demo is None else np.asarray(demo, bool) | hit
+        return Shielded(out, stored_rewards.astype(np.asarray(rewards).dtype), demo, hit)
 
     def _logged_reward(self, rewards: np.ndarray, infos) -> np.ndarray:
         """The reward episode returns are logged in: the game's own before clipping, or the task's own

@@ -30,7 +30,7 @@ def train_dqn(run: RunServices, envs) -> TrainResult:
     guide, augment = run.extras(envs, learner)
     with run.begin(learner, replay):   # resumed from the last checkpoint, or a new run's folder
         clock = UpdateClock(ac, ac.learning_starts, c.target_syncs)
-        collector = Collector(envs, replay)
+        collector = Collector(envs, replay, cfg.shield)   # cfg.shield: how the world's shield's overrides are stored
         # what updates sample: the replay, or (dreams) the replay mixed with imagined transitions
         source = run.hooks.replay_view(replay) if run.hooks.replay_view is not None else replay
         collector.reset(seed=run.env_seed)

@@ -29,7 +29,7 @@ from pixelpilot.config import RunConfig, config_to_yaml
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.faults import fault
 from pixelpilot.core.io import atomic_write_text
-from pixelpilot.core.metrics import declared_metrics, higher_is_better
+from pixelpilot.core.metrics import declared_metrics, declared_shield, higher_is_better
 from pixelpilot.core.symmetry import declared_action_table
 from pixelpilot.evaluation.evaluate import run_episodes
 from pixelpilot.replay.buffer import ReplayBuffer
@@ -76,6 +76,19 @@ class Counters:
     resumes: int = 0
     wall_clock_s: float = 0.0
     eval_s: float = 0.0       # of wall_clock_s, spent in periodic evaluations
+    shield_interventions: int = 0   # of env_steps, the ones the world's shield overrode (its AEB braked in)
+
+
+def check_shield(envs, cfg: RunConfig) -> None:
+    """A ``shield:`` section needs a world that declares a shield and the shield switched on in
+    ``env.kwargs``: one line naming the fix otherwise, before any file is written."""
+    info = declared_shield(envs)
+    if info is None:
+        raise PixelpilotError(f"shield: {cfg.env.id} declares no shield (metadata['pixelpilot.shield']); remove the "
+                              "shield section")
+    if cfg.env.kwargs.get(info.switch) is not True:
+        raise PixelpilotError(f"shield: the shield is off in training; set env.kwargs.{info.switch}: true or remove "
+                              "the shield section")
 
 
 @dataclass(frozen=True)
@@ -100,6 +113,7 @@ class _Window:
         self.lengths: list[int] = []
         self.loss = self.q = None
         self.n = 0
+        self.steps = self.interventions = 0   # env steps collected, and the shield's overrides among them
 
     def add_updates(self, infos) -> None:
         for info in infos:
@@ -112,6 +126,9 @@ class _Window:
                 "episode_length": float(np.mean(self.lengths)) if self.lengths else None,
                 "loss": float(self.loss / self.n) if self.n else None,
                 "mean_q": float(self.q / self.n) if self.n else None}
+
+    def shield_share(self) -> dict:
+        return {"shield_share": self.interventions / self.steps if self.steps else None}
 
 
 class RunServices:
@@ -138,6 +155,8 @@ class RunServices:
         errors before any file is written."""
         cfg, ac = self.cfg, self.cfg.agent
         guide = self.guide = Guide(cfg.guide, envs, cfg.env.id) if cfg.guide is not None else None
+        if cfg.shield is not None:
+            check_shield(envs, cfg)
         try:
             self.best_higher = higher_is_better(cfg.eval.best_metric, declared_metrics(envs))
         except ValueError as exc:
@@ -235,7 +254,10 @@ class RunServices:
         before = self.prev_steps = c.env_steps
         c.env_steps += step.n_real
         c.vector_steps += step.vector_steps
+        c.shield_interventions += step.interventions
         self.window.add_updates(updates)
+        self.window.steps += step.n_real
+        self.window.interventions += step.interventions
         ends = step.finished_real or [step.n_real] * len(step.finished_returns)
         for ret, length, ok, upto in zip(step.finished_returns, step.finished_lengths, step.finished_success, ends):
             self.logger.log_episode({"step": before + upto, "return": ret, "length": length, "success": ok})
@@ -265,6 +287,7 @@ class RunServices:
                    **self.window.row(), "return_recent_100": float(np.mean(self.recent)) if self.recent else None,
                    "epsilon": float(epsilon), "steps_per_s": float(sps), "time_s": float(self.wall0 + now - self.t0),
                    **({"guide_fraction": self.guide.fraction(c.env_steps)} if self.guide else {}),
+                   **(self.window.shield_share() if self.cfg.shield is not None else {}),
                    **self._hook_fields()}
             self.logger.log(row)
             if self.hooks.on_row is not None:

@@ -44,9 +44,13 @@ full on every frame where its own forward radar (:meth:`RoadWorld.path_gap`: a f
 bumper, hits on the path the wheels now steer) reads less free road than it needs to stop,
 :func:`stopping_distance` (``aeb_decel`` m/s^2 after ``aeb_reaction_s``, ``aeb_margin_m`` to spare), as a
 production car's AEB does. The agent's action still steers; the reward terms are the paper's on the
-agent's action, plus ``aeb_penalty`` per frame the AEB brakes (``r_aeb``, 0 by default), and
-``info["aeb"]`` says whether it braked in the step. The radar reads the world, not the observation, so
-attacks on the agent's sensors leave it working.
+agent's action; ``info["aeb"]`` says whether it braked in the step, ``info["agent_action"]`` is the
+agent's action and ``info["executed_action"]`` the one the car took (0, brake, where the AEB braked on any
+of the step's frames: it keeps the agent's steer, Table I's brake has none). The AEB is a shield
+(``metadata["pixelpilot.shield"]``): ``info["r_aeb"]`` is ``aeb_penalty`` (<= 0, 0 by default) per frame it
+braked, a cost a learner adds to the reward it stores (training/collector.py); the env's reward leaves it
+out, so no evaluation's return includes it. The radar reads the world, not the observation, so attacks on
+the agent's sensors leave it working.
 
 Reset gives the first state by running one step's frames without controls (the ego stands, or
 coasts at ``initial_speed_kmh``; traffic moves); those frames do not count towards the 500.
@@ -84,7 +88,7 @@ import numpy as np
 from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
-from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, InfoMetric
+from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, SHIELD_KEY, InfoMetric, ShieldInfo
 from pixelpilot.worlds.driving.actuator import vehicle_control
 from pixelpilot.worlds.driving.roads import Road, RoadSpec, generate_road
 from pixelpilot.worlds.driving.scene import CAMERA_HEIGHT_M, SceneSpec
@@ -101,6 +105,10 @@ METRICS = (
 )
 # scripted policies a training run may be guided by (the config's guide: section)
 GUIDES = {"lane_keeper": "pixelpilot.worlds.driving.baselines:lane_keeper_guide"}
+# the AEB as a shield: the info keys a learner reads to store an overridden step (core.metrics.ShieldInfo)
+SHIELD = ShieldInfo(intervened="aeb", agent_action="agent_action", executed_action="executed_action", cost="r_aeb",
+                    switch="aeb")
+BRAKE = 0   # Table I's brake: the action the AEB executes
 REWARD_TERMS = ("r_col", "r_radar", "r_speed", "r_cont", "r_steer", "r_proxi")
 PROXI_ANGLES_DEG = (-40.0, -20.0, 0.0, 20.0, 40.0)   # one line per Table I steer value, left to right
 PROXI_LENGTH = 0.5                                    # share of the frame's height (the ground ~11 m ahead)
@@ -186,7 +194,7 @@ class DrivingConfig:
     aeb_reaction_s: float = 0.1       # s of rolling on before the brakes bite
     aeb_margin_m: float = 1.5         # m it keeps to spare
     aeb_range: float = 40.0           # m its radar reaches (enough to stop from 70 km/h at 6 m/s^2)
-    aeb_penalty: float = 0.0          # reward per frame it brakes for the agent (r_aeb; <= 0)
+    aeb_penalty: float = 0.0          # cost per frame it brakes for the agent (r_aeb; <= 0): in info, not the reward
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> DrivingConfig:
@@ -257,7 +265,7 @@ class DrivingConfig:
 
 class DrivingEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20, METRICS_KEY: METRICS, GUIDES_KEY: GUIDES,
-                ACTUATOR_KEY: vehicle_control}
+                ACTUATOR_KEY: vehicle_control, SHIELD_KEY: SHIELD}
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         if render_mode not in (None, "rgb_array"):
@@ -337,7 +345,7 @@ class DrivingEnv(gym.Env):
             self.world.frame(0.0, 0.0, 0.0, self._sim_rng)
             self._sense_into(j)
         info = self._info(False, "", np.inf, dict.fromkeys(REWARD_TERMS, 0.0), False)
-        info.update(aeb=False, r_aeb=0.0)
+        info.update(aeb=False, r_aeb=0.0, agent_action=BRAKE, executed_action=BRAKE)
         return self._obs(), info
 
     def _route_completion(self, off_road: bool) -> float:
@@ -397,10 +405,11 @@ class DrivingEnv(gym.Env):
                 self._lidar[j] = self._lidar[j - 1]
                 self._camera[3 * j: 3 * j + 3] = self._camera[3 * j - 3: 3 * j]
         r_aeb = c.aeb_penalty * aeb_frames
-        reward = -c.collision_weight * terms["r_col"] + sum(terms[k] for k in REWARD_TERMS[1:]) + r_aeb
+        reward = -c.collision_weight * terms["r_col"] + sum(terms[k] for k in REWARD_TERMS[1:])
         success = self.world.ego_frenet[0] >= self.road.route_end_s and not self._off_road()
         info = self._info(collision, collided_with, radar, terms, success)
-        info.update(aeb=aeb_frames > 0, r_aeb=float(r_aeb))
+        info.update(aeb=aeb_frames > 0, r_aeb=float(r_aeb), agent_action=a,
+                    executed_action=BRAKE if aeb_frames > 0 else a)
         terminated = collision or (c.terminate_off_road and info["off_road"])
         truncated = not terminated and (success or self._frames >= c.max_frames)
         self._ended = terminated or truncated
