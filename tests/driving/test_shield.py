@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from kill_runs import kill_after_checkpoint, spawn_train
+from test_events import _park_car_ahead   # the one traffic car standing in the ego's lane
 
 from pixelpilot.config import ShieldConfig, config_from_dict
 from pixelpilot.core.errors import PixelpilotError
@@ -35,20 +36,6 @@ class Recorded(gym.Wrapper):
         out = self.env.step(action)
         self.steps.append((out[1], out[4]))
         return out
-
-
-def _park_car_ahead(env, gap):
-    """The one traffic car standing in the ego's lane, its rear ``gap`` m ahead of the ego's front."""
-    w = env.world
-    s, d, _ = w.ego_frenet
-    t = w.traffic
-    t.s[:] = s + 4.7 / 2 + gap + t.length / 2
-    t.d[:] = d
-    t.lane[:] = 0
-    t.v[:] = 0.0
-    t.v0[:] = 1e-3
-    t.cooldown[:] = 1e9
-    w._write_poses()
 
 
 def _drive_at_a_standing_car(shield: ShieldConfig | None, steps: int = 14):
