@@ -17,7 +17,7 @@ from pixelpilot.training.services import Counters
 TIMING = {"steps_per_s", "time_s"}
 
 
-def cartpole(total=3000, **agent):
+def cartpole(total=3000, eval_interval=0, **agent):
     return config_from_dict({
         "name": "t", "env": {"id": "CartPole-v1"},
         "network": {"name": "mlp", "hidden_sizes": [64, 64]},
@@ -25,7 +25,7 @@ def cartpole(total=3000, **agent):
                   "learning_rate": 1e-3, "batch_size": 32, **agent},
         "replay": {"capacity": 5000},
         "train": {"total_timesteps": total, "log_interval": 250, "checkpoint_interval": 1000, "device": "cpu"},
-        "eval": {"episodes": 3},
+        "eval": {"episodes": 3, "interval": eval_interval},
     })
 
 
@@ -54,6 +54,17 @@ def test_two_seeded_runs_give_identical_progress(tmp_path):
     assert any(r["loss"] is not None for r in ra)
     for k, v in a.learner.q.state_dict().items():
         assert np.array_equal(v.numpy(), b.learner.q.state_dict()[k].numpy())
+
+
+def test_periodic_evaluation_leaves_the_training_run_unchanged(tmp_path):
+    # the evaluation plays its own seeded envs and draws from no RNG the training uses (issue 40)
+    quiet = train(cartpole(1500), tmp_path / "a", quiet=True)
+    evaluated = train(cartpole(1500, eval_interval=500), tmp_path / "b", quiet=True)
+    assert len(read_progress(tmp_path / "b" / "evaluations.jsonl")) == 3
+    ra, rb = read_progress(tmp_path / "a" / "progress.jsonl"), read_progress(tmp_path / "b" / "progress.jsonl")
+    assert strip(ra) == strip(rb)
+    for k, v in quiet.learner.q.state_dict().items():
+        assert np.array_equal(v.numpy(), evaluated.learner.q.state_dict()[k].numpy())
 
 
 def test_run_folder_layout_and_evaluation(tmp_path):
