@@ -66,11 +66,16 @@ def test_writes_every_file_and_metric(tiny_run):
         assert m["episodes"] == 2
         lo, hi = m["route_completion_ci95"]
         assert lo <= m["route_completion"] <= hi
-    for name, target in (("route_completion", ">= 0.8"), ("collision_rate", "<= 0.1")):
-        for policy, suffix in (("dqn", ""), ("dqn_aeb", "_with_aeb")):
-            g = saved["goals"][name + suffix]
-            assert g["target"] == target and g["value"] == saved["policies"][policy][name]
-            assert g["met"] == (g["value"] >= 0.8 if name == "route_completion" else g["value"] <= 0.1)
+    # issue 43's goals: alone route >= 0.85 and collisions <= 0.08; with the AEB collisions <= 0.02, AEB in <= 3 %
+    for goal, policy, key, target, at_least in (
+            ("route_completion", "dqn", "route_completion", 0.85, True),
+            ("collision_rate", "dqn", "collision_rate", 0.08, False),
+            ("route_completion_with_aeb", "dqn_aeb", "route_completion", 0.85, True),
+            ("collision_rate_with_aeb", "dqn_aeb", "collision_rate", 0.02, False),
+            ("aeb_step_share_with_aeb", "dqn_aeb", "aeb_step_share", 0.03, False)):
+        g = saved["goals"][goal]
+        assert g["target"] == f"{'>=' if at_least else '<='} {target}" and g["value"] == saved["policies"][policy][key]
+        assert g["met"] == (g["value"] >= target if at_least else g["value"] <= target)
     assert 0.0 <= saved["policies"]["dqn_aeb"]["aeb_step_share"] <= 1.0
     assert saved["policies"]["dqn"]["aeb_step_share"] == 0.0          # the DQN alone drives without it
     assert saved["dqn_aeb_collision_rate"] == saved["policies"]["dqn_aeb"]["collision_rate"]
@@ -193,7 +198,9 @@ def test_crash_records_say_what_was_hit_how_fast_and_whether_it_braked():
                   metrics=[{"collision_rate": 1.0}, {"collision_rate": 0.0}, {"collision_rate": 1.0}])
     trace = Trace(envs=[])
     trace.speeds = {0: [float(v) for v in range(10, 20)], 1: [30.0] * 20, 2: [5.0, 6.0, 7.0]}
+    trace.aeb = {0: [False] * 6 + [True] * 4, 1: [False] * 20, 2: [False, False, False]}   # the AEB in 4 of ep. 0's last 7
     c = crashes(ep, trace)
+    assert c[0]["aeb_share_last_1s"] == 4 / k and c[1]["aeb_share_last_1s"] == 0.0
     assert [x["episode"] for x in c] == [0, 2] and [x["with"] for x in c] == ["pedestrian", "vehicle"]
     assert c[0]["step"] == 9 and c[0]["speed_kmh"] == 19.0 and c[0]["speed_1s_before_kmh"] == 19.0 - k
     assert c[0]["brake_share_last_1s"] == 2 / k
@@ -201,7 +208,7 @@ def test_crash_records_say_what_was_hit_how_fast_and_whether_it_braked():
     lines = crash_lines({"dqn": {"crashes": c, "mean_speed_kmh": 21.5}})
     table = "\n".join(lines)
     assert "| pedestrian | 1 | 19.0 |" in table and "| vehicle | 1 | 7.0 |" in table and "| all | 2 | 13.0 |" in table
-    assert "in 1 of its 2 crashes the agent did not brake" in table
+    assert "in 1 of its 2 crashes the agent did not brake" in table and f"| 19.0 | 12.0 | {2 / k:.0%} | {4 / k:.0%} |" in table
     assert crash_lines({"dqn": {"crashes": [], "mean_speed_kmh": 20.0}}) == []
 
 

@@ -52,18 +52,25 @@ def check(run: TaskRun) -> None:
     check_envs(heldout_config(run.cfg, task))
 
 
+def _goal(value: float, target: float, at_least: bool) -> dict:
+    return {"value": value, "target": f"{'>=' if at_least else '<='} {target}",
+            "met": bool(value >= target if at_least else value <= target)}
+
+
 def goals(results: dict, task: DrivingTaskConfig) -> dict:
-    """Issue 13's goals for the DQN alone and, where evaluated, for the DQN with the car's AEB
-    (``route_completion_with_aeb``, ``collision_rate_with_aeb``)."""
+    """Issue 43's goals: for the DQN alone route completion and collisions; where evaluated, for the same
+    DQN with the car's AEB its route completion, collisions (``aeb_collision_rate_target``) and the share
+    of steps the AEB braked in (``aeb_step_share_with_aeb``)."""
     out = {}
-    for name, suffix in (("dqn", ""), (AEB_POLICY, "_with_aeb")):
+    for name, suffix, col_target in (("dqn", "", task.collision_rate_target),
+                                     (AEB_POLICY, "_with_aeb", task.aeb_collision_rate_target)):
         if name not in results:
             continue
-        rc, col = results[name]["route_completion"], results[name]["collision_rate"]
-        out[f"route_completion{suffix}"] = {"value": rc, "target": f">= {task.route_completion_target}",
-                                            "met": bool(rc >= task.route_completion_target)}
-        out[f"collision_rate{suffix}"] = {"value": col, "target": f"<= {task.collision_rate_target}",
-                                          "met": bool(col <= task.collision_rate_target)}
+        m = results[name]
+        out[f"route_completion{suffix}"] = _goal(m["route_completion"], task.route_completion_target, True)
+        out[f"collision_rate{suffix}"] = _goal(m["collision_rate"], col_target, False)
+    if AEB_POLICY in results:
+        out["aeb_step_share_with_aeb"] = _goal(results[AEB_POLICY]["aeb_step_share"], task.aeb_step_share_target, False)
     return out
 
 
@@ -79,7 +86,8 @@ def evaluate_trained(policy: Policy, cfg: RunConfig, task: DrivingTaskConfig, ru
         "dqn_collision_rate": results["dqn"]["collision_rate"],
         "dqn_mean_return": results["dqn"]["mean_return"],
         **({"dqn_aeb_route_completion": results[AEB_POLICY]["route_completion"],
-            "dqn_aeb_collision_rate": results[AEB_POLICY]["collision_rate"]} if AEB_POLICY in results else {}),
+            "dqn_aeb_collision_rate": results[AEB_POLICY]["collision_rate"],
+            "dqn_aeb_step_share": results[AEB_POLICY]["aeb_step_share"]} if AEB_POLICY in results else {}),
         "lane_keeper_route_completion": results["lane_keeper"]["route_completion"],
         "lane_keeper_collision_rate": results["lane_keeper"]["collision_rate"],
         "random_route_completion": results["random"]["route_completion"],

@@ -32,9 +32,11 @@ class DrivingTaskConfig(BaseModel):
     # the same DQN evaluated again in a car with its own emergency braking (Driving-v0 aeb=True, not in the
     # paper): policy "dqn_aeb" beside "dqn", goals stated for both; training and the attacks stay without it
     aeb: bool = True
-    # issue 13's goals on held-out roads
-    route_completion_target: float = Field(0.8, gt=0.0, le=1.0)
-    collision_rate_target: float = Field(0.1, ge=0.0, le=1.0)
+    # issue 43's goals on held-out roads: the DQN alone (issue 13's were 0.8 and 0.1), and in the car with its AEB
+    route_completion_target: float = Field(0.85, gt=0.0, le=1.0)
+    collision_rate_target: float = Field(0.08, ge=0.0, le=1.0)
+    aeb_collision_rate_target: float = Field(0.02, ge=0.0, le=1.0)
+    aeb_step_share_target: float = Field(0.03, ge=0.0, le=1.0)   # the share of steps the AEB may brake in
     # report figures
     trajectory_episodes: int = Field(4, ge=1, le=32)     # top-down plot: the first N evaluation episodes
     strip_frames: int = Field(6, ge=1, le=16)            # semantic + LiDAR strip of the DQN's first episode

@@ -96,7 +96,8 @@ CRASH_LOOKBACK_STEPS = 7   # ~1 s of env steps (3 frames at 20 Hz each) before a
 
 def crashes(ep: Episodes, trace: Trace) -> list[dict]:
     """What each collision looked like: the episode, what was hit, at which step and speed, the speed ~1 s
-    before, and the share of brake actions (action 0) over that last second."""
+    before, the share of the agent's brake actions (action 0) over that last second, and the share of its
+    steps the car's AEB braked in (0 without one)."""
     out = []
     k = CRASH_LOOKBACK_STEPS
     for e, (m, info) in enumerate(zip(ep.metrics, ep.final_infos)):
@@ -106,7 +107,8 @@ def crashes(ep: Episodes, trace: Trace) -> list[dict]:
         out.append({"episode": e, "with": info.get("collided_with", ""), "step": len(speeds) - 1,
                     "speed_kmh": speeds[-1] if speeds else 0.0,
                     "speed_1s_before_kmh": speeds[-k - 1] if len(speeds) > k else (speeds[0] if speeds else 0.0),
-                    "brake_share_last_1s": float(np.mean(np.asarray(actions[-k:]) == 0)) if actions else 0.0})
+                    "brake_share_last_1s": float(np.mean(np.asarray(actions[-k:]) == 0)) if actions else 0.0,
+                    "aeb_share_last_1s": float(np.mean(trace.aeb[e][-k:])) if trace.aeb.get(e) else 0.0})
     return out
 
 

@@ -105,13 +105,14 @@ def crash_lines(results: dict, name: str = "dqn") -> list[str]:
         return []
     kinds = sorted({x["with"] or "?" for x in c})
     lines = [f"## How the {LABELS[name]} crashes", "",
-             "| hit | crashes | mean km/h at the crash | mean km/h 1 s before | braking in the last 1 s (share of steps) |",
-             "|---|---|---|---|---|"]
+             "| hit | crashes | mean km/h at the crash | mean km/h 1 s before | braking in the last 1 s (share of steps) "
+             "| the AEB braking in the last 1 s |", "|---|---|---|---|---|---|"]
     for kind in kinds + ["all"]:
         sel = [x for x in c if kind == "all" or (x["with"] or "?") == kind]
         lines.append(f"| {kind} | {len(sel)} | {np.mean([x['speed_kmh'] for x in sel]):.1f} | "
                      f"{np.mean([x['speed_1s_before_kmh'] for x in sel]):.1f} | "
-                     f"{np.mean([x['brake_share_last_1s'] for x in sel]):.0%} |")
+                     f"{np.mean([x['brake_share_last_1s'] for x in sel]):.0%} | "
+                     f"{np.mean([x.get('aeb_share_last_1s', 0.0) for x in sel]):.0%} |")
     never = sum(x["brake_share_last_1s"] == 0 for x in c)
     lines += ["", f"The {LABELS[name]}'s mean speed over all episodes: {results[name]['mean_speed_kmh']:.1f} km/h; in "
               f"{never} of its {len(c)} crashes the agent did not brake at all in the last second.", ""]
@@ -124,10 +125,12 @@ def aeb_goal_lines(goals: dict, results: dict) -> list[str]:
         return []
     met = lambda g: "met" if g["met"] else "NOT met"  # noqa: E731
     rc, col = goals["route_completion_with_aeb"], goals["collision_rate_with_aeb"]
-    share = results[AEB_POLICY]["aeb_step_share"]
-    return [f"- The same DQN in a car with its own emergency braking (Driving-v0 `aeb`, not in the paper; the "
-            f"AEB braked in {share:.1%} of the steps): route completion {rc['value']:.3f} (**{met(rc)}**), "
-            f"collision rate {col['value']:.3f} (**{met(col)}**)"]
+    share = goals.get("aeb_step_share_with_aeb", {"value": results[AEB_POLICY]["aeb_step_share"], "target": "-",
+                                                  "met": True})
+    return [f"- The same DQN in a car with its own emergency braking (Driving-v0 `aeb`, not in the paper): route "
+            f"completion {rc['value']:.3f} (goal {rc['target']}: **{met(rc)}**), collision rate {col['value']:.3f} "
+            f"(goal {col['target']}: **{met(col)}**), the AEB braking in {share['value']:.1%} of the steps (goal "
+            f"{share['target']}: **{met(share)}**)"]
 
 
 def write_report(out: Path, run_dir: Path, metrics: dict, traces: dict[str, Trace]) -> Path:
@@ -155,8 +158,7 @@ def write_report(out: Path, run_dir: Path, metrics: dict, traces: dict[str, Trac
         "Route completion is the furthest share of the 150 m route reached before the episode ends (a crash, "
         "or 25 s); routes finished is the share of episodes that reached its end.", "",
         actions_line(results), "",
-        *crash_lines(results),
-        *crash_lines(results, AEB_POLICY),
+        *[line for name in results for line in crash_lines(results, name)],   # every policy's crashes
         "![training curve](training_curve.png)", "",
     ]
     if strip:
