@@ -33,7 +33,7 @@ demo: $(APT_STAMP) $(STAMP)
 	$(BIN)/pixelpilot run illumination --out $(OUT) $(ARGS)
 
 test: $(APT_STAMP) $(STAMP)
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --durations=15
 
 test-slow: $(APT_STAMP) $(STAMP)
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m slow

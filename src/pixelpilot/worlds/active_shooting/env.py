@@ -61,6 +61,7 @@ import mujoco
 import numpy as np
 from gymnasium.utils import seeding
 
+from pixelpilot.core.actions import discrete_action, discrete_actions
 from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, TASK_REWARD_KEY, InfoMetric
@@ -155,7 +156,8 @@ class ActiveShootingEnv(gym.Env):
     def step(self, action):
         if self._slot is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        reward, terminated, truncated, info = self.world.step(self._slot, int(action))
+        a = discrete_action("ActiveShooting-v0", action, len(ACTION_NAMES))
+        reward, terminated, truncated, info = self.world.step(self._slot, a)
         return self._observe(), reward, terminated, truncated, info
 
     def ground_truth(self) -> GroundTruth:
@@ -237,7 +239,7 @@ class ActiveShootingVectorEnv(gym.vector.VectorEnv):
         return self._obs, self._infos(infos)
 
     def step(self, actions):
-        a = np.asarray(actions).reshape(self.num_envs)
+        a = discrete_actions("ActiveShooting-v0", actions, len(ACTION_NAMES), self.num_envs)
         rewards = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)

@@ -85,6 +85,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from pixelpilot.core.actions import discrete_action
 from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
@@ -373,9 +374,7 @@ class DrivingEnv(gym.Env):
     def step(self, action):
         if self._ended or self.world is None:
             raise gym.error.ResetNeeded("call reset() before step() (the episode has ended)")
-        a = int(action)
-        if not 0 <= a < len(ACTIONS):
-            raise PixelpilotError(f"Driving-v0 action {action!r} is invalid; pass an integer in 0..5")
+        a = discrete_action("Driving-v0", action, len(ACTIONS))
         throttle, brake, steer = ACTIONS[a]
         braking = brake > 0
         c = self.cfg

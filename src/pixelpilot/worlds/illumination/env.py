@@ -35,6 +35,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
+from pixelpilot.core.actions import discrete_action, discrete_actions
 from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
 from pixelpilot.core.seeding import rngs_for
@@ -273,9 +274,7 @@ class IlluminationEnv(gym.Env):
         return self._observe(False, False)
 
     def step(self, action):
-        a = int(action)
-        if not self.action_space.contains(a):
-            raise ValueError(f"action {action!r} is not in Discrete(3) (0 decrease, 1 no action, 2 increase)")
+        a = discrete_action("Illumination-v0", action, len(ACTION_NAMES))
         S = self.data.shape[1]
         self._t += 1
         new = self._index + (a - 1) * self.step_size
@@ -364,9 +363,7 @@ class IlluminationVectorEnv(gym.vector.VectorEnv):
         return self._gather(np.zeros(n, bool), np.zeros(n, bool))
 
     def step(self, actions):
-        a = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
-        if ((a < 0) | (a > 2)).any():
-            raise ValueError("actions must be in {0 decrease, 1 no action, 2 increase}")
+        a = discrete_actions("Illumination-v0", actions, len(ACTION_NAMES), self.num_envs)
         S = self.data.shape[1]
         resetting = self._needs_reset.copy()
         for i in np.flatnonzero(resetting):

@@ -37,6 +37,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
+from pixelpilot.core.actions import discrete_action
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
 from pixelpilot.core.seeding import rngs_for
@@ -244,7 +245,7 @@ class NavigationEnv(gym.Env):
         if self.layout is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         g = self.s.spec.grid
-        dr, dc = self.s.moves[int(action)]
+        dr, dc = self.s.moves[discrete_action("Navigation-v0", action, len(self.s.moves))]
         before = self.pos
         r, c = self.pos[0] + int(dr), self.pos[1] + int(dc)
         self.t += 1

@@ -42,6 +42,7 @@ import cv2
 import gymnasium as gym
 import numpy as np
 
+from pixelpilot.core.actions import discrete_action
 from pixelpilot.core.actuators import ACTUATOR_KEY
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
@@ -256,9 +257,7 @@ class RobotEnv(gym.Env):
     def step(self, action):
         if self._ended or self.world is None:
             raise gym.error.ResetNeeded("call reset() before step() (the episode has ended)")
-        a = int(action)
-        if not 0 <= a < len(ACTION_NAMES):
-            raise PixelpilotError(f"Robot-v0 action {action!r} is invalid; pass an integer in 0..4")
+        a = discrete_action("Robot-v0", action, len(ACTION_NAMES))
         c, w = self.cfg, self.world
         lane_before = w.motion.lane
         w.act(a)
