@@ -1,0 +1,196 @@
+"""World-model dreams (issue 45): DQN real-only vs DQN + dreams (config ``dream:``) at the same small
+real budget, side by side on each world and seed, one torch thread each.
+
+    .venv/bin/python benchmarks/bench_world_model.py [--worlds navigation cartpole-pixels illumination]
+        [--seeds 0 1 2] [--results runs/bench-world-model] [--only-run WORLD:VARIANT:SEED]
+
+Each run's figures are kept as ``RESULTS/WORLD-VARIANT-seedN.json`` (a rerun measures only the runs
+that are missing, so pieces can run in separate processes); ``main()`` assembles the BENCHMARKS.md
+section from them: the final score (the last periodic evaluation's) with 95 % t-intervals over seeds,
+dream / real, the real steps at which the dream runs first reach real-only's mean final score (as a
+share of the budget), wall clock dream / real, and where the world model errs (held-out one-step and
+k-step frame error against copying the newest frame, reward error against the mean reward,
+termination accuracy and recall).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pixelpilot.config import config_from_dict, config_to_yaml, load_config
+from pixelpilot.core.io import atomic_write_json
+from pixelpilot.evaluation.stats import t_ci95
+from pixelpilot.reporting.logger import read_progress
+from pixelpilot.runs import load_counters
+from pixelpilot.tasks.common import train_config
+from pixelpilot.tasks.registry import TaskOptions, get_task
+from pixelpilot.tasks.runner import load_task
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "runs" / "bench-world-model"
+STEPS = 10_000   # the issue's small real budget (10-20k): the smallest, to fit 2 loaded cores
+
+# the dream: section every world gets (not tuned per world): a conv model on 2 context frames, rollouts
+# of 10 imagined steps from 256 real states every 1000 real steps, as many imagined rows as real ones
+DREAM = {"kind": "conv", "context_frames": 2, "horizon": 10, "dream_ratio": 1.0, "warmup_steps": 2000,
+         "interval": 1000, "refit_interval": 2000, "first_fit_steps": 600, "fit_steps": 150,
+         "model_batch_size": 32, "rollouts": 256, "dream_capacity": 20_000}
+
+# CartPole seen from its picture, which nobody here tuned anything for: generic pixel-DQN settings
+CARTPOLE_PIXELS = {
+    "name": "cartpole-pixels",
+    "env": {"id": "CartPole-v1", "num_envs": 4, "vectorization": "sync", "kwargs": {"render_mode": "rgb_array"},
+            "wrappers": [{"name": "pixelpilot.envs.pixels:RenderedObservation", "kwargs": {"size": 40}}]},
+    "network": {"name": "conv", "layers": [[16, 5, 2], [32, 5, 2], [32, 3, 2]], "fc_size": 128},
+    "agent": {"learning_rate": 5e-4, "batch_size": 32, "learning_starts": 1000, "train_freq": 1,
+              "target_update_interval": 1000, "exploration_fraction": 0.2, "exploration_final_eps": 0.02},
+    "replay": {"capacity": 20_000, "frame_stack": 2},
+    "train": {"device": "cpu", "torch_threads": 1, "save_replay": "never", "log_interval": 1000},
+    "eval": {"episodes": 5, "interval": 2000},
+}
+
+# world -> (config source, the metric compared, periodic evaluation every N real steps, episodes)
+WORLDS = {
+    "navigation": ("navigation.yaml", "success_rate", 1000, 50),
+    "cartpole-pixels": (CARTPOLE_PIXELS, "mean_return", 2000, 5),
+    "illumination": ("illumination.yaml", "mean_return", 2000, 6),
+}
+
+
+def world_config(world: str, variant: str, seed: int):
+    source, _, every, episodes = WORLDS[world]
+    over = [f"train.seed={seed}", f"train.total_timesteps={STEPS}", f"eval.interval={every}",
+            f"eval.episodes={episodes}", "train.checkpoint_interval=10000000", "train.torch_threads=1"]
+    if variant == "dream":
+        over.append("dream=" + json.dumps(DREAM))
+    if world == "illumination":  # the task renders (or finds cached) its images and calibrates its zone
+        opts = TaskOptions(out=Path(tempfile.gettempdir()), config=ROOT / "configs" / source, overrides=over, quiet=True)
+        return load_task(get_task("illumination"), opts).train_cfg
+    if isinstance(source, dict):
+        cfg = config_from_dict(source)
+        return load_config_from(cfg, over)
+    return load_config(ROOT / "configs" / source, over)
+
+
+def load_config_from(cfg, over: list[str]):
+    """A dict-made config with ``key=value`` overrides, through the loader (as --set would)."""
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as fh:
+        fh.write(config_to_yaml(cfg))
+    try:
+        return load_config(Path(fh.name), over)
+    finally:
+        Path(fh.name).unlink()
+
+
+def measure(world: str, variant: str, seed: int) -> dict:
+    """Train one run; its periodic evaluations, wall clock (evaluations excluded) and dream figures."""
+    torch.set_num_threads(1)
+    metric = WORLDS[world][1]
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        result = train_config(world_config(world, variant, seed), tmp / "run", quiet=True)
+        evals = read_progress(tmp / "run" / "evaluations.jsonl")
+        rows = read_progress(tmp / "run" / "progress.jsonl")
+        fitted = [r for r in rows if r.get("phase") == "sleep" and "model_one_step_mse" in r]
+        last = [r for r in rows if "phase" not in r][-1]
+        keep = ("dream_steps", "model_fit_s", "model_eval_s", "dreaming_s", "world_model_refits", "imagined_sampled")
+        return {"world": world, "variant": variant, "seed": seed, "metric": metric,
+                "curve": [(r["step"], r[metric]) for r in evals], "final": evals[-1][metric],
+                "train_s": result.wall_clock_s - load_counters(tmp / "run")["eval_s"],
+                "model": fitted[-1] if fitted else None, **{k: last.get(k) for k in keep}}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def run_or_load(world: str, variant: str, seed: int, results: Path) -> dict:
+    path = results / f"{world}-{variant}-seed{seed}.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    res = measure(world, variant, seed)
+    atomic_write_json(path, res)
+    print(f"{world} {variant} seed {seed}: final {res['final']:.3f}, {res['train_s']:.0f} s", flush=True)
+    return res
+
+
+def _ci(values: list[float]) -> str:
+    lo, hi = t_ci95(values) if len(values) > 1 else (float("nan"), float("nan"))
+    return f"{np.mean(values):.3f} ({lo:.3f} to {hi:.3f})" if len(values) > 1 else f"{values[0]:.3f} (1 seed)"
+
+
+def reach_share(curves: list[list], bar: float) -> float | None:
+    """Mean over runs of the first evaluated real step with a score >= ``bar``, / STEPS (None: a run never did)."""
+    hits = [next((s for s, v in c if v >= bar), None) for c in curves]
+    return None if any(h is None for h in hits) else float(np.mean(hits)) / STEPS
+
+
+def world_rows(world: str, runs: dict[str, list[dict]]) -> tuple[str, str]:
+    """The comparison row and the model-error row of one world."""
+    real, dream = runs["real"], runs["dream"]
+    fr, fd = [r["final"] for r in real], [r["final"] for r in dream]
+    ratio = np.mean(fd) / np.mean(fr) if np.mean(fr) > 0 else float("nan")
+    share = reach_share([r["curve"] for r in dream], float(np.mean(fr)))
+    wall = np.mean([r["train_s"] for r in dream]) / np.mean([r["train_s"] for r in real])
+    comp = (f"| {world} ({real[0]['metric']}) | {len(real)} | {_ci(fr)} | {_ci(fd)} | {ratio:.2f}x | "
+            f"{'not reached' if share is None else f'{share:.2f}'} | {np.mean([r['train_s'] for r in real]):.0f} s | "
+            f"{np.mean([r['train_s'] for r in dream]):.0f} s ({wall:.2f}x; model fit "
+            f"{np.mean([r['model_fit_s'] for r in dream]):.0f} s, dreaming {np.mean([r['dreaming_s'] for r in dream]):.0f} s) | "
+            f"{int(np.mean([r['dream_steps'] for r in dream])):,} |")
+    ms = [r["model"] for r in dream if r["model"]]
+
+    def avg(key: str) -> str:
+        v = [m[key] for m in ms if m.get(key) is not None]
+        return f"{np.mean(v):.4g}" if v else "-"
+
+    err = (f"| {world} | {avg('model_one_step_mse')} / {avg('copy_one_step_mse')} | {avg('model_k_step_mse')} / "
+           f"{avg('copy_k_step_mse')} | {avg('reward_mae')} / {avg('mean_reward_mae')} | {avg('termination_accuracy')} | "
+           f"{avg('termination_recall')} | {avg('false_terminations')} |")
+    return comp, err
+
+
+def section(results: list[dict]) -> str:
+    by: dict[str, dict[str, list[dict]]] = {}
+    for r in results:
+        by.setdefault(r["world"], {}).setdefault(r["variant"], []).append(r)
+    comps, errs = [], []
+    for world, runs in by.items():
+        if {"real", "dream"} <= set(runs):
+            c, e = world_rows(world, runs)
+            comps.append(c)
+            errs.append(e)
+    return "\n".join([
+        f"DQN real-only vs DQN + world-model dreams (`dream:` {json.dumps(DREAM)}), {STEPS:,} real env steps each, "
+        "one torch thread, final = the last periodic greedy evaluation; 95 % t-intervals over seeds; wall clock = "
+        "training seconds, periodic evaluations excluded. Goals: dream / real >= 1.2x, real-only's final reached "
+        "in <= 0.6 of the real steps, wall clock <= 3x.", "",
+        "| world | seeds | real only | with dreams | dream / real | share of steps to real's final | real wall | "
+        "dream wall | imagined steps |", "|---|---|---|---|---|---|---|---|---|", *comps, "",
+        "Where the model errs (last refit of each dream run, held-out real transitions, mean over seeds): frame MSE on "
+        "[0, 1] pixels, model / copying the newest frame; reward MAE, model / predicting the mean.", "",
+        "| world | one-step MSE | 5-step MSE | reward MAE | termination accuracy | recall of real ends | "
+        "false ends |", "|---|---|---|---|---|---|---|", *errs])
+
+
+def main(worlds=("navigation", "cartpole-pixels"), seeds=(0, 1, 2), results: Path = RESULTS) -> str:
+    runs = [run_or_load(w, v, s, results) for w in worlds for s in seeds for v in ("real", "dream")]
+    return section(runs)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--worlds", nargs="+", default=["navigation", "cartpole-pixels"], choices=list(WORLDS))
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--results", type=Path, default=RESULTS)
+    ap.add_argument("--only-run", metavar="WORLD:VARIANT:SEED", help="measure this one run (if missing) and stop")
+    args = ap.parse_args()
+    if args.only_run:
+        w, v, s = args.only_run.split(":")
+        run_or_load(w, v, int(s), args.results)
+    else:
+        print(main(args.worlds, args.seeds, args.results))
