@@ -19,6 +19,7 @@ import argparse
 import json
 import shutil
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -26,22 +27,29 @@ import torch
 
 from pixelpilot.config import config_from_dict, config_to_yaml, load_config
 from pixelpilot.core.io import atomic_write_json
+from pixelpilot.dreams.accounting import k_step_errors, one_step_errors
+from pixelpilot.dreams.frames import model_batch, split_slots
+from pixelpilot.dreams.world_model import ModelSettings, ModelShape, WorldModel
+from pixelpilot.envs import make_vector_env
 from pixelpilot.evaluation.stats import t_ci95
+from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
 from pixelpilot.reporting.logger import read_progress
 from pixelpilot.runs import load_counters
 from pixelpilot.tasks.common import train_config
 from pixelpilot.tasks.registry import TaskOptions, get_task
 from pixelpilot.tasks.runner import load_task
+from pixelpilot.training.collector import Collector
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "runs" / "bench-world-model"
 STEPS = 10_000   # the issue's small real budget (10-20k): the smallest, to fit 2 loaded cores
 
-# the dream: section every world gets (not tuned per world): a conv model on 2 context frames, rollouts
-# of 10 imagined steps from 256 real states every 1000 real steps, as many imagined rows as real ones
+# the dream: section every world gets (not tuned per world): a small conv model (width 16) on 2 context
+# frames, rollouts of 10 imagined steps from 128 real states every 1000 real steps, as many imagined
+# rows as real ones in each update; sized so that a 10k-step run fits a loaded 2-core machine
 DREAM = {"kind": "conv", "context_frames": 2, "horizon": 10, "dream_ratio": 1.0, "warmup_steps": 2000,
-         "interval": 1000, "refit_interval": 2000, "first_fit_steps": 600, "fit_steps": 150,
-         "model_batch_size": 32, "rollouts": 256, "dream_capacity": 20_000}
+         "interval": 1000, "refit_interval": 2000, "first_fit_steps": 300, "fit_steps": 100,
+         "model_batch_size": 32, "width": 16, "rollouts": 128, "dream_capacity": 20_000}
 
 # CartPole seen from its picture, which nobody here tuned anything for: generic pixel-DQN settings
 CARTPOLE_PIXELS = {
@@ -154,6 +162,58 @@ def world_rows(world: str, runs: dict[str, list[dict]]) -> tuple[str, str]:
     return comp, err
 
 
+def random_replay(world: str, transitions: int, seed: int = 0) -> ReplayBuffer:
+    """``transitions`` real transitions of ``world``'s training envs under uniformly random actions."""
+    cfg = world_config(world, "real", seed)
+    envs = make_vector_env(cfg.env)
+    try:
+        replay = ReplayBuffer(envs.single_observation_space, ReplaySettings(transitions + 64, envs.num_envs, frame_stack=
+                                                                            cfg.replay.frame_stack), verbose=False)
+        collector, rng = Collector(envs, replay), np.random.default_rng(seed)
+        collector.reset(seed=seed)
+        while len(replay) < transitions:
+            collector.step(rng.integers(0, envs.single_action_space.n, envs.num_envs))
+    finally:
+        envs.close()
+    return replay
+
+
+def compare_kinds(world: str, transitions: int = 4000, steps: int = 300, k: int = 2) -> list[str]:
+    """Both frame models fitted alike on one random-policy replay of ``world``: held-out errors and seconds."""
+    torch.set_num_threads(1)
+    replay = random_replay(world, transitions)
+    train, held = split_slots(replay)
+    ch, h, w = replay.frames[next(iter(replay.frames))].shape[2:]
+    rows = []
+    for kind in ("conv", "diffusion"):
+        rng = np.random.default_rng(0)
+        model = WorldModel(ModelShape(ch, h, w, k, int(replay.actions.max()) + 1), ModelSettings(kind), seed=0)
+        model.reward_spread = max(float(np.std(replay.rewards[np.divmod(train, replay.L)])), 1e-6)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            model.train_step(model_batch(replay, rng.choice(train, 32), k))
+        fit_s = time.perf_counter() - t0
+        pick = rng.choice(held, min(256, len(held)), replace=False)
+        t0 = time.perf_counter()
+        one = one_step_errors(model, replay, pick, k)
+        predict_ms = (time.perf_counter() - t0) / len(pick) * 1000
+        many = k_step_errors(model, replay, pick, k, 5)
+        rows.append(f"| {world} | {kind} | {one['model_one_step_mse']:.5f} (copy {one['copy_one_step_mse']:.5f}) | "
+                    f"{many['model_k_step_mse']:.5f} (copy {many['copy_k_step_mse']:.5f}) | {one['reward_mae']:.3f} "
+                    f"(mean {one['mean_reward_mae']:.3f}) | {one['termination_accuracy']:.3f} | {fit_s:.1f} s | "
+                    f"{predict_ms:.2f} ms |")
+        print(rows[-1], flush=True)
+    return rows
+
+
+def kinds_section(worlds) -> list[str]:
+    rows = [r for w in worlds for r in compare_kinds(w)]
+    return ["Frame models compared (the default is picked here): each fitted 300 Adam steps (batch 32, 2 context "
+            "frames) on the same 4,000 random-policy transitions, errors on its held-out tenth, one torch thread.", "",
+            "| world | kind | one-step MSE | 5-step MSE | reward MAE | termination accuracy | fit | predict per frame |",
+            "|---|---|---|---|---|---|---|---|", *rows]
+
+
 def section(results: list[dict]) -> str:
     by: dict[str, dict[str, list[dict]]] = {}
     for r in results:
@@ -179,7 +239,7 @@ def section(results: list[dict]) -> str:
 
 def main(worlds=("navigation", "cartpole-pixels"), seeds=(0, 1, 2), results: Path = RESULTS) -> str:
     runs = [run_or_load(w, v, s, results) for w in worlds for s in seeds for v in ("real", "dream")]
-    return section(runs)
+    return "\n".join([*kinds_section(worlds), "", section(runs)])
 
 
 if __name__ == "__main__":
@@ -187,9 +247,12 @@ if __name__ == "__main__":
     ap.add_argument("--worlds", nargs="+", default=["navigation", "cartpole-pixels"], choices=list(WORLDS))
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--results", type=Path, default=RESULTS)
+    ap.add_argument("--kinds", action="store_true", help="only the conv / diffusion comparison")
     ap.add_argument("--only-run", metavar="WORLD:VARIANT:SEED", help="measure this one run (if missing) and stop")
     args = ap.parse_args()
-    if args.only_run:
+    if args.kinds:
+        print("\n".join(kinds_section(args.worlds)))
+    elif args.only_run:
         w, v, s = args.only_run.split(":")
         run_or_load(w, v, int(s), args.results)
     else:

@@ -50,6 +50,7 @@ SECTIONS = [
     ("illumination", "Illumination (issue 3)"),
     ("navigation", "Navigation (issue 4)"),
     ("dreams", "Dreams (issue 4)"),
+    ("world-model", "World-model dreams: DQN in imagination (issue 45)"),
     ("attacks", "Attacks (issue 5)"),
     ("drone", "Drone world (issue 12)"),
     ("driving", "Driving (issue 13)"),
@@ -116,6 +117,7 @@ def _measurers(args) -> dict:
     import bench_rigs
     import bench_robot
     import bench_solve
+    import bench_world_model
 
     pairs = lambda items: {k: Path(v) for k, _, v in (i.partition("=") for i in items)}  # noqa: E731
     runs, defended = pairs(args.attack_run), pairs(args.attack_defended)
@@ -123,7 +125,7 @@ def _measurers(args) -> dict:
            "solve-navigation": bench_solve.main_navigation,
            "solve-illumination": bench_solve.main_illumination,
            "pqn-device": bench_solve.main_device, "navigation": bench_navigation.main,
-           "dreams": bench_dreams.main,
+           "dreams": bench_dreams.main, "world-model": bench_world_model.main,
            "attacks": lambda: bench_attacks.main(runs=runs or None, defended=defended or None),
            "drone": lambda: bench_drone.main(["--face-range"]), "driving": lambda: bench_driving.main([]),
            "robot": lambda: bench_robot.main([]), "deploy": bench_deploy.main, "rigs": bench_rigs.main,
