@@ -54,6 +54,7 @@ nav:
       - Export and serve: concepts/export.md
       - "Driving a rig: DALI and MAVLink": rigs.md
       - Episode videos: videos.md
+      - "Dreams: a world model the DQN trains in": dreams.md
       - Worlds, names and layout: concepts/layout.md
       - Determinism: determinism.md
       - Runs you can trust: trust.md

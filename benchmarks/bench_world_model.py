@@ -178,7 +178,7 @@ def random_replay(world: str, transitions: int, seed: int = 0) -> ReplayBuffer:
     return replay
 
 
-def compare_kinds(world: str, transitions: int = 4000, steps: int = 300, k: int = 2) -> list[str]:
+def compare_kinds(world: str, transitions: int, steps: int, k: int = 2) -> list[str]:
     """Both frame models fitted alike on one random-policy replay of ``world``: held-out errors and seconds."""
     torch.set_num_threads(1)
     replay = random_replay(world, transitions)
@@ -206,10 +206,23 @@ def compare_kinds(world: str, transitions: int = 4000, steps: int = 300, k: int 
     return rows
 
 
-def kinds_section(worlds) -> list[str]:
-    rows = [r for w in worlds for r in compare_kinds(w)]
-    return ["Frame models compared (the default is picked here): each fitted 300 Adam steps (batch 32, 2 context "
-            "frames) on the same 4,000 random-policy transitions, errors on its held-out tenth, one torch thread.", "",
+KIND_TRANSITIONS, KIND_STEPS = 2000, 150
+
+
+def kinds_rows(world: str, results: Path) -> list[str]:
+    path = results / f"kinds-{world}.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    rows = compare_kinds(world, KIND_TRANSITIONS, KIND_STEPS)
+    atomic_write_json(path, rows)
+    return rows
+
+
+def kinds_section(worlds, results: Path = RESULTS) -> list[str]:
+    rows = [r for w in worlds for r in kinds_rows(w, results)]
+    return [f"Frame models compared (the default is picked here): each fitted {KIND_STEPS} Adam steps (batch 32, 2 "
+            f"context frames, width 32) on the same {KIND_TRANSITIONS:,} random-policy transitions, errors on its "
+            "held-out tenth, one torch thread.", "",
             "| world | kind | one-step MSE | 5-step MSE | reward MAE | termination accuracy | fit | predict per frame |",
             "|---|---|---|---|---|---|---|---|", *rows]
 
@@ -239,7 +252,7 @@ def section(results: list[dict]) -> str:
 
 def main(worlds=("navigation", "cartpole-pixels"), seeds=(0, 1, 2), results: Path = RESULTS) -> str:
     runs = [run_or_load(w, v, s, results) for w in worlds for s in seeds for v in ("real", "dream")]
-    return "\n".join([*kinds_section(worlds), "", section(runs)])
+    return "\n".join([*kinds_section(worlds[:1], results), "", section(runs)])
 
 
 if __name__ == "__main__":
@@ -251,7 +264,7 @@ if __name__ == "__main__":
     ap.add_argument("--only-run", metavar="WORLD:VARIANT:SEED", help="measure this one run (if missing) and stop")
     args = ap.parse_args()
     if args.kinds:
-        print("\n".join(kinds_section(args.worlds)))
+        print("\n".join(kinds_section(args.worlds, args.results)))
     elif args.only_run:
         w, v, s = args.only_run.split(":")
         run_or_load(w, v, int(s), args.results)

@@ -239,6 +239,7 @@ def task_models() -> dict[str, type[BaseModel]]:
 def config_page() -> str:
     schema = importlib.import_module("pixelpilot.config.schema")
     importlib.import_module("pixelpilot.robustness.defenses")  # registers the defense: section
+    importlib.import_module("pixelpilot.dreams.learned")  # registers the dream: section
     sweep = importlib.import_module("pixelpilot.sweeps.spec")
     run = schema.RunConfig
     out = ["# Config reference", "",

@@ -15,9 +15,11 @@ from dot_world import MOVES, SIZE, draw, step_dots
 from pixelpilot.cli import main
 from pixelpilot.config import config_from_dict, config_to_yaml
 from pixelpilot.core import faults
+from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.dreams.frames import context_slots, model_batch, runs_from
 from pixelpilot.dreams.imagine import MixedReplay, Starts, imagine
 from pixelpilot.dreams.world_model import ModelBatch, ModelSettings, ModelShape, Prediction, WorldModel
+from pixelpilot.envs.pixels import RenderedObservation
 from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
 from pixelpilot.tasks.common import train_config
 
@@ -238,3 +240,13 @@ def test_dreams_refuse_pqn_and_non_image_observations(tmp_path, capsys):
         assert main(args) == 2
         err = capsys.readouterr().err.strip()
         assert message in err and err.count("\n") == 0, err
+
+
+def test_a_rendered_env_is_a_uint8_chw_pixel_env_and_one_without_rgb_frames_is_refused():
+    env = RenderedObservation(gym.make("CartPole-v1", render_mode="rgb_array"), size=40)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (1, 40, 40) and obs.dtype == np.uint8 and env.observation_space.contains(obs)
+    assert obs.min() < 100 < obs.max()   # the cart and pole are drawn dark on white
+    env.close()
+    with pytest.raises(PixelpilotError, match="add render_mode: rgb_array to env.kwargs"):
+        RenderedObservation(gym.make("CartPole-v1"))
