@@ -3,8 +3,10 @@
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_rigs.py
 
 - Video: the same seeded evaluation of each world's default config and network (random weights: the
-  frames, not the weights, cost the time) played without and with ``video`` for every episode, in
-  turns (plain, video, plain, video), the faster of each kept. Goal: video adds <= 15 %.
+  frames, not the weights, cost the time) played without and with video, in turns (plain, video,
+  plain, video), the faster of each kept: every episode recorded (the cost per recorded step), and
+  the config's ``eval.episodes`` with the first ``eval.video_episodes`` recorded (``evaluate --video 2``,
+  what a task's report records). Goal: video adds <= 15 %.
 - Serve: the illumination and the drone network exported to ONNX with the world's actuator, fed the
   frames of a recorded clip (the world's own observations, scaled to 320 px as a camera gives them),
   pinned to one core, sending to a local peer on 127.0.0.1 (a daliserver bridge for the lamps, a
@@ -46,10 +48,11 @@ from pixelpilot.evaluation.record import PANEL_HEIGHT  # noqa: E402
 from pixelpilot.models import build_q_network  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-# (world, config, env kwargs for the bench, episodes): illumination's network on the task's 32 px images
-# (its episodes are 500 steps), the drone's on its 84 px camera (up to 200)
+# (world, config, env kwargs for the bench, episodes all recorded): illumination's network on the task's
+# 32 px images (its episodes are 500 steps), the drone's on its 84 px camera (up to 200)
 WORLDS = [("illumination", "illumination.yaml", {"resolution": 32}, 2),
           ("active-shooting", "active-shooting.yaml", {}, 8)]
+VIDEO_EPISODES = 2  # the recorded episodes of the second row: eval.video_episodes' default
 
 
 def _cfg(name: str, extra: dict):
@@ -69,11 +72,15 @@ def _policy(cfg) -> Policy:
     return Policy(learner, cfg, 0)
 
 
-def video_overhead(name: str, config: str, extra: dict, episodes: int) -> dict:
+def video_overhead(name: str, config: str, extra: dict, episodes: int, recorded: int | None = None) -> dict:
+    """``episodes`` (None: the config's eval.episodes) played without and with the first ``recorded``
+    (None: all) as videos."""
     cfg = _cfg(config, extra)
+    episodes = episodes or cfg.eval.episodes
+    recorded = recorded or episodes
     policy = _policy(cfg)
     run_episodes(policy, cfg, 1, cfg.eval.seed)  # warm-up: caches, lazy imports
-    plain, video, cpu_plain, cpu_video = [], [], [], []
+    plain, video, cpu_plain, cpu_video, load = [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(2):
             t, c = time.perf_counter(), _cpu()
@@ -81,15 +88,17 @@ def video_overhead(name: str, config: str, extra: dict, episodes: int) -> dict:
             plain.append(time.perf_counter() - t)
             cpu_plain.append(_cpu() - c)
             t, c = time.perf_counter(), _cpu()
-            mv = run_episodes(policy, cfg, episodes, cfg.eval.seed, video=episodes, video_dir=Path(tmp) / str(i))
+            mv = run_episodes(policy, cfg, episodes, cfg.eval.seed, video=recorded, video_dir=Path(tmp) / str(i))
             video.append(time.perf_counter() - t)
             cpu_video.append(_cpu() - c)
             assert mv["returns"] == m["returns"]  # recording does not change the episodes
+            load.append(os.getloadavg()[0])
         steps = int(sum(v["frames"] for v in mv["videos"]))
         size = cv2.VideoCapture(str(Path(tmp) / "1" / mv["videos"][0]["mp4"]))
         wh = (int(size.get(cv2.CAP_PROP_FRAME_WIDTH)), int(size.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         size.release()
-    return {"world": name, "episodes": episodes, "steps": steps, "size": wh, "plain_s": min(plain),
+    return {"world": name, "episodes": episodes, "recorded": recorded, "steps": steps, "size": wh,
+            "load": (min(load), max(load)), "plain_s": min(plain),
             "video_s": min(video), "added": min(video) / min(plain) - 1.0,
             "cpu_added": min(cpu_video) / min(cpu_plain) - 1.0}
 
@@ -211,11 +220,12 @@ def main() -> str:
     torch.set_num_threads(1)
     rows = []
     for world in WORLDS:
-        r = video_overhead(*world)
-        print(r, flush=True)
-        rows.append(f"| {r['world']} | {r['episodes']} | {r['steps']} | {r['size'][0]}x{r['size'][1]} | "
-                    f"{r['plain_s']:.2f} | {r['video_s']:.2f} | {100 * r['added']:+.0f} % | "
-                    f"{100 * r['cpu_added']:+.0f} % | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
+        for r in (video_overhead(*world), video_overhead(*world[:3], None, VIDEO_EPISODES)):
+            print(r, flush=True)
+            rows.append(f"| {r['world']} | {r['episodes']} | {r['recorded']} | {r['steps']} | "
+                        f"{r['size'][0]}x{r['size'][1]} | {r['plain_s']:.2f} | {r['video_s']:.2f} | "
+                        f"{100 * r['added']:+.0f} % | {100 * r['cpu_added']:+.0f} % | "
+                        f"{r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
     lat = []
     with tempfile.TemporaryDirectory() as tmp:
         for name, config, extra, goal in [("illumination", "illumination.yaml", {"resolution": 32}, 5.0),
@@ -231,13 +241,15 @@ def main() -> str:
             lat[-1] += f" <= {goal:g} ms: {'met' if worst <= goal else 'NOT met'} |"
     return "\n".join([
         "Episode videos: each world's default config (random weights), the same seeded evaluation without and with "
-        f"every episode recorded, in turns, the faster of two each; panels {PANEL_HEIGHT} px high, H.264 "
-        "(libx264 ultrafast, CRF 23, one encoder thread) through imageio-ffmpeg, one torch thread; load average "
-        f"{os.getloadavg()[0]:.0f} when the section was written. "
-        "Command: `.venv/bin/python benchmarks/bench_rigs.py`.", "",
-        "| world | episodes | frames | video size | evaluation s | with video s | added (wall) | added (CPU, with "
-        "ffmpeg's) | goal <= 15 % (wall) |",
-        "|---|---|---|---|---|---|---|---|---|", *rows, "",
+        "video, in turns, the faster of two each: every episode recorded, then the config's eval.episodes with the "
+        f"first {VIDEO_EPISODES} recorded (`evaluate --video {VIDEO_EPISODES}`, a task report's default). Panels "
+        f"{PANEL_HEIGHT} px high; the frames drawn in a worker process (pixelpilot.reporting.video.FrameWorker) and "
+        "encoded by one ffmpeg per video (imageio-ffmpeg's; libx264 ultrafast, CRF 23, one thread; the GIF from the "
+        "same frames); one torch thread. The CPU column adds the worker's and ffmpeg's seconds. Load: the 1-minute "
+        "load average after each run (2 cores). Command: `.venv/bin/python benchmarks/bench_rigs.py`.", "",
+        "| world | episodes | recorded | frames | video size | evaluation s | with video s | added (wall) | "
+        "added (CPU, worker and ffmpeg included) | load | goal <= 15 % (wall) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|", *rows, "",
         "serve, decision to wire: a recorded clip of the world's observations (320 px, MJPG), one core "
         "(sched_setaffinity), onnxruntime one thread, the peer on 127.0.0.1 (DALI: a daliserver-protocol bridge, "
         "each DAPC waits for its reply; MAVLink: a vehicle in GUIDED, in a process of its own). Median over the clip after 20 warm-up "

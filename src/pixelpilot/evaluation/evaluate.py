@@ -15,6 +15,7 @@ from pixelpilot.evaluation.policy import Policy, load_policy
 from pixelpilot.evaluation.record import EpisodeVideos, env_fps, make_video_env
 from pixelpilot.evaluation.rollout import Episodes, epsilon_greedy, rollout
 from pixelpilot.evaluation.stats import bootstrap_ci
+from pixelpilot.reporting.video import FrameWorker
 
 
 def episode_summary(ep: Episodes, n_actions: int) -> dict:
@@ -53,24 +54,27 @@ def run_episodes(policy, cfg: RunConfig, episodes: int, seed: int, epsilon: floa
     epsilon 0). ``video`` > 0: the first ``video`` episodes also as MP4 + GIF in ``video_dir``
     (:mod:`pixelpilot.evaluation.record`); the metrics then list them under ``videos``."""
     n = max(1, min(num_envs or cfg.eval.num_envs, episodes))
-    envs = [make_video_env(cfg.env) if video else make_env(cfg.env, evaluation=True) for _ in range(n)]
+    worker = FrameWorker().start() if video else None  # it starts while the envs are made
     seeds = [seed + i for i in range(episodes)]
-    videos = None
+    envs, videos = [], None
     try:
+        envs += [make_video_env(cfg.env) if video else make_env(cfg.env, evaluation=True) for _ in range(n)]
         if video:
             videos = EpisodeVideos(envs, seeds, min(video, episodes), video_dir, action_names(envs[0]),
-                                   env_fps(envs[0]))
+                                   env_fps(envs[0]), worker=worker)
         ep = rollout(envs, epsilon_greedy(policy, epsilon, np.random.default_rng(seed)), seeds,
                      [videos] if videos is not None else [])
         n_actions = int(envs[0].action_space.n)
-    except BaseException:
         if videos is not None:
-            videos.abort()
+            videos.finish()
+    except BaseException:
+        if worker is not None:
+            worker.shutdown()  # the videos not finished are dropped
         raise
     finally:
         for e in envs:
             e.close()
-    extra = {"videos": sorted(videos.written, key=lambda v: v["seed"])} if videos is not None else {}
+    extra = {"videos": videos.written} if videos is not None else {}
     return {"seed": seed, "epsilon": epsilon, **episode_summary(ep, n_actions), **extra}
 
 

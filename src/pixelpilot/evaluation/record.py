@@ -1,9 +1,11 @@
 """Episode videos of an evaluation: a rollout callback that writes one H.264 MP4 (and a GIF) per episode.
 
 Each frame shows every sensor the agent sees (what it acted on), beside the world's own view for a
-person: its third-person or top-down camera where it has one (``render_overview()``, the drone's
-outside camera), else ``env.render()`` of an env made with ``render_mode="rgb_array"`` (the driving
-and robot worlds' chase camera, the navigation grid, the illumination camera); below them the step,
+person: a view the world already drew this step where it has one (``video_view()``: the drone's
+200 px render its face view is cut from), else its third-person or top-down camera
+(``render_overview()``, a second render per step), else ``env.render()`` of an env made with
+``render_mode="rgb_array"`` (the driving and robot worlds' chase camera, the navigation grid, the
+illumination camera); below them the step,
 the action's name, the reward, the return so far and the world's declared metrics on that step.
 A frame is one agent step: the reading the agent acted on and the world's view at that moment (drawn
 before the step), the action it chose and what the step gave; an episode of T steps gives T frames.
@@ -21,7 +23,7 @@ import numpy as np
 from pixelpilot.config import EnvConfig
 from pixelpilot.core.metrics import InfoMetric, declared_metrics
 from pixelpilot.envs import make_env
-from pixelpilot.reporting.video import Mp4Writer, compose, panel, sensor_panels
+from pixelpilot.reporting.video import FrameWorker, episode_frame
 
 PANEL_HEIGHT = 192  # the default size: sensors (32-84 px) scaled up by whole-ish factors, a view beside them
 
@@ -35,11 +37,15 @@ def make_video_env(cfg: EnvConfig) -> gym.Env:
 
 
 def human_view(env: gym.Env) -> np.ndarray | None:
-    """The world's view for a person (module docstring), HWC uint8, or None."""
+    """The world's view for a person (module docstring), HWC uint8, or None: first a view the world
+    already has this step (``video_view()``, e.g. the drone's full-size render its face view is cut
+    from: no second render per step), then its outside camera, then its render."""
     base = env.unwrapped
-    overview = getattr(base, "render_overview", None)
-    if callable(overview):
-        return overview()
+    for name in ("video_view", "render_overview"):
+        fn = getattr(base, name, None)
+        view = fn() if callable(fn) else None
+        if view is not None:
+            return view
     if getattr(env, "render_mode", None) == "rgb_array" or getattr(base, "render_mode", None) == "rgb_array":
         view = env.render()
         return None if view is None else np.asarray(view)
@@ -57,16 +63,14 @@ def status_lines(step: int, name: str, reward: float | None, ret: float, info: d
     return [head, metrics]
 
 
-def episode_frame(seen: Any, view: np.ndarray | None, lines: list[str], height: int = PANEL_HEIGHT) -> np.ndarray:
-    panels = sensor_panels(seen, height)
-    if view is not None:
-        panels.append(panel(view, height, "view", chw=False))
-    return compose(panels, lines)
+def as_numpy(seen: Any) -> Any:
+    """A reading as numpy (the frame worker has no torch)."""
+    return {k: np.asarray(v) for k, v in seen.items()} if isinstance(seen, dict) else np.asarray(seen)
 
 
 @dataclass
 class _Take:
-    writer: Mp4Writer
+    key: int
     seed: int
     ret: float = 0.0
     steps: int = 0
@@ -76,7 +80,8 @@ class _Take:
 @dataclass
 class EpisodeVideos:
     """Rollout callback: records episodes ``0..count-1`` of the rollout into ``out``
-    (``episode_<seed>.mp4`` and ``.gif``); ``written`` lists (seed, mp4, gif, frames, return)."""
+    (``episode_<seed>.mp4`` and ``.gif``); after :meth:`finish`, ``written`` lists (seed, mp4, gif,
+    frames, return). The frames are drawn and encoded by a :class:`FrameWorker` beside the rollout."""
 
     envs: list[gym.Env]
     seeds: list[int]
@@ -88,7 +93,9 @@ class EpisodeVideos:
     written: list[dict] = field(default_factory=list)
     _takes: dict[int, _Take] = field(default_factory=dict)
     _slot_take: dict[int, int] = field(default_factory=dict)
+    _closed: list[_Take] = field(default_factory=list)
     declared: tuple[InfoMetric, ...] = ()
+    worker: FrameWorker = field(default_factory=FrameWorker)
 
     def __post_init__(self):
         self.out = Path(self.out)
@@ -101,8 +108,8 @@ class EpisodeVideos:
         self._slot_take[slot] = episode
         if episode >= self.count:
             return
-        self._takes[episode] = _Take(Mp4Writer(self.out / f"episode_{self.seeds[episode]}.mp4", self.fps),
-                                     self.seeds[episode])
+        key = self.worker.open(self.out / f"episode_{self.seeds[episode]}.mp4", self.fps)
+        self._takes[episode] = _Take(key, self.seeds[episode])
 
     def transform(self, slots: list[int], batch: Any) -> Any:
         for s in slots:  # the view the agent's reading belongs to: before the step
@@ -118,21 +125,27 @@ class EpisodeVideos:
         take.ret += reward
         take.steps += 1
         lines = status_lines(take.steps, self._name(action), reward, take.ret, info, self.declared)
-        take.writer.write(episode_frame(seen, take.view, lines, self.height))
+        self.worker.frame(take.key, "episode", as_numpy(seen), take.view, lines, self.height)
 
     def on_end(self, slot: int, episode: int, info: dict) -> None:
         take = self._takes.pop(episode, None)
-        if take is None:
-            return
-        mp4 = take.writer.close()
-        gif = take.writer.write_gif(mp4.with_suffix(".gif"))
-        self.written.append({"seed": take.seed, "mp4": mp4.name, "gif": gif.name if gif else None,
-                             "frames": take.writer.frames, "return": take.ret})
+        if take is not None:
+            self.worker.close(take.key)
+            self._closed.append(take)
 
-    def abort(self) -> None:
-        for take in self._takes.values():
-            take.writer.abort()
-        self._takes.clear()
+    def finish(self) -> list[dict]:
+        """Wait for the videos of the episodes that ended; ``written``, in seed order."""
+        try:
+            done = self.worker.results()
+        finally:
+            self.worker.shutdown()
+        for take in self._closed:
+            r = done[take.key]
+            self.written.append({"seed": take.seed, "mp4": Path(r["mp4"]).name,
+                                 "gif": Path(r["gif"]).name if r["gif"] else None, "frames": r["frames"],
+                                 "return": take.ret})
+        self.written.sort(key=lambda v: v["seed"])
+        return self.written
 
 
 def env_fps(env: gym.Env) -> float:
@@ -142,5 +155,5 @@ def env_fps(env: gym.Env) -> float:
     return max(float(fps or 0.0), 10.0)
 
 
-__all__ = ["EpisodeVideos", "PANEL_HEIGHT", "env_fps", "episode_frame", "human_view", "make_video_env",
+__all__ = ["EpisodeVideos", "PANEL_HEIGHT", "as_numpy", "env_fps", "episode_frame", "human_view", "make_video_env",
            "status_lines"]

@@ -12,16 +12,22 @@ text lines (the action, the reward, the world's declared metrics).
 
 from __future__ import annotations
 
+import fcntl
 import os
+import pickle
 import queue
+import struct
+import subprocess
+import sys
+import tempfile
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import cv2
 import imageio_ffmpeg
 import numpy as np
-from PIL import Image
 
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 LINE_PX = 16  # one text line of the strip (font scale 0.42)
@@ -95,97 +101,304 @@ def side_by_side(left: np.ndarray, right: np.ndarray, gap: int = 4) -> np.ndarra
     return np.pad(frame, ((0, h % 2), (0, frame.shape[1] % 2), (0, 0)))
 
 
-class Mp4Writer:
-    """H.264 MP4 written atomically (module docstring); the frame size is fixed by the first frame.
+def episode_frame(seen: Any, view: np.ndarray | None, lines: list[str], height: int) -> np.ndarray:
+    """An evaluation's frame: a panel per sensor, the world's view beside them, the text strip below."""
+    panels = sensor_panels(seen, height)
+    if view is not None:
+        panels.append(panel(view, height, "view", chw=False))
+    return compose(panels, lines)
 
-    Frames go to ffmpeg from a thread of their own through a short queue, so the rollout does not wait
-    on the pipe while the encoder is busy (it waits only when the queue is full)."""
 
-    def __init__(self, path: str | Path, fps: float, keep_gif_frames: int = GIF_FRAMES * GIF_STRIDE):
-        self.path, self.fps = Path(path), float(fps)
+def perturbation_panels(seen: Any, true: Any, height: int) -> list[np.ndarray]:
+    """|seen - true| of each image sensor, stretched so its largest difference is white."""
+    pairs = seen.items() if isinstance(seen, dict) else [("sensor", seen)]
+    out = []
+    for key, x in pairs:
+        t = true[key] if isinstance(true, dict) else true
+        x, t = np.asarray(x), np.asarray(t)
+        if x.dtype != np.uint8 or x.ndim != 3:
+            continue
+        d = np.abs(x.astype(np.int16) - t.astype(np.int16))
+        peak = int(d.max())
+        gain = 255.0 / peak if peak else 1.0
+        out.append(panel(np.clip(d * gain, 0, 255).astype(np.uint8), height,
+                         f"|{key} - true| x{gain:.0f}" if peak else f"{key}: untouched"))
+    return out
+
+
+def attack_frame(clean: tuple, attacked: tuple, height: int) -> np.ndarray:
+    """An attack video's frame: the clean and the attacked step side by side. Each half is (what the
+    agent saw, the text lines, the world's view); the attacked one also its true reading, whose
+    difference from what the agent saw is drawn beside the sensors."""
+    seen, lines, view = clean
+    left = episode_frame(seen, view, lines, height)
+    seen, lines, view, true = attacked
+    panels = sensor_panels(seen, height) + perturbation_panels(seen, true, height)
+    if view is not None:
+        panels.append(panel(view, height, "view", chw=False))
+    return side_by_side(left, compose(panels, lines))
+
+
+# what a frame job names: the worker composes it (``frame``: one composed already)
+FRAMES: dict[str, Callable[..., np.ndarray]] = {"frame": np.asarray, "episode": episode_frame,
+                                                 "attack": attack_frame}
+
+
+def _ffmpeg_command(path: Path, gif: Path | None, size: tuple[int, int], fps: float) -> list[str]:
+    """One ffmpeg for an episode: raw yuv420p frames on stdin (OpenCV's conversion costs a twentieth
+    of ffmpeg's from RGB, measured 0.03 against ~0.35 ms a 384x228 frame) -> the MP4 and, from the same frames, the GIF
+    (every GIF_STRIDE-th of the first GIF_FRAMES * GIF_STRIDE, half size, one 64-colour palette)."""
+    w, h = size
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-nostdin", "-y",
+           "-filter_threads", "1", "-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", f"{w}x{h}", "-r", f"{fps:g}",
+           "-i", "-",
+           # ultrafast, one thread: an evaluation's frames are small, and the encoder must not take the
+           # cores the rollout runs on (make bench: the time video adds to an evaluation)
+           "-map", "0:v", "-c:v", "libx264", "-preset", "ultrafast", "-crf", "23", "-threads", "1",
+           "-pix_fmt", "yuv420p", "-movflags", "+faststart", "-f", "mp4", str(path)]
+    if gif is not None:
+        graph = (f"trim=end_frame={GIF_FRAMES * GIF_STRIDE},select=not(mod(n\\,{GIF_STRIDE})),"
+                 f"setpts=N/({fps:g}/{GIF_STRIDE})/TB,scale={w // 4 * 2}:{h // 4 * 2}:flags=area,"
+                 "split[a][b];[a]palettegen=max_colors=64:stats_mode=full[p];[b][p]paletteuse=dither=none")
+        cmd += ["-map", "0:v", "-vf", graph, "-r", f"{fps / GIF_STRIDE:g}", "-loop", "0", "-f", "gif", str(gif)]
+    return cmd
+
+
+def _bigger_pipe(fd: int) -> None:
+    """A 1 MiB pipe (Linux; 64 KiB otherwise): a few frames in flight before a writer waits."""
+    try:
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+    except OSError:
+        pass
+
+
+class _Episode:
+    """The worker's side of one video: its ffmpeg, started at the first frame (which fixes the size)."""
+
+    def __init__(self, path: str, fps: float, gif: bool):
+        self.path, self.fps = Path(path), fps
         self.tmp = self.path.with_name(f".{self.path.stem}.partial.mp4")
-        self._gen = None
-        self._queue: queue.Queue = queue.Queue(maxsize=32)
-        self._thread: threading.Thread | None = None
-        self._error: BaseException | None = None
+        self.tmp_gif = self.path.with_name(f".{self.path.stem}.partial.gif") if gif else None
+        self.proc: subprocess.Popen | None = None
         self.size: tuple[int, int] | None = None
-        self.frames = 0
-        self.keep = keep_gif_frames
-        self.gif: list[np.ndarray] = []
+        self.frames, self.error = 0, None
 
-    def write(self, frame: np.ndarray) -> None:
-        if self._gen is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.size = (frame.shape[1], frame.shape[0])
-            self._gen = imageio_ffmpeg.write_frames(
-                str(self.tmp), self.size, fps=self.fps, codec="libx264", pix_fmt_in="rgb24",
-                pix_fmt_out="yuv420p", macro_block_size=2, quality=None,
-                # ultrafast, one thread: an evaluation's frames are small, and the encoder must not take the
-                # cores the rollout runs on (make bench: the time video adds to an evaluation)
-                output_params=["-preset", "ultrafast", "-crf", "23", "-threads", "1", "-movflags", "+faststart"],
-                ffmpeg_log_level="error")
-            self._gen.send(None)
-            self._thread = threading.Thread(target=self._pump, daemon=True)
-            self._thread.start()
-        elif (frame.shape[1], frame.shape[0]) != self.size:
-            frame = cv2.resize(frame, self.size, interpolation=cv2.INTER_AREA)
-        if self._error is not None:
-            raise self._error
-        self._queue.put(np.ascontiguousarray(frame))
-        if len(self.gif) < self.keep and self.frames % GIF_STRIDE == 0:
-            self.gif.append(cv2.resize(frame, (frame.shape[1] // 2 // 2 * 2, frame.shape[0] // 2 // 2 * 2),
-                                       interpolation=cv2.INTER_AREA))
-        self.frames += 1
-
-    def _pump(self) -> None:
-        while (frame := self._queue.get()) is not None:
-            if self._error is None:
-                try:
-                    self._gen.send(frame)
-                except BaseException as exc:  # noqa: BLE001  (raised in the rollout's thread by write/close)
-                    self._error = exc
-
-    def _finish(self) -> None:
-        self._queue.put(None)
-        self._thread.join()
-        self._gen.close()
-        if self._error is not None:
-            raise self._error
-
-    def close(self) -> Path | None:
-        """Finish the file and rename it into place; None if no frame was written."""
-        if self._gen is None:
-            return None
+    def add(self, frame: np.ndarray) -> None:
+        if self.error is not None:
+            return
         try:
-            self._finish()
-        except BaseException:
-            self.tmp.unlink(missing_ok=True)
-            raise
+            frame = np.asarray(frame, np.uint8)
+            if self.proc is None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self.size = (frame.shape[1], frame.shape[0])
+                self.proc = subprocess.Popen(_ffmpeg_command(self.tmp, self.tmp_gif, self.size, self.fps),
+                                             stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                             stderr=subprocess.PIPE)
+                _bigger_pipe(self.proc.stdin.fileno())
+            elif (frame.shape[1], frame.shape[0]) != self.size:
+                frame = cv2.resize(frame, self.size, interpolation=cv2.INTER_AREA)
+            yuv = cv2.cvtColor(np.ascontiguousarray(frame), cv2.COLOR_RGB2YUV_I420)
+            self.proc.stdin.write(memoryview(yuv).cast("B"))
+            self.frames += 1
+        except Exception as exc:  # noqa: BLE001  (reported when the video is closed)
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    def _drop(self) -> None:
+        for f in (self.tmp, self.tmp_gif):
+            if f is not None:
+                f.unlink(missing_ok=True)
+
+    def close(self) -> dict:
+        """Finish and rename into place: {mp4, gif (or None), frames, error (or None)}."""
+        out = {"mp4": None, "gif": None, "frames": self.frames, "error": self.error}
+        if self.proc is None:
+            return out
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+        err = self.proc.stderr.read().decode(errors="replace").strip()
+        if self.proc.wait() != 0 and out["error"] is None:
+            out["error"] = f"ffmpeg failed writing {self.path}: {err[-400:]}"
+        self.proc.stderr.close()
+        if out["error"] is not None:
+            self._drop()
+            return out
+        if self.tmp_gif is not None and self.tmp_gif.is_file():
+            os.replace(self.tmp_gif, self.path.with_suffix(".gif"))
+            out["gif"] = str(self.path.with_suffix(".gif"))
         os.replace(self.tmp, self.path)
-        return self.path
+        out["mp4"] = str(self.path)
+        return out
 
     def abort(self) -> None:
-        if self._gen is not None:
-            try:
-                self._finish()
-            except BaseException:  # noqa: BLE001  (aborting: the file is dropped either way)
-                pass
-            finally:
-                self.tmp.unlink(missing_ok=True)
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.wait()
+        self._drop()
 
-    def write_gif(self, path: str | Path) -> Path | None:
-        """The kept frames (every GIF_STRIDE-th of the first ones, half size) as a looping GIF."""
-        if not self.gif:
-            return None
-        path = Path(path)
-        tmp = path.with_name(f".{path.stem}.partial.gif")
-        # a fast octree palette per frame: Pillow's default median cut takes seconds for 60 frames
-        frames = [Image.fromarray(f).quantize(64, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
-                  for f in self.gif]
-        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:], loop=0,
-                       duration=int(round(1000.0 * GIF_STRIDE / self.fps)), optimize=False)
-        os.replace(tmp, path)
-        return path
+
+def _read(stream) -> Any:
+    head = stream.read(8)
+    if len(head) < 8:
+        return None
+    (n,) = struct.unpack("<Q", head)
+    return pickle.loads(stream.read(n))
+
+
+def _send(stream, message: tuple) -> None:
+    data = pickle.dumps(message, protocol=5)
+    stream.write(struct.pack("<Q", len(data)) + data)
+    stream.flush()
+
+
+def worker_main(inp=None, out=None) -> None:
+    """The frame worker's loop (this file run as a script): messages from the recorder on stdin, one
+    reply per closed video on stdout. ``("open", key, path, fps, gif)``, ``("frame", key, kind, args)``
+    (``FRAMES[kind](*args)``), ``("close", key)``, ``("abort", key)``; end of input aborts what is open."""
+    cv2.setNumThreads(1)  # one core's worth: the rollout keeps the others
+    inp, out = inp or sys.stdin.buffer, out or sys.stdout.buffer
+    episodes: dict[int, _Episode] = {}
+    while (msg := _read(inp)) is not None:
+        op, key = msg[0], msg[1]
+        if op == "open":
+            episodes[key] = _Episode(*msg[2:])
+        elif op == "frame":
+            ep = episodes[key]
+            try:
+                frame = FRAMES[msg[2]](*msg[3]) if ep.error is None else None
+            except Exception as exc:  # noqa: BLE001  (reported when the video is closed)
+                ep.error, frame = f"composing a frame: {type(exc).__name__}: {exc}", None
+            if frame is not None:
+                ep.add(frame)
+        elif op == "close":
+            _send(out, (key, episodes.pop(key).close()))
+        elif op == "abort":
+            episodes.pop(key).abort()
+    for ep in episodes.values():
+        ep.abort()
+
+
+class FrameWorker:
+    """A process of its own that composes the frames and feeds one ffmpeg per video (this file, run as a
+    script: it imports OpenCV and numpy only, so it starts in a fraction of a second).
+
+    The rollout only hands over what each frame is made of (the readings, the view, the text), a few
+    kilobytes; drawing and encoding run beside it, on another core where there is one, and never hold
+    the rollout's GIL (a drawing thread in the rollout's process did: on a loaded machine the rollout
+    then waited whenever that thread was descheduled holding it). :meth:`results` waits for the videos
+    closed so far."""
+
+    QUEUE = 256  # messages in flight to the worker (a drone frame's inputs are ~170 kB)
+
+    def __init__(self):
+        self._proc: subprocess.Popen | None = None
+        self._keys = 0
+        self._pending: set[int] = set()
+        self._replies: dict[int, dict] = {}
+        self._cond = threading.Condition()
+        self._log = None
+        self._out: queue.Queue = queue.Queue(maxsize=self.QUEUE)
+        self._error: BaseException | None = None
+        self._threads: list[threading.Thread] = []
+
+    def start(self) -> FrameWorker:
+        """Start the worker now (it takes a fraction of a second that the rollout need not wait for:
+        call this before making the envs)."""
+        if self._proc is not None:
+            return self
+        self._log = tempfile.TemporaryFile()
+        # -I: this file's folder is not put on sys.path (its modules' names must not shadow others)
+        self._proc = subprocess.Popen([sys.executable, "-I", str(Path(__file__).resolve())], stdin=subprocess.PIPE,
+                                      stdout=subprocess.PIPE, stderr=self._log)
+        _bigger_pipe(self._proc.stdin.fileno())
+        # two threads that sleep in the pipe's write and read and hold the GIL only between them: one hands
+        # the rollout's messages over (so a worker still starting does not stop the rollout), one collects
+        # the replies (one per video)
+        self._threads = [threading.Thread(target=self._deliver, daemon=True),
+                         threading.Thread(target=self._collect, daemon=True)]
+        for t in self._threads:
+            t.start()
+        return self
+
+    def _deliver(self) -> None:
+        while (data := self._out.get()) is not None:
+            if self._error is None:
+                try:
+                    self._proc.stdin.write(data)
+                    self._proc.stdin.flush()
+                except (BrokenPipeError, OSError) as exc:
+                    self._error = exc
+
+    def _collect(self) -> None:
+        while (reply := _read(self._proc.stdout)) is not None:
+            with self._cond:
+                self._replies[reply[0]] = reply[1]
+                self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    def _send(self, message: tuple) -> None:
+        self.start()
+        if self._error is not None:
+            raise RuntimeError(f"the video worker stopped: {self._stderr()}")
+        data = pickle.dumps(message, protocol=5)
+        self._out.put(struct.pack("<Q", len(data)) + data)
+
+    def _stderr(self) -> str:
+        if self._log is None:
+            return ""
+        self._log.seek(0)
+        return self._log.read().decode(errors="replace").strip()[-400:]
+
+    def open(self, path: str | Path, fps: float, gif: bool = True) -> int:
+        self._keys += 1
+        self._send(("open", self._keys, str(path), float(fps), bool(gif)))
+        return self._keys
+
+    def frame(self, key: int, kind: str, *args: Any) -> None:
+        """One frame of video ``key``: ``FRAMES[kind](*args)``, drawn in the worker."""
+        self._send(("frame", key, kind, args))
+
+    def close(self, key: int) -> None:
+        """Finish video ``key`` (without waiting; :meth:`results` has the outcome)."""
+        self._pending.add(key)
+        self._send(("close", key))
+
+    def abort(self, key: int) -> None:
+        self._send(("abort", key))
+
+    def results(self) -> dict[int, dict]:
+        """key -> {mp4, gif, frames} of every video closed, once written (RuntimeError if one failed)."""
+        if self._error is not None:
+            raise RuntimeError(f"the video worker stopped: {self._stderr()}")
+        with self._cond:
+            while not self._pending <= self._replies.keys():
+                if self._proc.poll() is not None and not self._pending <= self._replies.keys():
+                    self._cond.wait(1.0)  # the collector may still be reading the last replies
+                    if not self._pending <= self._replies.keys():
+                        raise RuntimeError(f"the video worker stopped: {self._stderr()}")
+                self._cond.wait(1.0)
+            out = {k: self._replies[k] for k in self._pending}
+        for r in out.values():
+            if r["error"] is not None:
+                raise RuntimeError(r["error"])
+        return out
+
+    def shutdown(self) -> None:
+        """End the worker (videos not closed are dropped) and wait for it."""
+        if self._proc is None:
+            return
+        self._out.put(None)
+        self._threads[0].join()
+        try:
+            self._proc.stdin.close()
+        except OSError:
+            pass
+        self._proc.wait()
+        self._proc.stdout.close()
+        self._log.close()
+        self._proc = None
 
 
 def video_markdown(videos: list[dict], folder: str, caption: str) -> list[str]:
@@ -200,4 +413,9 @@ def video_markdown(videos: list[dict], folder: str, caption: str) -> list[str]:
     return lines
 
 
-__all__ = ["Mp4Writer", "video_markdown", "compose", "panel", "sensor_panels", "side_by_side", "text_panel"]
+__all__ = ["FRAMES", "FrameWorker", "attack_frame", "compose", "episode_frame", "panel", "perturbation_panels",
+           "sensor_panels", "side_by_side", "text_panel", "video_markdown", "worker_main"]
+
+
+if __name__ == "__main__":  # the frame worker (FrameWorker): this file alone, without the package
+    worker_main()

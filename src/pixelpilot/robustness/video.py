@@ -18,9 +18,9 @@ import numpy as np
 
 from pixelpilot.core.actuators import action_names
 from pixelpilot.core.metrics import declared_metrics
-from pixelpilot.evaluation.record import PANEL_HEIGHT, env_fps, human_view, make_video_env, status_lines
+from pixelpilot.evaluation.record import PANEL_HEIGHT, as_numpy, env_fps, human_view, make_video_env, status_lines
 from pixelpilot.evaluation.rollout import epsilon_greedy, rollout
-from pixelpilot.reporting.video import Mp4Writer, compose, panel, sensor_panels, side_by_side
+from pixelpilot.reporting.video import FrameWorker, perturbation_panels
 from pixelpilot.robustness.play import Attacker, _Traces
 from pixelpilot.robustness.spec import AttackSpec
 from pixelpilot.robustness.wrappers import make_attacked_env
@@ -44,47 +44,21 @@ class TrueReading(gym.Wrapper):
         return (self.last, *rest)
 
 
-def perturbation_panels(seen: Any, true: Any, height: int) -> list[np.ndarray]:
-    """|seen - true| of each image sensor, stretched so its largest difference is white."""
-    pairs = seen.items() if isinstance(seen, dict) else [("sensor", seen)]
-    out = []
-    for key, x in pairs:
-        t = true[key] if isinstance(true, dict) else true
-        x, t = np.asarray(x), np.asarray(t)
-        if x.dtype != np.uint8 or x.ndim != 3:
-            continue
-        d = np.abs(x.astype(np.int16) - t.astype(np.int16))
-        peak = int(d.max())
-        gain = 255.0 / peak if peak else 1.0
-        out.append(panel(np.clip(d * gain, 0, 255).astype(np.uint8), height,
-                         f"|{key} - true| x{gain:.0f}" if peak else f"{key}: untouched"))
-    return out
-
-
 class _PairRecorder:
-    """Rollout callback composing slot 0 (clean) and slot 1 (attacked) into one MP4."""
+    """Rollout callback: slot 0 (clean) and slot 1 (attacked) as one MP4, drawn by a FrameWorker."""
 
-    def __init__(self, envs: list[gym.Env], tap: TrueReading, spec: AttackSpec, path: Path, fps: float,
-                 height: int = PANEL_HEIGHT):
-        self.envs, self.tap, self.spec, self.height = envs, tap, spec, height
+    def __init__(self, envs: list[gym.Env], tap: TrueReading, spec: AttackSpec, worker: FrameWorker, path: Path,
+                 fps: float):
+        self.envs, self.tap, self.spec, self.worker = envs, tap, spec, worker
+        self.key = worker.open(path, fps)
         self.names = action_names(envs[0])
-        self.writer = Mp4Writer(path, fps)
-        self.halves: dict[int, np.ndarray] = {}
+        self.halves: dict[int, tuple] = {}  # slot -> what its half of the frame is drawn from
         self.returns = [0.0, 0.0]
         self.steps = [0, 0]
         self.round: list[int] = [0, 1]
         self.declared = declared_metrics(envs[0])
         self.views: dict[int, np.ndarray | None] = {}
         self.true: Any = None
-
-    def _half(self, slot: int, seen: Any, lines: list[str]) -> np.ndarray:
-        panels = sensor_panels(seen, self.height)
-        if slot == 1:
-            panels += perturbation_panels(seen, self.true, self.height)
-        view = self.views.get(slot)
-        if view is not None:
-            panels.append(panel(view, self.height, "view", chw=False))
-        return compose(panels, lines)
 
     def _label(self, slot: int) -> str:
         return "clean" if slot == 0 else f"attacked: {self.spec.text}"
@@ -93,7 +67,7 @@ class _PairRecorder:
         """Before the step: the live slots, their views and the attacked slot's true reading."""
         self.round = list(slots)
         self.views.update({s: human_view(self.envs[s]) for s in slots})
-        self.true = self.tap.last
+        self.true = as_numpy(self.tap.last)
         return batch
 
     def on_step(self, slot: int, episode: int, seen: Any, action: int, reward: float, info: dict) -> None:
@@ -102,44 +76,54 @@ class _PairRecorder:
         name = self.names[action] if 0 <= action < len(self.names) else str(action)
         head, metrics = status_lines(self.steps[slot], name, reward, self.returns[slot], info, self.declared)
         flag = "  ATTACK ON" if info.get("attack_active") else ""
-        self.halves[slot] = self._half(slot, seen, [f"{self._label(slot)}{flag}  {head}", metrics])
-        if slot == self.round[-1] and len(self.halves) == 2:
-            self.writer.write(side_by_side(self.halves[0], self.halves[1]))
+        half = (as_numpy(seen), [f"{self._label(slot)}{flag}  {head}", metrics], self.views.get(slot))
+        self.halves[slot] = half if slot == 0 else (*half, self.true)
+        if slot == self.round[-1] and len(self.halves) == 2:  # an episode that ended keeps its last half
+            self.worker.frame(self.key, "attack", self.halves[0], self.halves[1], PANEL_HEIGHT)
 
 
 def video_name(spec: AttackSpec, seed: int) -> str:
     return f"{re.sub(r'[^A-Za-z0-9]+', '_', spec.text).strip('_')}_seed{seed}"
 
 
+def _attack_video(policy, env_cfg, spec: AttackSpec, attackers: dict, seed: int, epsilon: float, out: Path,
+                  worker: FrameWorker) -> dict:
+    """One attack's clean and attacked episode on ``seed``, handed to ``worker`` (closed, not waited for)."""
+    tap = TrueReading(make_video_env(env_cfg))
+    envs = [make_video_env(env_cfg), make_attacked_env(tap, spec, attacker=attackers.get(spec.text), defer=True)]
+    traces = _Traces(2, 0, False)
+    rec = _PairRecorder(envs, tap, spec, worker, Path(out) / f"{video_name(spec, seed)}.mp4", env_fps(envs[0]))
+    # the attacker reads traces.active_now (this step's reading attacked or not) before the recorder
+    callbacks: list[Any] = [traces, rec]
+    if spec.text in attackers:
+        callbacks.insert(0, Attacker(attackers[spec.text], traces))
+    try:
+        ep = rollout(envs, epsilon_greedy(policy, epsilon, np.random.default_rng(seed)), [seed, seed], callbacks)
+    except BaseException:
+        worker.abort(rec.key)
+        raise
+    finally:
+        for e in envs:
+            e.close()
+    worker.close(rec.key)
+    return {"attack": spec.text, "seed": seed, "key": rec.key, "clean_return": float(ep.returns[0]),
+            "attacked_return": float(ep.returns[1])}
+
+
 def attack_videos(policy, env_cfg, specs: list[AttackSpec], attackers: dict, seeds: list[int], epsilon: float,
                   out: Path) -> list[dict]:
     """For each attack and seed: OUT/<attack>_seed<seed>.mp4 (and .gif); returns what was written."""
-    written = []
-    for spec in specs:
-        for seed in seeds:
-            tap = TrueReading(make_video_env(env_cfg))
-            envs = [make_video_env(env_cfg),
-                    make_attacked_env(tap, spec, attacker=attackers.get(spec.text), defer=True)]
-            traces = _Traces(2, 0, False)
-            rec = _PairRecorder(envs, tap, spec, Path(out) / f"{video_name(spec, seed)}.mp4", env_fps(envs[0]))
-            # the attacker reads traces.active_now (this step's reading attacked or not) before the recorder
-            callbacks: list[Any] = [traces, rec]
-            if spec.text in attackers:
-                callbacks.insert(0, Attacker(attackers[spec.text], traces))
-            try:
-                ep = rollout(envs, epsilon_greedy(policy, epsilon, np.random.default_rng(seed)), [seed, seed],
-                             callbacks)
-                mp4 = rec.writer.close()
-            except BaseException:
-                rec.writer.abort()
-                raise
-            finally:
-                for e in envs:
-                    e.close()
-            gif = rec.writer.write_gif(mp4.with_suffix(".gif"))
-            written.append({"attack": spec.text, "seed": seed, "mp4": mp4.name, "gif": gif.name if gif else None,
-                            "frames": rec.writer.frames, "clean_return": float(ep.returns[0]),
-                            "attacked_return": float(ep.returns[1])})
+    written, worker = [], FrameWorker()
+    try:
+        for spec in specs:
+            for seed in seeds:
+                written.append(_attack_video(policy, env_cfg, spec, attackers, seed, epsilon, out, worker))
+        done = worker.results()
+    finally:
+        worker.shutdown()
+    for v in written:
+        r = done[v.pop("key")]
+        v.update(mp4=Path(r["mp4"]).name, gif=Path(r["gif"]).name if r["gif"] else None, frames=r["frames"])
     return written
 
 

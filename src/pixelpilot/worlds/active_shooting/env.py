@@ -177,6 +177,14 @@ class ActiveShootingEnv(gym.Env):
             return (obs["frame"] if isinstance(obs, dict) else obs).transpose(1, 2, 0).copy()
         return None if self._frame is None else self._frame.transpose(1, 2, 0).copy()
 
+    def video_view(self) -> np.ndarray | None:
+        """An episode video's view for a person, HWC uint8: the full ``face_view_source`` render the face
+        view is cut from, already drawn for this step's observation (the outside camera,
+        :meth:`render_overview`, is a second render per step, as long as the step itself); None without
+        a face view or with the camera off."""
+        src = self.source_frame
+        return None if src is None else np.ascontiguousarray(src.transpose(1, 2, 0))
+
     def render_overview(self, height: int = 240, width: int = 320, **camera: float) -> np.ndarray:
         """An outside view of the drone and its person (HWC uint8), e.g. for paper Fig. 4b."""
         if self._slot is None:
