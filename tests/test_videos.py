@@ -13,6 +13,7 @@ import pytest
 from probe_runs import probe_config
 
 from pixelpilot.cli import main
+from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.evaluation.policy import load_policy
 from pixelpilot.evaluation.record import PANEL_HEIGHT, human_view
 from pixelpilot.reporting.video import GIF_FRAMES, LINE_PX, compose, panel
@@ -59,6 +60,36 @@ def test_evaluate_video_writes_one_h264_mp4_per_episode(run, capsys):
         gif = iio.imread(run / "videos" / v["gif"])
         assert gif.shape == (EPISODE // 2, (PANEL_HEIGHT + STRIP) // 2, PANEL_HEIGHT, 3)
     assert not (run / "videos" / "episode_1000002.mp4").exists()
+
+
+def test_recording_does_not_change_the_evaluation(run):
+    """The frames are drawn and encoded beside the rollout: the same episodes, figure for figure."""
+    plain = evaluate_run(run, episodes=3, write=False)
+    recorded = evaluate_run(run, episodes=3, write=False, video=3)
+    videos = recorded.pop("videos")
+    assert [v["frames"] for v in videos] == [EPISODE] * 3 and recorded == plain
+
+
+def tensorboard_images(run_dir):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ea = EventAccumulator(str(run_dir / "tb"), size_guidance={"images": 0})
+    ea.Reload()
+    return {tag: ea.Images(tag) for tag in ea.Tags()["images"]}
+
+
+def test_periodic_evaluations_log_a_clip_to_tensorboard_when_asked(run, tmp_path):
+    assert tensorboard_images(run) == {}  # off by default
+    cfg = probe_config(1, total=400)
+    cfg = cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"interval": 200, "episodes": 2,
+                                                                     "tensorboard_video": True})})
+    train(cfg, tmp_path / "r", quiet=True)
+    clips = tensorboard_images(tmp_path / "r")["eval/episode"]
+    assert [c.step for c in clips] == [200, 400]
+    gif = clips[-1].encoded_image_string
+    assert gif[:6] == b"GIF89a" and (clips[-1].width, clips[-1].height) == (PANEL_HEIGHT, (PANEL_HEIGHT + STRIP) // 2)
+    assert iio.imread(gif, index=None).shape[0] == EPISODE // 2  # every second step of the episode
+    assert not (tmp_path / "r" / "videos").exists()
 
 
 def test_attack_video_puts_clean_and_attacked_side_by_side(run, tmp_path):

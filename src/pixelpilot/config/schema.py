@@ -276,6 +276,10 @@ class EvalConfig(_Section):
     # episodes a task's report shows as videos (H.264 MP4 + GIF, pixelpilot.evaluation.record): a few,
     # so a report stays quick to make and to read; 0 = none
     video_episodes: int = Field(2, ge=0, le=20)
+    # each periodic evaluation also logs its first episode to TensorBoard (eval/episode: the GIF the
+    # video writer makes, its first 120 steps at half size, in the Images tab); off: it costs that
+    # episode's drawing and encoding at every evaluation. Not part of the run's identity (resume ignores it)
+    tensorboard_video: bool = False
 
 
 # Top-level sections that layers above ``config`` add (name -> pydantic model), e.g. ``defense``.

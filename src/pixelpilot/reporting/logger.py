@@ -93,6 +93,19 @@ class RunLogger:
                 if row.get(key) is not None:
                     self.tb.add_scalar(f"eval/{key}", row[key], row["step"])
 
+    def log_gif(self, tag: str, gif: Path, step: int) -> None:
+        """An animated GIF as a TensorBoard image (what ``SummaryWriter.add_video`` writes, without
+        moviepy: the video writer made the GIF already)."""
+        if self.tb is None:
+            return
+        from PIL import Image
+        from tensorboard.compat.proto.summary_pb2 import Summary
+
+        with Image.open(gif) as im:
+            w, h = im.size
+        image = Summary.Image(height=h, width=w, colorspace=3, encoded_image_string=Path(gif).read_bytes())
+        self.tb.file_writer.add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), step)
+
     def close(self) -> None:
         self.flush_episodes()
         self.fh.close()

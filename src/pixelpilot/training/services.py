@@ -13,10 +13,11 @@ periodic evaluation, a checkpoint.
 from __future__ import annotations
 
 import shutil
+import tempfile
 import time
 from collections import deque
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,7 +53,7 @@ from pixelpilot.training.progress import TrainProgress
 
 # periodic evaluation figures left out of evaluations.jsonl (per-episode lists, the evaluation's own settings)
 EVAL_SKIP = frozenset({"returns", "action_distribution", "episodes", "seed", "epsilon", "std_return", "min_return",
-                       "max_return"})
+                       "max_return", "videos"})
 PROGRESS_EVERY = 64  # env steps between progress bar refreshes
 
 
@@ -308,7 +309,12 @@ class RunServices:
         start = time.perf_counter()
         # training wall-clock so far, periodic evaluations excluded (time-to-solve benchmarks read it)
         train_s = self.wall0 + start - self.t0 - c.eval_s
-        m = run_episodes(self.learner, self.cfg, ec.episodes, ec.seed, self.cfg.agent.eval_epsilon)
+        clip = ec.tensorboard_video and self.logger.tb is not None
+        with tempfile.TemporaryDirectory(prefix="eval-video-") if clip else nullcontext("") as tmp:
+            m = run_episodes(self.learner, self.cfg, ec.episodes, ec.seed, self.cfg.agent.eval_epsilon,
+                             video=int(clip), video_dir=Path(tmp) if clip else None)
+            if clip and m["videos"] and m["videos"][0]["gif"]:
+                self.logger.log_gif("eval/episode", Path(tmp) / m["videos"][0]["gif"], c.env_steps)
         c.eval_s += time.perf_counter() - start
         row = {"step": c.env_steps, "train_s": round(train_s, 3),
                **{k: v for k, v in m.items() if k not in EVAL_SKIP}, **self._hook_fields()}
