@@ -42,7 +42,14 @@ def finished(tmp_path_factory):
 def test_a_task_trains_evaluates_and_writes_its_metrics_and_report(finished):
     out, _, m = finished
     assert json.loads((out / "metrics.json").read_text()) == m
-    assert (out / "report.md").read_text() == f"# probe\n\nmean return {m['mean_return']:.2f}\n"
+    task_part, videos_part = (out / "report.md").read_text().split("\n\n## Videos\n\n")
+    assert task_part == f"# probe\n\nmean return {m['mean_return']:.2f}"  # what the task wrote, then the runner's videos
+    # eval.video_episodes (2): the first evaluation seeds of the chosen checkpoint, one frame a step
+    assert [(v["seed"], v["frames"]) for v in m["videos"]] == [(1_000_000, 20), (1_000_001, 20)]
+    for v in m["videos"]:
+        assert (out / "videos" / v["mp4"]).is_file() and (out / "videos" / v["gif"]).is_file()
+        assert f"[![seed {v['seed']}: return {v['return']:.3g}, 20 steps](videos/{v['gif']})](videos/{v['mp4']})" \
+            in videos_part
     assert m["train_env_steps"] == 1500 and m["episodes"] == 10
     # the config it trained has no task: section (evaluation settings are not the run's identity)
     assert "eval_episodes" not in (out / "run" / "config.yaml").read_text()

@@ -1,5 +1,7 @@
 import json
 
+import cv2
+
 from pixelpilot.cli import main
 from pixelpilot.tasks.navigation import steps_to_target, table2
 
@@ -26,6 +28,19 @@ def test_run_navigation_dream_end_to_end(tmp_path):
     assert (out / "run" / "dream" / "model" / "dream.json").is_file()
     report = (out / "report.md").read_text()
     assert "Table 2" in report and "dream samples" in report
+    # the runner's videos (eval.video_episodes, default 2): the first evaluation seeds, one frame a step,
+    # each GIF linked to its MP4 at the end of the report
+    videos = m["videos"]
+    assert [v["seed"] for v in videos] == [1_000_000, 1_000_001]
+    for v in videos:
+        cap = cv2.VideoCapture(str(out / "videos" / v["mp4"]))
+        n = 0
+        while cap.read()[0]:
+            n += 1
+        cap.release()
+        assert n == v["frames"] and 1 <= n <= 20 and (out / "videos" / v["gif"]).is_file()
+        assert f"[![seed {v['seed']}: return" in report and f"](videos/{v['gif']})](videos/{v['mp4']})" in report
+    assert report.rstrip().splitlines()[-1].endswith(f"(videos/{videos[-1]['mp4']})")
     # a second call resumes the finished run and only re-evaluates
     assert main(["run", "navigation", "--dream", "--quiet", "--out", str(out), *TINY]) == 0
 

@@ -16,7 +16,6 @@ from pixelpilot.core.io import atomic_write_text
 from pixelpilot.evaluation.evaluate import run_episodes
 from pixelpilot.evaluation.policy import Policy
 from pixelpilot.reporting.plots import plot_training_curve
-from pixelpilot.tasks.common import task_videos
 from pixelpilot.tasks.protocol import Task, TaskRun
 
 
@@ -35,7 +34,6 @@ def evaluate_trained(policy: Policy, cfg: RunConfig, settings: NoSettings, run: 
     metrics.update(env_id=cfg.env.id, checkpoint_step=policy.step, checkpoint=run.checkpoint,
                    train_env_steps=int(run.counters["env_steps"]),
                    train_wall_clock_s=round(float(run.counters["wall_clock_s"]), 2))
-    metrics["videos"], run.state["videos"] = task_videos(policy, cfg, run.out)
     return metrics
 
 
@@ -54,8 +52,6 @@ def write_task_report(out: Path, metrics: dict, run: TaskRun) -> None:
         f"| mean episode length | {metrics['mean_length']:.1f} |",
         "",
         "![training curve](training_curve.png)",
-        "",
-        *run.state["videos"],
     ]))
 
 

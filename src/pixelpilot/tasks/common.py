@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pixelpilot.config import RunConfig
+from pixelpilot.core.io import atomic_write_text
 from pixelpilot.dreams.learned import dream_hooks
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.evaluate import run_episodes
@@ -67,7 +68,8 @@ def check_envs(cfg: RunConfig) -> None:
 
 def task_videos(policy, cfg: RunConfig, out: Path) -> tuple[list[dict], list[str]]:
     """``eval.video_episodes`` episodes of the evaluation env as OUT/videos (the first evaluation seeds),
-    and the report's lines that show them (GIFs linked to the MP4s)."""
+    and the report's lines that show them (GIFs linked to the MP4s). The runner calls it for every task
+    (:func:`pixelpilot.tasks.runner.run_task`); ``cfg``: the config the policy trained."""
     n = cfg.eval.video_episodes
     if n == 0:
         return [], []
@@ -78,5 +80,11 @@ def task_videos(policy, cfg: RunConfig, out: Path) -> tuple[list[dict], list[str
     return m["videos"], video_markdown(m["videos"], "videos", caption)
 
 
-__all__ = ["check_envs", "find_run", "guide_note", "guide_summary", "hooks_for", "resumable", "task_videos",
+def append_to_report(report: Path, lines: list[str]) -> None:
+    """``lines`` at the end of a written report.md (rewritten whole: a killed run leaves the old one)."""
+    if lines and report.is_file():
+        atomic_write_text(report, report.read_text().rstrip("\n") + "\n\n" + "\n".join(lines).rstrip("\n") + "\n")
+
+
+__all__ = ["append_to_report", "check_envs", "find_run", "guide_note", "guide_summary", "hooks_for", "resumable", "task_videos",
            "train_config"]

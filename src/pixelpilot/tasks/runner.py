@@ -9,8 +9,12 @@
               evaluates the run as it stands
     pick      the checkpoint: the task's choice (best by default), the latest where the run has no best
     evaluate  then ``OUT/metrics.json`` (strict JSON: NaN and inf as null) and ``OUT/report.md``
+    videos    ``eval.video_episodes`` episodes of the chosen checkpoint on the evaluation env as
+              ``OUT/videos`` (MP4 + GIF), listed in metrics.json and shown at the end of report.md: every
+              task's report, by this one step (0 turns it off)
 
-A sweep's trial runs load (from its plan), prepare, train, pick and evaluate, without the report.
+A sweep's trial runs load (from its plan), prepare, train, pick and evaluate, without the report
+(and without videos).
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from pixelpilot.core.io import atomic_write_json
 from pixelpilot.evaluation.policy import load_policy
 from pixelpilot.runs import load_counters
 from pixelpilot.runs.outputs import check_output
-from pixelpilot.tasks.common import check_envs, resumable, train_config
+from pixelpilot.tasks.common import append_to_report, check_envs, resumable, task_videos, train_config
 from pixelpilot.tasks.protocol import Task, TaskRun
 from pixelpilot.tasks.registry import TaskOptions, cli_overrides, get_task, packaged_config
 
@@ -114,8 +118,11 @@ def run_task(task: str | Task, options: TaskOptions, force: bool = False) -> dic
     if task.study is not None:
         return task.study(run)
     metrics = train_and_evaluate(task, run)
+    policy = load_policy(run.run_dir, checkpoint=run.checkpoint)
+    metrics["videos"], video_lines = task_videos(policy, run.train_cfg, run.out)
     atomic_write_json(run.out / "metrics.json", metrics)
     task.report(run.out, metrics, run)
+    append_to_report(run.out / "report.md", video_lines)
     return metrics
 
 

@@ -21,7 +21,6 @@ from pixelpilot.tasks.illumination.config import ENV_ID, IlluminationTaskConfig
 from pixelpilot.tasks.illumination.data import prepare_run, protocol_envs, training_data
 from pixelpilot.tasks.illumination.protocol import Trace, run_protocol, trace_metrics
 from pixelpilot.tasks.illumination.report import write_report
-from pixelpilot.tasks.common import task_videos
 from pixelpilot.tasks.protocol import Task, TaskRun
 from pixelpilot.worlds.illumination.baselines import (feedback_policy, no_action_policy, oracle_policy,
                                                     random_policy, tune_feedback)
@@ -144,15 +143,14 @@ def evaluate_trained(policy: Policy, cfg: RunConfig, task: IlluminationTaskConfi
         "eval_s": time.perf_counter() - t_eval,
     })
     notes = [_checkpoint_note(run.checkpoint == "best", policy.step), *_notes(task, quality, feedback, unseen)]
-    metrics["videos"], video_lines = task_videos(policy, cfg, run.out)
-    run.state.update(train_data=train_data, traces=traces["dqn"], notes=notes, videos=video_lines)
+    run.state.update(train_data=train_data, traces=traces["dqn"], notes=notes)
     return metrics
 
 
 def write_task_report(out: Path, metrics: dict, run: TaskRun) -> None:
     traces = run.state["traces"]
     write_report(out, metrics, run.state["train_data"], traces["test"], traces.get("unseen", []),
-                 run.run_dir / "progress.jsonl", run.state["notes"], videos=run.state["videos"])
+                 run.run_dir / "progress.jsonl", run.state["notes"])
     test, unseen = metrics["test"], metrics.get("unseen", {})
     run.say(f"in zone: test {test['in_zone_fraction']:.3f}, unseen {unseen.get('in_zone_fraction')}; "
             f"recovery ratio {test['recovery_ratio']}; report: {out / 'report.md'}")

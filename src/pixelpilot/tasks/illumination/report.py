@@ -144,8 +144,7 @@ def per_vehicle_table(metrics: dict) -> str:
 
 
 def write_report(out: Path, metrics: dict, train_data: EnvData, test_traces: Sequence[Trace],
-                 unseen_traces: Sequence[Trace], progress_jsonl: Path | None, notes: Sequence[str] = (),
-                 videos: Sequence[str] = ()) -> Path:
+                 unseen_traces: Sequence[Trace], progress_jsonl: Path | None, notes: Sequence[str] = ()) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figs = {
@@ -175,7 +174,6 @@ def write_report(out: Path, metrics: dict, train_data: EnvData, test_traces: Seq
         f"{metrics.get('training', {}).get('env_steps')} env steps.", "",
     ]
     md += [f"- {n}" for n in notes]
-    md += ["", *videos] if videos else []
     md += ["", "## Figures", ""]
     captions = {
         "fig1b_extremes.png": "Lowest and highest setting (paper Fig. 1b)",
