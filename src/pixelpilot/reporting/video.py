@@ -285,9 +285,8 @@ class FrameWorker:
 
     The rollout only hands over what each frame is made of (the readings, the view, the text), a few
     kilobytes; drawing and encoding run beside it, on another core where there is one, and never hold
-    the rollout's GIL (a drawing thread in the rollout's process did: on a loaded machine the rollout
-    then waited whenever that thread was descheduled holding it). :meth:`results` waits for the videos
-    closed so far."""
+    the rollout's GIL (a drawing thread in the rollout's process did, and doubled that process's CPU
+    time: docs/videos.md). :meth:`results` waits for the videos closed so far."""
 
     QUEUE = 256  # messages in flight to the worker (a drone frame's inputs are ~170 kB)
 
