@@ -46,12 +46,16 @@ from pixelpilot.evaluation.evaluate import run_episodes  # noqa: E402
 from pixelpilot.evaluation.policy import Policy  # noqa: E402
 from pixelpilot.evaluation.record import PANEL_HEIGHT  # noqa: E402
 from pixelpilot.models import build_q_network  # noqa: E402
+from pixelpilot.worlds.active_shooting.kinematics import STAY  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-# (world, config, env kwargs for the bench, episodes all recorded): illumination's network on the task's
-# 32 px images (its episodes are 500 steps), the drone's on its 84 px camera (up to 200)
-WORLDS = [("illumination", "illumination.yaml", {"resolution": 32}, 2),
-          ("active-shooting", "active-shooting.yaml", {}, 8)]
+# (world, config, env kwargs for the bench, episodes all recorded, the action held or None): illumination's
+# network on the task's 32 px images (its episodes are 500 steps); the drone's on its camera, face view and
+# rangefinder, holding its position (STAY) after each forward pass, so that every episode plays its full
+# 200 steps (random weights fly into a bound within ~2-8 steps, and a video's per-episode costs, an
+# ffmpeg started and finished, then outweigh its frames)
+WORLDS = [("illumination", "illumination.yaml", {"resolution": 32}, 2, None),
+          ("active-shooting", "active-shooting.yaml", {}, 4, STAY)]
 VIDEO_EPISODES = 2  # the recorded episodes of the second row: eval.video_episodes' default
 
 
@@ -62,23 +66,36 @@ def _cfg(name: str, extra: dict):
     return cfg.model_copy(update={"env": env})
 
 
-def _policy(cfg) -> Policy:
+class Holding(Policy):
+    """The network's forward pass (its cost stays in the evaluation), then ``action`` for every env."""
+
+    def __init__(self, policy: Policy, action: int):
+        super().__init__(policy.learner, policy.config, policy.step)
+        self.action = action
+
+    def act(self, obs, epsilon: float = 0.0, rng=None) -> np.ndarray:
+        return np.full_like(super().act(obs, epsilon, rng), self.action)
+
+
+def _policy(cfg, hold: int | None = None) -> Policy:
     env = make_env(cfg.env, evaluation=True)
     try:
         learner = DQNLearner(env.observation_space, env.action_space, cfg.agent, cfg.network, torch.device("cpu"))
     finally:
         env.close()
     learner.q.eval()
-    return Policy(learner, cfg, 0)
+    policy = Policy(learner, cfg, 0)
+    return policy if hold is None else Holding(policy, hold)
 
 
-def video_overhead(name: str, config: str, extra: dict, episodes: int, recorded: int | None = None) -> dict:
+def video_overhead(name: str, config: str, extra: dict, episodes: int | None, hold: int | None,
+                   recorded: int | None = None) -> dict:
     """``episodes`` (None: the config's eval.episodes) played without and with the first ``recorded``
     (None: all) as videos."""
     cfg = _cfg(config, extra)
     episodes = episodes or cfg.eval.episodes
     recorded = recorded or episodes
-    policy = _policy(cfg)
+    policy = _policy(cfg, hold)
     run_episodes(policy, cfg, 1, cfg.eval.seed)  # warm-up: caches, lazy imports
     plain, video, cpu_plain, cpu_video, load = [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
@@ -220,7 +237,7 @@ def main() -> str:
     torch.set_num_threads(1)
     rows = []
     for world in WORLDS:
-        for r in (video_overhead(*world), video_overhead(*world[:3], None, VIDEO_EPISODES)):
+        for r in (video_overhead(*world), video_overhead(*world[:3], None, world[4], VIDEO_EPISODES)):
             print(r, flush=True)
             rows.append(f"| {r['world']} | {r['episodes']} | {r['recorded']} | {r['steps']} | "
                         f"{r['size'][0]}x{r['size'][1]} | {r['plain_s']:.2f} | {r['video_s']:.2f} | "
@@ -240,7 +257,8 @@ def main() -> str:
                        f"{r['decide_ms']:.2f} | {r['wire_ms']:.2f} | {r['wire_p95']:.2f} | every decision sends |")
             lat[-1] += f" <= {goal:g} ms: {'met' if worst <= goal else 'NOT met'} |"
     return "\n".join([
-        "Episode videos: each world's default config (random weights), the same seeded evaluation without and with "
+        "Episode videos: each world's default config (random weights; the drone holds its position after each "
+        "forward pass, so its episodes play their full 200 steps), the same seeded evaluation without and with "
         "video, in turns, the faster of two each: every episode recorded, then the config's eval.episodes with the "
         f"first {VIDEO_EPISODES} recorded (`evaluate --video {VIDEO_EPISODES}`, a task report's default). Panels "
         f"{PANEL_HEIGHT} px high; the frames drawn in a worker process (pixelpilot.reporting.video.FrameWorker) and "
