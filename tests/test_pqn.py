@@ -187,9 +187,9 @@ def test_pqn_evaluates_when_its_weights_change_not_mid_rollout(tmp_path, monkeyp
 
     real = services.run_episodes
 
-    def spy(learner, *args):
+    def spy(learner, *args, **kwargs):
         seen.append((len(rollouts[0]), learner.num_updates))
-        return real(learner, *args)
+        return real(learner, *args, **kwargs)
 
     monkeypatch.setattr(pqn, "Rollout", Kept)
     monkeypatch.setattr(services, "run_episodes", spy)
