@@ -307,7 +307,7 @@ time.sleep(120)
 
 
 def test_the_report_says_what_drl_observed():
-    from pixelpilot.tasks.active_shooting import face_view_note
+    from pixelpilot.tasks.active_shooting.descriptions import face_view_note
 
     cfg = load_config(default_config_path(), [])
     assert cfg.env.kwargs["face_range"] and "rangefinder" in face_view_note(cfg, {"arch": "small"})

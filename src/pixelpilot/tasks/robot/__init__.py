@@ -37,7 +37,7 @@ from pixelpilot.perception.detector import load_detector, measure_fps
 from pixelpilot.perception.observation import DetectorHeatmapVector
 from pixelpilot.tasks.protocol import Task, TaskRun
 from pixelpilot.tasks.robot.config import ENV_ID, RobotTaskConfig, training_config, world_kwargs
-from pixelpilot.tasks.robot.evaluate import closed_loop, hazard_first
+from pixelpilot.tasks.robot.evaluate import closed_loop, fold_row, hazard_first, summarise
 from pixelpilot.tasks.robot.detectors import fold_detectors, train_folds_in_parallel
 from pixelpilot.tasks.robot.report import write_report
 from pixelpilot.worlds.robot.env import RobotConfig
@@ -78,30 +78,6 @@ def prepare(run: TaskRun) -> None:
     if task.train_heatmap == "faster_rcnn":
         front_end = load_detector(out / "detector" / "fold0")[0]
         run.wrap_env = lambda envs: DetectorHeatmapVector(envs, front_end, task.detector.threshold)
-
-
-def summarise(values) -> dict:
-    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
-    if len(v) == 0:
-        return {"mean": None, "min": None, "max": None, "n": 0}
-    return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()), "n": len(v)}
-
-
-def fold_row(k: int, eps: list[dict], det: dict) -> dict:
-    stopped = [e for e in eps if e["stopped"]]
-    hazard = [e for e in eps if e["scenario"] != "free"]
-    steps, wall = sum(e["steps"] for e in eps), sum(e["loop_s"] for e in eps)
-    return {"fold": k, "detection_recall50": det["recall50"], "detection_precision50": det["precision50"],
-            "map50": det["map50"], "recall50_all": det["recall50_all"], "precision50_all": det["precision50_all"],
-            "episodes": len(eps), "hazard_episodes": len(hazard),
-            "collision_rate": float(np.mean([e["collision"] for e in eps])),
-            "hazard_collision_rate": float(np.mean([e["collision"] for e in hazard])) if hazard else None,
-            "mean_speed_kmh": float(np.mean([e["mean_speed_kmh"] for e in eps])),
-            "braking_distance_m": summarise([e["braking_distance_m"] for e in stopped])["mean"],
-            "total_stopping_distance_m": summarise([e["total_stopping_distance_m"] for e in stopped])["mean"],
-            "hazard_speed_kmh": summarise([e["hazard_speed_kmh"] for e in stopped])["mean"],
-            "braking_ratio": summarise([e["braking_ratio"] for e in stopped])["mean"],
-            "loop_fps": steps / wall if wall > 0 else None}
 
 
 def drive_folds(policy: Policy, cfg: RunConfig, task: RobotTaskConfig, run: TaskRun) -> tuple[list, list]:

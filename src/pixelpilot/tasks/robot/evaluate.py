@@ -62,4 +62,31 @@ def closed_loop(policy: Policy, env_kwargs: dict, seeds, model=None, threshold: 
     return out
 
 
-__all__ = ["closed_loop", "hazard_first"]
+
+def summarise(values) -> dict:
+    """Mean, min, max and count of the finite values (None where there are none)."""
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
+    if len(v) == 0:
+        return {"mean": None, "min": None, "max": None, "n": 0}
+    return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()), "n": len(v)}
+
+
+def fold_row(k: int, eps: list[dict], det: dict) -> dict:
+    """Fold ``k``'s row of Table 1: its detector's scores and the DQN's drive on its held-out scenarios."""
+    stopped = [e for e in eps if e["stopped"]]
+    hazard = [e for e in eps if e["scenario"] != "free"]
+    steps, wall = sum(e["steps"] for e in eps), sum(e["loop_s"] for e in eps)
+    return {"fold": k, "detection_recall50": det["recall50"], "detection_precision50": det["precision50"],
+            "map50": det["map50"], "recall50_all": det["recall50_all"], "precision50_all": det["precision50_all"],
+            "episodes": len(eps), "hazard_episodes": len(hazard),
+            "collision_rate": float(np.mean([e["collision"] for e in eps])),
+            "hazard_collision_rate": float(np.mean([e["collision"] for e in hazard])) if hazard else None,
+            "mean_speed_kmh": float(np.mean([e["mean_speed_kmh"] for e in eps])),
+            "braking_distance_m": summarise([e["braking_distance_m"] for e in stopped])["mean"],
+            "total_stopping_distance_m": summarise([e["total_stopping_distance_m"] for e in stopped])["mean"],
+            "hazard_speed_kmh": summarise([e["hazard_speed_kmh"] for e in stopped])["mean"],
+            "braking_ratio": summarise([e["braking_ratio"] for e in stopped])["mean"],
+            "loop_fps": steps / wall if wall > 0 else None}
+
+
+__all__ = ["closed_loop", "fold_row", "hazard_first", "summarise"]
