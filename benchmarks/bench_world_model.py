@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import tempfile
 import time
@@ -97,13 +98,21 @@ def load_config_from(cfg, over: list[str]):
         Path(fh.name).unlink()
 
 
-def measure(world: str, variant: str, seed: int) -> dict:
-    """Train one run; its periodic evaluations, wall clock (evaluations excluded) and dream figures."""
+def measure(world: str, variant: str, seed: int, keep: Path | None = None) -> dict:
+    """Train one run; its periodic evaluations, wall clock (evaluations excluded), dream figures and the
+    machine's 1-minute load before and after. A dream run's page (``dream/report.md`` and its picture of
+    real frames beside dreamed continuations) is copied to ``keep``."""
     torch.set_num_threads(1)
     metric = WORLDS[world][1]
     tmp = Path(tempfile.mkdtemp())
+    load0 = os.getloadavg()[0]
     try:
         result = train_config(world_config(world, variant, seed), tmp / "run", quiet=True)
+        if keep is not None and (tmp / "run" / "dream").is_dir():
+            keep.mkdir(parents=True, exist_ok=True)
+            for name in ("report.md", "continuations.png", "accounting.json"):
+                if (tmp / "run" / "dream" / name).is_file():
+                    shutil.copy2(tmp / "run" / "dream" / name, keep / name)
         evals = read_progress(tmp / "run" / "evaluations.jsonl")
         rows = read_progress(tmp / "run" / "progress.jsonl")
         fitted = [r for r in rows if r.get("phase") == "sleep" and "model_one_step_mse" in r]
@@ -112,6 +121,7 @@ def measure(world: str, variant: str, seed: int) -> dict:
         return {"world": world, "variant": variant, "seed": seed, "metric": metric,
                 "curve": [(r["step"], r[metric]) for r in evals], "final": evals[-1][metric],
                 "train_s": result.wall_clock_s - load_counters(tmp / "run")["eval_s"],
+                "load": [round(load0, 2), round(os.getloadavg()[0], 2)],
                 "model": fitted[-1] if fitted else None, **{k: last.get(k) for k in keep}}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -121,7 +131,7 @@ def run_or_load(world: str, variant: str, seed: int, results: Path) -> dict:
     path = results / f"{world}-{variant}-seed{seed}.json"
     if path.is_file():
         return json.loads(path.read_text())
-    res = measure(world, variant, seed)
+    res = measure(world, variant, seed, keep=results / f"{world}-{variant}-seed{seed}-page")
     atomic_write_json(path, res)
     print(f"{world} {variant} seed {seed}: final {res['final']:.3f}, {res['train_s']:.0f} s", flush=True)
     return res
@@ -250,9 +260,38 @@ def section(results: list[dict]) -> str:
         "false ends |", "|---|---|---|---|---|---|---|", *errs])
 
 
+GOAL_SEEDS = 3
+GOAL_WORLDS = ("navigation", "illumination", "cartpole-pixels")   # the issue's two of three: its own and an external
+
+
+def coverage(worlds, seeds, runs: list[dict]) -> list[str]:
+    """What the section measured against what the goals ask (3 seeds; navigation, illumination and an
+    external env), said plainly, and the machine's load during the runs. Pure."""
+    out = []
+    if len(seeds) < GOAL_SEEDS:
+        out.append(f"**{len(seeds)} seed{'s' if len(seeds) > 1 else ''} per world ({', '.join(map(str, seeds))}), "
+                   f"not the goals' {GOAL_SEEDS}**: what fit the time on a shared 2-core machine" +
+                   (" (one seed has no interval)." if len(seeds) == 1 else
+                    f" (the t-intervals have {len(seeds) - 1} degree{'s' if len(seeds) > 2 else ''} of freedom)."))
+    missing = [w for w in GOAL_WORLDS if w not in worlds]
+    if missing:
+        out.append(f"**Not measured: {', '.join(missing)}.**")
+    loads = [x for r in runs for x in r.get("load", [])]
+    if loads:
+        out.append(f"1-minute load average of the 2-core machine at the start and end of the runs: "
+                   f"{min(loads):.1f} to {max(loads):.1f} (other training ran beside them: the wall clocks are "
+                   "read as ratios, and those move with the load too).")
+    return [" ".join(out), ""] if out else []
+
+
 def main(worlds=("navigation", "cartpole-pixels"), seeds=(0, 1, 2), results: Path = RESULTS) -> str:
     runs = [run_or_load(w, v, s, results) for w in worlds for s in seeds for v in ("real", "dream")]
-    return "\n".join([*kinds_section(worlds[:1], results), "", section(runs)])
+    command = ("`.venv/bin/python benchmarks/run_all.py --only world-model --world-model-worlds "
+               f"{' '.join(worlds)} --world-model-seeds {' '.join(map(str, seeds))}`")
+    return "\n".join([*kinds_section(worlds[:1], results), "", *coverage(worlds, seeds, runs),
+                      f"Command: {command}; each run's figures are kept in `runs/bench-world-model/`, a dream "
+                      "run's page (`dream/report.md`, real frames beside dreamed continuations) in its `-page` "
+                      "folder.", "", section(runs)])
 
 
 if __name__ == "__main__":

@@ -125,7 +125,7 @@ def _measurers(args) -> dict:
            "solve-navigation": bench_solve.main_navigation,
            "solve-illumination": bench_solve.main_illumination,
            "pqn-device": bench_solve.main_device, "navigation": bench_navigation.main,
-           "dreams": bench_dreams.main, "world-model": bench_world_model.main,
+           "dreams": bench_dreams.main, "world-model": lambda: bench_world_model.main(tuple(args.world_model_worlds), tuple(args.world_model_seeds)),
            "attacks": lambda: bench_attacks.main(runs=runs or None, defended=defended or None),
            "drone": lambda: bench_drone.main(["--face-range"]), "driving": lambda: bench_driving.main([]),
            "robot": lambda: bench_robot.main([]), "deploy": bench_deploy.main, "rigs": bench_rigs.main,
@@ -146,6 +146,9 @@ def main() -> None:
                     help="attacks: measure this trained run instead of training one (illumination, navigation)")
     ap.add_argument("--attack-defended", action="append", default=[], metavar="NAME=DIR",
                     help="attacks: an already defended copy of the illumination run")
+    ap.add_argument("--world-model-worlds", nargs="+", default=["navigation", "cartpole-pixels"],
+                    help="world-model: the worlds compared (bench_world_model.WORLDS)")
+    ap.add_argument("--world-model-seeds", type=int, nargs="+", default=[0, 1, 2], help="world-model: the seeds")
     args = ap.parse_args()
     previous = _sections(args.out)
     problems = hand_written(previous, SECTIONS)

@@ -21,7 +21,7 @@ from pixelpilot.dreams.imagine import MixedReplay, Starts, imagine
 from pixelpilot.dreams.world_model import ModelBatch, ModelSettings, ModelShape, Prediction, WorldModel
 from pixelpilot.envs.pixels import RenderedObservation
 from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
-from pixelpilot.tasks.common import train_config
+from pixelpilot.tasks.common import dream_lines, train_config
 
 SPACE = gym.spaces.Box(0, 255, (1, SIZE, SIZE), np.uint8)
 
@@ -177,6 +177,14 @@ def test_a_dreaming_run_counts_real_steps_only_and_logs_only_real_episodes(tmp_p
     assert TOTAL - 2 * 16 <= sum(e["length"] for e in episodes) <= TOTAL
     assert all(e["step"] <= TOTAL and e["length"] <= 16 for e in episodes)
     assert (tmp_path / "run" / "dream" / "continuations.png").stat().st_size > 0
+    # the report page: a row per refit, the image beside it, and a task's report.md shows both
+    page = (tmp_path / "run" / "dream" / "report.md").read_text()
+    assert [line.split(" | ")[0] for line in page.splitlines() if line[:3] in ("| 4", "| 8")] == ["| 400", "| 800"]
+    assert f"dream_steps {last['dream_steps']:,}" in page and "![real frames beside dreamed continuations]" \
+        "(continuations.png)" in page
+    assert dream_lines(tmp_path / "run", tmp_path)[-3] == "![real frames beside dreamed continuations](run/dream/" \
+                                                          "continuations.png)"
+    assert dream_lines(tmp_path / "elsewhere", tmp_path) == []
 
 
 class Killed(BaseException):
@@ -208,6 +216,9 @@ def test_a_dreaming_run_resumes_after_a_kill_with_its_model_and_counters(tmp_pat
     # the resumed phase dreamt with the refit-2 model it reloaded, without fitting a new one
     assert "model_fit_steps" not in sleeps[-1] and sleeps[-1]["dream_phase_steps"] > 0
     assert "dream_skipped" not in sleeps[-1]
+    # its report page lists the refits the checkpoint had, once each
+    page = (run / "dream" / "report.md").read_text()
+    assert [line.split(" | ")[0] for line in page.splitlines() if line[:3] in ("| 4", "| 8")] == ["| 400", "| 800"]
 
 
 @pytest.mark.parametrize("dream, message", [

@@ -83,10 +83,43 @@ def continuation_image(real: np.ndarray, dreamt: np.ndarray, path: Path, scale: 
     return atomic_write(path, lambda tmp: tmp.write_bytes(png.tobytes()))
 
 
+def _num(x, fmt: str = ".4g") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def report_page(refits: list[dict], fields: dict, image: str | None) -> str:
+    """``dream/report.md``: the model's held-out errors at each refit (``refits``: one row each, with
+    ``step``, ``model_fit_steps``, ``model_fit_phase_s`` and :func:`one_step_errors` /
+    :func:`k_step_errors`' keys), the run's dream counters and seconds (``fields``), and ``image`` (the
+    continuation picture's file name, beside the page) under its caption. Pure."""
+    lines = ["# World-model dreams", "",
+             "The world model's errors on held-out real transitions (every tenth replay slot, never trained on) at "
+             "each refit: frame MSE on [0, 1] pixels beside copying the newest frame, reward MAE beside predicting "
+             "the mean reward, termination accuracy, the share of real ends the model calls (recall) and of other "
+             "rows it ends (false ends).", "",
+             "| real step | fit steps | fit | one-step MSE / copy | k-step MSE / copy | reward MAE / mean | "
+             "termination accuracy | recall | false ends |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in refits:
+        lines.append(f"| {r['step']:,} | {r.get('model_fit_steps', '-')} | {_num(r.get('model_fit_phase_s'), '.1f')} s | "
+                     f"{_num(r.get('model_one_step_mse'))} / {_num(r.get('copy_one_step_mse'))} | "
+                     f"{_num(r.get('model_k_step_mse'))} / {_num(r.get('copy_k_step_mse'))} | "
+                     f"{_num(r.get('reward_mae'), '.3f')} / {_num(r.get('mean_reward_mae'), '.3f')} | "
+                     f"{_num(r.get('termination_accuracy'), '.3f')} | {_num(r.get('termination_recall'), '.3f')} | "
+                     f"{_num(r.get('false_terminations'), '.3f')} |")
+    lines += ["", "Dreaming so far: " + ", ".join(f"{k} {v:,}" if isinstance(v, int) else f"{k} {v:.1f}"
+                                                  for k, v in fields.items()) + ".", ""]
+    if image:
+        lines += [f"![real frames beside dreamed continuations]({image})", "",
+                  "Real frames beside the model's continuation, from held-out real states of the last refit: for each "
+                  "start, the real frames (upper row) and the model's frames under the same real actions, open loop "
+                  "(lower row), one column per step."]
+    return "\n".join(lines) + "\n"
+
+
 def _rgb(frame: np.ndarray) -> np.ndarray:
     """(C, H, W) uint8 -> (H, W, 3): grey for one channel, the first three otherwise."""
     hwc = frame.transpose(1, 2, 0)
     return np.repeat(hwc[:, :, :1], 3, axis=2) if hwc.shape[2] < 3 else np.ascontiguousarray(hwc[:, :, :3])
 
 
-__all__ = ["continuation_image", "k_step_errors", "one_step_errors", "open_loop", "pixel_mse"]
+__all__ = ["continuation_image", "k_step_errors", "one_step_errors", "open_loop", "pixel_mse", "report_page"]

@@ -33,8 +33,8 @@ from pixelpilot.agents.acting import resolve_device
 from pixelpilot.agents.dqn import DQNLearner
 from pixelpilot.config import RunConfig, register_section
 from pixelpilot.core.errors import PixelpilotError
-from pixelpilot.core.io import atomic_write, atomic_write_json
-from pixelpilot.dreams.accounting import continuation_image, k_step_errors, one_step_errors, open_loop
+from pixelpilot.core.io import atomic_write, atomic_write_json, atomic_write_text
+from pixelpilot.dreams.accounting import continuation_image, k_step_errors, one_step_errors, open_loop, report_page
 from pixelpilot.dreams.frames import frame_shape, model_batch, runs_from, split_slots
 from pixelpilot.dreams.imagine import MixedReplay, imagine, starts_from
 from pixelpilot.dreams.world_model import ModelSettings, ModelShape, WorldModel
@@ -133,6 +133,7 @@ class WorldModelDreams:
                        "last_fit_step": 0}
         self.seconds = {"model_fit_s": 0.0, "model_eval_s": 0.0, "dreaming_s": 0.0}
         self.errors: dict = {}
+        self.refits: list[dict] = []        # each refit's step, fit and held-out errors: dream/report.md
         self._pending: dict | None = None   # a resumed run's model weights, loaded at its first phase
 
     # ------------------------------------------------------------------ schedule
@@ -165,6 +166,7 @@ class WorldModelDreams:
                              starts_from(real, c.rollouts, c.context_frames), c.horizon, self._dream_replay(learner))
         self.seconds["dreaming_s"] += time.perf_counter() - t0
         n["dream_steps"] += stored
+        self._write_report()
         return {"dream_phase_steps": stored, **row}
 
     def _dream_replay(self, learner: DQNLearner) -> ReplayBuffer:
@@ -203,10 +205,12 @@ class WorldModelDreams:
         t0 = time.perf_counter()
         self.errors = self._measure(real, held) if len(held) else {}
         self.seconds["model_eval_s"] += time.perf_counter() - t0
-        self._save(env_steps)
         last = {k: float(np.mean([x[k] for x in losses[-20:]])) for k in losses[0]} if losses else {}
-        return {"model_fit_steps": steps, "model_fit_phase_s": round(fit_s, 3),
-                **{f"model_loss_{k}": v for k, v in last.items()}, **self.errors}
+        row = {"model_fit_steps": steps, "model_fit_phase_s": round(fit_s, 3),
+               **{f"model_loss_{k}": v for k, v in last.items()}, **self.errors}
+        self.refits.append({"step": env_steps, **row})
+        self._save(env_steps)
+        return row
 
     def _measure(self, real: ReplayBuffer, held: np.ndarray) -> dict:
         c = self.cfg
@@ -231,6 +235,11 @@ class WorldModelDreams:
                 old.unlink(missing_ok=True)
         atomic_write_json(self.dir / "accounting.json", {"step": env_steps, **self.fields(), **self.errors})
 
+    def _write_report(self) -> None:
+        """``dream/report.md``, rewritten after every phase: the refits so far, the counters, the picture."""
+        image = "continuations.png" if (self.dir / "continuations.png").is_file() else None
+        atomic_write_text(self.dir / "report.md", report_page(self.refits, self.fields(), image))
+
     # ------------------------------------------------------------------ rows and state
     def fields(self) -> dict:
         """Added to the run's progress and evaluation rows: dream counts and seconds, apart from the real."""
@@ -242,7 +251,7 @@ class WorldModelDreams:
     def state_dict(self) -> dict:
         self.fields()
         return {"counts": dict(self.counts), "seconds": dict(self.seconds), "errors": self.errors,
-                "rng": self.rng.bit_generator.state}
+                "refits": list(self.refits), "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict) -> None:
         if not state:
@@ -250,6 +259,7 @@ class WorldModelDreams:
         self.counts.update({k: int(v) for k, v in state["counts"].items()})
         self.seconds.update({k: float(v) for k, v in state["seconds"].items()})
         self.errors = dict(state.get("errors") or {})
+        self.refits = list(state.get("refits") or [])
         self.rng.bit_generator.state = state["rng"]
         if self.mixed is not None:
             self.mixed.imagined_sampled = self.counts["imagined_sampled"]

@@ -80,11 +80,28 @@ def task_videos(policy, cfg: RunConfig, out: Path) -> tuple[list[dict], list[str
     return m["videos"], video_markdown(m["videos"], "videos", caption)
 
 
+def dream_lines(run_dir: Path, out: Path) -> list[str]:
+    """The report's lines for a run that dreamt in a world model (``dream:``): the picture of real frames
+    beside dreamed continuations and a link to the run's ``dream/report.md``; none without one."""
+    page = Path(run_dir) / "dream" / "report.md"
+    if not page.is_file():
+        return []
+    rel = page.parent.relative_to(out) if page.parent.is_relative_to(out) else page.parent
+    lines = ["## World-model dreams", "",
+             f"The world model this run dreamt in: its held-out errors at every refit, the dream steps and seconds "
+             f"are on [its page]({rel}/report.md)."]
+    if (page.parent / "continuations.png").is_file():
+        lines += ["", f"![real frames beside dreamed continuations]({rel}/continuations.png)", "",
+                  "For held-out real states of the last refit: the real frames (upper row of each pair) and the model's "
+                  "continuation under the same actions (lower row)."]
+    return lines
+
+
 def append_to_report(report: Path, lines: list[str]) -> None:
     """``lines`` at the end of a written report.md (rewritten whole: a killed run leaves the old one)."""
     if lines and report.is_file():
         atomic_write_text(report, report.read_text().rstrip("\n") + "\n\n" + "\n".join(lines).rstrip("\n") + "\n")
 
 
-__all__ = ["append_to_report", "check_envs", "find_run", "guide_note", "guide_summary", "hooks_for", "resumable", "task_videos",
+__all__ = ["append_to_report", "check_envs", "dream_lines", "find_run", "guide_note", "guide_summary", "hooks_for", "resumable", "task_videos",
            "train_config"]

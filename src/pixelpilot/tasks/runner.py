@@ -29,7 +29,7 @@ from pixelpilot.core.io import atomic_write_json
 from pixelpilot.evaluation.policy import load_policy
 from pixelpilot.runs import load_counters
 from pixelpilot.runs.outputs import check_output
-from pixelpilot.tasks.common import append_to_report, check_envs, resumable, task_videos, train_config
+from pixelpilot.tasks.common import append_to_report, check_envs, dream_lines, resumable, task_videos, train_config
 from pixelpilot.tasks.protocol import Task, TaskRun
 from pixelpilot.tasks.registry import TaskOptions, cli_overrides, get_task, packaged_config
 
@@ -122,7 +122,7 @@ def run_task(task: str | Task, options: TaskOptions, force: bool = False) -> dic
     metrics["videos"], video_lines = task_videos(policy, run.train_cfg, run.out)
     atomic_write_json(run.out / "metrics.json", metrics)
     task.report(run.out, metrics, run)
-    append_to_report(run.out / "report.md", video_lines)
+    append_to_report(run.out / "report.md", dream_lines(run.run_dir, run.out) + video_lines)
     return metrics
 
 
