@@ -17,7 +17,7 @@ from pixelpilot.config import config_from_dict, config_to_yaml
 from pixelpilot.core import faults
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.dreams.frames import context_slots, model_batch, runs_from
-from pixelpilot.dreams.imagine import MixedReplay, Starts, imagine
+from pixelpilot.dreams.imagine import MixedReplay, Starts, imagine, starts_from
 from pixelpilot.dreams.world_model import ModelBatch, ModelSettings, ModelShape, Prediction, WorldModel
 from pixelpilot.envs.pixels import RenderedObservation
 from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
@@ -122,6 +122,19 @@ def test_imagined_rollouts_start_from_the_replay_states_and_stop_at_predicted_te
         # a terminated rollout ends on the corner with the goal's reward
         if dist[i] <= horizon:
             assert dreams.frames[""][i, ended + 1, 0, 0, 0] == 255 and dreams.rewards[i, ended] == 1.0
+
+
+def test_rollout_starts_are_real_replay_states_with_their_own_episodes_context():
+    replay = stream([3, 4], [True, False])      # frame value = 10 * episode + t
+    start = starts_from(replay, 64, 3)
+    valid = set(replay.valid_indices().tolist())
+    assert set(start.slots.tolist()) <= valid and len(set(start.slots.tolist())) > 3
+    values = {f: int(replay.frames[""][0, f % replay.L][0, 0, 0]) for f in valid}
+    for obs, context, slot in zip(start.obs, start.context, start.slots):
+        v = values[int(slot)]
+        assert obs[0, 0, 0] == v == context[-1, 0, 0, 0]       # the state is the slot's own frame
+        first = 10 * (v // 10)                                  # its episode's first frame
+        assert context[:, 0, 0, 0].tolist() == [max(first, v - 2), max(first, v - 1), v]
 
 
 def test_a_mixed_draw_keeps_the_real_batch_and_interleaves_imagined_rows_batch_by_batch():
