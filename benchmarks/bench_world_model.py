@@ -19,6 +19,7 @@ import argparse
 import json
 import os
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -264,16 +265,31 @@ GOAL_SEEDS = 3
 GOAL_WORLDS = ("navigation", "illumination", "cartpole-pixels")   # the issue's two of three: its own and an external
 
 
-def coverage(worlds, seeds, runs: list[dict]) -> list[str]:
+def plan(worlds, seeds) -> dict[str, tuple[int, ...]]:
+    """World -> seeds: ``worlds`` entries are a name (the ``seeds`` given) or ``NAME:0,1`` (its own). Pure."""
+    out = {}
+    for w in worlds:
+        name, _, own = w.partition(":")
+        if name not in WORLDS:
+            print(f"world-model: unknown world {name!r}; use one of {', '.join(WORLDS)}", file=sys.stderr)
+            raise SystemExit(2)
+        out[name] = tuple(int(x) for x in own.split(",")) if own else tuple(seeds)
+    return out
+
+
+def coverage(seeds_of: dict[str, tuple[int, ...]], runs: list[dict]) -> list[str]:
     """What the section measured against what the goals ask (3 seeds; navigation, illumination and an
     external env), said plainly, and the machine's load during the runs. Pure."""
     out = []
-    if len(seeds) < GOAL_SEEDS:
-        out.append(f"**{len(seeds)} seed{'s' if len(seeds) > 1 else ''} per world ({', '.join(map(str, seeds))}), "
-                   f"not the goals' {GOAL_SEEDS}**: what fit the time on a shared 2-core machine" +
-                   (" (one seed has no interval)." if len(seeds) == 1 else
-                    f" (the t-intervals have {len(seeds) - 1} degree{'s' if len(seeds) > 2 else ''} of freedom)."))
-    missing = [w for w in GOAL_WORLDS if w not in worlds]
+    for w, seeds in seeds_of.items():
+        if len(seeds) < GOAL_SEEDS:
+            out.append(f"**{w}: {len(seeds)} seed{'s' if len(seeds) > 1 else ''} ({', '.join(map(str, seeds))}), "
+                       f"not the goals' {GOAL_SEEDS}**" + (" (one seed has no interval)." if len(seeds) == 1 else
+                                                           f" (t-intervals with {len(seeds) - 1} degree"
+                                                           f"{'s' if len(seeds) > 2 else ''} of freedom)."))
+    if any(len(s) < GOAL_SEEDS for s in seeds_of.values()):
+        out.append("That is what fit the time on a shared 2-core machine.")
+    missing = [w for w in GOAL_WORLDS if w not in seeds_of]
     if missing:
         out.append(f"**Not measured: {', '.join(missing)}.**")
     loads = [x for r in runs for x in r.get("load", [])]
@@ -285,10 +301,11 @@ def coverage(worlds, seeds, runs: list[dict]) -> list[str]:
 
 
 def main(worlds=("navigation", "cartpole-pixels"), seeds=(0, 1, 2), results: Path = RESULTS) -> str:
-    runs = [run_or_load(w, v, s, results) for w in worlds for s in seeds for v in ("real", "dream")]
+    seeds_of = plan(worlds, seeds)
+    runs = [run_or_load(w, v, s, results) for w, ss in seeds_of.items() for s in ss for v in ("real", "dream")]
     command = ("`.venv/bin/python benchmarks/run_all.py --only world-model --world-model-worlds "
                f"{' '.join(worlds)} --world-model-seeds {' '.join(map(str, seeds))}`")
-    return "\n".join([*kinds_section(worlds[:1], results), "", *coverage(worlds, seeds, runs),
+    return "\n".join([*kinds_section(list(seeds_of)[:1], results), "", *coverage(seeds_of, runs),
                       f"Command: {command}; each run's figures are kept in `runs/bench-world-model/`, a dream "
                       "run's page (`dream/report.md`, real frames beside dreamed continuations) in its `-page` "
                       "folder.", "", section(runs)])
@@ -296,16 +313,16 @@ def main(worlds=("navigation", "cartpole-pixels"), seeds=(0, 1, 2), results: Pat
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("--worlds", nargs="+", default=["navigation", "cartpole-pixels"], choices=list(WORLDS))
+    ap.add_argument("--worlds", nargs="+", default=["navigation", "cartpole-pixels"], help="NAME or NAME:0,1")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--results", type=Path, default=RESULTS)
     ap.add_argument("--kinds", action="store_true", help="only the conv / diffusion comparison")
     ap.add_argument("--only-run", metavar="WORLD:VARIANT:SEED", help="measure this one run (if missing) and stop")
     args = ap.parse_args()
     if args.kinds:
-        print("\n".join(kinds_section(args.worlds, args.results)))
+        print("\n".join(kinds_section(list(plan(args.worlds, args.seeds)), args.results)))
     elif args.only_run:
         w, v, s = args.only_run.split(":")
         run_or_load(w, v, int(s), args.results)
     else:
-        print(main(args.worlds, args.seeds, args.results))
+        print(main(tuple(args.worlds), tuple(args.seeds), args.results))

@@ -147,7 +147,7 @@ def main() -> None:
     ap.add_argument("--attack-defended", action="append", default=[], metavar="NAME=DIR",
                     help="attacks: an already defended copy of the illumination run")
     ap.add_argument("--world-model-worlds", nargs="+", default=["navigation", "cartpole-pixels"],
-                    help="world-model: the worlds compared (bench_world_model.WORLDS)")
+                    help="world-model: the worlds compared (bench_world_model.WORLDS), NAME or NAME:0,1 (its own seeds)")
     ap.add_argument("--world-model-seeds", type=int, nargs="+", default=[0, 1, 2], help="world-model: the seeds")
     args = ap.parse_args()
     previous = _sections(args.out)
