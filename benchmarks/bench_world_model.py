@@ -178,12 +178,19 @@ def random_replay(world: str, transitions: int, seed: int = 0) -> ReplayBuffer:
     cfg = world_config(world, "real", seed)
     envs = make_vector_env(cfg.env)
     try:
-        replay = ReplayBuffer(envs.single_observation_space, ReplaySettings(transitions + 64, envs.num_envs, frame_stack=
-                                                                            cfg.replay.frame_stack), verbose=False)
+        # room for 4x the transitions: each episode's end takes a slot that holds no transition (its final
+        # frame), so with navigation's few-step random episodes a replay of transitions + 64 slots never
+        # held ``transitions`` and this loop ran on forever
+        settings = ReplaySettings(4 * transitions + 64, envs.num_envs, frame_stack=cfg.replay.frame_stack)
+        replay = ReplayBuffer(envs.single_observation_space, settings, verbose=False)
         collector, rng = Collector(envs, replay), np.random.default_rng(seed)
         collector.reset(seed=seed)
-        while len(replay) < transitions:
+        for _ in range(4 * transitions):
+            if len(replay) >= transitions:
+                break
             collector.step(rng.integers(0, envs.single_action_space.n, envs.num_envs))
+        else:
+            raise RuntimeError(f"random_replay: {len(replay)} of {transitions} transitions after {4 * transitions} steps")
     finally:
         envs.close()
     return replay
