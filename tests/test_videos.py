@@ -15,8 +15,8 @@ from probe_runs import probe_config
 from pixelpilot.cli import main
 from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.evaluation.policy import load_policy
-from pixelpilot.evaluation.record import PANEL_HEIGHT, human_view
-from pixelpilot.reporting.video import GIF_FRAMES, LINE_PX, compose, panel
+from pixelpilot.evaluation.record import PANEL_HEIGHT, human_view, shows_a_sensor
+from pixelpilot.reporting.video import GIF_FRAMES, GIF_STRIDE, LINE_PX, FrameWorker, compose, panel
 from pixelpilot.tasks.common import task_videos
 from pixelpilot.training.loop import train
 from pixelpilot.worlds.navigation.env import NavigationEnv
@@ -55,10 +55,11 @@ def test_evaluate_video_writes_one_h264_mp4_per_episode(run, capsys):
     assert [v["seed"] for v in metrics["videos"]] == [1000000, 1000001] and metrics["episodes"] == 3
     for v in metrics["videos"]:
         n, size, _ = read_back(run / "videos" / v["mp4"])
-        # one frame per step; the 16 px sensor and the 16 px render, each scaled to the panel height
-        assert n == v["frames"] == EPISODE and size == (2 * PANEL_HEIGHT, PANEL_HEIGHT + STRIP)
+        # one frame per step; the 16 px sensor scaled to the panel height, shown once: the probe's render is
+        # that very image (shows_a_sensor)
+        assert n == v["frames"] == EPISODE and size == (PANEL_HEIGHT, PANEL_HEIGHT + STRIP)
         gif = iio.imread(run / "videos" / v["gif"])
-        assert gif.shape == (EPISODE // 2, (PANEL_HEIGHT + STRIP) // 2, PANEL_HEIGHT, 3)
+        assert gif.shape == (EPISODE // 2, (PANEL_HEIGHT + STRIP) // 2, PANEL_HEIGHT // 2, 3)
     assert not (run / "videos" / "episode_1000002.mp4").exists()
 
 
@@ -87,7 +88,8 @@ def test_periodic_evaluations_log_a_clip_to_tensorboard_when_asked(run, tmp_path
     clips = tensorboard_images(tmp_path / "r")["eval/episode"]
     assert [c.step for c in clips] == [200, 400]
     gif = clips[-1].encoded_image_string
-    assert gif[:6] == b"GIF89a" and (clips[-1].width, clips[-1].height) == (PANEL_HEIGHT, (PANEL_HEIGHT + STRIP) // 2)
+    assert gif[:6] == b"GIF89a" and (clips[-1].width, clips[-1].height) == (PANEL_HEIGHT // 2,
+                                                                          (PANEL_HEIGHT + STRIP) // 2)
     assert iio.imread(gif, index=None).shape[0] == EPISODE // 2  # every second step of the episode
     assert not (tmp_path / "r" / "videos").exists()
 
@@ -128,7 +130,43 @@ def test_the_navigation_world_gives_its_top_down_view():
     obs, _ = env.reset(seed=0)
     view = human_view(env)
     assert view is not None and view.ndim == 3 and view.shape[2] == 3 and view.dtype == np.uint8
+    assert shows_a_sensor(view, obs)  # the top-down map is what the agent sees: a video shows it once
     assert GIF_FRAMES == 60
+
+
+def test_a_view_that_is_a_sensor_pixel_for_pixel_is_shown_once():
+    cam = np.arange(3 * 4 * 5, dtype=np.uint8).reshape(3, 4, 5)
+    assert shows_a_sensor(cam.transpose(1, 2, 0).copy(), cam)
+    assert shows_a_sensor(cam.transpose(1, 2, 0).copy(), {"range": np.zeros(3, np.float32), "camera": cam})
+    other = cam.transpose(1, 2, 0).copy()
+    other[0, 0, 0] += 1
+    assert not shows_a_sensor(other, cam) and not shows_a_sensor(cam.transpose(2, 1, 0).copy(), cam)
+
+
+def test_the_worker_keeps_frame_order_across_batches_and_gifs_every_second_frame(tmp_path):
+    """More frames than one batch to the worker holds: the MP4 has them all, in order; the GIF every
+    GIF_STRIDE-th of the first GIF_FRAMES * GIF_STRIDE, from its own ffmpeg."""
+    n, h, w = 3 * GIF_FRAMES * GIF_STRIDE, 64, 96
+    per_batch = FrameWorker.BATCH_BYTES // (h * w * 3)
+    assert n > 4 * per_batch
+    levels = [int(v) for v in np.linspace(16, 235, n)]  # frame i's grey level: its place in the episode
+    worker = FrameWorker().start()
+    try:
+        key = worker.open(tmp_path / "order.mp4", 10.0)
+        for v in levels:
+            worker.frame(key, "frame", np.full((h, w, 3), v, np.uint8))
+        worker.close(key)
+        (r,) = worker.results().values()
+    finally:
+        worker.shutdown()
+    assert r["frames"] == n and r["error"] is None
+    got, size, frames = read_back(r["mp4"])
+    assert got == n and size == (w, h)
+    assert np.abs(np.array([f.mean() for f in frames]) - levels).max() < 3
+    gif = iio.imread(r["gif"], index=None)
+    assert gif.shape == (GIF_FRAMES, h // 2, w // 2, 3)
+    assert np.abs(gif.reshape(GIF_FRAMES, -1).mean(axis=1) - levels[: 2 * GIF_FRAMES: 2]).max() < 6
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["order.gif", "order.mp4"]  # no partial files left
 
 
 def test_a_tasks_report_shows_eval_video_episodes(run, tmp_path):

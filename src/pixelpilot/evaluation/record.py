@@ -68,6 +68,17 @@ def as_numpy(seen: Any) -> Any:
     return {k: np.asarray(v) for k, v in seen.items()} if isinstance(seen, dict) else np.asarray(seen)
 
 
+def shows_a_sensor(view: np.ndarray, seen: Any) -> bool:
+    """Whether the world's view is one of the agent's image sensors, pixel for pixel (the illumination
+    camera's render is the very image the agent sees): a video then shows it once."""
+    for x in (seen.values() if isinstance(seen, dict) else [seen]):
+        x = np.asarray(x)
+        if x.ndim == 3 and x.shape[1:] == view.shape[:2] and x.shape[0] == view.shape[2] \
+                and np.array_equal(x.transpose(1, 2, 0), view):
+            return True
+    return False
+
+
 @dataclass
 class _Take:
     key: int
@@ -75,6 +86,7 @@ class _Take:
     ret: float = 0.0
     steps: int = 0
     view: np.ndarray | None = None
+    view_is_sensor: bool = False  # decided on the first frame (shows_a_sensor): no view drawn after it
 
 
 @dataclass
@@ -114,7 +126,7 @@ class EpisodeVideos:
     def transform(self, slots: list[int], batch: Any) -> Any:
         for s in slots:  # the view the agent's reading belongs to: before the step
             take = self._takes.get(self._slot_take.get(s, -1))
-            if take is not None:
+            if take is not None and not take.view_is_sensor:
                 take.view = human_view(self.envs[s])
         return batch
 
@@ -124,6 +136,8 @@ class EpisodeVideos:
             return
         take.ret += reward
         take.steps += 1
+        if take.steps == 1 and take.view is not None and shows_a_sensor(take.view, seen):
+            take.view_is_sensor, take.view = True, None
         lines = status_lines(take.steps, self._name(action), reward, take.ret, info, self.declared)
         self.worker.frame(take.key, "episode", as_numpy(seen), take.view, lines, self.height)
 
@@ -156,4 +170,4 @@ def env_fps(env: gym.Env) -> float:
 
 
 __all__ = ["EpisodeVideos", "PANEL_HEIGHT", "as_numpy", "env_fps", "episode_frame", "human_view", "make_video_env",
-           "status_lines"]
+           "shows_a_sensor", "status_lines"]

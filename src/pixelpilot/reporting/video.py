@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import cv2
-import imageio_ffmpeg
 import numpy as np
 
 FONT = cv2.FONT_HERSHEY_SIMPLEX
@@ -144,24 +143,27 @@ FRAMES: dict[str, Callable[..., np.ndarray]] = {"frame": np.asarray, "episode": 
                                                  "attack": attack_frame}
 
 
-def _ffmpeg_command(path: Path, gif: Path | None, size: tuple[int, int], fps: float) -> list[str]:
-    """One ffmpeg for an episode: raw yuv420p frames on stdin (OpenCV's conversion costs a twentieth
-    of ffmpeg's from RGB, measured 0.03 against ~0.35 ms a 384x228 frame) -> the MP4 and, from the same frames, the GIF
-    (every GIF_STRIDE-th of the first GIF_FRAMES * GIF_STRIDE, half size, one 64-colour palette)."""
+def _ffmpeg_command(exe: str, path: Path, size: tuple[int, int], fps: float) -> list[str]:
+    """The MP4's ffmpeg: raw yuv420p frames on stdin (OpenCV's conversion costs a twentieth of ffmpeg's
+    from RGB, measured 0.03 against ~0.35 ms a 384x228 frame)."""
     w, h = size
-    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-nostdin", "-y",
-           "-filter_threads", "1", "-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", f"{w}x{h}", "-r", f"{fps:g}",
-           "-i", "-",
-           # ultrafast, one thread: an evaluation's frames are small, and the encoder must not take the
-           # cores the rollout runs on (make bench: the time video adds to an evaluation)
-           "-map", "0:v", "-c:v", "libx264", "-preset", "ultrafast", "-crf", "23", "-threads", "1",
-           "-pix_fmt", "yuv420p", "-movflags", "+faststart", "-f", "mp4", str(path)]
-    if gif is not None:
-        graph = (f"trim=end_frame={GIF_FRAMES * GIF_STRIDE},select=not(mod(n\\,{GIF_STRIDE})),"
-                 f"setpts=N/({fps:g}/{GIF_STRIDE})/TB,scale={w // 4 * 2}:{h // 4 * 2}:flags=area,"
-                 "split[a][b];[a]palettegen=max_colors=64:stats_mode=full[p];[b][p]paletteuse=dither=none")
-        cmd += ["-map", "0:v", "-vf", graph, "-r", f"{fps / GIF_STRIDE:g}", "-loop", "0", "-f", "gif", str(gif)]
-    return cmd
+    # ultrafast, one thread: an evaluation's frames are small, and the encoder must not take the cores the
+    # rollout runs on (make bench: the time video adds to an evaluation)
+    return [exe, "-hide_banner", "-loglevel", "error", "-nostdin", "-y", "-f", "rawvideo", "-pix_fmt", "yuv420p",
+            "-s", f"{w}x{h}", "-r", f"{fps:g}", "-i", "-", "-c:v", "libx264", "-preset", "ultrafast", "-crf", "23",
+            "-threads", "1", "-pix_fmt", "yuv420p", "-movflags", "+faststart", "-f", "mp4", str(path)]
+
+
+def _gif_command(exe: str, path: Path, size: tuple[int, int], fps: float) -> list[str]:
+    """The GIF's ffmpeg, fed only the GIF's frames (every GIF_STRIDE-th of the first GIF_FRAMES * GIF_STRIDE):
+    half size, one 64-colour palette. A second output of the MP4's ffmpeg instead would see every frame
+    of the episode (its trim filter costs ~0.15 ms a frame after the GIF is done)."""
+    w, h = size
+    graph = (f"scale={w // 4 * 2}:{h // 4 * 2}:flags=area,"
+             "split[a][b];[a]palettegen=max_colors=64:stats_mode=full[p];[b][p]paletteuse=dither=none")
+    return [exe, "-hide_banner", "-loglevel", "error", "-nostdin", "-y", "-filter_threads", "1", "-f", "rawvideo",
+            "-pix_fmt", "yuv420p", "-s", f"{w}x{h}", "-r", f"{fps / GIF_STRIDE:g}", "-i", "-", "-vf", graph,
+            "-loop", "0", "-f", "gif", str(path)]
 
 
 def _bigger_pipe(fd: int) -> None:
@@ -173,15 +175,22 @@ def _bigger_pipe(fd: int) -> None:
 
 
 class _Episode:
-    """The worker's side of one video: its ffmpeg, started at the first frame (which fixes the size)."""
+    """The worker's side of one video: its ffmpeg (and the GIF's, while the GIF takes frames), started at the
+    first frame (which fixes the size)."""
 
-    def __init__(self, path: str, fps: float, gif: bool):
-        self.path, self.fps = Path(path), fps
+    def __init__(self, exe: str, path: str, fps: float, gif: bool):
+        self.exe, self.path, self.fps = exe, Path(path), fps
         self.tmp = self.path.with_name(f".{self.path.stem}.partial.mp4")
         self.tmp_gif = self.path.with_name(f".{self.path.stem}.partial.gif") if gif else None
         self.proc: subprocess.Popen | None = None
+        self.gif: subprocess.Popen | None = None
         self.size: tuple[int, int] | None = None
         self.frames, self.error = 0, None
+
+    def _start(self, cmd: list[str]) -> subprocess.Popen:
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        _bigger_pipe(proc.stdin.fileno())
+        return proc
 
     def add(self, frame: np.ndarray) -> None:
         if self.error is not None:
@@ -191,14 +200,17 @@ class _Episode:
             if self.proc is None:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
                 self.size = (frame.shape[1], frame.shape[0])
-                self.proc = subprocess.Popen(_ffmpeg_command(self.tmp, self.tmp_gif, self.size, self.fps),
-                                             stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                                             stderr=subprocess.PIPE)
-                _bigger_pipe(self.proc.stdin.fileno())
+                self.proc = self._start(_ffmpeg_command(self.exe, self.tmp, self.size, self.fps))
+                if self.tmp_gif is not None:
+                    self.gif = self._start(_gif_command(self.exe, self.tmp_gif, self.size, self.fps))
             elif (frame.shape[1], frame.shape[0]) != self.size:
                 frame = cv2.resize(frame, self.size, interpolation=cv2.INTER_AREA)
-            yuv = cv2.cvtColor(np.ascontiguousarray(frame), cv2.COLOR_RGB2YUV_I420)
-            self.proc.stdin.write(memoryview(yuv).cast("B"))
+            yuv = memoryview(cv2.cvtColor(np.ascontiguousarray(frame), cv2.COLOR_RGB2YUV_I420)).cast("B")
+            self.proc.stdin.write(yuv)
+            if self.gif is not None and self.frames % GIF_STRIDE == 0 and not self.gif.stdin.closed:
+                self.gif.stdin.write(yuv)
+                if self.frames // GIF_STRIDE == GIF_FRAMES - 1:
+                    self.gif.stdin.close()  # the GIF has its frames: it is written while the episode goes on
             self.frames += 1
         except Exception as exc:  # noqa: BLE001  (reported when the video is closed)
             self.error = f"{type(exc).__name__}: {exc}"
@@ -208,19 +220,26 @@ class _Episode:
             if f is not None:
                 f.unlink(missing_ok=True)
 
+    @staticmethod
+    def _finish(proc: subprocess.Popen) -> str | None:
+        """Close its input and wait: None, or ffmpeg's complaint."""
+        try:
+            proc.stdin.close()
+        except OSError:
+            pass
+        err = proc.stderr.read().decode(errors="replace").strip()
+        proc.stderr.close()
+        return None if proc.wait() == 0 else err[-400:]
+
     def close(self) -> dict:
         """Finish and rename into place: {mp4, gif (or None), frames, error (or None)}."""
         out = {"mp4": None, "gif": None, "frames": self.frames, "error": self.error}
         if self.proc is None:
             return out
-        try:
-            self.proc.stdin.close()
-        except OSError:
-            pass
-        err = self.proc.stderr.read().decode(errors="replace").strip()
-        if self.proc.wait() != 0 and out["error"] is None:
-            out["error"] = f"ffmpeg failed writing {self.path}: {err[-400:]}"
-        self.proc.stderr.close()
+        for proc, name in ((self.gif, self.tmp_gif), (self.proc, self.tmp)):
+            err = None if proc is None else self._finish(proc)
+            if err is not None and out["error"] is None:
+                out["error"] = f"ffmpeg failed writing {self.path.with_suffix(name.suffix)}: {err}"
         if out["error"] is not None:
             self._drop()
             return out
@@ -232,9 +251,10 @@ class _Episode:
         return out
 
     def abort(self) -> None:
-        if self.proc is not None:
-            self.proc.kill()
-            self.proc.wait()
+        for proc in (self.proc, self.gif):
+            if proc is not None:
+                proc.kill()
+                proc.wait()
         self._drop()
 
 
@@ -252,17 +272,19 @@ def _send(stream, message: tuple) -> None:
     stream.flush()
 
 
-def worker_main(inp=None, out=None) -> None:
-    """The frame worker's loop (this file run as a script): messages from the recorder on stdin, one
-    reply per closed video on stdout. ``("open", key, path, fps, gif)``, ``("frame", key, kind, args)``
-    (``FRAMES[kind](*args)``), ``("close", key)``, ``("abort", key)``; end of input aborts what is open."""
+def worker_main(inp=None, out=None, exe: str | None = None) -> None:
+    """The frame worker's loop (this file run as a script, ffmpeg's path its argument): messages from the
+    recorder on stdin, one reply per closed video on stdout. ``("open", key, path, fps, gif)``,
+    ``("frame", key, kind, args)`` (``FRAMES[kind](*args)``), ``("close", key)``, ``("abort", key)``; end of
+    input aborts what is open."""
     cv2.setNumThreads(1)  # one core's worth: the rollout keeps the others
     inp, out = inp or sys.stdin.buffer, out or sys.stdout.buffer
+    exe = exe or sys.argv[1]
     episodes: dict[int, _Episode] = {}
     while (msg := _read(inp)) is not None:
         op, key = msg[0], msg[1]
         if op == "open":
-            episodes[key] = _Episode(*msg[2:])
+            episodes[key] = _Episode(exe, *msg[2:])
         elif op == "frame":
             ep = episodes[key]
             try:
@@ -284,11 +306,15 @@ class FrameWorker:
     script: it imports OpenCV and numpy only, so it starts in a fraction of a second).
 
     The rollout only hands over what each frame is made of (the readings, the view, the text), a few
-    kilobytes; drawing and encoding run beside it, on another core where there is one, and never hold
-    the rollout's GIL (a drawing thread in the rollout's process did, and doubled that process's CPU
-    time: docs/videos.md). :meth:`results` waits for the videos closed so far."""
+    kilobytes, pickled at once (so later steps cannot change them) and written to the worker's pipe in
+    batches of up to BATCH_BYTES: a thread woken for every frame cost the rollout's process ~0.3 ms of CPU
+    a frame on a loaded machine, more than an illumination step (docs/videos.md). Drawing and encoding
+    run beside the rollout, on another core where there is one, and never hold the rollout's GIL (a
+    drawing thread in the rollout's process did, and doubled that process's CPU time). :meth:`results`
+    waits for the videos closed so far."""
 
-    QUEUE = 256  # messages in flight to the worker (a drone frame's inputs are ~170 kB)
+    BATCH_BYTES = 256 << 10  # a batch is handed over when it holds this much, or a video opens or closes
+    QUEUE = 64  # batches in flight to the worker (16 MiB at most)
 
     def __init__(self):
         self._proc: subprocess.Popen | None = None
@@ -298,6 +324,8 @@ class FrameWorker:
         self._cond = threading.Condition()
         self._log = None
         self._out: queue.Queue = queue.Queue(maxsize=self.QUEUE)
+        self._batch: list[bytes] = []
+        self._batch_bytes = 0
         self._error: BaseException | None = None
         self._threads: list[threading.Thread] = []
 
@@ -306,13 +334,18 @@ class FrameWorker:
         call this before making the envs)."""
         if self._proc is not None:
             return self
+        # imported here, not at the top: the worker runs this file and is handed ffmpeg's path, so it
+        # starts without imageio_ffmpeg (~0.05 s of CPU)
+        import imageio_ffmpeg
+
         self._log = tempfile.TemporaryFile()
         # -I: this file's folder is not put on sys.path (its modules' names must not shadow others)
-        self._proc = subprocess.Popen([sys.executable, "-I", str(Path(__file__).resolve())], stdin=subprocess.PIPE,
+        self._proc = subprocess.Popen([sys.executable, "-I", str(Path(__file__).resolve()),
+                                       imageio_ffmpeg.get_ffmpeg_exe()], stdin=subprocess.PIPE,
                                       stdout=subprocess.PIPE, stderr=self._log)
         _bigger_pipe(self._proc.stdin.fileno())
         # two threads that sleep in the pipe's write and read and hold the GIL only between them: one hands
-        # the rollout's messages over (so a worker still starting does not stop the rollout), one collects
+        # the rollout's batches over (so a worker still starting does not stop the rollout), one collects
         # the replies (one per video)
         self._threads = [threading.Thread(target=self._deliver, daemon=True),
                          threading.Thread(target=self._collect, daemon=True)]
@@ -342,7 +375,15 @@ class FrameWorker:
         if self._error is not None:
             raise RuntimeError(f"the video worker stopped: {self._stderr()}")
         data = pickle.dumps(message, protocol=5)
-        self._out.put(struct.pack("<Q", len(data)) + data)
+        self._batch.append(struct.pack("<Q", len(data)) + data)
+        self._batch_bytes += len(data) + 8
+        if message[0] != "frame" or self._batch_bytes >= self.BATCH_BYTES:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._batch:
+            self._out.put(b"".join(self._batch))
+            self._batch, self._batch_bytes = [], 0
 
     def _stderr(self) -> str:
         if self._log is None:
