@@ -5,8 +5,9 @@
 - Video: the same seeded evaluation of each world's default config and network (random weights: the
   frames, not the weights, cost the time) played without and with video, in turns (plain, video,
   plain, video), the faster of each kept: every episode recorded (the cost per recorded step), and
-  the config's ``eval.episodes`` with the first ``eval.video_episodes`` recorded (``evaluate --video 2``,
-  what a task's report records). Goal: video adds <= 15 %.
+  the config's ``eval.episodes`` with the first ``eval.video_episodes`` recorded (``evaluate --video 2``);
+  and the illumination task's own evaluation followed by the videos its report records (what
+  ``pixelpilot run illumination`` pays for them). Goal: video adds <= 15 %.
 - Serve: the illumination and the drone network exported to ONNX with the world's actuator, fed the
   frames of a recorded clip (the world's own observations, scaled to 320 px as a camera gives them),
   pinned to one core, sending to a local peer on 127.0.0.1 (a daliserver bridge for the lamps, a
@@ -46,6 +47,11 @@ from pixelpilot.evaluation.evaluate import run_episodes  # noqa: E402
 from pixelpilot.evaluation.policy import Policy  # noqa: E402
 from pixelpilot.evaluation.record import PANEL_HEIGHT  # noqa: E402
 from pixelpilot.models import build_q_network  # noqa: E402
+from pixelpilot.tasks.common import task_videos  # noqa: E402
+from pixelpilot.tasks.illumination import _evaluate_all  # noqa: E402
+from pixelpilot.tasks.illumination import training_config as illumination_training_config  # noqa: E402
+from pixelpilot.tasks.illumination.config import IlluminationTaskConfig  # noqa: E402
+from pixelpilot.tasks.illumination.data import training_data  # noqa: E402
 from pixelpilot.worlds.active_shooting.kinematics import STAY  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -97,34 +103,65 @@ def video_overhead(name: str, config: str, extra: dict, episodes: int | None, ho
     recorded = recorded or episodes
     policy = _policy(cfg, hold)
     run_episodes(policy, cfg, 1, cfg.eval.seed)  # warm-up: caches, lazy imports
-    plain, video, cpu_plain, cpu_video, load = [], [], [], [], []
+    plain, video, load = [], [], []
+    cpu = {"plain": [], "video": []}  # (this process, its children: the worker and its ffmpegs) per run
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(2):
-            t, c = time.perf_counter(), _cpu()
+            t, c = time.perf_counter(), _cpu_split()
             m = run_episodes(policy, cfg, episodes, cfg.eval.seed)
             plain.append(time.perf_counter() - t)
-            cpu_plain.append(_cpu() - c)
-            t, c = time.perf_counter(), _cpu()
+            cpu["plain"].append(np.subtract(_cpu_split(), c))
+            t, c = time.perf_counter(), _cpu_split()
             mv = run_episodes(policy, cfg, episodes, cfg.eval.seed, video=recorded, video_dir=Path(tmp) / str(i))
             video.append(time.perf_counter() - t)
-            cpu_video.append(_cpu() - c)
+            cpu["video"].append(np.subtract(_cpu_split(), c))
             assert mv["returns"] == m["returns"]  # recording does not change the episodes
             load.append(os.getloadavg()[0])
         steps = int(sum(v["frames"] for v in mv["videos"]))
         size = cv2.VideoCapture(str(Path(tmp) / "1" / mv["videos"][0]["mp4"]))
         wh = (int(size.get(cv2.CAP_PROP_FRAME_WIDTH)), int(size.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         size.release()
+    own_plain = min(c[0] for c in cpu["plain"])
+    own_video, children = min(c[0] for c in cpu["video"]), min(c[1] for c in cpu["video"])
     return {"world": name, "episodes": episodes, "recorded": recorded, "steps": steps, "size": wh,
             "load": (min(load), max(load)), "plain_s": min(plain),
             "video_s": min(video), "added": min(video) / min(plain) - 1.0,
-            "cpu_added": min(cpu_video) / min(cpu_plain) - 1.0}
+            "cpu_added": (own_video + children) / own_plain - 1.0,
+            # per recorded frame: what the evaluating process pays, and what the worker and ffmpeg pay
+            "own_ms": 1e3 * (own_video - own_plain) / steps, "worker_ms": 1e3 * children / steps,
+            "step_ms": 1e3 * own_plain / (m["mean_length"] * episodes)}
 
 
-def _cpu() -> float:
-    """CPU seconds of this process and its finished children (ffmpeg): on a shared machine the wall
-    clock also counts the time others hold the cores."""
+def task_overhead() -> dict:
+    """The illumination task's own evaluation (the paper's protocol: the DQN and four baselines on the
+    test and unseen vehicles, 2000 steps each, random weights) and, after it, the ``eval.video_episodes``
+    videos a task report records (``task_videos``: those episodes of the evaluation env played again,
+    their frames drawn): what ``pixelpilot run illumination`` pays for its videos. Renders the task's
+    studio data first where it is not cached (not timed)."""
+    cfg = load_config(ROOT / "configs" / "illumination.yaml")
+    task = IlluminationTaskConfig(**cfg.task)
+    train_cfg = illumination_training_config(cfg, task)
+    policy = _policy(train_cfg)
+    manifests, quality, data = training_data(train_cfg, task)
+    with tempfile.TemporaryDirectory() as tmp:
+        t, c = time.perf_counter(), _cpu_split()
+        _evaluate_all(task, manifests, quality, data, policy, lambda *a: None)
+        plain, cpu_plain, load = time.perf_counter() - t, sum(np.subtract(_cpu_split(), c)), [os.getloadavg()[0]]
+        t, c = time.perf_counter(), _cpu_split()
+        videos, _ = task_videos(policy, train_cfg, Path(tmp))
+        added, cpu_added = time.perf_counter() - t, sum(np.subtract(_cpu_split(), c))
+        load.append(os.getloadavg()[0])
+        cap = cv2.VideoCapture(str(Path(tmp) / "videos" / videos[0]["mp4"]))
+        wh = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+        cap.release()
+    return {"size": wh, "plain_s": plain, "video_s": plain + added, "added": added / plain, "cpu_added": cpu_added / cpu_plain,
+            "recorded": len(videos), "steps": sum(v["frames"] for v in videos), "load": (min(load), max(load))}
+
+
+def _cpu_split() -> tuple[float, float]:
+    """CPU seconds of this process, and of its finished children (the frame worker, with its ffmpegs)."""
     s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+    return s.ru_utime + s.ru_stime, c.ru_utime + c.ru_stime
 
 
 def _clip(env: gym.Env, path: Path, frames: int = 300) -> Path:
@@ -239,10 +276,17 @@ def main() -> str:
     for world in WORLDS:
         for r in (video_overhead(*world), video_overhead(*world[:3], None, world[4], VIDEO_EPISODES)):
             print(r, flush=True)
-            rows.append(f"| {r['world']} | {r['episodes']} | {r['recorded']} | {r['steps']} | "
+            rows.append(f"| {r['world']}: evaluate | {r['episodes']} | {r['recorded']} | {r['steps']} | "
                         f"{r['size'][0]}x{r['size'][1]} | {r['plain_s']:.2f} | {r['video_s']:.2f} | "
-                        f"{100 * r['added']:+.0f} % | {100 * r['cpu_added']:+.0f} % | "
+                        f"{100 * r['added']:+.0f} % | {100 * r['cpu_added']:+.0f} % | {r['step_ms']:.2f} | "
+                        f"{r['own_ms']:.2f} | {r['worker_ms']:.2f} | "
                         f"{r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
+    r = task_overhead()
+    print(r, flush=True)
+    rows.append(f"| illumination: the task's evaluation, then its report's videos | protocol + {r['recorded']} | "
+                f"{r['recorded']} | {r['steps']} | {r['size'][0]}x{r['size'][1]} | {r['plain_s']:.2f} | {r['video_s']:.2f} | "
+                f"{100 * r['added']:+.0f} % | {100 * r['cpu_added']:+.0f} % | - | - | - | "
+                f"{r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
     lat = []
     with tempfile.TemporaryDirectory() as tmp:
         for name, config, extra, goal in [("illumination", "illumination.yaml", {"resolution": 32}, 5.0),
@@ -258,16 +302,23 @@ def main() -> str:
             lat[-1] += f" <= {goal:g} ms: {'met' if worst <= goal else 'NOT met'} |"
     return "\n".join([
         "Episode videos: each world's default config (random weights; the drone holds its position after each "
-        "forward pass, so its episodes play their full 200 steps), the same seeded evaluation without and with "
-        "video, in turns, the faster of two each: every episode recorded, then the config's eval.episodes with the "
-        f"first {VIDEO_EPISODES} recorded (`evaluate --video {VIDEO_EPISODES}`, a task report's default). Panels "
-        f"{PANEL_HEIGHT} px high; the frames drawn in a worker process (pixelpilot.reporting.video.FrameWorker) and "
-        "encoded by one ffmpeg per video (imageio-ffmpeg's; libx264 ultrafast, CRF 23, one thread; the GIF from the "
-        "same frames); one torch thread. The CPU column adds the worker's and ffmpeg's seconds. Load: the 1-minute "
-        "load average after each run (2 cores). Command: `.venv/bin/python benchmarks/bench_rigs.py`.", "",
-        "| world | episodes | recorded | frames | video size | evaluation s | with video s | added (wall) | "
-        "added (CPU, worker and ffmpeg included) | load | goal <= 15 % (wall) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|", *rows, "",
+        "forward pass, so its episodes play their full 200 steps), the same seeded evaluation (`run_episodes`, what "
+        "`evaluate` plays) without and with video, in turns, the faster of two each: every episode recorded, then the "
+        f"config's eval.episodes with the first {VIDEO_EPISODES} recorded (`evaluate --video {VIDEO_EPISODES}`). The "
+        "last row is what `pixelpilot run illumination` pays: the task's own evaluation (the paper's protocol, the DQN "
+        "and four baselines on six vehicles, 2000 steps each), once, then the "
+        f"{VIDEO_EPISODES} videos its report records (`task_videos`: those evaluation episodes played again and drawn). "
+        f"Panels {PANEL_HEIGHT} px high; a view that is one of the sensors pixel for pixel (illumination) shown once; "
+        "the frames drawn in a worker process (pixelpilot.reporting.video.FrameWorker, handed batches of up to 256 kB) "
+        "and encoded by one ffmpeg per video (imageio-ffmpeg's; libx264 ultrafast, CRF 23, one thread; the GIF by "
+        "a second ffmpeg fed its 60 frames); one torch thread. CPU: this process and its children (the worker and its "
+        "ffmpegs); step: the evaluating process's CPU per env step without video; per frame: the CPU video adds to the "
+        "evaluating process, and the worker's and ffmpeg's. Load: the 1-minute load average after each run (2 cores). "
+        "Command: `.venv/bin/python benchmarks/bench_rigs.py`.", "",
+        "| world: what is timed | episodes | recorded | frames | video size | evaluation s | with video s | "
+        "added (wall) | added (CPU) | step CPU ms | rollout CPU ms / frame | worker + ffmpeg CPU ms / frame | load | "
+        "goal <= 15 % (wall) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|", *rows, "",
         "serve, decision to wire: a recorded clip of the world's observations (320 px, MJPG), one core "
         "(sched_setaffinity), onnxruntime one thread, the peer on 127.0.0.1 (DALI: a daliserver-protocol bridge, "
         "each DAPC waits for its reply; MAVLink: a vehicle in GUIDED, in a process of its own). Median over the clip after 20 warm-up "
