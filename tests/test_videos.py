@@ -63,6 +63,16 @@ def test_evaluate_video_writes_one_h264_mp4_per_episode(run, capsys):
     assert not (run / "videos" / "episode_1000002.mp4").exists()
 
 
+@pytest.mark.parametrize("command", [["evaluate", "--run", "RUN"], ["attack", "--run", "RUN", "--out", "OUT"]])
+def test_a_negative_video_count_is_one_line_and_exit_2(run, tmp_path, capsys, command):
+    before = sorted(p.name for p in run.iterdir())
+    argv = [str(run) if a == "RUN" else str(tmp_path / "attack") if a == "OUT" else a for a in command]
+    assert main([*argv, "--video", "-1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--video -1: give the number of episodes to record" in err and err.count("\n") == 0
+    assert sorted(p.name for p in run.iterdir()) == before and not (tmp_path / "attack").exists()
+
+
 def test_recording_does_not_change_the_evaluation(run):
     """The frames are drawn and encoded beside the rollout: the same episodes, figure for figure."""
     plain = evaluate_run(run, episodes=3, write=False)

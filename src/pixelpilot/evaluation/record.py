@@ -4,9 +4,10 @@ Each frame shows every sensor the agent sees (what it acted on), beside the worl
 person: a view the world already drew this step where it has one (``video_view()``: the drone's
 200 px render its face view is cut from), else its third-person or top-down camera
 (``render_overview()``, a second render per step), else ``env.render()`` of an env made with
-``render_mode="rgb_array"`` (the driving and robot worlds' chase camera, the navigation grid, the
-illumination camera); below them the step,
-the action's name, the reward, the return so far and the world's declared metrics on that step.
+``render_mode="rgb_array"`` (the driving and robot worlds' chase camera); a view that is one of the
+sensors pixel for pixel (the illumination camera, the navigation grid: what those agents see) is
+shown once, as that sensor. Below them the step, the action's name, the reward, the return so far
+and the world's declared metrics on that step.
 A frame is one agent step: the reading the agent acted on and the world's view at that moment (drawn
 before the step), the action it chose and what the step gave; an episode of T steps gives T frames.
 """
