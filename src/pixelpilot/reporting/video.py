@@ -157,7 +157,7 @@ def _ffmpeg_command(exe: str, path: Path, size: tuple[int, int], fps: float) -> 
 def _gif_command(exe: str, path: Path, size: tuple[int, int], fps: float) -> list[str]:
     """The GIF's ffmpeg, fed only the GIF's frames (every GIF_STRIDE-th of the first GIF_FRAMES * GIF_STRIDE):
     half size, one 64-colour palette. A second output of the MP4's ffmpeg instead would see every frame
-    of the episode (its trim filter costs ~0.15 ms a frame after the GIF is done)."""
+    of the episode, and its trim filter costs time on each after the GIF is done."""
     w, h = size
     graph = (f"scale={w // 4 * 2}:{h // 4 * 2}:flags=area,"
              "split[a][b];[a]palettegen=max_colors=64:stats_mode=full[p];[b][p]paletteuse=dither=none")
@@ -307,11 +307,10 @@ class FrameWorker:
 
     The rollout only hands over what each frame is made of (the readings, the view, the text), a few
     kilobytes, pickled at once (so later steps cannot change them) and written to the worker's pipe in
-    batches of up to BATCH_BYTES: a thread woken for every frame cost the rollout's process ~0.3 ms of CPU
-    a frame on a loaded machine, more than an illumination step (docs/videos.md). Drawing and encoding
-    run beside the rollout, on another core where there is one, and never hold the rollout's GIL (a
-    drawing thread in the rollout's process did, and doubled that process's CPU time). :meth:`results`
-    waits for the videos closed so far."""
+    batches of up to BATCH_BYTES, so the thread that writes them wakes once a batch, not once a frame.
+    Drawing and encoding run beside the rollout, on another core where there is one, and never hold the
+    rollout's GIL, as a drawing thread in the rollout's own process did (what each design cost:
+    docs/experiments/learners.md). :meth:`results` waits for the videos closed so far."""
 
     BATCH_BYTES = 256 << 10  # a batch is handed over when it holds this much, or a video opens or closes
     QUEUE = 64  # batches in flight to the worker (16 MiB at most)
