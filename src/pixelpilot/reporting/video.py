@@ -144,8 +144,8 @@ FRAMES: dict[str, Callable[..., np.ndarray]] = {"frame": np.asarray, "episode": 
 
 
 def _ffmpeg_command(exe: str, path: Path, size: tuple[int, int], fps: float) -> list[str]:
-    """The MP4's ffmpeg: raw yuv420p frames on stdin (OpenCV's conversion costs a twentieth of ffmpeg's
-    from RGB, measured 0.03 against ~0.35 ms a 384x228 frame)."""
+    """The MP4's ffmpeg: raw yuv420p frames on stdin (the worker converts them with OpenCV, far cheaper
+    than ffmpeg's conversion from RGB)."""
     w, h = size
     # ultrafast, one thread: an evaluation's frames are small, and the encoder must not take the cores the
     # rollout runs on (make bench: the time video adds to an evaluation)
