@@ -8,6 +8,8 @@ A figure is **stale** when any path it depends on (its world, task, learner, con
 the commit it was measured at and the working tree (``git diff --name-only COMMIT -- PATHS``): the
 figure then belongs to other code, and must be measured again (and its entry updated) or shown as
 stale. A commit this clone does not have counts as stale too: nothing can say the code is the same.
+A depends entry ``":(exclude)PATH"`` (git's pathspec) leaves out a file inside a listed folder whose
+change cannot move the figure, e.g. the video recorder (tests/test_videos.py::test_recording_does_not_change_the_evaluation).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ class Figure(BaseModel):
     machine: str                             # pixelpilot.core.machine.describe() of the machine it ran on
     commit: str = Field(min_length=7)        # the commit the code was at when it was measured
     date: str
-    depends: list[str] = Field(min_length=1)  # repository paths whose change makes it stale
+    depends: list[str] = Field(min_length=1)  # repository paths whose change makes it stale (":(exclude)P": not P)
     readme: bool = False                     # shown in the README's tasks table (as short())
 
     @model_validator(mode="after")

@@ -15,7 +15,8 @@
   date: "2026-12-24"
   depends: &illumination [src/pixelpilot/worlds/illumination, src/pixelpilot/tasks/illumination,
                           src/pixelpilot/training, src/pixelpilot/agents, src/pixelpilot/replay,
-                          src/pixelpilot/models, src/pixelpilot/evaluation, configs/illumination.yaml]
+                          src/pixelpilot/models, src/pixelpilot/evaluation, configs/illumination.yaml,
+                          ":(exclude)src/pixelpilot/evaluation/record.py"]
 - id: illumination.in_zone_unseen
   task: illumination
   what: in-zone fraction, unseen vehicles
@@ -38,3 +39,29 @@
   commit: "460a412eaf207404aba3c1da6f61988d166111e3"
   date: "2026-12-24"
   depends: *illumination
+- id: navigation.success_test
+  task: navigation
+  what: success rate on held-out test layouts (300 episodes, best checkpoint)
+  per_seed: {0: 0.95667, 1: 0.96667, 2: 0.96}
+  goal: ">= 0.95"
+  paper: "none given (paper 001 reports mean rewards, Table 2)"
+  digits: 3
+  readme: true
+  command: ".venv/bin/pixelpilot run navigation --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-15; 53 min each"
+  commit: "954d01a12434dbd9d0c3fab1a519355c213a1655"
+  date: "2026-12-24"
+  depends: &navigation [src/pixelpilot/worlds/navigation, src/pixelpilot/tasks/navigation,
+                        src/pixelpilot/training, src/pixelpilot/agents, src/pixelpilot/replay,
+                        src/pixelpilot/models, src/pixelpilot/evaluation, configs/navigation.yaml,
+                        ":(exclude)src/pixelpilot/evaluation/record.py"]
+- id: navigation.collision_test
+  task: navigation
+  what: collision rate on held-out test layouts (the failures are timeouts, 0.033-0.043)
+  per_seed: {0: 0.0, 1: 0.0, 2: 0.0}
+  digits: 3
+  command: ".venv/bin/pixelpilot run navigation --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-15; 53 min each"
+  commit: "954d01a12434dbd9d0c3fab1a519355c213a1655"
+  date: "2026-12-24"
+  depends: *navigation

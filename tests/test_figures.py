@@ -103,6 +103,7 @@ def test_the_shipped_figures_load_and_depend_on_paths_that_exist():
     assert figs, "docs/figures.yaml lists no headline figure"
     for f in figs:
         for p in f.depends:
+            p = p.removeprefix(":(exclude)")
             assert (ROOT / p).exists(), f"{f.id}: depends on {p}, which is not in the repository"
         assert len(f.per_seed) >= 3, f"{f.id}: a headline figure is a mean over 3 seeds or more"
 
