@@ -66,8 +66,8 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         b, last = r["best"], r["latest"]
-        better = "same" if b["step"] == last["step"] else (
-            "yes" if sign * (b["held_out"] - last["held_out"]) > 0 else "no")
+        diff = sign * (b["held_out"] - last["held_out"])
+        better = "same checkpoint" if b["step"] == last["step"] else ("yes" if diff > 0 else "equal" if diff == 0 else "no")
         print(f"| {r['out']} | {r['seed']} | {b['step']:,} | {b['periodic']} | {b['held_out']:.4f} | "
               f"{last['step']:,} | {last['periodic']} | {last['held_out']:.4f} | {better} |")
     if a.json:

@@ -10,8 +10,8 @@
   digits: 4
   readme: true
   command: ".venv/bin/pixelpilot run illumination --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; load average 5-15"
-  commit: "460a412eaf207404aba3c1da6f61988d166111e3"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-9"
+  commit: "960b87b25c277ce69be48b8bd723dad124a39579"
   date: "2026-12-24"
   depends: &illumination [src/pixelpilot/worlds/illumination, src/pixelpilot/tasks/illumination,
                           src/pixelpilot/training, src/pixelpilot/agents, src/pixelpilot/replay,
@@ -24,8 +24,8 @@
   goal: ">= 0.90"
   digits: 3
   command: ".venv/bin/pixelpilot run illumination --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; load average 5-15"
-  commit: "460a412eaf207404aba3c1da6f61988d166111e3"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-9"
+  commit: "960b87b25c277ce69be48b8bd723dad124a39579"
   date: "2026-12-24"
   depends: *illumination
 - id: illumination.recovery_ratio
@@ -35,8 +35,8 @@
   goal: "<= 1.2"
   digits: 2
   command: ".venv/bin/pixelpilot run illumination --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; load average 5-15"
-  commit: "460a412eaf207404aba3c1da6f61988d166111e3"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-9"
+  commit: "960b87b25c277ce69be48b8bd723dad124a39579"
   date: "2026-12-24"
   depends: *illumination
 - id: navigation.success_test
