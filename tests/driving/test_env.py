@@ -170,6 +170,15 @@ def test_episode_truncates_at_500_frames():
     ({"flat": "yes"}, "flat"),
     ({"lidar_thread": 1}, "lidar_thread"),
     ({"speedometer": True, "flat": True}, "speedometer"),
+    # the AEB's settings (issue 43): a bad one is refused before any scene is built
+    ({"aeb": "yes"}, "aeb"),
+    ({"aeb_penalty": 1.0}, "aeb_penalty"),
+    ({"aeb_penalty": True}, "aeb_penalty"),
+    ({"aeb_decel": 0.0}, "aeb_decel"),
+    ({"aeb_range": -5.0}, "aeb_range"),
+    ({"aeb_reaction_s": -0.1}, "aeb_reaction_s"),
+    ({"aeb_margin_m": -1.0}, "aeb_margin_m"),
+    ({"aeb_penalti": -1.0}, "aeb_penalti"),
 ])
 def test_bad_kwargs_are_one_line_errors(kwargs, name):
     with pytest.raises(PixelpilotError) as err:
