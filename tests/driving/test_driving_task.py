@@ -231,6 +231,8 @@ def test_the_plain_dqn_and_the_baselines_drive_without_the_aeb_whatever_the_run_
     results, _ = ev.evaluate_policies(load_policy(out / "run"), cfg, 1, 7, aeb=True, paths=1, frames=1)
     assert list(results) == ["dqn", "dqn_aeb", "lane_keeper", "random"]
     assert seen == [False, True, False, False]
+    results, _ = ev.evaluate_policies(load_policy(out / "run"), cfg, 1, 7, aeb=True, paths=1, frames=1, baselines=False)
+    assert list(results) == ["dqn", "dqn_aeb"] and seen[4:] == [False, True]
 
 
 def test_the_attack_study_attacks_the_agent_without_the_aeb(tiny_run, monkeypatch):
