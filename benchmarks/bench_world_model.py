@@ -155,10 +155,14 @@ def world_rows(world: str, runs: dict[str, list[dict]]) -> tuple[str, str]:
     fr, fd = [r["final"] for r in real], [r["final"] for r in dream]
     ratio = np.mean(fd) / np.mean(fr) if np.mean(fr) > 0 else float("nan")
     share = reach_share([r["curve"] for r in dream], float(np.mean(fr)))
+    own = float(np.mean([reach_share([r["curve"]], r["final"]) for r in real]))   # each real run, its own final
     wall = np.mean([r["train_s"] for r in dream]) / np.mean([r["train_s"] for r in real])
+    real_s = {r["seed"]: r["train_s"] for r in real}
+    pairs = [d["train_s"] / real_s[d["seed"]] for d in dream if d["seed"] in real_s]   # each seed's, one after the other
+    spread = f", per seed {min(pairs):.2f}-{max(pairs):.2f}x" if len(pairs) > 1 else ""
     comp = (f"| {world} ({real[0]['metric']}) | {len(real)} | {_ci(fr)} | {_ci(fd)} | {ratio:.2f}x | "
-            f"{'not reached' if share is None else f'{share:.2f}'} | {np.mean([r['train_s'] for r in real]):.0f} s | "
-            f"{np.mean([r['train_s'] for r in dream]):.0f} s ({wall:.2f}x; model fit "
+            f"{'not reached' if share is None else f'{share:.2f}'} (real only: {own:.2f}) | {np.mean([r['train_s'] for r in real]):.0f} s | "
+            f"{np.mean([r['train_s'] for r in dream]):.0f} s ({wall:.2f}x{spread}; model fit "
             f"{np.mean([r['model_fit_s'] for r in dream]):.0f} s, dreaming {np.mean([r['dreaming_s'] for r in dream]):.0f} s) | "
             f"{int(np.mean([r['dream_steps'] for r in dream])):,} |")
     ms = [r["model"] for r in dream if r["model"]]
@@ -259,7 +263,9 @@ def section(results: list[dict]) -> str:
         f"DQN real-only vs DQN + world-model dreams (`dream:` {json.dumps(DREAM)}), {STEPS:,} real env steps each, "
         "one torch thread, final = the last periodic greedy evaluation; 95 % t-intervals over seeds; wall clock = "
         "training seconds, periodic evaluations excluded. Goals: dream / real >= 1.2x, real-only's final reached "
-        "in <= 0.6 of the real steps, wall clock <= 3x.", "",
+        "in <= 0.6 of the real steps, wall clock <= 3x. Share of steps: the first evaluated real step at which the "
+        "dream runs score real-only's mean final score, mean over seeds / the budget; in brackets, when the "
+        "real-only runs first scored their own final score.", "",
         "| world | seeds | real only | with dreams | dream / real | share of steps to real's final | real wall | "
         "dream wall | imagined steps |", "|---|---|---|---|---|---|---|---|---|", *comps, "",
         "Where the model errs (last refit of each dream run, held-out real transitions, mean over seeds): frame MSE on "
