@@ -231,3 +231,31 @@ def test_merged_props_show_the_same_classes_and_stay_out_of_rays_and_contacts():
     finally:
         for w in worlds:
             w.close()
+
+
+def test_a_world_renders_in_a_new_thread_after_another_thread_rendered():
+    """Ray Tune runs each trial of a reused worker in a new thread: the GL context a finished thread made
+    current must not stop the next thread's world from rendering (it failed with EGL_BAD_ACCESS)."""
+    import threading
+
+    import gymnasium as gym
+
+    import pixelpilot.envs  # noqa: F401  (registers the worlds)
+
+    frames, errors = [], []
+
+    def render():
+        try:
+            env = gym.make("pixelpilot/Driving-v0")
+            obs, _ = env.reset(seed=0)
+            frames.append(obs["camera"])
+            env.close()
+        except Exception as exc:  # noqa: BLE001  (a thread's exception is lost unless kept)
+            errors.append(exc)
+
+    for _ in range(2):
+        t = threading.Thread(target=render)
+        t.start()
+        t.join()
+    assert not errors, errors[0]
+    assert len(frames) == 2 and np.array_equal(frames[0], frames[1])

@@ -18,6 +18,7 @@ cloud image".
 from __future__ import annotations
 
 import os
+import threading
 from typing import Any
 
 import pixelpilot.core.gl  # noqa: F401  (before mujoco: picks the offscreen GL backend)
@@ -79,26 +80,33 @@ def geom_classes(model: mujoco.MjModel) -> np.ndarray:
     return lut
 
 
-_GL: dict[str, Any] = {}
+_GL: dict[str, Any] = {}     # "pid": the process the contexts belong to; "local": each thread's context
+_GL_LOCAL = threading.local()
 
 
 def _shared_gl_context():
-    """One offscreen GL context per process, shared by every model's render context: creating a context
-    costs ~100 ms on llvmpipe, a model's MjrContext in an existing one ~5 ms, so a new road per reset
-    stays cheap. A forked child (AsyncVectorEnv) makes its own, unless the parent already had one:
-    EGL hangs in a child forked after it was initialised, so that is refused with the fix."""
+    """One offscreen GL context per thread, shared by every model's render context made in that thread:
+    creating a context costs ~100 ms on llvmpipe, a model's MjrContext in an existing one ~5 ms, so a new
+    road per reset stays cheap. Per thread, because EGL makes a context current in one thread only (a
+    second thread gets EGL_BAD_ACCESS, even after the first has ended), and Ray Tune runs each trial of
+    a reused worker process in a new thread. A forked child (AsyncVectorEnv) makes its own, unless the
+    parent already had one: EGL hangs in a child forked after it was initialised, so that is refused
+    with the fix."""
     if _GL.get("pid") != os.getpid():
         if "pid" in _GL:
             raise PixelpilotError(
                 "a road world was rendered in this process's parent before it forked, and EGL cannot start "
                 "again in a forked child; use AsyncVectorEnv(..., context='spawn') or make the envs only "
                 "in the workers")
+        _GL["pid"] = os.getpid()
+    ctx = getattr(_GL_LOCAL, "ctx", None)
+    if ctx is None:
         from mujoco import gl_context
         if gl_context.GLContext is None:
             raise RuntimeError("MuJoCo has no offscreen GL backend (MUJOCO_GL)")
-        _GL["ctx"], _GL["pid"] = gl_context.GLContext(64, 64), os.getpid()
-    _GL["ctx"].make_current()
-    return _GL["ctx"]
+        ctx = _GL_LOCAL.ctx = gl_context.GLContext(64, 64)
+    ctx.make_current()
+    return ctx
 
 
 class Camera:
