@@ -6,7 +6,7 @@ STAMP     := $(VENV)/.installed
 APT_STAMP := $(VENV)/.apt
 OUT       ?= runs/demo
 # pytest workers of make test / test-slow (pytest-xdist): one per core of the 2-core machine the fast
-# tier is sized for (288 s with 2, ~525 s with one); TEST_WORKERS=0 runs in one process
+# tier is sized for (267-300 s with 2, ~525 s with one); TEST_WORKERS=0 runs in one process
 TEST_WORKERS ?= 2
 ARGS      ?=
 export MUJOCO_GL ?= egl
