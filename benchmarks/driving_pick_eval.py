@@ -23,7 +23,7 @@ from pixelpilot.core.io import atomic_write_json
 from pixelpilot.evaluation.policy import load_policy
 from pixelpilot.tasks.driving import goals
 from pixelpilot.tasks.driving.config import DrivingTaskConfig, heldout_config
-from pixelpilot.tasks.driving.evaluate import AEB_POLICY, evaluate_policies
+from pixelpilot.tasks.driving.evaluate import AEB_POLICY, evaluate_policies, policy_names
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> dict:
     policy = load_policy(a.run, checkpoint=a.checkpoint)
     started = time.perf_counter()
     results, _ = evaluate_policies(policy, heldout_config(policy.config, task), task.eval_episodes, task.eval_seed,
-                                   aeb=True, baselines=False, paths=1, frames=1)
+                                   paths=1, frames=1, names=policy_names(aeb=True, baselines=False))
     out = {"run": str(a.run), "checkpoint": a.checkpoint, "checkpoint_step": policy.step,
            "episodes": a.episodes, "seconds": round(time.perf_counter() - started, 1),
            "policies": results, "goals": goals(results, task)}

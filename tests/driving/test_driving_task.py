@@ -228,10 +228,12 @@ def test_the_plain_dqn_and_the_baselines_drive_without_the_aeb_whatever_the_run_
         return make(env_cfg, evaluation=evaluation)
 
     monkeypatch.setattr(ev, "make_env", recording)
-    results, _ = ev.evaluate_policies(load_policy(out / "run"), cfg, 1, 7, aeb=True, paths=1, frames=1)
+    results, _ = ev.evaluate_policies(load_policy(out / "run"), cfg, 1, 7, paths=1, frames=1,
+                                    names=ev.policy_names(aeb=True))
     assert list(results) == ["dqn", "dqn_aeb", "lane_keeper", "random"]
     assert seen == [False, True, False, False]
-    results, _ = ev.evaluate_policies(load_policy(out / "run"), cfg, 1, 7, aeb=True, paths=1, frames=1, baselines=False)
+    results, _ = ev.evaluate_policies(load_policy(out / "run"), cfg, 1, 7, paths=1, frames=1,
+                                    names=ev.policy_names(aeb=True, baselines=False))
     assert list(results) == ["dqn", "dqn_aeb"] and seen[4:] == [False, True]
 
 

@@ -33,7 +33,7 @@ from pixelpilot.reporting.logger import read_progress
 from pixelpilot.tasks.common import check_envs, guide_note, guide_summary
 from pixelpilot.tasks.driving.attacks import run_attack_study
 from pixelpilot.tasks.driving.config import ENV_ID, MAX_SEED, DrivingTaskConfig, heldout_config
-from pixelpilot.tasks.driving.evaluate import AEB_POLICY, evaluate_policies
+from pixelpilot.tasks.driving.evaluate import AEB_POLICY, evaluate_policies, policy_names
 from pixelpilot.tasks.driving.report import write_report
 from pixelpilot.tasks.protocol import Task, TaskRun, without_task_section
 
@@ -78,7 +78,7 @@ def evaluate_trained(policy: Policy, cfg: RunConfig, task: DrivingTaskConfig, ru
     """The DQN, the lane keeper and a random policy on held-out roads; then the attack study."""
     results, run.state["traces"] = evaluate_policies(policy, heldout_config(cfg, task), task.eval_episodes,
                                                      task.eval_seed, task.eval_num_envs, task.trajectory_episodes,
-                                                     task.strip_frames, aeb=task.aeb)
+                                                     task.strip_frames, policy_names(aeb=task.aeb))
     counters = run.counters
     metrics: dict = {
         # headline numbers first (the CLI prints the first scalars)

@@ -126,18 +126,23 @@ def summary(values: dict[str, list[float]], ep: Episodes, n_actions: int) -> dic
     return out
 
 
+def policy_names(aeb: bool = False, baselines: bool = True) -> tuple[str, ...]:
+    """The policies an evaluation plays: the DQN, with ``aeb`` also the DQN with the car's emergency
+    braking on (``AEB_POLICY``), with ``baselines`` the lane keeper and the random policy (their figures do
+    not depend on the run)."""
+    names = ("dqn", AEB_POLICY, *POLICIES[1:]) if aeb else POLICIES
+    return names if baselines else tuple(n for n in names if n in ("dqn", AEB_POLICY))
+
+
 def evaluate_policies(policy, cfg: RunConfig, episodes: int, seed: int, num_envs: int = 1,
-                      paths: int = 4, frames: int = 6, aeb: bool = False,
-                      baselines: bool = True) -> tuple[dict, dict[str, Trace]]:
-    """Each policy on episodes seeded ``seed + i`` of ``cfg``'s evaluation env: (metrics per policy,
-    its trace). With ``aeb`` also the DQN with the car's emergency braking on (``AEB_POLICY``); without
-    ``baselines`` the DQN only (the lane keeper's and the random policy's figures do not depend on the run)."""
+                      paths: int = 4, frames: int = 6,
+                      names: tuple[str, ...] = POLICIES) -> tuple[dict, dict[str, Trace]]:
+    """Each policy of ``names`` (:func:`policy_names`) on episodes seeded ``seed + i`` of ``cfg``'s
+    evaluation env: (metrics per policy, its trace)."""
     seeds = [seed + i for i in range(episodes)]
     kw = {**cfg.env.kwargs, **cfg.env.eval_kwargs}
     steps = -(-int(kw.get("max_frames", 500)) // int(kw.get("frames_per_step", 3)))
     results, traces = {}, {}
-    names = ("dqn", AEB_POLICY, *POLICIES[1:]) if aeb else POLICIES
-    names = names if baselines else tuple(n for n in names if n in ("dqn", AEB_POLICY))
     # "dqn" and the baselines always drive without the car's AEB (whatever the run's env kwargs say), AEB_POLICY with it
     env_cfgs = {on: cfg.env.model_copy(update={"eval_kwargs": {**cfg.env.eval_kwargs, "aeb": on}}) for on in (False, True)}
     for name in names:
@@ -155,4 +160,4 @@ def evaluate_policies(policy, cfg: RunConfig, episodes: int, seed: int, num_envs
     return results, traces
 
 
-__all__ = ["CRASH_LOOKBACK_STEPS", "EPISODE_KEYS", "POLICIES", "Trace", "crashes", "evaluate_policies"]
+__all__ = ["CRASH_LOOKBACK_STEPS", "EPISODE_KEYS", "POLICIES", "Trace", "crashes", "evaluate_policies", "policy_names"]
