@@ -18,6 +18,7 @@ from pixelpilot.config.loader import ConfigError
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.runs.checkpoints import Checkpointer
 from pixelpilot.tasks.registry import TASKS, TaskOptions, get_task, task_summaries
+from pixelpilot.tasks.pick import confirmed
 from pixelpilot.tasks.runner import run_task
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -65,6 +66,28 @@ def test_a_rerun_re_evaluates_a_finished_run_without_training(finished):
     assert (out / "run" / "progress.jsonl").read_text() == before
     assert again["episodes"] == 3 and again["checkpoint_step"] == first["checkpoint_step"]
     assert json.loads((out / "metrics.json").read_text())["episodes"] == 3
+
+
+def test_confirm_episodes_re_picks_a_finished_run_on_fresh_episodes(finished):
+    out, cfg, first = finished
+    best_step = Checkpointer(out / "run").load_best()[1]
+    assert best_step < first["train_env_steps"]  # the probe's best is an earlier checkpoint: there is a choice
+    before = (out / "run" / "progress.jsonl").read_text()
+    m = run_task(PROBE, TaskOptions(out=out, config=cfg, overrides=["eval.confirm_episodes=6"], quiet=True))
+    assert (out / "run" / "progress.jsonl").read_text() == before  # not part of the run's identity: no training
+    pick = m["checkpoint_pick"]
+    assert pick["episodes"] == 6 and pick["seed"] == 1_000_000 + 5  # after the periodic evaluation's 5 seeds
+    assert (pick["best"]["step"], pick["latest"]["step"]) == (best_step, first["train_env_steps"])
+    ahead = pick["best"]["mean_return"] > pick["latest"]["mean_return"]  # the probe's best_metric
+    assert pick["chosen"] == ("best" if ahead else "latest") == m["checkpoint"]
+    assert m["checkpoint_step"] == pick[pick["chosen"]]["step"]
+    assert "## Checkpoint choice" in (out / "report.md").read_text()
+
+
+def test_confirmation_keeps_the_best_only_where_it_is_ahead():
+    assert confirmed(2.0, 1.0, higher=True) and not confirmed(1.0, 1.0, higher=True)
+    assert confirmed(0.1, 0.2, higher=False) and not confirmed(0.3, 0.2, higher=False)
+    assert not confirmed(float("nan"), 0.2, higher=False) and confirmed(0.1, float("nan"), higher=False)
 
 
 def test_a_killed_task_resumes_from_its_last_checkpoint(tmp_path):

@@ -280,6 +280,10 @@ class EvalConfig(_Section):
     # video writer makes, its first 120 steps at half size, in the Images tab); off: it costs that
     # episode's drawing and encoding at every evaluation. Not part of the run's identity (resume ignores it)
     tensorboard_video: bool = False
+    # pixelpilot run: play checkpoints/best and the last checkpoint again on this many fresh episodes
+    # (pixelpilot.tasks.pick) and evaluate the best only where it is ahead there; 0 = the best as the
+    # periodic evaluation found it. Not part of the run's identity (a finished run is re-picked)
+    confirm_episodes: int = Field(0, ge=0, le=10_000)
 
 
 # Top-level sections that layers above ``config`` add (name -> pydantic model), e.g. ``defense``.

@@ -104,13 +104,14 @@ def check_no_links(folder: Path, what: str) -> None:
 
 def config_identity(cfg_dict: dict) -> dict:
     """What makes two configs the same run: everything but run-time choices (``train.device``,
-    ``env.ray_actors``: how many processes step the same envs, and ``eval.tensorboard_video``: what a
-    periodic evaluation also logs)."""
+    ``env.ray_actors``: how many processes step the same envs, ``eval.tensorboard_video``: what a
+    periodic evaluation also logs, and ``eval.confirm_episodes``: how a task picks among the weights)."""
     ident = json.loads(json.dumps(cfg_dict))
     if isinstance(ident.get("train"), dict):
         ident["train"].pop("device", None)
     if isinstance(ident.get("eval"), dict):
         ident["eval"].pop("tensorboard_video", None)
+        ident["eval"].pop("confirm_episodes", None)
     if isinstance(ident.get("env"), dict):
         ident["env"].pop("ray_actors", None)
     return ident

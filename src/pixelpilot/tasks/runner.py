@@ -7,7 +7,9 @@
     train     into ``OUT/run``, or resume it: a killed run goes on from its last checkpoint, a finished
               one is found finished and only re-evaluated; ``task.train=false`` (where a task has it)
               evaluates the run as it stands
-    pick      the checkpoint: the task's choice (best by default), the latest where the run has no best
+    pick      the checkpoint: the task's choice (best by default), the latest where the run has no best;
+              with ``eval.confirm_episodes`` the best only where it beats the latest on fresh episodes
+              (:mod:`pixelpilot.tasks.pick`, recorded as metrics.json's ``checkpoint_pick``)
     evaluate  then ``OUT/metrics.json`` (strict JSON: NaN and inf as null) and ``OUT/report.md``
     videos    ``eval.video_episodes`` episodes of the chosen checkpoint on the evaluation env as
               ``OUT/videos`` (MP4 + GIF), listed in metrics.json and shown at the end of report.md: every
@@ -30,6 +32,7 @@ from pixelpilot.evaluation.policy import load_policy
 from pixelpilot.runs import load_counters
 from pixelpilot.runs.outputs import check_output
 from pixelpilot.tasks.common import append_to_report, check_envs, dream_lines, resumable, task_videos, train_config
+from pixelpilot.tasks.pick import confirm_best, pick_lines
 from pixelpilot.tasks.protocol import Task, TaskRun
 from pixelpilot.tasks.registry import TaskOptions, cli_overrides, get_task, packaged_config
 
@@ -80,7 +83,15 @@ def train_or_resume(run: TaskRun) -> None:
 
 def pick_checkpoint(task: Task, run: TaskRun) -> str:
     best = task.checkpoint(run.settings) == "best" and (run.run_dir / "checkpoints" / "best").is_dir()
-    return "best" if best else "latest"
+    if not best:
+        return "latest"
+    if run.train_cfg.eval.confirm_episodes and load_policy(run.run_dir, checkpoint="best").step != \
+            run.counters.get("env_steps"):
+        run.say(f"checkpoint: confirming the best against the last on {run.train_cfg.eval.confirm_episodes} "
+                "fresh episodes ...")
+        run.state["checkpoint_pick"] = confirm_best(run.run_dir, run.train_cfg)
+        return run.state["checkpoint_pick"]["chosen"]
+    return "best"
 
 
 def finite(x):
@@ -106,7 +117,10 @@ def train_and_evaluate(task: Task, run: TaskRun) -> dict:
     train_or_resume(run)
     run.checkpoint = pick_checkpoint(task, run)
     policy = load_policy(run.run_dir, checkpoint=run.checkpoint)
-    return finite(task.evaluate(policy, run.train_cfg, run.settings, run))
+    metrics = finite(task.evaluate(policy, run.train_cfg, run.settings, run))
+    if "checkpoint_pick" in run.state:
+        metrics["checkpoint_pick"] = finite(run.state["checkpoint_pick"])
+    return metrics
 
 
 def run_task(task: str | Task, options: TaskOptions, force: bool = False) -> dict:
@@ -122,7 +136,8 @@ def run_task(task: str | Task, options: TaskOptions, force: bool = False) -> dic
     metrics["videos"], video_lines = task_videos(policy, run.train_cfg, run.out)
     atomic_write_json(run.out / "metrics.json", metrics)
     task.report(run.out, metrics, run)
-    append_to_report(run.out / "report.md", dream_lines(run.run_dir, run.out) + video_lines)
+    pick = pick_lines(run.state["checkpoint_pick"]) if "checkpoint_pick" in run.state else []
+    append_to_report(run.out / "report.md", pick + dream_lines(run.run_dir, run.out) + video_lines)
     return metrics
 
 
