@@ -116,6 +116,9 @@ eval:
   best_metric: mean_distance_error   # the best checkpoint by Table 2's figure, not by return (rare held
                                 # shots, ~100 a step, swing a 20-episode mean return: 80k was picked at
                                 # error 0.49 m over 120k at 0.37)
+  confirm_episodes: 100         # not in the paper: the best (on 20 episodes) kept only where it beats the
+                                # last checkpoint on 100 fresh ones (tasks/pick.py): seed 0 picked 40k at 0.139 m
+                                # over 100k at 0.145 m, within a 20-episode mean's noise
 task:                           # pixelpilot run active-shooting (tasks/active_shooting/config.py)
   eval_episodes: 500            # paper section 3: 500 episodes per split, for DRL, stay and scripted alike
   eval_splits: [train, test]    # paper Table 2
