@@ -161,3 +161,42 @@ def test_act_is_epsilon_greedy_over_the_batch():
     a = learner.act(obs, 0.5, np.random.default_rng(7))
     np.testing.assert_array_equal(a[~explore], greedy[~explore])
     np.testing.assert_array_equal(a[explore], random_actions[explore])
+
+
+def test_channels_last_feeds_the_convs_nhwc_with_the_same_q_values_and_is_off_by_default():
+    space = gym.spaces.Box(0, 255, (4, 1, 36, 36), np.uint8)   # a replay's stack: [B, K, C, H, W]
+    seen = {}
+
+    def build(**kw):
+        torch.manual_seed(0)
+        net = build_q_network(space, gym.spaces.Discrete(3), NetworkConfig(name="nature", layer_norm=True, **kw))
+        conv = next(m for m in net.modules() if isinstance(m, torch.nn.Conv2d))
+        conv.register_forward_pre_hook(lambda m, a: seen.__setitem__(
+            len(seen), a[0].is_contiguous(memory_format=torch.channels_last)))
+        return net
+
+    assert NetworkConfig(name="nature").channels_last is False
+    nchw, nhwc = build(), build(channels_last=True)
+    x = torch.randint(0, 256, (8, 4, 1, 36, 36), dtype=torch.uint8)
+    q0, q1 = nchw(x), nhwc(x)
+    assert list(seen.values()) == [False, True]
+    torch.testing.assert_close(q1, q0, rtol=1e-5, atol=1e-5)   # the same function, summed in another order
+    q0.pow(2).mean().backward()
+    q1.pow(2).mean().backward()
+    for a, b in zip(nchw.parameters(), nhwc.parameters()):
+        assert a.grad.is_contiguous() and b.grad.is_contiguous()   # the weights keep torch's layout
+        torch.testing.assert_close(b.grad, a.grad, rtol=1e-4, atol=1e-6)
+    # a sensor named by a bare tower name takes the network's setting
+    cfg = NetworkConfig(name="nature", channels_last=True, encoders={"camera": "nature"})
+    assert cfg.encoder_for("camera").channels_last is True
+
+
+def test_only_the_atari_configs_lay_images_out_channels_last():
+    from pathlib import Path
+
+    from pixelpilot.config import load_config
+
+    configs = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+    assert len(configs) > 10
+    on = {p.stem for p in configs if load_config(p, []).network.channels_last}
+    assert on == {"atari-dqn", "atari-pqn"}   # every other config's numbers stay NCHW's, to the bit

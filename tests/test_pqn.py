@@ -213,3 +213,21 @@ def test_every_agent_algo_the_config_accepts_has_its_loop_in_the_registry():
 
     assert set(get_args(AgentConfig.model_fields["algo"].annotation)) == set(LOOPS) == {"dqn", "pqn"}
     assert LOOPS["dqn"] is train_dqn and LOOPS["pqn"] is train_pqn
+
+
+def test_bootstrap_values_in_cpu_chunks_equal_one_forward_over_the_rollout():
+    import gymnasium as gym
+
+    from pixelpilot.agents.pqn import PQNLearner
+    from pixelpilot.config import AgentConfig, NetworkConfig
+    from pixelpilot.training import pqn as loop
+
+    space = gym.spaces.Box(0, 255, (3, 16, 16), np.uint8)
+    torch.manual_seed(0)
+    learner = PQNLearner(space, gym.spaces.Discrete(4), AgentConfig(algo="pqn"),
+                         NetworkConfig(name="conv", layers=[[8, 3, 1, 1], [16, 3, 2, 1]], fc_size=32, layer_norm=True))
+    rows = 2 * loop.VALUE_CHUNK["cpu"] + 37   # two whole chunks and a part
+    obs = np.random.default_rng(0).integers(0, 256, (rows, 3, 16, 16), dtype=np.uint8)
+    chunked = loop._next_values(learner, obs, rows)
+    assert chunked.shape == (rows,)
+    assert torch.equal(chunked, learner.max_q(obs))   # to the bit: the chunk size moves no PQN result

@@ -148,6 +148,10 @@ class EncoderConfig(_Section):
     layers: list[list[int]] | None = None
     dropout: float = Field(0.25, ge=0.0, lt=1.0)  # conv_pool network's Dropout layers
     layer_norm: bool = False  # LayerNorm after each hidden layer (conv: per channel map; FC; mlp)
+    # Image batches laid out NHWC (torch.channels_last) before the first conv: oneDNN's NHWC conv kernels,
+    # faster on CPUs for the Atari-sized nets (docs/experiments/atari.md), but summing in another order, so
+    # results differ from NCHW's in the last bits; off keeps every other config's numbers as they were
+    channels_last: bool = False
 
     @field_validator("layers")
     @classmethod
@@ -177,7 +181,8 @@ class NetworkConfig(EncoderConfig):
         if spec is None:
             return self
         if isinstance(spec, str):
-            return EncoderConfig(name=spec, dropout=self.dropout, layer_norm=self.layer_norm)
+            return EncoderConfig(name=spec, dropout=self.dropout, layer_norm=self.layer_norm,
+                                 channels_last=self.channels_last)
         return spec
 
 

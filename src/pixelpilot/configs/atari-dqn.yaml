@@ -24,6 +24,7 @@ env:
       train_only: true          # CleanRL ClipRewardEnv (np.sign); logged returns are the game's own score
 network:
   name: nature                  # CleanRL QNetwork: conv 32x8/4, 64x4/2, 64x3/1, FC 512
+  channels_last: true           # a CPU speed-up, not CleanRL's: NHWC conv kernels (last-bit differences)
 agent:
   algo: dqn
   double: false                 # CleanRL: plain DQN targets (max of the target network)

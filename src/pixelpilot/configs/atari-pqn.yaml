@@ -25,6 +25,7 @@ network:
   layer_norm: true              # ... each followed by LayerNorm (here GroupNorm(1, C) on the conv maps: the same
                                 # normalisation, per-channel affine instead of per-element); CleanRL also inits
                                 # orthogonally (sqrt 2), here torch's default init
+  channels_last: true           # a CPU speed-up, not CleanRL's: NHWC conv kernels (last-bit differences)
 agent:
   algo: pqn
   gamma: 0.99                   # CleanRL gamma

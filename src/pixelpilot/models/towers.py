@@ -37,11 +37,20 @@ from pixelpilot.core.errors import ConfigError
 
 
 class ImageInput(nn.Module):
-    """uint8 [B,(K,)C,H,W] -> float [B,K*C,H,W] in [0, 1]."""
+    """uint8 [B,(K,)C,H,W] -> float [B,K*C,H,W] in [0, 1]; with ``channels_last`` the batch is laid out
+    NHWC in memory (``torch.channels_last``, the same values and shape), so every conv after it runs
+    oneDNN's NHWC kernels. Those sum in another order than the NCHW ones: the Q-values differ in the
+    last bits, which is why it is a config key (``network.channels_last``) and off by default."""
+
+    def __init__(self, channels_last: bool = False):
+        super().__init__()
+        self.channels_last = channels_last
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.dim() == 5:
             x = x.flatten(1, 2)
+        if self.channels_last:  # on the uint8 batch: a quarter of the bytes a float one would move
+            x = x.contiguous(memory_format=torch.channels_last)
         return x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
 
 
@@ -179,7 +188,7 @@ def build_tower(space: gym.spaces.Space, cfg: EncoderConfig, where: str) -> tupl
     if ":" in cfg.name:
         shape = image_chw(space) if is_image(space) else tuple(space.shape)
         tower = plugin_tower(space, shape, cfg, where)
-        body = nn.Sequential(ImageInput(), tower) if is_image(space) else tower
+        body = nn.Sequential(ImageInput(cfg.channels_last), tower) if is_image(space) else tower
         return body, int(_out_dim(tower, shape)[1])
     if tower_name(cfg.name) not in TOWERS:
         raise ConfigError(f"{where}: unknown network {cfg.name!r}; choose one of: {', '.join(sorted(TOWERS))} "
@@ -191,7 +200,7 @@ def build_tower(space: gym.spaces.Space, cfg: EncoderConfig, where: str) -> tupl
                               "strided, conv_pool, two_branch or conv")
         c, h, w = image_chw(space)
         tower = fn(c, h, w, cfg, where)
-        return nn.Sequential(ImageInput(), tower), int(np.prod(_out_dim(tower, (c, h, w))[1:]))
+        return nn.Sequential(ImageInput(cfg.channels_last), tower), int(np.prod(_out_dim(tower, (c, h, w))[1:]))
     if isinstance(space, gym.spaces.Box):
         return nn.Flatten(), int(np.prod(space.shape))
     raise ConfigError(f"{where}: space {space} is not supported; pixelpilot networks take Box images "

@@ -37,7 +37,11 @@ from pixelpilot.training.device_rollout import DeviceRollout
 from pixelpilot.training.guide import Guide, apply_guide
 from pixelpilot.training.services import RunServices, TrainResult
 
-VALUE_CHUNK = 4096  # next observations valued per forward pass
+# next observations valued per forward pass: on a CPU a chunk whose activations stay in cache (an Atari
+# rollout's 1,024 stacks at once spill them to memory); an accelerator takes the large chunk. The values
+# are the same to the bit either way for every PQN config (docs/experiments/atari.md)
+VALUE_CHUNK = {"cpu": 256}
+VALUE_CHUNK_DEFAULT = 4096
 
 
 class Rollout:
@@ -151,8 +155,8 @@ class Minibatches:
 
 
 def _next_values(learner: PQNLearner, flat_next, count: int) -> torch.Tensor:
-    return torch.cat([learner.max_q(B.take(flat_next, slice(i, i + VALUE_CHUNK)))
-                      for i in range(0, count, VALUE_CHUNK)])
+    chunk = VALUE_CHUNK.get(learner.device.type, VALUE_CHUNK_DEFAULT)
+    return torch.cat([learner.max_q(B.take(flat_next, slice(i, i + chunk))) for i in range(0, count, chunk)])
 
 
 def q_lambda(learner: PQNLearner, ro: Rollout, demo_loss: bool) -> Flat:
