@@ -29,7 +29,7 @@ import torch
 
 from pixelpilot.config import config_from_dict, config_to_yaml, load_config
 from pixelpilot.core.io import atomic_write_json
-from pixelpilot.dreams.accounting import k_step_errors, one_step_errors
+from pixelpilot.dreams.accounting import error_by_step, k_step_errors, one_step_errors
 from pixelpilot.dreams.frames import model_batch, split_slots
 from pixelpilot.dreams.world_model import ModelSettings, ModelShape, WorldModel
 from pixelpilot.envs import make_vector_env
@@ -231,6 +231,37 @@ def compare_kinds(world: str, transitions: int, steps: int, k: int = 2) -> list[
 KIND_TRANSITIONS, KIND_STEPS = 2000, 150
 
 
+def probe_models(world: str, variants: dict[str, dict], transitions: int = 4000, steps: int = 300,
+                 by_step: int = 5, seed: int = 0) -> list[dict]:
+    """The dream runs' frame model (``DREAM``'s width, learning rate and batch) fitted ``steps`` Adam steps
+    under each of ``variants`` (name -> ModelSettings fields) on one random-policy replay of ``world``:
+    the held-out one-step errors, the moving-pixel error after 1..``by_step`` open-loop steps (the
+    horizon's measurement), reward and end errors, fit seconds."""
+    torch.set_num_threads(1)
+    replay = random_replay(world, transitions, seed)
+    train, held = split_slots(replay)
+    ch, h, w = replay.frames[next(iter(replay.frames))].shape[2:]
+    k, n_actions = DREAM["context_frames"], int(replay.actions.max()) + 1
+    out = []
+    for name, fields in variants.items():
+        rng = np.random.default_rng(seed)
+        settings = ModelSettings(**{"kind": "conv", "width": DREAM["width"], "learning_rate": 1e-3, **fields})
+        model = WorldModel(ModelShape(ch, h, w, k, n_actions), settings, seed=seed)
+        model.reward_spread = max(float(np.std(replay.rewards[np.divmod(train, replay.L)])), 1e-6)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            model.train_step(model_batch(replay, rng.choice(train, DREAM["model_batch_size"]), k))
+        fit_s = time.perf_counter() - t0
+        pick = rng.choice(held, min(512, len(held)), replace=False)
+        row = {"world": world, "variant": name, "fields": fields, "fit_steps": steps, "fit_s": round(fit_s, 1),
+               **one_step_errors(model, replay, pick, k), "by_step": error_by_step(model, replay, held, k, by_step)}
+        out.append(row)
+        print(json.dumps({k2: v for k2, v in row.items() if k2 != "by_step"}), flush=True)
+        print("  moving MSE by step (model / copy):", " ".join(
+            f"{r['model_moving_mse']:.4f}/{r['copy_moving_mse']:.4f}" for r in row["by_step"]), flush=True)
+    return out
+
+
 def kinds_rows(world: str, results: Path) -> list[str]:
     path = results / f"kinds-{world}.json"
     if path.is_file():
@@ -331,8 +362,15 @@ if __name__ == "__main__":
     ap.add_argument("--results", type=Path, default=RESULTS)
     ap.add_argument("--kinds", action="store_true", help="only the conv / diffusion comparison")
     ap.add_argument("--only-run", metavar="WORLD:VARIANT:SEED", help="measure this one run (if missing) and stop")
+    ap.add_argument("--probe", metavar="JSON", help="fit the frame model under these variants (name -> settings) "
+                    "on a random-policy replay of each world and print its errors (docs/experiments/learners.md)")
+    ap.add_argument("--probe-steps", type=int, default=300)
     args = ap.parse_args()
-    if args.kinds:
+    if args.probe:
+        rows = [r for w in plan(args.worlds, args.seeds) for r in probe_models(w, json.loads(args.probe),
+                                                                               steps=args.probe_steps)]
+        atomic_write_json(args.results / f"probe-{int(time.time())}.json", rows)
+    elif args.kinds:
         print("\n".join(kinds_section(list(plan(args.worlds, args.seeds)), args.results)))
     elif args.only_run:
         w, v, s = args.only_run.split(":")

@@ -18,7 +18,8 @@ from pixelpilot.core import faults
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.dreams.frames import context_slots, model_batch, runs_from
 from pixelpilot.dreams.imagine import MixedReplay, Starts, imagine, starts_from
-from pixelpilot.dreams.world_model import ModelBatch, ModelSettings, ModelShape, Prediction, WorldModel
+from pixelpilot.dreams.accounting import moving_mse
+from pixelpilot.dreams.world_model import ModelBatch, ModelSettings, ModelShape, Prediction, WorldModel, frame_mse
 from pixelpilot.envs.pixels import RenderedObservation
 from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
 from pixelpilot.tasks.common import dream_lines, train_config
@@ -49,6 +50,33 @@ def test_the_conv_model_learns_the_moving_dot_to_low_one_step_error():
     hit = (pred.next_frame.reshape(512, -1).argmax(1) == ev.next_frame.reshape(512, -1).argmax(1)).mean()
     assert hit > 0.95
     assert (pred.terminated == ev.terminated).mean() > 0.97
+
+
+def test_the_moving_weight_counts_changed_pixels_more_and_the_moving_error_reads_only_them():
+    last = torch.zeros(1, 1, 2, 2)
+    target = torch.tensor([[[[1.0, 0.0], [0.0, 0.0]]]])     # one pixel of four changes
+    pred = torch.tensor([[[[0.5, 0.5], [0.0, 0.0]]]])       # off by 0.5 on it and on one static pixel
+    assert frame_mse(pred, target, last).item() == pytest.approx(0.5 / 4)
+    # weight 3: the changed pixel counts 4, the others 1 -> (4 * 0.25 + 0.25) / 7
+    assert frame_mse(pred, target, last, moving_weight=3.0).item() == pytest.approx(1.25 / 7)
+    start = np.zeros((1, 1, 2, 2), np.uint8)
+    real = np.array([[[[255, 0], [0, 0]]]], np.uint8)
+    guess = np.array([[[[51, 255], [0, 0]]]], np.uint8)
+    assert moving_mse(guess, real, start) == pytest.approx(0.8 ** 2)   # the static pixel's error is not counted
+    assert moving_mse(guess, start, start) is None                    # nothing moved
+
+
+def test_heads_trained_on_predicted_frames_read_the_frame_models_output():
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    seen = []
+    model = WorldModel(ModelShape(1, SIZE, SIZE, 1, 4), ModelSettings("conv", width=8, heads_on="predicted"))
+    model.heads.register_forward_hook(lambda mod, args, out: seen.append(args[2].detach().clone()))
+    batch = dots(8, rng)
+    model.train_step(batch)
+    # a fresh conv model predicts "nothing moves": the heads saw the context's frame, not the real next one
+    np.testing.assert_array_equal((seen[0] * 255).round().numpy(), batch.context[:, -1].astype(np.float32))
+    assert not np.array_equal(batch.context[:, -1], batch.next_frame)
 
 
 def stream(lengths: list[int], terminated: list[bool]) -> ReplayBuffer:

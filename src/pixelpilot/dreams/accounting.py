@@ -24,6 +24,17 @@ def pixel_mse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.mean((a.astype(np.float32) / 255.0 - b.astype(np.float32) / 255.0) ** 2))
 
 
+def moving_mse(pred: np.ndarray, real: np.ndarray, start: np.ndarray) -> float | None:
+    """MSE on [0, 1] over the pixels where ``real`` differs from ``start`` (the frame the prediction
+    started from): the error on what moves, which a whole-frame MSE averages away when the moving
+    object is a few pixels. None when nothing moved. Pure."""
+    moved = real != start
+    if not moved.any():
+        return None
+    d = pred.astype(np.float32) / 255.0 - real.astype(np.float32) / 255.0
+    return float(np.mean(d[moved] ** 2))
+
+
 def one_step_errors(model: WorldModel, replay: ReplayBuffer, held: np.ndarray, k: int) -> dict:
     """One-step frame error, reward error and termination accuracy on the held-out slots ``held``."""
     mb = model_batch(replay, held, k)
@@ -31,6 +42,8 @@ def one_step_errors(model: WorldModel, replay: ReplayBuffer, held: np.ndarray, k
     term = mb.terminated
     row = {"model_one_step_mse": pixel_mse(pred.next_frame, mb.next_frame),
            "copy_one_step_mse": pixel_mse(mb.context[:, -1], mb.next_frame),
+           "model_one_step_moving_mse": moving_mse(pred.next_frame, mb.next_frame, mb.context[:, -1]),
+           "copy_one_step_moving_mse": moving_mse(mb.context[:, -1], mb.next_frame, mb.context[:, -1]),
            "reward_mae": float(np.mean(np.abs(pred.rewards - mb.rewards))),
            "mean_reward_mae": float(np.mean(np.abs(mb.rewards.mean() - mb.rewards))),
            "termination_accuracy": float(np.mean(pred.terminated == term)),
@@ -64,7 +77,24 @@ def k_step_errors(model: WorldModel, replay: ReplayBuffer, held: np.ndarray, k: 
     real, dreamt = open_loop(model, replay, starts, k, steps)
     first = model_batch(replay, starts, k).context[:, -1]
     return {"model_k_step_mse": pixel_mse(dreamt[:, -1], real[:, -1]), "copy_k_step_mse": pixel_mse(first, real[:, -1]),
+            "model_k_step_moving_mse": moving_mse(dreamt[:, -1], real[:, -1], first),
+            "copy_k_step_moving_mse": moving_mse(first, real[:, -1], first),
             "k_step_starts": int(len(starts))}
+
+
+def error_by_step(model: WorldModel, replay: ReplayBuffer, held: np.ndarray, k: int, steps: int) -> list[dict]:
+    """For j = 1..``steps`` open-loop steps from the held-out starts that have ``steps`` real steps
+    ahead: the whole-frame MSE and the MSE on the pixels that moved since the start (copying's moving
+    MSE is the moved pixels' own change): how many steps the model stays accurate, the ``horizon``."""
+    starts = runs_from(replay, held, steps)
+    if len(starts) == 0:
+        return []
+    real, dreamt = open_loop(model, replay, starts, k, steps)
+    first = model_batch(replay, starts, k).context[:, -1]
+    return [{"step": j + 1, "model_mse": pixel_mse(dreamt[:, j], real[:, j]), "copy_mse": pixel_mse(first, real[:, j]),
+             "model_moving_mse": moving_mse(dreamt[:, j], real[:, j], first),
+             "copy_moving_mse": moving_mse(first, real[:, j], first), "starts": int(len(starts))}
+            for j in range(steps)]
 
 
 def continuation_image(real: np.ndarray, dreamt: np.ndarray, path: Path, scale: int = 4) -> Path:
@@ -122,4 +152,4 @@ def _rgb(frame: np.ndarray) -> np.ndarray:
     return np.repeat(hwc[:, :, :1], 3, axis=2) if hwc.shape[2] < 3 else np.ascontiguousarray(hwc[:, :, :3])
 
 
-__all__ = ["continuation_image", "k_step_errors", "one_step_errors", "open_loop", "pixel_mse", "report_page"]
+__all__ = ["continuation_image", "error_by_step", "k_step_errors", "moving_mse", "one_step_errors", "open_loop", "pixel_mse", "report_page"]

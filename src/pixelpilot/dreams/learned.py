@@ -62,6 +62,8 @@ class WorldDreamConfig(BaseModel):
     learning_rate: float = Field(1e-3, gt=0.0, le=1.0)
     width: int = Field(32, ge=8)                   # channels of the model's first level (norm groups of 8)
     diffusion_steps: int = Field(3, ge=1, le=50)   # denoising steps per dreamed frame (DIAMOND: 3)
+    moving_weight: float = Field(0.0, ge=0.0, le=1000.0)  # extra frame-loss weight of the pixels that change
+    heads_on: Literal["real", "predicted"] = "real"  # next frame the reward/end heads train on (dreams: predicted)
     rollouts: int = Field(64, ge=1)                # imagined rollouts per phase, each from a real state
     dream_capacity: int = Field(20_000, ge=100)    # imagined transitions kept (a ring, like the replay's)
     epsilon: float | None = Field(None, ge=0.0, le=1.0)  # exploration in dreams (None: the learner's own)
@@ -180,7 +182,8 @@ class WorldModelDreams:
     def _new_model(self, real: ReplayBuffer, n_actions: int, train: np.ndarray) -> WorldModel:
         c = self.cfg
         ch, h, w = real.frames[next(iter(real.frames))].shape[2:]
-        settings = ModelSettings(c.kind, c.width, c.learning_rate, c.diffusion_steps)
+        settings = ModelSettings(c.kind, c.width, c.learning_rate, c.diffusion_steps,
+                                 moving_weight=c.moving_weight, heads_on=c.heads_on)
         with torch.random.fork_rng():  # the model's initialisation leaves the run's torch RNG as it was
             model = WorldModel(ModelShape(ch, h, w, c.context_frames, n_actions), settings, self.device,
                                seed=self.run_cfg.train.seed)

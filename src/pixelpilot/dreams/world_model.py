@@ -14,8 +14,13 @@ Two kinds of frame model, one interface (:class:`WorldModel`):
   cosine schedule with x0-prediction, sampled by DDIM in ``diffusion_steps`` steps (DIAMOND samples
   its EDM model in 3 steps). Slower than ``conv`` by the number of steps at sampling time.
 
-The heads (:class:`OutcomeHeads`) read the context, the action and the next frame (the real one in
-training, the predicted one in dreams) and give the reward (MSE on the reward divided by the real
+The frame loss may weight the pixels that change between the newest context frame and the real next
+frame (``moving_weight``: each such pixel counts ``1 + moving_weight`` times): in a world whose moving
+object is a few pixels (navigation's agent, CartPole's pole) the unweighted MSE is nearly all pixels
+that copying already gets right, and the model learns to blur the object away.
+
+The heads (:class:`OutcomeHeads`) read the context, the action and the next frame (``heads_on``: the
+real next frame in training, or the frame model's own prediction, as they read in dreams) and give the reward (MSE on the reward divided by the real
 rewards' spread, fixed at the first fit) and the termination logit (BCE, terminal rows weighted by the
 non-terminal to terminal ratio of the batch, capped at 20: terminations are rare).
 
@@ -66,6 +71,8 @@ class ModelSettings:
     learning_rate: float = 3e-4
     diffusion_steps: int = 3        # DDIM steps per sampled frame (diffusion only)
     train_timesteps: int = 1000     # DDPM noise levels in training (diffusion only; Ho et al. 2020)
+    moving_weight: float = 0.0      # extra weight of the pixels that change in the frame loss (0: plain MSE)
+    heads_on: Literal["real", "predicted"] = "real"   # the next frame the heads are trained on
 
 
 def to_unit(frames: torch.Tensor) -> torch.Tensor:
@@ -80,6 +87,20 @@ def flat_context(context: torch.Tensor) -> torch.Tensor:
     """[B, k, C, H, W] uint8 -> [B, k*C, H, W] floats in [0, 1]."""
     b, k, c, h, w = context.shape
     return to_unit(context).reshape(b, k * c, h, w)
+
+
+def moving_mask(last: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """1.0 where the next frame differs from the newest context frame (by more than rounding), else 0.0."""
+    return ((target - last).abs() > 0.5 / 255.0).float()
+
+
+def frame_mse(pred: torch.Tensor, target: torch.Tensor, last: torch.Tensor, moving_weight: float = 0.0) -> torch.Tensor:
+    """MSE with each pixel that changes between ``last`` and ``target`` weighted ``1 + moving_weight``
+    (the weights normalised to mean 1 per batch, so the loss stays on the plain MSE's scale). Pure."""
+    if moving_weight == 0.0:
+        return F.mse_loss(pred, target)
+    w = 1.0 + moving_weight * moving_mask(last, target)
+    return (w * (pred - target) ** 2).sum() / w.sum()
 
 
 def termination_loss(logits: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
@@ -124,8 +145,8 @@ class ConvFrameModel(nn.Module):
         return last + self.out(z)
 
     def loss(self, context: torch.Tensor, actions: torch.Tensor, target: torch.Tensor,
-             gen: torch.Generator | None = None) -> torch.Tensor:
-        return F.mse_loss(self(context, actions), target)
+             gen: torch.Generator | None = None, moving_weight: float = 0.0) -> torch.Tensor:
+        return frame_mse(self(context, actions), target, to_unit(context[:, -1]), moving_weight)
 
     @torch.no_grad()
     def predict(self, context: torch.Tensor, actions: torch.Tensor, gen: torch.Generator | None = None) -> torch.Tensor:
@@ -164,11 +185,12 @@ class DiffusionFrameModel(nn.Module):
         return out[..., : noisy.shape[-2], : noisy.shape[-1]]
 
     def loss(self, context: torch.Tensor, actions: torch.Tensor, target: torch.Tensor,
-             gen: torch.Generator | None = None) -> torch.Tensor:
+             gen: torch.Generator | None = None, moving_weight: float = 0.0) -> torch.Tensor:
         x0, ctx = target * 2 - 1, flat_context(context) * 2 - 1
         t = torch.randint(0, self.noise.config.num_train_timesteps, (len(x0),), generator=gen).to(x0.device)
         eps = torch.randn(x0.shape, generator=gen).to(x0.device)
-        return F.mse_loss(self._denoise(self.noise.add_noise(x0, eps, t), ctx, t, actions), x0)
+        last = to_unit(context[:, -1]) * 2 - 1
+        return frame_mse(self._denoise(self.noise.add_noise(x0, eps, t), ctx, t, actions), x0, last, moving_weight)
 
     @torch.no_grad()
     def predict(self, context: torch.Tensor, actions: torch.Tensor, gen: torch.Generator | None = None) -> torch.Tensor:
@@ -235,8 +257,12 @@ class WorldModel:
     def train_step(self, batch: ModelBatch) -> dict[str, float]:
         """One Adam step on frame + reward + termination losses; the three losses."""
         ctx, act, rew, term, nxt = self._tensors(batch)
-        frame_loss = self.frames.loss(ctx, act, nxt, self.gen)
-        out = self.heads(ctx, act, nxt)
+        frame_loss = self.frames.loss(ctx, act, nxt, self.gen, self.settings.moving_weight)
+        seen = nxt
+        if self.settings.heads_on == "predicted":   # the frame the heads will read in dreams, rounded as there
+            with torch.no_grad():
+                seen = torch.round(self.frames.predict(ctx, act, self.gen) * 255.0) / 255.0
+        out = self.heads(ctx, act, seen)
         reward_loss = F.mse_loss(out[:, 0], rew / self.reward_spread)
         term_loss = termination_loss(out[:, 1], term)
         self.optimizer.zero_grad(set_to_none=True)
@@ -276,4 +302,4 @@ class WorldModel:
 
 
 __all__ = ["ConvFrameModel", "DiffusionFrameModel", "Kind", "ModelBatch", "ModelSettings", "ModelShape",
-           "OutcomeHeads", "Prediction", "WorldModel", "termination_loss"]
+           "OutcomeHeads", "Prediction", "WorldModel", "frame_mse", "moving_mask", "termination_loss"]
