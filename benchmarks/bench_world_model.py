@@ -44,7 +44,6 @@ from pixelpilot.training.collector import Collector
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "runs" / "bench-world-model"
-STEPS = 10_000   # the issue's small real budget (10-20k): the smallest, to fit 2 loaded cores
 
 # the dream: section every world gets (not tuned per world): a small conv model (width 16) on 2 context
 # frames, rollouts of 10 imagined steps from 128 real states every 1000 real steps, as many imagined
@@ -66,17 +65,23 @@ CARTPOLE_PIXELS = {
     "eval": {"episodes": 5, "interval": 2000},
 }
 
-# world -> (config source, the metric compared, periodic evaluation every N real steps, episodes)
+# world -> (config source, the metric compared, periodic evaluation every N real steps, episodes, the real
+# budget). A budget where real-only is neither at its ceiling nor at zero (docs/experiments/learners.md,
+# 2026-12-25): navigation's real-only DQN is at 0.98 by 10k real steps
 WORLDS = {
-    "navigation": ("navigation.yaml", "success_rate", 1000, 50),
-    "cartpole-pixels": (CARTPOLE_PIXELS, "mean_return", 2000, 5),
-    "illumination": ("illumination.yaml", "mean_return", 2000, 6),
+    "navigation": ("navigation.yaml", "success_rate", 1000, 50, 10_000),
+    "cartpole-pixels": (CARTPOLE_PIXELS, "mean_return", 2000, 5, 10_000),
+    "illumination": ("illumination.yaml", "mean_return", 2000, 6, 10_000),
 }
 
 
+def budget(world: str) -> int:
+    return WORLDS[world][4]
+
+
 def world_config(world: str, variant: str, seed: int):
-    source, _, every, episodes = WORLDS[world]
-    over = [f"train.seed={seed}", f"train.total_timesteps={STEPS}", f"eval.interval={every}",
+    source, _, every, episodes, steps = WORLDS[world]
+    over = [f"train.seed={seed}", f"train.total_timesteps={steps}", f"eval.interval={every}",
             f"eval.episodes={episodes}", "train.checkpoint_interval=10000000", "train.torch_threads=1"]
     if variant == "dream":
         over.append("dream=" + json.dumps(DREAM))
@@ -129,10 +134,11 @@ def measure(world: str, variant: str, seed: int, keep: Path | None = None) -> di
 
 
 def run_or_load(world: str, variant: str, seed: int, results: Path) -> dict:
-    path = results / f"{world}-{variant}-seed{seed}.json"
+    name = f"{world}-{budget(world) // 1000}k-{variant}-seed{seed}"
+    path = results / f"{name}.json"
     if path.is_file():
         return json.loads(path.read_text())
-    res = measure(world, variant, seed, keep=results / f"{world}-{variant}-seed{seed}-page")
+    res = measure(world, variant, seed, keep=results / f"{name}-page")
     atomic_write_json(path, res)
     print(f"{world} {variant} seed {seed}: final {res['final']:.3f}, {res['train_s']:.0f} s", flush=True)
     return res
@@ -143,10 +149,10 @@ def _ci(values: list[float]) -> str:
     return f"{np.mean(values):.3f} ({lo:.3f} to {hi:.3f})" if len(values) > 1 else f"{values[0]:.3f} (1 seed)"
 
 
-def reach_share(curves: list[list], bar: float) -> float | None:
-    """Mean over runs of the first evaluated real step with a score >= ``bar``, / STEPS (None: a run never did)."""
+def reach_share(curves: list[list], bar: float, steps: int) -> float | None:
+    """Mean over runs of the first evaluated real step with a score >= ``bar``, / ``steps`` (None: a run never did)."""
     hits = [next((s for s, v in c if v >= bar), None) for c in curves]
-    return None if any(h is None for h in hits) else float(np.mean(hits)) / STEPS
+    return None if any(h is None for h in hits) else float(np.mean(hits)) / steps
 
 
 def world_rows(world: str, runs: dict[str, list[dict]]) -> tuple[str, str]:
@@ -154,13 +160,14 @@ def world_rows(world: str, runs: dict[str, list[dict]]) -> tuple[str, str]:
     real, dream = runs["real"], runs["dream"]
     fr, fd = [r["final"] for r in real], [r["final"] for r in dream]
     ratio = np.mean(fd) / np.mean(fr) if np.mean(fr) > 0 else float("nan")
-    share = reach_share([r["curve"] for r in dream], float(np.mean(fr)))
-    own = float(np.mean([reach_share([r["curve"]], r["final"]) for r in real]))   # each real run, its own final
+    steps = budget(world)
+    share = reach_share([r["curve"] for r in dream], float(np.mean(fr)), steps)
+    own = float(np.mean([reach_share([r["curve"]], r["final"], steps) for r in real]))   # each real run, its own final
     wall = np.mean([r["train_s"] for r in dream]) / np.mean([r["train_s"] for r in real])
     real_s = {r["seed"]: r["train_s"] for r in real}
     pairs = [d["train_s"] / real_s[d["seed"]] for d in dream if d["seed"] in real_s]   # each seed's, one after the other
     spread = f", per seed {min(pairs):.2f}-{max(pairs):.2f}x" if len(pairs) > 1 else ""
-    comp = (f"| {world} ({real[0]['metric']}) | {len(real)} | {_ci(fr)} | {_ci(fd)} | {ratio:.2f}x | "
+    comp = (f"| {world} ({real[0]['metric']}) | {steps:,} | {len(real)} | {_ci(fr)} | {_ci(fd)} | {ratio:.2f}x | "
             f"{'not reached' if share is None else f'{share:.2f}'} (real only: {own:.2f}) | {np.mean([r['train_s'] for r in real]):.0f} s | "
             f"{np.mean([r['train_s'] for r in dream]):.0f} s ({wall:.2f}x{spread}; model fit "
             f"{np.mean([r['model_fit_s'] for r in dream]):.0f} s, dreaming {np.mean([r['dreaming_s'] for r in dream]):.0f} s) | "
@@ -291,14 +298,14 @@ def section(results: list[dict]) -> str:
             comps.append(c)
             errs.append(e)
     return "\n".join([
-        f"DQN real-only vs DQN + world-model dreams (`dream:` {json.dumps(DREAM)}), {STEPS:,} real env steps each, "
-        "one torch thread, final = the last periodic greedy evaluation; 95 % t-intervals over seeds; wall clock = "
+        f"DQN real-only vs DQN + world-model dreams (`dream:` {json.dumps(DREAM)}), each world at its real budget "
+        "(real env steps), one torch thread, final = the last periodic greedy evaluation; 95 % t-intervals over seeds; wall clock = "
         "training seconds, periodic evaluations excluded. Goals: dream / real >= 1.2x, real-only's final reached "
         "in <= 0.6 of the real steps, wall clock <= 3x. Share of steps: the first evaluated real step at which the "
         "dream runs score real-only's mean final score, mean over seeds / the budget; in brackets, when the "
         "real-only runs first scored their own final score.", "",
-        "| world | seeds | real only | with dreams | dream / real | share of steps to real's final | real wall | "
-        "dream wall | imagined steps |", "|---|---|---|---|---|---|---|---|---|", *comps, "",
+        "| world | real steps | seeds | real only | with dreams | dream / real | share of steps to real's final | "
+        "real wall | dream wall | imagined steps |", "|---|---|---|---|---|---|---|---|---|---|", *comps, "",
         "Where the model errs (last refit of each dream run, held-out real transitions, mean over seeds): frame MSE on "
         "[0, 1] pixels, model / copying the newest frame; reward MAE, model / predicting the mean.", "",
         "| world | one-step MSE | 5-step MSE | reward MAE | termination accuracy | recall of real ends | "
