@@ -48,9 +48,9 @@ RESULTS = ROOT / "runs" / "bench-world-model"
 # the dream: section every world gets (not tuned per world): a small conv model (width 16) on 2 context
 # frames, rollouts of 10 imagined steps from 128 real states every 1000 real steps, as many imagined
 # rows as real ones in each update; sized so that a 10k-step run fits a loaded 2-core machine
-DREAM = {"kind": "conv", "context_frames": 2, "horizon": 10, "dream_ratio": 1.0, "warmup_steps": 2000,
-         "interval": 1000, "refit_interval": 2000, "first_fit_steps": 300, "fit_steps": 100,
-         "model_batch_size": 32, "width": 16, "rollouts": 128, "dream_capacity": 20_000}
+DREAM = {"kind": "conv", "context_frames": 2, "horizon": 5, "dream_ratio": 1.0, "warmup_steps": 2000,
+         "interval": 250, "refit_interval": 500, "first_fit_steps": 300, "fit_steps": 100,
+         "model_batch_size": 32, "width": 16, "rollouts": 128, "dream_capacity": 20_000, "heads_on": "predicted"}
 
 # CartPole seen from its picture, which nobody here tuned anything for: generic pixel-DQN settings
 CARTPOLE_PIXELS = {
@@ -69,7 +69,7 @@ CARTPOLE_PIXELS = {
 # budget). A budget where real-only is neither at its ceiling nor at zero (docs/experiments/learners.md,
 # 2026-12-25): navigation's real-only DQN is at 0.98 by 10k real steps
 WORLDS = {
-    "navigation": ("navigation.yaml", "success_rate", 1000, 50, 10_000),
+    "navigation": ("navigation.yaml", "success_rate", 500, 50, 3_000),
     "cartpole-pixels": (CARTPOLE_PIXELS, "mean_return", 2000, 5, 10_000),
     "illumination": ("illumination.yaml", "mean_return", 2000, 6, 10_000),
 }

@@ -5,8 +5,9 @@ transitions that each DQN update samples.
 An imagined rollout starts from a real transition's state (its stacked observation and the world
 model's k context frames), then for ``horizon`` steps: act epsilon-greedily, predict the next frame,
 reward and termination, store the transition. A rollout that the model ends (predicted termination)
-stops there; the others end truncated at the horizon (so their last transition bootstraps). The
-imagined replay has one stream per rollout; nothing imagined is ever stored in the real replay.
+stops there; the others end truncated at the horizon (so their last transition bootstraps). With a
+world's ``rules`` (dreams/rules.py) the reward and the end are the world's, and a rollout whose
+dreamed frame leaves the state the rules reach ends there, truncated. The imagined replay has one stream per rollout; nothing imagined is ever stored in the real replay.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 
 from pixelpilot.core import batch as B
 from pixelpilot.dreams.frames import context_slots
+from pixelpilot.dreams.rules import Rules
 from pixelpilot.dreams.world_model import WorldModel
 from pixelpilot.replay.buffer import Batch, ReplayBuffer
 
@@ -47,9 +49,12 @@ def push(stack: np.ndarray, frame: np.ndarray) -> np.ndarray:
     return np.concatenate([stack[:, 1:], frame[:, None]], axis=1)
 
 
-def imagine(model: WorldModel, act: Act, start: Starts, horizon: int, dreams: ReplayBuffer) -> int:
+def imagine(model: WorldModel, act: Act, start: Starts, horizon: int, dreams: ReplayBuffer,
+            rules: Rules | None = None) -> int:
     """Roll ``start`` forward ``horizon`` steps under ``act`` in ``model`` into ``dreams`` (one stream
-    per rollout; ``dreams.num_envs == len(start.slots)``); the imagined transitions stored."""
+    per rollout; ``dreams.num_envs == len(start.slots)``); the imagined transitions stored. ``rules``:
+    the world's reward and ends in place of the model's heads, and where the dreamed frame is wrong
+    the rollout's end (truncated)."""
     stacked = start.obs.ndim == 5
     obs, context = start.obs, start.context
     alive = np.ones(len(start.slots), dtype=bool)
@@ -58,11 +63,16 @@ def imagine(model: WorldModel, act: Act, start: Starts, horizon: int, dreams: Re
         actions = act(obs)
         pred = model.predict(context, actions)
         next_obs = push(obs, pred.next_frame) if stacked else pred.next_frame
-        term = pred.terminated & alive
-        trunc = alive & ~term & (t == horizon - 1)
-        dreams.add(obs, actions, pred.rewards, next_obs, term, trunc, mask=alive)
+        rewards, ended, valid = pred.rewards, pred.terminated, np.ones(len(actions), dtype=bool)
+        if rules is not None:   # the world's outcomes of the moves still alive
+            rewards, ended = np.zeros_like(pred.rewards), np.zeros_like(pred.terminated)
+            live = np.flatnonzero(alive)
+            rewards[live], ended[live], valid[live] = rules(context[live, -1], actions[live], pred.next_frame[live])
+        term = ended & alive
+        trunc = alive & ~term & ((t == horizon - 1) | ~valid)
+        dreams.add(obs, actions, rewards, next_obs, term, trunc, mask=alive)
         stored += int(alive.sum())
-        alive &= ~term
+        alive &= ~term & ~trunc
         if not alive.any():
             break
         obs, context = next_obs, push(context, pred.next_frame)

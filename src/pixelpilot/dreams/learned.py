@@ -37,6 +37,7 @@ from pixelpilot.core.io import atomic_write, atomic_write_json, atomic_write_tex
 from pixelpilot.dreams.accounting import continuation_image, k_step_errors, one_step_errors, open_loop, report_page
 from pixelpilot.dreams.frames import frame_shape, model_batch, runs_from, split_slots
 from pixelpilot.dreams.imagine import MixedReplay, imagine, starts_from
+from pixelpilot.dreams.rules import Outcomes, world_rules
 from pixelpilot.dreams.world_model import ModelSettings, ModelShape, WorldModel
 from pixelpilot.envs import make_env
 from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
@@ -64,6 +65,7 @@ class WorldDreamConfig(BaseModel):
     diffusion_steps: int = Field(3, ge=1, le=50)   # denoising steps per dreamed frame (DIAMOND: 3)
     moving_weight: float = Field(0.0, ge=0.0, le=1000.0)  # extra frame-loss weight of the pixels that change
     heads_on: Literal["real", "predicted"] = "real"  # next frame the reward/end heads train on (dreams: predicted)
+    outcomes: Literal["learned", "world"] = "learned"  # rewards and ends: the heads', or the world's rules
     rollouts: int = Field(64, ge=1)                # imagined rollouts per phase, each from a real state
     dream_capacity: int = Field(20_000, ge=100)    # imagined transitions kept (a ring, like the replay's)
     epsilon: float | None = Field(None, ge=0.0, le=1.0)  # exploration in dreams (None: the learner's own)
@@ -100,6 +102,8 @@ def check_dream_run(cfg: RunConfig) -> tuple[int, int, int]:
     if d.warmup_steps >= cfg.train.total_timesteps:
         raise PixelpilotError(f"dream.warmup_steps={d.warmup_steps:,} >= train.total_timesteps="
                               f"{cfg.train.total_timesteps:,}: the run would never dream; lower warmup_steps")
+    if d.outcomes == "world":
+        world_rules(cfg.env.id, cfg.env.kwargs)
     env = make_env(cfg.env)
     try:
         return frame_shape(env.observation_space, cfg.replay.frame_stack)
@@ -133,6 +137,9 @@ class WorldModelDreams:
         self.rng = np.random.default_rng([cfg.train.seed, 45])
         self.counts = {"dream_phases": 0, "world_model_refits": 0, "dream_steps": 0, "imagined_sampled": 0,
                        "last_fit_step": 0}
+        if self.cfg.outcomes == "world":   # dreamed frames the world's rules found wrong (each ends its rollout)
+            self.counts["dream_frames_wrong"] = 0
+        self.rules = world_rules(cfg.env.id, cfg.env.kwargs) if self.cfg.outcomes == "world" else None
         self.seconds = {"model_fit_s": 0.0, "model_eval_s": 0.0, "dreaming_s": 0.0}
         self.errors: dict = {}
         self.refits: list[dict] = []        # each refit's step, fit and held-out errors: dream/report.md
@@ -165,11 +172,17 @@ class WorldModelDreams:
         eps = c.epsilon if c.epsilon is not None else epsilon
         with torch.no_grad():
             stored = imagine(self.model, lambda obs: learner.act(obs, eps, self.rng),
-                             starts_from(real, c.rollouts, c.context_frames), c.horizon, self._dream_replay(learner))
+                             starts_from(real, c.rollouts, c.context_frames), c.horizon, self._dream_replay(learner),
+                             None if self.rules is None else self._checked_rules)
         self.seconds["dreaming_s"] += time.perf_counter() - t0
         n["dream_steps"] += stored
         self._write_report()
         return {"dream_phase_steps": stored, **row}
+
+    def _checked_rules(self, frames: np.ndarray, actions: np.ndarray, next_frames: np.ndarray) -> Outcomes:
+        out = self.rules(frames, actions, next_frames)
+        self.counts["dream_frames_wrong"] += int((~out.valid).sum())
+        return out
 
     def _dream_replay(self, learner: DQNLearner) -> ReplayBuffer:
         if self.dreams is None:
