@@ -65,12 +65,16 @@ CARTPOLE_PIXELS = {
     "eval": {"episodes": 5, "interval": 2000},
 }
 
+# Acrobot seen from its picture, with the same generic settings (only the env id differs)
+ACROBOT_PIXELS = {**CARTPOLE_PIXELS, "name": "acrobot-pixels", "env": {**CARTPOLE_PIXELS["env"], "id": "Acrobot-v1"}}
+
 # world -> (config source, the metric compared, periodic evaluation every N real steps, episodes, the real
 # budget). A budget where real-only is neither at its ceiling nor at zero (docs/experiments/learners.md,
 # 2026-12-25): navigation's real-only DQN is at 0.98 by 10k real steps
 WORLDS = {
     "navigation": ("navigation.yaml", "success_rate", 500, 50, 3_000),
     "cartpole-pixels": (CARTPOLE_PIXELS, "mean_return", 2000, 5, 10_000),
+    "acrobot-pixels": (ACROBOT_PIXELS, "mean_return", 2000, 5, 10_000),
     "illumination": ("illumination.yaml", "mean_return", 2000, 6, 10_000),
 }
 
