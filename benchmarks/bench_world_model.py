@@ -31,6 +31,7 @@ from pixelpilot.config import config_from_dict, config_to_yaml, load_config
 from pixelpilot.core.io import atomic_write_json
 from pixelpilot.dreams.accounting import error_by_step, k_step_errors, one_step_errors
 from pixelpilot.dreams.frames import model_batch, split_slots
+from pixelpilot.dreams.rules import WORLD_RULES
 from pixelpilot.dreams.world_model import ModelSettings, ModelShape, WorldModel
 from pixelpilot.envs import make_vector_env
 from pixelpilot.evaluation.stats import t_ci95
@@ -45,12 +46,15 @@ from pixelpilot.training.collector import Collector
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "runs" / "bench-world-model"
 
-# the dream: section every world gets (not tuned per world): a small conv model (width 16) on 2 context
-# frames, rollouts of 10 imagined steps from 128 real states every 1000 real steps, as many imagined
-# rows as real ones in each update; sized so that a 10k-step run fits a loaded 2-core machine
+# the dream: section every world gets (not tuned per world; docs/experiments/learners.md 2026-12-25): a small
+# conv model (width 16) on 2 context frames, its frame loss weighting the pixels that change 11x (the agent
+# faded from dreamed frames without), its heads trained on its own predicted frames (as they read them in
+# dreams); rollouts of 5 imagined steps (the moving-pixel error grows ~10x from step 1 to 5) from 64 real
+# states every 250 real steps, as many imagined rows as real ones in each update; sized for a 3k-step run
 DREAM = {"kind": "conv", "context_frames": 2, "horizon": 5, "dream_ratio": 1.0, "warmup_steps": 2000,
          "interval": 250, "refit_interval": 500, "first_fit_steps": 300, "fit_steps": 100,
-         "model_batch_size": 32, "width": 16, "rollouts": 128, "dream_capacity": 20_000, "heads_on": "predicted"}
+         "model_batch_size": 32, "width": 16, "rollouts": 64, "dream_capacity": 20_000, "moving_weight": 10.0,
+         "heads_on": "predicted"}
 
 # CartPole seen from its picture, which nobody here tuned anything for: generic pixel-DQN settings
 CARTPOLE_PIXELS = {
@@ -87,8 +91,9 @@ def world_config(world: str, variant: str, seed: int):
     source, _, every, episodes, steps = WORLDS[world]
     over = [f"train.seed={seed}", f"train.total_timesteps={steps}", f"eval.interval={every}",
             f"eval.episodes={episodes}", "train.checkpoint_interval=10000000", "train.torch_threads=1"]
-    if variant == "dream":
-        over.append("dream=" + json.dumps(DREAM))
+    if variant == "dream":   # rewards and ends: the world's own rules where it declares them (dreams/rules.py)
+        env_id = source["env"]["id"] if isinstance(source, dict) else load_config(ROOT / "configs" / source).env.id
+        over.append("dream=" + json.dumps({**DREAM, "outcomes": "world" if env_id in WORLD_RULES else "learned"}))
     if world == "illumination":  # the task renders (or finds cached) its images and calibrates its zone
         opts = TaskOptions(out=Path(tempfile.gettempdir()), config=ROOT / "configs" / source, overrides=over, quiet=True)
         return load_task(get_task("illumination"), opts).train_cfg
@@ -302,7 +307,8 @@ def section(results: list[dict]) -> str:
             comps.append(c)
             errs.append(e)
     return "\n".join([
-        f"DQN real-only vs DQN + world-model dreams (`dream:` {json.dumps(DREAM)}), each world at its real budget "
+        f"DQN real-only vs DQN + world-model dreams (`dream:` {json.dumps(DREAM)}, and `outcomes: world` where the "
+        f"world declares its reward and end rules: {', '.join(WORLD_RULES)}), each world at its real budget "
         "(real env steps), one torch thread, final = the last periodic greedy evaluation; 95 % t-intervals over seeds; wall clock = "
         "training seconds, periodic evaluations excluded. Goals: dream / real >= 1.2x, real-only's final reached "
         "in <= 0.6 of the real steps, wall clock <= 3x. Share of steps: the first evaluated real step at which the "
