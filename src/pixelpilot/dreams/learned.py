@@ -52,7 +52,8 @@ class WorldDreamConfig(BaseModel):
 
     kind: Literal["conv", "diffusion"] = "conv"   # the frame model (dreams/world_model.py); conv by measurement
     context_frames: int = Field(2, ge=1, le=8)     # k: past frames the model sees (DIAMOND: 4)
-    horizon: int = Field(10, ge=1, le=200)         # imagined steps per rollout (DIAMOND and IRIS: 15, Dreamer: 15)
+    horizon: int = Field(5, ge=1, le=200)          # imagined steps per rollout (DIAMOND and IRIS: 15, Dreamer: 15;
+                                                   # shorter here: dreamed frames go wrong within a few steps)
     dream_ratio: float = Field(1.0, gt=0.0, le=16.0)  # imagined transitions per real one in each update
     warmup_steps: int = Field(2000, ge=1)          # real steps before the first fit
     interval: int = Field(1000, ge=1)              # real steps between dream phases
@@ -63,8 +64,10 @@ class WorldDreamConfig(BaseModel):
     learning_rate: float = Field(1e-3, gt=0.0, le=1.0)
     width: int = Field(32, ge=8)                   # channels of the model's first level (norm groups of 8)
     diffusion_steps: int = Field(3, ge=1, le=50)   # denoising steps per dreamed frame (DIAMOND: 3)
-    moving_weight: float = Field(0.0, ge=0.0, le=1000.0)  # extra frame-loss weight of the pixels that change
-    heads_on: Literal["real", "predicted"] = "real"  # next frame the reward/end heads train on (dreams: predicted)
+    moving_weight: float = Field(10.0, ge=0.0, le=1000.0)  # extra frame-loss weight of the pixels that change
+                                                   # (0: plain MSE, under which a small moving object fades)
+    heads_on: Literal["real", "predicted"] = "predicted"  # the next frame the reward/end heads train on: the
+                                                   # model's own, as they read it in dreams
     outcomes: Literal["learned", "world"] = "learned"  # rewards and ends: the heads', or the world's rules
     rollouts: int = Field(64, ge=1)                # imagined rollouts per phase, each from a real state
     dream_capacity: int = Field(20_000, ge=100)    # imagined transitions kept (a ring, like the replay's)
