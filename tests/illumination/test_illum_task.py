@@ -58,6 +58,10 @@ def test_run_illumination_end_to_end(tmp_path, tiny_studio):
     assert m["training"]["env_steps"] >= 400
     report = (out / "report.md").read_text()
     assert "| dqn | test |" in report and "| oracle | unseen |" in report
+    # the report's videos (eval.video_episodes, 2): the protocol's first two DQN sequences, recorded as they
+    # were played (seeds 12345 + 7919 i), not evaluation episodes played again
+    assert [(v["seed"], v["frames"]) for v in m["videos"]] == [(12345, 60), (12345 + 7919, 60)]
+    assert "episodes of the task's own evaluation" in report and "(videos/episode_12345.mp4)" in report
 
 
 def test_bad_task_key_exits_2(tmp_path):

@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from pixelpilot.config import EnvConfig
+from pixelpilot.core.actuators import action_names
 from pixelpilot.core.metrics import InfoMetric, declared_metrics
 from pixelpilot.envs import make_env
 from pixelpilot.reporting.video import FrameWorker, episode_frame
@@ -163,6 +164,33 @@ class EpisodeVideos:
         return self.written
 
 
+@dataclass
+class VideoRequest:
+    """Videos asked of a rollout that is played anyway (a task's own evaluation): its first ``count``
+    episodes into ``out``. :meth:`recorder` makes the rollout's callback (it only watches: the episodes
+    are those played without it), :meth:`finish` waits for the files; ``videos`` stays None until a
+    rollout took the request."""
+
+    count: int
+    out: Path
+    videos: EpisodeVideos | None = None
+
+    def recorder(self, envs: list[gym.Env], seeds: list[int]) -> EpisodeVideos:
+        worker = FrameWorker().start()  # it starts while the first steps are played
+        self.videos = EpisodeVideos(envs, seeds, min(self.count, len(seeds)), Path(self.out), action_names(envs[0]),
+                                    env_fps(envs[0]), worker=worker)
+        return self.videos
+
+    def finish(self) -> list[dict]:
+        """What was written (seed order), once on disk; [] if no rollout took the request."""
+        return [] if self.videos is None else self.videos.finish()
+
+    def abort(self) -> None:
+        """Drop what is not finished (a failed evaluation) and end the worker."""
+        if self.videos is not None:
+            self.videos.worker.shutdown()
+
+
 def env_fps(env: gym.Env) -> float:
     """The world's decision rate, at least 10 frames a second (illumination decides twice a second: its
     500-step episode plays in 50 s rather than four minutes)."""
@@ -170,5 +198,5 @@ def env_fps(env: gym.Env) -> float:
     return max(float(fps or 0.0), 10.0)
 
 
-__all__ = ["EpisodeVideos", "PANEL_HEIGHT", "as_numpy", "env_fps", "episode_frame", "human_view", "make_video_env",
-           "shows_a_sensor", "status_lines"]
+__all__ = ["EpisodeVideos", "PANEL_HEIGHT", "VideoRequest", "as_numpy", "env_fps", "episode_frame", "human_view",
+           "make_video_env", "shows_a_sensor", "status_lines"]

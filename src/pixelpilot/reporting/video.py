@@ -338,10 +338,13 @@ class FrameWorker:
         import imageio_ffmpeg
 
         self._log = tempfile.TemporaryFile()
-        # -I: this file's folder is not put on sys.path (its modules' names must not shadow others)
+        # -I: this file's folder is not put on sys.path (its modules' names must not shadow others);
+        # one OpenBLAS thread: the worker does no linear algebra, and numpy's import would start a BLAS
+        # thread per core (start-up CPU taken from the rollout)
         self._proc = subprocess.Popen([sys.executable, "-I", str(Path(__file__).resolve()),
                                        imageio_ffmpeg.get_ffmpeg_exe()], stdin=subprocess.PIPE,
-                                      stdout=subprocess.PIPE, stderr=self._log)
+                                      stdout=subprocess.PIPE, stderr=self._log,
+                                      env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
         _bigger_pipe(self._proc.stdin.fileno())
         # two threads that sleep in the pipe's write and read and hold the GIL only between them: one hands
         # the rollout's batches over (so a worker still starting does not stop the rollout), one collects

@@ -13,6 +13,7 @@ from pixelpilot.core.io import atomic_write_text
 from pixelpilot.dreams.learned import dream_hooks
 from pixelpilot.envs import make_env
 from pixelpilot.evaluation.evaluate import run_episodes
+from pixelpilot.evaluation.record import VideoRequest
 from pixelpilot.reporting.video import video_markdown
 from pixelpilot.robustness.defenses import defense_hooks
 from pixelpilot.runs.folder import find_run
@@ -66,17 +67,26 @@ def check_envs(cfg: RunConfig) -> None:
         make_env(cfg.env, evaluation=evaluation).close()
 
 
-def task_videos(policy, cfg: RunConfig, out: Path) -> tuple[list[dict], list[str]]:
-    """``eval.video_episodes`` episodes of the evaluation env as OUT/videos (the first evaluation seeds),
-    and the report's lines that show them (GIFs linked to the MP4s). The runner calls it for every task
-    (:func:`pixelpilot.tasks.runner.run_task`); ``cfg``: the config the policy trained."""
+VIDEO_CONTENT = ("what the agent sees, the world's view, the action, the reward and the world's metrics at every "
+                 "step. Each GIF is the first steps; click it for the whole MP4.")
+
+
+def task_videos(policy, cfg: RunConfig, out: Path, recorded: VideoRequest | None = None) -> tuple[list[dict], list[str]]:
+    """``eval.video_episodes`` episodes as OUT/videos, and the report's lines that show them (GIFs linked
+    to the MP4s). The runner calls it for every task (:func:`pixelpilot.tasks.runner.run_task`); ``cfg``:
+    the config the policy trained. ``recorded``: the request the task's evaluation was handed: where its
+    rollout took it, those are its own first episodes, recorded as it played them; else the first
+    evaluation seeds of the evaluation env, played now."""
     n = cfg.eval.video_episodes
     if n == 0:
         return [], []
+    if recorded is not None and recorded.videos is not None:
+        videos = recorded.finish()
+        caption = (f"The first {len(videos)} episodes of the task's own evaluation (`eval.video_episodes`), recorded "
+                   f"as it played them: {VIDEO_CONTENT}")
+        return videos, video_markdown(videos, "videos", caption)
     m = run_episodes(policy, cfg, n, cfg.eval.seed, cfg.agent.eval_epsilon, video=n, video_dir=Path(out) / "videos")
-    caption = (f"The first {n} evaluation episodes (`eval.video_episodes`): what the agent sees, the world's view, "
-               "the action, the reward and the world's metrics at every step. Each GIF is the first steps; click "
-               "it for the whole MP4.")
+    caption = f"The first {n} evaluation episodes (`eval.video_episodes`): {VIDEO_CONTENT}"
     return m["videos"], video_markdown(m["videos"], "videos", caption)
 
 

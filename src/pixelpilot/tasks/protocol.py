@@ -18,6 +18,7 @@ from pydantic import BaseModel
 
 from pixelpilot.config import RunConfig
 from pixelpilot.evaluation.policy import Policy
+from pixelpilot.evaluation.record import VideoRequest
 from pixelpilot.runs.folder import RUN_SUBDIR
 
 
@@ -42,6 +43,10 @@ class TaskRun:
     counters: dict = field(default_factory=dict)       # the run's counters once trained (env_steps, wall_clock_s)
     checkpoint: str = "latest"                         # the checkpoint evaluated
     state: dict = field(default_factory=dict)          # what prepare and evaluate hand the report (data, traces)
+    # the report's videos, set by run_task: a task's evaluate may hand ``videos.recorder`` to the rollout of the
+    # trained policy's own episodes, which records the first eval.video_episodes as they are played; where no
+    # rollout takes it, the runner plays those episodes again for the videos
+    videos: VideoRequest | None = None
     started: float = field(default_factory=time.perf_counter)   # for the wall clock of this invocation
 
     @property

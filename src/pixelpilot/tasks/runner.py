@@ -11,9 +11,11 @@
               with ``eval.confirm_episodes`` the best only where it beats the latest on fresh episodes
               (:mod:`pixelpilot.tasks.pick`, recorded as metrics.json's ``checkpoint_pick``)
     evaluate  then ``OUT/metrics.json`` (strict JSON: NaN and inf as null) and ``OUT/report.md``
-    videos    ``eval.video_episodes`` episodes of the chosen checkpoint on the evaluation env as
-              ``OUT/videos`` (MP4 + GIF), listed in metrics.json and shown at the end of report.md: every
-              task's report, by this one step (0 turns it off)
+    videos    ``eval.video_episodes`` episodes of the chosen checkpoint as ``OUT/videos`` (MP4 + GIF),
+              listed in metrics.json and shown at the end of report.md: every task's report (0 turns it
+              off). A task whose evaluation takes ``run.videos`` records its own first episodes as it plays
+              them (illumination); for the others this step plays the first evaluation seeds of the
+              evaluation env again
 
 A sweep's trial runs load (from its plan), prepare, train, pick and evaluate, without the report
 (and without videos).
@@ -29,6 +31,7 @@ from pixelpilot.config import load_config, validate_section
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import atomic_write_json
 from pixelpilot.evaluation.policy import load_policy
+from pixelpilot.evaluation.record import VideoRequest
 from pixelpilot.runs import load_counters
 from pixelpilot.runs.outputs import check_output
 from pixelpilot.tasks.common import append_to_report, check_envs, dream_lines, resumable, task_videos, train_config
@@ -131,9 +134,16 @@ def run_task(task: str | Task, options: TaskOptions, force: bool = False) -> dic
     run = load_task(task, options)
     if task.study is not None:
         return task.study(run)
-    metrics = train_and_evaluate(task, run)
+    n = run.train_cfg.eval.video_episodes
+    run.videos = VideoRequest(n, run.out / "videos") if n else None
+    try:
+        metrics = train_and_evaluate(task, run)
+    except BaseException:
+        if run.videos is not None:
+            run.videos.abort()
+        raise
     policy = load_policy(run.run_dir, checkpoint=run.checkpoint)
-    metrics["videos"], video_lines = task_videos(policy, run.train_cfg, run.out)
+    metrics["videos"], video_lines = task_videos(policy, run.train_cfg, run.out, run.videos)
     atomic_write_json(run.out / "metrics.json", metrics)
     task.report(run.out, metrics, run)
     pick = pick_lines(run.state["checkpoint_pick"]) if "checkpoint_pick" in run.state else []

@@ -42,8 +42,9 @@ def _group_metrics(traces: list[Trace]) -> tuple[dict, dict]:
     return trace_metrics(traces).as_dict(), {tr.vehicle: trace_metrics([tr]).as_dict() for tr in traces}
 
 
-def _evaluate_all(task, manifests, quality, train_data, policy, say) -> tuple[dict, dict, dict]:
-    """The DQN and the baselines on the same sequences (paper section IV): metrics and traces."""
+def _evaluate_all(task, manifests, quality, train_data, policy, say, record=None) -> tuple[dict, dict, dict]:
+    """The DQN and the baselines on the same sequences (paper section IV): metrics and traces.
+    ``record``: a video recorder for the DQN's run (:func:`run_protocol`); it only watches."""
     T = task.eval_iterations
     groups = {"test": (task.train_vehicles, "test"), "unseen": (task.unseen_vehicles, "all")}
     envs = {g: protocol_envs(task, manifests, quality, vs, split, T) for g, (vs, split) in groups.items() if vs}
@@ -69,7 +70,7 @@ def _evaluate_all(task, manifests, quality, train_data, policy, say) -> tuple[di
         bounds[g] = (start, start + len(es))
         start += len(es)
     for name, make in policies.items():
-        all_traces = run_protocol(all_envs, make(), seed=task.eval_seed)
+        all_traces = run_protocol(all_envs, make(), seed=task.eval_seed, record=record if name == "dqn" else None)
         traces[name] = {}
         entry: dict = {"per_vehicle": {}}
         for g, (a, b) in bounds.items():
@@ -127,7 +128,9 @@ def evaluate_trained(policy: Policy, cfg: RunConfig, task: IlluminationTaskConfi
     train_s = float(run.counters["wall_clock_s"])
     t_eval = time.perf_counter()
     run.say(f"evaluating the {run.checkpoint} checkpoint (step {policy.step:,})")
-    metrics, traces, feedback = _evaluate_all(task, manifests, quality, train_data, policy, run.say)
+    # the report's videos: the DQN's first sequences (the test vehicles'), recorded as the protocol plays them
+    record = run.videos.recorder if run.videos is not None else None
+    metrics, traces, feedback = _evaluate_all(task, manifests, quality, train_data, policy, run.say, record)
     test, unseen = metrics["test"], metrics.get("unseen", {})
     metrics.update({
         "goals": _goals(test, unseen, train_s),

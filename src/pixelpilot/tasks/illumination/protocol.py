@@ -21,8 +21,9 @@ Metrics (issue 3 item 7), computed on the images observed after each action (t =
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -145,8 +146,15 @@ class _Recorder:
             raise RuntimeError("a protocol env ended early; build it with terminate_on_invalid=False")
 
 
-def run_protocol(envs: Sequence[IlluminationEnv], policy: PolicyFn, seed: int = 0) -> list[Trace]:
-    """Step the envs in lockstep with ``policy`` for their full episode; returns one trace per env."""
+def protocol_seeds(n: int, seed: int) -> list[int]:
+    """The seeds of a protocol run's ``n`` envs (one sequence each)."""
+    return [seed + 7919 * i for i in range(n)]
+
+
+def run_protocol(envs: Sequence[IlluminationEnv], policy: PolicyFn, seed: int = 0,
+                 record: Callable[[list, list[int]], Any] | None = None) -> list[Trace]:
+    """Step the envs in lockstep with ``policy`` for their full episode; returns one trace per env.
+    ``record(envs, seeds)``: a rollout callback that watches the run (videos of its first sequences)."""
     T = envs[0].episode_length
     if any(e.episode_length != T for e in envs):
         raise ValueError("protocol envs must share episode_length (the run length)")
@@ -157,7 +165,8 @@ def run_protocol(envs: Sequence[IlluminationEnv], policy: PolicyFn, seed: int = 
         batch_info = {k: np.array([inf[k] for inf in infos]) for k in ("vehicle", "level_index", "q", "in_zone")}
         return np.asarray(policy(obs, batch_info), dtype=np.int64).reshape(len(slots))
 
-    ep = rollout(envs, act, [seed + 7919 * i for i in range(n)], [rec])
+    seeds = protocol_seeds(n, seed)
+    ep = rollout(envs, act, seeds, [rec] + ([record(list(envs), seeds)] if record is not None else []))
     traces = []
     for i, e in enumerate(envs):
         d = e.data
