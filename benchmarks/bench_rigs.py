@@ -6,8 +6,8 @@
   frames, not the weights, cost the time) played without and with video, in turns (plain, video,
   plain, video), the faster of each kept: every episode recorded (the cost per recorded step), and
   the config's ``eval.episodes`` with the first ``eval.video_episodes`` recorded (``evaluate --video 2``);
-  and the illumination task's own evaluation followed by the videos its report records (what
-  ``pixelpilot run illumination`` pays for them). Goal: video adds <= 15 %.
+  and the illumination task's own evaluation without and with the videos its report records while it
+  plays (what ``pixelpilot run illumination`` pays for them). Goal: video adds <= 15 %.
 - Serve: the illumination and the drone network exported to ONNX with the world's actuator, fed the
   frames of a recorded clip (the world's own observations, scaled to 320 px as a camera gives them),
   pinned to one core, sending to a local peer on 127.0.0.1 (a daliserver bridge for the lamps, a
@@ -45,9 +45,8 @@ from pixelpilot.deploy.serve import serve  # noqa: E402
 from pixelpilot.envs import make_env  # noqa: E402
 from pixelpilot.evaluation.evaluate import run_episodes  # noqa: E402
 from pixelpilot.evaluation.policy import Policy  # noqa: E402
-from pixelpilot.evaluation.record import PANEL_HEIGHT  # noqa: E402
+from pixelpilot.evaluation.record import PANEL_HEIGHT, VideoRequest  # noqa: E402
 from pixelpilot.models import build_q_network  # noqa: E402
-from pixelpilot.tasks.common import task_videos  # noqa: E402
 from pixelpilot.tasks.illumination import _evaluate_all  # noqa: E402
 from pixelpilot.tasks.illumination import training_config as illumination_training_config  # noqa: E402
 from pixelpilot.tasks.illumination.config import IlluminationTaskConfig  # noqa: E402
@@ -134,28 +133,42 @@ def video_overhead(name: str, config: str, extra: dict, episodes: int | None, ho
 
 def task_overhead() -> dict:
     """The illumination task's own evaluation (the paper's protocol: the DQN and four baselines on the
-    test and unseen vehicles, 2000 steps each, random weights) and, after it, the ``eval.video_episodes``
-    videos a task report records (``task_videos``: those episodes of the evaluation env played again,
-    their frames drawn): what ``pixelpilot run illumination`` pays for its videos. Renders the task's
-    studio data first where it is not cached (not timed)."""
+    test and unseen vehicles, 2000 steps each, random weights) without and with the
+    ``eval.video_episodes`` videos its report records (``VideoRequest``, handed to the evaluation by
+    ``run_task``: the DQN's first sequences, recorded as they are played, the wait for the files
+    included): what ``pixelpilot run illumination`` pays for its videos. Renders the task's studio data
+    first where it is not cached (not timed)."""
     cfg = load_config(ROOT / "configs" / "illumination.yaml")
     task = IlluminationTaskConfig(**cfg.task)
     train_cfg = illumination_training_config(cfg, task)
     policy = _policy(train_cfg)
     manifests, quality, data = training_data(train_cfg, task)
+    quiet = lambda *a: None  # noqa: E731
+    # warm-up, a short protocol: the first run in a process costs far more CPU than the next (lazy imports, caches)
+    short = task.model_copy(update={"eval_iterations": 60, "feedback_tune_iterations": 20, "eval_abrupt_interval": 20})
+    _evaluate_all(short, manifests, quality, data, policy, quiet)
+    plain, video, cpu_plain, cpu_video, load = [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        t, c = time.perf_counter(), _cpu_split()
-        _evaluate_all(task, manifests, quality, data, policy, lambda *a: None)
-        plain, cpu_plain, load = time.perf_counter() - t, sum(np.subtract(_cpu_split(), c)), [os.getloadavg()[0]]
-        t, c = time.perf_counter(), _cpu_split()
-        videos, _ = task_videos(policy, train_cfg, Path(tmp))
-        added, cpu_added = time.perf_counter() - t, sum(np.subtract(_cpu_split(), c))
-        load.append(os.getloadavg()[0])
-        cap = cv2.VideoCapture(str(Path(tmp) / "videos" / videos[0]["mp4"]))
+        for i in range(2):  # in turns, with video first, the faster of each kept (as the rows above)
+            t, c = time.perf_counter(), _cpu_split()
+            request = VideoRequest(train_cfg.eval.video_episodes, Path(tmp) / str(i))
+            video_m, _, _ = _evaluate_all(task, manifests, quality, data, policy, quiet, request.recorder)
+            videos = request.finish()
+            video.append(time.perf_counter() - t)
+            cpu_video.append(sum(np.subtract(_cpu_split(), c)))
+            t, c = time.perf_counter(), _cpu_split()
+            plain_m, _, _ = _evaluate_all(task, manifests, quality, data, policy, quiet)
+            plain.append(time.perf_counter() - t)
+            cpu_plain.append(sum(np.subtract(_cpu_split(), c)))
+            load.append(os.getloadavg()[0])
+            assert json.dumps(video_m, sort_keys=True) == json.dumps(plain_m, sort_keys=True)  # the same figures
+        cap = cv2.VideoCapture(str(Path(tmp) / "1" / videos[0]["mp4"]))
         wh = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         cap.release()
-    return {"size": wh, "plain_s": plain, "video_s": plain + added, "added": added / plain, "cpu_added": cpu_added / cpu_plain,
-            "recorded": len(videos), "steps": sum(v["frames"] for v in videos), "load": (min(load), max(load))}
+    plain, video, cpu_plain, cpu_video = min(plain), min(video), min(cpu_plain), min(cpu_video)
+    return {"size": wh, "plain_s": plain, "video_s": video, "added": video / plain - 1.0,
+            "cpu_added": cpu_video / cpu_plain - 1.0, "recorded": len(videos),
+            "steps": sum(v["frames"] for v in videos), "load": (min(load), max(load))}
 
 
 def _cpu_split() -> tuple[float, float]:
@@ -283,7 +296,7 @@ def main() -> str:
                         f"{r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
     r = task_overhead()
     print(r, flush=True)
-    rows.append(f"| illumination: the task's evaluation, then its report's videos | protocol + {r['recorded']} | "
+    rows.append(f"| illumination: the task's evaluation, recording its report's videos | protocol | "
                 f"{r['recorded']} | {r['steps']} | {r['size'][0]}x{r['size'][1]} | {r['plain_s']:.2f} | {r['video_s']:.2f} | "
                 f"{100 * r['added']:+.0f} % | {100 * r['cpu_added']:+.0f} % | - | - | - | "
                 f"{r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
@@ -306,8 +319,10 @@ def main() -> str:
         "`evaluate` plays) without and with video, in turns, the faster of two each: every episode recorded, then the "
         f"config's eval.episodes with the first {VIDEO_EPISODES} recorded (`evaluate --video {VIDEO_EPISODES}`). The "
         "last row is what `pixelpilot run illumination` pays: the task's own evaluation (the paper's protocol, the DQN "
-        "and four baselines on six vehicles, 2000 steps each), once, then the "
-        f"{VIDEO_EPISODES} videos its report records (`task_videos`: those evaluation episodes played again and drawn). "
+        "and four baselines on six vehicles, 2000 steps each), with and without the "
+        f"{VIDEO_EPISODES} videos its report records (the DQN's first {VIDEO_EPISODES} sequences, recorded as the "
+        "protocol plays them, the wait for the files included; its metrics checked identical), in turns after a "
+        "short warm-up protocol, the faster of two each. "
         f"Panels {PANEL_HEIGHT} px high; a view that is one of the sensors pixel for pixel (illumination) shown once; "
         "the frames drawn in a worker process (pixelpilot.reporting.video.FrameWorker, handed batches of up to 256 kB) "
         "and encoded by one ffmpeg per video (imageio-ffmpeg's; libx264 ultrafast, CRF 23, one thread; the GIF by "
