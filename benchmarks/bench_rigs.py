@@ -147,28 +147,25 @@ def task_overhead() -> dict:
     # warm-up, a short protocol: the first run in a process costs far more CPU than the next (lazy imports, caches)
     short = task.model_copy(update={"eval_iterations": 60, "feedback_tune_iterations": 20, "eval_abrupt_interval": 20})
     _evaluate_all(short, manifests, quality, data, policy, quiet)
-    wall, cpu, load = {True: [], False: []}, {True: [], False: []}, []
+    plain, video, cpu_plain, cpu_video, load = [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        # with video, without, without, with: a load that drifts through the four weighs on both alike
-        for i, with_video in enumerate((True, False, False, True)):
+        for i in range(2):  # in turns, with video first, the faster of each kept (as the rows above)
             t, c = time.perf_counter(), _cpu_split()
-            request = VideoRequest(train_cfg.eval.video_episodes, Path(tmp) / str(i)) if with_video else None
-            m, _, _ = _evaluate_all(task, manifests, quality, data, policy, quiet,
-                                    request.recorder if with_video else None)
-            if with_video:
-                videos, video_m = request.finish(), m
-            else:
-                plain_m = m
-            wall[with_video].append(time.perf_counter() - t)
-            cpu[with_video].append(sum(np.subtract(_cpu_split(), c)))
+            request = VideoRequest(train_cfg.eval.video_episodes, Path(tmp) / str(i))
+            video_m, _, _ = _evaluate_all(task, manifests, quality, data, policy, quiet, request.recorder)
+            videos = request.finish()
+            video.append(time.perf_counter() - t)
+            cpu_video.append(sum(np.subtract(_cpu_split(), c)))
+            t, c = time.perf_counter(), _cpu_split()
+            plain_m, _, _ = _evaluate_all(task, manifests, quality, data, policy, quiet)
+            plain.append(time.perf_counter() - t)
+            cpu_plain.append(sum(np.subtract(_cpu_split(), c)))
             load.append(os.getloadavg()[0])
-        assert json.dumps(video_m, sort_keys=True) == json.dumps(plain_m, sort_keys=True)  # the same figures
-        cap = cv2.VideoCapture(str(Path(tmp) / "3" / videos[0]["mp4"]))
+            assert json.dumps(video_m, sort_keys=True) == json.dumps(plain_m, sort_keys=True)  # the same figures
+        cap = cv2.VideoCapture(str(Path(tmp) / "1" / videos[0]["mp4"]))
         wh = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         cap.release()
-    print({"task row, wall s (with video, without)": (wall[True], wall[False]),
-           "CPU s": (cpu[True], cpu[False]), "load": load}, flush=True)
-    plain, video, cpu_plain, cpu_video = min(wall[False]), min(wall[True]), min(cpu[False]), min(cpu[True])
+    plain, video, cpu_plain, cpu_video = min(plain), min(video), min(cpu_plain), min(cpu_video)
     return {"size": wh, "plain_s": plain, "video_s": video, "added": video / plain - 1.0,
             "cpu_added": cpu_video / cpu_plain - 1.0, "recorded": len(videos),
             "steps": sum(v["frames"] for v in videos), "load": (min(load), max(load))}
@@ -324,8 +321,8 @@ def main() -> str:
         "last row is what `pixelpilot run illumination` pays: the task's own evaluation (the paper's protocol, the DQN "
         "and four baselines on six vehicles, 2000 steps each), with and without the "
         f"{VIDEO_EPISODES} videos its report records (the DQN's first {VIDEO_EPISODES} sequences, recorded as the "
-        "protocol plays them, the wait for the files included; its metrics checked identical), after a short warm-up "
-        "protocol, in the order with, without, without, with, the faster of two each. "
+        "protocol plays them, the wait for the files included; its metrics checked identical), in turns after a "
+        "short warm-up protocol, the faster of two each. "
         f"Panels {PANEL_HEIGHT} px high; a view that is one of the sensors pixel for pixel (illumination) shown once; "
         "the frames drawn in a worker process (pixelpilot.reporting.video.FrameWorker, handed batches of up to 256 kB) "
         "and encoded by one ffmpeg per video (imageio-ffmpeg's; libx264 ultrafast, CRF 23, one thread; the GIF by "
