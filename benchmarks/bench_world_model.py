@@ -187,7 +187,8 @@ def world_rows(world: str, runs: dict[str, list[dict]]) -> tuple[str, str]:
         v = [m[key] for m in ms if m.get(key) is not None]
         return f"{np.mean(v):.4g}" if v else "-"
 
-    err = (f"| {world} | {avg('model_one_step_mse')} / {avg('copy_one_step_mse')} | {avg('model_k_step_mse')} / "
+    err = (f"| {world} | {avg('model_one_step_mse')} / {avg('copy_one_step_mse')} | {avg('model_one_step_moving_mse')} / "
+           f"{avg('copy_one_step_moving_mse')} | {avg('model_k_step_mse')} / "
            f"{avg('copy_k_step_mse')} | {avg('reward_mae')} / {avg('mean_reward_mae')} | {avg('termination_accuracy')} | "
            f"{avg('termination_recall')} | {avg('false_terminations')} |")
     return comp, err
@@ -317,9 +318,11 @@ def section(results: list[dict]) -> str:
         "| world | real steps | seeds | real only | with dreams | dream / real | share of steps to real's final | "
         "real wall | dream wall | imagined steps |", "|---|---|---|---|---|---|---|---|---|---|", *comps, "",
         "Where the model errs (last refit of each dream run, held-out real transitions, mean over seeds): frame MSE on "
-        "[0, 1] pixels, model / copying the newest frame; reward MAE, model / predicting the mean.", "",
-        "| world | one-step MSE | 5-step MSE | reward MAE | termination accuracy | recall of real ends | "
-        "false ends |", "|---|---|---|---|---|---|---|", *errs])
+        "[0, 1] pixels, model / copying the newest frame, over the whole frame and over the pixels that changed "
+        "(moving); reward MAE, model / predicting the mean. Where the world's rules give the dreams' rewards and "
+        "ends (`outcomes: world`) the heads' figures are still measured, but the dreams do not use them.", "",
+        "| world | one-step MSE | one-step moving MSE | 5-step MSE | reward MAE | termination accuracy | "
+        "recall of real ends | false ends |", "|---|---|---|---|---|---|---|---|", *errs])
 
 
 GOAL_SEEDS = 3
