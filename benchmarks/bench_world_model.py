@@ -326,7 +326,7 @@ def section(results: list[dict]) -> str:
 
 
 GOAL_SEEDS = 3
-GOAL_WORLDS = ("navigation", "illumination", "cartpole-pixels")   # the two of three: its own and an external
+GOAL_WORLDS = ("navigation", "illumination", "acrobot-pixels")   # the two of three: its own and an external
 
 
 def plan(worlds, seeds) -> dict[str, tuple[int, ...]]:
