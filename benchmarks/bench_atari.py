@@ -4,7 +4,10 @@
     Stable-Baselines3's DQN with the same network (Nature CNN), hyperparameters and game (ALE/Breakout-v5
     through SB3's AtariWrapper and a 4-frame stack), and pixelpilot's PQN on EnvPool
     (configs/atari-pqn.yaml, EnvPool on one thread). Short runs past learning_starts: a throughput
-    figure, not a learning one.
+    figure, not a learning one. Beside the wall clock (the goals' measure), the env steps per CPU
+    second of the process (EnvPool's threads included): on a shared 2-core machine the load moves the
+    wall clock between one learner's run and the next, the CPU seconds much less. A short warm-up run
+    first, so that no learner pays for the imports the first one would.
 (b) the replay at Atari scale: the bytes a 1M-transition buffer of stacked 84x84 frames allocates, and
     the resident memory that filling 100k transitions adds, against the frames' own bytes.
 
@@ -14,6 +17,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import shutil
 import tempfile
@@ -40,8 +44,8 @@ SHARED = ["agent.loss=huber", "agent.max_grad_norm=10.0", f"agent.learning_start
           "train.checkpoint_interval=100000000", "train.log_interval=1000"]
 
 
-def run_sb3(steps: int) -> float:
-    """SB3's DQN: env steps per second over ``learn``."""
+def run_sb3(steps: int) -> tuple[float, float]:
+    """SB3's DQN: env steps per second and per CPU second over ``learn``."""
     import ale_py
     from stable_baselines3 import DQN
     from stable_baselines3.common.atari_wrappers import AtariWrapper
@@ -54,23 +58,26 @@ def run_sb3(steps: int) -> float:
                 batch_size=32, tau=1.0, gamma=0.99, train_freq=4, gradient_steps=1, target_update_interval=1000,
                 exploration_fraction=0.1, exploration_initial_eps=1.0, exploration_final_eps=0.01,
                 max_grad_norm=10.0, optimize_memory_usage=False, seed=1, verbose=0, device="cpu")
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=steps)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     env.close()
-    return steps / wall
+    return steps / wall, steps / cpu
 
 
-def run_pixelpilot(config: str, steps: int, extra: list[str]) -> tuple[float, int]:
-    """(env steps per second over the training loop, updates) of one pixelpilot run."""
+def run_pixelpilot(config: str, steps: int, extra: list[str]) -> tuple[float, float, int]:
+    """(env steps per second over the training loop, env steps per CPU second over ``train`` (its
+    set-up included: a little against pixelpilot), updates) of one pixelpilot run."""
     cfg = load_config(ROOT / "configs" / config, [f"train.total_timesteps={steps}", *extra])
     tmp = Path(tempfile.mkdtemp())
     try:
+        cpu = time.process_time()
         result = train(cfg, tmp / "run", quiet=True)
+        cpu = time.process_time() - cpu
         updates = result.learner.num_updates
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    return result.env_steps / result.wall_clock_s, updates
+    return result.env_steps / result.wall_clock_s, result.env_steps / cpu, updates
 
 
 def _rss() -> int:
@@ -101,20 +108,25 @@ def replay_memory(fill: int = 100_000) -> tuple[str, str]:
 
 
 def main(dqn_steps: int = 4000, pqn_steps: int = 4096) -> str:
-    sb3 = run_sb3(dqn_steps)
-    dqn, dqn_updates = run_pixelpilot("atari-dqn.yaml", dqn_steps, SHARED)
-    pqn, pqn_updates = run_pixelpilot("atari-pqn.yaml", pqn_steps, ["train.device=cpu", "train.torch_threads=1",
-                                                                   "eval.interval=0",
-                                                                   "train.checkpoint_interval=100000000"])
+    run_pixelpilot("atari-dqn.yaml", 64, [*SHARED, "agent.learning_starts=32"])   # warm-up: imports, first kernels
+    torch.set_flush_denormal(False)   # pixelpilot's learners turn it on; SB3 runs as it does by default
+    sb3, sb3_cpu = run_sb3(dqn_steps)
+    dqn, dqn_cpu, dqn_updates = run_pixelpilot("atari-dqn.yaml", dqn_steps, SHARED)
+    pqn, pqn_cpu, pqn_updates = run_pixelpilot("atari-pqn.yaml", pqn_steps, ["train.device=cpu", "train.torch_threads=1",
+                                                                             "eval.interval=0",
+                                                                             "train.checkpoint_interval=100000000"])
     line, fill_row = replay_memory()
     lines = [
         f"### (a) Env steps per second on Breakout, updates included, one torch thread each ({describe()})", "",
-        "| learner | env steps | updates | env steps/s | vs SB3 DQN |", "|---|---|---|---|---|",
+        "| learner | env steps | updates | env steps/s | vs SB3 DQN | env steps per CPU s | vs SB3 DQN |",
+        "|---|---|---|---|---|---|---|",
         f"| SB3 DQN (AtariWrapper, 4-frame stack, Nature CNN) | {dqn_steps:,} | {(dqn_steps - LEARNING_STARTS) // 4:,} | "
-        f"{sb3:.1f} | 1.00x |",
-        f"| pixelpilot DQN (configs/atari-dqn.yaml) | {dqn_steps:,} | {dqn_updates:,} | {dqn:.1f} | {dqn / sb3:.2f}x |",
+        f"{sb3:.1f} | 1.00x | {sb3_cpu:.1f} | 1.00x |",
+        f"| pixelpilot DQN (configs/atari-dqn.yaml) | {dqn_steps:,} | {dqn_updates:,} | {dqn:.1f} | {dqn / sb3:.2f}x | "
+        f"{dqn_cpu:.1f} | {dqn_cpu / sb3_cpu:.2f}x |",
         f"| pixelpilot PQN on EnvPool (configs/atari-pqn.yaml, 8 envs, 1 EnvPool thread) | {pqn_steps:,} | "
-        f"{pqn_updates:,} | {pqn:.1f} | {pqn / sb3:.2f}x |", "",
+        f"{pqn_updates:,} | {pqn:.1f} | {pqn / sb3:.2f}x | {pqn_cpu:.1f} | {pqn_cpu / sb3_cpu:.2f}x |", "",
+        f"Load average (1 min) at the end of the runs: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores.", "",
         f"Both DQNs: lr 1e-4, batch 32, train every 4, target sync 1000, epsilon 1 to 0.01 over 10 %, Huber loss and "
         f"gradient clipping at 10 (SB3's), learning starts {LEARNING_STARTS:,}, replay {REPLAY:,}; ALE/Breakout-v5 with "
         "frameskip 1 under each library's Atari wrappers (sticky actions 0.25). Goals (issue 42): DQN >= 1.3x SB3's, "

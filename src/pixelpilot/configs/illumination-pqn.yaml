@@ -1,5 +1,6 @@
 # Illumination (paper 000) with PQN (agent.algo: pqn; Gallici et al. 2024, "Simplifying Deep Temporal
-# Difference Learning", and CleanRL's pqn.py / pqn_atari_envpool.py for the values it cites): the
+# Difference Learning", and CleanRL's pqn.py, or "purejaxql Atari": the paper's own code's
+# config/alg/pqn_atari.yaml, for the values it cites): the
 # studio, the reward and the task are configs/illumination.yaml's; the learner is PQN: many natively
 # batched envs, Q(lambda) returns over short rollouts, epochs of minibatches, LayerNorm in the network,
 # no replay buffer and no target network. Values not from the paper or CleanRL are measured here.
@@ -7,7 +8,7 @@
 name: illumination-pqn
 env:
   id: pixelpilot/Illumination-v0
-  num_envs: 32                  # PQN learns from many parallel envs (CleanRL Atari: 128); natively batched
+  num_envs: 32                  # PQN learns from many parallel envs (purejaxql Atari: 128); natively batched
   vectorization: native
   kwargs:
     episode_length: 500      # paper Procedure 1: 500 steps per episode
@@ -20,10 +21,10 @@ agent:
   algo: pqn
   gamma: 0.95                   # as configs/illumination.yaml (horizon ~20 steps)
   q_lambda: 0.65                # CleanRL
-  num_steps: 16                 # CleanRL Atari: 32 steps x 128 envs; 16 x 32 here (512 transitions per rollout)
+  num_steps: 16                 # purejaxql Atari: 32 steps x 128 envs; 16 x 32 here (512 transitions per rollout)
   num_minibatches: 8            # 8 of 64 transitions
-  update_epochs: 2              # CleanRL Atari: 2
-  learning_rate: 5.0e-4         # as configs/illumination.yaml (CleanRL Atari: 2.5e-4 RAdam)
+  update_epochs: 2              # purejaxql Atari: 2
+  learning_rate: 5.0e-4         # as configs/illumination.yaml (purejaxql Atari: 2.5e-4 RAdam)
   anneal_lr: true               # CleanRL
   loss: huber                   # paper Procedure 1 (CleanRL: mse)
   max_grad_norm: 10.0           # CleanRL

@@ -4,8 +4,8 @@
 # 300 test episodes; no collisions). The values below that differ from CleanRL's were picked by tuning runs
 # (BENCHMARKS "PQN on navigation"): a guide with the margin loss (as the DQN config), the symmetries (as the
 # DQN config), 8 epochs, epsilon kept at 0.1, and a memory of episode ends (PQN keeps no replay of a rare crash).
-# Navigation (paper 001) with PQN (agent.algo: pqn; Gallici et al. 2024, CleanRL's pqn_atari_envpool.py
-# for the values it cites): the world and its shaping are configs/navigation.yaml's. A DQN moves the blue agent to the green goal past red obstacles, on
+# Navigation (paper 001) with PQN (agent.algo: pqn; Gallici et al. 2024, "purejaxql Atari": the paper's own
+# code's config/alg/pqn_atari.yaml, for the values it cites; CleanRL's pqn_atari_envpool.py sets others): the world and its shaping are configs/navigation.yaml's. A DQN moves the blue agent to the green goal past red obstacles, on
 # layouts it has never seen (layout seeds split three ways: train / val for the periodic evaluation
 # and best checkpoint / test for the report). Trains on 2 CPU cores in minutes; the 84x84 world of
 # the env's defaults is configs/navigation-84.yaml. Departures from the paper, and values it does not
@@ -13,7 +13,7 @@
 name: navigation-pqn
 env:
   id: pixelpilot/Navigation-v0
-  num_envs: 128                 # PQN learns from many parallel envs (CleanRL Atari: 128)
+  num_envs: 128                 # PQN learns from many parallel envs (purejaxql Atari: 128)
   vectorization: native         # numpy batch, frames identical to the OpenCV env; torch: the same batch as
                                 # tensors on train.device, rollouts kept there (README "PQN on the device")
   kwargs:
@@ -46,10 +46,10 @@ agent:
   gamma: 0.9                    # as configs/navigation.yaml (paths <= ~14 moves)
   reward_scale: 0.1             # as configs/navigation.yaml
   q_lambda: 0.65                # CleanRL
-  num_steps: 16                 # CleanRL Atari: 32 steps x 128 envs; 16 x 128 here
-  num_minibatches: 16           # CleanRL Atari: 32 minibatches of 128; 16 of 128 here (4 of 256 did not learn)
-  update_epochs: 8              # CleanRL Atari: 2; 8 here (128 updates per rollout; 4 took ~2x the steps to 0.9)
-  learning_rate: 5.0e-4         # CleanRL Atari: 2.5e-4 (RAdam); Adam here
+  num_steps: 16                 # purejaxql Atari: 32 steps x 128 envs; 16 x 128 here
+  num_minibatches: 16           # purejaxql Atari: 32 minibatches of 128; 16 of 128 here (4 of 256 did not learn)
+  update_epochs: 8              # purejaxql Atari: 2; 8 here (128 updates per rollout; 4 took ~2x the steps to 0.9)
+  learning_rate: 5.0e-4         # purejaxql Atari: 2.5e-4 (RAdam); Adam here
   anneal_lr: true               # CleanRL
   loss: huber                   # CleanRL: mse; with the -300 crash (x0.1) mse did not learn here (measured)
   max_grad_norm: 10.0           # CleanRL
@@ -60,7 +60,7 @@ agent:
                                 # epochs, so a rare crash was seen ~8 times; DQN replays it ~16 times
   exploration_initial_eps: 1.0
   exploration_final_eps: 0.1    # CleanRL: 0.01-0.05; 0.02 reached 0.9 ~5k steps later (one run each: noise)
-  exploration_fraction: 0.15    # CleanRL Atari: 0.1
+  exploration_fraction: 0.15    # purejaxql Atari: 0.1
   demo_loss_weight: 1.0         # DQfD's margin loss on the guide's transitions (as configs/navigation.yaml)
   demo_margin: 0.8
   symmetry_augment: true        # each minibatch sample turned by one of the picture's 8 symmetries
