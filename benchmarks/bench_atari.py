@@ -20,6 +20,7 @@ import argparse
 import os
 import resource
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -30,7 +31,7 @@ import torch
 
 from pixelpilot.config import load_config
 from pixelpilot.core.machine import describe
-from pixelpilot.replay.buffer import ReplayBuffer
+from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
 from pixelpilot.training.loop import train
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,11 +89,11 @@ def _rss() -> int:
 def replay_memory(fill: int = 100_000) -> tuple[str, str]:
     """(the 1M buffer's start-up line, a row on the resident memory of ``fill`` stored transitions)."""
     space = gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
-    big = ReplayBuffer(space, 1_000_000, 1, frame_stack=4, max_memory_fraction=1.0, verbose=False)
+    big = ReplayBuffer(space, ReplaySettings(1_000_000, 1, frame_stack=4, max_memory_fraction=1.0), verbose=False)
     line, ratio = big.summary, big.nbytes / big.frame_bytes
     del big
     before = _rss()
-    buf = ReplayBuffer(space, fill, 1, frame_stack=4, verbose=False)
+    buf = ReplayBuffer(space, ReplaySettings(fill, 1, frame_stack=4), verbose=False)
     rng = np.random.default_rng(0)
     obs = rng.integers(0, 256, (1, 4, 84, 84), dtype=np.uint8)
     zeros, one = np.zeros(1, bool), np.zeros(1, np.int64)
@@ -108,6 +109,7 @@ def replay_memory(fill: int = 100_000) -> tuple[str, str]:
 
 
 def main(dqn_steps: int = 4000, pqn_steps: int = 4096) -> str:
+    line, fill_row = replay_memory()   # first: seconds, and the throughput runs never wait on it
     run_pixelpilot("atari-dqn.yaml", 64, [*SHARED, "agent.learning_starts=32"])   # warm-up: imports, first kernels
     torch.set_flush_denormal(False)   # pixelpilot's learners turn it on; SB3 runs as it does by default
     sb3, sb3_cpu = run_sb3(dqn_steps)
@@ -115,7 +117,8 @@ def main(dqn_steps: int = 4000, pqn_steps: int = 4096) -> str:
     pqn, pqn_cpu, pqn_updates = run_pixelpilot("atari-pqn.yaml", pqn_steps, ["train.device=cpu", "train.torch_threads=1",
                                                                              "eval.interval=0",
                                                                              "train.checkpoint_interval=100000000"])
-    line, fill_row = replay_memory()
+    print(f"env steps/s (per CPU s): SB3 DQN {sb3:.1f} ({sb3_cpu:.1f}), pixelpilot DQN {dqn:.1f} ({dqn_cpu:.1f}), "
+          f"PQN {pqn:.1f} ({pqn_cpu:.1f}); load {os.getloadavg()[0]:.1f}", file=sys.stderr, flush=True)
     lines = [
         f"### (a) Env steps per second on Breakout, updates included, one torch thread each ({describe()})", "",
         "| learner | env steps | updates | env steps/s | vs SB3 DQN | env steps per CPU s | vs SB3 DQN |",
