@@ -69,4 +69,5 @@ nav:
       - Active shooting (drone): experiments/active-shooting.md
       - Driving: experiments/driving.md
       - Robot: experiments/robot.md
+      - Atari: experiments/atari.md
       - Learners and general: experiments/learners.md
