@@ -18,7 +18,7 @@ from pixelpilot.config.loader import ConfigError
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.runs.checkpoints import Checkpointer
 from pixelpilot.tasks.registry import TASKS, TaskOptions, get_task, task_summaries
-from pixelpilot.tasks.pick import confirmed
+from pixelpilot.tasks.pick import PICK_FILE, confirmed, kept_record
 from pixelpilot.tasks.runner import run_task
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -82,6 +82,22 @@ def test_confirm_episodes_re_picks_a_finished_run_on_fresh_episodes(finished):
     assert pick["chosen"] == ("best" if ahead else "latest") == m["checkpoint"]
     assert m["checkpoint_step"] == pick[pick["chosen"]]["step"]
     assert "## Checkpoint choice" in (out / "report.md").read_text()
+    # kept in the run folder and read back by a rerun; a record whose choice does not follow from its
+    # figures (an edited file) is played again
+    kept = out / "run" / PICK_FILE
+    assert json.loads(kept.read_text()) == pick
+    assert run_task(PROBE, TaskOptions(out=out, config=cfg, overrides=["eval.confirm_episodes=6"],
+                                       quiet=True))["checkpoint_pick"] == pick
+    steps = {c: pick[c]["step"] for c in ("best", "latest")}
+    expect = {k: pick[k] for k in ("metric", "episodes", "seed")}
+    assert kept_record(kept, expect, steps) == pick
+    kept.write_text(json.dumps({**pick, "chosen": "best" if pick["chosen"] == "latest" else "latest"}))
+    assert kept_record(kept, expect, steps) is None
+    assert kept_record(kept, {**expect, "episodes": 7}, steps) is None
+    kept.write_text("[1, 2")
+    assert kept_record(kept, expect, steps) is None
+    assert run_task(PROBE, TaskOptions(out=out, config=cfg, overrides=["eval.confirm_episodes=6"],
+                                       quiet=True))["checkpoint_pick"] == pick  # played again: the same figures
 
 
 def test_confirmation_keeps_the_best_only_where_it_is_ahead():
