@@ -279,3 +279,21 @@ def test_png_decompression_bomb_is_refused_before_decoding(tmp_path):
     m.write_text("vehicle,lamp1,lamp2,capture,path\ncar,0,0,0,bomb.png\n")
     with pytest.raises(PixelpilotError, match=r"row 2: image .*bomb.png is 100000x100000 pixels, more than 67,108,864"):
         load_vehicles([m])
+
+
+def test_a_run_saved_before_a_key_was_added_resumes_and_setting_it_is_an_edit(run, capsys):
+    # as a run saved before network.channels_last existed: its config.yaml without the key, its
+    # checkpoint's digest of the config as it was then
+    f, state_f = run / "config.yaml", ckpt(run) / "state.json"
+    text = f.read_text()
+    assert text.count("  channels_last: false\n") == 1
+    old = checkpoints.saved_config(run).model_dump(mode="json")
+    del old["network"]["channels_last"]
+    state = json.loads(state_f.read_text())
+    state["config_digest"] = checkpoints.config_digest(checkpoints.config_identity(old))
+    state_f.write_text(json.dumps(state))
+    f.write_text(text.replace("  channels_last: false\n", ""))
+    assert main(resume(run)) == 0 and "was edited" not in capsys.readouterr().err
+    assert main(["evaluate", "--run", str(run), "--episodes", "1"]) == 0
+    f.write_text(text.replace("channels_last: false", "channels_last: true"))
+    one_line_exit_2(resume(run), capsys, "config.yaml was edited after step_000000000600 was saved", folder=run)

@@ -102,6 +102,22 @@ def check_no_links(folder: Path, what: str) -> None:
         refuse_link(p, what, LINK_FIX)
 
 
+# Keys added to the config after runs were saved without them, with the value they had then (the
+# default): at that value they are left out of a run's identity, so a run saved before them resumes
+# and re-evaluates (a config that sets them otherwise is another run). Section -> key -> default;
+# "network" covers its per-key encoders as well.
+ADDED_LATER = {"network": {"channels_last": False}}
+
+
+def _drop_added(section: dict, added: dict) -> None:
+    for key, default in added.items():
+        if key in section and section[key] == default:
+            del section[key]
+    for sub in section.get("encoders", {}).values() if isinstance(section.get("encoders"), dict) else ():
+        if isinstance(sub, dict):
+            _drop_added(sub, added)
+
+
 def config_identity(cfg_dict: dict) -> dict:
     """What makes two configs the same run: everything but run-time choices (``train.device``,
     ``env.ray_actors``: how many processes step the same envs, ``eval.tensorboard_video``: what a
@@ -114,6 +130,9 @@ def config_identity(cfg_dict: dict) -> dict:
         ident["eval"].pop("confirm_episodes", None)
     if isinstance(ident.get("env"), dict):
         ident["env"].pop("ray_actors", None)
+    for name, added in ADDED_LATER.items():
+        if isinstance(ident.get(name), dict):
+            _drop_added(ident[name], added)
     return ident
 
 
