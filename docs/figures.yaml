@@ -10,9 +10,9 @@
   digits: 4
   readme: true
   command: ".venv/bin/pixelpilot run illumination --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-9"
-  commit: "960b87b25c277ce69be48b8bd723dad124a39579"
-  date: "2026-12-24"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX512 (flags: sse4_2 avx avx2 fma f16c avx512f avx512bw avx512vl avx512_vnni avx512_bf16), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 9-13; the same figures as on the AVX2 host at 960b87b (best picked at 55k / 35k / 35k here, 55k x3 there)"
+  commit: "8774817083d41a575520e7209b6884c18a365a80"
+  date: "2026-12-25"
   depends: &illumination [src/pixelpilot/worlds/illumination, src/pixelpilot/tasks/illumination,
                           src/pixelpilot/training, src/pixelpilot/agents, src/pixelpilot/replay,
                           src/pixelpilot/models, src/pixelpilot/evaluation, configs/illumination.yaml,
@@ -24,9 +24,9 @@
   goal: ">= 0.90"
   digits: 3
   command: ".venv/bin/pixelpilot run illumination --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-9"
-  commit: "960b87b25c277ce69be48b8bd723dad124a39579"
-  date: "2026-12-24"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX512 (flags: sse4_2 avx avx2 fma f16c avx512f avx512bw avx512vl avx512_vnni avx512_bf16), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 9-13; the same figures as on the AVX2 host at 960b87b (best picked at 55k / 35k / 35k here, 55k x3 there)"
+  commit: "8774817083d41a575520e7209b6884c18a365a80"
+  date: "2026-12-25"
   depends: *illumination
 - id: illumination.recovery_ratio
   task: illumination
@@ -35,9 +35,9 @@
   goal: "<= 1.2"
   digits: 2
   command: ".venv/bin/pixelpilot run illumination --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-9"
-  commit: "960b87b25c277ce69be48b8bd723dad124a39579"
-  date: "2026-12-24"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX512 (flags: sse4_2 avx avx2 fma f16c avx512f avx512bw avx512vl avx512_vnni avx512_bf16), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 9-13; the same figures as on the AVX2 host at 960b87b (best picked at 55k / 35k / 35k here, 55k x3 there)"
+  commit: "8774817083d41a575520e7209b6884c18a365a80"
+  date: "2026-12-25"
   depends: *illumination
 - id: navigation.success_test
   task: navigation
