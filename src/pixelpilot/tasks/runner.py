@@ -90,10 +90,10 @@ def pick_checkpoint(task: Task, run: TaskRun) -> str:
         return "latest"
     if run.train_cfg.eval.confirm_episodes and load_policy(run.run_dir, checkpoint="best").step != \
             run.counters.get("env_steps"):
-        run.say(f"checkpoint: confirming the best against the last on {run.train_cfg.eval.confirm_episodes} "
-                "fresh episodes ...")
-        run.state["checkpoint_pick"] = confirm_best(run.run_dir, run.train_cfg)
-        return run.state["checkpoint_pick"]["chosen"]
+        run.say(f"checkpoint: the best against the last on {run.train_cfg.eval.confirm_episodes} fresh episodes ...")
+        pick = run.state["checkpoint_pick"] = confirm_best(run.run_dir, run.train_cfg)
+        run.say(pick_lines(pick)[-1])
+        return pick["chosen"]
     return "best"
 
 
