@@ -7,6 +7,7 @@ import inspect
 import json
 import os
 import pkgutil
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +19,8 @@ from pixelpilot.config.loader import ConfigError
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.runs.checkpoints import Checkpointer
 from pixelpilot.tasks.registry import TASKS, TaskOptions, get_task, task_summaries
-from pixelpilot.tasks.pick import PICK_FILE, confirmed, kept_record
+from pixelpilot.runs.checkpoints import saved_config
+from pixelpilot.tasks.pick import PICK_FILE, confirm_best, confirmed, kept_record
 from pixelpilot.tasks.runner import run_task
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -98,6 +100,18 @@ def test_confirm_episodes_re_picks_a_finished_run_on_fresh_episodes(finished):
     assert kept_record(kept, expect, steps) is None
     assert run_task(PROBE, TaskOptions(out=out, config=cfg, overrides=["eval.confirm_episodes=6"],
                                        quiet=True))["checkpoint_pick"] == pick  # played again: the same figures
+
+
+def test_nothing_to_confirm_where_the_best_is_the_last_checkpoint(finished, tmp_path):
+    out, _, first = finished
+    run_dir = tmp_path / "run"
+    shutil.copytree(out / "run", run_dir)
+    (run_dir / PICK_FILE).unlink(missing_ok=True)  # an earlier test's record
+    best = run_dir / "checkpoints" / "best" / "best.json"
+    best.write_text(json.dumps({**json.loads(best.read_text()), "step": first["train_env_steps"]}))
+    cfg = saved_config(run_dir)
+    cfg = cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"confirm_episodes": 3})})
+    assert confirm_best(run_dir, cfg) is None and not (run_dir / PICK_FILE).exists()
 
 
 def test_confirmation_keeps_the_best_only_where_it_is_ahead():

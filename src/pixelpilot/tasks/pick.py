@@ -69,12 +69,15 @@ def kept_record(path: Path, expect: dict[str, Any], steps: dict[str, int]) -> di
     return rec if same and rec.get("chosen") == chosen else None
 
 
-def confirm_best(run_dir, cfg: RunConfig) -> dict[str, Any]:
+def confirm_best(run_dir, cfg: RunConfig) -> dict[str, Any] | None:
     """Play ``best`` and ``latest`` on ``eval.confirm_episodes`` fresh episodes; the record of the choice
-    (each candidate's step and figure, the episodes' seeds, the one chosen), kept in the run folder."""
+    (each candidate's step and figure, the episodes' seeds, the one chosen), kept in the run folder.
+    None where the best is the last checkpoint (nothing to choose)."""
     ec, name = cfg.eval, cfg.eval.best_metric
     expect = {"metric": name, "episodes": ec.confirm_episodes, "seed": confirm_seed(cfg)}
     policies = {c: load_policy(run_dir, checkpoint=c) for c in ("best", "latest")}
+    if policies["best"].step == policies["latest"].step:
+        return None
     path = Path(run_dir) / PICK_FILE
     kept = kept_record(path, expect, {c: p.step for c, p in policies.items()}) if path.is_file() else None
     if kept is not None:

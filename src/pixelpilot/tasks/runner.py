@@ -88,13 +88,12 @@ def pick_checkpoint(task: Task, run: TaskRun) -> str:
     best = task.checkpoint(run.settings) == "best" and (run.run_dir / "checkpoints" / "best").is_dir()
     if not best:
         return "latest"
-    if run.train_cfg.eval.confirm_episodes and load_policy(run.run_dir, checkpoint="best").step != \
-            run.counters.get("env_steps"):
-        run.say(f"checkpoint: the best against the last on {run.train_cfg.eval.confirm_episodes} fresh episodes ...")
-        pick = run.state["checkpoint_pick"] = confirm_best(run.run_dir, run.train_cfg)
-        run.say(pick_lines(pick)[-1])
-        return pick["chosen"]
-    return "best"
+    pick = confirm_best(run.run_dir, run.train_cfg) if run.train_cfg.eval.confirm_episodes else None
+    if pick is None:
+        return "best"
+    run.state["checkpoint_pick"] = pick
+    run.say(pick_lines(pick)[-1])
+    return pick["chosen"]
 
 
 def finite(x):
