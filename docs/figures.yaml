@@ -39,6 +39,32 @@
   commit: "8774817083d41a575520e7209b6884c18a365a80"
   date: "2026-12-25"
   depends: *illumination
+- id: active_shooting.distance_error_test
+  task: active-shooting
+  what: mean distance error (m) on unseen people, the detected face view (500 episodes, the confirmed pick)
+  per_seed: {0: 0.17201, 1: 0.16964, 2: 0.16484}
+  paper: "0.164 m (Table 2, its own test people)"
+  digits: 3
+  readme: true
+  command: ".venv/bin/pixelpilot run active-shooting --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; seed 0 trained on the AVX2 host (flags: sse4_2 avx avx2 fma f16c) at 5b62b71, whose learner, world and task code are d6497ac's (git diff: only the pick step, tasks/pick.py and tasks/runner.py, differs), then picked and evaluated at d6497ac's pick; seeds 1-2 trained and evaluated on the AVX512 host (flags: ... avx512f avx512bw avx512vl avx512_vnni avx512_bf16) at d6497ac, load average 8-15; 500 test episodes each, the pick confirmed on 100 fresh episodes (eval.confirm_episodes)"
+  commit: "d6497acd580f7d6b88181ffb6b1450c7f79a5dca"
+  date: "2026-12-25"
+  depends: &active_shooting [src/pixelpilot/worlds/active_shooting, src/pixelpilot/tasks/active_shooting,
+                             src/pixelpilot/tasks/pick.py, src/pixelpilot/training, src/pixelpilot/agents,
+                             src/pixelpilot/replay, src/pixelpilot/models, src/pixelpilot/evaluation,
+                             configs/active-shooting.yaml, ":(exclude)src/pixelpilot/evaluation/record.py"]
+- id: active_shooting.vs_stay
+  task: active-shooting
+  what: distance error / staying put's (0.614 m) on the same unseen people (each seed <= 0.32x too)
+  per_seed: {0: 0.27998, 1: 0.27612, 2: 0.26830}
+  goal: "<= 0.3"
+  digits: 3
+  command: ".venv/bin/pixelpilot run active-shooting --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; seed 0 trained on the AVX2 host (flags: sse4_2 avx avx2 fma f16c) at 5b62b71, whose learner, world and task code are d6497ac's (git diff: only the pick step, tasks/pick.py and tasks/runner.py, differs), then picked and evaluated at d6497ac's pick; seeds 1-2 trained and evaluated on the AVX512 host (flags: ... avx512f avx512bw avx512vl avx512_vnni avx512_bf16) at d6497ac, load average 8-15; 500 test episodes each, the pick confirmed on 100 fresh episodes (eval.confirm_episodes)"
+  commit: "d6497acd580f7d6b88181ffb6b1450c7f79a5dca"
+  date: "2026-12-25"
+  depends: *active_shooting
 - id: navigation.success_test
   task: navigation
   what: success rate on held-out test layouts (300 episodes, best checkpoint)
