@@ -1,6 +1,6 @@
 """Issue 44's goals: what episode videos add to an evaluation, and serve's decision-to-wire latency.
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_rigs.py
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_rigs.py [--only videos|task|serve]
 
 - Video: the same seeded evaluation of each world's default config and network (random weights: the
   frames, not the weights, cost the time) played without and with video, in turns (plain, video,
@@ -283,10 +283,14 @@ def _dapc_pair_ms(n: int = 200) -> float:
     return float(np.median(times[20:]) * 1e3)
 
 
-def main() -> str:
+PARTS = ("videos", "task", "serve")
+
+
+def main(parts: tuple[str, ...] = PARTS) -> str:
+    """The section's text; ``parts`` (of :data:`PARTS`) measures only those rows (the others are left out)."""
     torch.set_num_threads(1)
     rows = []
-    for world in WORLDS:
+    for world in WORLDS if "videos" in parts else ():
         for r in (video_overhead(*world), video_overhead(*world[:3], None, world[4], VIDEO_EPISODES)):
             print(r, flush=True)
             rows.append(f"| {r['world']}: evaluate | {r['episodes']} | {r['recorded']} | {r['steps']} | "
@@ -294,16 +298,17 @@ def main() -> str:
                         f"{100 * r['added']:+.0f} % | {100 * r['cpu_added']:+.0f} % | {r['step_ms']:.2f} | "
                         f"{r['own_ms']:.2f} | {r['worker_ms']:.2f} | "
                         f"{r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
-    r = task_overhead()
-    print(r, flush=True)
-    rows.append(f"| illumination: the task's evaluation, recording its report's videos | protocol | "
-                f"{r['recorded']} | {r['steps']} | {r['size'][0]}x{r['size'][1]} | {r['plain_s']:.2f} | {r['video_s']:.2f} | "
-                f"{100 * r['added']:+.0f} % | {100 * r['cpu_added']:+.0f} % | - | - | - | "
-                f"{r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
+    for r in [task_overhead()] if "task" in parts else []:
+        print(r, flush=True)
+        rows.append(f"| illumination: the task's evaluation, recording its report's videos | protocol | "
+                    f"{r['recorded']} | {r['steps']} | {r['size'][0]}x{r['size'][1]} | {r['plain_s']:.2f} | {r['video_s']:.2f} | "
+                    f"{100 * r['added']:+.0f} % | {100 * r['cpu_added']:+.0f} % | - | - | - | "
+                    f"{r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
     lat = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name, config, extra, goal in [("illumination", "illumination.yaml", {"resolution": 32}, 5.0),
-                                          ("active-shooting", "active-shooting.yaml", {}, 10.0)]:
+        serve = [("illumination", "illumination.yaml", {"resolution": 32}, 5.0),
+                 ("active-shooting", "active-shooting.yaml", {}, 10.0)]
+        for name, config, extra, goal in serve if "serve" in parts else []:
             r = serve_latency(name, config, extra, Path(tmp))
             print(r, flush=True)
             worst = max(r["wire_p95"], r.get("changed_ms", 0.0))
@@ -348,4 +353,9 @@ def main() -> str:
 
 
 if __name__ == "__main__":
-    print(main())
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="+", choices=PARTS, default=list(PARTS),
+                    help="measure only these parts: the video rows, the task's row, serve's latency")
+    print(main(tuple(ap.parse_args().only)))
