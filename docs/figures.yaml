@@ -1,6 +1,9 @@
 # Headline figures: the README's tasks table and the task pages show these (docs/figures.py renders them
 # and checks which are stale: make figures). Each is a mean over seeds; per_seed holds every seed's own.
 # commit: the code the runs trained and evaluated on; depends: the paths whose change makes it stale.
+# Every figure here is a DQN's: PQN's own modules (agents/pqn.py, training/pqn.py, training/device_rollout.py,
+# run only where agent.algo is pqn: tests/test_figures.py checks the configs) are left out of its depends,
+# as is the video recorder.
 - id: illumination.in_zone_test
   task: illumination
   what: in-zone fraction, test images
@@ -16,7 +19,9 @@
   depends: &illumination [src/pixelpilot/worlds/illumination, src/pixelpilot/tasks/illumination,
                           src/pixelpilot/training, src/pixelpilot/agents, src/pixelpilot/replay,
                           src/pixelpilot/models, src/pixelpilot/evaluation, configs/illumination.yaml,
-                          ":(exclude)src/pixelpilot/evaluation/record.py"]
+                          ":(exclude)src/pixelpilot/evaluation/record.py",
+                          ":(exclude)src/pixelpilot/training/pqn.py", ":(exclude)src/pixelpilot/training/device_rollout.py",
+                          ":(exclude)src/pixelpilot/agents/pqn.py"]
 - id: illumination.in_zone_unseen
   task: illumination
   what: in-zone fraction, unseen vehicles
@@ -53,7 +58,9 @@
   depends: &active_shooting [src/pixelpilot/worlds/active_shooting, src/pixelpilot/tasks/active_shooting,
                              src/pixelpilot/tasks/pick.py, src/pixelpilot/training, src/pixelpilot/agents,
                              src/pixelpilot/replay, src/pixelpilot/models, src/pixelpilot/evaluation,
-                             configs/active-shooting.yaml, ":(exclude)src/pixelpilot/evaluation/record.py"]
+                             configs/active-shooting.yaml, ":(exclude)src/pixelpilot/evaluation/record.py",
+                          ":(exclude)src/pixelpilot/training/pqn.py", ":(exclude)src/pixelpilot/training/device_rollout.py",
+                          ":(exclude)src/pixelpilot/agents/pqn.py"]
 - id: active_shooting.vs_stay
   task: active-shooting
   what: distance error / staying put's (0.614 m) on the same unseen people (each seed <= 0.32x too)
@@ -80,7 +87,9 @@
   depends: &navigation [src/pixelpilot/worlds/navigation, src/pixelpilot/tasks/navigation,
                         src/pixelpilot/training, src/pixelpilot/agents, src/pixelpilot/replay,
                         src/pixelpilot/models, src/pixelpilot/evaluation, configs/navigation.yaml,
-                        ":(exclude)src/pixelpilot/evaluation/record.py"]
+                        ":(exclude)src/pixelpilot/evaluation/record.py",
+                          ":(exclude)src/pixelpilot/training/pqn.py", ":(exclude)src/pixelpilot/training/device_rollout.py",
+                          ":(exclude)src/pixelpilot/agents/pqn.py"]
 - id: navigation.collision_test
   task: navigation
   what: collision rate on held-out test layouts (the failures are timeouts, 0.033-0.043)

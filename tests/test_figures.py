@@ -110,6 +110,24 @@ def test_the_shipped_figures_load_and_depend_on_paths_that_exist():
 
 
 
+PQN_ONLY = ("src/pixelpilot/agents/pqn.py", "src/pixelpilot/training/pqn.py", "src/pixelpilot/training/device_rollout.py")
+
+
+def test_a_figure_leaves_out_pqns_modules_only_where_its_config_trains_a_dqn():
+    """Leaving PQN's modules out of a figure's depends is true only of a DQN's figure: the config it
+    depends on must train with agent.algo dqn (else the exclusion would hide a change to its learner)."""
+    from pixelpilot.config import load_config
+
+    for f in figures.load():
+        left_out = {p.removeprefix(":(exclude)") for p in f.depends if p.startswith(":(exclude)")}
+        if not left_out & set(PQN_ONLY):
+            continue
+        configs = [p for p in f.depends if p.startswith("configs/") and p.endswith(".yaml")]
+        assert configs, f"{f.id}: leaves PQN's modules out but depends on no config to show it trains a DQN"
+        for c in configs:
+            assert load_config(ROOT / c).agent.algo == "dqn", f"{f.id}: {c} trains PQN, whose modules it leaves out"
+
+
 def test_the_readme_tasks_table_shows_the_recorded_figures():
     """The README's row of a task shows its headline figure as docs/figures.yaml records it (so a figure
     measured again cannot be left behind in the README)."""
