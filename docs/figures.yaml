@@ -81,9 +81,9 @@
   digits: 3
   readme: true
   command: ".venv/bin/pixelpilot run navigation --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-15; 53 min each"
-  commit: "954d01a12434dbd9d0c3fab1a519355c213a1655"
-  date: "2026-12-24"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX512 (flags: sse4_2 avx avx2 fma f16c avx512f avx512bw avx512vl avx512_vnni avx512_bf16), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with a driving run, load average 7-8; training 2,330-2,430 s; the same figures, bests (55k / 70k / 75k) and mean rewards as on the AVX2 host at 954d01a"
+  commit: "4d59a961e9f6f48c28455bd2cb70aab4bb69bc0e"
+  date: "2026-12-25"
   depends: &navigation [src/pixelpilot/worlds/navigation, src/pixelpilot/tasks/navigation,
                         src/pixelpilot/training, src/pixelpilot/agents, src/pixelpilot/replay,
                         src/pixelpilot/models, src/pixelpilot/evaluation, configs/navigation.yaml,
@@ -96,7 +96,7 @@
   per_seed: {0: 0.0, 1: 0.0, 2: 0.0}
   digits: 3
   command: ".venv/bin/pixelpilot run navigation --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX2 (flags: sse4_2 avx avx2 fma f16c), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with other work, load average 5-15; 53 min each"
-  commit: "954d01a12434dbd9d0c3fab1a519355c213a1655"
-  date: "2026-12-24"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX512 (flags: sse4_2 avx avx2 fma f16c avx512f avx512bw avx512vl avx512_vnni avx512_bf16), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the three seeds side by side with a driving run, load average 7-8; training 2,330-2,430 s; the same figures, bests (55k / 70k / 75k) and mean rewards as on the AVX2 host at 954d01a"
+  commit: "4d59a961e9f6f48c28455bd2cb70aab4bb69bc0e"
+  date: "2026-12-25"
   depends: *navigation
