@@ -175,6 +175,7 @@ def test_defend_end_to_end_then_attack_compare(image_run, tmp_path, capsys):
     assert d.pop("defense") == {
         "augment": [AUGMENT_PRESETS["noise"]],
         "adversarial": {"eps": "16/255", "steps": 2, "alpha": None, "fraction": 0.5, "start_step": 0},
+        "fail_safe_action": None,
     }
     assert d == v  # same env, agent, budget and seed: the runs compare
 

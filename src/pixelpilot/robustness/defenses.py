@@ -14,6 +14,11 @@ Refused: adversarial kinds (that is ``defense.adversarial``), ``replay`` (it has
 once it starts, shows the recording for the rest of the episode), full-time ``dos`` of the whole
 state (the agent would never see its sensor) and the action channel (not a reading).
 
+A fail-safe (``defense.fail_safe_action: A``, with a whole-state DoS among the augmentations): where
+the DoS blanked a training step's reading the rig executes action A (its rest: the car's brake)
+instead of the agent's, stored as a demonstration through the world's shield keys, so the network
+learns to stop when it has no data (paper 004's finding (a); robustness/failsafe.py).
+
 PGD adversarial training (``defense.adversarial: {eps, steps, alpha, fraction, start_step}``).
 From ``start_step`` env steps on, the first ``fraction`` of every sampled batch (replay batches are
 i.i.d., so that is a random share) has its observations replaced by untargeted PGD examples against
@@ -39,13 +44,14 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from pixelpilot.core import batch as B
 from pixelpilot.config import apply_overrides, config_from_dict, register_section, validate_section
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.numbers import fraction_of_range
 from pixelpilot.robustness.adversarial import PGD, perturb
+from pixelpilot.robustness.failsafe import FailSafeVectorEnv
 from pixelpilot.robustness.spec import ACTION_KINDS, ADVERSARIAL_KINDS, AttackSpec, parse_attack
 from pixelpilot.robustness.vector import make_attacked_vector_env
 from pixelpilot.training.hooks import TrainHooks
@@ -113,6 +119,10 @@ class DefenseConfig(_Section):
     # each spec's own schedule decides when it is on, the specs are applied one after the other
     augment: list[str] = Field(default_factory=list)
     adversarial: AdversarialTrainingConfig | None = None
+    # the action a training step executes (and stores as a demonstration) where a whole-state DoS of
+    # ``augment`` blanked the reading: the rig's rest, e.g. the car's brake (0). null: the agent's own.
+    # Needs a world with a shield and ``shield: {store: executed}`` (robustness/failsafe.py)
+    fail_safe_action: int | None = Field(None, ge=0)
 
     @field_validator("augment")
     @classmethod
@@ -125,6 +135,14 @@ class DefenseConfig(_Section):
         if len(set(v)) != len(v):
             raise ValueError("an attack is listed twice; list each once")
         return v
+
+    @model_validator(mode="after")
+    def _fail_safe(self) -> "DefenseConfig":
+        if self.fail_safe_action is not None and not any(
+                (spec := parse_attack(t)).kind == "dos" and spec.sensor is None for t in self.augment):
+            raise ValueError("fail_safe_action needs an augmentation that blanks the whole state: add a DoS "
+                             "without sensor= to augment (e.g. defend --defense augment:dos)")
+        return self
 
 
 register_section("defense", DefenseConfig)
@@ -207,7 +225,13 @@ def defense_hooks(cfg, hooks: TrainHooks | None = None) -> TrainHooks:
     if d is None:
         return hooks
     hooks.sections = hooks.sections | {"defense"}
-    if d.augment:
+    if d.augment and d.fail_safe_action is not None:
+        if cfg.shield is None or cfg.shield.store != "executed":
+            raise PixelpilotError("defense.fail_safe_action: the override must be stored as the action the rig "
+                                  "executed; add the world's shield section (shield: {store: executed, margin: true})")
+        specs, action = list(d.augment), d.fail_safe_action
+        hooks.wrap_env = lambda envs: FailSafeVectorEnv(augment_training_env(envs, specs), action)
+    elif d.augment:
         specs = list(d.augment)
         hooks.wrap_env = lambda envs: augment_training_env(envs, specs)
     if d.adversarial is not None:

@@ -106,7 +106,7 @@ def check_no_links(folder: Path, what: str) -> None:
 # default): at that value they are left out of a run's identity, so a run saved before them resumes
 # and re-evaluates (a config that sets them otherwise is another run). Section -> key -> default;
 # "network" covers its per-key encoders as well.
-ADDED_LATER = {"network": {"channels_last": False}}
+ADDED_LATER = {"network": {"channels_last": False}, "defense": {"fail_safe_action": None}}
 
 
 def _drop_added(section: dict, added: dict) -> None:
