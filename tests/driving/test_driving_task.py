@@ -28,7 +28,8 @@ TINY = ["env.kwargs.size=32", "network.conv_padding=[0, 1, 1]", "network.filters
         "env.kwargs.vehicles=3", "env.kwargs.pedestrians=1", "env.kwargs.num_roads=2",
         "train.total_timesteps=150", "train.log_interval=50", "train.checkpoint_interval=150",
         "agent.learning_starts=50", "agent.batch_size=8", "replay.capacity=500", "eval.interval=75",
-        "eval.episodes=1", "task.eval_episodes=2", "task.eval_num_roads=3", "task.attack_episodes=1",
+        "eval.episodes=1", "eval.confirm_episodes=2", "task.eval_episodes=2", "task.eval_num_roads=3",
+        "task.attack_episodes=1",
         "task.trajectory_episodes=2", "task.strip_frames=2", "guide.policy=lane_keeper", "guide.fraction_steps=100",
         "env.eval_kwargs.aeb=true"]   # the checkpoint picked for the car with its AEB (the attacks must still drop it)
 POLICY_KEYS = {"mean_return", "return_ci95", "mean_speed_kmh", "mean_speed_kmh_ci95", "collision_rate",

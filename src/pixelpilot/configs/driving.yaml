@@ -82,3 +82,7 @@ eval:
   episodes: 5                   # periodic, on held-out roads (eval_kwargs); picks checkpoints/best. The task
                                 # reports on another held-out set (task.eval_road_seed_offset)
   interval: 10000
+  confirm_episodes: 50          # not in the paper: the best (on 5 episodes) kept only where it beats the last
+                                # checkpoint on 50 fresh roads (tasks/pick.py). One run with a more cautious
+                                # training AEB picked 10k (return 169 on 5) over 30k (143): on the task's 100
+                                # held-out roads 66 against 152, collisions 0.31 against 0.23 (experiments)
