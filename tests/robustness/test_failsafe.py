@@ -93,3 +93,14 @@ def test_a_defended_run_saved_before_the_fail_safe_existed_keeps_its_identity():
     assert config_digest(config_identity(now)) == config_digest(config_identity(old))
     on = {"defense": {"augment": [DOS], "adversarial": None, "fail_safe_action": 0}}
     assert config_digest(config_identity(on)) != config_digest(config_identity(old))
+
+
+def test_an_override_the_world_does_not_report_is_stored_as_the_action_sent():
+    from pixelpilot.robustness.failsafe import report
+
+    info = {"shield": np.array([False, False]), "_shield": np.array([True, True])}   # no action keys reported
+    over, agent, sent = np.array([True, False]), np.array([3, 2]), np.array([0, 2])
+    report(info, KEYS, over, agent, sent)
+    np.testing.assert_array_equal(info["executed_action"], [0, 2])
+    np.testing.assert_array_equal(info["shield"], [True, False])
+    assert info["agent_action"][0] == 3

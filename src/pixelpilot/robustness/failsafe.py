@@ -75,7 +75,7 @@ class FailSafeVectorEnv(gym.vector.VectorWrapper):
         over = self.blind & ~self.resetting
         executed = np.where(over, self.action, agent).astype(agent.dtype)
         obs, reward, terminated, truncated, info = self.env.step(executed)
-        report(info, self.keys, over, agent, self.num_envs)
+        report(info, self.keys, over, agent, executed)
         done = np.asarray(terminated) | np.asarray(truncated)
         self.resetting = done if self.mode == "next_step" else np.zeros(self.num_envs, bool)
         self.blind = self._blinded()
@@ -89,12 +89,13 @@ def _values(info: dict, key: str, default: Any, n: int) -> np.ndarray:
     return np.where(has, np.asarray(info[key]), default)
 
 
-def report(info: dict, keys: ShieldInfo, over: np.ndarray, agent: np.ndarray, n: int) -> None:
+def report(info: dict, keys: ShieldInfo, over: np.ndarray, agent: np.ndarray, sent: np.ndarray) -> None:
     """Mark the fail-safe's overrides in a vector step's ``info``: intervened, the agent's own action (what
-    it chose on the blank reading), and the executed one (the world's report: the rest action, or the
-    world's own shield's where that overrode it too)."""
+    it chose on the blank reading), and the executed one (the world's report where it gives one: the
+    action ``sent`` to it, or its own shield's where that overrode it too)."""
+    n = len(sent)
     executed = _values(info, keys.executed_action, -1, n)
-    executed = np.where(executed >= 0, executed, agent)
+    executed = np.where(executed >= 0, executed, sent)
     fields = {keys.intervened: _values(info, keys.intervened, False, n).astype(bool) | over,
               keys.agent_action: np.where(over, agent, _values(info, keys.agent_action, -1, n)),
               keys.executed_action: executed, FAIL_SAFE_KEY: over}
