@@ -104,3 +104,14 @@ def test_an_override_the_world_does_not_report_is_stored_as_the_action_sent():
     np.testing.assert_array_equal(info["executed_action"], [0, 2])
     np.testing.assert_array_equal(info["shield"], [True, False])
     assert info["agent_action"][0] == 3
+
+
+def test_the_hooks_wrap_the_augmented_training_env_in_the_fail_safe():
+    from pixelpilot.config import config_from_dict
+
+    data = {"env": {"id": "pixelpilot/PixelProbe-v0", "kwargs": KW}, "shield": {"store": "executed", "margin": False},
+            "defense": {"augment": [DOS], "fail_safe_action": 0}}
+    envs = defense_hooks(config_from_dict(data, source="test")).wrap_env(_envs(2))
+    assert isinstance(envs, FailSafeVectorEnv) and envs.action == 0 and len(envs.layers) == 1
+    data["defense"].pop("fail_safe_action")
+    assert not isinstance(defense_hooks(config_from_dict(data, source="test")).wrap_env(_envs(2)), FailSafeVectorEnv)

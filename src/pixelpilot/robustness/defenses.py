@@ -225,15 +225,13 @@ def defense_hooks(cfg, hooks: TrainHooks | None = None) -> TrainHooks:
     if d is None:
         return hooks
     hooks.sections = hooks.sections | {"defense"}
-    if d.augment and d.fail_safe_action is not None:
-        if cfg.shield is None or cfg.shield.store != "executed":
-            raise PixelpilotError("defense.fail_safe_action: the override must be stored as the action the rig "
-                                  "executed; add the world's shield section (shield: {store: executed, margin: true})")
+    if d.fail_safe_action is not None and (cfg.shield is None or cfg.shield.store != "executed"):
+        raise PixelpilotError("defense.fail_safe_action: the override must be stored as the action the rig "
+                              "executed; add the world's shield section (shield: {store: executed, margin: true})")
+    if d.augment:   # the fail-safe needs an augmentation (DefenseConfig checks it), so it wraps only here
         specs, action = list(d.augment), d.fail_safe_action
-        hooks.wrap_env = lambda envs: FailSafeVectorEnv(augment_training_env(envs, specs), action)
-    elif d.augment:
-        specs = list(d.augment)
-        hooks.wrap_env = lambda envs: augment_training_env(envs, specs)
+        hooks.wrap_env = lambda envs: (augment_training_env(envs, specs) if action is None else
+                                       FailSafeVectorEnv(augment_training_env(envs, specs), action))
     if d.adversarial is not None:
         # a DQN samples no batch before learning_starts
         first = max(d.adversarial.start_step, cfg.agent.learning_starts if cfg.agent.algo == "dqn" else 0)
