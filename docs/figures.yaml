@@ -52,8 +52,8 @@
   digits: 3
   readme: true
   command: ".venv/bin/pixelpilot run active-shooting --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; seed 0 trained on the AVX2 host (flags: sse4_2 avx avx2 fma f16c) at 5b62b71, whose learner, world and task code are d6497ac's (git diff: only the pick step, tasks/pick.py and tasks/runner.py, differs), then picked and evaluated at d6497ac's pick; seeds 1-2 trained and evaluated on the AVX512 host (flags: ... avx512f avx512bw avx512vl avx512_vnni avx512_bf16) at d6497ac, load average 8-15; 500 test episodes each, the pick confirmed on 100 fresh episodes (eval.confirm_episodes)"
-  commit: "d6497acd580f7d6b88181ffb6b1450c7f79a5dca"
+  machine: "AMD EPYC (x86_64), 2 cores, Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the AVX512 host (flags: ... avx512f avx512bw avx512vl avx512_vnni avx512_bf16), the three seeds trained and evaluated side by side at 9bf352b, load 7-9; every figure the same to the last bit as at d6497ac (seeds 1-2 there on this host; seed 0 trained at 5b62b71 on the AVX2 host, flags sse4_2 avx avx2 fma f16c); 500 test episodes each, the pick confirmed on 100 fresh episodes (eval.confirm_episodes)"
+  commit: "9bf352b588ac4c21bda99807e52bd8904a03667d"
   date: "2026-12-25"
   depends: &active_shooting [src/pixelpilot/worlds/active_shooting, src/pixelpilot/tasks/active_shooting,
                              src/pixelpilot/tasks/pick.py, src/pixelpilot/training, src/pixelpilot/agents,
@@ -68,8 +68,8 @@
   goal: "<= 0.3"
   digits: 3
   command: ".venv/bin/pixelpilot run active-shooting --out DIR --seed SEED"
-  machine: "AMD EPYC (x86_64), 2 cores, Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; seed 0 trained on the AVX2 host (flags: sse4_2 avx avx2 fma f16c) at 5b62b71, whose learner, world and task code are d6497ac's (git diff: only the pick step, tasks/pick.py and tasks/runner.py, differs), then picked and evaluated at d6497ac's pick; seeds 1-2 trained and evaluated on the AVX512 host (flags: ... avx512f avx512bw avx512vl avx512_vnni avx512_bf16) at d6497ac, load average 8-15; 500 test episodes each, the pick confirmed on 100 fresh episodes (eval.confirm_episodes)"
-  commit: "d6497acd580f7d6b88181ffb6b1450c7f79a5dca"
+  machine: "AMD EPYC (x86_64), 2 cores, Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; the AVX512 host (flags: ... avx512f avx512bw avx512vl avx512_vnni avx512_bf16), the three seeds trained and evaluated side by side at 9bf352b, load 7-9; every figure the same to the last bit as at d6497ac (seeds 1-2 there on this host; seed 0 trained at 5b62b71 on the AVX2 host, flags sse4_2 avx avx2 fma f16c); 500 test episodes each, the pick confirmed on 100 fresh episodes (eval.confirm_episodes)"
+  commit: "9bf352b588ac4c21bda99807e52bd8904a03667d"
   date: "2026-12-25"
   depends: *active_shooting
 - id: navigation.success_test
