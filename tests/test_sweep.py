@@ -172,6 +172,22 @@ def test_a_sweep_section_in_the_config_gives_the_grid_and_seeds(tmp_path):
         read_sweep_section(cfg)
 
 
+def test_the_config_copy_a_task_sweep_reads_goes_with_its_process(tmp_path):
+    """A task reads its config by path: the copy without the sweep: section lives in a temporary folder
+    for the process, and is removed when it exits (it was left in /tmp by every sweep)."""
+    cfg = tmp_path / "cp.yaml"
+    cfg.write_text((ROOT / "configs" / "cartpole.yaml").read_text() + "\nsweep:\n  grid: {agent.gamma: [0.9]}\n")
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    code = ("import sys; from pathlib import Path; from pixelpilot.sweeps.spec import plan_sweep; "
+            "plan = plan_sweep(Path(sys.argv[1]), 'cartpole', {'agent.gamma': [0.9]}, [0], []); "
+            "print(len(list(Path(sys.argv[2]).glob('pixelpilot-sweep-*'))))")
+    out = subprocess.run([sys.executable, "-c", code, str(cfg), str(scratch)], capture_output=True, text=True,
+                         env={**os.environ, "TMPDIR": str(scratch)}, check=True).stdout
+    assert out.strip() == "1"  # the copy was there while the process ran
+    assert not list(scratch.glob("pixelpilot-sweep-*"))
+
+
 def test_importing_pixelpilot_does_not_import_ray():
     """No module imports ray at import time (it is imported inside the functions that use it): checked on the
     source, since this test process has Ray loaded already."""

@@ -201,11 +201,15 @@ def _strip_sweep(config: Path | None) -> Path | None:
     data = _read_yaml(config)
     if not (isinstance(data, dict) and "sweep" in data):
         return Path(config)
-    import tempfile  # the copy lives for the process; tasks read it once, here
+    import atexit
+    import shutil
+    import tempfile
 
     key = str(Path(config).resolve())
-    if key not in _STRIPPED:
-        tmp = Path(tempfile.mkdtemp(prefix="pixelpilot-sweep-")) / Path(config).name
+    if key not in _STRIPPED:  # the copy lives for the process (tasks read it once, here), then goes
+        folder = tempfile.mkdtemp(prefix="pixelpilot-sweep-")
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        tmp = Path(folder) / Path(config).name
         tmp.write_text(json.dumps({k: v for k, v in data.items() if k != "sweep"}))
         _STRIPPED[key] = tmp
     return _STRIPPED[key]
