@@ -171,6 +171,36 @@ def task_overhead() -> dict:
             "steps": sum(v["frames"] for v in videos), "load": (min(load), max(load))}
 
 
+def command_overhead() -> dict:
+    """What a user waits for: ``pixelpilot evaluate --run RUN`` without and with ``--video 2``, each a
+    process of its own (start-up, the run's checkpoint loaded, the envs made, the config's eval.episodes
+    played, the files written), in turns, the faster of two each. RUN: illumination's world config at the
+    bench's 32 px, trained 64 steps (random weights, as above; not timed)."""
+    import subprocess
+    import sys
+
+    from pixelpilot.training.loop import train
+
+    cfg = _cfg("illumination.yaml", {"resolution": 32})
+    cfg = cfg.model_copy(update={"train": cfg.train.model_copy(update={"total_timesteps": 64}),
+                                 "agent": cfg.agent.model_copy(update={"learning_starts": 1000}),
+                                 "eval": cfg.eval.model_copy(update={"interval": 0})})
+    plain, video, load = [], [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        run = Path(tmp) / "run"
+        train(cfg, run, quiet=True)
+        argv = [sys.executable, "-m", "pixelpilot.cli", "evaluate", "--run", str(run), "--force"]
+        for _ in range(2):
+            for times, extra in ((plain, []), (video, ["--video", str(VIDEO_EPISODES)])):
+                t = time.perf_counter()
+                subprocess.run(argv + extra, check=True, capture_output=True)
+                times.append(time.perf_counter() - t)
+            load.append(os.getloadavg()[0])
+        frames = sum(v["frames"] for v in json.loads((run / "metrics.json").read_text())["videos"])
+    return {"episodes": cfg.eval.episodes, "recorded": VIDEO_EPISODES, "steps": frames, "plain_s": min(plain),
+            "video_s": min(video), "added": min(video) / min(plain) - 1.0, "load": (min(load), max(load))}
+
+
 def _cpu_split() -> tuple[float, float]:
     """CPU seconds of this process, and of its finished children (the frame worker, with its ffmpegs)."""
     s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -283,7 +313,7 @@ def _dapc_pair_ms(n: int = 200) -> float:
     return float(np.median(times[20:]) * 1e3)
 
 
-PARTS = ("videos", "task", "serve")
+PARTS = ("videos", "command", "task", "serve")
 
 
 def main(parts: tuple[str, ...] = PARTS) -> str:
@@ -298,6 +328,11 @@ def main(parts: tuple[str, ...] = PARTS) -> str:
                         f"{100 * r['added']:+.0f} % | {100 * r['cpu_added']:+.0f} % | {r['step_ms']:.2f} | "
                         f"{r['own_ms']:.2f} | {r['worker_ms']:.2f} | "
                         f"{r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
+    for r in [command_overhead()] if "command" in parts else []:
+        print(r, flush=True)
+        rows.append(f"| illumination: the `pixelpilot evaluate` command, end to end | {r['episodes']} | {r['recorded']} | "
+                    f"{r['steps']} | as above | {r['plain_s']:.2f} | {r['video_s']:.2f} | {100 * r['added']:+.0f} % | - | - | "
+                    f"- | - | {r['load'][0]:.0f}-{r['load'][1]:.0f} | {'met' if r['added'] <= 0.15 else 'NOT met'} |")
     for r in [task_overhead()] if "task" in parts else []:
         print(r, flush=True)
         rows.append(f"| illumination: the task's evaluation, recording its report's videos | protocol | "
@@ -323,7 +358,9 @@ def main(parts: tuple[str, ...] = PARTS) -> str:
         "forward pass, so its episodes play their full 200 steps), the same seeded evaluation (`run_episodes`, what "
         "`evaluate` plays) without and with video, in turns, the faster of two each: every episode recorded, then the "
         f"config's eval.episodes with the first {VIDEO_EPISODES} recorded (`evaluate --video {VIDEO_EPISODES}`). The "
-        "last row is what `pixelpilot run illumination` pays: the task's own evaluation (the paper's protocol, the DQN "
+        "command row times what a user waits for: `pixelpilot evaluate --run RUN` and the same with "
+        f"`--video {VIDEO_EPISODES}`, a process each (start-up, checkpoint, envs, the episodes, the files), on a "
+        "64-step illumination run at 32 px. The last row is what `pixelpilot run illumination` pays: the task's own evaluation (the paper's protocol, the DQN "
         "and four baselines on six vehicles, 2000 steps each), with and without the "
         f"{VIDEO_EPISODES} videos its report records (the DQN's first {VIDEO_EPISODES} sequences, recorded as the "
         "protocol plays them, the wait for the files included; its metrics checked identical), in turns after a "
@@ -357,5 +394,5 @@ if __name__ == "__main__":
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="+", choices=PARTS, default=list(PARTS),
-                    help="measure only these parts: the video rows, the task's row, serve's latency")
+                    help="measure only these parts: the video rows, the command's row, the task's row, serve's latency")
     print(main(tuple(ap.parse_args().only)))

@@ -213,3 +213,21 @@ def test_an_unknown_best_metric_is_one_line_naming_the_figures(tmp_path):
                                               "collision_rate"):
         train(_nav(best_metric="mean_length"), tmp_path / "r", quiet=True)
     assert not (tmp_path / "r" / "checkpoints").exists()
+
+
+def test_evaluate_command_plays_on_the_threads_the_run_trained_with(tmp_path, capsys):
+    """`pixelpilot evaluate` sets torch's thread count from the run's train.torch_threads (torch's own
+    default, one per core, stalls a small network's forward passes on shared cores)."""
+    import torch
+
+    data = cartpole(total=600).model_dump(mode="json")
+    data["train"]["torch_threads"] = 1
+    train(config_from_dict(data), tmp_path / "r", quiet=True)
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        assert main(["evaluate", "--run", str(tmp_path / "r"), "--episodes", "2"]) == 0
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    assert json.loads(capsys.readouterr().out)["episodes"] == 2

@@ -12,18 +12,18 @@ from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
+import torch
 import yaml
 
 from pixelpilot.config import RunConfig, config_from_dict, load_config
 from pixelpilot.config.schema import MAX_SEED
 from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.io import StagedFolder, atomic_write_text
-from pixelpilot.deploy.onnx import export_onnx
-from pixelpilot.deploy.serve import serve
 from pixelpilot.evaluation.evaluate import evaluate_run
 from pixelpilot.robustness.compare import check_comparable, compare_grids, render_comparison, staged_baseline, train_seconds
 from pixelpilot.robustness.defenses import defended_config
 from pixelpilot.robustness.grid import AttackGrid, run_attack_grid
+from pixelpilot.runs import auto_threads
 from pixelpilot.runs.checkpoints import saved_config
 from pixelpilot.runs.folder import find_run
 from pixelpilot.runs.outputs import check_evaluation_target, check_new_run, check_not_in_run, check_output, owns_output
@@ -83,6 +83,9 @@ def evaluate_command(run: Path, episodes: int | None, seed: int | None, epsilon:
     video = check_video(video)
     run_dir = find_run(run)
     check_evaluation_target(run_dir, force)
+    # torch's threads as the run was trained (its default, one per core, stalls a small network's forward
+    # passes on cores other work shares: 22 ms each for illumination's, against 0.1 ms on one thread)
+    torch.set_num_threads(saved_config(run_dir).train.torch_threads or auto_threads())
     m = evaluate_run(run_dir, episodes=episodes, seed=seed, epsilon=epsilon, device=device,
                      checkpoint=checkpoint, video=video)
     out = {k: m[k] for k in ("episodes", "mean_return", "return_ci95", "mean_length") if k in m}
@@ -157,6 +160,8 @@ def export_command(run: Path, fmt: str, out: Path, checkpoint: str | None, force
         raise PixelpilotError(f"--out {out} already exists; choose a new file name or pass --force")
     run_dir = find_run(run)
     best = (run_dir / "checkpoints" / "best" / "best.json").is_file()
+    from pixelpilot.deploy.onnx import export_onnx  # here, not at the top: onnx's import costs every command ~1 s
+
     meta = export_onnx(run_dir, out, checkpoint or ("best" if best else "latest"))
     return {"model": str(out), "inputs": [s["name"] for s in meta["observation"]], "actions": meta["action_names"],
             "checkpoint_step": meta["checkpoint_step"]}
@@ -166,6 +171,8 @@ def serve_command(model: Path, source: str, max_frames: int | None, send: str | 
                   lamps: str | None = None) -> int:
     if max_frames is not None and max_frames < 1:
         raise PixelpilotError(f"--max-frames {max_frames}: give at least 1")
+    from pixelpilot.deploy.serve import serve  # onnx and onnxruntime: imported by the commands that use them
+
     return serve(model, source, max_frames, send=send, lamps=lamps)
 
 
