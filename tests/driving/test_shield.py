@@ -183,3 +183,31 @@ def test_bad_shield_settings_on_the_command_line_exit_2_with_one_line(tmp_path, 
         err = capsys.readouterr().err.strip()
         assert words in err and "\n" not in err, (override, err)
         assert not (tmp_path / "r").exists()
+
+
+def test_aeb_ends_episode_prices_a_near_miss_as_the_crash_it_prevented():
+    """aeb_ends_episode: the step the AEB first brakes in ends the episode (terminated, no collision) and
+    costs the learner the crash's price; the env's own reward still leaves the cost out. Without the AEB
+    the setting does nothing (evaluation envs switch the AEB off)."""
+    env = DrivingEnv(aeb=True, aeb_ends_episode=True, **QUIET)
+    env.reset(seed=0)
+    _park_car_ahead(env, 30.0)
+    for n in range(1, 15):
+        _, reward, terminated, truncated, info = env.step(FORWARD)
+        if info["aeb"]:
+            break
+        assert not terminated and info["r_aeb"] == 0.0
+    assert info["aeb"] and terminated and not truncated and not info["collision"]
+    assert info["r_aeb"] == -200.0 and info["agent_action"] == FORWARD and 1 < n < 14
+    paper = (-200.0 * info["r_col"] + info["r_radar"] + info["r_speed"] + info["r_cont"] + info["r_steer"]
+             + info["r_proxi"])
+    assert reward == pytest.approx(paper)
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(FORWARD)
+    env.close()
+    env = DrivingEnv(aeb=False, aeb_ends_episode=True, **QUIET)   # no AEB: it never brakes, nothing ends early
+    env.reset(seed=0)
+    _park_car_ahead(env, 30.0)
+    ends = [env.step(FORWARD)[2:4] for _ in range(n)]
+    assert not any(t or tr for t, tr in ends)
+    env.close()

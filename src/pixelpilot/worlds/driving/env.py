@@ -49,7 +49,11 @@ agent's action and ``info["executed_action"]`` the one the car took (0, brake, w
 of the step's frames: it keeps the agent's steer, Table I's brake has none). The AEB is a shield
 (``metadata["pixelpilot.shield"]``): ``info["r_aeb"]`` is ``aeb_penalty`` (<= 0, 0 by default) per frame it
 braked, a cost a learner adds to the reward it stores (training/collector.py); the env's reward leaves it
-out, so no evaluation's return includes it. The radar reads the world, not the observation, so attacks on
+out, so no evaluation's return includes it. ``aeb_ends_episode=True`` (training only; issue 43) ends the
+episode at the step the AEB first brakes in, terminated, with ``r_aeb`` the crash's cost
+(``-collision_weight``): a near miss counts as the crash it prevented, stored with the agent's action
+(``shield: {store: agent, margin: false}``), so the agent learns to keep out of the states where the
+car must brake for it. The radar reads the world, not the observation, so attacks on
 the agent's sensors leave it working.
 
 Reset gives the first state by running one step's frames without controls (the ego stands, or
@@ -196,6 +200,8 @@ class DrivingConfig:
     aeb_margin_m: float = 1.5         # m it keeps to spare
     aeb_range: float = 40.0           # m its radar reaches (enough to stop from 70 km/h at 6 m/s^2)
     aeb_penalty: float = 0.0          # cost per frame it brakes for the agent (r_aeb; <= 0): in info, not the reward
+    aeb_ends_episode: bool = False    # the step it first brakes in ends the episode, at the crash's cost (r_aeb =
+                                      # -collision_weight): a near miss priced as the crash it prevented
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> DrivingConfig:
@@ -241,7 +247,7 @@ class DrivingConfig:
         if self.start_lane is not None and self.start_lane >= self.lanes_forward:
             raise bad("start_lane", f"pass a forward lane index below lanes_forward={self.lanes_forward}")
         for name in ("flat", "curves", "junctions", "parked_cars", "terminate_off_road", "lidar_thread",
-                     "merged_props", "speedometer", "aeb"):
+                     "merged_props", "speedometer", "aeb", "aeb_ends_episode"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "pass true or false")
 
@@ -403,13 +409,14 @@ class DrivingEnv(gym.Env):
                 self._collect()
                 self._lidar[j] = self._lidar[j - 1]
                 self._camera[3 * j: 3 * j + 3] = self._camera[3 * j - 3: 3 * j]
-        r_aeb = c.aeb_penalty * aeb_frames
+        near_miss = c.aeb_ends_episode and aeb_frames > 0   # (no AEB, no near miss: inert without aeb)
+        r_aeb = -c.collision_weight if near_miss else c.aeb_penalty * aeb_frames
         reward = -c.collision_weight * terms["r_col"] + sum(terms[k] for k in REWARD_TERMS[1:])
         success = self.world.ego_frenet[0] >= self.road.route_end_s and not self._off_road()
         info = self._info(collision, collided_with, radar, terms, success)
         info.update(aeb=aeb_frames > 0, r_aeb=float(r_aeb), agent_action=a,
                     executed_action=BRAKE if aeb_frames > 0 else a)
-        terminated = collision or (c.terminate_off_road and info["off_road"])
+        terminated = collision or near_miss or (c.terminate_off_road and info["off_road"])
         truncated = not terminated and (success or self._frames >= c.max_frames)
         self._ended = terminated or truncated
         return self._obs(), float(reward), bool(terminated), bool(truncated), info
