@@ -100,3 +100,47 @@
   commit: "4d59a961e9f6f48c28455bd2cb70aab4bb69bc0e"
   date: "2026-12-25"
   depends: *navigation
+- id: robot.detection_recall
+  task: robot
+  what: detection recall@0.5 on held-out folds, objects >= 6 px (precision 0.966 beside it); 5-fold CV
+  per_seed: {0: 0.94569, 1: 0.94569, 2: 0.94569}
+  goal: ">= 0.90 (and precision >= 0.90)"
+  paper: "93.1 % detection accuracy (Table 1, 91.9-94.0 by fold)"
+  digits: 3
+  readme: true
+  command: ".venv/bin/pixelpilot run robot --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX512 (flags: sse4_2 avx avx2 fma f16c avx512f avx512bw avx512vl avx512_vnni avx512_bf16), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; seeds 1-2 side by side at 79d385d (load 4-6; 5,413 s and 5,452 s end to end), seed 0 after them with their data set and fold detectors copied into its folder (both are seeded by the fold, not the run: seeds 1 and 2 rendered and trained them bit for bit the same), so the three seeds share one detector per fold and differ in the DQN"
+  commit: "79d385d772819b5046297bc55f58c167a9e0d61f"
+  date: "2026-12-25"
+  depends: &robot [src/pixelpilot/worlds/robot, src/pixelpilot/tasks/robot, src/pixelpilot/perception,
+                   src/pixelpilot/worlds/driving, ":(exclude)src/pixelpilot/worlds/driving/env.py",
+                   ":(exclude)src/pixelpilot/worlds/driving/baselines.py",
+                   ":(exclude)src/pixelpilot/worlds/driving/actuator.py",
+                   src/pixelpilot/training, src/pixelpilot/agents, src/pixelpilot/replay,
+                   src/pixelpilot/models, src/pixelpilot/evaluation, configs/robot.yaml,
+                   ":(exclude)src/pixelpilot/evaluation/record.py",
+                   ":(exclude)src/pixelpilot/training/pqn.py", ":(exclude)src/pixelpilot/training/device_rollout.py",
+                   ":(exclude)src/pixelpilot/agents/pqn.py"]
+- id: robot.hazard_collision_rate
+  task: robot
+  what: share of the 49 cut-in / hard-braking episodes (each fold's detector in the loop) that end in a collision
+  per_seed: {0: 0.0, 1: 0.04082, 2: 0.0}
+  goal: "<= 0.05"
+  digits: 3
+  command: ".venv/bin/pixelpilot run robot --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX512 (flags: sse4_2 avx avx2 fma f16c avx512f avx512bw avx512vl avx512_vnni avx512_bf16), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; as robot.detection_recall (seed 1: 2 of 49, seeds 0 and 2: 0 of 49)"
+  commit: "79d385d772819b5046297bc55f58c167a9e0d61f"
+  date: "2026-12-25"
+  depends: *robot
+- id: robot.loop_fps
+  task: robot
+  what: perception + decision loop, frames per second with Faster R-CNN in it, one thread, on loaded cores
+  per_seed: {0: 24.53, 1: 22.17, 2: 21.33}
+  goal: ">= 10"
+  paper: "5-10 FPS (Colab GPU)"
+  digits: 1
+  command: ".venv/bin/pixelpilot run robot --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX512 (flags: sse4_2 avx avx2 fma f16c avx512f avx512bw avx512vl avx512_vnni avx512_bf16), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; as robot.detection_recall; a clock figure: it moves with the load (4-6 for seeds 1-2, 2-5 for seed 0)"
+  commit: "79d385d772819b5046297bc55f58c167a9e0d61f"
+  date: "2026-12-25"
+  depends: *robot
