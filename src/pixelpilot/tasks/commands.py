@@ -160,7 +160,8 @@ def export_command(run: Path, fmt: str, out: Path, checkpoint: str | None, force
         raise PixelpilotError(f"--out {out} already exists; choose a new file name or pass --force")
     run_dir = find_run(run)
     best = (run_dir / "checkpoints" / "best" / "best.json").is_file()
-    from pixelpilot.deploy.onnx import export_onnx  # here, not at the top: onnx's import costs every command ~1 s
+    # deferred: onnx (and ml_dtypes), ~1.5 s of every command's start where imported at the top
+    from pixelpilot.deploy.onnx import export_onnx
 
     meta = export_onnx(run_dir, out, checkpoint or ("best" if best else "latest"))
     return {"model": str(out), "inputs": [s["name"] for s in meta["observation"]], "actions": meta["action_names"],
@@ -171,7 +172,8 @@ def serve_command(model: Path, source: str, max_frames: int | None, send: str | 
                   lamps: str | None = None) -> int:
     if max_frames is not None and max_frames < 1:
         raise PixelpilotError(f"--max-frames {max_frames}: give at least 1")
-    from pixelpilot.deploy.serve import serve  # onnx and onnxruntime: imported by the commands that use them
+    # deferred: onnx and onnxruntime, imported by the commands that use them
+    from pixelpilot.deploy.serve import serve
 
     return serve(model, source, max_frames, send=send, lamps=lamps)
 
