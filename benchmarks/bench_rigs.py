@@ -21,6 +21,8 @@ import json
 import multiprocessing as mp
 import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -51,6 +53,7 @@ from pixelpilot.tasks.illumination import _evaluate_all  # noqa: E402
 from pixelpilot.tasks.illumination import training_config as illumination_training_config  # noqa: E402
 from pixelpilot.tasks.illumination.config import IlluminationTaskConfig  # noqa: E402
 from pixelpilot.tasks.illumination.data import training_data  # noqa: E402
+from pixelpilot.training.loop import train  # noqa: E402
 from pixelpilot.worlds.active_shooting.kinematics import STAY  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -176,11 +179,6 @@ def command_overhead() -> dict:
     process of its own (start-up, the run's checkpoint loaded, the envs made, the config's eval.episodes
     played, the files written), in turns, the faster of two each. RUN: illumination's world config at the
     bench's 32 px, trained 64 steps (random weights, as above; not timed)."""
-    import subprocess
-    import sys
-
-    from pixelpilot.training.loop import train
-
     cfg = _cfg("illumination.yaml", {"resolution": 32})
     cfg = cfg.model_copy(update={"train": cfg.train.model_copy(update={"total_timesteps": 64}),
                                  "agent": cfg.agent.model_copy(update={"learning_starts": 1000}),
