@@ -3,7 +3,8 @@
 (a) env steps per second, updates included: pixelpilot's DQN (configs/atari-dqn.yaml) against
     Stable-Baselines3's DQN with the same network (Nature CNN), hyperparameters and game (ALE/Breakout-v5
     through SB3's AtariWrapper and a 4-frame stack), and pixelpilot's PQN on EnvPool
-    (configs/atari-pqn.yaml, EnvPool on one thread). Short runs past learning_starts: a throughput
+    (configs/atari-pqn.yaml, EnvPool on one thread), as the config runs it (``agent.precision: auto``:
+    bfloat16 forwards where the CPU does bfloat16 natively) and in float32. Short runs past learning_starts: a throughput
     figure, not a learning one. Beside the wall clock (the goals' measure), the env steps per CPU
     second of the process (EnvPool's threads included): on a shared 2-core machine the load moves the
     wall clock between one learner's run and the next, the CPU seconds much less. A short warm-up run
@@ -29,6 +30,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from pixelpilot.agents.pqn import native_bf16
 from pixelpilot.config import load_config
 from pixelpilot.core.machine import describe
 from pixelpilot.replay.buffer import ReplayBuffer, ReplaySettings
@@ -114,11 +116,13 @@ def main(dqn_steps: int = 4000, pqn_steps: int = 4096) -> str:
     torch.set_flush_denormal(False)   # pixelpilot's learners turn it on; SB3 runs as it does by default
     sb3, sb3_cpu = run_sb3(dqn_steps)
     dqn, dqn_cpu, dqn_updates = run_pixelpilot("atari-dqn.yaml", dqn_steps, SHARED)
-    pqn, pqn_cpu, pqn_updates = run_pixelpilot("atari-pqn.yaml", pqn_steps, ["train.device=cpu", "train.torch_threads=1",
-                                                                             "eval.interval=0",
-                                                                             "train.checkpoint_interval=100000000"])
+    pqn_set = ["train.device=cpu", "train.torch_threads=1", "eval.interval=0", "train.checkpoint_interval=100000000"]
+    pqn, pqn_cpu, pqn_updates = run_pixelpilot("atari-pqn.yaml", pqn_steps, pqn_set)
+    pqn32, pqn32_cpu, _ = run_pixelpilot("atari-pqn.yaml", pqn_steps, [*pqn_set, "agent.precision=float32"])
+    precision = "bfloat16" if native_bf16(torch.device("cpu")) else "float32 (no native bfloat16 on this CPU)"
     print(f"env steps/s (per CPU s): SB3 DQN {sb3:.1f} ({sb3_cpu:.1f}), pixelpilot DQN {dqn:.1f} ({dqn_cpu:.1f}), "
-          f"PQN {pqn:.1f} ({pqn_cpu:.1f}); load {os.getloadavg()[0]:.1f}", file=sys.stderr, flush=True)
+          f"PQN {pqn:.1f} ({pqn_cpu:.1f}), PQN float32 {pqn32:.1f} ({pqn32_cpu:.1f}); load {os.getloadavg()[0]:.1f}",
+          file=sys.stderr, flush=True)
     lines = [
         f"### (a) Env steps per second on Breakout, updates included, one torch thread each ({describe()})", "",
         "| learner | env steps | updates | env steps/s | vs SB3 DQN | env steps per CPU s | vs SB3 DQN |",
@@ -127,13 +131,16 @@ def main(dqn_steps: int = 4000, pqn_steps: int = 4096) -> str:
         f"{sb3:.1f} | 1.00x | {sb3_cpu:.1f} | 1.00x |",
         f"| pixelpilot DQN (configs/atari-dqn.yaml) | {dqn_steps:,} | {dqn_updates:,} | {dqn:.1f} | {dqn / sb3:.2f}x | "
         f"{dqn_cpu:.1f} | {dqn_cpu / sb3_cpu:.2f}x |",
-        f"| pixelpilot PQN on EnvPool (configs/atari-pqn.yaml, 8 envs, 1 EnvPool thread) | {pqn_steps:,} | "
-        f"{pqn_updates:,} | {pqn:.1f} | {pqn / sb3:.2f}x | {pqn_cpu:.1f} | {pqn_cpu / sb3_cpu:.2f}x |", "",
+        f"| pixelpilot PQN on EnvPool (configs/atari-pqn.yaml, 8 envs, 1 EnvPool thread; precision auto: {precision}) | "
+        f"{pqn_steps:,} | {pqn_updates:,} | {pqn:.1f} | {pqn / sb3:.2f}x | {pqn_cpu:.1f} | {pqn_cpu / sb3_cpu:.2f}x |",
+        f"| the same in float32 (`--set agent.precision=float32`, CleanRL's precision) | {pqn_steps:,} | {pqn_updates:,} | "
+        f"{pqn32:.1f} | {pqn32 / sb3:.2f}x | {pqn32_cpu:.1f} | {pqn32_cpu / sb3_cpu:.2f}x |", "",
         f"Load average (1 min) at the end of the runs: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores.", "",
         f"Both DQNs: lr 1e-4, batch 32, train every 4, target sync 1000, epsilon 1 to 0.01 over 10 %, Huber loss and "
         f"gradient clipping at 10 (SB3's), learning starts {LEARNING_STARTS:,}, replay {REPLAY:,}; ALE/Breakout-v5 with "
-        "frameskip 1 under each library's Atari wrappers (sticky actions 0.25). Goals (issue 42): DQN >= 1.3x SB3's, "
-        "PQN on EnvPool >= 5x.", "",
+        "frameskip 1 under each library's Atari wrappers (sticky actions 0.25). Goals (issue 42): DQN >= 1.3x SB3's "
+        f"({'met' if dqn / sb3 >= 1.3 else 'NOT met'} in this run), PQN on EnvPool >= 5x (the config's row: "
+        f"{'met' if pqn / sb3 >= 5 else 'NOT met'} in this run).", "",
         "### (b) Replay at Atari scale (84x84 frames, stacks of 4)", "",
         f"1M transitions allocate: {line}; filling measured by the process's resident memory:", "",
         "| buffer | resident growth | the frames' own bytes | ratio |", "|---|---|---|---|", fill_row,

@@ -231,3 +231,41 @@ def test_bootstrap_values_in_cpu_chunks_equal_one_forward_over_the_rollout():
     chunked = loop._next_values(learner, obs, rows)
     assert chunked.shape == (rows,)
     assert torch.equal(chunked, learner.max_q(obs))   # to the bit: the chunk size moves no PQN result
+
+
+def test_precision_picks_bfloat16_only_where_asked_and_evaluation_stays_float32():
+    import gymnasium as gym
+
+    from pixelpilot.agents.pqn import PQNLearner, autocast_dtype
+    from pixelpilot.config import AgentConfig, NetworkConfig
+
+    assert autocast_dtype("float32", True) is None and autocast_dtype("bfloat16", False) is torch.bfloat16
+    assert autocast_dtype("auto", True) is torch.bfloat16 and autocast_dtype("auto", False) is None
+    space = gym.spaces.Box(0, 255, (3, 16, 16), np.uint8)
+    net = NetworkConfig(name="conv", layers=[[8, 3, 1, 1], [16, 3, 2, 1]], fc_size=32, layer_norm=True)
+    obs = np.random.default_rng(0).integers(0, 256, (64, 3, 16, 16), dtype=np.uint8)
+    learners = {}
+    for precision in ("float32", "bfloat16"):
+        torch.manual_seed(0)
+        learners[precision] = PQNLearner(space, gym.spaces.Discrete(4), AgentConfig(algo="pqn", precision=precision),
+                                         net)
+    full, mixed = learners["float32"], learners["bfloat16"]
+    assert full.dtype is None and mixed.dtype is torch.bfloat16
+    with mixed.mixed():   # the training forward in bfloat16: near float32's, not equal to it
+        q_mixed = mixed.q_values(obs)
+    assert q_mixed.dtype == torch.bfloat16
+    q_full = full.q_values(obs)
+    torch.testing.assert_close(q_mixed.float(), q_full, atol=0.05, rtol=0.05)
+    assert not torch.equal(q_mixed.float(), q_full)
+    assert mixed.q_values(obs).dtype == torch.float32 and torch.equal(mixed.q_values(obs), q_full)  # evaluation
+    assert mixed.max_q(obs).dtype == torch.float32
+    # updates in bfloat16 keep float32 weights and learn: the loss on a fixed batch falls
+    actions, returns = torch.zeros(64, dtype=torch.long), torch.ones(64)
+    losses = [float(mixed.update(obs, actions, returns).loss) for _ in range(30)]
+    assert all(p.dtype == torch.float32 for p in mixed.q.parameters())
+    assert losses[-1] < 0.2 * losses[0]
+
+
+def test_precision_other_than_float32_is_refused_for_dqn():
+    with pytest.raises(ConfigError, match="agent.precision=bfloat16 is PQN's"):
+        config_from_dict({"env": {"id": "CartPole-v1"}, "agent": {"algo": "dqn", "precision": "bfloat16"}})

@@ -241,6 +241,12 @@ class AgentConfig(_Section):
     # them to every minibatch, so a rare crash is not forgotten once its rollout is dropped. 0: off
     terminal_memory: int = Field(0, ge=0)
     terminal_samples: int = Field(0, ge=0)
+    # PQN only: the precision of the Q-network's forward passes in training (acting, bootstrap values,
+    # updates; weights, gradients, Adam and the loss stay float32): bfloat16 is torch.autocast's mixed
+    # precision, ~1.8x faster updates of the Nature CNN on a CPU with native bf16 (avx512_bf16 / AMX) or a
+    # GPU, slower where it is emulated; auto = bfloat16 where the device does it natively, else float32
+    # (agents/pqn.py). Evaluation, export and serve run float32 whatever this says
+    precision: Literal["float32", "bfloat16", "auto"] = "float32"
 
 
 class ReplayConfig(_Section):
@@ -421,6 +427,9 @@ class RunConfig(_Section):
         if self.agent.algo == "pqn" and (self.agent.terminal_memory > 0) != (self.agent.terminal_samples > 0):
             raise ValueError("agent.terminal_memory and agent.terminal_samples go together (a memory and the samples "
                              "each minibatch takes from it); set both > 0, or both 0 for plain PQN")
+        if self.agent.algo != "pqn" and self.agent.precision != "float32":
+            raise ValueError(f"agent.precision={self.agent.precision} is PQN's (agent.algo: pqn); DQN trains in "
+                             "float32: remove it or set agent.precision: float32")
         margin_from_shield = self.shield is not None and self.shield.margin
         if self.agent.demo_loss_weight > 0 and self.guide is None and not margin_from_shield:
             raise ValueError("agent.demo_loss_weight > 0 needs a guide: section or shield.margin: true (the margin "

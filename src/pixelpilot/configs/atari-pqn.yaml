@@ -41,6 +41,9 @@ agent:
   exploration_final_eps: 0.01   # CleanRL end_e
   exploration_fraction: 0.1     # CleanRL exploration_fraction
   eval_epsilon: 0.01            # as configs/atari-dqn.yaml (CleanRL's PQN script does not evaluate)
+  precision: auto               # not CleanRL's (float32): the training forwards in bfloat16 (torch.autocast) where
+                                # the CPU or GPU does bfloat16 natively, float32 elsewhere; ~1.8x faster on this
+                                # host's AVX512-BF16 (docs/experiments/atari.md). Evaluations stay float32
 replay:
   frame_stack: 4                # EnvPool's stack_num 4 (CleanRL's default); PQN keeps no replay
 train:

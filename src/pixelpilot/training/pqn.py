@@ -228,7 +228,8 @@ def device_rollout(run: RunServices, learner: PQNLearner, ro: DeviceRollout, gui
     remaining = run.cfg.train.total_timesteps - c.env_steps
     for t in range(min(run.cfg.agent.num_steps, max(1, -(-remaining // n)))):
         at = c.env_steps + t * n
-        actions = learner.act_tensor(ro.current, epsilon if t == 0 else run.epsilon_at(at))
+        with learner.mixed():
+            actions = learner.act_tensor(ro.current, epsilon if t == 0 else run.epsilon_at(at))
         ro.step(*apply_guide(guide, actions, at, run.rng))
     return ro.finished()
 
@@ -260,7 +261,8 @@ def train_pqn(run: RunServices, envs) -> TrainResult:
             if on_device:
                 step = device_rollout(run, learner, rollout, guide, epsilon)
             else:
-                actions = learner.act(collector.obs, epsilon, run.rng)
+                with learner.mixed():   # agent.precision: the acting forward as the updates' (float32 by default)
+                    actions = learner.act(collector.obs, epsilon, run.rng)
                 actions, demo = apply_guide(guide, actions, c.env_steps, run.rng)
                 step = collector.step(actions, demo)
             updates = []
