@@ -144,3 +144,18 @@
   commit: "79d385d772819b5046297bc55f58c167a9e0d61f"
   date: "2026-12-25"
   depends: *robot
+- id: atari.breakout_score_1m
+  task: atari
+  what: "PQN's Breakout score after 1M env steps (4M frames): 10 whole games, sticky actions, up to 30 no-ops, epsilon 0.01"
+  per_seed: {0: 17.9, 1: 15.0, 2: 22.4}
+  goal: ">= 15 within 1M env steps and 60 min"
+  paper: "no paper; the published human score 30.5, random 1.7 (tasks/atari/scores.json)"
+  digits: 1
+  readme: true
+  command: ".venv/bin/pixelpilot run atari --set train.total_timesteps=1000000 --out DIR --seed SEED"
+  machine: "AMD EPYC (x86_64), 2 cores, torch kernels AVX512 (flags: sse4_2 avx avx2 fma f16c avx512f avx512bw avx512vl avx512_vnni avx512_bf16), Python 3.11.7, torch 2.14.1+cu130, numpy 2.4.6; bfloat16 forwards (agent.precision auto); seeds 1 and 2 side by side, seed 0 beside the test suite and a Pong run, load 2-3; training 2,591 / 2,733 / 2,696 s"
+  commit: "de5f055041da2a2c79aa2fd6c3c49058b725b241"
+  date: "2026-12-25"
+  depends: [src/pixelpilot/tasks/atari, src/pixelpilot/envs, src/pixelpilot/training, src/pixelpilot/agents,
+            src/pixelpilot/models, src/pixelpilot/evaluation, configs/atari-pqn.yaml,
+            ":(exclude)src/pixelpilot/evaluation/record.py"]
