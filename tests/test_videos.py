@@ -135,6 +135,18 @@ def test_panels_show_the_newest_frame_of_a_stack_and_vectors_as_text():
     assert frame.shape == (32 + STRIP, 80, 3) and frame.shape[0] % 2 == 0 and frame.shape[1] % 2 == 0
 
 
+def test_panels_shrink_without_aliasing():
+    """A view shrunk by more than half is averaged (area), so a one-pixel checkerboard turns grey; one
+    shrunk a little (the drone's 200 px view to 192) is interpolated and keeps a smooth ramp."""
+    board = ((np.indices((576, 576)).sum(0) % 2) * 255).astype(np.uint8)
+    grey = panel(np.repeat(board[:, :, None], 3, axis=2), 192, chw=False)
+    assert grey.shape == (192, 192, 3) and 100 <= grey.min() and grey.max() <= 155  # linear: 0 and 255
+    ramp = np.repeat(np.linspace(0, 255, 200, dtype=np.float32)[:, None], 300, axis=1).astype(np.uint8)
+    shrunk = panel(np.repeat(ramp[:, :, None], 3, axis=2), 192, chw=False)
+    want = np.linspace(0, 255, 192)[:, None]
+    assert shrunk.shape == (192, 288, 3) and np.abs(shrunk[:, :, 0] - want).max() <= 3
+
+
 def test_the_navigation_world_gives_its_top_down_view():
     env = NavigationEnv(render_mode="rgb_array")
     obs, _ = env.reset(seed=0)

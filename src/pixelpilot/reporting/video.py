@@ -68,7 +68,9 @@ def panel(img: Any, height: int, title: str = "", chw: bool = True) -> np.ndarra
     rgb = _hwc(a, chw)
     h, w = rgb.shape[:2]
     width = max(2, int(round(w * height / h)))
-    inter = cv2.INTER_NEAREST if height >= h else cv2.INTER_AREA
+    # nearest up (pixels stay pixels); linear down to half, where it does not alias and costs a quarter
+    # of INTER_AREA (the drone's 200 px view to 192: 0.3 against 1.3 ms a frame); area below half
+    inter = cv2.INTER_NEAREST if height >= h else cv2.INTER_LINEAR if 2 * height >= h else cv2.INTER_AREA
     out = cv2.resize(rgb, (width, height), interpolation=inter)
     if title:
         cv2.putText(out, title, (4, 14), FONT, 0.42, (0, 0, 0), 3, cv2.LINE_AA)
