@@ -211,3 +211,31 @@ def test_aeb_ends_episode_prices_a_near_miss_as_the_crash_it_prevented():
     ends = [env.step(FORWARD)[2:4] for _ in range(n)]
     assert not any(t or tr for t, tr in ends)
     env.close()
+
+
+def test_the_teacher_brakes_for_the_agent_where_the_lane_keeper_would():
+    """teacher=True: on a step the lane keeper would brake in (45 km/h is over its 34, and a car stands
+    ahead) and the agent drives on, the car executes Table I's brake for the whole step and reports it
+    through the shield's keys at aeb_penalty a frame; a braking agent is left alone, and without the
+    teacher nothing is overridden."""
+    env = DrivingEnv(teacher=True, aeb_penalty=PENALTY, **QUIET)
+    env.reset(seed=0)
+    _park_car_ahead(env, 30.0)
+    v0 = env.world.ego.v
+    _, reward, _, _, info = env.step(FORWARD)
+    assert info["aeb"] and info["agent_action"] == FORWARD and info["executed_action"] == 0
+    assert info["r_aeb"] == pytest.approx(3 * PENALTY) and env.world.ego.v < v0 - 0.5   # braked on all 3 frames
+    assert info["r_steer"] == 0.0 and reward == pytest.approx(
+        info["r_radar"] + info["r_speed"] + info["r_cont"] + info["r_proxi"])       # the cost is not in it
+    _, _, _, _, info = env.step(0)
+    assert not info["aeb"] and info["r_aeb"] == 0.0 and info["executed_action"] == 0
+    env.close()
+    env = DrivingEnv(teacher=False, aeb_penalty=PENALTY, **QUIET)
+    env.reset(seed=0)
+    _park_car_ahead(env, 30.0)
+    v0 = env.world.ego.v
+    _, _, _, _, info = env.step(FORWARD)
+    assert not info["aeb"] and info["executed_action"] == FORWARD and env.world.ego.v > v0 - 0.5
+    env.close()
+    with pytest.raises(PixelpilotError, match="teacher"):
+        DrivingEnv(teacher="yes", **QUIET)

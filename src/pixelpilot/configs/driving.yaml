@@ -32,6 +32,7 @@ env:
     aeb: false                  # the periodic evaluation (which picks the best checkpoint) drives without the
                                 # AEB: the policy is judged alone (issue 43). The task reports the pick twice:
                                 # "dqn" without the AEB, "dqn_aeb" with it (task.aeb); the attacks run without it
+    teacher: false              # evaluations never let the lane keeper brake for the agent (a training setting)
 network:
   name: two_branch              # paper: one CNN per sensor, kernels 8, 4, 3
   filters: [32, 64, 64]         # paper: 64, 64, 64; the first layer at 32 halves its cost at 64 px

@@ -225,7 +225,7 @@ def run_attack_study(run_dir: Path, out: Path, task: DrivingTaskConfig, clean_le
         say(f"[attack] seed set {k + 1}/{task.attack_seed_sets}: {len(specs)} attacks x {task.attack_episodes} "
             f"episodes from seed {seed}")
         settings = AttackGrid(specs, episodes=task.attack_episodes, seed=seed, per_sensor=False,
-                              eval_kwargs={"aeb": False})   # the paper's agent: no AEB under attack
+                              eval_kwargs={"aeb": False, "teacher": False})   # the paper's agent: no AEB
         sets.append(run_attack_grid(run_dir, settings, out=out / f"seeds-{k}"))
     clean = _pool(sets, None)
     pooled = {label: _with_changes(_pool(sets, text), clean) for label, text in grid.items()}

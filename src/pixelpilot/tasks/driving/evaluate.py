@@ -144,8 +144,10 @@ def evaluate_policies(policy, cfg: RunConfig, episodes: int, seed: int, num_envs
     steps = -(-int(kw.get("max_frames", 500)) // int(kw.get("frames_per_step", 3)))
     results, traces = {}, {}
     # "dqn" and the baselines always drive without the car's AEB (whatever the run's env kwargs say), AEB_POLICY with it
-    # (and never ends an episode where it brakes: aeb_ends_episode is a training setting)
-    env_cfgs = {on: cfg.env.model_copy(update={"eval_kwargs": {**cfg.env.eval_kwargs, "aeb": on, "aeb_ends_episode": False}})
+    # (and never ends an episode where it brakes, nor lets the lane keeper brake for the agent: aeb_ends_episode
+    # and teacher are training settings)
+    off = {"aeb_ends_episode": False, "teacher": False}
+    env_cfgs = {on: cfg.env.model_copy(update={"eval_kwargs": {**cfg.env.eval_kwargs, "aeb": on, **off}})
                 for on in (False, True)}
     for name in names:
         env_cfg = env_cfgs[name == AEB_POLICY]

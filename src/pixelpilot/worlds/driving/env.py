@@ -56,6 +56,14 @@ episode at the step the AEB first brakes in, terminated, with ``r_aeb`` the cras
 car must brake for it. The radar reads the world, not the observation, so attacks on
 the agent's sensors leave it working.
 
+A teacher that brakes (``teacher=True``; not in the paper, training only, issue 43): on every step
+where the world's scripted lane keeper (baselines.LaneKeepingController: IDM behind whatever is in the
+ego's corridor, 34 km/h at most) would brake and the agent does not, the car executes the brake for
+the whole step, Table I's brake with no steer, and reports it through the same shield keys as the AEB
+(``aeb``, ``agent_action``, ``executed_action``, ``r_aeb`` at ``aeb_penalty`` a frame): an intervention
+in the states the agent's own driving reaches, as HG-DAgger's expert takes over (Kelly et al. 2019).
+Evaluations switch it off (``eval_kwargs``).
+
 Reset gives the first state by running one step's frames without controls (the ego stands, or
 coasts at ``initial_speed_kmh``; traffic moves); those frames do not count towards the 500.
 
@@ -95,6 +103,7 @@ from pixelpilot.core.errors import PixelpilotError
 from pixelpilot.core.kwargs import check_ints, from_kwargs, invalid
 from pixelpilot.core.metrics import GUIDES_KEY, METRICS_KEY, SHIELD_KEY, InfoMetric, ShieldInfo
 from pixelpilot.worlds.driving.actuator import vehicle_control
+from pixelpilot.worlds.driving.baselines import LaneKeepingController
 from pixelpilot.worlds.driving.roads import Road, RoadSpec, generate_road
 from pixelpilot.worlds.driving.scene import CAMERA_HEIGHT_M, SceneSpec
 from pixelpilot.worlds.driving.sensors import line_pixels, lines_blocked
@@ -202,6 +211,7 @@ class DrivingConfig:
     aeb_penalty: float = 0.0          # cost per frame it brakes for the agent (r_aeb; <= 0): in info, not the reward
     aeb_ends_episode: bool = False    # the step it first brakes in ends the episode, at the crash's cost (r_aeb =
                                       # -collision_weight): a near miss priced as the crash it prevented
+    teacher: bool = False             # training only: the lane keeper brakes for the agent (module docstring)
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> DrivingConfig:
@@ -247,7 +257,7 @@ class DrivingConfig:
         if self.start_lane is not None and self.start_lane >= self.lanes_forward:
             raise bad("start_lane", f"pass a forward lane index below lanes_forward={self.lanes_forward}")
         for name in ("flat", "curves", "junctions", "parked_cars", "terminate_off_road", "lidar_thread",
-                     "merged_props", "speedometer", "aeb", "aeb_ends_episode"):
+                     "merged_props", "speedometer", "aeb", "aeb_ends_episode", "teacher"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "pass true or false")
 
@@ -298,6 +308,7 @@ class DrivingEnv(gym.Env):
         self._lidar = np.zeros((k, s, s), np.uint8)
         self._camera = np.zeros((3 * k, s, s), np.uint8)
         self._pending: dict[int, Any] = {}        # frame -> its LiDAR image or the scan still making it
+        self._teacher = LaneKeepingController()   # teacher=True: it decides where the car brakes for the agent
         self._progress = 0.0
         self._ended = True
 
@@ -381,7 +392,8 @@ class DrivingEnv(gym.Env):
         if self._ended or self.world is None:
             raise gym.error.ResetNeeded("call reset() before step() (the episode has ended)")
         a = discrete_action("Driving-v0", action, len(ACTIONS))
-        throttle, brake, steer = ACTIONS[a]
+        taught = self.cfg.teacher and a != BRAKE and self._teacher.act(self) == BRAKE
+        throttle, brake, steer = ACTIONS[BRAKE if taught else a]
         braking = brake > 0
         c = self.cfg
         line = self._proximity_lines()[self._lines_index(steer)]
@@ -410,6 +422,7 @@ class DrivingEnv(gym.Env):
                 self._lidar[j] = self._lidar[j - 1]
                 self._camera[3 * j: 3 * j + 3] = self._camera[3 * j - 3: 3 * j]
         near_miss = c.aeb_ends_episode and aeb_frames > 0   # (no AEB, no near miss: inert without aeb)
+        aeb_frames = c.frames_per_step if taught else aeb_frames
         r_aeb = -c.collision_weight if near_miss else c.aeb_penalty * aeb_frames
         reward = -c.collision_weight * terms["r_col"] + sum(terms[k] for k in REWARD_TERMS[1:])
         success = self.world.ego_frenet[0] >= self.road.route_end_s and not self._off_road()
