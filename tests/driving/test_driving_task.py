@@ -216,17 +216,21 @@ def test_crash_records_say_what_was_hit_how_fast_and_whether_it_braked():
 def test_the_plain_dqn_and_the_baselines_drive_without_the_aeb_whatever_the_run_says(tiny_run, monkeypatch):
     """A run evaluated with the AEB on (env.eval_kwargs.aeb, e.g. to pick its checkpoint for the car that
     has one) still gets its "dqn" row without it: only dqn_aeb drives with it, and no evaluation ends an
-    episode where the AEB brakes (aeb_ends_episode, a training setting)."""
+    episode where the AEB brakes nor lets the lane keeper brake for the agent (aeb_ends_episode and
+    teacher, training settings)."""
     import pixelpilot.tasks.driving.evaluate as ev
     from pixelpilot.config.loader import load_config
     from pixelpilot.evaluation.policy import load_policy
 
     out, _ = tiny_run
-    cfg = load_config(out / "run" / "config.yaml", ["env.eval_kwargs.aeb=true", "env.kwargs.aeb_ends_episode=true"])
+    sets = ["env.eval_kwargs.aeb=true", "env.kwargs.aeb_ends_episode=true", "env.kwargs.teacher=true",
+            "env.eval_kwargs.teacher=true"]
+    cfg = load_config(out / "run" / "config.yaml", sets)
     seen, make = [], ev.make_env
 
     def recording(env_cfg, evaluation=False):
         assert env_cfg.eval_kwargs["aeb_ends_episode"] is False
+        assert env_cfg.eval_kwargs["teacher"] is False
         seen.append(env_cfg.eval_kwargs["aeb"])
         return make(env_cfg, evaluation=evaluation)
 
