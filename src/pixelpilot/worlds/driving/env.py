@@ -62,7 +62,8 @@ ego's corridor, 34 km/h at most) would brake and the agent does not, the car exe
 the whole step, Table I's brake with no steer, and reports it through the same shield keys as the AEB
 (``aeb``, ``agent_action``, ``executed_action``, ``r_aeb`` at ``aeb_penalty`` a frame): an intervention
 in the states the agent's own driving reaches, as HG-DAgger's expert takes over (Kelly et al. 2019).
-Evaluations switch it off (``eval_kwargs``).
+The driving task's evaluations and attacks switch it off; a run's periodic evaluation does where
+``env.eval_kwargs`` says ``teacher: false``, as configs/driving.yaml does.
 
 Reset gives the first state by running one step's frames without controls (the ego stands, or
 coasts at ``initial_speed_kmh``; traffic moves); those frames do not count towards the 500.
